@@ -1,0 +1,71 @@
+r"""flatforce — flatness-based position/force control of constrained, under-actuated robots.
+
+The model (section 2 of the seed paper):
+
+    M(q) q̈ + H(q, q̇) = Jφ(q)ᵀ λ + P τ̄,    φ(q) = 0  (r rows),
+
+with n = nv degrees of freedom and l ≥ n − r actuators.  Under the non-orthogonality
+condition rank [Jφᵀ P] = n the system is flat with flat output (ψ, λ̂): n − r
+coordinates ψ(q) along the constraint surface and r − n + l constraint forces λ̂.
+:class:`FlatController` tracks both without a force sensor; :func:`plan` gives every
+state and input from the flat outputs; :func:`simulate` runs the constrained plant.
+"""
+
+from .actuation import Actuation
+from .controller import ControlOutput, FlatController
+from .errors import (
+    ChartSingularError,
+    ConfigError,
+    ConstraintViolationError,
+    DimensionError,
+    ExpressionError,
+    FlatforceError,
+    ForceSelectionError,
+    GainsError,
+    InfeasibleError,
+    NonOrthogonalityError,
+    ReferenceSpecError,
+    RobotLoadError,
+    SingularityError,
+    UnknownNameError,
+)
+from .expressions import Expression
+from .functions import (
+    ExpressionFunction,
+    FrameOrientation,
+    FramePlacement,
+    FramePosition,
+    FramesCoincide,
+    HolonomicFunction,
+    JointCoordinate,
+)
+from .gains import Gains
+from .planning import Plan, initial_state, plan, solve_configuration
+from .reference import (
+    Constant,
+    MinimumJerk,
+    Polynomial,
+    Reference,
+    Signal,
+    Sine,
+    Spline,
+    Sum,
+)
+from .robot import Robot, example_robot_data_names
+from .simulate import SimulationResult, simulate
+from .structure import ForceSplit, Structure
+from .system import ChartState, ConstrainedSystem
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Actuation", "ChartSingularError", "ChartState", "ConfigError", "ConstrainedSystem",
+    "Constant", "ConstraintViolationError", "ControlOutput", "DimensionError", "Expression",
+    "ExpressionError", "ExpressionFunction", "FlatController", "FlatforceError",
+    "ForceSelectionError", "ForceSplit", "FrameOrientation", "FramePlacement", "FramePosition",
+    "FramesCoincide", "Gains", "GainsError", "HolonomicFunction", "InfeasibleError",
+    "JointCoordinate", "MinimumJerk", "NonOrthogonalityError", "Plan", "Polynomial", "Reference",
+    "ReferenceSpecError", "Robot", "RobotLoadError", "Signal", "SimulationResult", "Sine",
+    "SingularityError", "Spline", "Structure", "Sum", "UnknownNameError",
+    "example_robot_data_names", "initial_state", "plan", "simulate", "solve_configuration",
+]  # fmt: skip

@@ -1,0 +1,277 @@
+r"""The flat parametrization (Theorem 2): every state and input from (ψ(t), λ̂(t)).
+
+For each time t of a grid:
+
+1. q(t): solve ξ(q) = (φ(q), ψ(q)) = (0, ψ_ref(t)) by Newton on the manifold
+   (steps through ``pin.integrate``), warm-started from the previous time;
+2. q̇(t) = [Jφ; Jψ]⁻¹ (0, ψ̇_ref);
+3. q̈, τ̄, λ̄: the controller's law at zero error — the same code as the closed loop,
+   so the controller at e = 0 *is* the plan.
+
+:func:`solve_configuration` is also how a consistent initial state on φ = 0 is found
+for a given ψ(0) and branch.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .controller import FlatController
+from .errors import DimensionError, InfeasibleError, SingularityError
+from .functions import joint_angle
+from .gains import Gains
+from .reference import Reference
+
+
+@dataclass
+class Plan:
+    r"""The flat parametrization sampled at times t (T samples).
+
+    Attributes:
+        t (T,) [s]; q (T, nq); v, a (T, nv); tau (T, nv); tau_bar (T, l);
+        lam (T, r) constraint forces; psi_ref (T, n − r); lambda_hat_ref (T, r − n + l);
+        rcond_chart, rcond_split (T,) the controller's health along the plan;
+        names: row and coordinate names; complete: False when a singularity or an
+        infeasible point cut the plan short (``message`` says where).
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    tau: np.ndarray
+    tau_bar: np.ndarray
+    lam: np.ndarray
+    psi_ref: np.ndarray
+    lambda_hat_ref: np.ndarray
+    rcond_chart: np.ndarray
+    rcond_split: np.ndarray
+    names: dict = field(default_factory=dict)
+    complete: bool = True
+    message: str = ""
+
+
+def wrap_angles(robot, q: np.ndarray) -> np.ndarray:
+    """Revolute joint angles brought into (−π, π] where the joint limits allow it."""
+    q = q.copy()
+    lo, hi = robot.model.lowerPositionLimit, robot.model.upperPositionLimit
+    for j in robot.joints.values():
+        if j.nq == 1 and j.kind.startswith("JointModelR"):
+            i = j.idx_q
+            w = (q[i] + np.pi) % (2 * np.pi) - np.pi
+            if w == -np.pi:
+                w = np.pi
+            if lo[i] <= w <= hi[i]:
+                q[i] = w
+    return q
+
+
+def _branch_ok(robot, q, branch: Mapping[str, str] | None) -> bool:
+    if not branch:
+        return True
+    for name, sign in branch.items():
+        th = joint_angle(robot.joint(name), q)
+        if (sign == "positive" and th <= 0) or (sign == "negative" and th >= 0):
+            return False
+    return True
+
+
+def _check_branch(robot, branch):
+    for name, sign in (branch or {}).items():
+        j = robot.joint(name, where="branch")
+        if j.nv != 1:
+            raise DimensionError(f"branch: joint {name!r} is not a 1-dof joint")
+        if sign not in ("positive", "negative"):
+            raise DimensionError(f"branch.{name} must be 'positive' or 'negative', got {sign!r}")
+
+
+def newton_chart(system, psi_target, q0, tol=1e-12, max_iter=60, data=None):
+    r"""Newton on the manifold for ξ(q) = (0, ψ*):  q ← q ⊕ (−[Jφ; Jψ]⁺ (ξ(q) − ξ*)).
+
+    Least-squares steps (min-norm at a singular start) with backtracking on ‖ξ − ξ*‖.
+    Returns (q, residual norm, iterations).
+    """
+    robot = system.robot
+    target = np.concatenate([np.zeros(system.r), np.asarray(psi_target, dtype=float)])
+    q = np.array(q0, dtype=float)
+    st = system.kinematics(q, None, data)
+    err = np.concatenate([st.phi, st.psi]) - target
+    nrm = np.linalg.norm(err)
+    for it in range(max_iter):
+        if nrm < tol:
+            return q, nrm, it
+        dq = np.linalg.lstsq(st.J_chart, -err, rcond=1e-12)[0]
+        step = 1.0
+        while step > 1e-4:
+            q_new = robot.integrate(q, step * dq)
+            st_new = system.kinematics(q_new, None, data)
+            err_new = np.concatenate([st_new.phi, st_new.psi]) - target
+            if np.linalg.norm(err_new) < nrm:
+                break
+            step *= 0.5
+        else:
+            return q, nrm, it
+        q, st, err, nrm = q_new, st_new, err_new, np.linalg.norm(err_new)
+    return q, nrm, max_iter
+
+
+def solve_configuration(
+    system,
+    psi: Sequence[float],
+    q_guess: np.ndarray | None = None,
+    branch: Mapping[str, str] | None = None,
+    tol: float = 1e-11,
+    attempts: int = 40,
+    seed: int = 0,
+) -> np.ndarray:
+    r"""A configuration q with φ(q) = 0 and ψ(q) = psi, on the requested branch.
+
+    Args:
+        psi: the output values (n − r) [m, rad].
+        q_guess: where Newton starts (default the robot's reference posture).
+        branch: joint → ``"positive"`` / ``"negative"``: the sign the joint coordinate
+            must have (e.g. elbow up or down).
+        attempts: further seeded random starts if the first one fails.
+
+    Raises:
+        InfeasibleError: no start converged to a point on the branch (the numbers say
+            how close the best one came).
+    """
+    robot = system.robot
+    psi = np.asarray(psi, dtype=float)
+    if psi.shape != (system.n - system.r,) or not np.all(np.isfinite(psi)):
+        raise DimensionError(f"psi must be {system.n - system.r} finite numbers, got {psi.tolist()}")
+    _check_branch(robot, branch)
+    q0 = robot.q_reference.copy() if q_guess is None else np.asarray(q_guess, dtype=float)
+    system.check_state(q0)
+    rng = np.random.default_rng(seed)
+    starts = [q0]
+    if branch:
+        flipped = q0.copy()
+        for name, sign in branch.items():
+            j = robot.joint(name)
+            if j.nq == 1:
+                mag = abs(flipped[j.idx_q]) or 0.5
+                flipped[j.idx_q] = mag if sign == "positive" else -mag
+        starts.append(flipped)
+    best = (np.inf, None)
+    for k in range(attempts + len(starts)):
+        if k < len(starts):
+            start = starts[k]
+        else:
+            start = robot.integrate(q0, rng.normal(scale=0.3 + 0.05 * k, size=robot.nv))
+        q, res, _ = newton_chart(system, psi, start, tol=tol * 1e-2)
+        q = wrap_angles(robot, q)
+        if res < tol and _branch_ok(robot, q, branch):
+            return q
+        if res < best[0]:
+            best = (res, q)
+    raise InfeasibleError(
+        f"no configuration with phi = 0 and psi = {np.round(psi, 6).tolist()}"
+        + (f" on branch {dict(branch)}" if branch else "")
+        + f" found from {attempts + len(starts)} starts (best residual {best[0]:.3g})"
+    )
+
+
+def initial_state(
+    system,
+    reference: Reference,
+    t0: float = 0.0,
+    psi_offset: Sequence[float] | None = None,
+    psi: Sequence[float] | None = None,
+    velocity: str = "reference",
+    q_guess=None,
+    branch=None,
+) -> tuple[np.ndarray, np.ndarray]:
+    r"""A consistent initial state (q0, v0): φ(q0) = 0 and Jφ v0 = 0.
+
+    Args:
+        reference: gives ψ_ref(t0) and ψ̇_ref(t0).
+        psi_offset: initial error e(0) = ψ(0) − ψ_ref(t0) (default 0); or give ``psi``.
+        velocity: ``"reference"`` (ψ̇(0) = ψ̇_ref(t0), so ė(0) = 0) or ``"zero"``.
+    """
+    ref = _bind_outputs(system, reference)(t0)
+    target = ref.psi.copy() if psi is None else np.asarray(psi, dtype=float)
+    if psi_offset is not None:
+        target = target + np.asarray(psi_offset, dtype=float)
+    q = solve_configuration(system, target, q_guess, branch)
+    if velocity == "zero":
+        return q, np.zeros(system.n)
+    if velocity != "reference":
+        raise DimensionError(f"velocity must be 'reference' or 'zero', got {velocity!r}")
+    st = system.kinematics(q)
+    v = np.linalg.solve(st.J_chart, np.concatenate([np.zeros(system.r), ref.dpsi]))
+    return q, v
+
+
+def _bind_outputs(system, reference: Reference):
+    """Bind only the output signals (forces are irrelevant to kinematics)."""
+    return Reference(reference.outputs, {}).bind(system.output_rows, [])
+
+
+def plan(
+    system,
+    reference: Reference,
+    times: Sequence[float],
+    q_guess: np.ndarray | None = None,
+    branch: Mapping[str, str] | None = None,
+    split=None,
+    tol: float = 1e-12,
+) -> Plan:
+    r"""The flat parametrization of ``reference`` on the time grid ``times``.
+
+    Returns a :class:`Plan`; if a time is singular or infeasible, the plan stops there
+    (``complete = False``, ``message`` names the time and the reason).
+    """
+    times = np.asarray(times, dtype=float)
+    if times.ndim != 1 or times.size == 0 or np.any(np.diff(times) <= 0) or not np.all(np.isfinite(times)):
+        raise DimensionError("plan times must be a non-empty increasing 1-D array")
+    ctrl = FlatController(system, reference, Gains.critical(1.0), split=split)
+    ref_out = _bind_outputs(system, reference)
+    psi0 = ref_out(times[0]).psi
+    q = solve_configuration(system, psi0, q_guess, branch)
+    if ctrl.split is None:
+        ctrl._set_split(system.force_split(q))
+    robot = system.robot
+    rows = {k: [] for k in ("q", "v", "a", "tau", "tau_bar", "lam", "psi", "lamref", "rc", "rs")}
+    complete, message = True, ""
+    v = np.zeros(system.n)
+    for k, t in enumerate(times):
+        ref = ctrl.reference(t)
+        if k > 0:
+            q = robot.integrate(q, v * (t - times[k - 1]))
+            q, res, _ = newton_chart(system, ref.psi, q, tol=tol, data=ctrl.data)
+            if res > 1e3 * tol:
+                complete, message = False, f"t = {t:.6g} s: Newton did not converge (residual {res:.3g})"
+                break
+        st = system.kinematics(q, None, ctrl.data)
+        v = np.linalg.solve(st.J_chart, np.concatenate([np.zeros(system.r), ref.dpsi]))
+        st = system.kinematics(q, v, ctrl.data)
+        try:
+            out = ctrl.law(st, ref)
+        except SingularityError as exc:
+            complete, message = False, f"t = {t:.6g} s: {exc}"
+            break
+        for key, val in (("q", q), ("v", v), ("a", out.qdd), ("tau", out.tau), ("tau_bar", out.tau_bar),
+                         ("lam", out.lambda_expected), ("psi", ref.psi), ("lamref", ref.lam),
+                         ("rc", out.rcond_chart), ("rs", out.rcond_split)):  # fmt: skip
+            rows[key].append(np.array(val, dtype=float))
+    T = len(rows["q"])
+
+    def arr(key, width):
+        return np.array(rows[key]) if T else np.zeros((0, width))
+
+    names = {
+        "q": robot.q_names, "v": robot.v_names, "actuators": system.actuation.names,
+        "constraints": system.constraint_rows, "outputs": system.output_rows,
+        "tracked": ctrl.split.hat_names,
+    }  # fmt: skip
+    return Plan(
+        times[:T], arr("q", robot.nq), arr("v", system.n), arr("a", system.n), arr("tau", system.n),
+        arr("tau_bar", system.l), arr("lam", system.r), arr("psi", system.n - system.r),
+        arr("lamref", len(ctrl.split.rhat)), np.array(rows["rc"]), np.array(rows["rs"]),
+        names, complete, message,
+    )  # fmt: skip

@@ -1,0 +1,70 @@
+"""Shared problem factories: robots and systems with known dimensions (n, r, l).
+
+* ``arm``: the paper's two-link arm (n = 2), robots/two_link_arm.urdf.
+* ``arm_full_system``: tip on the line z = -L (r = 1), output x, both joints active (l = 2).
+* ``arm_under_system``: the same with joint2 passive (l = 1).
+* ``ur5``, ``solo12``: example-robot-data models (n = 6 fixed; n = 18 free-flyer).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import flatforce as ff
+
+ROOT = Path(__file__).resolve().parents[1]
+ARM_URDF = ROOT / "robots" / "two_link_arm.urdf"
+L_LINE = 1.2  # depth of the paper's dashed line below the base [m]
+
+
+def arm_systems(robot, L=L_LINE):
+    line = ff.FramePosition("tip", axes=[[0, 0, -1]], target=L, name="line")
+    x = ff.FramePosition("tip", axes=[[1, 0, 0]], name="x")
+    full = ff.ConstrainedSystem(robot, [line], [x])
+    under = ff.ConstrainedSystem(robot, [line], [x], actuated=["joint1"])
+    return full, under
+
+
+@pytest.fixture(scope="session")
+def arm():
+    return ff.Robot.from_urdf(ARM_URDF)
+
+
+@pytest.fixture(scope="session")
+def arm_full_system(arm):
+    return arm_systems(arm)[0]
+
+
+@pytest.fixture(scope="session")
+def arm_under_system(arm):
+    return arm_systems(arm)[1]
+
+
+@pytest.fixture(scope="session")
+def ur5():
+    return ff.Robot.from_example_robot_data("ur5")
+
+
+@pytest.fixture(scope="session")
+def solo12():
+    return ff.Robot.from_example_robot_data("solo12")
+
+
+SOLO_FEET = ["FL_FOOT", "FR_FOOT", "HL_FOOT", "HR_FOOT"]
+
+
+def solo_standing_system(robot, q):
+    """solo12 on four point feet at their positions in q: n = 18, r = 12, l = 12."""
+    import pinocchio as pin
+
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, q)
+    feet = [
+        ff.FramePosition(f, target=data.oMf[robot.frame_id(f)].translation.copy(), name=f)
+        for f in SOLO_FEET
+    ]
+    base = ff.FramePlacement("base_link", name="base")
+    return ff.ConstrainedSystem(robot, feet, [base])

@@ -1,0 +1,112 @@
+"""The safe expression parser: whitelist, clear errors, exact derivatives (vs FD)."""
+
+import math
+
+import numpy as np
+import pytest
+
+import flatforce as ff
+from flatforce.expressions import Expression
+
+VARS = ["a", "b", "c"]
+
+EXPRS = [
+    "cos(a) + cos(a + b) - L",
+    "a * b / (c + 3) - a ** 3 + 2 ** b",
+    "sqrt(a * a + 1) * exp(-b) + log(c + 4)",
+    "atan2(sin(a), 2 + cos(b)) + tanh(c) - atan(a * b)",
+    "tan(a / 3) + sinh(b / 2) * cosh(c / 2) + abs(c + 10) + asin(a / 5) + acos(b / 5)",
+    "-a + +b - (c ** 2) ** 0.5 * pi / e",
+    "a ** b + c",  # variable exponent (a > 0 at the test points)
+]
+
+
+def fd_grad_hess(fun, x, h=1e-5):
+    k = len(x)
+    g = np.zeros(k)
+    H = np.zeros((k, k))
+    for i in range(k):
+        ei = np.zeros(k)
+        ei[i] = h
+        g[i] = (fun(x + ei) - fun(x - ei)) / (2 * h)
+        for j in range(k):
+            ej = np.zeros(k)
+            ej[j] = h
+            H[i, j] = (fun(x + ei + ej) - fun(x + ei - ej) - fun(x - ei + ej) + fun(x - ei - ej)) / (4 * h * h)
+    return g, H
+
+
+@pytest.mark.parametrize("text", EXPRS)
+def test_derivatives_against_finite_differences(text):
+    ex = Expression(text, VARS, {"L": 1.2})
+    rng = np.random.default_rng(abs(hash(text)) % 2**32)
+    for _ in range(5):
+        x = rng.uniform(0.2, 1.5, 3)
+        vals = dict(zip(VARS, x))
+        jet = ex.jet(vals)
+        used = ex.used
+
+        def fun(y):
+            d = dict(vals)
+            d.update(zip(used, y))
+            return ex(d)
+
+        y0 = np.array([vals[u] for u in used])
+        g, H = fd_grad_hess(fun, y0)
+        assert abs(jet.f - fun(y0)) == 0.0
+        assert np.abs(jet.g - g).max() < 1e-7 * max(1, np.abs(g).max())
+        assert np.abs(jet.h - H).max() < 1e-4 * max(1, np.abs(H).max())
+
+
+def test_value_matches_python_math():
+    ex = Expression("cos(a) + cos(a + b) - L", VARS, {"L": 1.2})
+    assert ex({"a": 0.3, "b": 0.4}) == pytest.approx(math.cos(0.3) + math.cos(0.7) - 1.2, abs=1e-15)
+    assert ex.used == ["a", "b"]
+
+
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ("__import__('os').system('x')", "call of anything but a plain function name"),
+        ("__import__('os')", "call of '__import__'"),
+        ("a.real", "attribute access '.real'"),
+        ("().__class__", "attribute access '.__class__'"),
+        ("[a][0]", "List|Subscript"),
+        ("'abc'", "literal 'abc'"),
+        ("lambda: 1", "Lambda"),
+        ("a if b else c", "IfExp"),
+        ("a < b", "Compare"),
+        ("sin(a, b)", "takes 1 argument"),
+        ("sin(x=a)", "keyword"),
+        ("open('f')", "call of 'open'"),
+        ("a // b", "FloorDiv"),
+        ("a +", "does not parse"),
+        ("True + a", "literal True"),
+        ("foo + a", "unknown name 'foo'"),
+        ("(a).__globals__", "attribute access"),
+    ],
+)
+def test_whitelist_rejects(text, match):
+    with pytest.raises(ff.ExpressionError, match=match):
+        Expression(text, VARS)
+
+
+def test_import_is_never_executed(tmp_path, monkeypatch):
+    marker = tmp_path / "pwned"
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(ff.ExpressionError):
+        Expression(f"__import__('os').system('touch {marker}')", VARS)
+    assert not marker.exists()
+
+
+def test_undefined_point_is_a_clear_error():
+    ex = Expression("log(a - 1)", VARS)
+    with pytest.raises(ff.ExpressionError, match="undefined at a = 0.5"):
+        ex.jet({"a": 0.5})
+
+
+def test_bad_parameters():
+    with pytest.raises(ff.ExpressionError, match="parameter 'L' must be a number"):
+        Expression("a - L", VARS, {"L": "x"})
+    with pytest.raises(ff.ExpressionError, match="shadow joint names"):
+        Expression("a", VARS, {"a": 1.0})

@@ -1,0 +1,182 @@
+"""Jacobians and drifts of every holonomic function kind against finite differences
+taken on the manifold (pin.integrate), on the arm, on ur5 and on the free-flyer solo12.
+
+Reference quantities:
+  J[:, k]  ≈ (f(q ⊕ ε e_k) − f(q ⊕ −ε e_k)) / 2ε
+  J̇ v      ≈ (f(q ⊕ h v) − 2 f(q) + f(q ⊕ −h v)) / h²      (the curve q ⊕ t v has q̈ = 0)
+"""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import flatforce as ff
+from flatforce.functions import kinematics_pass
+
+
+def value(fn, robot, q):
+    data = robot.model.createData()
+    kinematics_pass(robot.model, data, q, np.zeros(robot.nv))
+    return fn.evaluate(robot.model, data, q, np.zeros(robot.nv))[0]
+
+
+def fd_jacobian(fn, robot, q, eps=1e-6):
+    cols = []
+    for k in range(robot.nv):
+        dv = np.zeros(robot.nv)
+        dv[k] = eps
+        cols.append((value(fn, robot, robot.integrate(q, dv)) - value(fn, robot, robot.integrate(q, -dv))) / (2 * eps))
+    return np.array(cols).T
+
+
+def fd_drift(fn, robot, q, v, h=1e-4):
+    fp = value(fn, robot, robot.integrate(q, h * v))
+    fm = value(fn, robot, robot.integrate(q, -h * v))
+    return (fp - 2 * value(fn, robot, q) + fm) / h**2
+
+
+def check_function(fn_spec, robot, q, v, tol_j=1e-7, tol_d=2e-6):
+    fn = fn_spec.bind(robot)
+    data = robot.model.createData()
+    kinematics_pass(robot.model, data, q, v)
+    f, J, drift = fn.evaluate(robot.model, data, q, v)
+    assert f.shape == (fn.dim,) and J.shape == (fn.dim, robot.nv) and drift.shape == (fn.dim,)
+    Jfd = fd_jacobian(fn, robot, q)
+    scale_j = max(1.0, np.abs(Jfd).max())
+    assert np.abs(J - Jfd).max() < tol_j * scale_j, (fn, J, Jfd)
+    dfd = fd_drift(fn, robot, q, v)
+    scale_d = max(1.0, np.abs(dfd).max())
+    assert np.abs(drift - dfd).max() < tol_d * scale_d, (fn, drift, dfd)
+    # the drift must not be trivially zero where the FD reference is not
+    return f, J, drift, dfd
+
+
+def near_rotation(robot, q, frame, angle=0.3, seed=0):
+    """A target rotation a little away from the frame's current one (log3 far from π)."""
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, q)
+    R = data.oMf[robot.frame_id(frame)].rotation
+    w = np.random.default_rng(seed).normal(size=3)
+    return R @ pin.exp3(angle * w / np.linalg.norm(w))
+
+
+def arm_functions(robot, q):
+    return [
+        ff.FramePosition("tip", axes=[[0, 0, -1]], target=1.2, name="line"),
+        ff.FramePosition("tip", axes=[[1, 0, 0], [0, 0, 1]], name="xz"),
+        ff.FramePosition("tip", axes=[[1, 0, 1]], name="oblique"),
+        ff.FrameOrientation("tip", target=near_rotation(robot, q, "tip")),
+        ff.FramePlacement("tip", position=[0.1, 0.0, -1.0], rotation=near_rotation(robot, q, "tip", seed=1)),
+        ff.FramesCoincide("tip", "link1", name="tip_elbow"),
+        ff.JointCoordinate("joint2", target=0.3),
+        ff.ExpressionFunction("cos(joint1) + cos(joint1 + joint2) - L", {"L": 1.2}, name="phi_paper"),
+    ]
+
+
+def test_arm_functions_against_fd(arm):
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        q = rng.uniform(-2.5, 2.5, 2)
+        v = rng.normal(scale=2.0, size=2)
+        for fn in arm_functions(arm, q):
+            check_function(fn, arm, q, v)
+
+
+def test_paper_constraint_two_ways(arm):
+    """φ of (3.15) as an expression equals the frame-position row −z − L (value, J, drift)."""
+    rng = np.random.default_rng(3)
+    expr = ff.ExpressionFunction("cos(joint1) + cos(joint1 + joint2) - L", {"L": 1.2}).bind(arm)
+    pos = ff.FramePosition("tip", axes=[[0, 0, -1]], target=1.2).bind(arm)
+    data = arm.model.createData()
+    for _ in range(10):
+        q, v = rng.uniform(-3, 3, 2), rng.normal(size=2)
+        kinematics_pass(arm.model, data, q, v)
+        a = expr.evaluate(arm.model, data, q, v)
+        b = pos.evaluate(arm.model, data, q, v)
+        for x, y in zip(a, b):
+            assert np.abs(x - y).max() < 1e-12
+        # closed form of the paper: Jφ = [-sin θ1 - sin(θ1+θ2), -sin(θ1+θ2)]
+        s1, s12 = np.sin(q[0]), np.sin(q.sum())
+        assert np.abs(a[1] - [[-s1 - s12, -s12]]).max() < 1e-12
+
+
+def ur5_functions(robot, q):
+    return [
+        ff.FramePosition("tool0", name="tool"),
+        ff.FramePosition("tool0", axes=[[0.3, -0.4, 0.866]], target=0.2, name="oblique"),
+        ff.FrameOrientation("tool0", target=near_rotation(robot, q, "tool0")),
+        ff.FramePlacement("tool0", position=[0.3, 0.1, 0.4], rotation=near_rotation(robot, q, "tool0", seed=2)),
+        ff.FramesCoincide("tool0", "wrist_1_link", name="loop"),
+        ff.JointCoordinate("shoulder_lift_joint", target=-0.5),
+        ff.ExpressionFunction("sin(shoulder_pan_joint) * cos(elbow_joint) + wrist_2_joint**2 / 3", name="ex"),
+    ]
+
+
+def test_ur5_functions_against_fd(ur5):
+    rng = np.random.default_rng(1)
+    for _ in range(3):
+        q = pin.randomConfiguration(ur5.model, -np.pi * np.ones(6), np.pi * np.ones(6))
+        v = rng.normal(scale=1.5, size=6)
+        for fn in ur5_functions(ur5, q):
+            check_function(fn, ur5, q, v)
+
+
+def test_solo12_free_flyer_functions_against_fd(solo12):
+    rng = np.random.default_rng(2)
+    for trial in range(3):
+        q = solo12.integrate(solo12.q_reference, rng.normal(scale=0.4, size=18))
+        v = rng.normal(scale=1.0, size=18)
+        fns = [
+            ff.FramePosition("FL_FOOT", name="FL"),
+            ff.FrameOrientation("base_link", target=near_rotation(solo12, q, "base_link", seed=trial)),
+            ff.FramePlacement("base_link", position=[0.0, 0.1, 0.2], rotation=near_rotation(solo12, q, "base_link", 0.5, trial)),
+            ff.FramesCoincide("FL_FOOT", "HR_FOOT", axes=[[1, 0, 0], [0, 0, 1]], name="diag"),
+            ff.JointCoordinate("FL_KFE"),
+            ff.ExpressionFunction("sin(FL_HFE) * cos(FL_KFE) + HR_HAA", name="ex"),
+        ]
+        for fn in fns:
+            _, _, drift, dfd = check_function(fn, solo12, q, v)
+
+
+def test_orientation_drift_has_the_hessian_term(ur5):
+    """The Hlog3 term matters: dropping it would disagree with finite differences."""
+    q = np.array([0.3, -1.0, 1.2, -0.4, 0.9, 0.2])
+    v = np.array([1.0, -0.5, 0.8, 1.2, -1.0, 0.7])
+    fn = ff.FrameOrientation("tool0", target=near_rotation(ur5, q, "tool0", angle=1.0)).bind(ur5)
+    data = ur5.model.createData()
+    kinematics_pass(ur5.model, data, q, v)
+    R_err = fn.target.T @ data.oMf[fn.frame_id].rotation
+    w = pin.getFrameVelocity(ur5.model, data, fn.frame_id, pin.LOCAL).angular
+    hess_term = pin.Hlog3(R_err, w) @ w
+    assert np.abs(hess_term).max() > 1e-2
+    _, _, drift = fn.evaluate(ur5.model, data, q, v)
+    assert np.abs(drift - fd_drift(fn, ur5, q, v)).max() < 1e-5
+
+
+def test_row_names(arm):
+    assert ff.FramePosition("tip", name="p").rows == ["p.x", "p.y", "p.z"]
+    assert ff.FramePosition("tip", axes=[[0, 0, -1]], name="line").rows == ["line"]
+    assert ff.FramePlacement("tip", name="T").rows == ["T.x", "T.y", "T.z", "T.rx", "T.ry", "T.rz"]
+
+
+@pytest.mark.parametrize(
+    "make, match",
+    [
+        (lambda: ff.FramePosition("nope"), "unknown frame 'nope'"),
+        (lambda: ff.JointCoordinate("nope"), "unknown joint 'nope'"),
+        (lambda: ff.FramesCoincide("tip", "missing"), "unknown frame 'missing'"),
+        (lambda: ff.ExpressionFunction("cos(jointX)"), "unknown name 'jointX'"),
+    ],
+)
+def test_unknown_names_are_clear(arm, make, match):
+    with pytest.raises(ff.FlatforceError, match=match):
+        make().bind(arm)
+
+
+def test_bad_axes():
+    with pytest.raises(ff.DimensionError, match="non-zero"):
+        ff.FramePosition("tip", axes=[[0, 0, 0]])
+    with pytest.raises(ff.DimensionError, match="linearly dependent"):
+        ff.FramePosition("tip", axes=[[1, 0, 0], [2, 0, 0]])
+    with pytest.raises(ff.DimensionError, match="target"):
+        ff.FramePosition("tip", axes=[[1, 0, 0]], target=[1, 2])
