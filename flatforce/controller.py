@@ -20,7 +20,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-import scipy.linalg
 from scipy.linalg import lapack
 
 from .errors import ChartSingularError, DimensionError, NonOrthogonalityError
@@ -63,14 +62,16 @@ class ControlOutput:
 
 
 def _lu_solve(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, float]:
-    """Solve A x = b by LU and return (x, 1-norm reciprocal condition estimate)."""
+    """Solve A x = b by LU (LAPACK getrf/getrs) and return (x, 1-norm reciprocal condition
+    estimate from gecon); a singular A gives (NaN, 0)."""
     if A.shape[0] == 0:
         return np.zeros(0), 1.0
-    lu, piv = scipy.linalg.lu_factor(A, check_finite=False)
-    rcond, info = lapack.dgecon(lu, np.abs(A).sum(axis=0).max(), norm="1")
-    if not np.isfinite(rcond) or np.any(np.diag(lu) == 0):
+    lu, piv, info = lapack.dgetrf(A)
+    if info != 0:
         return np.full(A.shape[0], np.nan), 0.0
-    return scipy.linalg.lu_solve((lu, piv), b, check_finite=False), float(rcond)
+    rcond, _ = lapack.dgecon(lu, np.abs(A).sum(axis=0).max(), norm="1")
+    x, _ = lapack.dgetrs(lu, piv, b)
+    return x, float(rcond)
 
 
 class FlatController:
@@ -112,10 +113,14 @@ class FlatController:
             self._set_split(split)
         elif q_split is not None:
             self._set_split(system.force_split(q_split))
-        elif system.controlled_forces is not None or system.n == system.l:
-            # the split does not depend on q: fix it (and bind the reference) now
+        elif system.controlled_forces is not None or system.n - system.l in (0, system.r):
+            # the split does not depend on q: fix it (and bind the reference) now; its
+            # rank is checked at every step by the solve's condition number
             rows = system.constraint_rows
-            hat = system.controlled_forces if system.controlled_forces is not None else rows
+            if system.controlled_forces is not None:
+                hat = system.controlled_forces
+            else:
+                hat = rows if system.n == system.l else []
             rhat = tuple(rows.index(h) for h in hat)
             self._set_split(ForceSplit(tuple(i for i in range(len(rows)) if i not in rhat), rhat, tuple(rows)))
 

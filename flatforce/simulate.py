@@ -169,6 +169,7 @@ def simulate(
     baumgarte: float = 10.0,
     projection: bool = False,
     max_violation: float = 1e-3,
+    min_rcond: float = 1e-7,
     record_every: int = 1,
     t0: float = 0.0,
     progress: bool = False,
@@ -183,6 +184,8 @@ def simulate(
         baumgarte: drift-control frequency ω_b [rad/s] (0: none).
         projection: project onto φ = 0, Jφ q̇ = 0 after each step.
         max_violation: stop when max |φ| exceeds this [m or rad].
+        min_rcond: stop when the controller's reciprocal condition of the chart or of
+            [Jφᵀ R̄  P] falls below this (the singularity margin), before torques blow up.
         record_every: keep every k-th step.
         progress: show a progress bar on stderr.
     """
@@ -267,6 +270,11 @@ def simulate(
                 rec["phi"][i] = st1.phi
                 rec["rcond_chart"][i], rec["rcond_split"][i] = out.rcond_chart, out.rcond_split
                 k_rec += 1
+            rc_c, rc_s = getattr(out, "rcond_chart", 1.0), getattr(out, "rcond_split", 1.0)
+            if rc_c < min_rcond:
+                raise _Stop(STOP_CHART, f"t = {t:.6g} s: chart [Jphi; Jpsi] margin {rc_c:.3g} < {min_rcond:g}")
+            if rc_s < min_rcond:
+                raise _Stop(STOP_NONORTH, f"t = {t:.6g} s: [Jphi^T Rbar P] margin {rc_s:.3g} < {min_rcond:g} (non-orthogonality)")
             if np.abs(st1.phi).max(initial=0.0) > max_violation:
                 raise _Stop(STOP_VIOLATION, f"t = {t:.6g} s: max |phi| = {np.abs(st1.phi).max():.3g} > {max_violation:g}")
             if k == steps:

@@ -176,7 +176,8 @@ class ConstrainedSystem:
     def kinematics(self, q: np.ndarray, v: np.ndarray | None = None, data: pin.Data | None = None) -> ChartState:
         """φ, ψ, their Jacobians and drifts from one kinematics pass at (q, v)."""
         data = self.data if data is None else data
-        v = np.zeros(self.n) if v is None else v
+        q = np.asarray(q, dtype=float)
+        v = np.zeros(self.n) if v is None else np.asarray(v, dtype=float)
         model = self.robot.model
         kinematics_pass(model, data, q, v)
         phi, Jp, dp = evaluate_all(self.constraints, model, data, q, v, self.n)
