@@ -40,7 +40,7 @@ from .functions import (
     JointCoordinate,
 )
 from .gains import Gains
-from .planning import Plan, initial_state, plan, solve_configuration
+from .planning import Plan, initial_state, plan, project_state, solve_configuration
 from .reference import (
     Constant,
     MinimumJerk,
@@ -67,5 +67,5 @@ __all__ = [
     "JointCoordinate", "MinimumJerk", "NonOrthogonalityError", "Plan", "Polynomial", "Reference",
     "ReferenceSpecError", "Robot", "RobotLoadError", "Signal", "SimulationResult", "Sine",
     "SingularityError", "Spline", "Structure", "Sum", "UnknownNameError",
-    "example_robot_data_names", "initial_state", "plan", "simulate", "solve_configuration",
+    "example_robot_data_names", "initial_state", "plan", "project_state", "simulate", "solve_configuration",
 ]  # fmt: skip

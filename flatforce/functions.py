@@ -181,14 +181,44 @@ def _rotation(target, name: str) -> np.ndarray:
     )
 
 
+def jlog3_rate(e: np.ndarray, e_dot: np.ndarray, w: np.ndarray) -> np.ndarray:
+    r"""(d/dt Jlog3(R(t))) ω, the second-order term of d²/dt² log3(R(t)) for Ṙ = R[ω]×.
+
+    With e = log3(R), θ = |e| and the inverse right Jacobian
+    Jlog3 = I + ½[e]× + c(θ)[e]×²,  c(θ) = 1/θ² − cot(θ/2)/(2θ):
+
+        d/dt(Jlog3) ω = ½ ė × ω + ċ e × (e × ω) + c (ė × (e × ω) + e × (ė × ω)),
+        ċ = (c'(θ)/θ) eᵀė,  ė = Jlog3 ω.
+
+    Equal to ``pin.Hlog3(R, ω) @ ω`` where that is defined; unlike it (NaN at and near
+    the identity in pin 4.1) this uses the series of c and c'/θ for θ < 0.2, so it is
+    exact at R = I too (where the term vanishes).
+    """
+    th2 = float(e @ e)
+    if th2 < 0.04:
+        c = 1 / 12 + th2 / 720 + th2**2 / 30240 + th2**3 / 1209600
+        dc_over_th = 1 / 360 + th2 / 7560 + th2**2 / 201600 + th2**3 / 5987520
+    else:
+        th = np.sqrt(th2)
+        cot = 1.0 / np.tan(th / 2)
+        c = 1 / th2 - cot / (2 * th)
+        dc_over_th = -2 / th2**2 + cot / (2 * th**3) + 1 / (4 * th2 * np.sin(th / 2) ** 2)
+    e_x_w = np.cross(e, w)
+    return (
+        0.5 * np.cross(e_dot, w)
+        + dc_over_th * float(e @ e_dot) * np.cross(e, e_x_w)
+        + c * (np.cross(e_dot, e_x_w) + np.cross(e, np.cross(e_dot, w)))
+    )
+
+
 class FrameOrientation(HolonomicFunction):
     r"""Orientation of a frame relative to a target rotation, in log3 coordinates.
 
     .. math:: f(q) = \log_3\!\big(R_{target}^\top R_{frame}(q)\big) \in \mathbb{R}^3
 
     Jacobian  J = Jlog3(R_err) J_ω  (J_ω the frame's angular Jacobian in its own LOCAL
-    frame); drift  J̇v = Jlog3(R_err) α_local + Hlog3(R_err, ω) ω, exact (α_local the
-    angular acceleration at q̈ = 0, ω the local angular velocity).  Rows ``name.rx/ry/rz``
+    frame); drift  J̇v = Jlog3(R_err) α_local + (d/dt Jlog3) ω, exact (α_local the
+    angular acceleration at q̈ = 0, ω the local angular velocity; see :func:`jlog3_rate`).  Rows ``name.rx/ry/rz``
     [rad]; a constraint force on them is a torque [N·m].  Valid away from |f| = π.
 
     Args:
@@ -210,12 +240,13 @@ class FrameOrientation(HolonomicFunction):
 
     def _evaluate(self, model, data, q, v):
         R_err = self.target.T @ data.oMf[self.frame_id].rotation
+        e = pin.log3(R_err)
         Jl = pin.Jlog3(R_err)
         J = Jl @ pin.getFrameJacobian(model, data, self.frame_id, LOCAL)[3:]
         w = pin.getFrameVelocity(model, data, self.frame_id, LOCAL).angular
         alpha = pin.getFrameAcceleration(model, data, self.frame_id, LOCAL).angular
-        drift = Jl @ alpha + pin.Hlog3(R_err, w) @ w
-        return pin.log3(R_err), J, drift
+        drift = Jl @ alpha + jlog3_rate(e, Jl @ w, w)
+        return e, J, drift
 
 
 class FramePlacement(HolonomicFunction):

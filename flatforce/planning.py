@@ -118,6 +118,27 @@ def newton_chart(system, psi_target, q0, tol=1e-12, max_iter=60, data=None):
     return q, nrm, max_iter
 
 
+def project_state(system, q: np.ndarray, v: np.ndarray | None = None, iters: int = 8, tol: float = 1e-13):
+    r"""The nearest consistent state: q moved onto φ = 0 by min-norm Newton steps
+    (q ← q ⊕ (−Jφ⁺ φ)), and v projected onto Jφ v = 0 (v ← v − Jφ⁺ Jφ v).
+
+    Returns (q, v) (v = 0 if not given).  Only the constraint rows are used: the
+    outputs ψ move as little as the least-squares step makes them.
+    """
+    robot = system.robot
+    q = np.array(q, dtype=float)
+    v = np.zeros(system.n) if v is None else np.array(v, dtype=float)
+    for _ in range(iters):
+        st = system.kinematics(q)
+        if np.abs(st.phi).max(initial=0.0) < tol:
+            break
+        q = robot.integrate(q, -np.linalg.lstsq(st.J_phi, st.phi, rcond=None)[0])
+    st = system.kinematics(q)
+    if system.r:
+        v = v - np.linalg.lstsq(st.J_phi, st.J_phi @ v, rcond=None)[0]
+    return q, v
+
+
 def solve_configuration(
     system,
     psi: Sequence[float],

@@ -33,6 +33,7 @@ import numpy as np
 import pinocchio as pin
 
 from .controller import _lu_solve
+from .planning import project_state
 from .errors import (
     ChartSingularError,
     DimensionError,
@@ -144,18 +145,6 @@ class _Plant:
         gamma = -st.drift_phi - 2 * self.wb * (st.J_phi @ v) - self.wb**2 * st.phi
         x, rc = _lu_solve(K, np.concatenate([tau - h, gamma]))
         return x[:n], -x[n:], st, rc
-
-
-def _project(plant_system, q, v, robot, iters=5, tol=1e-13):
-    """Put q on φ = 0 (min-norm Newton steps) and v on Jφ v = 0 (least squares)."""
-    for _ in range(iters):
-        st = plant_system.kinematics(q)
-        if np.abs(st.phi).max(initial=0.0) < tol:
-            break
-        q = robot.integrate(q, -np.linalg.lstsq(st.J_phi, st.phi, rcond=None)[0])
-    st = plant_system.kinematics(q)
-    v = v - np.linalg.lstsq(st.J_phi, st.J_phi @ v, rcond=None)[0]
-    return q, v
 
 
 def simulate(
@@ -299,7 +288,7 @@ def simulate(
             if not (np.all(np.isfinite(q_new)) and np.all(np.isfinite(v_new))):
                 raise _Stop(STOP_NAN, f"t = {t + dt:.6g} s: state became non-finite")
             if projection:
-                q_new, v_new = _project(system, q_new, v_new, robot)
+                q_new, v_new = project_state(system, q_new, v_new)
             q, v = q_new, v_new
             if bar is not None and k % 200 == 0:
                 bar.update(200 if k else 1)

@@ -11,7 +11,7 @@ import pinocchio as pin
 import pytest
 
 import flatforce as ff
-from flatforce.functions import kinematics_pass
+from flatforce.functions import jlog3_rate, kinematics_pass
 
 
 def value(fn, robot, q):
@@ -139,7 +139,8 @@ def test_solo12_free_flyer_functions_against_fd(solo12):
 
 
 def test_orientation_drift_has_the_hessian_term(ur5):
-    """The Hlog3 term matters: dropping it would disagree with finite differences."""
+    """The second-order log3 term matters: dropping it would disagree with finite
+    differences; where pin.Hlog3 is defined it equals ours (a second algorithm)."""
     q = np.array([0.3, -1.0, 1.2, -0.4, 0.9, 0.2])
     v = np.array([1.0, -0.5, 0.8, 1.2, -1.0, 0.7])
     fn = ff.FrameOrientation("tool0", target=near_rotation(ur5, q, "tool0", angle=1.0)).bind(ur5)
@@ -149,8 +150,34 @@ def test_orientation_drift_has_the_hessian_term(ur5):
     w = pin.getFrameVelocity(ur5.model, data, fn.frame_id, pin.LOCAL).angular
     hess_term = pin.Hlog3(R_err, w) @ w
     assert np.abs(hess_term).max() > 1e-2
+    ours = jlog3_rate(pin.log3(R_err), pin.Jlog3(R_err) @ w, w)
+    assert np.abs(ours - hess_term).max() < 1e-12
     _, _, drift = fn.evaluate(ur5.model, data, q, v)
     assert np.abs(drift - fd_drift(fn, ur5, q, v)).max() < 1e-5
+
+
+@pytest.mark.parametrize("angle", [0.0, 1e-7, 1e-3, 0.05, 0.19, 0.21, 1.5, 3.0])
+def test_log3_second_derivative_at_all_angles(angle):
+    """d²/dt² log3(R exp(tω)) = Jlog3 · 0 + jlog3_rate, against FD, at and near identity
+    (where pin.Hlog3 returns NaN) and near π."""
+    rng = np.random.default_rng(int(angle * 1e3))
+    u = rng.normal(size=3)
+    R = pin.exp3(angle * u / np.linalg.norm(u))
+    w = rng.normal(size=3)
+    f = lambda t: pin.log3(R @ pin.exp3(t * w))  # noqa: E731
+    h = 1e-4
+    fd = (f(h) - 2 * f(0) + f(-h)) / h**2
+    ours = jlog3_rate(pin.log3(R), pin.Jlog3(R) @ w, w)
+    assert np.all(np.isfinite(ours))
+    assert np.abs(ours - fd).max() < 1e-6
+
+
+def test_orientation_at_its_target(solo12):
+    """R_err = I exactly (the usual case for a base held level): finite, FD-exact drift."""
+    q = solo12.q_reference
+    v = np.random.default_rng(5).normal(size=18)
+    check_function(ff.FrameOrientation("base_link"), solo12, q, v)
+    check_function(ff.FramePlacement("base_link", position=[0, 0, 0.2]), solo12, q, v)
 
 
 def test_row_names(arm):
