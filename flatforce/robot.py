@@ -348,6 +348,23 @@ class Robot:
             lines.append("  locked: " + ", ".join(self.locked_joints))
         return "\n".join(lines)
 
+    def with_mass_scale(self, scale: float) -> Robot:
+        """A copy whose link masses and rotational inertias are multiplied by ``scale``
+        (a plant with a model error, for robustness runs)."""
+        scale = float(scale)
+        if not np.isfinite(scale) or scale <= 0:
+            raise RobotLoadError(f"mass scale must be a positive number, got {scale}")
+        model = self.model.copy()
+        for i in range(model.njoints):
+            I = model.inertias[i]
+            model.inertias[i] = pin.Inertia(I.mass * scale, I.lever, I.inertia * scale)
+        robot = Robot(
+            model, name=self.name, urdf_path=self.urdf_path, package_dirs=self.package_dirs,
+            root=self.root, q_reference=self.q_reference, locked_joints=self.locked_joints,
+        )  # fmt: skip
+        robot._full_model, robot._lock_q = self._full_model, self._lock_q
+        return robot
+
     # ---------------------------------------------------------------- geometry
     def load_visual_model(self) -> pin.GeometryModel:
         """The visual geometry (meshes) of the robot, reduced like the model."""
@@ -377,6 +394,11 @@ def _validate_urdf(path: Path) -> str:
         from lxml import etree
     except ImportError:  # pragma: no cover - lxml comes with yourdfpy
         etree = None
+    if etree is not None:
+        try:  # strict XML first: yourdfpy silently recovers from broken XML
+            etree.parse(str(path), etree.XMLParser(recover=False, resolve_entities=False, no_network=True))
+        except etree.XMLSyntaxError as exc:
+            raise RobotLoadError(f"{path}: malformed XML at line {exc.lineno}: {exc.msg}") from None
     try:
         import yourdfpy
 
