@@ -203,12 +203,9 @@ def jlog3_rate(e: np.ndarray, e_dot: np.ndarray, w: np.ndarray) -> np.ndarray:
         cot = 1.0 / np.tan(th / 2)
         c = 1 / th2 - cot / (2 * th)
         dc_over_th = -2 / th2**2 + cot / (2 * th**3) + 1 / (4 * th2 * np.sin(th / 2) ** 2)
-    e_x_w = np.cross(e, w)
-    return (
-        0.5 * np.cross(e_dot, w)
-        + dc_over_th * float(e @ e_dot) * np.cross(e, e_x_w)
-        + c * (np.cross(e_dot, e_x_w) + np.cross(e, np.cross(e_dot, w)))
-    )
+    S, Sd = pin.skew(e), pin.skew(e_dot)  # [e]x, [ė]x (np.cross is slow on 3-vectors)
+    e_x_w, ed_x_w = S @ w, Sd @ w
+    return 0.5 * ed_x_w + dc_over_th * float(e @ e_dot) * (S @ e_x_w) + c * (Sd @ e_x_w + S @ ed_x_w)
 
 
 class FrameOrientation(HolonomicFunction):

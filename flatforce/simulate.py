@@ -230,7 +230,7 @@ def simulate(
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=steps, unit="step", desc=f"simulate {robot.name}", leave=False, mininterval=0.5)
+        bar = tqdm(total=steps, unit="step", desc=f"simulate {robot.name}", leave=False, mininterval=0.5, delay=1.0)
     wall = _time.perf_counter()
     t = t0
     try:

@@ -1,0 +1,277 @@
+"""The ``flatforce`` command: run, check, plan, inspect, robots.
+
+Exit codes: 0 success; 1 a run stopped early or a check failed (results are still
+written); 2 bad input (one line naming the key and the problem, no traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .errors import FlatforceError
+
+EXIT_OK, EXIT_STOPPED, EXIT_INPUT = 0, 1, 2
+
+
+def _robots_dir() -> Path | None:
+    for cand in (Path.cwd() / "robots", Path(__file__).resolve().parents[1] / "robots"):
+        if cand.is_dir():
+            return cand
+    return None
+
+
+def _out_dir(args, job) -> Path:
+    return Path(args.output) if args.output else Path(job.config.spec.output.dir)
+
+
+def _fmt_summary(s: dict) -> str:
+    lines = [f"  stop reason             : {s['stop_reason']}" + (f" ({s['message']})" if s["message"] else "")]
+    lines.append(f"  simulated               : {s['t_end']:.4g} s, {s['samples']} samples, {s['wall_time']:.2f} s wall")
+    lines.append(f"  max |e| after {s['transient']:g} s      : {s['max_abs_e_after_transient']:.3e}")
+    for row, v in s["rms_e"].items():
+        lines.append(f"  rms e[{row}]".ljust(26) + f": {v:.3e}")
+    lines.append(f"  max |lambda_hat - ref|  : {s['max_abs_lambda_hat_error']:.3e}")
+    lines.append(f"  max |phi|               : {s['max_abs_phi']:.3e}")
+    lines.append(f"  min margin chart / split: {s['min_rcond_chart']:.3e} / {s['min_rcond_split']:.3e}")
+    return "\n".join(lines)
+
+
+def cmd_run(args) -> int:
+    from .job import Job
+    from .results import result_columns, save_figure, save_json, save_npz, table_csv, atomic_write_text
+
+    job = Job.from_file(args.config, args.set or ())
+    print(f"flatforce run {job.name}: {job.system}")
+    print(str(job.structure0))
+    result = job.simulate(progress=not args.quiet)
+    out = _out_dir(args, job)
+    out.mkdir(parents=True, exist_ok=True)
+    summary = result.summary(transient=job.config.spec.output.transient)
+    files = {}
+    header, cols = result_columns(result)
+    files["csv"] = str(atomic_write_text(out / f"{job.name}.csv", table_csv(header, cols)))
+    files["npz"] = str(save_npz(out / f"{job.name}.npz", result, {"config": job.config.raw, "name": job.name,
+                                                                 "config_path": str(job.config.path)}))  # fmt: skip
+    if not args.no_plot:
+        from .plotting import figure_result
+
+        fig = figure_result(result, title=job.name)
+        files["png"] = str(save_figure(out / f"{job.name}.png", fig))
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+    doc = {"name": job.name, "config": job.config.raw, "structure": job.structure0.as_dict(),
+           "summary": summary, "files": files}  # fmt: skip
+    files["json"] = str(out / f"{job.name}.json")
+    save_json(out / f"{job.name}.json", doc)
+    print("summary:")
+    print(_fmt_summary(summary))
+    print("wrote " + ", ".join(files.values()))
+    if getattr(args, "html", None) or getattr(args, "meshcat", False):
+        _viz_after_run(args, job, result)
+    return EXIT_OK if result.completed else EXIT_STOPPED
+
+
+def _viz_after_run(args, job, result):
+    from . import viz
+
+    if args.html:
+        path = viz.export_html(result, job.system, args.html, config=job.config)
+        print(f"wrote {path}")
+    if args.meshcat:
+        viz.play_live(result, job.system, speed=args.speed, config=job.config)
+
+
+def _structure_along(job, p, threshold):
+    """Closest approach of the plan to each singular set: the smallest margin (σ_min/σ_max)
+    and when; a sign change of det between two samples is a crossing (margin 0 in between)."""
+    sysm, split = job.system, job.controller.split
+    worst = {"chart": [np.inf, None, None], "nonorthogonality": [np.inf, None, None]}
+    prev = None
+    for k, q in enumerate(p.q):
+        st = sysm.kinematics(q)
+        A = np.hstack([st.J_phi.T @ split.Rbar, sysm.actuation.P])
+        dets = (np.linalg.det(st.J_chart), np.linalg.det(A))
+        for key, M in (("chart", st.J_chart), ("nonorthogonality", A)):
+            s = np.linalg.svd(M, compute_uv=False)
+            margin = s[-1] / s[0] if s[0] > 0 else 0.0
+            if margin < worst[key][0]:
+                worst[key][:2] = margin, float(p.t[k])
+        if prev is not None:
+            for key, d0, d1 in zip(worst, prev, dets):
+                if d0 * d1 < 0 and worst[key][2] is None:
+                    worst[key][2] = (float(p.t[k - 1]), float(p.t[k]))
+                    worst[key][:2] = 0.0, float(p.t[k])
+        prev = dets
+    return worst
+
+
+def cmd_check(args) -> int:
+    from .job import Job
+
+    job = Job.from_file(args.config, args.set or ())
+    print(f"flatforce check {job.name}: {job.system}")
+    print("at the initial state:")
+    print(str(job.structure0))
+    threshold = max(job.config.spec.simulation.min_margin, 1e-8)
+    p = job.plan()
+    ok = p.complete
+    print(f"along the planned reference ({len(p.t)} samples over {p.t[-1] if len(p.t) else 0:.4g} s):")
+    if not p.complete:
+        print(f"  plan stopped: {p.message}")
+    if len(p.t):
+        worst = _structure_along(job, p, threshold)
+        for key, (val, t, crossing) in worst.items():
+            flag = "ok" if val >= threshold else "FAILS"
+            ok &= val >= threshold
+            where = f"crosses between t = {crossing[0]:.4g} and {crossing[1]:.4g} s" if crossing else f"at t = {t:.4g} s"
+            print(f"  closest approach, {key:<17}: margin {val:.3e} {where}  {flag}")
+    print("check " + ("passed" if ok else f"FAILED (threshold {threshold:g})"))
+    return EXIT_OK if ok else EXIT_STOPPED
+
+
+def _actuator_limits(job) -> np.ndarray:
+    eff = job.system.robot.effort_limits()
+    P = job.system.actuation.P
+    lims = []
+    for k in range(P.shape[1]):
+        col = P[:, k]
+        nz = np.flatnonzero(col)
+        lims.append(eff[nz[0]] if nz.size == 1 and col[nz[0]] == 1.0 else np.inf)
+    return np.array(lims)
+
+
+def cmd_plan(args) -> int:
+    from .job import Job
+    from .results import atomic_write_text, plan_columns, save_figure, table_csv
+
+    job = Job.from_file(args.config, args.set or ())
+    p = job.plan()
+    out = _out_dir(args, job)
+    out.mkdir(parents=True, exist_ok=True)
+    header, cols = plan_columns(p)
+    csv = atomic_write_text(out / f"{job.name}_plan.csv", table_csv(header, cols))
+    print(f"flatforce plan {job.name}: {len(p.t)} samples" + ("" if p.complete else f"; stopped: {p.message}"))
+    lims = _actuator_limits(job)
+    flags = 0
+    for k, name in enumerate(p.names["actuators"]):
+        peak = np.abs(p.tau_bar[:, k]).max(initial=0.0)
+        if peak > lims[k]:
+            t_over = p.t[np.argmax(np.abs(p.tau_bar[:, k]) > lims[k])]
+            print(f"  WARNING torque {name}: max |tau| = {peak:.4g} N m exceeds the URDF effort limit {lims[k]:.4g} (first at t = {t_over:.4g} s)")
+            flags += 1
+    for i, row in enumerate(p.names["constraints"]):
+        s = np.sign(p.lam[:, i])
+        change = np.flatnonzero(s[1:] * s[:-1] < 0)
+        if change.size:
+            print(f"  WARNING force {row}: changes sign {change.size} time(s), first at t = {p.t[change[0] + 1]:.4g} s "
+                  f"(a unilateral contact would separate)")  # fmt: skip
+            flags += 1
+    files = [str(csv)]
+    if not args.no_plot:
+        from .plotting import figure_plan
+
+        fig = figure_plan(p, title=f"{job.name}: flat parametrization", effort_limits=lims)
+        files.append(str(save_figure(out / f"{job.name}_plan.png", fig)))
+    print(f"  {flags} warning(s); wrote " + ", ".join(files))
+    return EXIT_OK if p.complete else EXIT_STOPPED
+
+
+def _load_robot(spec: str):
+    from .robot import Robot
+
+    path = Path(spec)
+    if path.suffix.lower() == ".urdf" or path.exists():
+        return Robot.from_urdf(path)
+    return Robot.from_example_robot_data(spec)
+
+
+def cmd_inspect(args) -> int:
+    robot = _load_robot(args.robot)
+    print(robot.describe())
+    return EXIT_OK
+
+
+def cmd_robots(args) -> int:
+    from .robot import example_robot_data_names
+
+    d = _robots_dir()
+    print("robots/ (URDF files):")
+    for f in sorted(d.glob("*.urdf")) if d else []:
+        print(f"  {f}")
+    print("example-robot-data names:")
+    print("  " + ", ".join(example_robot_data_names()))
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="flatforce", description="Flatness-based position/force control of constrained robots.")
+    ap.add_argument("--debug", action="store_true", help="show Python tracebacks")
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    def config_cmd(name, help_):
+        p = sub.add_parser(name, help=help_)
+        p.add_argument("config", help="YAML config file")
+        p.add_argument("--set", action="append", metavar="KEY.PATH=VALUE", help="override a config value (repeatable)")
+        return p
+
+    p = config_cmd("run", "simulate a config and write CSV, NPZ, PNG and JSON results")
+    p.add_argument("-o", "--output", help="results folder (default: output.dir of the config)")
+    p.add_argument("--no-plot", action="store_true", help="do not write the PNG figure")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--html", metavar="FILE", help="also write a standalone HTML animation")
+    p.add_argument("--meshcat", action="store_true", help="play the result in a live meshcat viewer")
+    p.add_argument("--speed", type=float, default=1.0, help="playback speed factor for --meshcat")
+    p.set_defaults(func=cmd_run)
+    p = config_cmd("check", "structure at the initial state and along the planned reference")
+    p.set_defaults(func=cmd_check)
+    p = config_cmd("plan", "flat parametrization of the reference to CSV and PNG")
+    p.add_argument("-o", "--output", help="results folder")
+    p.add_argument("--no-plot", action="store_true")
+    p.set_defaults(func=cmd_plan)
+    p = sub.add_parser("inspect", help="joints, frames, nq/nv and limits of a robot")
+    p.add_argument("robot", help="URDF path or example-robot-data name")
+    p.set_defaults(func=cmd_inspect)
+    p = sub.add_parser("robots", help="the robots in robots/ and the example-robot-data names")
+    p.set_defaults(func=cmd_robots)
+    p = sub.add_parser("view", help="replay a result file (.npz)")
+    p.add_argument("result", help="a RESULT.npz written by flatforce run")
+    p.add_argument("--html", metavar="FILE", help="write a standalone HTML animation")
+    p.add_argument("--meshcat", action="store_true", help="play in a live meshcat viewer")
+    p.add_argument("--speed", type=float, default=1.0)
+    p.set_defaults(func=cmd_view)
+    return ap
+
+
+def cmd_view(args) -> int:
+    from . import viz
+
+    return viz.cmd_view(args)
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except FlatforceError as exc:
+        if args.debug:
+            raise
+        print(f"flatforce: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        print("flatforce: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # an internal error: say so, in one line, unless --debug
+        if args.debug:
+            raise
+        print(f"flatforce: internal error ({type(exc).__name__}): {exc} (run with --debug for a traceback)", file=sys.stderr)
+        return 3
+
+
+if __name__ == "__main__":
+    sys.exit(main())

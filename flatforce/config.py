@@ -1,0 +1,593 @@
+"""YAML configuration → flatforce objects, validated with a schema.
+
+A config is data: it is read with ``yaml.safe_load`` (no tags, no code) and validated
+by pydantic models that forbid unknown keys and non-finite numbers.  Every error names
+the key path (``constraints[0].frame``) and, when the file is known, its line.  See
+``docs/config.md`` for every key and its unit.
+"""
+
+from __future__ import annotations
+
+import copy
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union
+
+import numpy as np
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from . import functions as fn
+from . import reference as rf
+from .actuation import Actuation
+from .errors import ConfigError, FlatforceError
+from .gains import Gains
+from .robot import Robot
+from .simulate import MAX_STEPS
+from .system import ConstrainedSystem
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=False)
+
+
+Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+
+
+# ---------------------------------------------------------------- holonomic functions
+class FramePositionSpec(_Model):
+    """Frame origin along world axes: f = a·p − target [m]."""
+
+    type: Literal["frame_position"]
+    name: str
+    frame: str
+    axes: list[Vec3] | None = None
+    target: float | list[float] = 0.0
+
+
+class RotationSpec(_Model):
+    """A rotation: exactly one of rpy [rad], quaternion (x, y, z, w) or a 3×3 matrix."""
+
+    rpy: Vec3 | None = None
+    quaternion: Annotated[list[float], Field(min_length=4, max_length=4)] | None = None
+    matrix: list[Vec3] | None = None
+
+    @model_validator(mode="after")
+    def _one(self):
+        given = [k for k in ("rpy", "quaternion", "matrix") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError(f"give exactly one of rpy, quaternion, matrix (got {given or 'none'})")
+        return self
+
+    def value(self):
+        return self.rpy if self.rpy is not None else (self.quaternion if self.quaternion is not None else self.matrix)
+
+
+class FrameOrientationSpec(_Model):
+    """Frame orientation vs a target rotation, log3 coordinates [rad]."""
+
+    type: Literal["frame_orientation"]
+    name: str
+    frame: str
+    target: RotationSpec | None = None
+
+
+class FramePlacementSpec(_Model):
+    """Frame position (3 world axes) and orientation (log3): 6 rows."""
+
+    type: Literal["frame_placement"]
+    name: str
+    frame: str
+    position: Vec3 = [0.0, 0.0, 0.0]
+    rotation: RotationSpec | None = None
+
+
+class FramesCoincideSpec(_Model):
+    """Two frame origins coinciding (loop closure): f = A (p_a − p_b) − target [m]."""
+
+    type: Literal["frames_coincide"]
+    name: str
+    frame_a: str
+    frame_b: str
+    axes: list[Vec3] | None = None
+    target: float | list[float] = 0.0
+
+
+class JointSpec(_Model):
+    """A 1-dof joint coordinate: f = θ − target [rad or m]."""
+
+    type: Literal["joint"]
+    name: str
+    joint: str
+    target: float = 0.0
+
+
+class ExpressionSpec(_Model):
+    """A scalar expression in joint names and named parameters (safe whitelist)."""
+
+    type: Literal["expression"]
+    name: str
+    expr: str
+    parameters: dict[str, float] = {}
+
+
+FunctionSpec = Annotated[
+    Union[FramePositionSpec, FrameOrientationSpec, FramePlacementSpec, FramesCoincideSpec, JointSpec, ExpressionSpec],
+    Field(discriminator="type"),
+]
+
+
+def build_function(spec) -> fn.HolonomicFunction:
+    """The holonomic function a spec describes (not yet bound to a robot)."""
+    if isinstance(spec, FramePositionSpec):
+        return fn.FramePosition(spec.frame, spec.axes, spec.target, spec.name)
+    if isinstance(spec, FrameOrientationSpec):
+        return fn.FrameOrientation(spec.frame, spec.target.value() if spec.target else None, spec.name)
+    if isinstance(spec, FramePlacementSpec):
+        return fn.FramePlacement(spec.frame, None, spec.name, spec.position, spec.rotation.value() if spec.rotation else None)
+    if isinstance(spec, FramesCoincideSpec):
+        return fn.FramesCoincide(spec.frame_a, spec.frame_b, spec.axes, spec.target, spec.name)
+    if isinstance(spec, JointSpec):
+        return fn.JointCoordinate(spec.joint, spec.target, spec.name)
+    return fn.ExpressionFunction(spec.expr, spec.parameters, spec.name)
+
+
+# ---------------------------------------------------------------- signals
+class ConstantSpec(_Model):
+    type: Literal["constant"]
+    value: float
+
+
+class SineSpec(_Model):
+    """offset + amplitude sin(2π frequency t + phase); frequency [Hz], phase [rad]."""
+
+    type: Literal["sine"]
+    amplitude: float
+    frequency: float
+    offset: float = 0.0
+    phase: float = 0.0
+
+
+class PolynomialSpec(_Model):
+    """Σ c_k t^k, coefficients in ascending powers."""
+
+    type: Literal["polynomial"]
+    coefficients: Annotated[list[float], Field(min_length=1)]
+
+
+class MinimumJerkSpec(_Model):
+    """Rest-to-rest move from start to end over [t0, t0 + duration] [s]."""
+
+    type: Literal["minimum_jerk"]
+    start: float
+    end: float
+    duration: Annotated[float, Field(gt=0)]
+    t0: float = 0.0
+
+
+class SplineSpec(_Model):
+    """Cubic spline through (times, values); clamped ends by default."""
+
+    type: Literal["spline"]
+    times: Annotated[list[float], Field(min_length=2)]
+    values: Annotated[list[float], Field(min_length=2)]
+    bc_type: Literal["clamped", "natural", "not-a-knot"] = "clamped"
+
+
+class SumSpec(_Model):
+    type: Literal["sum"]
+    terms: list[SignalSpec]
+
+
+SignalSpec = Annotated[
+    Union[ConstantSpec, SineSpec, PolynomialSpec, MinimumJerkSpec, SplineSpec, SumSpec],
+    Field(discriminator="type"),
+]
+SumSpec.model_rebuild()
+
+
+def build_signal(spec) -> rf.Signal:
+    if isinstance(spec, (int, float)):
+        return rf.Constant(float(spec))
+    if isinstance(spec, ConstantSpec):
+        return rf.Constant(spec.value)
+    if isinstance(spec, SineSpec):
+        return rf.Sine(spec.amplitude, spec.frequency, spec.offset, spec.phase)
+    if isinstance(spec, PolynomialSpec):
+        return rf.Polynomial(spec.coefficients)
+    if isinstance(spec, MinimumJerkSpec):
+        return rf.MinimumJerk(spec.start, spec.end, spec.duration, spec.t0)
+    if isinstance(spec, SplineSpec):
+        return rf.Spline(spec.times, spec.values, spec.bc_type)
+    return rf.Sum([build_signal(s) for s in spec.terms])
+
+
+# ---------------------------------------------------------------- sections
+class RobotSpec(_Model):
+    urdf: str | None = None
+    example_robot_data: str | None = None
+    package_dirs: list[str] | None = None
+    root: Literal["fixed", "free_flyer"] | None = None
+    gravity: Vec3 | None = None
+    locked_joints: dict[str, float | list[float]] = {}
+
+    @model_validator(mode="after")
+    def _source(self):
+        if (self.urdf is None) == (self.example_robot_data is None):
+            raise ValueError("give exactly one of 'urdf' (a file) or 'example_robot_data' (a name)")
+        return self
+
+
+class ActuationSpec(_Model):
+    active: list[str] | None = None
+    matrix: list[list[float]] | None = None
+    names: list[str] | None = None
+
+    @model_validator(mode="after")
+    def _one(self):
+        if self.active is not None and self.matrix is not None:
+            raise ValueError("give 'active' (joint names) or 'matrix' (P), not both")
+        if self.names is not None and self.matrix is None:
+            raise ValueError("'names' goes with 'matrix'")
+        return self
+
+
+class ReferenceSpec(_Model):
+    outputs: dict[str, float | SignalSpec]
+    forces: dict[str, float | SignalSpec] = {}
+
+
+class GainsSpec(_Model):
+    natural_frequency: float | list[float] | None = None
+    damping_ratio: float | list[float] = 1.0
+    lambda0: float | list[float] | list[list[float]] | None = None
+    lambda1: float | list[float] | list[list[float]] | None = None
+
+    @model_validator(mode="after")
+    def _one(self):
+        freq = self.natural_frequency is not None
+        mats = self.lambda0 is not None or self.lambda1 is not None
+        if freq == mats:
+            raise ValueError("give natural_frequency (and damping_ratio) or lambda0 and lambda1")
+        if mats and (self.lambda0 is None or self.lambda1 is None):
+            raise ValueError("lambda0 and lambda1 go together")
+        return self
+
+    def build(self) -> Gains:
+        if self.natural_frequency is not None:
+            return Gains.from_frequency(self.natural_frequency, self.damping_ratio)
+        return Gains(self.lambda0, self.lambda1)
+
+
+class InitialSpec(_Model):
+    """Initial state: ψ(0) (outputs, absolute) or e(0) (offset), or a q projected onto φ = 0."""
+
+    outputs: dict[str, float] | None = None
+    offset: dict[str, float] | None = None
+    q: list[float] | None = None
+    q_guess: list[float] | None = None
+    branch: dict[str, Literal["positive", "negative"]] = {}
+    v: Literal["zero", "reference"] = "reference"
+
+    @model_validator(mode="after")
+    def _one(self):
+        given = [k for k in ("outputs", "offset", "q") if getattr(self, k) is not None]
+        if len(given) > 1:
+            raise ValueError(f"give one of outputs, offset or q (got {given})")
+        return self
+
+
+class SimulationSpec(_Model):
+    duration: Annotated[float, Field(gt=0)]
+    dt: Annotated[float, Field(gt=0)] = 1e-3
+    control_period: Annotated[float, Field(gt=0)] | None = None
+    baumgarte: Annotated[float, Field(ge=0)] = 10.0
+    projection: bool = False
+    max_violation: Annotated[float, Field(gt=0)] = 1e-3
+    min_margin: Annotated[float, Field(ge=0)] = 1e-6
+    record_every: Annotated[int, Field(ge=1)] = 1
+    initial: InitialSpec = InitialSpec()
+
+    @model_validator(mode="after")
+    def _steps(self):
+        steps = self.duration / self.dt
+        if steps > MAX_STEPS:
+            raise ValueError(
+                f"duration / dt = {self.duration:g} / {self.dt:g} = {steps:.3g} steps exceeds the limit of {MAX_STEPS}"
+            )
+        return self
+
+
+class PlantSpec(_Model):
+    """Model errors of the simulated plant (the controller keeps the nominal model)."""
+
+    mass_scale: Annotated[float, Field(gt=0)] = 1.0
+    constraint_offsets: dict[str, float] = {}
+
+
+class OutputSpec(_Model):
+    dir: str = "results"
+    transient: Annotated[float, Field(ge=0)] = 2.0
+
+
+class PlanSpec(_Model):
+    dt: Annotated[float, Field(gt=0)] | None = None
+
+
+class ConfigSpec(_Model):
+    """The whole file."""
+
+    name: str | None = None
+    robot: RobotSpec
+    constraints: list[FunctionSpec] = []
+    outputs: list[FunctionSpec] = []
+    actuation: ActuationSpec = ActuationSpec()
+    controlled_forces: Literal["auto"] | list[str] = "auto"
+    reference: ReferenceSpec
+    gains: GainsSpec
+    simulation: SimulationSpec
+    plant: PlantSpec = PlantSpec()
+    plan: PlanSpec = PlanSpec()
+    output: OutputSpec = OutputSpec()
+
+    @field_validator("name")
+    @classmethod
+    def _name(cls, v):
+        if v is not None and not re.fullmatch(r"[A-Za-z0-9_.-]+", v):
+            raise ValueError("name may use letters, digits, '_', '-' and '.' only (it names files)")
+        return v
+
+
+# ---------------------------------------------------------------- loading
+class _LineIndex:
+    """Key path → line number, from yaml's node tree (for error messages)."""
+
+    def __init__(self, text: str):
+        try:
+            self.root = yaml.compose(text, Loader=yaml.SafeLoader)
+        except yaml.YAMLError:
+            self.root = None
+
+    def line(self, path: Sequence) -> int | None:
+        node = self.root
+        line = None
+        for key in path:
+            if isinstance(node, yaml.MappingNode):
+                for k, v in node.value:
+                    if k.value == str(key):
+                        line, node = k.start_mark.line + 1, v
+                        break
+                else:
+                    return line
+            elif isinstance(node, yaml.SequenceNode) and isinstance(key, int) and key < len(node.value):
+                node = node.value[key]
+                line = node.start_mark.line + 1
+            else:
+                return line
+        return line
+
+
+def format_path(path: Sequence) -> str:
+    out = ""
+    for k in path:
+        out += f"[{k}]" if isinstance(k, int) else (f".{k}" if out else str(k))
+    return out
+
+
+def _clean_loc(loc: Sequence, raw: Any) -> list:
+    """Drop pydantic's union-tag and type entries from an error location."""
+    out, node = [], raw
+    for k in loc:
+        if isinstance(node, Mapping) and k in node:
+            out.append(k)
+            node = node[k]
+        elif isinstance(node, list) and isinstance(k, int) and k < len(node):
+            out.append(k)
+            node = node[k]
+        elif isinstance(node, Mapping) and isinstance(k, str) and (k in _TAGS or "[" in k or k in _TYPE_WORDS):
+            continue  # a discriminator tag or a union member name
+        else:
+            out.append(k)
+            node = None
+    return out
+
+
+_TAGS = {"frame_position", "frame_orientation", "frame_placement", "frames_coincide", "joint", "expression",
+         "constant", "sine", "polynomial", "minimum_jerk", "spline", "sum"}  # fmt: skip
+_PRIMITIVES = {"float", "int", "str", "bool", "list", "dict"}
+_TYPE_WORDS = {"float", "int", "str", "list", "dict", "function-after", "tagged-union", "union"}
+
+
+@dataclass
+class Config:
+    """A validated config: the schema object, the raw data and where it came from."""
+
+    spec: ConfigSpec
+    raw: dict
+    path: Path | None
+    name: str
+
+    @property
+    def base_dir(self) -> Path:
+        return self.path.parent if self.path else Path.cwd()
+
+    def where(self, *path) -> str:
+        return format_path(path)
+
+    # ---------------- building
+    def build_robot(self) -> Robot:
+        rs = self.spec.robot
+        try:
+            if rs.urdf is not None:
+                urdf = Path(rs.urdf)
+                if not urdf.is_absolute():
+                    urdf = self.base_dir / urdf
+                pkg = [str(self.base_dir / p) for p in rs.package_dirs] if rs.package_dirs else None
+                return Robot.from_urdf(urdf, pkg, rs.root or "fixed", rs.gravity, rs.locked_joints or None)
+            return Robot.from_example_robot_data(rs.example_robot_data, rs.root, rs.gravity, rs.locked_joints or None)
+        except FlatforceError as exc:
+            raise ConfigError(f"robot: {exc}") from None
+
+    def build_system(self, robot: Robot | None = None, plant: bool = False) -> ConstrainedSystem:
+        robot = robot or self.build_robot()
+        s = self.spec
+        funcs = {}
+        for section in ("constraints", "outputs"):
+            built = []
+            for i, f in enumerate(getattr(s, section)):
+                try:
+                    func = build_function(f)
+                    if plant and section == "constraints" and f.name in s.plant.constraint_offsets:
+                        func = _offset(func, s.plant.constraint_offsets[f.name])
+                    func.bind(robot)  # resolve names now, to report the key path
+                except FlatforceError as exc:
+                    raise ConfigError(f"{section}[{i}] ({f.name}): {exc}") from None
+                built.append(func)
+            funcs[section] = built
+        if plant:
+            unknown = set(s.plant.constraint_offsets) - {f.name for f in s.constraints}
+            if unknown:
+                raise ConfigError(f"plant.constraint_offsets: unknown constraint {sorted(unknown)}; constraints are {[f.name for f in s.constraints]}")
+        try:
+            act = s.actuation
+            if act.matrix is not None:
+                actuated = Actuation.from_matrix(robot, act.matrix, act.names)
+            else:
+                actuated = act.active
+        except FlatforceError as exc:
+            raise ConfigError(f"actuation: {exc}") from None
+        try:
+            return ConstrainedSystem(robot, funcs["constraints"], funcs["outputs"], actuated, s.controlled_forces)
+        except FlatforceError as exc:
+            raise ConfigError(f"{_section_of(exc)}{exc}") from None
+
+    def build_plant(self, system: ConstrainedSystem) -> ConstrainedSystem:
+        p = self.spec.plant
+        if p.mass_scale == 1.0 and not p.constraint_offsets:
+            return system
+        robot = system.robot.with_mass_scale(p.mass_scale) if p.mass_scale != 1.0 else system.robot
+        return self.build_system(robot, plant=True)
+
+    def build_reference(self) -> rf.Reference:
+        r = self.spec.reference
+        try:
+            return rf.Reference(
+                {k: build_signal(v) for k, v in r.outputs.items()},
+                {k: build_signal(v) for k, v in r.forces.items()},
+            )
+        except FlatforceError as exc:
+            raise ConfigError(f"reference: {exc}") from None
+
+    def build_gains(self) -> Gains:
+        try:
+            return self.spec.gains.build()
+        except FlatforceError as exc:
+            raise ConfigError(f"gains: {exc}") from None
+
+
+def _section_of(exc: Exception) -> str:
+    msg = str(exc)
+    for key in ("controlled_forces", "actuated", "outputs", "constraint"):
+        if msg.startswith(key):
+            return ""
+    return ""
+
+
+def _offset(func, delta: float):
+    """A copy of a constraint whose target is moved by delta (plant model error)."""
+    func = copy.copy(func)
+    if hasattr(func, "target") and isinstance(func.target, np.ndarray):
+        func.target = func.target + delta
+    elif hasattr(func, "target") and isinstance(func.target, float):
+        func.target = func.target + delta
+    elif isinstance(func, fn.ExpressionFunction):
+        func = fn.ExpressionFunction(f"({func.expr}) - ({delta!r})", func.parameters, func.name)
+    else:
+        raise ConfigError(f"plant.constraint_offsets.{func.name}: this constraint kind has no scalar target")
+    return func
+
+
+def set_path(data: dict, dotted: str, value_text: str) -> None:
+    """Apply one ``--set key.path=value`` (value parsed as YAML, so 2, [1, 2] and names work)."""
+    try:
+        value = yaml.safe_load(value_text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"--set {dotted}: value {value_text!r} is not valid YAML: {exc}") from None
+    parts: list = []
+    for token in re.findall(r"[^.\[\]]+|\[\d+\]", dotted):
+        parts.append(int(token[1:-1]) if token.startswith("[") else token)
+    if not parts:
+        raise ConfigError(f"--set: empty key path in {dotted!r}")
+    node = data
+    for i, key in enumerate(parts[:-1]):
+        nxt = parts[i + 1]
+        if isinstance(key, int):
+            if not isinstance(node, list) or key >= len(node):
+                raise ConfigError(f"--set {dotted}: {format_path(parts[: i + 1])} does not exist")
+            node = node[key]
+        else:
+            if not isinstance(node, dict):
+                raise ConfigError(f"--set {dotted}: {format_path(parts[:i])} is not a mapping")
+            node = node.setdefault(key, [] if isinstance(nxt, int) else {})
+    last = parts[-1]
+    if isinstance(last, int):
+        if not isinstance(node, list) or last >= len(node):
+            raise ConfigError(f"--set {dotted}: index {last} does not exist")
+        node[last] = value
+    elif isinstance(node, dict):
+        node[last] = value
+    else:
+        raise ConfigError(f"--set {dotted}: {format_path(parts[:-1])} is not a mapping")
+
+
+def load_config(path: str | Path | None = None, text: str | None = None, overrides: Sequence[str] = ()) -> Config:
+    """Read, override and validate a config file (or YAML text).
+
+    Raises:
+        ConfigError: with the key path and line of the first problem.
+    """
+    p = Path(path) if path is not None else None
+    if text is None:
+        if p is None:
+            raise ConfigError("no config given")
+        if not p.is_file():
+            raise ConfigError(f"config file not found: {p}")
+        text = p.read_text(encoding="utf-8")
+    try:
+        raw = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise ConfigError(f"{p or 'config'}: malformed YAML{where}: {problem}") from None
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{p or 'config'}: the top level must be a mapping of keys, got {type(raw).__name__}")
+    for item in overrides:
+        if "=" not in item:
+            raise ConfigError(f"--set takes key.path=value, got {item!r}")
+        key, val = item.split("=", 1)
+        set_path(raw, key.strip(), val)
+    lines = _LineIndex(text)
+    try:
+        spec = ConfigSpec.model_validate(raw)
+    except ValidationError as exc:
+        def rank(e):  # real problems first; within a union, the member the input was meant for
+            primitive = any(isinstance(k, str) and k.split("[")[0] in _PRIMITIVES for k in e["loc"])
+            return (e["type"] == "missing", primitive, -len(e["loc"]))
+
+        errors = sorted(exc.errors(), key=rank)
+        err = errors[0]
+        loc = _clean_loc(err["loc"], raw)
+        line = lines.line(loc)
+        where = f" (line {line})" if line else ""
+        msg = err["msg"].removeprefix("Value error, ")
+        if err["type"] == "extra_forbidden":
+            msg = "unknown key"
+        elif err["type"] == "union_tag_invalid":
+            msg = f"unknown type {err.get('input', {}).get('type')!r}; expected one of {err['ctx']['expected_tags']}"
+        more = f" (and {len(exc.errors()) - 1} more problems)" if len(exc.errors()) > 1 else ""
+        raise ConfigError(f"{format_path(loc) or 'config'}{where}: {msg}{more}") from None
+    name = spec.name or (p.stem if p else "run")
+    return Config(spec, raw, p, name)

@@ -1,0 +1,146 @@
+"""A config turned into objects: robot, system, plant, reference, gains, controller and a
+consistent initial state — the one place the command line, notebooks and scripts share.
+
+    job = Job.from_file("configs/paper_full.yaml")
+    result = job.simulate()
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .config import Config, load_config
+from .controller import FlatController
+from .errors import ConfigError, FlatforceError
+from .planning import Plan, plan, project_state, solve_configuration
+from .reference import Reference
+from .simulate import SimulationResult, simulate
+from .structure import Structure
+from .system import ConstrainedSystem
+
+
+@dataclass
+class Job:
+    """Everything one config describes, built and checked."""
+
+    config: Config
+    system: ConstrainedSystem
+    plant: ConstrainedSystem
+    reference: Reference
+    controller: FlatController
+    q0: np.ndarray
+    v0: np.ndarray
+    structure0: Structure
+    info: dict = field(default_factory=dict)
+
+    @classmethod
+    def from_file(cls, path: str | Path, overrides=()) -> Job:
+        return cls.from_config(load_config(path, overrides=overrides))
+
+    @classmethod
+    def from_config(cls, cfg: Config) -> Job:
+        system = cfg.build_system()
+        plant = cfg.build_plant(system)
+        reference = cfg.build_reference()
+        gains = cfg.build_gains()
+        q0, v0 = initial_state_from_config(cfg, system, reference)
+        st = system.structure(q0)
+        try:
+            st.raise_if_singular()
+        except FlatforceError as exc:
+            raise ConfigError(f"simulation.initial: the initial state is singular: {exc}") from None
+        try:
+            ctrl = FlatController(system, reference, gains, q_split=q0)
+        except FlatforceError as exc:
+            raise ConfigError(f"{_key_for(exc)}{exc}") from None
+        return cls(cfg, system, plant, reference, ctrl, q0, v0, st)
+
+    @property
+    def name(self) -> str:
+        return self.config.name
+
+    def simulate(self, progress: bool = False) -> SimulationResult:
+        s = self.config.spec.simulation
+        return simulate(
+            self.plant, self.controller, self.q0, self.v0, s.duration, s.dt,
+            control_period=s.control_period, baumgarte=s.baumgarte, projection=s.projection,
+            max_violation=s.max_violation, min_rcond=s.min_margin, record_every=s.record_every,
+            progress=progress,
+        )  # fmt: skip
+
+    def plan_times(self) -> np.ndarray:
+        s = self.config.spec.simulation
+        dt = self.config.spec.plan.dt or max(s.dt, s.duration / 2000)
+        n = int(round(s.duration / dt))
+        return np.linspace(0.0, n * dt, n + 1)
+
+    def plan(self) -> Plan:
+        return plan(
+            self.system, self.reference, self.plan_times(), q_guess=self.q_plan_guess(),
+            branch=self.config.spec.simulation.initial.branch or None, split=self.controller.split,
+        )  # fmt: skip
+
+    def q_plan_guess(self) -> np.ndarray:
+        return self.q0
+
+
+def _key_for(exc: Exception) -> str:
+    from .errors import GainsError, ReferenceSpecError
+
+    if isinstance(exc, ReferenceSpecError):
+        return ""
+    if isinstance(exc, GainsError):
+        return "gains: "
+    return ""
+
+
+def initial_state_from_config(cfg: Config, system: ConstrainedSystem, reference: Reference):
+    """(q0, v0) on φ = 0 from ``simulation.initial``."""
+    ini = cfg.spec.simulation.initial
+    robot = system.robot
+    ref0 = Reference(reference.outputs, {})
+    try:
+        bound = ref0.bind(system.output_rows, [])
+    except FlatforceError as exc:
+        raise ConfigError(f"reference.outputs: {exc}") from None
+    r0 = bound(0.0)
+    guess = None
+    if ini.q_guess is not None:
+        guess = np.asarray(ini.q_guess, dtype=float)
+        if guess.shape != (robot.nq,):
+            raise ConfigError(f"simulation.initial.q_guess: {guess.size} numbers for nq = {robot.nq} ({', '.join(robot.q_names)})")
+    try:
+        if ini.q is not None:
+            q = np.asarray(ini.q, dtype=float)
+            if q.shape != (robot.nq,):
+                raise ConfigError(f"simulation.initial.q: {q.size} numbers for nq = {robot.nq} ({', '.join(robot.q_names)})")
+            q, _ = project_state(system, q)
+            residual = np.abs(system.constraint_value(q)).max(initial=0.0)
+            if residual > 1e-9:
+                raise ConfigError(f"simulation.initial.q: could not be projected onto phi = 0 (residual {residual:.3g})")
+        else:
+            psi = r0.psi.copy()
+            for key, values in (("outputs", ini.outputs), ("offset", ini.offset)):
+                for row, val in (values or {}).items():
+                    if row not in system.output_rows:
+                        raise ConfigError(
+                            f"simulation.initial.{key}: unknown output row {row!r}; output rows are {system.output_rows}"
+                        )
+                    i = system.output_rows.index(row)
+                    psi[i] = val if key == "outputs" else psi[i] + val
+            q = solve_configuration(system, psi, guess, ini.branch or None)
+    except ConfigError:
+        raise
+    except FlatforceError as exc:
+        raise ConfigError(f"simulation.initial: {exc}") from None
+    if ini.v == "zero":
+        return q, np.zeros(system.n)
+    st = system.kinematics(q)
+    try:
+        v = np.linalg.solve(st.J_chart, np.concatenate([np.zeros(system.r), r0.dpsi]))
+    except np.linalg.LinAlgError:
+        raise ConfigError("simulation.initial: the chart [Jphi; Jpsi] is singular at the initial state") from None
+    return q, v

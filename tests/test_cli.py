@@ -1,0 +1,217 @@
+"""The flatforce command, in-process through main(argv): runs, checks, plans, bad input."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from flatforce.cli import main
+from conftest import ROOT
+
+CONFIGS = ROOT / "configs"
+OMEGA = 5.0
+
+
+def read_csv(path):
+    with open(path) as f:
+        header = f.readline().strip().split(",")
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return {h: data[:, i] for i, h in enumerate(header)}
+
+
+def closed_form(t, e0, ed0, w=OMEGA):
+    return (e0 + (ed0 + w * e0) * t) * np.exp(-w * t)
+
+
+@pytest.mark.parametrize("name", ["paper_full", "paper_under"])
+def test_paper_configs_end_to_end(name, tmp_path, capsys):
+    code = main(["run", str(CONFIGS / f"{name}.yaml"), "-o", str(tmp_path), "-q"])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    assert "stop reason             : completed" in out
+    for ext in ("csv", "npz", "png", "json"):
+        assert (tmp_path / f"{name}.{ext}").stat().st_size > 1000
+    c = read_csv(tmp_path / f"{name}.csv")
+    t = c["t"]
+    assert t[-1] == pytest.approx(10.0) and len(t) == 10001
+    # the config: e(0) = 0.1 m at rest, x_ref = 0.3 + 0.4 sin(2π 0.25 t) -> ė(0) = -0.2π
+    e_cf = closed_form(t, 0.1, -0.4 * 2 * np.pi * 0.25)
+    assert np.abs(c["e_x"] - e_cf).max() < 1e-6
+    assert np.abs(c["e_x"] - (c["psi_x"] - c["psi_ref_x"])).max() < 1e-9
+    assert np.abs(c["phi_line"]).max() < 1e-9
+    if name == "paper_full":
+        assert np.abs(c["lambda_line"] - c["lambda_ref_line"]).max() < 1e-6
+        assert np.abs(c["lambda_ref_line"] - (5 + 2 * np.sin(2 * np.pi * 0.5 * t))).max() < 1e-8
+    else:
+        assert "lambda_ref_line" not in c and np.all(c["tau_joint1"] != 0)
+        assert "tau_joint2" not in c  # passive joints have no torque column
+        assert np.abs(c["lambda_line"] - c["lambda_pred_line"]).max() < 1e-6
+    doc = json.loads((tmp_path / f"{name}.json").read_text())
+    s = doc["summary"]
+    assert s["stop_reason"] == "completed"
+    assert s["max_abs_e_after_transient"] == pytest.approx(np.abs(e_cf[t >= 2.0]).max(), rel=1e-3)
+    assert doc["structure"]["n"] == 2 and doc["config"]["name"] == name
+
+
+def test_ur5_table_config_runs(tmp_path):
+    code = main(["run", str(CONFIGS / "ur5_table.yaml"), "-o", str(tmp_path), "-q", "--no-plot",
+                 "--set", "simulation.duration=1.0"])  # fmt: skip
+    assert code == 0
+    c = read_csv(tmp_path / "ur5_table.csv")
+    assert np.abs(c["lambda_table"] - c["lambda_ref_table"]).max() < 1e-6
+    assert np.abs(c["phi_table"]).max() < 1e-9
+    assert abs(c["e_tool.y"][0] - 0.02) < 1e-9  # the configured initial offset
+    assert not (tmp_path / "ur5_table.png").exists()
+
+
+def test_check_passes_and_fails(tmp_path, capsys):
+    assert main(["check", str(CONFIGS / "paper_under.yaml")]) == 0
+    assert "check passed" in capsys.readouterr().out
+    # on the joint2 < 0 branch a reference through x = 0.98 m crosses the non-orthogonal set
+    code = main(["check", str(CONFIGS / "paper_under.yaml"),
+                 "--set", "simulation.initial.branch.joint2=negative",
+                 "--set", "simulation.initial.offset.x=0.0",
+                 "--set", "reference.outputs.x={type: minimum_jerk, start: 0.3, end: 1.1, duration: 5}"])  # fmt: skip
+    out = capsys.readouterr().out
+    assert code == 1
+    assert "nonorthogonality" in out and "FAILS" in out
+
+
+def test_plan_flags_sign_changes_and_torque_limits(tmp_path, capsys):
+    code = main(["plan", str(CONFIGS / "paper_full.yaml"), "-o", str(tmp_path),
+                 "--set", "reference.forces.line={type: sine, amplitude: 2.0, frequency: 0.5}",
+                 "--set", "robot.urdf=" + str(make_weak_arm(tmp_path))])  # fmt: skip
+    out = capsys.readouterr().out
+    assert code == 0
+    assert "WARNING force line: changes sign" in out
+    assert "WARNING torque joint2" in out and "exceeds the URDF effort limit 5" in out
+    c = read_csv(tmp_path / "paper_full_plan.csv")
+    assert len(c["t"]) == 2001 and (tmp_path / "paper_full_plan.png").exists()
+
+
+def make_weak_arm(tmp_path):
+    text = (ROOT / "robots" / "two_link_arm.urdf").read_text().replace('effort="200"', 'effort="5"')
+    p = tmp_path / "weak_arm.urdf"
+    p.write_text(text)
+    return p
+
+
+def test_early_stop_keeps_partial_results(tmp_path, capsys):
+    code = main(["run", str(CONFIGS / "paper_under.yaml"), "-o", str(tmp_path), "-q", "--no-plot",
+                 "--set", "simulation.initial.branch.joint2=negative",
+                 "--set", "simulation.initial.offset.x=0.0",
+                 "--set", "simulation.min_margin=0.01",
+                 "--set", "simulation.duration=4",
+                 "--set", "reference.outputs.x={type: minimum_jerk, start: 0.3, end: 1.1, duration: 3}"])  # fmt: skip
+    assert code == 1
+    doc = json.loads((tmp_path / "paper_under.json").read_text())
+    assert doc["summary"]["stop_reason"] == "non_orthogonal"
+    c = read_csv(tmp_path / "paper_under.csv")
+    assert 100 < len(c["t"]) < 4001 and c["t"][-1] == pytest.approx(doc["summary"]["t_end"])
+
+
+def test_inspect_and_robots(capsys):
+    assert main(["inspect", str(ROOT / "robots" / "two_link_arm.urdf")]) == 0
+    out = capsys.readouterr().out
+    assert "nq = 2, nv = 2" in out and "joint2" in out and "tip" in out
+    assert main(["inspect", "ur5"]) == 0
+    assert "wrist_3_joint" in capsys.readouterr().out
+    assert main(["robots"]) == 0
+    out = capsys.readouterr().out
+    assert "two_link_arm.urdf" in out and "solo12" in out
+
+
+def test_python_dash_m():
+    r = subprocess.run([sys.executable, "-m", "flatforce", "inspect", "nope-robot"], capture_output=True, text=True)
+    assert r.returncode == 2
+    assert r.stderr.strip().startswith("flatforce: error: unknown example-robot-data robot 'nope-robot'")
+    assert "Traceback" not in r.stderr
+
+
+BASE = (CONFIGS / "paper_full.yaml").read_text()
+
+
+def write(tmp_path, text, name="c.yaml"):
+    p = tmp_path / name
+    p.write_text(text.replace("../robots/two_link_arm.urdf", str(ROOT / "robots" / "two_link_arm.urdf")))
+    return p
+
+
+BAD = [
+    ("robot: [1, 2", "malformed YAML at line"),
+    (BASE + "\nextra_key: 1\n", "extra_key (line 25): unknown key"),
+    (BASE.replace("two_link_arm.urdf", "missing_arm.urdf"), "URDF file not found"),
+    (BASE.replace("frame: tip, axes: [[1", "frame: tipp, axes: [[1"), "outputs[0] (x): x: unknown frame 'tipp'"),
+    (BASE.replace("active: [joint1, joint2]", "active: [joint1, joint9]"), "actuated: unknown joint 'joint9'"),
+    (BASE.replace("controlled_forces: auto", "controlled_forces: [wall]"), "unknown constraint row 'wall'"),
+    (BASE.replace("forces:  {line:", "forces:  {wall:"), "signals for rows that are not tracked force rows"),
+    (BASE.replace("axes: [[1, 0, 0]]}", "axes: [[1, 0, 0], [0, 1, 0]]}"), "outputs have 2 rows"),
+    (BASE.replace("active: [joint1, joint2]", "active: []"), "l = 0 actuators"),
+    (BASE.replace("gains: {natural_frequency: 5.0, damping_ratio: 1.0}", "gains: {lambda0: [[1, 2], [2, 1]], lambda1: 1}"), "gains"),
+    (BASE.replace("gains: {natural_frequency: 5.0, damping_ratio: 1.0}", "gains: {lambda0: [[-1]], lambda1: [[1]]}"), "lambda0 is not positive definite"),
+    (BASE.replace("dt: 0.001", "dt: -0.001"), "simulation.dt (line 21): Input should be greater than 0"),
+    (BASE.replace("dt: 0.001", "dt: 0"), "simulation.dt"),
+    (BASE.replace("dt: 0.001", "dt: 1.0e-9"), "steps exceeds the limit"),
+    (BASE.replace("duration: 10.0", "duration: .nan"), "simulation.duration (line 20): Input should be a finite number"),
+    (BASE.replace("amplitude: 0.4", "amplitude: .inf"), "finite number"),
+    (BASE.replace("{offset: {x: 0.1}, branch: {joint2: positive}, v: zero}", "{outputs: {x: 3.0}}"), "no configuration with phi = 0"),
+    (BASE.replace("{name: line, type: frame_position, frame: tip, axes: [[0, 0, -1]], target: 1.2}",
+                  "{name: line, type: expression, expr: \"__import__('os').system('touch PWNED')\"}"), "call of anything but a plain function name"),
+    (BASE.replace("type: sine, offset: 0.3", "type: sinus, offset: 0.3"), "unknown type 'sinus'"),
+]
+
+
+@pytest.mark.parametrize("text, match", BAD, ids=[m[:40] for _, m in BAD])
+def test_bad_input_exits_2_with_one_line(tmp_path, capsys, monkeypatch, text, match):
+    monkeypatch.chdir(tmp_path)
+    code = main(["run", str(write(tmp_path, text)), "-o", str(tmp_path / "out"), "-q"])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.startswith("flatforce: error: ") and err.count("\n") == 1, err
+    assert match in err, err
+    assert "Traceback" not in err
+    assert not (tmp_path / "PWNED").exists()
+    assert not (tmp_path / "out").exists()  # nothing half-written
+
+
+def test_singular_initial_state_is_an_input_error(tmp_path, capsys):
+    under = (CONFIGS / "paper_under.yaml").read_text().replace("../robots", str(ROOT / "robots"))
+    text = under.replace("{offset: {x: 0.1}, branch: {joint2: positive}, v: zero}",
+                         "{outputs: {x: 0.9797958971132712}, branch: {joint2: negative}}")  # sin(θ1+θ2) = 0
+    p = tmp_path / "u.yaml"
+    p.write_text(text)
+    assert main(["run", str(p), "-o", str(tmp_path), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert "initial state is singular" in err and "non-orthogonality" in err
+
+
+def test_set_overrides_and_their_errors(tmp_path, capsys):
+    code = main(["run", str(CONFIGS / "paper_full.yaml"), "-o", str(tmp_path), "-q", "--no-plot",
+                 "--set", "simulation.duration=0.5", "--set", "name=short", "--set", "constraints[0].target=1.1"])  # fmt: skip
+    assert code == 0
+    doc = json.loads((tmp_path / "short.json").read_text())
+    assert doc["config"]["simulation"]["duration"] == 0.5
+    assert doc["config"]["constraints"][0]["target"] == 1.1
+    assert main(["run", str(CONFIGS / "paper_full.yaml"), "--set", "constraints[3].target=1"]) == 2
+    assert "constraints[3] does not exist" in capsys.readouterr().err
+    assert main(["run", str(CONFIGS / "paper_full.yaml"), "--set", "novalue"]) == 2
+    assert "--set takes key.path=value" in capsys.readouterr().err
+
+
+def test_atomic_write_never_leaves_a_truncated_file(tmp_path, monkeypatch):
+    from flatforce import results
+
+    target = tmp_path / "r.csv"
+    results.atomic_write_text(target, "old,complete\n")
+
+    def boom(src, dst):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(results.os, "replace", boom)
+    with pytest.raises(KeyboardInterrupt):
+        results.atomic_write_text(target, "new," * 100000)
+    assert target.read_text() == "old,complete\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["r.csv"]  # no temporary left behind
