@@ -7,10 +7,10 @@ robot:
   urdf: ../robots/two_link_arm.urdf
   root: fixed
   gravity: [0, 0, -9.81]
-constraints:
-  - {name: line, type: expression, expr: "cos(joint1) + cos(joint1 + joint2) - L", parameters: {L: 1.2}}
-outputs:
-  - {name: x, type: expression, expr: "sin(joint1) + sin(joint1 + joint2)"}
+constraints:                              # phi(q) = -z_tip - L = 0 (3.15); the same as
+  - {name: line, type: frame_position, frame: tip, axes: [[0, 0, -1]], target: 1.2}   # cos(joint1) + cos(joint1 + joint2) - L
+outputs:                                  # psi(q) = x_tip = sin(joint1) + sin(joint1 + joint2)
+  - {name: x, type: frame_position, frame: tip, axes: [[1, 0, 0]]}
 actuation: {active: [joint1]}             # P = [1, 0]^T
 controlled_forces: auto                   # here: none tracked (r - n + l = 0)
 reference:

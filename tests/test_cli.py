@@ -215,3 +215,16 @@ def test_atomic_write_never_leaves_a_truncated_file(tmp_path, monkeypatch):
         results.atomic_write_text(target, "new," * 100000)
     assert target.read_text() == "old,complete\n"
     assert [p.name for p in tmp_path.iterdir()] == ["r.csv"]  # no temporary left behind
+
+
+def test_expression_config_equals_frame_position_config(tmp_path):
+    """The paper's (3.15) written as an expression gives the same run as the frame row."""
+    common = ["-q", "--no-plot", "--set", "simulation.duration=2"]
+    assert main(["run", str(CONFIGS / "paper_full.yaml"), "-o", str(tmp_path / "a"), *common]) == 0
+    expr = "{name: line, type: expression, expr: 'cos(joint1) + cos(joint1 + joint2) - L', parameters: {L: 1.2}}"
+    out = "{name: x, type: expression, expr: 'sin(joint1) + sin(joint1 + joint2)'}"
+    assert main(["run", str(CONFIGS / "paper_full.yaml"), "-o", str(tmp_path / "b"), *common,
+                 "--set", f"constraints[0]={expr}", "--set", f"outputs[0]={out}"]) == 0  # fmt: skip
+    a, b = read_csv(tmp_path / "a" / "paper_full.csv"), read_csv(tmp_path / "b" / "paper_full.csv")
+    for col in ("q_joint1", "q_joint2", "tau_joint1", "tau_joint2", "lambda_line", "e_x"):
+        assert np.abs(a[col] - b[col]).max() < 1e-9, col

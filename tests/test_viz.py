@@ -1,0 +1,121 @@
+"""The viewer: standalone HTML rendered in headless Chromium, and the live meshcat server.
+
+The browser test needs Debian's chromium (``.ci/run`` installs it); without it the test is
+skipped with that reason.  Screenshots are kept under the test's temporary folder.
+"""
+
+import os
+import re
+import shutil
+import socket
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import flatforce as ff
+from flatforce.cli import main
+from conftest import ROOT
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+needs_browser = pytest.mark.skipif(CHROMIUM is None, reason="no chromium on this machine (apt-get install chromium)")
+
+
+def screenshot(html, png, profile, budget_ms):
+    cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+           "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-quic",
+           f"--user-data-dir={profile}", "--window-size=900,700", f"--virtual-time-budget={budget_ms}",
+           f"--screenshot={png}", f"file://{html}"]  # fmt: skip
+    subprocess.run(cmd, capture_output=True, timeout=120, check=False)
+    assert png.exists(), f"chromium wrote no screenshot: {' '.join(cmd)}"
+    from PIL import Image
+
+    return np.asarray(Image.open(png).convert("RGB")).astype(int)
+
+
+def robot_pixels(img):
+    """Pixels of the arm: grey links and black masses (low saturation), unlike meshcat's
+    blue background, the green constraint plane or the orange arrows."""
+    sat = img.max(axis=2) - img.min(axis=2)
+    return (sat < 35) & (img.max(axis=2) < 200)
+
+
+@needs_browser
+def test_html_export_renders_the_arm_and_animates(tmp_path):
+    html = tmp_path / "paper_full.html"
+    code = main(["run", str(ROOT / "configs" / "paper_full.yaml"), "-o", str(tmp_path), "-q", "--no-plot",
+                 "--set", "simulation.duration=6", "--html", str(html)])  # fmt: skip
+    assert code == 0 and html.stat().st_size > 100_000
+    text = html.read_text()
+    assert "force arrows:" in text and "line (tracked)" in text  # the legend with the scale
+    early = screenshot(html, tmp_path / "t_early.png", tmp_path / "p1", 300)
+    late = screenshot(html, tmp_path / "t_late.png", tmp_path / "p2", 4500)
+    h, w, _ = early.shape
+    region = (slice(h // 3, h), slice(w // 5, 4 * w // 5))  # below the base, around the arm
+    n_early = robot_pixels(early)[region].sum()
+    n_late = robot_pixels(late)[region].sum()
+    assert n_early > 1500 and n_late > 1500, (n_early, n_late)
+    changed = (np.abs(early - late).sum(axis=2) > 40).mean()
+    assert changed > 0.002, changed  # the arm moved between the two animation times
+
+
+@needs_browser
+def test_view_command_exports_a_saved_result(tmp_path):
+    assert main(["run", str(ROOT / "configs" / "paper_under.yaml"), "-o", str(tmp_path), "-q", "--no-plot",
+                 "--set", "simulation.duration=2"]) == 0  # fmt: skip
+    html = tmp_path / "view.html"
+    assert main(["view", str(tmp_path / "paper_under.npz"), "--html", str(html)]) == 0
+    img = screenshot(html, tmp_path / "view.png", tmp_path / "p3", 1000)
+    h, w, _ = img.shape
+    assert robot_pixels(img)[h // 3 :, w // 5 : 4 * w // 5].sum() > 1500
+    assert "line (follows)" in html.read_text()  # under-actuated: the force row is not tracked
+
+
+def test_two_configurations_give_different_scenes(arm_full_system):
+    """Without a browser: the exported scene encodes the pose (different q, different HTML)."""
+    from flatforce import viz
+
+    with viz.Server() as s1:
+        viz.build_scene(s1.viewer, arm_full_system, q=np.array([-0.66, 1.81]))
+        a = s1.scene_html()
+    with viz.Server() as s2:
+        viz.build_scene(s2.viewer, arm_full_system, q=np.array([0.3, 1.2]))
+        b = s2.scene_html()
+    assert a.count("handle_command_bytearray") == b.count("handle_command_bytearray") > 8
+    assert a != b
+
+
+def _port_open(port):
+    with socket.socket() as s:
+        s.settimeout(0.5)
+        return s.connect_ex(("127.0.0.1", port)) == 0
+
+
+def test_live_viewer_on_loopback_and_clean_shutdown(tmp_path):
+    r = subprocess.run(
+        [sys.executable, "-m", "flatforce", "run", str(ROOT / "configs" / "paper_full.yaml"), "-o", str(tmp_path),
+         "-q", "--no-plot", "--set", "simulation.duration=1", "--meshcat", "--speed", "4"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    m = re.search(r"meshcat viewer: http://127\.0\.0\.1:(\d+)/static/ \(server pid (\d+)\)", r.stdout)
+    assert m, r.stdout
+    port, pid = int(m.group(1)), int(m.group(2))
+    sent = re.search(r"sent the model \((\d+) objects\) and (\d+) frames; scene holds (\d+) commands", r.stdout)
+    assert sent and int(sent.group(1)) >= 5 and int(sent.group(2)) >= 5 and int(sent.group(3)) > 8, r.stdout
+    assert "meshcat server stopped" in r.stdout
+    with pytest.raises(ProcessLookupError):
+        os.kill(pid, 0)  # no stray server process
+    assert not _port_open(port)
+
+
+def test_jupyter_animation_object(arm_full_system):
+    from flatforce import viz
+
+    ref = ff.Reference({"x": ff.Sine(0.2, 0.5, offset=0.3)}, {"line": 5.0})
+    q0, v0 = ff.initial_state(arm_full_system, ref, branch={"joint2": "positive"})
+    ctrl = ff.FlatController(arm_full_system, ref, ff.Gains.critical(5))
+    res = ff.simulate(arm_full_system, ctrl, q0, v0, duration=0.5, dt=5e-3)
+    obj = viz.animate(res, arm_full_system)
+    assert obj.data.startswith("<iframe srcdoc=") and "handle_command_bytearray" in obj.data
