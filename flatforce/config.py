@@ -413,9 +413,6 @@ class Config:
     def base_dir(self) -> Path:
         return self.path.parent if self.path else Path.cwd()
 
-    def where(self, *path) -> str:
-        return format_path(path)
-
     # ---------------- building
     def build_robot(self) -> Robot:
         rs = self.spec.robot
@@ -461,7 +458,7 @@ class Config:
         try:
             return ConstrainedSystem(robot, funcs["constraints"], funcs["outputs"], actuated, s.controlled_forces)
         except FlatforceError as exc:
-            raise ConfigError(f"{_section_of(exc)}{exc}") from None
+            raise ConfigError(str(exc)) from None
 
     def build_plant(self, system: ConstrainedSystem) -> ConstrainedSystem:
         p = self.spec.plant
@@ -485,14 +482,6 @@ class Config:
             return self.spec.gains.build()
         except FlatforceError as exc:
             raise ConfigError(f"gains: {exc}") from None
-
-
-def _section_of(exc: Exception) -> str:
-    msg = str(exc)
-    for key in ("controlled_forces", "actuated", "outputs", "constraint"):
-        if msg.startswith(key):
-            return ""
-    return ""
 
 
 def _offset(func, delta: float):

@@ -117,7 +117,19 @@ def _target_vector(target, k: int, name: str) -> np.ndarray:
     return t
 
 
-class FramePosition(HolonomicFunction):
+class _AxisRows(HolonomicFunction):
+    """Rows a_i · (something) − c_i along unit world directions (shared by point kinds)."""
+
+    def _init_axes(self, axes, target) -> None:
+        self.axes, self._suffix = _axes_matrix(axes, self.name)
+        self.target = _target_vector(target, len(self.axes), self.name)
+
+    @property
+    def rows(self) -> list[str]:
+        return [self.name + s for s in self._suffix]
+
+
+class FramePosition(_AxisRows):
     r"""Position of a frame's origin along 1–3 world axes.
 
     .. math:: f_i(q) = a_i \cdot p_{frame}(q) - c_i
@@ -136,18 +148,10 @@ class FramePosition(HolonomicFunction):
     def __init__(self, frame: str, axes=None, target=0.0, name: str | None = None):
         self.frame = frame
         self.name = name or frame
-        self.axes, self._suffix = _axes_matrix(axes, self.name)
-        self.target = _target_vector(target, len(self.axes), self.name)
-
-    @property
-    def rows(self) -> list[str]:
-        return [self.name + s for s in self._suffix]
+        self._init_axes(axes, target)
 
     def _bind(self, robot):
         self.frame_id = robot.frame_id(self.frame, where=self.name)
-
-    def position(self, data) -> np.ndarray:
-        return data.oMf[self.frame_id].translation
 
     def _evaluate(self, model, data, q, v):
         p = data.oMf[self.frame_id].translation
@@ -284,7 +288,7 @@ class FramePlacement(HolonomicFunction):
         return np.concatenate([f1, f2]), np.vstack([J1, J2]), np.concatenate([d1, d2])
 
 
-class FramesCoincide(HolonomicFunction):
+class FramesCoincide(_AxisRows):
     r"""Two frame origins that coincide (a loop closure, or a foot on a point).
 
     .. math:: f(q) = A\,\big(p_a(q) - p_b(q)\big) - c
@@ -300,12 +304,7 @@ class FramesCoincide(HolonomicFunction):
     def __init__(self, frame_a: str, frame_b: str, axes=None, target=0.0, name: str | None = None):
         self.frame_a, self.frame_b = frame_a, frame_b
         self.name = name or f"{frame_a}-{frame_b}"
-        self.axes, self._suffix = _axes_matrix(axes, self.name)
-        self.target = _target_vector(target, len(self.axes), self.name)
-
-    @property
-    def rows(self) -> list[str]:
-        return [self.name + s for s in self._suffix]
+        self._init_axes(axes, target)
 
     def _bind(self, robot):
         self.id_a = robot.frame_id(self.frame_a, where=self.name)

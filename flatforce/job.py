@@ -14,7 +14,7 @@ import numpy as np
 
 from .config import Config, load_config
 from .controller import FlatController
-from .errors import ConfigError, FlatforceError
+from .errors import ConfigError, FlatforceError, GainsError
 from .planning import Plan, plan, project_state, solve_configuration
 from .reference import Reference
 from .simulate import SimulationResult, simulate
@@ -54,8 +54,8 @@ class Job:
             raise ConfigError(f"simulation.initial: the initial state is singular: {exc}") from None
         try:
             ctrl = FlatController(system, reference, gains, q_split=q0)
-        except FlatforceError as exc:
-            raise ConfigError(f"{_key_for(exc)}{exc}") from None
+        except GainsError as exc:
+            raise ConfigError(f"gains: {exc}") from None
         return cls(cfg, system, plant, reference, ctrl, q0, v0, st)
 
     @property
@@ -79,22 +79,10 @@ class Job:
 
     def plan(self) -> Plan:
         return plan(
-            self.system, self.reference, self.plan_times(), q_guess=self.q_plan_guess(),
+            self.system, self.reference, self.plan_times(), q_guess=self.q0,
             branch=self.config.spec.simulation.initial.branch or None, split=self.controller.split,
         )  # fmt: skip
 
-    def q_plan_guess(self) -> np.ndarray:
-        return self.q0
-
-
-def _key_for(exc: Exception) -> str:
-    from .errors import GainsError, ReferenceSpecError
-
-    if isinstance(exc, ReferenceSpecError):
-        return ""
-    if isinstance(exc, GainsError):
-        return "gains: "
-    return ""
 
 
 def initial_state_from_config(cfg: Config, system: ConstrainedSystem, reference: Reference):

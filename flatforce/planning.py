@@ -285,11 +285,7 @@ def plan(
     def arr(key, width):
         return np.array(rows[key]) if T else np.zeros((0, width))
 
-    names = {
-        "q": robot.q_names, "v": robot.v_names, "actuators": system.actuation.names,
-        "constraints": system.constraint_rows, "outputs": system.output_rows,
-        "tracked": ctrl.split.hat_names,
-    }  # fmt: skip
+    names = {**system.names(), "tracked": ctrl.split.hat_names}
     return Plan(
         times[:T], arr("q", robot.nq), arr("v", system.n), arr("a", system.n), arr("tau", system.n),
         arr("tau_bar", system.l), arr("lam", system.r), arr("psi", system.n - system.r),

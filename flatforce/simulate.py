@@ -137,7 +137,7 @@ class _Plant:
         M = pin.crba(self.model, self.data, q)
         M = np.triu(M) + np.triu(M, 1).T
         h = pin.nonLinearEffects(self.model, self.data, q, v)
-        n, r = sysm.n, sysm.r
+        n = sysm.n
         K = self.K
         K[:n, :n] = M
         K[:n, n:] = st.J_phi.T
@@ -197,10 +197,7 @@ def simulate(
     plant = _Plant(system, baumgarte)
     euclid = robot.is_euclidean
     sysc = getattr(controller, "system", system)
-    names = {
-        "q": robot.q_names, "v": robot.v_names, "actuators": system.actuation.names,
-        "constraints": system.constraint_rows, "outputs": system.output_rows,
-    }  # fmt: skip
+    names = system.names()
 
     T = steps // record_every + 1
     rec = {
@@ -225,6 +222,15 @@ def simulate(
         if rc < 1e-14:
             raise _Stop(STOP_KKT, f"t = {t:.6g} s: KKT matrix singular (rcond {rc:.3g}): constraint rows dependent")
         return a, lam, st
+
+    def stage(q_base, tau_held, delta, vs, ts):
+        """One RK4 stage at q_base ⊕ delta: (δ̇ = dIntegrate⁻¹ v, q̈)."""
+        qs = robot.integrate(q_base, delta)
+        tau_s = tau_held if hold else control(ts, qs, vs).tau
+        a, _, _ = f(ts, qs, vs, tau_s)
+        if euclid:
+            return vs, a
+        return np.linalg.solve(pin.dIntegrate(robot.model, q_base, delta, pin.ArgumentPosition.ARG1), vs), a
 
     bar = None
     if progress:
@@ -269,20 +275,10 @@ def simulate(
             if k == steps:
                 break
             # ---- RK4 (Munthe-Kaas) step
-            def stage(delta, vs, ts):
-                qs = robot.integrate(q, delta)
-                tau_s = tau if hold else control(ts, qs, vs).tau
-                a, _, _ = f(ts, qs, vs, tau_s)
-                if euclid:
-                    dd = vs
-                else:
-                    dd = np.linalg.solve(pin.dIntegrate(robot.model, q, delta, pin.ArgumentPosition.ARG1), vs)
-                return dd, a
-
             k1d, k1v = v, a1
-            k2d, k2v = stage(0.5 * dt * k1d, v + 0.5 * dt * k1v, t + 0.5 * dt)
-            k3d, k3v = stage(0.5 * dt * k2d, v + 0.5 * dt * k2v, t + 0.5 * dt)
-            k4d, k4v = stage(dt * k3d, v + dt * k3v, t + dt)
+            k2d, k2v = stage(q, tau, 0.5 * dt * k1d, v + 0.5 * dt * k1v, t + 0.5 * dt)
+            k3d, k3v = stage(q, tau, 0.5 * dt * k2d, v + 0.5 * dt * k2v, t + 0.5 * dt)
+            k4d, k4v = stage(q, tau, dt * k3d, v + dt * k3v, t + dt)
             q_new = robot.integrate(q, dt / 6 * (k1d + 2 * k2d + 2 * k3d + k4d))
             v_new = v + dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
             if not (np.all(np.isfinite(q_new)) and np.all(np.isfinite(v_new))):

@@ -154,6 +154,13 @@ class ConstrainedSystem:
     def model(self) -> pin.Model:
         return self.robot.model
 
+    def names(self) -> dict[str, list[str]]:
+        """Coordinate and row names: q, v, actuators, constraints, outputs."""
+        return {
+            "q": self.robot.q_names, "v": self.robot.v_names, "actuators": self.actuation.names,
+            "constraints": self.constraint_rows, "outputs": self.output_rows,
+        }  # fmt: skip
+
     def with_robot(self, robot) -> ConstrainedSystem:
         """The same constraints, outputs and actuation on another robot model (e.g. a plant
         with mass errors for robustness studies)."""

@@ -388,19 +388,19 @@ def play_live(result, system, speed=1.0, config=None, zmq_url=None, force_scale=
 
 def cmd_view(args) -> int:
     """``flatforce view RESULT.npz [--html FILE] [--meshcat]``."""
+    import yaml
+
     from .config import load_config
-    from .job import Job
     from .results import load_npz
 
     result, extra = load_npz(args.result)
     if "config" not in extra:
         raise FlatforceError(f"{args.result} holds no config: write it with flatforce run")
     cfg_path = extra.get("config_path")
-    text_cfg = load_config(text=__import__("yaml").safe_dump(extra["config"]))
+    text_cfg = load_config(text=yaml.safe_dump(extra["config"]))
     if cfg_path and cfg_path != "None":
         text_cfg.path = Path(cfg_path)
     system = text_cfg.build_system()
-    del Job
     if not args.html and not args.meshcat:
         raise FlatforceError("view: give --html FILE and/or --meshcat")
     if args.html:

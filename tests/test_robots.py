@@ -12,7 +12,7 @@ import pytest
 import scipy.linalg
 
 import flatforce as ff
-from conftest import SOLO_FEET, solo_standing_system
+from conftest import solo_standing_system
 
 
 def independent_forward_dynamics(robot, q, v, tau, J, gamma):
