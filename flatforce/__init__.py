@@ -58,6 +58,18 @@ from .system import ChartState, ConstrainedSystem
 
 __version__ = "0.1.0"
 
+_LAZY = ("viz", "plotting", "config", "job", "results", "cli")
+
+
+def __getattr__(name):
+    """Submodules with heavier imports (meshcat, matplotlib, pydantic) load on first use:
+    ``ff.viz.animate(...)``, ``ff.plotting.figure_result(...)``."""
+    if name in _LAZY:
+        import importlib
+
+        return importlib.import_module(f".{name}", __name__)
+    raise AttributeError(f"module 'flatforce' has no attribute {name!r}")
+
 __all__ = [
     "Actuation", "ChartSingularError", "ChartState", "ConfigError", "ConstrainedSystem",
     "Constant", "ConstraintViolationError", "ControlOutput", "DimensionError", "Expression",

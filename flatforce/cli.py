@@ -83,7 +83,7 @@ def _viz_after_run(args, job, result):
         path = viz.export_html(result, job.system, args.html, config=job.config)
         print(f"wrote {path}")
     if args.meshcat:
-        viz.play_live(result, job.system, speed=args.speed, config=job.config)
+        viz.play_live(result, job.system, speed=args.speed, config=job.config, zmq_url=args.zmq_url)
 
 
 def _structure_along(job, p, threshold):
@@ -226,6 +226,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--html", metavar="FILE", help="also write a standalone HTML animation")
     p.add_argument("--meshcat", action="store_true", help="play the result in a live meshcat viewer")
     p.add_argument("--speed", type=float, default=1.0, help="playback speed factor for --meshcat")
+    p.add_argument("--zmq-url", help="connect to a running meshcat server (e.g. tcp://127.0.0.1:6000) instead of starting one")
     p.set_defaults(func=cmd_run)
     p = config_cmd("check", "structure at the initial state and along the planned reference")
     p.set_defaults(func=cmd_check)
@@ -243,6 +244,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--html", metavar="FILE", help="write a standalone HTML animation")
     p.add_argument("--meshcat", action="store_true", help="play in a live meshcat viewer")
     p.add_argument("--speed", type=float, default=1.0)
+    p.add_argument("--zmq-url", help="connect to a running meshcat server instead of starting one")
     p.set_defaults(func=cmd_view)
     return ap
 

@@ -367,8 +367,11 @@ def play_live(result, system, speed=1.0, config=None, zmq_url=None, force_scale=
     server = Server(zmq_url)
     try:
         out(f"meshcat viewer: {server.url}" + (f" (server pid {server.pid})" if server.pid else ""))
-        scene = build_scene(server.viewer, system, q=result.q[0], force_scale=force_scale or _auto_force_scale(result.lam))
+        scale = force_scale or _auto_force_scale(result.lam)
+        scene = build_scene(server.viewer, system, q=result.q[0], force_scale=scale)
         scene.draw_path(reference_path(system, result))
+        tracked = result.names.get("tracked", [])
+        out(f"force arrows: {scale * 100:.3g} cm per N; orange = tracked {tracked or '(none)'}, blue = follow the motion")
         t0 = time.perf_counter()
         frames = 0
         step = max(1, int(round((1 / 30) * speed / max(result.dt, 1e-9))))
@@ -406,5 +409,5 @@ def cmd_view(args) -> int:
     if args.html:
         print(f"wrote {export_html(result, system, args.html, config=text_cfg, speed=args.speed)}")
     if args.meshcat:
-        play_live(result, system, speed=args.speed, config=text_cfg)
+        play_live(result, system, speed=args.speed, config=text_cfg, zmq_url=args.zmq_url)
     return 0

@@ -107,3 +107,14 @@ def test_bad_root_and_gravity():
 def test_visual_model_loads_for_the_arm(arm):
     visual = arm.load_visual_model()
     assert visual.ngeoms >= 5  # base box, two cylinders, two spheres
+
+
+def test_core_imports_without_the_heavy_parts():
+    """import flatforce loads neither meshcat, matplotlib nor pydantic; ff.viz loads on use."""
+    import subprocess
+    import sys
+
+    code = ("import sys, flatforce as ff; heavy = [m for m in ('meshcat', 'matplotlib', 'pydantic') if m in sys.modules];"
+            "print(heavy); ff.viz; print('meshcat' in sys.modules or 'flatforce.viz' in sys.modules)")  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split("\n")
+    assert out[0] == "[]" and out[1] == "True"

@@ -160,3 +160,35 @@ def test_solo12_short_closed_loop(solo12):
     assert e_end < 1e-3  # the initial base error has decayed (e^{-6·1.9} ≈ 1e-5 of ~1 cm)
     assert np.abs(res.lambda_hat - res.lambda_hat_ref).max() < 1e-6
     assert np.abs(res.phi).max() < 1e-8
+
+
+def test_solo12_plan_is_a_solution_of_the_dynamics(solo12):
+    """The flat parametrization on a free-flyer: Newton on the manifold gives feet on the
+    ground and the base on its reference; the planned τ̄, fed into the independent forward
+    dynamics, gives the planned q̈ and the tracked forces; v is the derivative of q."""
+    q0 = solo12.q_reference
+    sysm = solo_standing_system(solo12, q0)
+    st = sysm.structure(q0)
+    data = solo12.model.createData()
+    pin.framesForwardKinematics(solo12.model, data, q0)
+    z0 = data.oMf[solo12.frame_id("base_link")].translation[2]
+    outputs = {r: 0.0 for r in sysm.output_rows}
+    outputs["base.z"] = ff.Sine(0.03, 0.5, offset=z0)
+    outputs["base.rz"] = ff.Sine(0.1, 0.5)
+    outputs["base.x"] = ff.MinimumJerk(0.0, 0.04, duration=1.0)
+    ref = ff.Reference(outputs, {r: 2.0 for r in st.tracked})
+    times = np.linspace(0.0, 1.0, 201)
+    p = ff.plan(sysm, ref, times, q_guess=q0, split=st.split)
+    assert p.complete, p.message
+    for k in range(0, len(times), 20):
+        stk = sysm.kinematics(p.q[k], p.v[k])
+        assert np.abs(stk.phi).max() < 1e-10
+        assert np.abs(stk.psi - p.psi_ref[k]).max() < 1e-10
+        a, lam = independent_forward_dynamics(solo12, p.q[k], p.v[k], p.tau[k], stk.J_phi, -stk.drift_phi)
+        assert np.abs(a - p.a[k]).max() < 1e-7
+        assert np.abs(lam[list(st.split.rhat)] - 2.0).max() < 1e-7
+        assert np.abs(lam - p.lam[k]).max() < 1e-7
+    dt = times[1] - times[0]
+    for k in range(1, len(times) - 1, 25):  # central difference on the manifold
+        dq = pin.difference(solo12.model, p.q[k - 1], p.q[k + 1]) / (2 * dt)
+        assert np.abs(dq - p.v[k]).max() < 2e-3 * max(1.0, np.abs(p.v[k]).max())

@@ -119,3 +119,22 @@ def test_jupyter_animation_object(arm_full_system):
     res = ff.simulate(arm_full_system, ctrl, q0, v0, duration=0.5, dt=5e-3)
     obj = viz.animate(res, arm_full_system)
     assert obj.data.startswith("<iframe srcdoc=") and "handle_command_bytearray" in obj.data
+
+
+def test_example_robot_data_meshes_are_exported(tmp_path):
+    """ur5 from example-robot-data: every visual mesh of the URDF reaches the scene."""
+    from flatforce import viz
+
+    ur5 = ff.Robot.from_example_robot_data("ur5")
+    visual = ur5.load_visual_model()
+    assert visual.ngeoms >= 7 and all(g.meshPath for g in visual.geometryObjects)
+    q = np.array([0.0, -1.2, 1.6, -1.97, -1.57, 0.0])
+    sysm = ff.ConstrainedSystem(
+        ur5, [ff.FramePosition("tool0", axes=[[0, 0, 1]], target=0.1, name="table")],
+        [ff.FramePosition("tool0", axes=[[1, 0, 0], [0, 1, 0]], name="tool"), ff.FrameOrientation("tool0", name="R")],
+    )  # fmt: skip
+    with viz.Server() as s:
+        scene = viz.build_scene(s.viewer, sysm, q=q)
+        html = s.scene_html()
+    assert scene.objects >= visual.ngeoms + 2  # meshes, the table plane, the force arrow
+    assert len(html) > 1_000_000  # the mesh data is embedded: the page needs no files
