@@ -14,6 +14,8 @@ from .errors import GainsError
 
 
 def _check_spd(M: np.ndarray, name: str) -> None:
+    if M.size == 0:  # no output rows (n = r): nothing to check
+        return
     if not np.all(np.isfinite(M)):
         raise GainsError(f"{name} has non-finite entries")
     asym = np.abs(M - M.T).max() if M.size else 0.0

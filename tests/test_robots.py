@@ -44,9 +44,9 @@ def check_against_plant(system, ctrl, q, v, t):
     want_psi_dd = ref.ddpsi - ctrl.lambda1 @ out.error_rate - ctrl.lambda0 @ out.error
     phi_dd = st.J_phi @ a + st.drift_phi
     psi_dd = st.J_psi @ a + st.drift_psi
-    scale = max(1.0, np.abs(want_psi_dd).max())
+    scale = max(1.0, np.abs(want_psi_dd).max(initial=0.0))
     assert np.abs(phi_dd).max() < 1e-8 * scale
-    assert np.abs(psi_dd - want_psi_dd).max() < 1e-8 * scale
+    assert np.abs(psi_dd - want_psi_dd).max(initial=0.0) < 1e-8 * scale
     assert np.abs(a - out.qdd).max() < 1e-8 * max(1.0, np.abs(a).max())
     # tracked forces equal their reference; the rest equal the prediction
     assert np.abs(lam[list(ctrl.split.rhat)] - ref.lam).max(initial=0) < 1e-7 * max(1, np.abs(lam).max())
@@ -192,3 +192,21 @@ def test_solo12_plan_is_a_solution_of_the_dynamics(solo12):
     for k in range(1, len(times) - 1, 25):  # central difference on the manifold
         dq = pin.difference(solo12.model, p.q[k - 1], p.q[k + 1]) / (2 * dt)
         assert np.abs(dq - p.v[k]).max() < 2e-3 * max(1.0, np.abs(p.v[k]).max())
+
+
+def test_arm_with_its_tip_pinned_is_pure_force_control(arm):
+    """A closed chain: tip pinned at a world point (FramesCoincide with the universe frame,
+    r = 2 = n, no output rows, l = 2): both contact forces are flat outputs, tracked
+    exactly while the arm stays put."""
+    pin_rows = ff.FramesCoincide("tip", "universe", axes=[[1, 0, 0], [0, 0, 1]], target=[0.5, -1.2], name="pin")
+    sysm = ff.ConstrainedSystem(arm, [pin_rows], [])
+    assert (sysm.n, sysm.r, sysm.l) == (2, 2, 2)
+    ref = ff.Reference({}, {"pin.x": ff.Sine(3.0, 0.5), "pin.z": ff.Sine(2.0, 1.0, offset=-4.0)})
+    q0, v0 = ff.initial_state(sysm, ref, branch={"joint2": "positive"})
+    ctrl = ff.FlatController(sysm, ref, ff.Gains.critical(1.0))  # no output rows: gains unused
+    assert ctrl.split.hat_names == ["pin.x", "pin.z"]
+    out, lam = check_against_plant(sysm, ctrl, q0, v0, t=0.3)
+    res = ff.simulate(sysm, ctrl, q0, v0, duration=2.0, dt=2e-3)
+    assert res.completed
+    assert np.abs(res.lambda_hat - res.lambda_hat_ref).max() < 1e-8
+    assert np.abs(res.q - q0).max() < 1e-9  # pinned: it does not move
