@@ -268,6 +268,11 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("flatforce: interrupted", file=sys.stderr)
         return 130
+    except OSError as exc:  # a results folder that cannot be written, a full disk ...
+        if args.debug:
+            raise
+        print(f"flatforce: error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "), file=sys.stderr)
+        return EXIT_INPUT
     except Exception as exc:  # an internal error: say so, in one line, unless --debug
         if args.debug:
             raise

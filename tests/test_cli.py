@@ -227,3 +227,12 @@ def test_expression_config_equals_frame_position_config(tmp_path):
     a, b = read_csv(tmp_path / "a" / "paper_full.csv"), read_csv(tmp_path / "b" / "paper_full.csv")
     for col in ("q_joint1", "q_joint2", "tau_joint1", "tau_joint2", "lambda_line", "e_x"):
         assert np.abs(a[col] - b[col]).max() < 1e-9, col
+
+
+def test_unwritable_output_is_a_clear_error(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    code = main(["run", str(CONFIGS / "paper_full.yaml"), "-o", str(blocker / "sub"), "-q", "--no-plot",
+                 "--set", "simulation.duration=0.1"])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2 and err.startswith("flatforce: error: ") and "Traceback" not in err

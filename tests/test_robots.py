@@ -135,14 +135,18 @@ def test_solo12_user_choice_of_tracked_forces(solo12):
     assert not bad_sys.structure(q).nonorth_ok
 
 
-def test_solo12_short_closed_loop(solo12):
-    """Two seconds of robot time: base sways on a sine, vertical forces follow a profile."""
+def solo_standing(solo12):
+    """(q0, system on four feet, its structure, base height z0 [m]) at the SRDF posture."""
     q0 = solo12.q_reference
     sysm = solo_standing_system(solo12, q0)
-    st = sysm.structure(q0)
     data = solo12.model.createData()
     pin.framesForwardKinematics(solo12.model, data, q0)
-    z0 = data.oMf[solo12.frame_id("base_link")].translation[2]
+    return q0, sysm, sysm.structure(q0), data.oMf[solo12.frame_id("base_link")].translation[2]
+
+
+def test_solo12_short_closed_loop(solo12):
+    """Two seconds of robot time: base sways on a sine, vertical forces follow a profile."""
+    q0, sysm, st, z0 = solo_standing(solo12)
     outputs = {r: 0.0 for r in sysm.output_rows}
     outputs["base.z"] = ff.Sine(0.02, 0.5, offset=z0)
     outputs["base.y"] = ff.Sine(0.02, 0.5, phase=np.pi / 2) + (-0.02)
@@ -166,12 +170,7 @@ def test_solo12_plan_is_a_solution_of_the_dynamics(solo12):
     """The flat parametrization on a free-flyer: Newton on the manifold gives feet on the
     ground and the base on its reference; the planned τ̄, fed into the independent forward
     dynamics, gives the planned q̈ and the tracked forces; v is the derivative of q."""
-    q0 = solo12.q_reference
-    sysm = solo_standing_system(solo12, q0)
-    st = sysm.structure(q0)
-    data = solo12.model.createData()
-    pin.framesForwardKinematics(solo12.model, data, q0)
-    z0 = data.oMf[solo12.frame_id("base_link")].translation[2]
+    q0, sysm, st, z0 = solo_standing(solo12)
     outputs = {r: 0.0 for r in sysm.output_rows}
     outputs["base.z"] = ff.Sine(0.03, 0.5, offset=z0)
     outputs["base.rz"] = ff.Sine(0.1, 0.5)
