@@ -199,10 +199,17 @@ class Scene:
             yield self.pviz.getViewerNodeName(obj, pin.GeometryType.VISUAL), self.visual_data.oMg[i].homogeneous
 
     def _arrow_transform(self, arrow: ForceArrow, lam: float):
+        """(pose, length [m]) of an arrow: from the contact point along sign(λ)·a, |λ|·scale long
+        (a floor of 0.1 mm keeps the transform invertible for a zero force)."""
         p = self.data.oMf[arrow.frame_id].translation
         T = np.eye(4)
-        T[:3, :3], T[:3, 3] = _rotation_y_to(arrow.direction), p
-        return T, [1.0, float(lam * self.force_scale), 1.0]
+        T[:3, :3], T[:3, 3] = _rotation_y_to(arrow.direction if lam >= 0 else -arrow.direction), p
+        return T, max(abs(float(lam)) * self.force_scale, 1e-4)
+
+    def _place_arrow(self, arrow: ForceArrow, lam: float) -> None:
+        T, length = self._arrow_transform(arrow, lam)
+        T[:3, 1] *= length  # meshcat takes the scale from the matrix (set_property("scale") is ignored)
+        self.viewer[arrow.path].set_transform(T)
 
     def show(self, q: np.ndarray, lam: np.ndarray | None = None) -> None:
         """Put the robot (and arrows, if forces are given) at q now."""
@@ -210,9 +217,7 @@ class Scene:
         if lam is not None and self.arrows:
             pin.framesForwardKinematics(self.model, self.data, q)
             for a in self.arrows:
-                T, scale = self._arrow_transform(a, lam[a.row])
-                self.viewer[a.path].set_transform(T)
-                self.viewer[a.path].set_property("scale", scale)
+                self._place_arrow(a, lam[a.row])
 
     def animation(self, t: np.ndarray, q: np.ndarray, lam: np.ndarray, fps: int = 30, speed: float = 1.0):
         """A meshcat Animation of the samples (t, q, λ), resampled at ``fps`` frames per
@@ -228,10 +233,10 @@ class Scene:
                     f[path].set_transform(T)
                 if self.arrows:
                     pin.updateFramePlacements(self.model, self.data)
-                    for a in self.arrows:
-                        T, scale = self._arrow_transform(a, lam[k, a.row])
+                    for a in self.arrows:  # animation tracks: position, quaternion, scale
+                        T, length = self._arrow_transform(a, lam[k, a.row])
                         f[a.path].set_transform(T)
-                        f[a.path].set_property("scale", "vector3", scale)
+                        f[a.path].set_property("scale", "vector3", [1.0, length, 1.0])
         return anim, n_frames
 
 

@@ -138,3 +138,25 @@ def test_example_robot_data_meshes_are_exported(tmp_path):
         html = s.scene_html()
     assert scene.objects >= visual.ngeoms + 2  # meshes, the table plane, the force arrow
     assert len(html) > 1_000_000  # the mesh data is embedded: the page needs no files
+
+
+@pytest.mark.parametrize("lam", [7.5, -3.0, 0.0])
+def test_force_arrow_ends_at_contact_plus_scaled_force(arm_full_system, lam):
+    """The arrow's tip is at p_contact + λ · scale · a (the row direction): length |λ|·scale,
+    pointing along −a for a negative force, (almost) nothing for a zero force."""
+    from flatforce import viz
+
+    q = np.array([-0.66, 1.81])
+    with viz.Server() as s:
+        scene = viz.Scene(arm_full_system, s.viewer, force_scale=0.04)
+        scene.draw_constraints(q, ["line"])
+        import pinocchio as pin
+
+        pin.framesForwardKinematics(scene.model, scene.data, q)
+        (arrow,) = scene.arrows
+        T, length = scene._arrow_transform(arrow, lam)
+    T[:3, 1] *= length
+    tip = (T @ np.array([0.0, 1.0, 0.0, 1.0]))[:3]  # the unit shaft runs from y = 0 to y = 1
+    p = scene.data.oMf[arrow.frame_id].translation
+    expected = p + lam * 0.04 * np.array([0.0, 0.0, -1.0])
+    assert np.abs(tip - expected).max() < 1e-4 + 1e-12
