@@ -236,3 +236,18 @@ def test_unwritable_output_is_a_clear_error(tmp_path, capsys):
                  "--set", "simulation.duration=0.1"])  # fmt: skip
     err = capsys.readouterr().err
     assert code == 2 and err.startswith("flatforce: error: ") and "Traceback" not in err
+
+
+def test_solo12_stand_config(tmp_path):
+    """The legged config: base height error decays as (e0 + ω e0 t) e^{-ωt}, ω = 6, e0 = 1 cm,
+    the six tracked foot-force rows equal their references."""
+    code = main(["run", str(CONFIGS / "solo12_stand.yaml"), "-o", str(tmp_path), "-q", "--no-plot",
+                 "--set", "simulation.duration=1.0"])  # fmt: skip
+    assert code == 0
+    c = read_csv(tmp_path / "solo12_stand.csv")
+    e_cf = 0.01 * (1 + 6.0 * c["t"]) * np.exp(-6.0 * c["t"])
+    assert np.abs(c["e_base.z"] - e_cf).max() < 1e-6
+    assert np.abs(c["lambda_HR_FOOT.z"] - 6.13).max() < 1e-6
+    assert np.abs(c["lambda_ref_HR_FOOT.y"] - c["lambda_HR_FOOT.y"]).max() < 1e-6
+    assert np.abs(c["phi_FL_FOOT.z"]).max() < 1e-9
+    assert "tau_root_joint.vx" not in c  # the floating base is not actuated
