@@ -15,7 +15,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
-import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
@@ -485,17 +484,19 @@ class Config:
 
 
 def _offset(func, delta: float):
-    """A copy of a constraint whose target is moved by delta (plant model error)."""
-    func = copy.copy(func)
-    if hasattr(func, "target") and isinstance(func.target, np.ndarray):
+    """A copy of a constraint whose rows are moved by delta [m or rad] (plant model error):
+    f_plant = f − delta.  Only kinds with an additive target: frame positions, frames
+    coinciding, joint coordinates and expressions (a rotation target cannot be offset)."""
+    if isinstance(func, (fn.FramePosition, fn.FramesCoincide, fn.JointCoordinate)):
+        func = copy.copy(func)
         func.target = func.target + delta
-    elif hasattr(func, "target") and isinstance(func.target, float):
-        func.target = func.target + delta
-    elif isinstance(func, fn.ExpressionFunction):
-        func = fn.ExpressionFunction(f"({func.expr}) - ({delta!r})", func.parameters, func.name)
-    else:
-        raise ConfigError(f"plant.constraint_offsets.{func.name}: this constraint kind has no scalar target")
-    return func
+        return func
+    if isinstance(func, fn.ExpressionFunction):
+        return fn.ExpressionFunction(f"({func.expr}) - ({delta!r})", func.parameters, func.name)
+    raise ConfigError(
+        f"plant.constraint_offsets.{func.name}: a {type(func).__name__} constraint has no additive "
+        "target to offset (use frame_position, frames_coincide, joint or expression rows)"
+    )
 
 
 def set_path(data: dict, dotted: str, value_text: str) -> None:

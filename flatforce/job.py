@@ -47,6 +47,8 @@ class Job:
         reference = cfg.build_reference()
         gains = cfg.build_gains()
         q0, v0 = initial_state_from_config(cfg, system, reference)
+        if plant is not system:  # the real robot starts on the real (plant's) constraint
+            q0, v0 = project_state(plant, q0, v0)
         st = system.structure(q0)
         try:
             st.raise_if_singular()

@@ -214,9 +214,6 @@ def simulate(
     stop, message = STOP_COMPLETED, ""
     held = None
 
-    def control(t, qs, vs):
-        return controller(t, qs, vs)
-
     def f(t, qs, vs, tau):
         a, lam, st, rc = plant.accel(qs, vs, tau)
         if rc < 1e-14:
@@ -226,7 +223,7 @@ def simulate(
     def stage(q_base, tau_held, delta, vs, ts):
         """One RK4 stage at q_base ⊕ delta: (δ̇ = dIntegrate⁻¹ v, q̈)."""
         qs = robot.integrate(q_base, delta)
-        tau_s = tau_held if hold else control(ts, qs, vs).tau
+        tau_s = tau_held if hold else controller(ts, qs, vs).tau
         a, _, _ = f(ts, qs, vs, tau_s)
         if euclid:
             return vs, a
@@ -243,7 +240,7 @@ def simulate(
         for k in range(steps + 1):
             t = t0 + k * dt
             if hold == 0 or k % hold == 0 or held is None:
-                out = control(t, q, v)
+                out = controller(t, q, v)
                 held = out
             else:
                 out = held

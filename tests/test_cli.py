@@ -251,3 +251,24 @@ def test_solo12_stand_config(tmp_path):
     assert np.abs(c["lambda_ref_HR_FOOT.y"] - c["lambda_HR_FOOT.y"]).max() < 1e-6
     assert np.abs(c["phi_FL_FOOT.z"]).max() < 1e-9
     assert "tau_root_joint.vx" not in c  # the floating base is not actuated
+
+
+def test_plant_constraint_offset_moves_the_real_line(tmp_path, capsys):
+    """plant.constraint_offsets.line = 0.01: the plant's tip rides on z = -1.21 (φ_plant = 0),
+    the controller's model line is 1 cm higher; a rotation row cannot be offset."""
+    code = main(["run", str(CONFIGS / "paper_full.yaml"), "-o", str(tmp_path), "-q", "--no-plot",
+                 "--set", "simulation.duration=0.5", "--set", "plant.constraint_offsets.line=0.01",
+                 "--set", "simulation.initial={q: [-0.6, 1.8]}"])  # fmt: skip
+    assert code == 0, capsys.readouterr().err
+    c = read_csv(tmp_path / "paper_full.csv")
+    z_tip = -(np.cos(c["q_joint1"]) + np.cos(c["q_joint1"] + c["q_joint2"]))
+    assert np.abs(c["phi_line"]).max() < 1e-9  # recorded φ is the plant's
+    assert np.abs(z_tip + 1.21).max() < 1e-9
+    from flatforce import ConfigError
+    from flatforce.config import _offset
+    import flatforce as ff
+
+    with pytest.raises(ConfigError, match="FrameOrientation constraint has no additive target"):
+        _offset(ff.FrameOrientation("tip", name="R"), 0.01)
+    moved = _offset(ff.FramePosition("tip", axes=[[0, 0, -1]], target=1.2, name="line"), 0.01)
+    assert moved.target.tolist() == [1.21]
