@@ -241,23 +241,23 @@ class ReferenceSpec(_Model):
 class GainsSpec(_Model):
     natural_frequency: float | list[float] | None = None
     damping_ratio: float | list[float] = 1.0
-    lambda0: float | list[float] | list[list[float]] | None = None
-    lambda1: float | list[float] | list[list[float]] | None = None
+    Lambda0: float | list[float] | list[list[float]] | None = None
+    Lambda1: float | list[float] | list[list[float]] | None = None
 
     @model_validator(mode="after")
     def _one(self):
         freq = self.natural_frequency is not None
-        mats = self.lambda0 is not None or self.lambda1 is not None
+        mats = self.Lambda0 is not None or self.Lambda1 is not None
         if freq == mats:
-            raise ValueError("give natural_frequency (and damping_ratio) or lambda0 and lambda1")
-        if mats and (self.lambda0 is None or self.lambda1 is None):
-            raise ValueError("lambda0 and lambda1 go together")
+            raise ValueError("give natural_frequency (and damping_ratio) or Lambda0 and Lambda1")
+        if mats and (self.Lambda0 is None or self.Lambda1 is None):
+            raise ValueError("Lambda0 and Lambda1 go together")
         return self
 
     def build(self) -> Gains:
         if self.natural_frequency is not None:
             return Gains.from_frequency(self.natural_frequency, self.damping_ratio)
-        return Gains(self.lambda0, self.lambda1)
+        return Gains(self.Lambda0, self.Lambda1)
 
 
 class InitialSpec(_Model):

@@ -9,69 +9,119 @@ Given the state (q, q̇) and the reference ζ = (ψ_ref, λ̂_ref):
 
 Then τ = P τ̄ and the predicted contact force is λ = R̄ λ̄ + R̂ λ̂_ref.  No M⁻¹, no
 force sensor: the plant, driven by τ̄, has q̈ = q̈*, hence ë + Λ1 ė + Λ0 e = 0 (2.14)
-and λ̂ = λ̂_ref (2.13).  Each solve is an LU factorisation whose reciprocal condition
-number (LAPACK ``gecon``, 1-norm) is returned so callers can watch the controller's
-health; below ``singular_tol`` the step raises instead of returning huge torques.
+and λ̂ = λ̂_ref (2.13).  Each solve returns its margin rcond₁ (:mod:`flatforce.margins`);
+below ``min_margin`` the step raises instead of returning huge torques.
+
+The step runs compiled (:mod:`flatforce.kernels.step`): one Pinocchio pass
+(``computeJointJacobiansTimeVariation``), the parent joints' placements, a kernel for
+rows + reference + first solve, RNEA, a kernel for the second solve.  :meth:`law_numpy`
+is the same law in NumPy, the compiled path's test oracle (``backend="numpy"``).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 import pinocchio as pin
-from scipy.linalg import lapack
 
 from .errors import ChartSingularError, DimensionError, NonOrthogonalityError
+from .evaluator import Evaluator
 from .gains import Gains
+from .kernels import layout as L
+from .kernels.lapack import lu_solve as _nb_lu_solve
+from .kernels.step import control_chart, control_split, out_layout
+from .linalg import lu_solve
+from .margins import MIN_MARGIN
 from .reference import BoundReference, Reference, ReferenceSample
 from .structure import ForceSplit
 
 
-@dataclass
 class ControlOutput:
-    r"""One evaluation of the law.
+    r"""One evaluation of the law; every field is a view into one vector owned by this object.
 
     Attributes:
         tau: generalized force P τ̄ (nv) [N·m, N].
         tau_bar: actuator efforts τ̄ (l).
-        lambda_expected: predicted constraint force λ = R̄ λ̄ + R̂ λ̂_ref (r) [N, N·m].
+        lambda_expected: the constraint force the law expects, λ = R̄ λ̄ + R̂ λ̂_ref (r) [N, N·m].
         lambda_bar: λ̄ (n − l), the forces that follow.
         lambda_hat_ref: λ̂_ref (r − n + l), the tracked forces' reference.
-        psi, psi_ref, psi_ref_dot: output, its reference and ψ̇_ref; error e = ψ − ψ_ref, e_dot = ė.
+        psi, psi_ref, psi_ref_dot, psi_ref_ddot: output ψ, ψ_ref, ψ̇_ref, ψ̈_ref (n − r).
+        e, e_dot: e = ψ − ψ_ref and ė = Jψ q̇ − ψ̇_ref.
         qdd: the commanded acceleration q̈* (nv).
         phi: constraint value φ(q) (r).
-        rcond_chart, rcond_split: health of [Jφ; Jψ] and [Jφᵀ R̄  P] (1-norm reciprocal
-            condition estimates, 1 = perfect, 0 = singular).
+        rcond_chart, rcond_split: margins of [Jφ; Jψ] and [Jφᵀ R̄  P] (rcond₁).
     """
 
-    tau: np.ndarray
-    tau_bar: np.ndarray
-    lambda_expected: np.ndarray
-    lambda_bar: np.ndarray
-    lambda_hat_ref: np.ndarray
-    psi: np.ndarray
-    psi_ref: np.ndarray
-    psi_ref_dot: np.ndarray
-    error: np.ndarray
-    error_rate: np.ndarray
-    qdd: np.ndarray
-    phi: np.ndarray
-    rcond_chart: float
-    rcond_split: float
+    __slots__ = ("_buf", "_lay")
+    _FIELDS = ("tau", "tau_bar", "lambda_expected", "lambda_bar", "lambda_hat_ref", "psi",
+               "psi_ref", "psi_ref_dot", "psi_ref_ddot", "e", "e_dot", "qdd", "phi")  # fmt: skip
+
+    def __init__(self, buf: np.ndarray, layout: dict):
+        self._buf, self._lay = buf, layout
+
+    @classmethod
+    def from_parts(cls, n: int, r: int, l: int, **parts) -> ControlOutput:
+        lay, size = out_layout(n, r, l)
+        buf = np.empty(size)
+        for name, (a, b) in lay.items():
+            buf[a:b] = parts[name]
+        return cls(buf, lay)
+
+    def _get(self, name):
+        a, b = self._lay[name]
+        return self._buf[a:b]
+
+    tau = property(lambda s: s._get("tau"))
+    tau_bar = property(lambda s: s._get("tau_bar"))
+    lambda_expected = property(lambda s: s._get("lambda_expected"))
+    lambda_bar = property(lambda s: s._get("lambda_bar"))
+    lambda_hat_ref = property(lambda s: s._get("lambda_hat_ref"))
+    psi = property(lambda s: s._get("psi"))
+    psi_ref = property(lambda s: s._get("psi_ref"))
+    psi_ref_dot = property(lambda s: s._get("psi_ref_dot"))
+    psi_ref_ddot = property(lambda s: s._get("psi_ref_ddot"))
+    e = property(lambda s: s._get("e"))
+    e_dot = property(lambda s: s._get("e_dot"))
+    qdd = property(lambda s: s._get("qdd"))
+    phi = property(lambda s: s._get("phi"))
+    rcond_chart = property(lambda s: float(s._buf[s._lay["rcond_chart"][0]]))
+    rcond_split = property(lambda s: float(s._buf[s._lay["rcond_split"][0]]))
+
+    def as_dict(self) -> dict:
+        d = {k: self._get(k).copy() for k in self._FIELDS}
+        d["rcond_chart"], d["rcond_split"] = self.rcond_chart, self.rcond_split
+        return d
+
+    def __repr__(self) -> str:
+        return f"ControlOutput(tau={np.round(self.tau, 6).tolist()}, rcond_chart={self.rcond_chart:.3g}, rcond_split={self.rcond_split:.3g})"
 
 
-def _lu_solve(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, float]:
-    """Solve A x = b by LU (LAPACK getrf/getrs) and return (x, 1-norm reciprocal condition
-    estimate from gecon); a singular A gives (NaN, 0)."""
-    if A.shape[0] == 0:
-        return np.zeros(0), 1.0
-    lu, piv, info = lapack.dgetrf(A)
-    if info != 0:
-        return np.full(A.shape[0], np.nan), 0.0
-    rcond, _ = lapack.dgecon(lu, np.abs(A).sum(axis=0).max(), norm="1")
-    x, _ = lapack.dgetrs(lu, piv, b)
-    return x, float(rcond)
+@runtime_checkable
+class Controller(Protocol):
+    """What :func:`~flatforce.simulate` needs of a controller: its system (the model it
+    uses), its force split (fixed when it is built) and ``ctrl(t, q, v) → ControlOutput``."""
+
+    system: object
+    split: ForceSplit
+
+    def __call__(self, t: float, q: np.ndarray, v: np.ndarray) -> ControlOutput: ...
+
+
+def fixed_split(system) -> ForceSplit | None:
+    """The split when it cannot depend on q: rows named by the user, all rows tracked
+    (l = n) or none (n − l = r); None when the automatic choice depends on q."""
+    rows = system.constraint_rows
+    if system.controlled_forces is not None:
+        hat = system.controlled_forces
+    elif system.n == system.l:
+        hat = rows
+    elif system.n - system.l == system.r:
+        hat = []
+    else:
+        return None
+    rhat = tuple(rows.index(h) for h in hat)
+    return ForceSplit(tuple(i for i in range(len(rows)) if i not in rhat), rhat, tuple(rows))
 
 
 class FlatController:
@@ -82,13 +132,15 @@ class FlatController:
         reference: a :class:`~flatforce.Reference` naming one signal per output row and
             per tracked force row (λ̂).
         gains: :class:`~flatforce.Gains` (Λ0, Λ1 SPD).
-        split: the R̄/R̂ choice; default: the system's ``controlled_forces`` or, when
-            ``"auto"``, the choice at ``q_split`` (or at the first state the controller
-            sees), then frozen (:attr:`split`).
-        singular_tol: reciprocal condition below which a step raises
+        split: the R̄/R̂ choice.  Default: fixed by the system when it can be (rows named in
+            ``controlled_forces``, l = n, or n − l = r); otherwise the automatic choice at
+            ``q_split``, or at the robot's reference posture moved onto φ = 0.  It is fixed
+            here, when the controller is built, so the reference's force rows stay fixed.
+        min_margin: smallest rcond₁ of the two solves; below it a step raises
             :class:`ChartSingularError` / :class:`NonOrthogonalityError`.
+        backend: ``"compiled"`` (default) or ``"numpy"`` (the reference implementation).
 
-    Call ``ctrl(t, q, v)`` → :class:`ControlOutput`.
+    Call ``ctrl(t, q, v)`` [s, nq, nv] → :class:`ControlOutput`.
     """
 
     def __init__(
@@ -98,80 +150,154 @@ class FlatController:
         gains: Gains,
         split: ForceSplit | None = None,
         q_split: np.ndarray | None = None,
-        singular_tol: float = 1e-9,
+        min_margin: float = MIN_MARGIN,
+        backend: str = "compiled",
     ):
+        if backend not in ("compiled", "numpy"):
+            raise DimensionError(f"backend must be 'compiled' or 'numpy', got {backend!r}")
         self.system = system
         self.gains = gains
-        m = system.n - system.r
-        self.lambda0, self.lambda1 = gains.matrices(m)
-        self.singular_tol = float(singular_tol)
-        self._reference_spec = reference
-        self.reference: BoundReference | None = None
-        self.data = system.model.createData()
-        self.split: ForceSplit | None = None
-        if split is not None:
-            self._set_split(split)
-        elif q_split is not None:
-            self._set_split(system.force_split(q_split))
-        elif system.controlled_forces is not None or system.n - system.l in (0, system.r):
-            # the split does not depend on q: fix it (and bind the reference) now; its
-            # rank is checked at every step by the solve's condition number
-            rows = system.constraint_rows
-            if system.controlled_forces is not None:
-                hat = system.controlled_forces
-            else:
-                hat = rows if system.n == system.l else []
-            rhat = tuple(rows.index(h) for h in hat)
-            self._set_split(ForceSplit(tuple(i for i in range(len(rows)) if i not in rhat), rhat, tuple(rows)))
+        self.m = system.n - system.r
+        self.Lambda0, self.Lambda1 = gains.matrices(self.m)
+        self.min_margin = float(min_margin)
+        self.backend = backend
+        self.model = system.model
+        if split is None and q_split is not None:
+            split = system.force_split(q_split)
+        if split is None:
+            split = fixed_split(system)
+        if split is None:
+            from .planning import project_state
 
-    def _set_split(self, split: ForceSplit) -> None:
-        sysm = self.system
-        if len(split.rbar) != sysm.n - sysm.l or len(split.rows) != sysm.r:
-            raise DimensionError(
-                f"force split has {len(split.rbar)} following rows for n - l = {sysm.n - sysm.l}"
-            )
+            q_ref, _ = project_state(system, system.robot.q_reference)
+            split = system.force_split(q_ref)
+        n, r, l = system.n, system.r, system.l
+        if len(split.rbar) != n - l or len(split.rows) != r:
+            raise DimensionError(f"force split has {len(split.rbar)} following rows for n - l = {n - l}")
         self.split = split
-        Jt_sel = np.eye(sysm.r)
-        self._Rbar, self._Rhat = Jt_sel[:, list(split.rbar)], Jt_sel[:, list(split.rhat)]
-        ref = self._reference_spec
+        eye = np.eye(r)
+        self._Rbar, self._Rhat = eye[:, list(split.rbar)], eye[:, list(split.rhat)]
         self.reference = (
-            ref.bind(sysm.output_rows, split.hat_names) if isinstance(ref, Reference) else ref
+            reference.bind(system.output_rows, split.hat_names) if isinstance(reference, Reference) else reference
+        )
+        self._lay, self._nout = out_layout(n, r, l)
+        self._qdd = self._lay["qdd"]
+        self._build()
+
+    # ------------------------------------------------------------------ compiled tables
+    def _build(self) -> None:
+        sysm, split = self.system, self.split
+        n, r, l = sysm.n, sysm.r, sysm.l
+        nb, nh, m = n - l, r - n + l, self.m
+        rows, ext, terms, spar = self.reference.tables
+        P = sysm.actuation.P
+        prefactor = nb == 0 and n > 0
+        lu2, piv2, rc2 = np.zeros((n, n)) if prefactor else np.zeros(0), None, 1.0
+        if prefactor:  # [Jφᵀ R̄  P] = P: factor it once
+            lu2 = np.ascontiguousarray(P.T)
+            iw = np.zeros(4 * n + 8, dtype=np.int32)
+            rc2 = _nb_lu_solve(lu2, np.zeros(n), iw, np.zeros(4 * n + 2))
+            piv2 = iw[4 : 4 + n].copy()
+
+        def extra(pk, nrows):
+            d = pk.dims
+            d[L.D_R], d[L.D_M], d[L.D_L], d[L.D_NB], d[L.D_NH] = r, m, l, nb, nh
+            d[L.D_NSIG], d[L.D_NTERMS], d[L.D_PREF] = len(ext), len(terms), int(prefactor)
+            pk.ints(L.I_SROWS, rows)
+            pk.ints(L.I_SEXT, ext)
+            pk.ints(L.I_STERMS, terms)
+            pk.ints(L.I_RBAR, split.rbar)
+            pk.ints(L.I_RHAT, split.rhat)
+            pk.floats(L.F_SPAR, spar)
+            pk.floats(L.F_REF, np.zeros((3, len(ext))))
+            pk.floats(L.F_L0, self.Lambda0)
+            pk.floats(L.F_L1, self.Lambda1)
+            pk.floats(L.F_PMAT, P)
+            pk.floats(L.F_W1, np.zeros((n, n)))
+            pk.floats(L.F_FW, np.zeros(4 * n + 2))
+            pk.floats(L.F_LU2, lu2)
+            pk.floats(L.F_RC2, [rc2])
+
+        self.evaluator = ev = Evaluator(sysm.robot, sysm.constraints + sysm.outputs, extra=extra)
+        self.data = ev.data
+        if prefactor:
+            ev.iw[3 * n + 8 : 4 * n + 8] = piv2
+        self._ref_view = ev.views[("f", L.F_REF)]
+        self._ref_external = self.reference.external
+
+    # ------------------------------------------------------------------ the step
+    def __call__(self, t: float, q: np.ndarray, v: np.ndarray) -> ControlOutput:
+        if self.backend == "numpy":
+            st = self.system.kinematics(q, v, self.data, backend="numpy")
+            return self.law_numpy(st, self.reference(t))
+        return self.step(t, q, v)
+
+    def step(self, t: float, q: np.ndarray, v: np.ndarray, ref: np.ndarray | None = None) -> ControlOutput:
+        """The compiled step; ``ref`` (3 × rows: value, rate, acceleration of the ψ rows then
+        the λ̂ rows) replaces the reference at t when given (plans sample it once)."""
+        ev = self.evaluator
+        ev.pinocchio_pass(q, v)
+        compiled = not ev.python
+        if not compiled:
+            from .kernels.step import eval_packed
+
+            eval_packed(q, v, ev.Jw, ev.dJw, ev.H, ev.I, ev.F)
+            ev.python_rows(q, v)
+        flags = 1 if compiled else 0
+        if ref is not None:
+            self._ref_view[:] = ref
+        else:
+            flags |= 2
+            for i in self._ref_external:
+                self._ref_view[:, i] = self.reference.signals[i].derivatives(float(t))
+        out = np.empty(self._nout)
+        rc = control_chart(t, q, v, ev.Jw, ev.dJw, ev.H, ev.I, ev.F, ev.iw, out, flags)
+        if rc < self.min_margin:
+            raise self._chart_error(q, rc)
+        a, b = self._qdd
+        tau_dyn = pin.rnea(self.model, self.data, q, v, out[a:b])
+        rs = control_split(tau_dyn, ev.I, ev.F, ev.iw, out)
+        if rs < self.min_margin:
+            raise self._split_error(q, rs)
+        return ControlOutput(out, self._lay)
+
+    def _chart_error(self, q, rc) -> ChartSingularError:
+        return ChartSingularError(
+            f"chart [Jphi; Jpsi] singular at q = {np.round(q, 6).tolist()}: "
+            f"margin (rcond_1) {rc:.3g} < {self.min_margin:g}",
+            rcond=rc,
         )
 
-    def __call__(self, t: float, q: np.ndarray, v: np.ndarray) -> ControlOutput:
-        if self.split is None:
-            self._set_split(self.system.force_split(q))
-        state = self.system.kinematics(q, v, self.data)
-        return self.law(state, self.reference(t))
+    def _split_error(self, q, rs) -> NonOrthogonalityError:
+        return NonOrthogonalityError(
+            f"[Jphi^T Rbar P] singular at q = {np.round(q, 6).tolist()} (following rows "
+            f"{self.split.bar_names}, actuators {self.system.actuation.names}): margin (rcond_1) "
+            f"{rs:.3g} < {self.min_margin:g}",
+            rcond=rs,
+        )
 
-    def law(self, st, ref: ReferenceSample) -> ControlOutput:
-        r"""(2.12) at a :class:`~flatforce.system.ChartState` and a reference sample."""
+    def law_numpy(self, st, ref: ReferenceSample) -> ControlOutput:
+        r"""(2.12) in NumPy at a :class:`~flatforce.system.ChartState` and a reference sample:
+        the compiled step's oracle."""
         sysm = self.system
         e = st.psi - ref.psi
         ed = st.J_psi @ st.v - ref.dpsi
-        xi_dd = np.concatenate([np.zeros(sysm.r), ref.ddpsi - self.lambda1 @ ed - self.lambda0 @ e])
-        qdd, rc_chart = _lu_solve(st.J_chart, xi_dd - st.drift_chart)
-        if rc_chart < self.singular_tol:
-            raise ChartSingularError(
-                f"chart [Jphi; Jpsi] singular at q = {np.round(st.q, 6).tolist()}: "
-                f"reciprocal condition {rc_chart:.3g} < {self.singular_tol:g}",
-                rcond=rc_chart,
-            )
+        xi_dd = np.concatenate([np.zeros(sysm.r), ref.ddpsi - self.Lambda1 @ ed - self.Lambda0 @ e])
+        qdd, rc_chart = lu_solve(st.J_chart, xi_dd - st.drift_chart)
+        if rc_chart < self.min_margin:
+            raise self._chart_error(st.q, rc_chart)
         b = pin.rnea(sysm.model, self.data, st.q, st.v, qdd)
         A = np.hstack([st.J_phi.T @ self._Rbar, sysm.actuation.P])
         rhs = b - st.J_phi.T @ (self._Rhat @ ref.lam)
-        x, rc_split = _lu_solve(A, rhs)
-        if rc_split < self.singular_tol:
-            raise NonOrthogonalityError(
-                f"[Jphi^T Rbar P] singular at q = {np.round(st.q, 6).tolist()} (following rows "
-                f"{self.split.bar_names}, actuators {sysm.actuation.names}): reciprocal condition "
-                f"{rc_split:.3g} < {self.singular_tol:g}",
-                rcond=rc_split,
-            )
+        x, rc_split = lu_solve(A, rhs)
+        if rc_split < self.min_margin:
+            raise self._split_error(st.q, rc_split)
         m_bar = sysm.n - sysm.l
         lam_bar, tau_bar = x[:m_bar], x[m_bar:]
         lam = self._Rbar @ lam_bar + self._Rhat @ ref.lam
-        return ControlOutput(
-            sysm.actuation.P @ tau_bar, tau_bar, lam, lam_bar, np.array(ref.lam), st.psi,
-            np.array(ref.psi), np.array(ref.dpsi), e, ed, qdd, st.phi, rc_chart, rc_split,
+        return ControlOutput.from_parts(
+            sysm.n, sysm.r, sysm.l, tau=sysm.actuation.P @ tau_bar, tau_bar=tau_bar,
+            lambda_expected=lam, lambda_bar=lam_bar, lambda_hat_ref=ref.lam, psi=st.psi,
+            psi_ref=ref.psi, psi_ref_dot=ref.dpsi, psi_ref_ddot=ref.ddpsi, e=e, e_dot=ed,
+            qdd=qdd, phi=st.phi, rcond_chart=rc_chart, rcond_split=rc_split,
         )  # fmt: skip

@@ -80,6 +80,11 @@ class HolonomicFunction:
     def _evaluate(self, model, data, q, v):
         raise NotImplementedError
 
+    def compile(self, frames):
+        """The ops of the compiled evaluator (:mod:`flatforce.evaluator`) for these rows, on the
+        shared frame table; None (the default) evaluates this function with NumPy instead."""
+        return None
+
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.name!r}, rows={self.rows})"
 
@@ -159,6 +164,13 @@ class FramePosition(_AxisRows):
         acc = pin.getFrameClassicalAcceleration(model, data, self.frame_id, LWA).linear
         A = self.axes
         return A @ p - self.target, A @ J, A @ acc
+
+    def compile(self, frames):
+        from .evaluator import Op
+        from .kernels.rows import KIND_POSITION
+
+        return [Op(KIND_POSITION, 0, self.dim, frames.slot(self.frame_id), 0,
+                   np.concatenate([self.axes.ravel(), self.target]))]  # fmt: skip
 
 
 def _rotation(target, name: str) -> np.ndarray:
@@ -249,6 +261,12 @@ class FrameOrientation(HolonomicFunction):
         drift = Jl @ alpha + jlog3_rate(e, Jl @ w, w)
         return e, J, drift
 
+    def compile(self, frames):
+        from .evaluator import Op
+        from .kernels.rows import KIND_ORIENTATION
+
+        return [Op(KIND_ORIENTATION, 0, 3, frames.slot(self.frame_id), 0, self.target.ravel(), ia=0b111)]
+
 
 class FramePlacement(HolonomicFunction):
     r"""Position (3 world axes) and orientation (log3) of a frame: 6 rows.
@@ -287,6 +305,11 @@ class FramePlacement(HolonomicFunction):
         f2, J2, d2 = self._orientation._evaluate(model, data, q, v)
         return np.concatenate([f1, f2]), np.vstack([J1, J2]), np.concatenate([d1, d2])
 
+    def compile(self, frames):
+        ops = self._position.compile(frames) + self._orientation.compile(frames)
+        ops[1].row = 3
+        return ops
+
 
 class FramesCoincide(_AxisRows):
     r"""Two frame origins that coincide (a loop closure, or a foot on a point).
@@ -322,6 +345,13 @@ class FramesCoincide(_AxisRows):
             - pin.getFrameClassicalAcceleration(model, data, self.id_b, LWA).linear
         )
         return A @ p - self.target, A @ J, A @ acc
+
+    def compile(self, frames):
+        from .evaluator import Op
+        from .kernels.rows import KIND_DIFFERENCE
+
+        return [Op(KIND_DIFFERENCE, 0, self.dim, frames.slot(self.id_a), frames.slot(self.id_b),
+                   np.concatenate([self.axes.ravel(), self.target]))]  # fmt: skip
 
 
 def _scalar_joint(robot, joint: str, where: str):
@@ -362,6 +392,12 @@ class JointCoordinate(HolonomicFunction):
         J = np.zeros((1, self.nv))
         J[0, self._j.idx_v] = 1.0
         return np.array([joint_angle(self._j, q) - self.target]), J, np.zeros(1)
+
+    def compile(self, frames):
+        from .evaluator import Op
+        from .kernels.rows import KIND_JOINT
+
+        return [Op(KIND_JOINT, 0, 1, 0, self._j.nq, [self.target], ia=self._j.idx_q, ib=self._j.idx_v)]
 
 
 class ExpressionFunction(HolonomicFunction):

@@ -35,10 +35,10 @@ class Gains:
     The size is fixed when the gains meet a system (:meth:`matrices`).
     """
 
-    def __init__(self, lambda0, lambda1):
-        self.lambda0 = np.asarray(lambda0, dtype=float)
-        self.lambda1 = np.asarray(lambda1, dtype=float)
-        for name, M in (("lambda0", self.lambda0), ("lambda1", self.lambda1)):
+    def __init__(self, Lambda0, Lambda1):
+        self.Lambda0 = np.asarray(Lambda0, dtype=float)
+        self.Lambda1 = np.asarray(Lambda1, dtype=float)
+        for name, M in (("Lambda0", self.Lambda0), ("Lambda1", self.Lambda1)):
             if M.ndim > 2:
                 raise GainsError(f"{name} must be a scalar, a vector or a matrix, got shape {M.shape}")
             if M.ndim == 2:
@@ -69,7 +69,7 @@ class Gains:
     def matrices(self, m: int) -> tuple[np.ndarray, np.ndarray]:
         """(Λ0, Λ1) as m × m SPD matrices."""
         out = []
-        for name, M in (("lambda0", self.lambda0), ("lambda1", self.lambda1)):
+        for name, M in (("Lambda0", self.Lambda0), ("Lambda1", self.Lambda1)):
             if M.ndim == 0:
                 M = M * np.eye(m)
             elif M.ndim == 1:
@@ -82,4 +82,4 @@ class Gains:
         return out[0], out[1]
 
     def __repr__(self) -> str:
-        return f"Gains(lambda0={self.lambda0.tolist()}, lambda1={self.lambda1.tolist()})"
+        return f"Gains(Lambda0={self.Lambda0.tolist()}, Lambda1={self.Lambda1.tolist()})"

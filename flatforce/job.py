@@ -69,7 +69,7 @@ class Job:
         return simulate(
             self.plant, self.controller, self.q0, self.v0, s.duration, s.dt,
             control_period=s.control_period, baumgarte=s.baumgarte, projection=s.projection,
-            max_violation=s.max_violation, min_rcond=s.min_margin, record_every=s.record_every,
+            max_violation=s.max_violation, min_margin=s.min_margin, record_every=s.record_every,
             progress=progress,
         )  # fmt: skip
 

@@ -21,6 +21,7 @@ import numpy as np
 
 from .controller import FlatController
 from .errors import DimensionError, InfeasibleError, SingularityError
+from .linalg import lu_solve
 from .functions import joint_angle
 from .gains import Gains
 from .reference import Reference
@@ -244,51 +245,89 @@ def plan(
 ) -> Plan:
     r"""The flat parametrization of ``reference`` on the time grid ``times``.
 
-    Returns a :class:`Plan`; if a time is singular or infeasible, the plan stops there
+    The reference is evaluated once over the whole grid; per sample, Newton on the
+    manifold from the predictor q ⊕ (q̇ h + ½ q̈ h²), q̇ from the chart, then the compiled
+    control step at e = 0.  If a time is singular or infeasible, the plan stops there
     (``complete = False``, ``message`` names the time and the reason).
     """
     times = np.asarray(times, dtype=float)
     if times.ndim != 1 or times.size == 0 or np.any(np.diff(times) <= 0) or not np.all(np.isfinite(times)):
         raise DimensionError("plan times must be a non-empty increasing 1-D array")
-    ctrl = FlatController(system, reference, Gains.critical(1.0), split=split)
     ref_out = _bind_outputs(system, reference)
-    psi0 = ref_out(times[0]).psi
-    q = solve_configuration(system, psi0, q_guess, branch)
-    if ctrl.split is None:
-        ctrl._set_split(system.force_split(q))
+    q = solve_configuration(system, ref_out(times[0]).psi, q_guess, branch)
+    ctrl = FlatController(system, reference, Gains.critical(1.0), split=split, q_split=None if split else q)
     robot = system.robot
-    rows = {k: [] for k in ("q", "v", "a", "tau", "tau_bar", "lam", "psi", "lamref", "rc", "rs")}
+    n, r = system.n, system.r
+    m = n - r
+    samples = ctrl.reference.sample(times)  # (T, 3, rows): ψ rows, then λ̂ rows
+    ev = ctrl.evaluator
+    lay = ctrl._lay
+    T = times.size
+    out_all = np.zeros((T, ctrl._nout))
+    Q = np.zeros((T, robot.nq))
+    V = np.zeros((T, n))
     complete, message = True, ""
-    v = np.zeros(system.n)
+    v = a = np.zeros(n)
+    zero = np.zeros(n)
+    target = np.zeros(n)
+    k_done = 0
     for k, t in enumerate(times):
-        ref = ctrl.reference(t)
+        S = samples[k]
+        target[r:] = S[0, :m]
         if k > 0:
-            q = robot.integrate(q, v * (t - times[k - 1]))
-            q, res, _ = newton_chart(system, ref.psi, q, tol=tol, data=ctrl.data)
-            if res > 1e3 * tol:
-                complete, message = False, f"t = {t:.6g} s: Newton did not converge (residual {res:.3g})"
-                break
-        st = system.kinematics(q, None, ctrl.data)
-        v = np.linalg.solve(st.J_chart, np.concatenate([np.zeros(system.r), ref.dpsi]))
-        st = system.kinematics(q, v, ctrl.data)
+            h = t - times[k - 1]
+            q = robot.integrate(q, v * h + 0.5 * h * h * a)
+        q, res = _newton_evaluator(robot, ev, q, target, tol, zero)
+        if res > 1e3 * tol:
+            complete, message = False, f"t = {t:.6g} s: Newton did not converge (residual {res:.3g})"
+            break
+        v, rc = lu_solve(ev.J, np.concatenate([np.zeros(r), S[1, :m]]))
         try:
-            out = ctrl.law(st, ref)
+            if rc < ctrl.min_margin:
+                raise ctrl._chart_error(q, rc)
+            out = ctrl.step(t, q, v, S)
         except SingularityError as exc:
             complete, message = False, f"t = {t:.6g} s: {exc}"
             break
-        for key, val in (("q", q), ("v", v), ("a", out.qdd), ("tau", out.tau), ("tau_bar", out.tau_bar),
-                         ("lam", out.lambda_expected), ("psi", ref.psi), ("lamref", ref.lam),
-                         ("rc", out.rcond_chart), ("rs", out.rcond_split)):  # fmt: skip
-            rows[key].append(np.array(val, dtype=float))
-    T = len(rows["q"])
+        out_all[k] = out._buf
+        a = out.qdd
+        Q[k], V[k] = q, v
+        k_done = k + 1
 
-    def arr(key, width):
-        return np.array(rows[key]) if T else np.zeros((0, width))
+    def col(name):
+        lo, hi = lay[name]
+        return out_all[:k_done, lo:hi]
 
     names = {**system.names(), "tracked": ctrl.split.hat_names}
     return Plan(
-        times[:T], arr("q", robot.nq), arr("v", system.n), arr("a", system.n), arr("tau", system.n),
-        arr("tau_bar", system.l), arr("lam", system.r), arr("psi", system.n - system.r),
-        arr("lamref", len(ctrl.split.rhat)), np.array(rows["rc"]), np.array(rows["rs"]),
-        names, complete, message,
+        times[:k_done], Q[:k_done], V[:k_done], col("qdd"), col("tau"), col("tau_bar"),
+        col("lambda_expected"), col("psi_ref"), col("lambda_hat_ref"), col("rcond_chart")[:, 0],
+        col("rcond_split")[:, 0], names, complete, message,
     )  # fmt: skip
+
+
+def _newton_evaluator(robot, ev, q, target, tol, zero, max_iter=30):
+    """Newton on ξ(q) = target with the compiled evaluator; (q, residual norm)."""
+    ev.evaluate(q, zero)
+    err = ev.value - target
+    nrm = np.linalg.norm(err)
+    for _ in range(max_iter):
+        if nrm < tol:
+            break
+        dq, rc = lu_solve(ev.J, -err)
+        if not rc > 1e-12:
+            dq = np.linalg.lstsq(ev.J, -err, rcond=1e-12)[0]
+        step = 1.0
+        while step > 1e-4:
+            q_new = robot.integrate(q, step * dq)
+            ev.evaluate(q_new, zero)
+            err_new = ev.value - target
+            nrm_new = np.linalg.norm(err_new)
+            if nrm_new < nrm:
+                break
+            step *= 0.5
+        else:
+            ev.evaluate(q, zero)  # leave the evaluator at the returned q
+            break
+        q, err, nrm = q_new, err_new, nrm_new
+    return q, nrm

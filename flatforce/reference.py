@@ -16,6 +16,15 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 from .errors import DimensionError, ReferenceSpecError
+from .kernels.signals import (
+    SIG_CONSTANT,
+    SIG_MINIMUM_JERK,
+    SIG_POLYNOMIAL,
+    SIG_PPOLY,
+    SIG_SINE,
+    eval_rows,
+    eval_rows_times,
+)
 
 
 class Signal:
@@ -27,6 +36,12 @@ class Signal:
 
     def __call__(self, t):
         return self.derivatives(t)[0]
+
+    def compile(self):
+        """The terms ``[(kind, params), ...]`` of the compiled reference
+        (:mod:`flatforce.kernels.signals`), or None (the default) to evaluate this signal
+        in Python."""
+        return None
 
     def __add__(self, other) -> Signal:
         return Sum([self, as_signal(other)])
@@ -52,6 +67,9 @@ class Constant(Signal):
         z = np.zeros_like(t)
         return np.stack([z + self.value, z, z])
 
+    def compile(self):
+        return [(SIG_CONSTANT, [self.value])]
+
     def __repr__(self):
         return f"Constant({self.value})"
 
@@ -72,6 +90,9 @@ class Sine(Signal):
         a = self.amplitude
         return np.stack([self.offset + a * s, a * w * c, -a * w * w * s])
 
+    def compile(self):
+        return [(SIG_SINE, [self.amplitude, self.frequency, self.offset, self.phase])]
+
     def __repr__(self):
         return f"Sine(amplitude={self.amplitude}, frequency={self.frequency}, offset={self.offset}, phase={self.phase})"
 
@@ -88,6 +109,10 @@ class Polynomial(Signal):
     def derivatives(self, t):
         t = np.asarray(t, dtype=float)
         return np.stack([self.poly(t), self.poly.deriv(1)(t), self.poly.deriv(2)(t)])
+
+    def compile(self):
+        c = self.poly.coef
+        return [(SIG_POLYNOMIAL, [c.size, *c])]
 
 
 class MinimumJerk(Signal):
@@ -115,6 +140,9 @@ class MinimumJerk(Signal):
         ddp = d * (60 * s - 180 * s**2 + 120 * s**3) / T**2 * inside
         return np.stack([p, dp, ddp])
 
+    def compile(self):
+        return [(SIG_MINIMUM_JERK, [self.start, self.end, self.duration, self.t0])]
+
 
 class Spline(Signal):
     r"""Cubic spline through waypoints (tᵢ, rᵢ) (scipy ``CubicSpline``).
@@ -141,6 +169,10 @@ class Spline(Signal):
         inside = (t >= self.t_range[0]) & (t <= self.t_range[1])
         return np.stack([self.spline(tc), self.spline(tc, 1) * inside, self.spline(tc, 2) * inside])
 
+    def compile(self):
+        x, c = self.spline.x, self.spline.c  # PPoly: c[k, i] multiplies (t − x_i)^(3 − k)
+        return [(SIG_PPOLY, [c.shape[1], *x, *c.ravel()])]
+
 
 class Sum(Signal):
     """r(t) = Σ rᵢ(t)."""
@@ -152,6 +184,15 @@ class Sum(Signal):
 
     def derivatives(self, t):
         return sum(s.derivatives(t) for s in self.terms)
+
+    def compile(self):
+        out = []
+        for s in self.terms:
+            c = s.compile()
+            if c is None:
+                return None
+            out += c
+        return out
 
 
 def as_signal(x) -> Signal:
@@ -165,7 +206,7 @@ def as_signal(x) -> Signal:
 
 @dataclass
 class ReferenceSample:
-    r"""ζ and its derivatives at time(s) t: ψ_ref, ψ̇_ref, ψ̈_ref, λ̂_ref, dλ̂_ref/dt.
+    r"""ζ and its derivatives at time(s) t: ψ_ref, ψ̇_ref, ψ̈_ref and λ̂_ref.
 
     For a scalar t each is a vector (rows); for an array of T times each is (T, rows).
     """
@@ -175,7 +216,6 @@ class ReferenceSample:
     dpsi: np.ndarray
     ddpsi: np.ndarray
     lam: np.ndarray
-    dlam: np.ndarray
 
 
 class Reference:
@@ -210,21 +250,64 @@ class Reference:
         return BoundReference([self.outputs[r] for r in output_rows], [self.forces[r] for r in force_rows])
 
 
+def compile_signals(signals: Sequence[Signal]):
+    """Tables of the compiled reference: (rows (k + 1), ext (k), terms (t × 2), params);
+    ``ext[i]`` marks a row whose signal does not compile (evaluated in Python)."""
+    rows, ext, terms, pars = [0], [], [], []
+    off = 0
+    for sig in signals:
+        c = sig.compile()
+        ext.append(c is None)
+        for kind, par in c or []:
+            par = np.asarray(par, dtype=float).ravel()
+            terms.append((kind, off))
+            pars.append(par)
+            off += par.size
+        rows.append(len(terms))
+    return (np.array(rows, dtype=np.int64), np.array(ext, dtype=np.int64),
+            np.array(terms, dtype=np.int64).reshape(-1, 2),
+            np.concatenate(pars) if pars else np.zeros(0))  # fmt: skip
+
+
 class BoundReference:
-    """A :class:`Reference` with signals in the system's row order."""
+    """A :class:`Reference` with signals in the system's row order: ψ rows, then λ̂ rows.
+
+    ``ref(t)`` for a scalar t evaluates every compiled row in one kernel call; for an
+    array of times, one call over the whole grid.  Rows whose signal is a user's own
+    Python :class:`Signal` are evaluated by its ``derivatives``.
+    """
 
     def __init__(self, psi: Sequence[Signal], lam: Sequence[Signal]):
         self.psi, self.lam = list(psi), list(lam)
+        self.signals = self.psi + self.lam
+        self.tables = compile_signals(self.signals)
+        self.external = [i for i, e in enumerate(self.tables[1]) if e]
+
+    def fill(self, t: float, out: np.ndarray) -> None:
+        """out (3, rows) = (value, rate, acceleration) of every row at the scalar time t [s]."""
+        rows, ext, terms, par = self.tables
+        eval_rows(t, rows, ext, terms, par, out)
+        for i in self.external:
+            out[:, i] = self.signals[i].derivatives(float(t))
+
+    def sample(self, t) -> np.ndarray:
+        """(3, rows) at a scalar t, or (T, 3, rows) at an array of times."""
+        t_arr = np.asarray(t, dtype=float)
+        k = len(self.signals)
+        if t_arr.ndim == 0:
+            out = np.zeros((3, k))
+            self.fill(float(t_arr), out)
+            return out
+        flat = t_arr.ravel()
+        out = np.zeros((flat.size, 3, k))
+        rows, ext, terms, par = self.tables
+        eval_rows_times(flat, rows, ext, terms, par, out)
+        for i in self.external:
+            out[:, :, i] = self.signals[i].derivatives(flat).T
+        return out.reshape(*t_arr.shape, 3, k)
 
     def __call__(self, t) -> ReferenceSample:
-        t_arr = np.asarray(t, dtype=float)
-        shape = t_arr.shape
-
-        def stack(signals):
-            if not signals:
-                return np.zeros((3, *shape, 0))
-            return np.stack([s.derivatives(t_arr) for s in signals], axis=-1)
-
-        P = stack(self.psi)
-        L = stack(self.lam)
-        return ReferenceSample(t, P[0], P[1], P[2], L[0], L[1])
+        S = self.sample(t)
+        m = len(self.psi)
+        P, L = S[..., :m], S[..., m:]
+        return ReferenceSample(t, P[..., 0, :], P[..., 1, :], P[..., 2, :], L[..., 0, :])

@@ -1,19 +1,8 @@
 r"""Constrained-dynamics simulation of a plant driven by a controller.
 
-The plant (a :class:`~flatforce.ConstrainedSystem`, possibly different from the
-controller's: mass errors, constraint offsets) obeys
-
-.. math::
-    M(q)\,\ddot q + H(q, \dot q) = J_\phi^\top \lambda + \tau, \qquad
-    \ddot\phi = J_\phi \ddot q + \dot J_\phi \dot q = -2\omega_b \dot\phi - \omega_b^2 \phi,
-
-the second line being Baumgarte drift control (ω_b [rad/s]; ``baumgarte=0`` keeps the
-plain index-1 form φ̈ = 0).  Each evaluation solves the KKT system
-
-    [M  Jφᵀ] [ q̈]   [τ − H]
-    [Jφ  0 ] [−λ] = [γ    ]   (M from CRBA, H from RNEA, LU with a condition check),
-
-and the state advances by classical RK4 on the manifold (Runge–Kutta–Munthe-Kaas: the
+The plant (:class:`~flatforce.plant.Plant`, a :class:`~flatforce.ConstrainedSystem`
+possibly different from the controller's: mass errors, constraint offsets) gives q̈ and λ
+by a KKT solve with Baumgarte drift control, and the state advances by classical RK4 on the manifold (Runge–Kutta–Munthe-Kaas: the
 configuration moves by ``pin.integrate`` and, on Lie groups, stage velocities are mapped
 through the inverse of ``pin.dIntegrate``).  The control is evaluated at every RK4
 stage, or held (zero-order hold) over ``control_period``.  An optional projection after
@@ -32,14 +21,15 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from .controller import _lu_solve
-from .planning import project_state
 from .errors import (
-    ChartSingularError,
     DimensionError,
+    FlatforceError,
     NonOrthogonalityError,
     SingularityError,
 )
+from .margins import MIN_MARGIN
+from .plant import Plant, PlantState
+from .planning import project_state
 
 STOP_COMPLETED = "completed"
 STOP_CHART = "singular_chart"
@@ -119,32 +109,119 @@ class SimulationResult:
         }  # fmt: skip
 
 
-class _Plant:
-    """Constrained forward dynamics of a system (KKT per evaluation)."""
 
-    def __init__(self, system, baumgarte: float):
-        self.system = system
-        self.model = system.model
-        self.data = system.model.createData()
-        self.wb = float(baumgarte)
-        n, r = system.n, system.r
-        self.K = np.zeros((n + r, n + r))
+class _Stop(Exception):
+    def __init__(self, reason: str, message: str):
+        self.reason, self.message = reason, message
+        super().__init__(message)
 
-    def accel(self, q, v, tau):
-        """(q̈, λ, φ, ψ, kkt rcond)."""
-        sysm = self.system
-        st = sysm.kinematics(q, v, self.data)
-        M = pin.crba(self.model, self.data, q)
-        M = np.triu(M) + np.triu(M, 1).T
-        h = pin.nonLinearEffects(self.model, self.data, q, v)
-        n = sysm.n
-        K = self.K
-        K[:n, :n] = M
-        K[:n, n:] = st.J_phi.T
-        K[n:, :n] = st.J_phi
-        gamma = -st.drift_phi - 2 * self.wb * (st.J_phi @ v) - self.wb**2 * st.phi
-        x, rc = _lu_solve(K, np.concatenate([tau - h, gamma]))
-        return x[:n], -x[n:], st, rc
+
+class StopPolicy:
+    """When a run stops early, and why: a margin of the law below ``min_margin``, a singular
+    KKT matrix, max |φ| above ``max_violation`` [m or rad], a non-finite state."""
+
+    def __init__(self, min_margin: float = MIN_MARGIN, max_violation: float = 1e-3, min_kkt: float = 1e-14):
+        self.min_margin, self.max_violation, self.min_kkt = float(min_margin), float(max_violation), min_kkt
+
+    def kkt(self, t: float, rc: float) -> None:
+        if rc < self.min_kkt:
+            raise _Stop(STOP_KKT, f"t = {t:.6g} s: KKT matrix singular (rcond {rc:.3g}): constraint rows dependent")
+
+    def sample(self, t: float, out, phi: np.ndarray) -> None:
+        rc_c, rc_s = out.rcond_chart, out.rcond_split
+        if rc_c < self.min_margin:
+            raise _Stop(STOP_CHART, f"t = {t:.6g} s: chart [Jphi; Jpsi] margin {rc_c:.3g} < {self.min_margin:g}")
+        if rc_s < self.min_margin:
+            raise _Stop(STOP_NONORTH, f"t = {t:.6g} s: [Jphi^T Rbar P] margin {rc_s:.3g} < {self.min_margin:g} (non-orthogonality)")
+        worst = np.abs(phi).max(initial=0.0)
+        if worst > self.max_violation:
+            raise _Stop(STOP_VIOLATION, f"t = {t:.6g} s: max |phi| = {worst:.3g} > {self.max_violation:g}")
+
+    def state(self, t: float, q: np.ndarray, v: np.ndarray) -> None:
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+            raise _Stop(STOP_NAN, f"t = {t:.6g} s: state became non-finite")
+
+
+class Recorder:
+    """Preallocated arrays of a run, one row per recorded sample."""
+
+    def __init__(self, plant: Plant, controller, samples: int, held: bool = False):
+        sysm, T = plant.system, samples
+        m = sysm.n - sysm.r
+        self.plant = plant
+        # with the plant's own model and a fresh control at every sample, ψ and ė come with it
+        self.same_model = controller.system is sysm and not held
+        self.rhat = list(controller.split.rhat)
+        self.k = 0
+        self.arrays = {
+            "t": np.zeros(T), "q": np.zeros((T, sysm.robot.nq)), "v": np.zeros((T, sysm.n)),
+            "tau": np.zeros((T, sysm.n)), "tau_bar": np.zeros((T, sysm.l)),
+            "lam": np.zeros((T, sysm.r)), "lambda_expected": np.zeros((T, controller.system.r)),
+            "lambda_hat_ref": np.zeros((T, len(self.rhat))),
+            "psi": np.zeros((T, m)), "psi_ref": np.zeros((T, m)), "e_dot": np.zeros((T, m)),
+            "phi": np.zeros((T, sysm.r)), "rcond_chart": np.zeros(T), "rcond_split": np.zeros(T),
+        }  # fmt: skip
+
+    def record(self, t, q, v, out, ps: PlantState) -> None:
+        a, i = self.arrays, self.k
+        a["t"][i], a["q"][i], a["v"][i] = t, q, v
+        a["tau"][i], a["tau_bar"][i] = out.tau, out.tau_bar
+        a["lam"][i], a["lambda_expected"][i] = ps.lam, out.lambda_expected
+        a["lambda_hat_ref"][i] = out.lambda_hat_ref
+        if self.same_model:
+            a["psi"][i], a["e_dot"][i] = out.psi, out.e_dot
+        else:
+            psi, psi_dot = self.plant.outputs(q, v)
+            a["psi"][i], a["e_dot"][i] = psi, psi_dot - out.psi_ref_dot
+        a["psi_ref"][i] = out.psi_ref
+        a["phi"][i] = ps.phi
+        a["rcond_chart"][i], a["rcond_split"][i] = out.rcond_chart, out.rcond_split
+        self.k += 1
+
+    def result(self, names, stop, message, wall, dt) -> SimulationResult:
+        n = self.k
+        res = {key: val[:n] for key, val in self.arrays.items()}
+        res["lambda_hat"] = res["lam"][:, self.rhat]
+        res["e"] = res["psi"] - res["psi_ref"]
+        return SimulationResult(**res, names=names, stop_reason=stop, message=message, wall_time=wall, dt=dt)
+
+
+class RK4:
+    r"""Classical RK4 on the manifold (Runge–Kutta–Munthe-Kaas): stage configurations
+    q ⊕ δ by ``pin.integrate``; on Lie groups the stage velocity is mapped to δ̇ through
+    the inverse of ``pin.dIntegrate`` (identity for Euclidean robots, where q ⊕ δ = q + δ)."""
+
+    def __init__(self, robot):
+        self.robot = robot
+        self.model = robot.model
+        self.euclidean = robot.is_euclidean
+
+    def integrate(self, q, delta):
+        return q + delta if self.euclidean else pin.integrate(self.model, q, delta)
+
+    def rate(self, q, delta, vs):
+        """δ̇ for the stage velocity vs at q ⊕ δ."""
+        if self.euclidean:
+            return vs
+        D = pin.dIntegrate(self.model, q, delta, pin.ArgumentPosition.ARG1)
+        return np.linalg.solve(D, vs)
+
+    def step(self, f, t, q, v, a1, dt):
+        """(q, v) after one step; f(ts, qs, vs) → q̈ at a stage; a1 = q̈ at (t, q, v)."""
+        h = 0.5 * dt
+        k1d, k1v = v, a1
+        v2 = v + h * k1v
+        d2 = h * k1d
+        k2d, k2v = self.rate(q, d2, v2), f(t + h, self.integrate(q, d2), v2)
+        v3 = v + h * k2v
+        d3 = h * k2d
+        k3d, k3v = self.rate(q, d3, v3), f(t + h, self.integrate(q, d3), v3)
+        v4 = v + dt * k3v
+        d4 = dt * k3d
+        k4d, k4v = self.rate(q, d4, v4), f(t + dt, self.integrate(q, d4), v4)
+        q_new = self.integrate(q, dt / 6 * (k1d + 2 * k2d + 2 * k3d + k4d))
+        v_new = v + dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+        return q_new, v_new
 
 
 def simulate(
@@ -158,23 +235,25 @@ def simulate(
     baumgarte: float = 10.0,
     projection: bool = False,
     max_violation: float = 1e-3,
-    min_rcond: float = 1e-7,
+    min_margin: float = MIN_MARGIN,
     record_every: int = 1,
     t0: float = 0.0,
     progress: bool = False,
 ) -> SimulationResult:
-    r"""Simulate the constrained plant ``system`` under ``controller`` (a
-    :class:`~flatforce.FlatController`, or any callable ``(t, q, v)`` returning an object
-    with ``tau``) from (q0, v0) for ``duration`` [s] with step ``dt`` [s].
+    r"""Simulate the constrained plant ``system`` under ``controller`` from (q0, v0) for
+    ``duration`` [s] with step ``dt`` [s].
 
     Args:
+        controller: a :class:`~flatforce.controller.Controller` (``system``, ``split`` and
+            ``ctrl(t, q, v)`` → :class:`~flatforce.ControlOutput`), e.g. a
+            :class:`~flatforce.FlatController`.
         control_period: zero-order hold period [s] (a multiple of dt); None evaluates the
             control at every RK4 stage (continuous-time control).
         baumgarte: drift-control frequency ω_b [rad/s] (0: none).
         projection: project onto φ = 0, Jφ q̇ = 0 after each step.
         max_violation: stop when max |φ| exceeds this [m or rad].
-        min_rcond: stop when the controller's reciprocal condition of the chart or of
-            [Jφᵀ R̄  P] falls below this (the singularity margin), before torques blow up.
+        min_margin: stop when a margin of the law (rcond₁ of the chart or of [Jφᵀ R̄  P],
+            :mod:`flatforce.margins`) falls below this, before torques blow up.
         record_every: keep every k-th step.
         progress: show a progress bar on stderr.
     """
@@ -182,6 +261,12 @@ def simulate(
     q = np.array(q0, dtype=float)
     v = np.array(v0, dtype=float)
     system.check_state(q, v)
+    for attr in ("system", "split"):
+        if not hasattr(controller, attr) or not callable(controller):
+            raise FlatforceError(
+                f"controller must have .system, .split and be callable as ctrl(t, q, v) (the Controller "
+                f"protocol); a {type(controller).__name__} has no {attr!r}"
+            )
     for name, val in (("duration", duration), ("dt", dt)):
         if not np.isfinite(val) or val <= 0:
             raise DimensionError(f"{name} must be a positive finite number [s], got {val}")
@@ -194,40 +279,22 @@ def simulate(
         if hold < 1 or abs(hold * dt - control_period) > 1e-9 * control_period:
             raise DimensionError(f"control_period {control_period} s must be a multiple of dt = {dt} s")
     record_every = max(1, int(record_every))
-    plant = _Plant(system, baumgarte)
-    euclid = robot.is_euclidean
-    sysc = getattr(controller, "system", system)
-    names = system.names()
-
-    T = steps // record_every + 1
-    rec = {
-        "t": np.zeros(T), "q": np.zeros((T, robot.nq)), "v": np.zeros((T, system.n)),
-        "tau": np.zeros((T, system.n)), "tau_bar": np.zeros((T, system.l)),
-        "lam": np.zeros((T, system.r)), "lambda_expected": np.zeros((T, sysc.r)),
-        "psi": np.zeros((T, system.n - system.r)), "psi_ref": np.zeros((T, system.n - system.r)),
-        "e_dot": np.zeros((T, system.n - system.r)), "phi": np.zeros((T, system.r)),
-        "rcond_chart": np.zeros(T), "rcond_split": np.zeros(T),
-        "lambda_hat_ref": None,
-    }  # fmt: skip
-    rhat = None
-    k_rec = 0
+    plant = Plant(system, baumgarte)
+    rk4 = RK4(robot)
+    policy = StopPolicy(min_margin, max_violation)
+    rec = Recorder(plant, controller, steps // record_every + 1, held=bool(hold))
+    names = {**system.names(), "tracked": [system.constraint_rows[i] for i in controller.split.rhat]}
     stop, message = STOP_COMPLETED, ""
-    held = None
+    tau_held = None
 
-    def f(t, qs, vs, tau):
-        a, lam, st, rc = plant.accel(qs, vs, tau)
-        if rc < 1e-14:
-            raise _Stop(STOP_KKT, f"t = {t:.6g} s: KKT matrix singular (rcond {rc:.3g}): constraint rows dependent")
-        return a, lam, st
+    stage = [t0, q, v]  # the last stage state, to tell a NaN from a singularity
 
-    def stage(q_base, tau_held, delta, vs, ts):
-        """One RK4 stage at q_base ⊕ delta: (δ̇ = dIntegrate⁻¹ v, q̈)."""
-        qs = robot.integrate(q_base, delta)
-        tau_s = tau_held if hold else controller(ts, qs, vs).tau
-        a, _, _ = f(ts, qs, vs, tau_s)
-        if euclid:
-            return vs, a
-        return np.linalg.solve(pin.dIntegrate(robot.model, q_base, delta, pin.ArgumentPosition.ARG1), vs), a
+    def accel(ts, qs, vs):
+        stage[0], stage[1], stage[2] = ts, qs, vs
+        tau = tau_held if hold else controller(ts, qs, vs).tau
+        ps = plant.accel(qs, vs, tau)
+        policy.kkt(ts, ps.rcond)
+        return ps.qdd
 
     bar = None
     if progress:
@@ -239,78 +306,35 @@ def simulate(
     try:
         for k in range(steps + 1):
             t = t0 + k * dt
-            if hold == 0 or k % hold == 0 or held is None:
+            if hold == 0 or k % hold == 0:
                 out = controller(t, q, v)
-                held = out
-            else:
-                out = held
-            tau = out.tau
-            a1, lam1, st1 = f(t, q, v, tau)
+                tau_held = out.tau
+            ps = plant.accel(q, v, out.tau)
+            policy.kkt(t, ps.rcond)
             if k % record_every == 0:
-                if rhat is None:
-                    split = getattr(controller, "split", None)
-                    rhat = list(split.rhat) if split is not None else []
-                    rec["lambda_hat_ref"] = np.zeros((T, len(rhat)))
-                    names["tracked"] = [system.constraint_rows[i] for i in rhat]
-                i = k_rec
-                rec["t"][i], rec["q"][i], rec["v"][i] = t, q, v
-                rec["tau"][i], rec["tau_bar"][i] = tau, out.tau_bar
-                rec["lam"][i], rec["lambda_expected"][i] = lam1, out.lambda_expected
-                rec["lambda_hat_ref"][i] = out.lambda_hat_ref
-                rec["psi"][i], rec["psi_ref"][i] = st1.psi, out.psi_ref
-                rec["e_dot"][i] = st1.J_psi @ v - out.psi_ref_dot
-                rec["phi"][i] = st1.phi
-                rec["rcond_chart"][i], rec["rcond_split"][i] = out.rcond_chart, out.rcond_split
-                k_rec += 1
-            rc_c, rc_s = getattr(out, "rcond_chart", 1.0), getattr(out, "rcond_split", 1.0)
-            if rc_c < min_rcond:
-                raise _Stop(STOP_CHART, f"t = {t:.6g} s: chart [Jphi; Jpsi] margin {rc_c:.3g} < {min_rcond:g}")
-            if rc_s < min_rcond:
-                raise _Stop(STOP_NONORTH, f"t = {t:.6g} s: [Jphi^T Rbar P] margin {rc_s:.3g} < {min_rcond:g} (non-orthogonality)")
-            if np.abs(st1.phi).max(initial=0.0) > max_violation:
-                raise _Stop(STOP_VIOLATION, f"t = {t:.6g} s: max |phi| = {np.abs(st1.phi).max():.3g} > {max_violation:g}")
+                rec.record(t, q, v, out, ps)
+            policy.sample(t, out, ps.phi)
             if k == steps:
                 break
-            # ---- RK4 (Munthe-Kaas) step
-            k1d, k1v = v, a1
-            k2d, k2v = stage(q, tau, 0.5 * dt * k1d, v + 0.5 * dt * k1v, t + 0.5 * dt)
-            k3d, k3v = stage(q, tau, 0.5 * dt * k2d, v + 0.5 * dt * k2v, t + 0.5 * dt)
-            k4d, k4v = stage(q, tau, dt * k3d, v + dt * k3v, t + dt)
-            q_new = robot.integrate(q, dt / 6 * (k1d + 2 * k2d + 2 * k3d + k4d))
-            v_new = v + dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
-            if not (np.all(np.isfinite(q_new)) and np.all(np.isfinite(v_new))):
-                raise _Stop(STOP_NAN, f"t = {t + dt:.6g} s: state became non-finite")
+            q, v = rk4.step(accel, t, q, v, ps.qdd, dt)
+            policy.state(t + dt, q, v)
             if projection:
-                q_new, v_new = project_state(system, q_new, v_new)
-            q, v = q_new, v_new
+                q, v = project_state(system, q, v)
             if bar is not None and k % 200 == 0:
                 bar.update(200 if k else 1)
     except _Stop as s:
         stop, message = s.reason, s.message
-    except ChartSingularError as exc:
-        stop, message = STOP_CHART, f"t = {t:.6g} s: {exc}"
-    except NonOrthogonalityError as exc:
-        stop, message = STOP_NONORTH, f"t = {t:.6g} s: {exc}"
     except SingularityError as exc:
-        stop, message = STOP_CHART, f"t = {t:.6g} s: {exc}"
+        if not (np.all(np.isfinite(stage[1])) and np.all(np.isfinite(stage[2]))):
+            stop, message = STOP_NAN, f"t = {stage[0]:.6g} s: state became non-finite"
+        elif isinstance(exc, NonOrthogonalityError):
+            stop, message = STOP_NONORTH, f"t = {t:.6g} s: {exc}"
+        else:
+            stop, message = STOP_CHART, f"t = {t:.6g} s: {exc}"
     except KeyboardInterrupt:
         stop, message = STOP_INTERRUPTED, f"t = {t:.6g} s: interrupted"
     finally:
         if bar is not None:
             bar.close()
     wall = _time.perf_counter() - wall
-    n = k_rec
-    if rec["lambda_hat_ref"] is None:
-        rec["lambda_hat_ref"] = np.zeros((T, 0))
-        names.setdefault("tracked", [])
-        rhat = []
-    res = {key: val[:n] for key, val in rec.items()}
-    res["lambda_hat"] = res["lam"][:, rhat]
-    res["e"] = res["psi"] - res["psi_ref"]
-    return SimulationResult(**res, names=names, stop_reason=stop, message=message, wall_time=wall, dt=dt)
-
-
-class _Stop(Exception):
-    def __init__(self, reason: str, message: str):
-        self.reason, self.message = reason, message
-        super().__init__(message)
+    return rec.result(names, stop, message, wall, dt)

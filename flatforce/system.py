@@ -136,6 +136,7 @@ class ConstrainedSystem:
                     f"r - n + l = {r} - {n} + {l} = {r - n + l} force rows can be tracked"
                 )
         self.data = robot.model.createData()
+        self._evaluator = None
 
     # ---------------------------------------------------------------- sizes
     @property
@@ -180,11 +181,31 @@ class ConstrainedSystem:
             if v.shape != (self.n,) or not np.all(np.isfinite(v)):
                 raise DimensionError(f"v must be {self.n} finite numbers, got shape {v.shape}")
 
-    def kinematics(self, q: np.ndarray, v: np.ndarray | None = None, data: pin.Data | None = None) -> ChartState:
-        """φ, ψ, their Jacobians and drifts from one kinematics pass at (q, v)."""
-        data = self.data if data is None else data
+    @property
+    def evaluator(self):
+        """The compiled evaluator of all rows (φ then ψ), built on first use."""
+        if self._evaluator is None:
+            from .evaluator import Evaluator
+
+            self._evaluator = Evaluator(self.robot, self.constraints + self.outputs)
+        return self._evaluator
+
+    def kinematics(
+        self, q: np.ndarray, v: np.ndarray | None = None, data: pin.Data | None = None, backend: str = "compiled"
+    ) -> ChartState:
+        """φ, ψ, their Jacobians and drifts from one kinematics pass at (q, v).
+
+        ``backend="numpy"`` evaluates every function with its own NumPy code (the compiled
+        evaluator's oracle) on ``data``."""
         q = np.asarray(q, dtype=float)
         v = np.zeros(self.n) if v is None else np.asarray(v, dtype=float)
+        r = self.r
+        if backend == "compiled":
+            ev = self.evaluator
+            ev.evaluate(q, v)
+            val, J, d = ev.value.copy(), ev.J.copy(), ev.drift.copy()
+            return ChartState(q, v, val[:r], J[:r], d[:r], val[r:], J[r:], d[r:])
+        data = self.data if data is None else data
         model = self.robot.model
         kinematics_pass(model, data, q, v)
         phi, Jp, dp = evaluate_all(self.constraints, model, data, q, v, self.n)

@@ -130,7 +130,7 @@ def test_simulation_stops_cleanly_at_the_non_orthogonal_set(arm_under_system):
     ref = ff.Reference({"x": ff.MinimumJerk(0.3, 1.1, duration=3.0)})
     q0, v0 = ff.initial_state(arm_under_system, ref, branch={"joint2": "negative"})
     ctrl = ff.FlatController(arm_under_system, ref, ff.Gains.critical(OMEGA))
-    res = ff.simulate(arm_under_system, ctrl, q0, v0, duration=4.0, dt=1e-3, min_rcond=1e-2)
+    res = ff.simulate(arm_under_system, ctrl, q0, v0, duration=4.0, dt=1e-3, min_margin=1e-2)
     assert res.stop_reason == "non_orthogonal", res.message
     assert 0.5 < res.t[-1] < 4.0 and res.t.size > 100  # kept what it recorded
     assert np.all(np.isfinite(res.tau))
@@ -142,7 +142,7 @@ def test_simulation_stops_cleanly_at_the_chart_singularity(arm_full_system):
     ref = ff.Reference({"x": ff.MinimumJerk(0.3, 1.7, duration=3.0)}, {"line": 5.0})
     q0, v0 = ff.initial_state(arm_full_system, ref, branch={"joint2": "positive"})
     ctrl = ff.FlatController(arm_full_system, ref, ff.Gains.critical(OMEGA))
-    res = ff.simulate(arm_full_system, ctrl, q0, v0, duration=4.0, dt=1e-3, min_rcond=1e-2)
+    res = ff.simulate(arm_full_system, ctrl, q0, v0, duration=4.0, dt=1e-3, min_margin=1e-2)
     assert res.stop_reason == "singular_chart", res.message
     assert abs(res.q[-1, 1]) < 0.1 and res.t.size > 100  # near θ2 = 0
     assert res.rcond_chart[-1] < 1e-2 <= res.rcond_chart[:-1].min()

@@ -41,7 +41,7 @@ def check_against_plant(system, ctrl, q, v, t):
     a, lam = independent_forward_dynamics(system.robot, q, v, out.tau, st.J_phi, -st.drift_phi)
     # chart acceleration reached: φ̈ = 0 and ψ̈ = ψ̈_ref − Λ1 ė − Λ0 e
     ref = ctrl.reference(t)
-    want_psi_dd = ref.ddpsi - ctrl.lambda1 @ out.error_rate - ctrl.lambda0 @ out.error
+    want_psi_dd = ref.ddpsi - ctrl.Lambda1 @ out.e_dot - ctrl.Lambda0 @ out.e
     phi_dd = st.J_phi @ a + st.drift_phi
     psi_dd = st.J_psi @ a + st.drift_psi
     scale = max(1.0, np.abs(want_psi_dd).max(initial=0.0))
@@ -89,7 +89,7 @@ def test_ur5_tool_on_plane(ur5, passive):
         ctrl = ff.FlatController(sysm, ref, ff.Gains.from_frequency([3, 4, 5, 6, 7], 0.8))
         assert ctrl.split.hat_names == forces
         out, lam = check_against_plant(sysm, ctrl, q, v, t=rng.uniform(0, 2))
-        assert np.abs(out.error).max() > 1e-3  # a real tracking error is being corrected
+        assert np.abs(out.e).max() > 1e-3  # a real tracking error is being corrected
         checked += 1
     assert checked >= 3
 

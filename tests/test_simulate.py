@@ -99,10 +99,10 @@ def test_stop_on_nan(arm_full_system):
     def bad_controller(t, q, v):
         out = ctrl(t, q, v)
         if t > 0.1:
-            out.tau = out.tau * np.nan
+            out.tau[:] = np.nan
         return out
 
-    bad_controller.split = ctrl.split
+    bad_controller.system, bad_controller.split = ctrl.system, ctrl.split  # the Controller protocol
     res = ff.simulate(arm_full_system, bad_controller, q0, v0, duration=1.0, dt=1e-3)
     assert res.stop_reason == "nan"
     assert 0.09 < res.t[-1] < 0.11 and np.all(np.isfinite(res.q))

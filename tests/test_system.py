@@ -108,9 +108,9 @@ def test_general_actuation_matrix(arm):
 @pytest.mark.parametrize(
     "make, match",
     [
-        (lambda: ff.Gains(np.array([[1.0, 2.0], [2.0, 1.0]]), np.eye(2)), "lambda0 is not positive definite: smallest eigenvalue -1"),
-        (lambda: ff.Gains(np.eye(2), np.array([[1.0, 0.5], [0.0, 1.0]])), "lambda1 is not symmetric"),
-        (lambda: ff.Gains(-1.0, 1.0), "lambda0 must be positive"),
+        (lambda: ff.Gains(np.array([[1.0, 2.0], [2.0, 1.0]]), np.eye(2)), "Lambda0 is not positive definite: smallest eigenvalue -1"),
+        (lambda: ff.Gains(np.eye(2), np.array([[1.0, 0.5], [0.0, 1.0]])), "Lambda1 is not symmetric"),
+        (lambda: ff.Gains(-1.0, 1.0), "Lambda0 must be positive"),
         (lambda: ff.Gains.from_frequency(0.0), "natural_frequency must be > 0"),
         (lambda: ff.Gains.from_frequency(5.0, -1.0), "damping_ratio must be > 0"),
     ],

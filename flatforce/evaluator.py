@@ -1,0 +1,175 @@
+r"""The fused evaluator of a list of holonomic functions: f(q), J and J̇v of all their rows
+from one Pinocchio pass, written into preallocated buffers.
+
+Each function kind says how it compiles (:meth:`HolonomicFunction.compile`): into ops of
+:mod:`flatforce.kernels.rows` on a shared table of frames, each frame's placement,
+Jacobian and classical acceleration computed once per evaluation however many rows read
+it.  A function that cannot compile (a user's own Python subclass, an expression) is
+evaluated by its NumPy ``evaluate`` after :func:`~flatforce.functions.kinematics_pass`,
+into the same buffers — the two paths agree to rounding (tests/test_compiled.py).
+
+Per evaluation: ``computeJointJacobiansTimeVariation`` (placements, J_w, J̇_w), one
+placement read per distinct parent joint, one kernel call.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from .kernels import layout as L
+from .kernels.rows import OP_INTS
+from .kernels.step import eval_packed
+
+
+class FrameTable:
+    """Frames read by compiled rows: one slot per frame, one placement per parent joint."""
+
+    def __init__(self, model: pin.Model):
+        self.model = model
+        self.frames: list[int] = []
+        self.joints: list[int] = []  # distinct parent joints (0 = the world, never fetched)
+
+    def slot(self, frame_id: int) -> int:
+        """The slot of a frame (added on first use)."""
+        if frame_id not in self.frames:
+            self.frames.append(frame_id)
+            j = int(self.model.frames[frame_id].parentJoint)
+            if j not in self.joints:
+                self.joints.append(j)
+        return self.frames.index(frame_id)
+
+    def tables(self):
+        """(fjoint, fM, fmask): joint slot, joint-to-frame placement (4 × 4), support columns."""
+        model = self.model
+        nf = len(self.frames)
+        fjoint = np.zeros(nf, dtype=np.int64)
+        fM = np.zeros((nf, 4, 4))
+        fmask = np.zeros((nf, model.nv), dtype=np.int64)
+        for k, fid in enumerate(self.frames):
+            frame = model.frames[fid]
+            j = int(frame.parentJoint)
+            fjoint[k] = self.joints.index(j)
+            fM[k] = frame.placement.homogeneous
+            for s in model.supports[j]:
+                if s == 0:
+                    continue
+                jm = model.joints[s]
+                fmask[k, jm.idx_v : jm.idx_v + jm.nv] = 1
+        return fjoint, fM, fmask
+
+
+class Op:
+    """One compiled op: ``kind`` (``KIND_*``), rows relative to its function, frame slots,
+    float parameters and two ints (orientation row mask, joint indices)."""
+
+    __slots__ = ("kind", "row", "nrows", "fa", "fb", "params", "ia", "ib")
+
+    def __init__(self, kind, row, nrows, fa=0, fb=0, params=(), ia=0, ib=0):
+        self.kind, self.row, self.nrows, self.fa, self.fb = kind, row, nrows, fa, fb
+        self.params = np.asarray(params, dtype=float).ravel()
+        self.ia, self.ib = ia, ib
+
+
+def compile_functions(model, functions):
+    """(FrameTable, ops (k × OP_INTS), float parameters, python [(function, row0)], rows)."""
+    table = FrameTable(model)
+    ops, pars, python = [], [], []
+    row, off = 0, 0
+    for f in functions:
+        compiled = f.compile(table) if getattr(f, "compile", None) else None
+        if compiled is None:
+            python.append((f, row))
+        else:
+            for op in compiled:
+                ops.append([op.kind, row + op.row, op.nrows, op.fa, op.fb, off, op.ia, op.ib])
+                pars.append(op.params)
+                off += op.params.size
+        row += f.dim
+    ops = np.array(ops, dtype=np.int64).reshape(-1, OP_INTS)
+    fpar = np.concatenate(pars) if pars else np.zeros(0)
+    return table, ops, fpar, python, row
+
+
+class Evaluator:
+    r"""f(q), J (rows × nv) and J̇v of ``functions`` (bound) into :attr:`value`, :attr:`J`,
+    :attr:`drift` — views into the packed arrays the kernels read.
+
+    Args:
+        robot: the :class:`~flatforce.Robot` the functions are bound to.
+        functions: the bound holonomic functions, rows in order.
+        data: the ``pin.Data`` to use (default a new one).
+        extra: a callable ``(pack, nrows)`` that adds a kernel's own segments (controller,
+            plant) before the pack is built.
+    """
+
+    def __init__(self, robot, functions, data=None, extra=None, iw_size=None):
+        self.robot = robot
+        self.model = robot.model
+        self.data = self.model.createData() if data is None else data
+        self.functions = list(functions)
+        table, ops, fpar, python, nrows = compile_functions(self.model, self.functions)
+        self.python = python
+        self.nrows = nrows
+        nv = self.model.nv
+        fjoint, fM, fmask = table.tables()
+        nf = len(table.frames)
+        self.nframes = nf
+        pk = L.Pack()
+        pk.dims[L.D_NV], pk.dims[L.D_NF], pk.dims[L.D_NOPS], pk.dims[L.D_NROWS] = nv, nf, len(ops), nrows
+        pk.dims[L.D_NQ] = self.model.nq
+        pk.ints(L.I_FJOINT, fjoint)
+        pk.ints(L.I_FMASK, fmask)
+        pk.ints(L.I_OPS, ops)
+        pk.floats(L.F_FM, fM)
+        pk.floats(L.F_FPAR, fpar)
+        for slot, shape in ((L.F_P, (nf, 3)), (L.F_R, (nf, 3, 3)), (L.F_JL, (nf, 6, nv)),
+                            (L.F_ACC, (nf, 6)), (L.F_W, (nf, 3)), (L.F_VAL, (nrows,)),
+                            (L.F_J, (nrows, nv)), (L.F_DRIFT, (nrows,))):  # fmt: skip
+            pk.floats(slot, np.zeros(shape))
+        if extra is not None:
+            extra(pk, nrows)
+        self.I, self.F, self.views = pk.build()
+        self.iw = np.zeros(iw_size if iw_size is not None else 4 * max(nv, nrows) + 8, dtype=np.int32)
+        self.value = self.views[("f", L.F_VAL)]
+        self.J = self.views[("f", L.F_J)]
+        self.drift = self.views[("f", L.F_DRIFT)]
+        # placements of the parent joints: the world (joint 0) is the identity, never fetched
+        self.H = np.zeros((max(1, len(table.joints)), 4, 4))
+        self.H[:] = np.eye(4)
+        self.fetch = [(k, j) for k, j in enumerate(table.joints) if j != 0]
+        self._bind_data()
+
+    def _bind_data(self):
+        self.Jw, self.dJw = self.data.J, self.data.dJ  # views into pin.Data, filled in place
+
+    @property
+    def compiled(self) -> bool:
+        """True when every row is compiled (no NumPy fallback)."""
+        return not self.python
+
+    def pinocchio_pass(self, q, v) -> None:
+        """The one Pinocchio pass: placements, J_w, J̇_w, and the parent joints' placements."""
+        pin.computeJointJacobiansTimeVariation(self.model, self.data, q, v)
+        oMi, H = self.data.oMi, self.H
+        for k, j in self.fetch:
+            H[k] = oMi[j].homogeneous
+
+    def python_rows(self, q, v) -> None:
+        """Rows of the functions that do not compile, by their NumPy evaluate."""
+        if not self.python:
+            return
+        from .functions import kinematics_pass
+
+        kinematics_pass(self.model, self.data, q, v)
+        for f, row in self.python:
+            val, J, drift = f.evaluate(self.model, self.data, q, v)
+            self.value[row : row + f.dim] = val
+            self.J[row : row + f.dim] = J
+            self.drift[row : row + f.dim] = drift
+
+    def evaluate(self, q, v) -> None:
+        """Fill :attr:`value`, :attr:`J`, :attr:`drift` at (q, v)."""
+        self.pinocchio_pass(q, v)
+        eval_packed(q, v, self.Jw, self.dJw, self.H, self.I, self.F)
+        self.python_rows(q, v)

@@ -1,0 +1,261 @@
+r"""The fused rows f(q), J = ∂f/∂q and J̇v of every compiled holonomic function, from one
+Pinocchio pass ``computeJointJacobiansTimeVariation`` (world-frame joint Jacobians J_w and
+their time derivative J̇_w, both read in place) and the placements of the frames' parent
+joints.
+
+For a frame at p (world) with rotation R on joint j (columns S(j) of its support):
+
+    (v_O, ω) = J_w[:, S] v,  (a_O, α) = J̇_w[:, S] v      (spatial, at the world origin)
+    J_lin = J_w,lin − [p]× J_w,ang,   v_p = v_O − p × ω,
+    a_p = a_O − p × α + ω × v_p                         (classical acceleration, q̈ = 0)
+
+— the same numbers as ``getFrameJacobian(LOCAL_WORLD_ALIGNED)`` and
+``getFrameClassicalAcceleration``.  Angular quantities in the frame's own axes are Rᵀ(·).
+
+Row kinds (``KIND_*``), one op each, written at rows ``row0 .. row0 + k``:
+
+* position  a_i·p − c_i               (J: a_i·J_lin, drift a_i·a_p)
+* difference a_i·(p_a − p_b) − c_i     (loop closures)
+* orientation log3(R_tᵀ R) on the selected rows (J: Jlog3 Rᵀ J_ang; exact drift)
+* joint coordinate θ − c               (unit J row, drift 0)
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+KIND_POSITION = 0
+KIND_DIFFERENCE = 1
+KIND_ORIENTATION = 2
+KIND_JOINT = 3
+
+#: ints per op: kind, row0, nrows, frame_a, frame_b, float offset, int a, int b
+OP_INTS = 8
+
+
+@njit(cache=True)
+def frame_kinematics(Jw, dJw, H, v, fjoint, fM, fmask, P, R, JL, ACC, W):
+    """Placement (P, R), LWA Jacobian JL (6 × nv), classical acceleration ACC (lin, ang, world)
+    and angular velocity W (world) of every frame; see the module docstring."""
+    nf = fjoint.shape[0]
+    nv = v.shape[0]
+    for k in range(nf):
+        Hj = H[fjoint[k]]
+        for a in range(3):
+            s = Hj[a, 3]
+            for b in range(3):
+                s += Hj[a, b] * fM[k, b, 3]
+                acc = 0.0
+                for c in range(3):
+                    acc += Hj[a, c] * fM[k, c, b]
+                R[k, a, b] = acc
+            P[k, a] = s
+        p0, p1, p2 = P[k, 0], P[k, 1], P[k, 2]
+        vo0 = vo1 = vo2 = w0 = w1 = w2 = ao0 = ao1 = ao2 = al0 = al1 = al2 = 0.0
+        for c in range(nv):
+            if fmask[k, c]:
+                j0, j1, j2, j3, j4, j5 = Jw[0, c], Jw[1, c], Jw[2, c], Jw[3, c], Jw[4, c], Jw[5, c]
+                JL[k, 0, c] = j0 - (p1 * j5 - p2 * j4)
+                JL[k, 1, c] = j1 - (p2 * j3 - p0 * j5)
+                JL[k, 2, c] = j2 - (p0 * j4 - p1 * j3)
+                JL[k, 3, c] = j3
+                JL[k, 4, c] = j4
+                JL[k, 5, c] = j5
+                vc = v[c]
+                vo0 += j0 * vc
+                vo1 += j1 * vc
+                vo2 += j2 * vc
+                w0 += j3 * vc
+                w1 += j4 * vc
+                w2 += j5 * vc
+                ao0 += dJw[0, c] * vc
+                ao1 += dJw[1, c] * vc
+                ao2 += dJw[2, c] * vc
+                al0 += dJw[3, c] * vc
+                al1 += dJw[4, c] * vc
+                al2 += dJw[5, c] * vc
+            else:
+                for i in range(6):
+                    JL[k, i, c] = 0.0
+        vp0 = vo0 - (p1 * w2 - p2 * w1)
+        vp1 = vo1 - (p2 * w0 - p0 * w2)
+        vp2 = vo2 - (p0 * w1 - p1 * w0)
+        ACC[k, 0] = ao0 - (p1 * al2 - p2 * al1) + (w1 * vp2 - w2 * vp1)
+        ACC[k, 1] = ao1 - (p2 * al0 - p0 * al2) + (w2 * vp0 - w0 * vp2)
+        ACC[k, 2] = ao2 - (p0 * al1 - p1 * al0) + (w0 * vp1 - w1 * vp0)
+        ACC[k, 3] = al0
+        ACC[k, 4] = al1
+        ACC[k, 5] = al2
+        W[k, 0] = w0
+        W[k, 1] = w1
+        W[k, 2] = w2
+
+
+@njit(cache=True)
+def log3(Rm, e):
+    r"""e = log3(R) (3,), θ = |e| ∈ [0, π]: θ = atan2(|vee(R − Rᵀ)|/2, (tr R − 1)/2), the axis from
+    the skew part, or from the symmetric part near θ = π.  Returns θ."""
+    w0 = 0.5 * (Rm[2, 1] - Rm[1, 2])
+    w1 = 0.5 * (Rm[0, 2] - Rm[2, 0])
+    w2 = 0.5 * (Rm[1, 0] - Rm[0, 1])
+    s = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+    c = 0.5 * (Rm[0, 0] + Rm[1, 1] + Rm[2, 2] - 1.0)
+    th = math.atan2(s, c)
+    if c > 0.0 or s > 1e-3:
+        if s < 1e-8:
+            f = 1.0 + s * s / 6.0  # θ / sin θ
+        else:
+            f = th / s
+        e[0], e[1], e[2] = f * w0, f * w1, f * w2
+        return th
+    # near π: (R + Rᵀ)/2 − c I = (1 − c) u uᵀ; the largest diagonal gives a stable column
+    k = 0
+    if Rm[1, 1] > Rm[k, k]:
+        k = 1
+    if Rm[2, 2] > Rm[k, k]:
+        k = 2
+    omc = 1.0 - c
+    uk = math.sqrt(max((Rm[k, k] - c) / omc, 0.0))
+    u = np.empty(3)
+    for i in range(3):
+        u[i] = 0.5 * (Rm[i, k] + Rm[k, i]) / (omc * uk) if i != k else uk
+    if u[0] * w0 + u[1] * w1 + u[2] * w2 < 0.0:
+        for i in range(3):
+            u[i] = -u[i]
+    for i in range(3):
+        e[i] = th * u[i]
+    return th
+
+
+@njit(cache=True)
+def _c_coeffs(th2):
+    """c(θ) = 1/θ² − cot(θ/2)/(2θ) and c'(θ)/θ, with series below θ = 0.2."""
+    if th2 < 0.04:
+        c = 1.0 / 12 + th2 / 720 + th2 * th2 / 30240 + th2 * th2 * th2 / 1209600
+        dc = 1.0 / 360 + th2 / 7560 + th2 * th2 / 201600 + th2 * th2 * th2 / 5987520
+        return c, dc
+    th = math.sqrt(th2)
+    cot = 1.0 / math.tan(th / 2)
+    c = 1.0 / th2 - cot / (2 * th)
+    sh = math.sin(th / 2)
+    dc = -2.0 / (th2 * th2) + cot / (2 * th * th2) + 1.0 / (4 * th2 * sh * sh)
+    return c, dc
+
+
+@njit(cache=True)
+def jlog3(e, Jl):
+    r"""Jlog3 = I + ½[e]× + c(θ)[e]×² (the inverse right Jacobian: d/dt log3 R = Jlog3 ω)."""
+    th2 = e[0] * e[0] + e[1] * e[1] + e[2] * e[2]
+    c, _ = _c_coeffs(th2)
+    S = np.zeros((3, 3))
+    S[0, 1], S[0, 2], S[1, 2] = -e[2], e[1], -e[0]
+    S[1, 0], S[2, 0], S[2, 1] = e[2], -e[1], e[0]
+    for i in range(3):
+        for j in range(3):
+            s2 = S[i, 0] * S[0, j] + S[i, 1] * S[1, j] + S[i, 2] * S[2, j]
+            Jl[i, j] = (1.0 if i == j else 0.0) + 0.5 * S[i, j] + c * s2
+
+
+@njit(cache=True)
+def _cross(a, b, out):
+    out[0] = a[1] * b[2] - a[2] * b[1]
+    out[1] = a[2] * b[0] - a[0] * b[2]
+    out[2] = a[0] * b[1] - a[1] * b[0]
+
+
+@njit(cache=True)
+def jlog3_rate(e, ed, w, out):
+    r"""(d/dt Jlog3) ω = ½ ė × ω + ċ e × (e × ω) + c (ė × (e × ω) + e × (ė × ω)),
+    ċ = (c'(θ)/θ) eᵀė (see :func:`flatforce.functions.jlog3_rate`)."""
+    th2 = e[0] * e[0] + e[1] * e[1] + e[2] * e[2]
+    c, dc = _c_coeffs(th2)
+    ew = np.empty(3)
+    edw = np.empty(3)
+    t1 = np.empty(3)
+    t2 = np.empty(3)
+    t3 = np.empty(3)
+    _cross(e, w, ew)
+    _cross(ed, w, edw)
+    _cross(e, ew, t1)
+    _cross(ed, ew, t2)
+    _cross(e, edw, t3)
+    cd = dc * (e[0] * ed[0] + e[1] * ed[1] + e[2] * ed[2])
+    for i in range(3):
+        out[i] = 0.5 * edw[i] + cd * t1[i] + c * (t2[i] + t3[i])
+
+
+@njit(cache=True)
+def write_rows(q, v, ops, fpar, P, R, JL, ACC, W, val, J, drift):
+    """Write every op's rows into (val, J, drift); rows of other (Python) functions are left."""
+    nv = v.shape[0]
+    Rerr = np.empty((3, 3))
+    e = np.empty(3)
+    Jl = np.empty((3, 3))
+    wl = np.empty(3)
+    al = np.empty(3)
+    ed = np.empty(3)
+    rate = np.empty(3)
+    for o in range(ops.shape[0]):
+        kind, row0, k, fa, fb, off = ops[o, 0], ops[o, 1], ops[o, 2], ops[o, 3], ops[o, 4], ops[o, 5]
+        if kind == KIND_POSITION or kind == KIND_DIFFERENCE:
+            for i in range(k):
+                a0, a1, a2 = fpar[off + 3 * i], fpar[off + 3 * i + 1], fpar[off + 3 * i + 2]
+                ci = fpar[off + 3 * k + i]
+                row = row0 + i
+                if kind == KIND_POSITION:
+                    val[row] = a0 * P[fa, 0] + a1 * P[fa, 1] + a2 * P[fa, 2] - ci
+                    drift[row] = a0 * ACC[fa, 0] + a1 * ACC[fa, 1] + a2 * ACC[fa, 2]
+                    for c in range(nv):
+                        J[row, c] = a0 * JL[fa, 0, c] + a1 * JL[fa, 1, c] + a2 * JL[fa, 2, c]
+                else:
+                    val[row] = (a0 * (P[fa, 0] - P[fb, 0]) + a1 * (P[fa, 1] - P[fb, 1])
+                                + a2 * (P[fa, 2] - P[fb, 2]) - ci)  # fmt: skip
+                    drift[row] = (a0 * (ACC[fa, 0] - ACC[fb, 0]) + a1 * (ACC[fa, 1] - ACC[fb, 1])
+                                  + a2 * (ACC[fa, 2] - ACC[fb, 2]))  # fmt: skip
+                    for c in range(nv):
+                        J[row, c] = (a0 * (JL[fa, 0, c] - JL[fb, 0, c]) + a1 * (JL[fa, 1, c] - JL[fb, 1, c])
+                                     + a2 * (JL[fa, 2, c] - JL[fb, 2, c]))  # fmt: skip
+        elif kind == KIND_ORIENTATION:
+            # R_err = R_tᵀ R, stored row-major as 9 numbers of R_t at off; rows: ops[o, 6] = mask
+            for a in range(3):
+                for b in range(3):
+                    s = 0.0
+                    for c in range(3):
+                        s += fpar[off + 3 * c + a] * R[fa, c, b]
+                    Rerr[a, b] = s
+            log3(Rerr, e)
+            jlog3(e, Jl)
+            for a in range(3):  # local angular velocity and acceleration: Rᵀ (world)
+                wl[a] = R[fa, 0, a] * W[fa, 0] + R[fa, 1, a] * W[fa, 1] + R[fa, 2, a] * W[fa, 2]
+                al[a] = R[fa, 0, a] * ACC[fa, 3] + R[fa, 1, a] * ACC[fa, 4] + R[fa, 2, a] * ACC[fa, 5]
+            for a in range(3):
+                ed[a] = Jl[a, 0] * wl[0] + Jl[a, 1] * wl[1] + Jl[a, 2] * wl[2]
+            jlog3_rate(e, ed, wl, rate)
+            mask = ops[o, 6]
+            row = row0
+            for a in range(3):
+                if not (mask >> a) & 1:
+                    continue
+                val[row] = e[a]
+                drift[row] = Jl[a, 0] * al[0] + Jl[a, 1] * al[1] + Jl[a, 2] * al[2] + rate[a]
+                # Jlog3 Rᵀ J_ang: (Jl Rᵀ)[a, b] = Σ_c Jl[a, c] R[b, c]
+                m0 = Jl[a, 0] * R[fa, 0, 0] + Jl[a, 1] * R[fa, 0, 1] + Jl[a, 2] * R[fa, 0, 2]
+                m1 = Jl[a, 0] * R[fa, 1, 0] + Jl[a, 1] * R[fa, 1, 1] + Jl[a, 2] * R[fa, 1, 2]
+                m2 = Jl[a, 0] * R[fa, 2, 0] + Jl[a, 1] * R[fa, 2, 1] + Jl[a, 2] * R[fa, 2, 2]
+                for c in range(nv):
+                    J[row, c] = m0 * JL[fa, 3, c] + m1 * JL[fa, 4, c] + m2 * JL[fa, 5, c]
+                row += 1
+        else:  # KIND_JOINT: ops[o, 6] = idx_q, ops[o, 7] = idx_v; nq = 2 for continuous joints
+            iq, iv = ops[o, 6], ops[o, 7]
+            if fb == 2:
+                th = math.atan2(q[iq + 1], q[iq])
+            else:
+                th = q[iq]
+            val[row0] = th - fpar[off]
+            drift[row0] = 0.0
+            for c in range(nv):
+                J[row0, c] = 0.0
+            J[row0, iv] = 1.0

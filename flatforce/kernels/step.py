@@ -1,0 +1,230 @@
+r"""The control law (2.12), the fused rows and the plant's KKT solve on packed tables
+(:mod:`flatforce.kernels.layout`).
+
+Control step, split in two around the one Pinocchio call that needs q̈* (RNEA):
+
+1. :func:`control_chart`: rows (φ, ψ), reference ζ(t), e = ψ − ψ_ref, ė = Jψ q̇ − ψ̇_ref,
+   ξ̈* = (0, ψ̈_ref − Λ1 ė − Λ0 e), solve [Jφ; Jψ] q̈* = ξ̈* − J̇q̇;
+2. :func:`control_split`: with b = RNEA(q, q̇, q̈*), solve
+   [Jφᵀ R̄  P] (λ̄, τ̄) = b − Jφᵀ R̂ λ̂_ref; τ = P τ̄, λ = R̄ λ̄ + R̂ λ̂_ref.
+
+Output vector (``out``), in this order: τ (n), τ̄ (l), λ (r), λ̄ (n − l), λ̂_ref (r − n + l),
+ψ, ψ_ref, ψ̇_ref, ψ̈_ref, e, ė (n − r each), q̈* (n), φ (r), rcond_chart, rcond_split.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .lapack import lu_resolve, lu_solve
+from .layout import (
+    D_L, D_M, D_NB, D_NF, D_NH, D_NOPS, D_NROWS, D_NSIG, D_NTERMS, D_NV, D_PREF, D_R,
+    F_ACC, F_DRIFT, F_FM, F_FPAR, F_FW, F_J, F_JL, F_L0, F_L1, F_LU2, F_P, F_PMAT, F_R, F_RC2,
+    F_REF, F_SPAR, F_VAL, F_W, F_W1, I_FJOINT, I_FMASK, I_OPS, I_RBAR, I_RHAT,
+    I_SEXT, I_SROWS, I_STERMS, NDIM, NI,
+)  # fmt: skip
+from .rows import OP_INTS, frame_kinematics, write_rows
+from .signals import eval_rows
+
+
+@njit(cache=True)
+def _f(I, F, slot, size):
+    o = I[NDIM + NI + slot]
+    return F[o : o + size]
+
+
+@njit(cache=True)
+def _i(I, slot, size):
+    o = I[NDIM + slot]
+    return I[o : o + size]
+
+
+def out_layout(n, r, l):
+    """Name → (start, stop) in the output vector of the control step."""
+    m, nb, nh = n - r, n - l, r - n + l
+    sizes = [("tau", n), ("tau_bar", l), ("lambda_expected", r), ("lambda_bar", nb),
+             ("lambda_hat_ref", nh), ("psi", m), ("psi_ref", m), ("psi_ref_dot", m),
+             ("psi_ref_ddot", m), ("e", m), ("e_dot", m), ("qdd", n), ("phi", r),
+             ("rcond_chart", 1), ("rcond_split", 1)]  # fmt: skip
+    out, k = {}, 0
+    for name, s in sizes:
+        out[name] = (k, k + s)
+        k += s
+    return out, k
+
+
+@njit(cache=True)
+def eval_packed(q, v, Jw, dJw, H, I, F):
+    """Frames and rows of the packed functions into the F_VAL / F_J / F_DRIFT buffers."""
+    nv, nf, nops, nrows = I[D_NV], I[D_NF], I[D_NOPS], I[D_NROWS]
+    fjoint = _i(I, I_FJOINT, nf)
+    fmask = _i(I, I_FMASK, nf * nv).reshape((nf, nv))
+    ops = _i(I, I_OPS, nops * OP_INTS).reshape((nops, OP_INTS))
+    fM = _f(I, F, F_FM, nf * 16).reshape((nf, 4, 4))
+    fpar = F[I[NDIM + NI + F_FPAR] :]
+    P = _f(I, F, F_P, nf * 3).reshape((nf, 3))
+    R = _f(I, F, F_R, nf * 9).reshape((nf, 3, 3))
+    JL = _f(I, F, F_JL, nf * 6 * nv).reshape((nf, 6, nv))
+    ACC = _f(I, F, F_ACC, nf * 6).reshape((nf, 6))
+    W = _f(I, F, F_W, nf * 3).reshape((nf, 3))
+    val = _f(I, F, F_VAL, nrows)
+    J = _f(I, F, F_J, nrows * nv).reshape((nrows, nv))
+    drift = _f(I, F, F_DRIFT, nrows)
+    frame_kinematics(Jw, dJw, H, v, fjoint, fM, fmask, P, R, JL, ACC, W)
+    write_rows(q, v, ops, fpar, P, R, JL, ACC, W, val, J, drift)
+
+
+@njit(cache=True)
+def reference_packed(t, I, F, ref):
+    """ζ(t): ref[0:3, :] = (value, rate, acceleration) of the ψ rows, then the λ̂ rows."""
+    nsig, nterms = I[D_NSIG], I[D_NTERMS]
+    rows = _i(I, I_SROWS, nsig + 1)
+    ext = _i(I, I_SEXT, nsig)
+    terms = _i(I, I_STERMS, 2 * nterms).reshape((nterms, 2))
+    par = F[I[NDIM + NI + F_SPAR] :]
+    eval_rows(t, rows, ext, terms, par, ref)
+
+
+@njit(cache=True)
+def control_chart(t, q, v, Jw, dJw, H, I, F, iw, out, flags):
+    """Step 1 of the law; returns rcond₁ of the chart and leaves q̈* in ``out``.
+
+    ``flags``: 1 evaluates the rows (else they are already in the buffers), 2 the
+    reference at t (else the F_REF buffer holds it)."""
+    n, r, m, l, nb, nh, nsig = I[D_NV], I[D_R], I[D_M], I[D_L], I[D_NB], I[D_NH], I[D_NSIG]
+    if flags & 1:
+        eval_packed(q, v, Jw, dJw, H, I, F)
+    ref = _f(I, F, F_REF, 3 * nsig).reshape((3, nsig))
+    if flags & 2:
+        reference_packed(t, I, F, ref)
+    val = _f(I, F, F_VAL, n)
+    J = _f(I, F, F_J, n * n).reshape((n, n))
+    drift = _f(I, F, F_DRIFT, n)
+    L0 = _f(I, F, F_L0, m * m).reshape((m, m))
+    L1 = _f(I, F, F_L1, m * m).reshape((m, m))
+    W1 = _f(I, F, F_W1, n * n).reshape((n, n))
+    fw = _f(I, F, F_FW, 4 * n + 2)
+    o_psi = n + l + r + nb + nh
+    o_e = o_psi + 4 * m
+    o_qdd = o_e + 2 * m
+    for i in range(nh):
+        out[n + l + r + nb + i] = ref[0, m + i]
+    for i in range(m):
+        e = val[r + i] - ref[0, i]
+        jv = 0.0
+        for c in range(n):
+            jv += J[r + i, c] * v[c]
+        out[o_psi + i] = val[r + i]
+        out[o_psi + m + i] = ref[0, i]
+        out[o_psi + 2 * m + i] = ref[1, i]
+        out[o_psi + 3 * m + i] = ref[2, i]
+        out[o_e + i] = e
+        out[o_e + m + i] = jv - ref[1, i]
+    for i in range(r):
+        out[o_qdd + i] = -drift[i]
+        out[o_qdd + n + i] = val[i]
+    for i in range(m):
+        s = ref[2, i] - drift[r + i]
+        for k in range(m):
+            s -= L1[i, k] * out[o_e + m + k] + L0[i, k] * out[o_e + k]
+        out[o_qdd + r + i] = s
+    for i in range(n):
+        for j in range(n):
+            W1[j, i] = J[i, j]
+    rc = lu_solve(W1, out[o_qdd : o_qdd + n], iw, fw)
+    out[o_qdd + n + r] = rc
+    return rc
+
+
+@njit(cache=True)
+def control_split(b, I, F, iw, out):
+    """Step 2 of the law at b = RNEA(q, q̇, q̈*); returns rcond₁ of [Jφᵀ R̄  P]."""
+    n, r, m, l, nb, nh = I[D_NV], I[D_R], I[D_M], I[D_L], I[D_NB], I[D_NH]
+    J = _f(I, F, F_J, n * n).reshape((n, n))
+    Pm = _f(I, F, F_PMAT, n * l).reshape((n, l))
+    rbar = _i(I, I_RBAR, nb)
+    rhat = _i(I, I_RHAT, nh)
+    o_lam, o_hat = n + l, n + l + r + nb
+    x = np.empty(n)
+    for c in range(n):
+        s = b[c]
+        for k in range(nh):
+            s -= J[rhat[k], c] * out[o_hat + k]
+        x[c] = s
+    if I[D_PREF]:
+        LU = _f(I, F, F_LU2, n * n).reshape((n, n))
+        lu_resolve(LU, iw[3 * n + 8 : 4 * n + 8], x, iw)
+        rc = _f(I, F, F_RC2, 1)[0]
+    else:
+        W1 = _f(I, F, F_W1, n * n).reshape((n, n))
+        for j in range(nb):
+            for c in range(n):
+                W1[j, c] = J[rbar[j], c]
+        for j in range(l):
+            for c in range(n):
+                W1[nb + j, c] = Pm[c, j]
+        rc = lu_solve(W1, x, iw, _f(I, F, F_FW, 4 * n + 2))
+    for c in range(n):  # τ = P τ̄
+        s = 0.0
+        for j in range(l):
+            s += Pm[c, j] * x[nb + j]
+        out[c] = s
+    for j in range(l):
+        out[n + j] = x[nb + j]
+    for j in range(nb):
+        out[o_lam + rbar[j]] = x[j]
+        out[n + l + r + j] = x[j]
+    for k in range(nh):
+        out[o_lam + rhat[k]] = out[o_hat + k]
+    out[o_hat + nh + 6 * m + n + r + 1] = rc
+    return rc
+
+
+@njit(cache=True)
+def chart_velocity(I, F, iw, rates, v):
+    """v = [Jφ; Jψ]⁻¹ (0, ψ̇) from the last evaluated chart rows; returns rcond₁."""
+    n, r = I[D_NV], I[D_R]
+    J = _f(I, F, F_J, n * n).reshape((n, n))
+    W1 = _f(I, F, F_W1, n * n).reshape((n, n))
+    for i in range(n):
+        v[i] = 0.0 if i < r else rates[i - r]
+        for j in range(n):
+            W1[j, i] = J[i, j]
+    return lu_solve(W1, v, iw, _f(I, F, F_FW, 4 * n + 2))
+
+
+@njit(cache=True)
+def plant_kkt(q, v, tau, M, h, wb, Jw, dJw, H, I, F, iw, out):
+    r"""Constrained forward dynamics with Baumgarte drift control:
+
+        [M  Jφᵀ] [ q̈]   [τ − h                     ]
+        [Jφ  0 ] [−λ] = [−J̇φq̇ − 2ω_b Jφq̇ − ω_b² φ ]
+
+    out = (q̈ (n), λ (r), φ (r)); returns rcond₁ of the KKT matrix (symmetric, so its
+    row-major copy is already the column-major one LAPACK reads)."""
+    n, r = I[D_NV], I[D_R]
+    eval_packed(q, v, Jw, dJw, H, I, F)
+    phi = _f(I, F, F_VAL, r)
+    J = _f(I, F, F_J, r * n).reshape((r, n))
+    drift = _f(I, F, F_DRIFT, r)
+    N = n + r
+    K = _f(I, F, F_W1, N * N).reshape((N, N))
+    for i in range(n):
+        for j in range(n):
+            K[i, j] = M[i, j]
+        out[i] = tau[i] - h[i]
+    for k in range(r):
+        jv = 0.0
+        for c in range(n):
+            K[n + k, c] = J[k, c]
+            K[c, n + k] = J[k, c]
+            jv += J[k, c] * v[c]
+        for c in range(r):
+            K[n + k, n + c] = 0.0
+        out[n + k] = -drift[k] - 2.0 * wb * jv - wb * wb * phi[k]
+    rc = lu_solve(K, out[:N], iw, _f(I, F, F_FW, 4 * N + 2))
+    for k in range(r):
+        out[n + k] = -out[n + k]
+        out[N + k] = phi[k]
+    return rc
