@@ -1,0 +1,188 @@
+"""The compiled path against the NumPy path (its oracle) and against independent references.
+
+* The fused evaluator equals every function's own NumPy ``evaluate`` (Pinocchio's
+  getFrameJacobian / getFrameClassicalAcceleration / log3 / Jlog3) to 1e-12 at random
+  states, orientations up to near π included, and a user's Python subclass falls back.
+* The compiled control step equals ``backend="numpy"`` to 1e-12 on every shipped config.
+* The compiled reference equals the signals' NumPy ``derivatives`` to 1e-12.
+* A ``Plant`` on its own gives the accelerations and forces of an independent
+  Schur-complement solve (Cholesky of M), with Baumgarte terms.
+"""
+
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+import scipy.linalg
+
+import flatforce as ff
+from flatforce.evaluator import Evaluator
+from flatforce.functions import evaluate_all, kinematics_pass
+from flatforce.job import Job
+from flatforce.plant import Plant
+from test_functions import arm_functions, near_rotation
+
+CONFIGS = sorted((Path(__file__).resolve().parents[1] / "configs").glob("*.yaml"))
+
+
+def numpy_rows(robot, functions, q, v):
+    data = robot.model.createData()
+    kinematics_pass(robot.model, data, q, v)
+    return evaluate_all(functions, robot.model, data, q, v, robot.nv)
+
+
+def assert_evaluator_matches(robot, functions, q, v, tol=1e-12):
+    bound = [f.bind(robot) for f in functions]
+    ev = Evaluator(robot, bound)
+    ev.evaluate(q, v)
+    val, J, drift = numpy_rows(robot, bound, q, v)
+    scale = max(1.0, np.abs(J).max(), np.abs(drift).max())
+    assert np.abs(ev.value - val).max() < tol * max(1.0, np.abs(val).max())
+    assert np.abs(ev.J - J).max() < tol * scale
+    assert np.abs(ev.drift - drift).max() < tol * scale
+    return ev
+
+
+def test_evaluator_on_the_arm(arm):
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        q, v = rng.uniform(-2.5, 2.5, 2), rng.normal(scale=2.0, size=2)
+        fns = arm_functions(arm, q) + [ff.FramesCoincide("tip", "universe", name="tip_world")]
+        ev = assert_evaluator_matches(arm, fns, q, v)
+        assert [f.name for f, _ in ev.python] == ["phi_paper"]  # the expression falls back
+
+
+@pytest.mark.parametrize("angle", [0.0, 1e-7, 0.3, 2.0, 3.0, np.pi - 1e-4])
+def test_evaluator_orientations_on_solo12(solo12, angle):
+    """Free-flyer base and feet, log3 from identity to near π, against pin.log3/Jlog3."""
+    rng = np.random.default_rng(int(angle * 1000))
+    q = solo12.integrate(solo12.q_reference, rng.normal(scale=0.5, size=18))
+    v = rng.normal(size=18)
+    fns = [ff.FramePosition(f, name=f) for f in ("FL_FOOT", "FR_FOOT", "HL_FOOT", "HR_FOOT")]
+    fns += [ff.FramePlacement("base_link", name="base", rotation=near_rotation(solo12, q, "base_link", angle=angle)),
+            ff.FrameOrientation("FL_FOOT", target=near_rotation(solo12, q, "FL_FOOT", angle=angle, seed=4), name="o"),
+            ff.FramesCoincide("FL_FOOT", "HR_FOOT", axes=[[1, 0, 0], [0, 1, 1]], target=[0.1, 0.2], name="c"),
+            ff.JointCoordinate("FL_KFE", target=0.2)]  # fmt: skip
+    assert assert_evaluator_matches(solo12, fns, q, v).compiled
+
+
+def test_continuous_joint_coordinate():
+    """A continuous joint (q = (cos θ, sin θ)) compiles to atan2 like the NumPy path."""
+    robot = ff.Robot.from_example_robot_data("double_pendulum_continuous")
+    rng = np.random.default_rng(5)
+    names = [n for n, j in robot.joints.items() if j.nq == 2]
+    assert names
+    for _ in range(4):
+        q = pin.randomConfiguration(robot.model, -np.ones(robot.nq), np.ones(robot.nq))
+        v = rng.normal(size=robot.nv)
+        assert_evaluator_matches(robot, [ff.JointCoordinate(n, target=0.4) for n in names], q, v)
+
+
+class ScaledHeight(ff.FramePosition):
+    """A user's own kind without a compiled form: 2 × the tip height (Python rows)."""
+
+    def compile(self, frames):
+        return None
+
+    def _evaluate(self, model, data, q, v):
+        f, J, d = super()._evaluate(model, data, q, v)
+        return 2 * f, 2 * J, 2 * d
+
+
+def test_python_subclass_falls_back_and_controller_agrees(arm):
+    line = ScaledHeight("tip", axes=[[0, 0, -1]], target=1.2, name="line")
+    sysm = ff.ConstrainedSystem(arm, [line], [ff.FramePosition("tip", axes=[[1, 0, 0]], name="x")])
+    ref = ff.Reference({"x": ff.Sine(0.4, 0.25, offset=0.3)}, {"line": ff.Sine(2.0, 0.5, offset=5.0)})
+    q, v = ff.initial_state(sysm, ref, psi_offset=[0.05], branch={"joint2": "positive"})
+    v = v + 0.3 * np.array([1.0, -0.5])
+    assert not Evaluator(arm, sysm.constraints).compiled
+    compiled = ff.FlatController(sysm, ref, ff.Gains.critical(5.0))
+    numpy = ff.FlatController(sysm, ref, ff.Gains.critical(5.0), backend="numpy")
+    for t in (0.0, 0.7, 2.3):
+        a, b = compiled(t, q, v), numpy(t, q, v)
+        assert np.abs(a._buf - b._buf).max() < 1e-12 * max(1.0, np.abs(b._buf).max())
+
+
+class Ramp(ff.Signal):
+    """A user's own signal (not compiled): r = t²."""
+
+    def derivatives(self, t):
+        t = np.asarray(t, dtype=float)
+        return np.stack([t * t, 2 * t, 2 + 0 * t])
+
+
+def test_compiled_reference_equals_numpy_signals():
+    sigs = [ff.Constant(1.5), ff.Sine(0.4, 0.25, offset=0.3, phase=0.2), ff.Polynomial([1.0, -2.0, 0.5, 0.25]),
+            ff.MinimumJerk(0.1, 0.9, duration=2.0, t0=0.5), ff.Spline([0, 1, 2.5, 4], [0, 1, -1, 0.5]),
+            ff.MinimumJerk(2.0, 15.0, 2.0) + ff.Sine(3.0, 0.5), Ramp(), Ramp() + ff.Constant(1.0)]  # fmt: skip
+    ref = ff.Reference({f"s{i}": s for i, s in enumerate(sigs)}).bind([f"s{i}" for i in range(len(sigs))], [])
+    assert ref.external == [6, 7]
+    times = np.concatenate([np.linspace(-1, 5, 301), [0.0, 0.5, 1.0, 2.5, 4.0]])  # knots and ends exactly
+    batch = ref.sample(times)
+    for k, t in enumerate(times):
+        scalar = ref.sample(float(t))
+        want = np.stack([s.derivatives(t) for s in sigs], axis=-1)
+        assert np.abs(scalar - want).max() < 1e-12 * max(1.0, np.abs(want).max())
+        assert np.abs(batch[k] - scalar).max() < 1e-13 * max(1.0, np.abs(want).max())
+
+
+@pytest.mark.parametrize("path", CONFIGS, ids=[p.stem for p in CONFIGS])
+def test_compiled_step_equals_numpy_on_shipped_configs(path):
+    job = Job.from_file(path)
+    sysm, ctrl = job.system, job.controller
+    numpy = ff.FlatController(sysm, job.reference, ctrl.gains, split=ctrl.split, backend="numpy")
+    rng = np.random.default_rng(1)
+    states = [(job.q0, job.v0)]
+    for _ in range(4):  # random states near the start, on and off the constraint
+        q = sysm.robot.integrate(job.q0, rng.normal(scale=0.05, size=sysm.n))
+        states.append((q, job.v0 + rng.normal(scale=0.3, size=sysm.n)))
+    for k, (q, v) in enumerate(states):
+        t = 0.37 * k
+        a, b = ctrl(t, q, v), numpy(t, q, v)
+        for name in a._FIELDS:
+            x, y = getattr(a, name), getattr(b, name)
+            assert np.abs(x - y).max(initial=0.0) < 1e-12 * max(1.0, np.abs(y).max(initial=0.0)), (path.stem, name)
+        # the margins are LAPACK's estimates of rcond_1, which may pick other pivots on ties
+        # (solo12's symmetric feet): both must bracket the exact value, rcond <= est <= n rcond
+        st = sysm.kinematics(q, v, backend="numpy")
+        split = np.hstack([st.J_phi.T @ ctrl._Rbar, sysm.actuation.P])
+        for est_a, est_b, A in ((a.rcond_chart, b.rcond_chart, st.J_chart), (a.rcond_split, b.rcond_split, split)):
+            exact = 1.0 / (np.abs(A).sum(0).max() * np.abs(np.linalg.inv(A)).sum(0).max())
+            for est in (est_a, est_b):
+                assert exact * (1 - 1e-9) <= est <= sysm.n * exact, (path.stem, est, exact)
+
+
+def schur_forward_dynamics(robot, q, v, tau, J, gamma):
+    """q̈, λ of M q̈ + h = τ + Jᵀλ, J q̈ = γ by Cholesky of M and the Schur complement."""
+    model = robot.model
+    data = model.createData()
+    M = pin.crba(model, data, q)
+    M = np.triu(M) + np.triu(M, 1).T
+    h = pin.rnea(model, data, q, v, np.zeros(robot.nv))
+    c = scipy.linalg.cho_factor(M)
+    MJ = scipy.linalg.cho_solve(c, J.T)
+    a0 = scipy.linalg.cho_solve(c, tau - h)
+    lam = np.linalg.solve(J @ MJ, gamma - J @ a0)
+    return a0 + MJ @ lam, lam
+
+
+@pytest.mark.parametrize("path", CONFIGS, ids=[p.stem for p in CONFIGS])
+def test_plant_equals_independent_schur_solve(path):
+    job = Job.from_file(path)
+    sysm = job.system
+    rng = np.random.default_rng(2)
+    for wb in (0.0, 10.0):
+        plant = Plant(sysm, baumgarte=wb)
+        for _ in range(3):
+            q = sysm.robot.integrate(job.q0, rng.normal(scale=0.05, size=sysm.n))  # off φ = 0: Baumgarte acts
+            v = rng.normal(scale=0.5, size=sysm.n)
+            tau = rng.normal(scale=5.0, size=sysm.n)
+            st = sysm.kinematics(q, v, backend="numpy")
+            gamma = -st.drift_phi - 2 * wb * (st.J_phi @ v) - wb**2 * st.phi
+            a, lam = schur_forward_dynamics(sysm.robot, q, v, tau, st.J_phi, gamma)
+            ps = plant.accel(q, v, tau)
+            assert np.abs(ps.qdd - a).max() < 1e-9 * max(1.0, np.abs(a).max())
+            assert np.abs(ps.lam - lam).max() < 1e-9 * max(1.0, np.abs(lam).max())
+            assert np.abs(ps.phi - st.phi).max() < 1e-13
+            assert 1e-14 < ps.rcond <= 1.0
