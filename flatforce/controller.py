@@ -255,7 +255,7 @@ class FlatController:
         if rc < self.min_margin:
             raise self._chart_error(q, rc)
         a, b = self._qdd
-        tau_dyn = pin.rnea(self.model, self.data, q, v, out[a:b])
+        self.rnea = tau_dyn = pin.rnea(self.model, self.data, q, v, out[a:b])  # M q̈* + H
         rs = control_split(tau_dyn, ev.I, ev.F, ev.iw, out)
         if rs < self.min_margin:
             raise self._split_error(q, rs)

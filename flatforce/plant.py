@@ -24,7 +24,7 @@ import pinocchio as pin
 
 from .evaluator import Evaluator
 from .kernels import layout as L
-from .kernels.step import plant_kkt
+from .kernels.step import plant_kkt, plant_kkt_shared
 
 
 @dataclass
@@ -77,6 +77,25 @@ class Plant:
         rc = plant_kkt(q, v, tau, M, h, self.baumgarte, ev.Jw, ev.dJw, ev.H, ev.I, ev.F, ev.iw, out)
         n, r = self._n, self._r
         return PlantState(out[:n], out[n : n + r], out[n + r :], rc)
+
+    def shares_rows_with(self, controller) -> bool:
+        """True when the plant can reuse a control step's rows: the controller's own model
+        (the same system object) evaluated by the compiled step with every row compiled."""
+        ev = getattr(controller, "evaluator", None)
+        return (controller.system is self.system and getattr(controller, "backend", "") == "compiled"
+                and ev is not None and not ev.python and not self.evaluator.python)  # fmt: skip
+
+    def accel_after(self, controller, q: np.ndarray, v: np.ndarray, out) -> PlantState:
+        """:meth:`accel` under the control ``out`` that ``controller`` (see
+        :meth:`shares_rows_with`) has just computed at this (q, v): its constraint rows and
+        its RNEA b = M q̈* + H are reused, so only CRBA and the KKT solve remain."""
+        M = pin.crba(self.model, self.data, q)
+        ev, cev = self.evaluator, controller.evaluator
+        res = np.empty(self._n + 2 * self._r)
+        rc = plant_kkt_shared(out.tau, M, controller.rnea, out.qdd, v, self.baumgarte,
+                              cev.I, cev.F, ev.I, ev.F, ev.iw, res)  # fmt: skip
+        n, r = self._n, self._r
+        return PlantState(res[:n], res[n : n + r], res[n + r :], rc)
 
     def _accel_mixed(self, q, v, tau, M, h) -> PlantState:
         """The same KKT solve when some constraint rows are evaluated in NumPy."""

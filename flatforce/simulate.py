@@ -289,10 +289,18 @@ def simulate(
 
     stage = [t0, q, v]  # the last stage state, to tell a NaN from a singularity
 
+    shared = not hold and plant.shares_rows_with(controller)
+
+    def control_and_plant(ts, qs, vs):
+        out = controller(ts, qs, vs)
+        return out, (plant.accel_after(controller, qs, vs, out) if shared else plant.accel(qs, vs, out.tau))
+
     def accel(ts, qs, vs):
         stage[0], stage[1], stage[2] = ts, qs, vs
-        tau = tau_held if hold else controller(ts, qs, vs).tau
-        ps = plant.accel(qs, vs, tau)
+        if hold:
+            ps = plant.accel(qs, vs, tau_held)
+        else:
+            _, ps = control_and_plant(ts, qs, vs)
         policy.kkt(ts, ps.rcond)
         return ps.qdd
 
@@ -306,10 +314,13 @@ def simulate(
     try:
         for k in range(steps + 1):
             t = t0 + k * dt
-            if hold == 0 or k % hold == 0:
-                out = controller(t, q, v)
-                tau_held = out.tau
-            ps = plant.accel(q, v, out.tau)
+            if hold == 0:
+                out, ps = control_and_plant(t, q, v)
+            else:
+                if k % hold == 0:
+                    out = controller(t, q, v)
+                    tau_held = out.tau
+                ps = plant.accel(q, v, out.tau)
             policy.kkt(t, ps.rcond)
             if k % record_every == 0:
                 rec.record(t, q, v, out, ps)

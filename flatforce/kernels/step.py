@@ -228,3 +228,35 @@ def plant_kkt(q, v, tau, M, h, wb, Jw, dJw, H, I, F, iw, out):
         out[n + k] = -out[n + k]
         out[N + k] = phi[k]
     return rc
+
+
+@njit(cache=True)
+def plant_kkt_shared(tau, M, b, qdd, v, wb, Ic, Fc, Ip, Fp, iw, out):
+    """:func:`plant_kkt` on the constraint rows the control step just evaluated at the same
+    (q, v) (the first r rows of its chart, in Ic/Fc), with H = b − M q̈* from its RNEA."""
+    n, r = Ic[D_NV], Ic[D_R]
+    phi = _f(Ic, Fc, F_VAL, r)
+    J = _f(Ic, Fc, F_J, n * n).reshape((n, n))
+    drift = _f(Ic, Fc, F_DRIFT, r)
+    N = n + r
+    K = _f(Ip, Fp, F_W1, N * N).reshape((N, N))
+    for i in range(n):
+        s = tau[i] - b[i]
+        for j in range(n):
+            K[i, j] = M[i, j]
+            s += M[i, j] * qdd[j]
+        out[i] = s
+    for k in range(r):
+        jv = 0.0
+        for c in range(n):
+            K[n + k, c] = J[k, c]
+            K[c, n + k] = J[k, c]
+            jv += J[k, c] * v[c]
+        for c in range(r):
+            K[n + k, n + c] = 0.0
+        out[n + k] = -drift[k] - 2.0 * wb * jv - wb * wb * phi[k]
+    rc = lu_solve(K, out[:N], iw, _f(Ip, Fp, F_FW, 4 * N + 2))
+    for k in range(r):
+        out[n + k] = -out[n + k]
+        out[N + k] = phi[k]
+    return rc
