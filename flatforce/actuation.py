@@ -24,10 +24,9 @@ class Actuation:
         P: the n × l matrix.
         names: one name per actuator (column of P): the joint (velocity) name.
         null: N, an orthonormal n × (n − l) basis of the left null space of P.
-        passive: names of the unactuated velocity coordinates (identity columns only).
     """
 
-    def __init__(self, P: np.ndarray, names: Sequence[str], v_names: Sequence[str], passive=None):
+    def __init__(self, P: np.ndarray, names: Sequence[str], v_names: Sequence[str]):
         self.P = np.asarray(P, dtype=float)
         self.names = list(names)
         self.v_names = list(v_names)
@@ -40,7 +39,6 @@ class Actuation:
                     f"singular values {format_vector(s)}"
                 )
         self.null = scipy.linalg.null_space(self.P.T) if l else np.eye(n)
-        self.passive = list(passive) if passive is not None else None
 
     @property
     def l(self) -> int:
@@ -69,8 +67,7 @@ class Actuation:
                 names.append(robot.v_names[j.idx_v + k])
         P = np.zeros((robot.nv, len(cols)))
         P[cols, range(len(cols))] = 1.0
-        passive = [robot.v_names[i] for i in range(robot.nv) if i not in cols]
-        return cls(P, names, robot.v_names, passive)
+        return cls(P, names, robot.v_names)
 
     @classmethod
     def from_matrix(cls, robot, P, names: Sequence[str] | None = None) -> Actuation:

@@ -86,9 +86,10 @@ def _viz_after_run(args, job, result):
         viz.play_live(result, job.system, speed=args.speed, config=job.config, zmq_url=args.zmq_url)
 
 
-def _structure_along(job, p, threshold):
-    """Closest approach of the plan to each singular set: the smallest margin (σ_min/σ_max)
-    and when; a sign change of det between two samples is a crossing (margin 0 in between)."""
+def _structure_along(job, p):
+    """Closest approach of the plan to each singular set: the smallest margin (rcond₁, the
+    controller's own measure, recorded by the plan) and when; a sign change of det between
+    two samples is a crossing (margin 0 in between)."""
     sysm, split = job.system, job.controller.split
     worst = {"chart": [np.inf, None, None], "nonorthogonality": [np.inf, None, None]}
     prev = None
@@ -96,9 +97,7 @@ def _structure_along(job, p, threshold):
         st = sysm.kinematics(q)
         A = np.hstack([st.J_phi.T @ split.Rbar, sysm.actuation.P])
         dets = (np.linalg.det(st.J_chart), np.linalg.det(A))
-        for key, M in (("chart", st.J_chart), ("nonorthogonality", A)):
-            s = np.linalg.svd(M, compute_uv=False)
-            margin = s[-1] / s[0] if s[0] > 0 else 0.0
+        for key, margin in (("chart", p.rcond_chart[k]), ("nonorthogonality", p.rcond_split[k])):
             if margin < worst[key][0]:
                 worst[key][:2] = margin, float(p.t[k])
         if prev is not None:
@@ -117,14 +116,14 @@ def cmd_check(args) -> int:
     print(f"flatforce check {job.name}: {job.system}")
     print("at the initial state:")
     print(str(job.structure0))
-    threshold = max(job.config.spec.simulation.min_margin, 1e-8)
+    threshold = job.config.spec.simulation.min_margin
     p = job.plan()
     ok = p.complete
     print(f"along the planned reference ({len(p.t)} samples over {p.t[-1] if len(p.t) else 0:.4g} s):")
     if not p.complete:
         print(f"  plan stopped: {p.message}")
     if len(p.t):
-        worst = _structure_along(job, p, threshold)
+        worst = _structure_along(job, p)
         for key, (val, t, crossing) in worst.items():
             flag = "ok" if val >= threshold else "FAILS"
             ok &= val >= threshold

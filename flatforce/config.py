@@ -23,6 +23,7 @@ from . import reference as rf
 from .actuation import Actuation
 from .errors import ConfigError, FlatforceError
 from .gains import Gains
+from .margins import MIN_MARGIN
 from .robot import Robot
 from .simulate import MAX_STEPS
 from .system import ConstrainedSystem
@@ -285,7 +286,7 @@ class SimulationSpec(_Model):
     baumgarte: Annotated[float, Field(ge=0)] = 10.0
     projection: bool = False
     max_violation: Annotated[float, Field(gt=0)] = 1e-3
-    min_margin: Annotated[float, Field(ge=0)] = 1e-6
+    min_margin: Annotated[float, Field(ge=0)] = MIN_MARGIN
     record_every: Annotated[int, Field(ge=1)] = 1
     initial: InitialSpec = InitialSpec()
 

@@ -55,7 +55,7 @@ class Job:
         except FlatforceError as exc:
             raise ConfigError(f"simulation.initial: the initial state is singular: {exc}") from None
         try:
-            ctrl = FlatController(system, reference, gains, q_split=q0)
+            ctrl = FlatController(system, reference, gains, q_split=q0, min_margin=cfg.spec.simulation.min_margin)
         except GainsError as exc:
             raise ConfigError(f"gains: {exc}") from None
         return cls(cfg, system, plant, reference, ctrl, q0, v0, st)
@@ -83,6 +83,7 @@ class Job:
         return plan(
             self.system, self.reference, self.plan_times(), q_guess=self.q0,
             branch=self.config.spec.simulation.initial.branch or None, split=self.controller.split,
+            min_margin=0.0,
         )  # fmt: skip
 
 

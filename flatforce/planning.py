@@ -22,6 +22,7 @@ import numpy as np
 from .controller import FlatController
 from .errors import DimensionError, InfeasibleError, SingularityError
 from .linalg import lu_solve
+from .margins import MIN_MARGIN
 from .functions import joint_angle
 from .gains import Gains
 from .reference import Reference
@@ -242,6 +243,7 @@ def plan(
     branch: Mapping[str, str] | None = None,
     split=None,
     tol: float = 1e-12,
+    min_margin: float = MIN_MARGIN,
 ) -> Plan:
     r"""The flat parametrization of ``reference`` on the time grid ``times``.
 
@@ -255,7 +257,8 @@ def plan(
         raise DimensionError("plan times must be a non-empty increasing 1-D array")
     ref_out = _bind_outputs(system, reference)
     q = solve_configuration(system, ref_out(times[0]).psi, q_guess, branch)
-    ctrl = FlatController(system, reference, Gains.critical(1.0), split=split, q_split=None if split else q)
+    ctrl = FlatController(system, reference, Gains.critical(1.0), split=split, q_split=None if split else q,
+                          min_margin=min_margin)
     robot = system.robot
     n, r = system.n, system.r
     m = n - r

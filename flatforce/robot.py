@@ -91,7 +91,6 @@ class Robot:
     root: str = ROOT_FIXED
     q_reference: np.ndarray | None = None
     locked_joints: dict[str, np.ndarray] = field(default_factory=dict)
-    _full_model: pin.Model | None = field(default=None, repr=False)
     _lock_q: np.ndarray | None = field(default=None, repr=False)
 
     def __post_init__(self):
@@ -255,7 +254,6 @@ class Robot:
             q_reference=self.q_reference[keep] if len(keep) == reduced.nq else None,
             locked_joints={**self.locked_joints, **values},
         )
-        robot._full_model = self._full_model or self.model
         robot._lock_q = q_lock
         return robot
 
@@ -329,10 +327,6 @@ class Robot:
         """q ⊕ dv on the configuration manifold (``pin.integrate``)."""
         return pin.integrate(self.model, q, dv)
 
-    def difference(self, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
-        """q1 ⊖ q0 in the tangent space at q0 (``pin.difference``)."""
-        return pin.difference(self.model, q0, q1)
-
     def describe(self) -> str:
         """A human-readable summary: nq/nv, joints with their limits, frames."""
         lines = [f"robot {self.name}: nq = {self.nq}, nv = {self.nv}, root = {self.root}"]
@@ -362,7 +356,7 @@ class Robot:
             model, name=self.name, urdf_path=self.urdf_path, package_dirs=self.package_dirs,
             root=self.root, q_reference=self.q_reference, locked_joints=self.locked_joints,
         )  # fmt: skip
-        robot._full_model, robot._lock_q = self._full_model, self._lock_q
+        robot._lock_q = self._lock_q
         return robot
 
     # ---------------------------------------------------------------- geometry

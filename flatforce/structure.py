@@ -11,7 +11,9 @@ nonsingular iff the (n − l) × (n − l) matrix Nᵀ Jφᵀ R̄ is.  R̄ there
 columns of K = Nᵀ Jφᵀ ((n − l) × r): column-pivoted QR picks the best-conditioned ones,
 the remaining r − n + l rows form R̂ and their forces λ̂ are tracked.
 
-Margins are reciprocal condition numbers σ_min/σ_max (2-norm, 0 = singular).
+Margins are the one singularity measure of the package (:mod:`flatforce.margins`):
+rcond₁ = 1 / (‖A‖₁ ‖A⁻¹‖₁) as LAPACK estimates it, the number the controller checks at
+every step.  The singular values are reported beside them (ranks, worst directions).
 """
 
 from __future__ import annotations
@@ -31,8 +33,11 @@ from .errors import (
     format_vector,
 )
 
-#: Default reciprocal-condition threshold below which a matrix counts as singular.
-SINGULAR_TOL = 1e-8
+from .linalg import rcond as _rcond1
+from .margins import MIN_MARGIN
+
+#: The threshold below which a matrix counts as singular (= :data:`flatforce.margins.MIN_MARGIN`).
+SINGULAR_TOL = MIN_MARGIN
 
 
 @dataclass(frozen=True)
@@ -162,7 +167,8 @@ class Structure:
         sigma_nonorth: singular values of [Jφᵀ P] (n × (r + l)); rank n needed.
         sigma_split: singular values of [Jφᵀ R̄  P] (n × n), the matrix the controller solves.
         sigma_chart: singular values of [Jφ; Jψ] (n × n).
-        margin_*: σ_min / σ_max of each.
+        margin_chart, margin_split: rcond₁ of [Jφ; Jψ] and of [Jφᵀ R̄  P] (the controller's
+            margins); margin_nonorth: σ_n / σ_1 of the non-square [Jφᵀ P] (its rank margin).
         chart_direction / nonorth_direction: the worst direction, by velocity name.
     """
 
@@ -180,20 +186,14 @@ class Structure:
     nonorth_direction: dict[str, float] = field(default_factory=dict)
     tol: float = SINGULAR_TOL
     split_error: str = ""
-
-    @property
-    def margin_chart(self) -> float:
-        return _rcond(self.sigma_chart)
+    margin_chart: float = 0.0
+    margin_split: float = 0.0
 
     @property
     def margin_nonorth(self) -> float:
         """σ_n / σ_1 of [Jφᵀ P]: the rank margin of the non-orthogonality condition."""
         s = self.sigma_nonorth
         return float(s[self.n - 1] / s[0]) if s.size >= self.n and s[0] > 0 else 0.0
-
-    @property
-    def margin_split(self) -> float:
-        return _rcond(self.sigma_split)
 
     @property
     def chart_ok(self) -> bool:
@@ -288,9 +288,10 @@ def analyse(J_phi, J_psi, actuation, constraint_rows, output_rows, v_names, spli
     if split is not None:
         sq = np.hstack([J_phi.T @ split.Rbar, actuation.P])
         s_split = np.linalg.svd(sq, compute_uv=False)
+        m_split = _rcond1(sq)
     else:
-        s_split = np.zeros(n)
+        s_split, m_split = np.zeros(n), 0.0
     return Structure(
         n, r, actuation.l, list(constraint_rows), list(output_rows), actuation.names, split,
-        s_no, s_split, s_chart, chart_dir, no_dir, tol, split_error,
+        s_no, s_split, s_chart, chart_dir, no_dir, tol, split_error, _rcond1(chart), m_split,
     )  # fmt: skip
