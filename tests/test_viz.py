@@ -41,6 +41,7 @@ def robot_pixels(img):
     return (sat < 35) & (img.max(axis=2) < 200)
 
 
+@pytest.mark.slow
 @needs_browser
 def test_html_export_renders_the_arm_and_animates(tmp_path):
     html = tmp_path / "paper_full.html"
@@ -60,6 +61,7 @@ def test_html_export_renders_the_arm_and_animates(tmp_path):
     assert changed > 0.002, changed  # the arm moved between the two animation times
 
 
+@pytest.mark.slow
 @needs_browser
 def test_view_command_exports_a_saved_result(tmp_path):
     assert main(["run", str(ROOT / "configs" / "paper_under.yaml"), "-o", str(tmp_path), "-q", "--no-plot",
@@ -92,6 +94,7 @@ def _port_open(port):
         return s.connect_ex(("127.0.0.1", port)) == 0
 
 
+@pytest.mark.slow
 def test_live_viewer_on_loopback_and_clean_shutdown(tmp_path):
     r = subprocess.run(
         [sys.executable, "-m", "flatforce", "run", str(ROOT / "configs" / "paper_full.yaml"), "-o", str(tmp_path),
