@@ -195,6 +195,31 @@ def chart_velocity(I, F, iw, rates, v):
 
 
 @njit(cache=True)
+def _kkt(M, J, drift, phi, v, wb, K, iw, fw, out):
+    """Fill K = [[M, Jᵀ], [J, 0]] and γ = −J̇q̇ − 2ω_b Jq̇ − ω_b² φ (out[:n] holds τ − H already),
+    solve in place, flip the sign of the force rows and append φ; return rcond₁."""
+    n, r = M.shape[0], J.shape[0]
+    N = n + r
+    for i in range(n):
+        for j in range(n):
+            K[i, j] = M[i, j]
+    for k in range(r):
+        jv = 0.0
+        for c in range(n):
+            K[n + k, c] = J[k, c]
+            K[c, n + k] = J[k, c]
+            jv += J[k, c] * v[c]
+        for c in range(r):
+            K[n + k, n + c] = 0.0
+        out[n + k] = -drift[k] - 2.0 * wb * jv - wb * wb * phi[k]
+    rc = lu_solve(K, out[:N], iw, fw)
+    for k in range(r):
+        out[n + k] = -out[n + k]
+        out[N + k] = phi[k]
+    return rc
+
+
+@njit(cache=True)
 def plant_kkt(q, v, tau, M, h, wb, Jw, dJw, H, I, F, iw, out):
     r"""Constrained forward dynamics with Baumgarte drift control:
 
@@ -205,29 +230,11 @@ def plant_kkt(q, v, tau, M, h, wb, Jw, dJw, H, I, F, iw, out):
     row-major copy is already the column-major one LAPACK reads)."""
     n, r = I[D_NV], I[D_R]
     eval_packed(q, v, Jw, dJw, H, I, F)
-    phi = _f(I, F, F_VAL, r)
-    J = _f(I, F, F_J, r * n).reshape((r, n))
-    drift = _f(I, F, F_DRIFT, r)
     N = n + r
-    K = _f(I, F, F_W1, N * N).reshape((N, N))
     for i in range(n):
-        for j in range(n):
-            K[i, j] = M[i, j]
         out[i] = tau[i] - h[i]
-    for k in range(r):
-        jv = 0.0
-        for c in range(n):
-            K[n + k, c] = J[k, c]
-            K[c, n + k] = J[k, c]
-            jv += J[k, c] * v[c]
-        for c in range(r):
-            K[n + k, n + c] = 0.0
-        out[n + k] = -drift[k] - 2.0 * wb * jv - wb * wb * phi[k]
-    rc = lu_solve(K, out[:N], iw, _f(I, F, F_FW, 4 * N + 2))
-    for k in range(r):
-        out[n + k] = -out[n + k]
-        out[N + k] = phi[k]
-    return rc
+    return _kkt(M, _f(I, F, F_J, r * n).reshape((r, n)), _f(I, F, F_DRIFT, r), _f(I, F, F_VAL, r), v, wb,
+                _f(I, F, F_W1, N * N).reshape((N, N)), iw, _f(I, F, F_FW, 4 * N + 2), out)  # fmt: skip
 
 
 @njit(cache=True)
@@ -235,28 +242,12 @@ def plant_kkt_shared(tau, M, b, qdd, v, wb, Ic, Fc, Ip, Fp, iw, out):
     """:func:`plant_kkt` on the constraint rows the control step just evaluated at the same
     (q, v) (the first r rows of its chart, in Ic/Fc), with H = b − M q̈* from its RNEA."""
     n, r = Ic[D_NV], Ic[D_R]
-    phi = _f(Ic, Fc, F_VAL, r)
-    J = _f(Ic, Fc, F_J, n * n).reshape((n, n))
-    drift = _f(Ic, Fc, F_DRIFT, r)
     N = n + r
-    K = _f(Ip, Fp, F_W1, N * N).reshape((N, N))
     for i in range(n):
         s = tau[i] - b[i]
         for j in range(n):
-            K[i, j] = M[i, j]
             s += M[i, j] * qdd[j]
         out[i] = s
-    for k in range(r):
-        jv = 0.0
-        for c in range(n):
-            K[n + k, c] = J[k, c]
-            K[c, n + k] = J[k, c]
-            jv += J[k, c] * v[c]
-        for c in range(r):
-            K[n + k, n + c] = 0.0
-        out[n + k] = -drift[k] - 2.0 * wb * jv - wb * wb * phi[k]
-    rc = lu_solve(K, out[:N], iw, _f(Ip, Fp, F_FW, 4 * N + 2))
-    for k in range(r):
-        out[n + k] = -out[n + k]
-        out[N + k] = phi[k]
-    return rc
+    J = _f(Ic, Fc, F_J, n * n).reshape((n, n))[:r]
+    return _kkt(M, J, _f(Ic, Fc, F_DRIFT, r), _f(Ic, Fc, F_VAL, r), v, wb,
+                _f(Ip, Fp, F_W1, N * N).reshape((N, N)), iw, _f(Ip, Fp, F_FW, 4 * N + 2), out)  # fmt: skip
