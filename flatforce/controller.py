@@ -72,19 +72,6 @@ class ControlOutput:
         a, b = self._lay[name]
         return self._buf[a:b]
 
-    tau = property(lambda s: s._get("tau"))
-    tau_bar = property(lambda s: s._get("tau_bar"))
-    lambda_expected = property(lambda s: s._get("lambda_expected"))
-    lambda_bar = property(lambda s: s._get("lambda_bar"))
-    lambda_hat_ref = property(lambda s: s._get("lambda_hat_ref"))
-    psi = property(lambda s: s._get("psi"))
-    psi_ref = property(lambda s: s._get("psi_ref"))
-    psi_ref_dot = property(lambda s: s._get("psi_ref_dot"))
-    psi_ref_ddot = property(lambda s: s._get("psi_ref_ddot"))
-    e = property(lambda s: s._get("e"))
-    e_dot = property(lambda s: s._get("e_dot"))
-    qdd = property(lambda s: s._get("qdd"))
-    phi = property(lambda s: s._get("phi"))
     rcond_chart = property(lambda s: float(s._buf[s._lay["rcond_chart"][0]]))
     rcond_split = property(lambda s: float(s._buf[s._lay["rcond_split"][0]]))
 
@@ -95,6 +82,10 @@ class ControlOutput:
 
     def __repr__(self) -> str:
         return f"ControlOutput(tau={np.round(self.tau, 6).tolist()}, rcond_chart={self.rcond_chart:.3g}, rcond_split={self.rcond_split:.3g})"
+
+
+for _name in ControlOutput._FIELDS:  # the vector fields, read-only views of the one buffer
+    setattr(ControlOutput, _name, property(lambda s, _n=_name: s._get(_n)))
 
 
 @runtime_checkable
