@@ -1,10 +1,10 @@
 """Results files: CSV, NPZ and JSON, written atomically (temporary file, then rename),
 so an interrupted run never leaves a truncated file behind.
 
-CSV columns of a simulation: ``t``, ``q_<coord>``, ``v_<coord>``, ``tau_<actuator>``,
-``lambda_<row>`` (all constraint rows, plant), ``lambda_pred_<row>`` (controller's
-prediction), ``lambda_ref_<row>`` (tracked rows), ``psi_<row>``, ``psi_ref_<row>``,
-``e_<row>``, ``phi_<row>``.  Units: SI (s, rad, m, N·m, N).
+CSV columns of a simulation: ``t``, ``q_<coord>``, ``v_<coord>``, ``tau_bar_<actuator>``
+(τ̄, the actuated torques), ``lambda_<row>`` (all constraint rows, plant),
+``lambda_expected_<row>`` (the controller's λ_expected), ``lambda_ref_<row>`` (tracked
+rows), ``psi_<row>``, ``psi_ref_<row>``, ``e_<row>``, ``phi_<row>``.  Units: SI (s, rad, m, N·m, N).
 """
 
 from __future__ import annotations
@@ -61,9 +61,9 @@ def result_columns(result) -> tuple[list[str], list[np.ndarray]]:
 
     add("q", nm["q"], result.q)
     add("v", nm["v"], result.v)
-    add("tau", nm["actuators"], result.tau_bar)
+    add("tau_bar", nm["actuators"], result.tau_bar)
     add("lambda", nm["constraints"], result.lam)
-    add("lambda_pred", nm["constraints"], result.lambda_expected)
+    add("lambda_expected", nm["constraints"], result.lambda_expected)
     add("lambda_ref", nm.get("tracked", []), result.lambda_hat_ref)
     add("psi", nm["outputs"], result.psi)
     add("psi_ref", nm["outputs"], result.psi_ref)

@@ -45,9 +45,9 @@ def test_paper_configs_end_to_end(name, tmp_path, capsys):
         assert np.abs(c["lambda_line"] - c["lambda_ref_line"]).max() < 1e-6
         assert np.abs(c["lambda_ref_line"] - (5 + 2 * np.sin(2 * np.pi * 0.5 * t))).max() < 1e-8
     else:
-        assert "lambda_ref_line" not in c and np.all(c["tau_joint1"] != 0)
-        assert "tau_joint2" not in c  # passive joints have no torque column
-        assert np.abs(c["lambda_line"] - c["lambda_pred_line"]).max() < 1e-6
+        assert "lambda_ref_line" not in c and np.all(c["tau_bar_joint1"] != 0)
+        assert "tau_bar_joint2" not in c  # passive joints have no torque column
+        assert np.abs(c["lambda_line"] - c["lambda_expected_line"]).max() < 1e-6
     doc = json.loads((tmp_path / f"{name}.json").read_text())
     s = doc["summary"]
     assert s["stop_reason"] == "completed"
@@ -225,7 +225,7 @@ def test_expression_config_equals_frame_position_config(tmp_path):
     assert main(["run", str(CONFIGS / "paper_full.yaml"), "-o", str(tmp_path / "b"), *common,
                  "--set", f"constraints[0]={expr}", "--set", f"outputs[0]={out}"]) == 0  # fmt: skip
     a, b = read_csv(tmp_path / "a" / "paper_full.csv"), read_csv(tmp_path / "b" / "paper_full.csv")
-    for col in ("q_joint1", "q_joint2", "tau_joint1", "tau_joint2", "lambda_line", "e_x"):
+    for col in ("q_joint1", "q_joint2", "tau_bar_joint1", "tau_bar_joint2", "lambda_line", "e_x"):
         assert np.abs(a[col] - b[col]).max() < 1e-9, col
 
 
@@ -250,7 +250,7 @@ def test_solo12_stand_config(tmp_path):
     assert np.abs(c["lambda_HR_FOOT.z"] - 6.13).max() < 1e-6
     assert np.abs(c["lambda_ref_HR_FOOT.y"] - c["lambda_HR_FOOT.y"]).max() < 1e-6
     assert np.abs(c["phi_FL_FOOT.z"]).max() < 1e-9
-    assert "tau_root_joint.vx" not in c  # the floating base is not actuated
+    assert "tau_bar_root_joint.vx" not in c  # the floating base is not actuated
 
 
 def test_plant_constraint_offset_moves_the_real_line(tmp_path, capsys):
