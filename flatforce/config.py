@@ -8,204 +8,43 @@ the key path (``constraints[0].frame``) and, when the file is known, its line.  
 
 from __future__ import annotations
 
-import copy
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import Field, ValidationError, field_validator, model_validator
 
 from . import functions as fn
 from . import reference as rf
+from . import signals
 from .actuation import Actuation
 from .errors import ConfigError, FlatforceError
 from .gains import Gains
 from .margins import MIN_MARGIN
 from .robot import Robot
+from .schema import SpecModel, Vec3, tagged_union
 from .simulate import MAX_STEPS
 from .system import ConstrainedSystem
 
 
-class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=False)
-
-
-Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
-
-
-# ---------------------------------------------------------------- holonomic functions
-class FramePositionSpec(_Model):
-    """Frame origin along world axes: f = a·p − target [m]."""
-
-    type: Literal["frame_position"]
-    name: str
-    frame: str
-    axes: list[Vec3] | None = None
-    target: float | list[float] = 0.0
-
-
-class RotationSpec(_Model):
-    """A rotation: exactly one of rpy [rad], quaternion (x, y, z, w) or a 3×3 matrix."""
-
-    rpy: Vec3 | None = None
-    quaternion: Annotated[list[float], Field(min_length=4, max_length=4)] | None = None
-    matrix: list[Vec3] | None = None
-
-    @model_validator(mode="after")
-    def _one(self):
-        given = [k for k in ("rpy", "quaternion", "matrix") if getattr(self, k) is not None]
-        if len(given) != 1:
-            raise ValueError(f"give exactly one of rpy, quaternion, matrix (got {given or 'none'})")
-        return self
-
-    def value(self):
-        return self.rpy if self.rpy is not None else (self.quaternion if self.quaternion is not None else self.matrix)
-
-
-class FrameOrientationSpec(_Model):
-    """Frame orientation vs a target rotation, log3 coordinates [rad]."""
-
-    type: Literal["frame_orientation"]
-    name: str
-    frame: str
-    target: RotationSpec | None = None
-
-
-class FramePlacementSpec(_Model):
-    """Frame position (3 world axes) and orientation (log3): 6 rows."""
-
-    type: Literal["frame_placement"]
-    name: str
-    frame: str
-    position: Vec3 = [0.0, 0.0, 0.0]
-    rotation: RotationSpec | None = None
-
-
-class FramesCoincideSpec(_Model):
-    """Two frame origins coinciding (loop closure): f = A (p_a − p_b) − target [m]."""
-
-    type: Literal["frames_coincide"]
-    name: str
-    frame_a: str
-    frame_b: str
-    axes: list[Vec3] | None = None
-    target: float | list[float] = 0.0
-
-
-class JointSpec(_Model):
-    """A 1-dof joint coordinate: f = θ − target [rad or m]."""
-
-    type: Literal["joint"]
-    name: str
-    joint: str
-    target: float = 0.0
-
-
-class ExpressionSpec(_Model):
-    """A scalar expression in joint names and named parameters (safe whitelist)."""
-
-    type: Literal["expression"]
-    name: str
-    expr: str
-    parameters: dict[str, float] = {}
-
-
-FunctionSpec = Annotated[
-    Union[FramePositionSpec, FrameOrientationSpec, FramePlacementSpec, FramesCoincideSpec, JointSpec, ExpressionSpec],
-    Field(discriminator="type"),
-]
+FunctionSpec = tagged_union(fn.KINDS)
+"""A holonomic function in a config: the union of every registered kind's spec (``type`` tag)."""
 
 
 def build_function(spec) -> fn.HolonomicFunction:
     """The holonomic function a spec describes (not yet bound to a robot)."""
-    if isinstance(spec, FramePositionSpec):
-        return fn.FramePosition(spec.frame, spec.axes, spec.target, spec.name)
-    if isinstance(spec, FrameOrientationSpec):
-        return fn.FrameOrientation(spec.frame, spec.target.value() if spec.target else None, spec.name)
-    if isinstance(spec, FramePlacementSpec):
-        return fn.FramePlacement(spec.frame, None, spec.name, spec.position, spec.rotation.value() if spec.rotation else None)
-    if isinstance(spec, FramesCoincideSpec):
-        return fn.FramesCoincide(spec.frame_a, spec.frame_b, spec.axes, spec.target, spec.name)
-    if isinstance(spec, JointSpec):
-        return fn.JointCoordinate(spec.joint, spec.target, spec.name)
-    return fn.ExpressionFunction(spec.expr, spec.parameters, spec.name)
+    return fn.KINDS.from_spec(spec)
 
 
-# ---------------------------------------------------------------- signals
-class ConstantSpec(_Model):
-    type: Literal["constant"]
-    value: float
-
-
-class SineSpec(_Model):
-    """offset + amplitude sin(2π frequency t + phase); frequency [Hz], phase [rad]."""
-
-    type: Literal["sine"]
-    amplitude: float
-    frequency: float
-    offset: float = 0.0
-    phase: float = 0.0
-
-
-class PolynomialSpec(_Model):
-    """Σ c_k t^k, coefficients in ascending powers."""
-
-    type: Literal["polynomial"]
-    coefficients: Annotated[list[float], Field(min_length=1)]
-
-
-class MinimumJerkSpec(_Model):
-    """Rest-to-rest move from start to end over [t0, t0 + duration] [s]."""
-
-    type: Literal["minimum_jerk"]
-    start: float
-    end: float
-    duration: Annotated[float, Field(gt=0)]
-    t0: float = 0.0
-
-
-class SplineSpec(_Model):
-    """Cubic spline through (times, values); clamped ends by default."""
-
-    type: Literal["spline"]
-    times: Annotated[list[float], Field(min_length=2)]
-    values: Annotated[list[float], Field(min_length=2)]
-    bc_type: Literal["clamped", "natural", "not-a-knot"] = "clamped"
-
-
-class SumSpec(_Model):
-    type: Literal["sum"]
-    terms: list[SignalSpec]
-
-
-SignalSpec = Annotated[
-    Union[ConstantSpec, SineSpec, PolynomialSpec, MinimumJerkSpec, SplineSpec, SumSpec],
-    Field(discriminator="type"),
-]
-SumSpec.model_rebuild()
-
-
-def build_signal(spec) -> rf.Signal:
-    if isinstance(spec, (int, float)):
-        return rf.Constant(float(spec))
-    if isinstance(spec, ConstantSpec):
-        return rf.Constant(spec.value)
-    if isinstance(spec, SineSpec):
-        return rf.Sine(spec.amplitude, spec.frequency, spec.offset, spec.phase)
-    if isinstance(spec, PolynomialSpec):
-        return rf.Polynomial(spec.coefficients)
-    if isinstance(spec, MinimumJerkSpec):
-        return rf.MinimumJerk(spec.start, spec.end, spec.duration, spec.t0)
-    if isinstance(spec, SplineSpec):
-        return rf.Spline(spec.times, spec.values, spec.bc_type)
-    return rf.Sum([build_signal(s) for s in spec.terms])
+build_signal = signals.from_spec
+SignalSpec = signals.signal_spec()
 
 
 # ---------------------------------------------------------------- sections
-class RobotSpec(_Model):
+class RobotSpec(SpecModel):
     urdf: str | None = None
     example_robot_data: str | None = None
     package_dirs: list[str] | None = None
@@ -220,7 +59,7 @@ class RobotSpec(_Model):
         return self
 
 
-class ActuationSpec(_Model):
+class ActuationSpec(SpecModel):
     active: list[str] | None = None
     matrix: list[list[float]] | None = None
     names: list[str] | None = None
@@ -234,12 +73,12 @@ class ActuationSpec(_Model):
         return self
 
 
-class ReferenceSpec(_Model):
+class ReferenceSpec(SpecModel):
     outputs: dict[str, float | SignalSpec]
     forces: dict[str, float | SignalSpec] = {}
 
 
-class GainsSpec(_Model):
+class GainsSpec(SpecModel):
     natural_frequency: float | list[float] | None = None
     damping_ratio: float | list[float] = 1.0
     Lambda0: float | list[float] | list[list[float]] | None = None
@@ -261,7 +100,7 @@ class GainsSpec(_Model):
         return Gains(self.Lambda0, self.Lambda1)
 
 
-class InitialSpec(_Model):
+class InitialSpec(SpecModel):
     """Initial state: ψ(0) (outputs, absolute) or e(0) (offset), or a q projected onto φ = 0."""
 
     outputs: dict[str, float] | None = None
@@ -279,7 +118,7 @@ class InitialSpec(_Model):
         return self
 
 
-class SimulationSpec(_Model):
+class SimulationSpec(SpecModel):
     duration: Annotated[float, Field(gt=0)]
     dt: Annotated[float, Field(gt=0)] = 1e-3
     control_period: Annotated[float, Field(gt=0)] | None = None
@@ -300,23 +139,23 @@ class SimulationSpec(_Model):
         return self
 
 
-class PlantSpec(_Model):
+class PlantSpec(SpecModel):
     """Model errors of the simulated plant (the controller keeps the nominal model)."""
 
     mass_scale: Annotated[float, Field(gt=0)] = 1.0
     constraint_offsets: dict[str, float] = {}
 
 
-class OutputSpec(_Model):
+class OutputSpec(SpecModel):
     dir: str = "results"
     transient: Annotated[float, Field(ge=0)] = 2.0
 
 
-class PlanSpec(_Model):
+class PlanSpec(SpecModel):
     dt: Annotated[float, Field(gt=0)] | None = None
 
 
-class ConfigSpec(_Model):
+class ConfigSpec(SpecModel):
     """The whole file."""
 
     name: str | None = None
@@ -394,8 +233,7 @@ def _clean_loc(loc: Sequence, raw: Any) -> list:
     return out
 
 
-_TAGS = {"frame_position", "frame_orientation", "frame_placement", "frames_coincide", "joint", "expression",
-         "constant", "sine", "polynomial", "minimum_jerk", "spline", "sum"}  # fmt: skip
+_TAGS = set(fn.KINDS) | set(signals.SIGNALS)
 _PRIMITIVES = {"float", "int", "str", "bool", "list", "dict"}
 _TYPE_WORDS = {"float", "int", "str", "list", "dict", "function-after", "tagged-union", "union"}
 
@@ -486,18 +324,11 @@ class Config:
 
 def _offset(func, delta: float):
     """A copy of a constraint whose rows are moved by delta [m or rad] (plant model error):
-    f_plant = f − delta.  Only kinds with an additive target: frame positions, frames
-    coinciding, joint coordinates and expressions (a rotation target cannot be offset)."""
-    if isinstance(func, (fn.FramePosition, fn.FramesCoincide, fn.JointCoordinate)):
-        func = copy.copy(func)
-        func.target = func.target + delta
-        return func
-    if isinstance(func, fn.ExpressionFunction):
-        return fn.ExpressionFunction(f"({func.expr}) - ({delta!r})", func.parameters, func.name)
-    raise ConfigError(
-        f"plant.constraint_offsets.{func.name}: a {type(func).__name__} constraint has no additive "
-        "target to offset (use frame_position, frames_coincide, joint or expression rows)"
-    )
+    f_plant = f − delta, as the function's kind defines it (:meth:`HolonomicFunction.offset`)."""
+    try:
+        return func.offset(delta)
+    except FlatforceError as exc:
+        raise ConfigError(f"plant.constraint_offsets.{func.name}: {exc}") from None
 
 
 def set_path(data: dict, dotted: str, value_text: str) -> None:

@@ -23,7 +23,6 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import FlatforceError
-from .functions import FramePosition, FramesCoincide
 from .results import atomic_write_text
 
 TRACKED_COLOR = 0xF28E1C  # λ̂: orange
@@ -131,40 +130,32 @@ class Scene:
 
     # -- decorations
     def draw_constraints(self, q: np.ndarray, tracked_rows=()) -> None:
-        """Planes, lines and markers where the constraints live, and one arrow per force row."""
+        """Planes, lines and markers where the constraints live, and one arrow per force row,
+        as each function's :meth:`~flatforce.HolonomicFunction.sketch` describes them."""
         g = self.mc.geometry
         pin.framesForwardKinematics(self.model, self.data, q)
-        row = 0
+        row, drawn = 0, 0
         for f in self.system.constraints:
-            if isinstance(f, FramePosition):
-                p = self.data.oMf[f.frame_id].translation
-                if f.dim == 1:  # the plane a·x = c through the contact point
-                    R = _rotation_y_to(f.axes[0])
-                    T = np.eye(4)
-                    T[:3, :3], T[:3, 3] = R, p
-                    self.viewer[f"constraints/{f.name}"].set_object(
-                        g.Box([2.5, 0.004, 2.5]), g.MeshPhongMaterial(color=SURFACE_COLOR, opacity=0.45, transparent=True)
-                    )
-                    self.viewer[f"constraints/{f.name}"].set_transform(T)
-                elif f.dim == 2:  # a line along a1 × a2
-                    d = np.cross(f.axes[0], f.axes[1])
-                    T = np.eye(4)
-                    T[:3, :3], T[:3, 3] = _rotation_y_to(d), p
-                    self.viewer[f"constraints/{f.name}"].set_object(
-                        g.Cylinder(2.5, 0.006), g.MeshPhongMaterial(color=SURFACE_COLOR)
-                    )
-                    self.viewer[f"constraints/{f.name}"].set_transform(T)
+            sk = f.sketch()
+            if sk is not None:
+                drawn += 1
+                path = f"constraints/{f.name}"
+                p = self.data.oMf[sk.frame_id].translation
+                if sk.shape == "point":
+                    self._marker(path, p)
                 else:
-                    self._marker(f"constraints/{f.name}", p)
-                for k in range(f.dim):
-                    self._arrow(f"forces/{f.rows[k]}", row + k, f.frame_id, f.axes[k], f.rows[k] in tracked_rows)
-            elif isinstance(f, FramesCoincide):
-                p = self.data.oMf[f.id_a].translation
-                self._marker(f"constraints/{f.name}", p)
-                for k in range(f.dim):
-                    self._arrow(f"forces/{f.rows[k]}", row + k, f.id_a, f.axes[k], f.rows[k] in tracked_rows)
+                    T = np.eye(4)
+                    T[:3, :3], T[:3, 3] = _rotation_y_to(sk.direction), p
+                    if sk.shape == "plane":  # the plane a·x = c through the contact point
+                        obj = g.Box([2.5, 0.004, 2.5]), g.MeshPhongMaterial(color=SURFACE_COLOR, opacity=0.45, transparent=True)
+                    else:  # a line along its direction
+                        obj = g.Cylinder(2.5, 0.006), g.MeshPhongMaterial(color=SURFACE_COLOR)
+                    self.viewer[path].set_object(*obj)
+                    self.viewer[path].set_transform(T)
+                for k, frame_id, direction in sk.arrows:
+                    self._arrow(f"forces/{f.rows[k]}", row + k, frame_id, direction, f.rows[k] in tracked_rows)
             row += f.dim
-        self.objects += len(self.system.constraints) + len(self.arrows)
+        self.objects += drawn + len(self.arrows)
 
     def _marker(self, path, p):
         g = self.mc.geometry
@@ -249,25 +240,25 @@ def _auto_force_scale(lam: np.ndarray) -> float:
 def reference_path(system, result) -> np.ndarray | None:
     r"""The Cartesian path of the output reference, for outputs that are frame positions.
 
-    For the frame of the first position output, stack every position row on it (outputs
+    For the frame of the first output with position rows (its
+    :meth:`~flatforce.HolonomicFunction.anchor`), stack every position row on it (outputs
     with ψ_ref, constraints with their targets) as A p = b and move the simulated point
     onto it with the least-squares step p_ref = p + A⁺ (b − A p).
     """
-    outs = [f for f in system.outputs if isinstance(f, FramePosition)]
-    if not outs:
+    anchors = [(col, a) for col, a in _anchors(system.outputs) if a is not None]
+    if not anchors:
         return None
-    frame = outs[0].frame_id
+    frame = anchors[0][1].frame_id
     rows_A, rows_b = [], []
-    col = 0
-    for f in system.outputs:
-        if isinstance(f, FramePosition) and f.frame_id == frame:
-            rows_A.append(f.axes)
-            rows_b.append(result.psi_ref[:, col : col + f.dim] + f.target)
-        col += f.dim
-    for f in system.constraints:
-        if isinstance(f, FramePosition) and f.frame_id == frame:
-            rows_A.append(f.axes)
-            rows_b.append(np.tile(f.target, (len(result.t), 1)))
+    for col, a in anchors:
+        if a.frame_id == frame:
+            k = len(a.target)
+            rows_A.append(a.axes)
+            rows_b.append(result.psi_ref[:, col + a.first : col + a.first + k] + a.target)
+    for _, a in _anchors(system.constraints):
+        if a is not None and a.frame_id == frame:
+            rows_A.append(a.axes)
+            rows_b.append(np.tile(a.target, (len(result.t), 1)))
     A = np.vstack(rows_A)
     b = np.hstack(rows_b)
     model = system.robot.model
@@ -279,6 +270,14 @@ def reference_path(system, result) -> np.ndarray | None:
         p = data.oMf[frame].translation
         pts.append(p + Ap @ (b[k] - A @ p))
     return np.array(pts)
+
+
+def _anchors(functions):
+    """(first column, :meth:`~flatforce.HolonomicFunction.anchor`) of each function."""
+    col = 0
+    for f in functions:
+        yield col, f.anchor()
+        col += f.dim
 
 
 def _camera(viewer, system, q):

@@ -268,7 +268,18 @@ def test_plant_constraint_offset_moves_the_real_line(tmp_path, capsys):
     from flatforce.config import _offset
     import flatforce as ff
 
-    with pytest.raises(ConfigError, match="FrameOrientation constraint has no additive target"):
+    with pytest.raises(ConfigError, match=r"constraint_offsets.R: a FrameOrientation has no additive target.*frame_position"):
         _offset(ff.FrameOrientation("tip", name="R"), 0.01)
-    moved = _offset(ff.FramePosition("tip", axes=[[0, 0, -1]], target=1.2, name="line"), 0.01)
-    assert moved.target.tolist() == [1.21]
+    original = ff.FramePosition("tip", axes=[[0, 0, -1]], target=1.2, name="line")
+    moved = _offset(original, 0.01)
+    assert moved.target.tolist() == [1.21] and original.target.tolist() == [1.2]  # a copy
+    # every kind that can be offset moves its value by -delta at the same q
+    paper = ff.Robot.from_urdf(ROOT / "robots" / "two_link_arm.urdf")
+    q = np.array([0.3, -0.7])
+    for f in (ff.JointCoordinate("joint1", 0.2), ff.FramesCoincide("tip", "universe", target=[0.1, 0, 0.2]),
+              ff.ExpressionFunction("cos(joint1) - L", {"L": 0.5}, name="c"), original):
+        before, after = (g.bind(paper) for g in (f, _offset(f, 0.01)))
+        data = paper.model.createData()
+        ff.functions.kinematics_pass(paper.model, data, q, np.zeros(2))
+        np.testing.assert_allclose(after.evaluate(paper.model, data, q, np.zeros(2))[0],
+                                   before.evaluate(paper.model, data, q, np.zeros(2))[0] - 0.01, atol=1e-15)

@@ -1,0 +1,80 @@
+"""The position of a frame's origin along world axes (a point on a plane, a line or fixed)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+import pinocchio as pin
+
+from ..registry import lazy_spec
+from .base import LWA, Anchor, AxisRows, Sketch
+
+
+class FramePosition(AxisRows, tag="frame_position"):
+    r"""Position of a frame's origin along 1–3 world axes.
+
+    .. math:: f_i(q) = a_i \cdot p_{frame}(q) - c_i
+
+    Args:
+        frame: frame name.
+        axes: unit world directions a_i (rows of a k × 3 array; normalised here);
+            default the three world axes.
+        target: c_i [m], one number or one per row.
+        name: row name (single row) or prefix (``name.x`` ...).
+
+    Jacobian A·J_lin (world-aligned), drift A·(classical acceleration at q̈ = 0).
+    A constraint force λᵢ of this row is a force [N] along a_i at the frame origin.
+    """
+
+    @lazy_spec
+    def Spec():
+        from ..schema import SpecModel, Vec3
+
+        class Spec(SpecModel):
+            """Frame origin along world axes: f = a·p − target [m]."""
+
+            type: Literal["frame_position"]
+            name: str
+            frame: str
+            axes: list[Vec3] | None = None
+            target: float | list[float] = 0.0
+
+        return Spec
+
+    def __init__(self, frame: str, axes=None, target=0.0, name: str | None = None):
+        self.frame = frame
+        self.name = name or frame
+        self._init_axes(axes, target)
+
+    def _bind(self, robot):
+        self.frame_id = robot.frame_id(self.frame, where=self.name)
+
+    def _evaluate(self, model, data, q, v):
+        p = data.oMf[self.frame_id].translation
+        J = pin.getFrameJacobian(model, data, self.frame_id, LWA)[:3]
+        acc = pin.getFrameClassicalAcceleration(model, data, self.frame_id, LWA).linear
+        A = self.axes
+        return A @ p - self.target, A @ J, A @ acc
+
+    def compile(self, frames):
+        from ..evaluator import Op
+        from ..kernels.rows import KIND_POSITION
+
+        return [Op(KIND_POSITION, 0, self.dim, frames.slot(self.frame_id), 0,
+                   np.concatenate([self.axes.ravel(), self.target]))]  # fmt: skip
+
+    def anchor(self) -> Anchor:
+        return Anchor(self.frame_id, 0, self.axes, self.target)
+
+    def sketch(self) -> Sketch:
+        """A plane a·p = c through the point (one row), a line along a₁ × a₂ (two), a point (three);
+        an arrow along each aᵢ."""
+        A, k = self.axes, self.dim
+        if k == 1:
+            shape, direction = "plane", A[0]
+        elif k == 2:
+            shape, direction = "line", np.cross(A[0], A[1])
+        else:
+            shape, direction = "point", None
+        return Sketch(self.frame_id, shape, direction, tuple((i, self.frame_id, A[i]) for i in range(k)))

@@ -1,0 +1,47 @@
+"""The building blocks of the config schema that the kinds of functions and signals share.
+
+Every spec is a pydantic model that forbids unknown keys and non-finite numbers.  A kind of
+holonomic function (:mod:`flatforce.functions`) or reference signal (:mod:`flatforce.signals`)
+declares its own spec next to its class; :func:`tagged_union` makes the ``type:``-discriminated
+union the config reads.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Union
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+
+class SpecModel(BaseModel):
+    """Base of every config section: unknown keys and NaN/inf are errors."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=False)
+
+
+Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+
+
+class RotationSpec(SpecModel):
+    """A rotation: exactly one of rpy [rad], quaternion (x, y, z, w) or a 3×3 matrix."""
+
+    rpy: Vec3 | None = None
+    quaternion: Annotated[list[float], Field(min_length=4, max_length=4)] | None = None
+    matrix: list[Vec3] | None = None
+
+    @model_validator(mode="after")
+    def _one(self):
+        given = [k for k in ("rpy", "quaternion", "matrix") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError(f"give exactly one of rpy, quaternion, matrix (got {given or 'none'})")
+        return self
+
+    def value(self):
+        return self.rpy if self.rpy is not None else (self.quaternion if self.quaternion is not None else self.matrix)
+
+
+def tagged_union(kinds):
+    """The pydantic union of the specs of registered kinds (``{tag: class}``), told apart by
+    their ``type`` key."""
+    specs = tuple(k.Spec for k in kinds.values())
+    return Annotated[Union[specs], Field(discriminator="type")]  # noqa: UP007 (a runtime tuple)
