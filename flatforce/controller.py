@@ -30,9 +30,10 @@ from .evaluator import Evaluator
 from .gains import Gains
 from .kernels import layout as L
 from .kernels.lapack import lu_solve as _nb_lu_solve
-from .kernels.step import control_chart, control_split, out_layout
+from .kernels.step import control_chart, control_split, control_split_plant, out_layout
 from .linalg import lu_solve
 from .margins import MIN_MARGIN
+from .plant import PlantState
 from .reference import BoundReference, Reference, ReferenceSample
 from .structure import ForceSplit
 
@@ -226,13 +227,38 @@ class FlatController:
     def step(self, t: float, q: np.ndarray, v: np.ndarray, ref: np.ndarray | None = None) -> ControlOutput:
         """The compiled step; ``ref`` (3 × rows: value, rate, acceleration of the ψ rows then
         the λ̂ rows) replaces the reference at t when given (plans sample it once)."""
+        out = self._first_solve(t, q, v, ref)
+        a, b = self._qdd
+        self.rnea = tau_dyn = pin.rnea(self.model, self.data, q, v, out[a:b])  # M q̈* + H
+        rs = control_split(tau_dyn, self.evaluator.I, self.evaluator.F, self.evaluator.iw, out)
+        if rs < self.min_margin:
+            raise self._split_error(q, rs)
+        return ControlOutput(out, self._lay)
+
+    def step_and_plant(self, t: float, q: np.ndarray, v: np.ndarray, plant) -> tuple[ControlOutput, PlantState]:
+        """:meth:`step` and the plant's forward dynamics under its τ at the same (q, v), for a
+        plant that shares this controller's rows (:meth:`Plant.shares_rows_with`): after RNEA
+        and CRBA, one kernel does the law's second solve and the plant's KKT solve."""
+        out = self._first_solve(t, q, v, None)
+        a, b = self._qdd
+        ev, pev = self.evaluator, plant.evaluator
+        self.rnea = tau_dyn = pin.rnea(self.model, self.data, q, v, out[a:b])
+        M = pin.crba(self.model, self.data, q)
+        res = np.empty(plant.size)
+        rs, rc = control_split_plant(tau_dyn, M, v, plant.baumgarte, ev.I, ev.F, ev.iw, out, pev.I, pev.F, pev.iw, res)
+        if rs < self.min_margin:
+            raise self._split_error(q, rs)
+        return ControlOutput(out, self._lay), PlantState(res, plant.n, plant.r, rc)
+
+    def _first_solve(self, t, q, v, ref) -> np.ndarray:
+        """The rows, the reference, e, ė and the chart solve q̈* into a new output vector."""
         ev = self.evaluator
         ev.pinocchio_pass(q, v)
         compiled = not ev.python
         if not compiled:
             from .kernels.step import eval_packed
 
-            eval_packed(q, v, ev.Jw, ev.dJw, ev.H, ev.I, ev.F)
+            eval_packed(q, v, ev.Jw, ev.dJw, ev.X, ev.I, ev.F)
             ev.python_rows(q, v)
         flags = 1 if compiled else 0
         if ref is not None:
@@ -242,15 +268,10 @@ class FlatController:
             for i in self._ref_external:
                 self._ref_view[:, i] = self.reference.signals[i].derivatives(float(t))
         out = np.empty(self._nout)
-        rc = control_chart(t, q, v, ev.Jw, ev.dJw, ev.H, ev.I, ev.F, ev.iw, out, flags)
+        rc = control_chart(t, q, v, ev.Jw, ev.dJw, ev.X, ev.I, ev.F, ev.iw, out, flags)
         if rc < self.min_margin:
             raise self._chart_error(q, rc)
-        a, b = self._qdd
-        self.rnea = tau_dyn = pin.rnea(self.model, self.data, q, v, out[a:b])  # M q̈* + H
-        rs = control_split(tau_dyn, ev.I, ev.F, ev.iw, out)
-        if rs < self.min_margin:
-            raise self._split_error(q, rs)
-        return ControlOutput(out, self._lay)
+        return out
 
     def _chart_error(self, q, rc) -> ChartSingularError:
         return ChartSingularError(

@@ -40,7 +40,7 @@ class FrameTable:
         return self.frames.index(frame_id)
 
     def tables(self):
-        """(fjoint, fM, fmask): joint slot, joint-to-frame placement (4 × 4), support columns."""
+        """(fjoint, fM, fmask): parent joint id, joint-to-frame placement (4 × 4), support columns."""
         model = self.model
         nf = len(self.frames)
         fjoint = np.zeros(nf, dtype=np.int64)
@@ -49,7 +49,7 @@ class FrameTable:
         for k, fid in enumerate(self.frames):
             frame = model.frames[fid]
             j = int(frame.parentJoint)
-            fjoint[k] = self.joints.index(j)
+            fjoint[k] = j  # the joint id: the row of Evaluator.X
             fM[k] = frame.placement.homogeneous
             for s in model.supports[j]:
                 if s == 0:
@@ -57,6 +57,30 @@ class FrameTable:
                 jm = model.joints[s]
                 fmask[k, jm.idx_v : jm.idx_v + jm.nv] = 1
         return fjoint, fM, fmask
+
+
+def placements_view(data: pin.Data, njoints: int) -> np.ndarray | None:
+    """A (njoints × 12) array over the memory of ``data.oMi``: row j is joint j's placement,
+    its rotation column-major (9) then its translation (3) [m], updated in place by every
+    kinematics pass.  ``oMi[j].rotation`` and ``.translation`` are views into that memory; the
+    view is built only when they lie 12 doubles apart in one block and match it exactly
+    (checked here), else None (the caller copies instead)."""
+    import ctypes
+
+    oMi = data.oMi
+    addr = [oMi[j].rotation.__array_interface__["data"][0] for j in range(njoints)]
+    taddr = [oMi[j].translation.__array_interface__["data"][0] for j in range(njoints)]
+    if any(a != addr[0] + 96 * j or t != a + 72 for j, (a, t) in enumerate(zip(addr, taddr))):
+        return None
+    memory = (ctypes.c_double * (12 * njoints)).from_address(addr[0])
+    memory.owner = data  # the view keeps pin.Data (which owns the memory) alive
+    X = np.frombuffer(memory, dtype=np.float64).reshape(njoints, 12)
+    for j in range(njoints):
+        M = oMi[j]
+        if not (np.array_equal(X[j, :9], M.rotation.ravel(order="F")) and np.array_equal(X[j, 9:], M.translation)):
+            return None
+    X.flags.writeable = False
+    return X
 
 
 class Op:
@@ -134,14 +158,15 @@ class Evaluator:
         self.value = self.views[("f", L.F_VAL)]
         self.J = self.views[("f", L.F_J)]
         self.drift = self.views[("f", L.F_DRIFT)]
-        # placements of the parent joints: the world (joint 0) is the identity, never fetched
-        self.H = np.zeros((max(1, len(table.joints)), 4, 4))
-        self.H[:] = np.eye(4)
-        self.fetch = [(k, j) for k, j in enumerate(table.joints) if j != 0]
-        self._bind_data()
-
-    def _bind_data(self):
         self.Jw, self.dJw = self.data.J, self.data.dJ  # views into pin.Data, filled in place
+        # the joint placements: a view of data.oMi itself when its layout allows, else a copy
+        # of the parent joints' placements made at each pass
+        self.X = placements_view(self.data, self.model.njoints)
+        self.fetch = []
+        if self.X is None:
+            self.X = np.zeros((self.model.njoints, 12))
+            self.X[:, [0, 4, 8]] = 1.0  # identity rotations (the world, joint 0, stays so)
+            self.fetch = [(j, self.data.oMi[j]) for j in table.joints if j != 0]
 
     @property
     def compiled(self) -> bool:
@@ -149,11 +174,12 @@ class Evaluator:
         return not self.python
 
     def pinocchio_pass(self, q, v) -> None:
-        """The one Pinocchio pass: placements, J_w, J̇_w, and the parent joints' placements."""
+        """The one Pinocchio pass: placements, J_w, J̇_w (read in place, as :attr:`X` is)."""
         pin.computeJointJacobiansTimeVariation(self.model, self.data, q, v)
-        oMi, H = self.data.oMi, self.H
-        for k, j in self.fetch:
-            H[k] = oMi[j].homogeneous
+        X = self.X
+        for j, M in self.fetch:  # only when data.oMi could not be viewed
+            X[j, :9] = M.rotation.ravel(order="F")
+            X[j, 9:] = M.translation
 
     def python_rows(self, q, v) -> None:
         """Rows of the functions that do not compile, by their NumPy evaluate."""
@@ -171,5 +197,5 @@ class Evaluator:
     def evaluate(self, q, v) -> None:
         """Fill :attr:`value`, :attr:`J`, :attr:`drift` at (q, v)."""
         self.pinocchio_pass(q, v)
-        eval_packed(q, v, self.Jw, self.dJw, self.H, self.I, self.F)
+        eval_packed(q, v, self.Jw, self.dJw, self.X, self.I, self.F)
         self.python_rows(q, v)

@@ -17,8 +17,6 @@ than the controller's (mass errors, constraint offsets): that is how robustness 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 import pinocchio as pin
 
@@ -27,14 +25,23 @@ from .kernels import layout as L
 from .kernels.step import plant_kkt, plant_kkt_shared
 
 
-@dataclass
 class PlantState:
-    """One evaluation: q̈ (nv), λ (r) [N, N·m], φ (r) and the KKT margin (rcond₁)."""
+    """One evaluation: q̈ (nv) [rad/s², m/s²], λ (r) [N, N·m], φ (r), max |φ| (``violation``)
+    and the KKT margin ``rcond`` (rcond₁); the vectors are views of one buffer
+    ``buf = (q̈, λ, φ, max |φ|)``."""
 
-    qdd: np.ndarray
-    lam: np.ndarray
-    phi: np.ndarray
-    rcond: float
+    __slots__ = ("buf", "n", "r", "rcond")
+
+    def __init__(self, buf: np.ndarray, n: int, r: int, rcond: float):
+        self.buf, self.n, self.r, self.rcond = buf, n, r, rcond
+
+    qdd = property(lambda s: s.buf[: s.n])
+    lam = property(lambda s: s.buf[s.n : s.n + s.r])
+    phi = property(lambda s: s.buf[s.n + s.r : s.n + 2 * s.r])
+    violation = property(lambda s: float(s.buf[s.n + 2 * s.r]))
+
+    def __repr__(self) -> str:
+        return f"PlantState(qdd={self.qdd.tolist()}, lam={self.lam.tolist()}, rcond={self.rcond:.3g})"
 
 
 class Plant:
@@ -55,6 +62,7 @@ class Plant:
         n, r = system.n, system.r
         N = n + r
         self._n, self._r = n, r
+        self.n, self.r, self.size = n, r, n + 2 * r + 1  # PlantState.buf = (q̈, λ, φ, max |φ|)
 
         def extra(pk, nrows):
             pk.dims[L.D_R] = r
@@ -73,10 +81,9 @@ class Plant:
         ev.pinocchio_pass(q, v)  # after CRBA/NLE, which may reuse data.J
         if ev.python:
             return self._accel_mixed(q, v, tau, M, h)
-        out = np.empty(self._n + 2 * self._r)
-        rc = plant_kkt(q, v, tau, M, h, self.baumgarte, ev.Jw, ev.dJw, ev.H, ev.I, ev.F, ev.iw, out)
-        n, r = self._n, self._r
-        return PlantState(out[:n], out[n : n + r], out[n + r :], rc)
+        out = np.empty(self._n + 2 * self._r + 1)
+        rc = plant_kkt(q, v, tau, M, h, self.baumgarte, ev.Jw, ev.dJw, ev.X, ev.I, ev.F, ev.iw, out)
+        return PlantState(out, self._n, self._r, rc)
 
     def shares_rows_with(self, controller) -> bool:
         """True when the plant can reuse a control step's rows: the controller's own model
@@ -91,11 +98,9 @@ class Plant:
         its RNEA b = M q̈* + H are reused, so only CRBA and the KKT solve remain."""
         M = pin.crba(self.model, self.data, q)
         ev, cev = self.evaluator, controller.evaluator
-        res = np.empty(self._n + 2 * self._r)
-        rc = plant_kkt_shared(out.tau, M, controller.rnea, out.qdd, v, self.baumgarte,
-                              cev.I, cev.F, ev.I, ev.F, ev.iw, res)  # fmt: skip
-        n, r = self._n, self._r
-        return PlantState(res[:n], res[n : n + r], res[n + r :], rc)
+        res = np.empty(self._n + 2 * self._r + 1)
+        rc = plant_kkt_shared(out._buf, M, controller.rnea, v, self.baumgarte, cev.I, cev.F, ev.I, ev.F, ev.iw, res)
+        return PlantState(res, self._n, self._r, rc)
 
     def _accel_mixed(self, q, v, tau, M, h) -> PlantState:
         """The same KKT solve when some constraint rows are evaluated in NumPy."""
@@ -109,7 +114,8 @@ class Plant:
         K[:n, :n], K[:n, n:], K[n:, :n] = M, J.T, J
         gamma = -ev.drift - 2 * wb * (J @ v) - wb**2 * ev.value
         x, rc = lu_solve(K, np.concatenate([tau - h, gamma]))
-        return PlantState(x[:n], -x[n:], ev.value.copy(), rc)
+        phi = ev.value
+        return PlantState(np.concatenate([x[:n], -x[n:], phi, [np.abs(phi).max(initial=0.0)]]), n, r, rc)
 
     def outputs(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(ψ(q), Jψ q̇) of the plant's outputs: the true outputs, for recording."""

@@ -28,6 +28,8 @@ from .errors import (
     SingularityError,
 )
 from .margins import MIN_MARGIN
+from .kernels.rk4 import block_rate, combine, stage
+from .kernels.step import out_layout
 from .plant import Plant, PlantState
 from .planning import project_state
 
@@ -127,101 +129,134 @@ class StopPolicy:
         if rc < self.min_kkt:
             raise _Stop(STOP_KKT, f"t = {t:.6g} s: KKT matrix singular (rcond {rc:.3g}): constraint rows dependent")
 
-    def sample(self, t: float, out, phi: np.ndarray) -> None:
+    def sample(self, t: float, out, ps: PlantState) -> None:
         rc_c, rc_s = out.rcond_chart, out.rcond_split
         if rc_c < self.min_margin:
             raise _Stop(STOP_CHART, f"t = {t:.6g} s: chart [Jphi; Jpsi] margin {rc_c:.3g} < {self.min_margin:g}")
         if rc_s < self.min_margin:
             raise _Stop(STOP_NONORTH, f"t = {t:.6g} s: [Jphi^T Rbar P] margin {rc_s:.3g} < {self.min_margin:g} (non-orthogonality)")
-        worst = np.abs(phi).max(initial=0.0)
+        worst = ps.violation
         if worst > self.max_violation:
             raise _Stop(STOP_VIOLATION, f"t = {t:.6g} s: max |phi| = {worst:.3g} > {self.max_violation:g}")
 
-    def state(self, t: float, q: np.ndarray, v: np.ndarray) -> None:
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
-            raise _Stop(STOP_NAN, f"t = {t:.6g} s: state became non-finite")
+    def non_finite(self, t: float) -> None:
+        raise _Stop(STOP_NAN, f"t = {t:.6g} s: state became non-finite")
 
 
 class Recorder:
-    """Preallocated arrays of a run, one row per recorded sample."""
+    """Preallocated arrays of a run, one row per recorded sample: the control step's whole
+    output vector and the plant's (q̈, λ, φ) are copied in one piece each, and split into
+    named fields when the run ends."""
 
     def __init__(self, plant: Plant, controller, samples: int, held: bool = False):
-        sysm, T = plant.system, samples
+        sysm, csys, T = plant.system, controller.system, samples
         m = sysm.n - sysm.r
         self.plant = plant
         # with the plant's own model and a fresh control at every sample, ψ and ė come with it
         self.same_model = controller.system is sysm and not held
         self.rhat = list(controller.split.rhat)
+        self.layout, size = out_layout(csys.n, csys.r, csys.l)
+        self.n, self.r = sysm.n, sysm.r
         self.k = 0
-        self.arrays = {
-            "t": np.zeros(T), "q": np.zeros((T, sysm.robot.nq)), "v": np.zeros((T, sysm.n)),
-            "tau": np.zeros((T, sysm.n)), "tau_bar": np.zeros((T, sysm.l)),
-            "lam": np.zeros((T, sysm.r)), "lambda_expected": np.zeros((T, controller.system.r)),
-            "lambda_hat_ref": np.zeros((T, len(self.rhat))),
-            "psi": np.zeros((T, m)), "psi_ref": np.zeros((T, m)), "e_dot": np.zeros((T, m)),
-            "phi": np.zeros((T, sysm.r)), "rcond_chart": np.zeros(T), "rcond_split": np.zeros(T),
-        }  # fmt: skip
+        self.t, self.q, self.v = np.zeros(T), np.zeros((T, sysm.robot.nq)), np.zeros((T, sysm.n))
+        self.ctrl = np.zeros((T, size))
+        self.plant_buf = np.zeros((T, sysm.n + 2 * sysm.r + 1))
+        if not self.same_model:
+            self.psi, self.e_dot = np.zeros((T, m)), np.zeros((T, m))
 
     def record(self, t, q, v, out, ps: PlantState) -> None:
-        a, i = self.arrays, self.k
-        a["t"][i], a["q"][i], a["v"][i] = t, q, v
-        a["tau"][i], a["tau_bar"][i] = out.tau, out.tau_bar
-        a["lam"][i], a["lambda_expected"][i] = ps.lam, out.lambda_expected
-        a["lambda_hat_ref"][i] = out.lambda_hat_ref
-        if self.same_model:
-            a["psi"][i], a["e_dot"][i] = out.psi, out.e_dot
-        else:
+        i = self.k
+        self.t[i], self.q[i], self.v[i] = t, q, v
+        self.ctrl[i] = out._buf
+        self.plant_buf[i] = ps.buf
+        if not self.same_model:
             psi, psi_dot = self.plant.outputs(q, v)
-            a["psi"][i], a["e_dot"][i] = psi, psi_dot - out.psi_ref_dot
-        a["psi_ref"][i] = out.psi_ref
-        a["phi"][i] = ps.phi
-        a["rcond_chart"][i], a["rcond_split"][i] = out.rcond_chart, out.rcond_split
+            self.psi[i], self.e_dot[i] = psi, psi_dot - out.psi_ref_dot
         self.k += 1
 
     def result(self, names, stop, message, wall, dt) -> SimulationResult:
-        n = self.k
-        res = {key: val[:n] for key, val in self.arrays.items()}
+        k, n, r = self.k, self.n, self.r
+        cols = {name: self.ctrl[:k, a:b] for name, (a, b) in self.layout.items()}
+        res = {"t": self.t[:k], "q": self.q[:k], "v": self.v[:k]}
+        for name in ("tau", "tau_bar", "lambda_expected", "lambda_hat_ref", "psi", "psi_ref", "e_dot"):
+            res[name] = cols[name]
+        if not self.same_model:
+            res["psi"], res["e_dot"] = self.psi[:k], self.e_dot[:k]
+        res["rcond_chart"], res["rcond_split"] = cols["rcond_chart"][:, 0], cols["rcond_split"][:, 0]
+        res["lam"], res["phi"] = self.plant_buf[:k, n : n + r], self.plant_buf[:k, n + r : n + 2 * r]
         res["lambda_hat"] = res["lam"][:, self.rhat]
         res["e"] = res["psi"] - res["psi_ref"]
+        res = {key: np.ascontiguousarray(val) for key, val in res.items()}
         return SimulationResult(**res, names=names, stop_reason=stop, message=message, wall_time=wall, dt=dt)
 
 
 class RK4:
     r"""Classical RK4 on the manifold (Runge–Kutta–Munthe-Kaas): stage configurations
     q ⊕ δ by ``pin.integrate``; on Lie groups the stage velocity is mapped to δ̇ through
-    the inverse of ``pin.dIntegrate`` (identity for Euclidean robots, where q ⊕ δ = q + δ)."""
+    the inverse of ``pin.dIntegrate`` (identity for Euclidean robots, where q ⊕ δ = q + δ).
+    The arithmetic runs in :mod:`flatforce.kernels.rk4` on preallocated stage buffers; only
+    the blocks of dIntegrate that belong to Lie-group joints (a free-flyer) are solved."""
+
+    C = (0.0, 0.5, 0.5, 1.0)
 
     def __init__(self, robot):
         self.robot = robot
         self.model = robot.model
         self.euclidean = robot.is_euclidean
+        nv = self.model.nv
+        self.Kd, self.Kv = np.zeros((4, nv)), np.zeros((4, nv))
+        self.d, self.qs, self.vs = np.zeros(nv), np.zeros(robot.nq), np.zeros(nv)
+        self.dq = np.zeros(nv)
+        self.lie = _lie_group_indices(self.model)
+        k = self.lie.size
+        self._At, self._iw, self._fw = np.zeros((k, k)), np.zeros(2 * k + 4, np.int32), np.zeros(5 * k + 2)
 
     def integrate(self, q, delta):
         return q + delta if self.euclidean else pin.integrate(self.model, q, delta)
 
-    def rate(self, q, delta, vs):
-        """δ̇ for the stage velocity vs at q ⊕ δ."""
+    def rate(self, q, delta, vs, out=None):
+        """δ̇ for the stage velocity vs at q ⊕ δ (into ``out`` when given)."""
+        out = np.empty(vs.shape[0]) if out is None else out
         if self.euclidean:
-            return vs
+            out[:] = vs
+            return out
         D = pin.dIntegrate(self.model, q, delta, pin.ArgumentPosition.ARG1)
-        return np.linalg.solve(D, vs)
+        block_rate(D, vs, self.lie, self._At, self._iw, self._fw, out)
+        return out
 
     def step(self, f, t, q, v, a1, dt):
-        """(q, v) after one step; f(ts, qs, vs) → q̈ at a stage; a1 = q̈ at (t, q, v)."""
-        h = 0.5 * dt
-        k1d, k1v = v, a1
-        v2 = v + h * k1v
-        d2 = h * k1d
-        k2d, k2v = self.rate(q, d2, v2), f(t + h, self.integrate(q, d2), v2)
-        v3 = v + h * k2v
-        d3 = h * k2d
-        k3d, k3v = self.rate(q, d3, v3), f(t + h, self.integrate(q, d3), v3)
-        v4 = v + dt * k3v
-        d4 = dt * k3d
-        k4d, k4v = self.rate(q, d4, v4), f(t + dt, self.integrate(q, d4), v4)
-        q_new = self.integrate(q, dt / 6 * (k1d + 2 * k2d + 2 * k3d + k4d))
-        v_new = v + dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
-        return q_new, v_new
+        """(q, v, finite) after one step; f(ts, qs, vs) → q̈ at a stage; a1 = q̈ at (t, q, v);
+        ``finite`` is False when the new state is not."""
+        Kd, Kv, d, vs, eu = self.Kd, self.Kv, self.d, self.vs, self.euclidean
+        a = a1
+        for i in (1, 2, 3):
+            c = self.C[i] * dt
+            stage(q, v, Kd, Kv, i, c, eu, d, self.qs, vs, a)
+            if eu:
+                qs = self.qs
+            else:
+                qs = pin.integrate(self.model, q, d)
+                self.rate(q, d, vs, Kd[i])
+            a = f(t + c, qs, vs)
+        q_new, v_new = np.empty_like(q), np.empty_like(v)
+        finite = combine(q, v, Kd, Kv, dt, eu, self.dq, q_new, v_new, a)
+        if not eu:
+            q_new = pin.integrate(self.model, q, self.dq)
+        return q_new, v_new, finite
+
+
+def _lie_group_indices(model) -> np.ndarray:
+    """Velocity indices of the joints whose block of dIntegrate is not the identity (free-flyer,
+    spherical, planar ...), found by evaluating it at a generic increment."""
+    rng = np.random.default_rng(0)
+    delta = rng.uniform(0.2, 0.6, model.nv)
+    D = pin.dIntegrate(model, pin.neutral(model), delta, pin.ArgumentPosition.ARG1)
+    idx = []
+    for j in model.joints[1:]:
+        a, b = j.idx_v, j.idx_v + j.nv
+        if not np.allclose(D[a:b, a:b], np.eye(j.nv), rtol=0, atol=1e-12):
+            idx += range(a, b)
+    return np.array(idx, dtype=np.int64)
 
 
 def simulate(
@@ -287,21 +322,28 @@ def simulate(
     stop, message = STOP_COMPLETED, ""
     tau_held = None
 
-    stage = [t0, q, v]  # the last stage state, to tell a NaN from a singularity
+    last = [t0, q, v]  # the last stage state, to tell a NaN from a singularity
 
     shared = not hold and plant.shares_rows_with(controller)
 
-    def control_and_plant(ts, qs, vs):
-        out = controller(ts, qs, vs)
-        return out, (plant.accel_after(controller, qs, vs, out) if shared else plant.accel(qs, vs, out.tau))
+    if shared and hasattr(controller, "step_and_plant"):
+        fused = controller.step_and_plant
+
+        def control_and_plant(ts, qs, vs):
+            return fused(ts, qs, vs, plant)
+    else:
+        def control_and_plant(ts, qs, vs):
+            out = controller(ts, qs, vs)
+            return out, (plant.accel_after(controller, qs, vs, out) if shared else plant.accel(qs, vs, out.tau))
+
+    min_kkt = policy.min_kkt
 
     def accel(ts, qs, vs):
-        stage[0], stage[1], stage[2] = ts, qs, vs
-        if hold:
-            ps = plant.accel(qs, vs, tau_held)
-        else:
-            _, ps = control_and_plant(ts, qs, vs)
-        policy.kkt(ts, ps.rcond)
+        """q̈ at a stage (the control evaluated there, or held)."""
+        last[0], last[1], last[2] = ts, qs, vs
+        ps = plant.accel(qs, vs, tau_held) if hold else control_and_plant(ts, qs, vs)[1]
+        if ps.rcond < min_kkt:
+            policy.kkt(ts, ps.rcond)
         return ps.qdd
 
     bar = None
@@ -324,11 +366,12 @@ def simulate(
             policy.kkt(t, ps.rcond)
             if k % record_every == 0:
                 rec.record(t, q, v, out, ps)
-            policy.sample(t, out, ps.phi)
+            policy.sample(t, out, ps)
             if k == steps:
                 break
-            q, v = rk4.step(accel, t, q, v, ps.qdd, dt)
-            policy.state(t + dt, q, v)
+            q, v, finite = rk4.step(accel, t, q, v, ps.qdd, dt)
+            if not finite:
+                policy.non_finite(t + dt)
             if projection:
                 q, v = project_state(system, q, v)
             if bar is not None and k % 200 == 0:
@@ -336,8 +379,8 @@ def simulate(
     except _Stop as s:
         stop, message = s.reason, s.message
     except SingularityError as exc:
-        if not (np.all(np.isfinite(stage[1])) and np.all(np.isfinite(stage[2]))):
-            stop, message = STOP_NAN, f"t = {stage[0]:.6g} s: state became non-finite"
+        if not (np.all(np.isfinite(last[1])) and np.all(np.isfinite(last[2]))):
+            stop, message = STOP_NAN, f"t = {last[0]:.6g} s: state became non-finite"
         elif isinstance(exc, NonOrthogonalityError):
             stop, message = STOP_NONORTH, f"t = {t:.6g} s: {exc}"
         else:

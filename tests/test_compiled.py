@@ -67,6 +67,32 @@ def test_evaluator_orientations_on_solo12(solo12, angle):
     assert assert_evaluator_matches(solo12, fns, q, v).compiled
 
 
+def test_placements_view_is_data_oMi_and_the_copy_fallback_agrees(solo12, monkeypatch):
+    """Evaluator.X reads data.oMi in place (every joint, after every pass); where that memory
+    cannot be viewed the evaluator copies the parent joints' placements instead, with the
+    same rows to the last bit."""
+    import flatforce.evaluator as fe
+
+    rng = np.random.default_rng(11)
+    fns = [ff.FramePosition(f, name=f).bind(solo12) for f in ("FL_FOOT", "HR_FOOT")]
+    fns.append(ff.FramePlacement("base_link", name="base").bind(solo12))
+    view = Evaluator(solo12, fns)
+    assert view.fetch == [] and not view.X.flags.writeable
+    monkeypatch.setattr(fe, "placements_view", lambda data, nj: None)
+    copy = Evaluator(solo12, fns)
+    assert sorted(j for j, _ in copy.fetch) == sorted({solo12.model.frames[solo12.frame_id(f)].parentJoint for f in ("FL_FOOT", "HR_FOOT", "base_link")})
+    for _ in range(3):
+        q = solo12.integrate(solo12.q_reference, rng.normal(scale=0.5, size=18))
+        v = rng.normal(size=18)
+        view.evaluate(q, v)
+        copy.evaluate(q, v)
+        for j in range(solo12.model.njoints):
+            M = view.data.oMi[j]
+            np.testing.assert_array_equal(view.X[j], np.concatenate([M.rotation.ravel(order="F"), M.translation]))
+        for a, b in ((view.value, copy.value), (view.J, copy.J), (view.drift, copy.drift)):
+            np.testing.assert_array_equal(a, b)
+
+
 def test_continuous_joint_coordinate():
     """A continuous joint (q = (cos θ, sin θ)) compiles to atan2 like the NumPy path."""
     robot = ff.Robot.from_example_robot_data("double_pendulum_continuous")

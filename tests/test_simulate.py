@@ -137,3 +137,22 @@ def test_summary_and_names(arm_full_system):
     # after 1.5 s the error is ≈ (e0 + ω e0 t) e^{-ωt} = 0.05·8.5·e^{-7.5} ≈ 2.4e-4
     assert s["max_abs_e_after_transient"] == pytest.approx(0.05 * 8.5 * np.exp(-7.5), rel=1e-3)
     assert res.names["tracked"] == ["line"] and res.names["q"] == ["joint1", "joint2"]
+
+
+def test_rk4_rate_solves_only_the_lie_group_blocks(solo12):
+    """On a free-flyer the stage rate δ̇ = dIntegrate(q, δ)⁻¹ v solves only the base's 6 × 6
+    block; it equals the dense solve of the whole matrix."""
+    import pinocchio as pin
+
+    from flatforce.simulate import RK4
+
+    rk = RK4(solo12)
+    assert rk.lie.tolist() == list(range(6))
+    rng = np.random.default_rng(5)
+    for scale in (1e-4, 0.05, 0.8):
+        q = solo12.integrate(solo12.q_reference, rng.normal(scale=0.3, size=18))
+        delta, vs = rng.normal(scale=scale, size=18), rng.normal(size=18)
+        D = pin.dIntegrate(solo12.model, q, delta, pin.ArgumentPosition.ARG1)
+        np.testing.assert_allclose(rk.rate(q, delta, vs), np.linalg.solve(D, vs), rtol=0, atol=1e-12)
+    arm_rk = RK4(ff.Robot.from_urdf(__import__("conftest").ARM_URDF))
+    assert arm_rk.euclidean and arm_rk.lie.size == 0

@@ -1,7 +1,8 @@
 r"""The fused rows f(q), J = ∂f/∂q and J̇v of every compiled holonomic function, from one
 Pinocchio pass ``computeJointJacobiansTimeVariation`` (world-frame joint Jacobians J_w and
-their time derivative J̇_w, both read in place) and the placements of the frames' parent
-joints.
+their time derivative J̇_w, both read in place) and the joint placements X (one row per
+joint: rotation column-major, then translation; a view of ``data.oMi``, see
+:func:`flatforce.evaluator.placements_view`).
 
 For a frame at p (world) with rotation R on joint j (columns S(j) of its support):
 
@@ -37,20 +38,20 @@ OP_INTS = 8
 
 
 @njit(cache=True)
-def frame_kinematics(Jw, dJw, H, v, fjoint, fM, fmask, P, R, JL, ACC, W):
+def frame_kinematics(Jw, dJw, X, v, fjoint, fM, fmask, P, R, JL, ACC, W):
     """Placement (P, R), LWA Jacobian JL (6 × nv), classical acceleration ACC (lin, ang, world)
     and angular velocity W (world) of every frame; see the module docstring."""
     nf = fjoint.shape[0]
     nv = v.shape[0]
     for k in range(nf):
-        Hj = H[fjoint[k]]
+        Xj = X[fjoint[k]]  # joint rotation column-major (Xj[a + 3b] = R[a, b]), then translation
         for a in range(3):
-            s = Hj[a, 3]
+            s = Xj[9 + a]
             for b in range(3):
-                s += Hj[a, b] * fM[k, b, 3]
+                s += Xj[a + 3 * b] * fM[k, b, 3]
                 acc = 0.0
                 for c in range(3):
-                    acc += Hj[a, c] * fM[k, c, b]
+                    acc += Xj[a + 3 * c] * fM[k, c, b]
                 R[k, a, b] = acc
             P[k, a] = s
         p0, p1, p2 = P[k, 0], P[k, 1], P[k, 2]

@@ -55,7 +55,7 @@ def out_layout(n, r, l):
 
 
 @njit(cache=True)
-def eval_packed(q, v, Jw, dJw, H, I, F):
+def eval_packed(q, v, Jw, dJw, X, I, F):
     """Frames and rows of the packed functions into the F_VAL / F_J / F_DRIFT buffers."""
     nv, nf, nops, nrows = I[D_NV], I[D_NF], I[D_NOPS], I[D_NROWS]
     fjoint = _i(I, I_FJOINT, nf)
@@ -71,7 +71,7 @@ def eval_packed(q, v, Jw, dJw, H, I, F):
     val = _f(I, F, F_VAL, nrows)
     J = _f(I, F, F_J, nrows * nv).reshape((nrows, nv))
     drift = _f(I, F, F_DRIFT, nrows)
-    frame_kinematics(Jw, dJw, H, v, fjoint, fM, fmask, P, R, JL, ACC, W)
+    frame_kinematics(Jw, dJw, X, v, fjoint, fM, fmask, P, R, JL, ACC, W)
     write_rows(q, v, ops, fpar, P, R, JL, ACC, W, val, J, drift)
 
 
@@ -87,14 +87,14 @@ def reference_packed(t, I, F, ref):
 
 
 @njit(cache=True)
-def control_chart(t, q, v, Jw, dJw, H, I, F, iw, out, flags):
+def control_chart(t, q, v, Jw, dJw, X, I, F, iw, out, flags):
     """Step 1 of the law; returns rcond₁ of the chart and leaves q̈* in ``out``.
 
     ``flags``: 1 evaluates the rows (else they are already in the buffers), 2 the
     reference at t (else the F_REF buffer holds it)."""
     n, r, m, l, nb, nh, nsig = I[D_NV], I[D_R], I[D_M], I[D_L], I[D_NB], I[D_NH], I[D_NSIG]
     if flags & 1:
-        eval_packed(q, v, Jw, dJw, H, I, F)
+        eval_packed(q, v, Jw, dJw, X, I, F)
     ref = _f(I, F, F_REF, 3 * nsig).reshape((3, nsig))
     if flags & 2:
         reference_packed(t, I, F, ref)
@@ -197,7 +197,7 @@ def chart_velocity(I, F, iw, rates, v):
 @njit(cache=True)
 def _kkt(M, J, drift, phi, v, wb, K, iw, fw, out):
     """Fill K = [[M, Jᵀ], [J, 0]] and γ = −J̇q̇ − 2ω_b Jq̇ − ω_b² φ (out[:n] holds τ − H already),
-    solve in place, flip the sign of the force rows and append φ; return rcond₁."""
+    solve in place, flip the sign of the force rows and append φ and max |φ|; return rcond₁."""
     n, r = M.shape[0], J.shape[0]
     N = n + r
     for i in range(n):
@@ -213,23 +213,26 @@ def _kkt(M, J, drift, phi, v, wb, K, iw, fw, out):
             K[n + k, n + c] = 0.0
         out[n + k] = -drift[k] - 2.0 * wb * jv - wb * wb * phi[k]
     rc = lu_solve(K, out[:N], iw, fw)
+    worst = 0.0
     for k in range(r):
         out[n + k] = -out[n + k]
         out[N + k] = phi[k]
+        worst = max(worst, abs(phi[k]))
+    out[N + r] = worst
     return rc
 
 
 @njit(cache=True)
-def plant_kkt(q, v, tau, M, h, wb, Jw, dJw, H, I, F, iw, out):
+def plant_kkt(q, v, tau, M, h, wb, Jw, dJw, X, I, F, iw, out):
     r"""Constrained forward dynamics with Baumgarte drift control:
 
         [M  Jφᵀ] [ q̈]   [τ − h                     ]
         [Jφ  0 ] [−λ] = [−J̇φq̇ − 2ω_b Jφq̇ − ω_b² φ ]
 
-    out = (q̈ (n), λ (r), φ (r)); returns rcond₁ of the KKT matrix (symmetric, so its
+    out = (q̈ (n), λ (r), φ (r), max |φ|); returns rcond₁ of the KKT matrix (symmetric, so its
     row-major copy is already the column-major one LAPACK reads)."""
     n, r = I[D_NV], I[D_R]
-    eval_packed(q, v, Jw, dJw, H, I, F)
+    eval_packed(q, v, Jw, dJw, X, I, F)
     N = n + r
     for i in range(n):
         out[i] = tau[i] - h[i]
@@ -238,11 +241,15 @@ def plant_kkt(q, v, tau, M, h, wb, Jw, dJw, H, I, F, iw, out):
 
 
 @njit(cache=True)
-def plant_kkt_shared(tau, M, b, qdd, v, wb, Ic, Fc, Ip, Fp, iw, out):
+def plant_kkt_shared(ctrl, M, b, v, wb, Ic, Fc, Ip, Fp, iw, out):
     """:func:`plant_kkt` on the constraint rows the control step just evaluated at the same
-    (q, v) (the first r rows of its chart, in Ic/Fc), with H = b − M q̈* from its RNEA."""
-    n, r = Ic[D_NV], Ic[D_R]
+    (q, v) (the first r rows of its chart, in Ic/Fc), with H = b − M q̈* from its RNEA and τ
+    and q̈* read from the step's output vector ``ctrl`` (:func:`out_layout`)."""
+    n, r, m, l, nb, nh = Ic[D_NV], Ic[D_R], Ic[D_M], Ic[D_L], Ic[D_NB], Ic[D_NH]
     N = n + r
+    tau = ctrl[:n]
+    o = n + l + r + nb + nh + 6 * m
+    qdd = ctrl[o : o + n]
     for i in range(n):
         s = tau[i] - b[i]
         for j in range(n):
@@ -251,3 +258,12 @@ def plant_kkt_shared(tau, M, b, qdd, v, wb, Ic, Fc, Ip, Fp, iw, out):
     J = _f(Ic, Fc, F_J, n * n).reshape((n, n))[:r]
     return _kkt(M, J, _f(Ic, Fc, F_DRIFT, r), _f(Ic, Fc, F_VAL, r), v, wb,
                 _f(Ip, Fp, F_W1, N * N).reshape((N, N)), iw, _f(Ip, Fp, F_FW, 4 * N + 2), out)  # fmt: skip
+
+
+@njit(cache=True)
+def control_split_plant(b, M, v, wb, I, F, iw, out, Ip, Fp, iwp, res):
+    """:func:`control_split` then :func:`plant_kkt_shared` under the τ it gives, in one call:
+    returns (rcond₁ of [Jφᵀ R̄  P], rcond₁ of the KKT matrix)."""
+    rs = control_split(b, I, F, iw, out)
+    rc = plant_kkt_shared(out, M, b, v, wb, I, F, Ip, Fp, iwp, res)
+    return rs, rc
