@@ -172,13 +172,21 @@ def measure(name, rounds, target_s, sim_time, plan_samples):
         ("plant", lambda: plant.accel(q, v, tau)),
     ]
     res = run_suite(benches, rounds, target_s)
-    # plan and simulate: whole calls, timed three times (median)
-    times = np.linspace(0.0, plan_samples * 1e-3, plan_samples + 1)
-    plan_t = []
-    for _ in range(3):
-        t0 = time.perf_counter()
-        p = ff.plan(sysm, reference, times, q_guess=q, split=ctrl.split)
-        plan_t.append((time.perf_counter() - t0) / times.size * 1e6)
+    # plan: whole calls on N and 2N samples (median of three each): the per-sample cost is the
+    # slope (t_2N - t_N) / N, the setup (first configuration, controller) the rest
+    def plan_time(k):
+        times = np.linspace(0.0, k * 1e-3, k + 1)
+        ts = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            p = ff.plan(sysm, reference, times, q_guess=q, split=ctrl.split)
+            ts.append(time.perf_counter() - t0)
+        return statistics.median(ts), p
+
+    t1, _ = plan_time(plan_samples)
+    t2, p = plan_time(2 * plan_samples)
+    plan_per_sample = (t2 - t1) / plan_samples * 1e6
+    plan_setup = (t1 - plan_per_sample * 1e-6 * (plan_samples + 1)) * 1e3
     dt = 1e-3
     sim_t = []
     for _ in range(3):
@@ -193,7 +201,7 @@ def measure(name, rounds, target_s, sim_time, plan_samples):
         "step_us": st, "step_spread": (res["step"]["p10"], res["step"]["p90"]), "step_ratio": st / fl,
         "step_numpy_us": res["step_numpy"]["median"], "compiled_vs_numpy_tau": dev,
         "plant_us": res["plant"]["median"],
-        "plan_us_per_sample": statistics.median(plan_t), "plan_ratio": statistics.median(plan_t) / fl,
+        "plan_us_per_sample": plan_per_sample, "plan_ratio": plan_per_sample / fl, "plan_setup_ms": plan_setup,
         "plan_complete": bool(p.complete),
         "sim_us_per_step": sim, "sim_ratio": sim / fl, "real_time_factor": dt * 1e6 / sim,
         "sim_completed": bool(r.completed), "sim_stop": r.stop_reason,
@@ -240,15 +248,18 @@ def machine():
 def table(rows, trows, info):
     lines = [f"Machine: {info}", "",
              "| case | n | r | l | tracked | floor µs | step µs (p10–p90) | step / floor | NumPy step µs "
-             "| plan µs/sample (/floor) | simulate µs/step (/floor) | real-time factor | plant eval µs |",
-             "|---|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|"]  # fmt: skip
+             "| plan µs/sample (/floor) | plan setup ms | simulate µs/step (/floor) | real-time factor | plant eval µs |",
+             "|---|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|"]  # fmt: skip
     for r in rows:
         lines.append(
             f"| {r['case']} | {r['n']} | {r['r']} | {r['l']} | {len(r['tracked'])} | {r['floor_us']:.1f} | "
             f"{r['step_us']:.1f} ({r['step_spread'][0]:.1f}–{r['step_spread'][1]:.1f}) | **{r['step_ratio']:.2f}** | "
-            f"{r['step_numpy_us']:.0f} | {r['plan_us_per_sample']:.0f} ({r['plan_ratio']:.1f}) | "
+            f"{r['step_numpy_us']:.0f} | {r['plan_us_per_sample']:.0f} ({r['plan_ratio']:.1f}) | {r['plan_setup_ms']:.1f} | "
             f"{r['sim_us_per_step']:.0f} ({r['sim_ratio']:.1f}) | {r['real_time_factor']:.1f} | {r['plant_us']:.1f} |"
         )
+    lines.append("")
+    lines.append("Plan: the per-sample cost is the slope between plans of N and 2N samples at 1 ms; the setup "
+                 "(the first configuration by Newton from q_guess, the controller) is paid once per call.")
     lines.append("")
     lines.append("Simulate: RK4 at dt = 1 ms, the law evaluated at every stage, so per step the controller "
                  "and the plant each run 4 times; the real-time factor is simulated time over CPU time.")  # fmt: skip

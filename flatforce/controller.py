@@ -29,7 +29,7 @@ from .errors import ChartSingularError, DimensionError, NonOrthogonalityError
 from .evaluator import Evaluator
 from .gains import Gains
 from .kernels import layout as L
-from .kernels.lapack import lu_solve as _nb_lu_solve
+from .kernels.lu import lu_solve as _nb_lu_solve
 from .kernels.step import control_chart, control_split, control_split_plant, out_layout
 from .linalg import lu_solve
 from .margins import MIN_MARGIN
@@ -209,6 +209,7 @@ class FlatController:
             pk.floats(L.F_FW, np.zeros(4 * n + 2))
             pk.floats(L.F_LU2, lu2)
             pk.floats(L.F_RC2, [rc2])
+            pk.floats(L.F_NT, np.zeros(3 * n + 1))  # Newton of the plan: q̇ = 0, δq, q̇, rcond₁
 
         self.evaluator = ev = Evaluator(sysm.robot, sysm.constraints + sysm.outputs, extra=extra)
         self.data = ev.data
@@ -224,10 +225,13 @@ class FlatController:
             return self.law_numpy(st, self.reference(t))
         return self.step(t, q, v)
 
-    def step(self, t: float, q: np.ndarray, v: np.ndarray, ref: np.ndarray | None = None) -> ControlOutput:
+    def step(self, t: float, q: np.ndarray, v: np.ndarray, ref: np.ndarray | None = None,
+             factored: bool = False) -> ControlOutput:  # fmt: skip
         """The compiled step; ``ref`` (3 × rows: value, rate, acceleration of the ψ rows then
-        the λ̂ rows) replaces the reference at t when given (plans sample it once)."""
-        out = self._first_solve(t, q, v, ref)
+        the λ̂ rows) replaces the reference at t when given (plans sample it once).
+        ``factored`` (the plan's Newton only): the chart's LU at this q is already in the work
+        buffers."""
+        out = self._first_solve(t, q, v, ref, factored)
         a, b = self._qdd
         self.rnea = tau_dyn = pin.rnea(self.model, self.data, q, v, out[a:b])  # M q̈* + H
         rs = control_split(tau_dyn, self.evaluator.I, self.evaluator.F, self.evaluator.iw, out)
@@ -239,7 +243,7 @@ class FlatController:
         """:meth:`step` and the plant's forward dynamics under its τ at the same (q, v), for a
         plant that shares this controller's rows (:meth:`Plant.shares_rows_with`): after RNEA
         and CRBA, one kernel does the law's second solve and the plant's KKT solve."""
-        out = self._first_solve(t, q, v, None)
+        out = self._first_solve(t, q, v, None, False)
         a, b = self._qdd
         ev, pev = self.evaluator, plant.evaluator
         self.rnea = tau_dyn = pin.rnea(self.model, self.data, q, v, out[a:b])
@@ -250,7 +254,7 @@ class FlatController:
             raise self._split_error(q, rs)
         return ControlOutput(out, self._lay), PlantState(res, plant.n, plant.r, rc)
 
-    def _first_solve(self, t, q, v, ref) -> np.ndarray:
+    def _first_solve(self, t, q, v, ref, factored=False) -> np.ndarray:
         """The rows, the reference, e, ė and the chart solve q̈* into a new output vector."""
         ev = self.evaluator
         ev.pinocchio_pass(q, v)
@@ -260,7 +264,7 @@ class FlatController:
 
             eval_packed(q, v, ev.Jw, ev.dJw, ev.X, ev.I, ev.F)
             ev.python_rows(q, v)
-        flags = 1 if compiled else 0
+        flags = (1 if compiled else 0) | (4 if factored else 0)
         if ref is not None:
             self._ref_view[:] = ref
         else:

@@ -181,6 +181,15 @@ class Evaluator:
             X[j, :9] = M.rotation.ravel(order="F")
             X[j, 9:] = M.translation
 
+    def position_pass(self, q) -> None:
+        """The pass of a configuration alone: placements and J_w (``computeJointJacobians``;
+        J̇_w is left as it was, so rows evaluated after it must use q̇ = 0)."""
+        pin.computeJointJacobians(self.model, self.data, q)
+        X = self.X
+        for j, M in self.fetch:
+            X[j, :9] = M.rotation.ravel(order="F")
+            X[j, 9:] = M.translation
+
     def python_rows(self, q, v) -> None:
         """Rows of the functions that do not compile, by their NumPy evaluate."""
         if not self.python:

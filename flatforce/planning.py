@@ -25,6 +25,8 @@ from .linalg import lu_solve
 from .margins import MIN_MARGIN
 from .functions import joint_angle
 from .gains import Gains
+from .kernels import layout as L
+from .kernels.newton import newton_point, predict
 from .reference import Reference
 
 
@@ -271,24 +273,28 @@ def plan(
     V = np.zeros((T, n))
     complete, message = True, ""
     v = a = np.zeros(n)
-    zero = np.zeros(n)
-    target = np.zeros(n)
+    target, rate = np.zeros(n), np.zeros(n)
+    newton = _Newton(robot, ev, tol) if not ev.python else None  # a NumPy row: the Python Newton
+    euclidean, d, q_pred = robot.is_euclidean, np.zeros(n), np.zeros(robot.nq)
     k_done = 0
     for k, t in enumerate(times):
         S = samples[k]
-        target[r:] = S[0, :m]
         if k > 0:
-            h = t - times[k - 1]
-            q = robot.integrate(q, v * h + 0.5 * h * h * a)
-        q, res = _newton_evaluator(robot, ev, q, target, tol, zero)
+            predict(q, v, a, t - times[k - 1], euclidean, d, q_pred)
+            q = q_pred.copy() if euclidean else robot.integrate(q, d)
+        if newton is not None:
+            q, v, res, rc = newton.solve(q, S)
+        else:
+            target[r:], rate[r:] = S[0, :m], S[1, :m]
+            q, res = _newton_evaluator(robot, ev, q, target, tol, np.zeros(n))
+            v, rc = lu_solve(ev.J, rate.copy())
         if res > 1e3 * tol:
             complete, message = False, f"t = {t:.6g} s: Newton did not converge (residual {res:.3g})"
             break
-        v, rc = lu_solve(ev.J, np.concatenate([np.zeros(r), S[1, :m]]))
         try:
             if rc < ctrl.min_margin:
                 raise ctrl._chart_error(q, rc)
-            out = ctrl.step(t, q, v, S)
+            out = ctrl.step(t, q, v, S, factored=newton is not None and newton.factored)
         except SingularityError as exc:
             complete, message = False, f"t = {t:.6g} s: {exc}"
             break
@@ -307,6 +313,59 @@ def plan(
         col("lambda_expected"), col("psi_ref"), col("lambda_hat_ref"), col("rcond_chart")[:, 0],
         col("rcond_split")[:, 0], names, complete, message,
     )  # fmt: skip
+
+
+class _Newton:
+    r"""Newton on ξ(q) = ξ* and then q̇ = [Jφ; Jψ]⁻¹ (0, ψ̇*), compiled: per iterate one
+    position pass and one kernel (:func:`~flatforce.kernels.newton.newton_point`) that
+    evaluates the rows, the residual and one LU of the chart, used for the step or, at
+    convergence, for the velocity.  A step that does not lower the residual is halved
+    (down to 1e-4); a chart too singular for LU (rcond₁ ≤ 1e-12) hands over to the
+    least-squares Newton of :func:`_newton_evaluator`."""
+
+    def __init__(self, robot, ev, tol, max_iter=30):
+        self.robot, self.ev, self.tol, self.max_iter = robot, ev, tol, max_iter
+        nt, n = ev.views[("f", L.F_NT)], robot.nv
+        self.dq, self.v = nt[n : 2 * n], nt[2 * n : 3 * n]
+        self.zero = np.zeros(robot.nv)
+
+    def _point(self, q, S, tol):
+        ev = self.ev
+        ev.position_pass(q)
+        return newton_point(q, ev.Jw, ev.X, ev.I, ev.F, ev.iw, S, tol)
+
+    def solve(self, q, S):
+        """(q, q̇, residual, rcond₁ of the chart at q) from the start q, for the reference
+        sample S (3 × rows: ψ rows first)."""
+        robot, tol = self.robot, self.tol
+        self.factored = False
+        best, best_q, best_dq, step = np.inf, q, None, 1.0
+        for _ in range(4 * self.max_iter):
+            nrm, rc, converged = self._point(q, S, tol)
+            if converged:
+                self.factored = True  # the chart's LU at q is in the step's buffers
+                return q, self.v.copy(), nrm, rc
+            if nrm < best:
+                if not rc > 1e-12:
+                    return self._least_squares(q, S)
+                best, best_q, best_dq, step = nrm, q, self.dq.copy(), 1.0
+            else:  # no decrease: halve the step from the best point
+                step *= 0.5
+                if step < 1e-4:
+                    break
+            q = robot.integrate(best_q, step * best_dq)
+        nrm, rc, _ = self._point(best_q, S, np.inf)  # the velocity at the best point
+        return best_q, self.v.copy(), nrm, rc
+
+    def _least_squares(self, q, S):
+        """The Python least-squares Newton from q, then the velocity (a near-singular chart)."""
+        ev, n = self.ev, self.robot.nv
+        r = int(ev.I[L.D_R])
+        target = np.concatenate([np.zeros(r), S[0, : n - r]])
+        rate = np.concatenate([np.zeros(r), S[1, : n - r]])
+        q, nrm = _newton_evaluator(self.robot, ev, q, target, self.tol, self.zero)
+        v, rc = lu_solve(ev.J, rate)
+        return q, v, nrm, rc
 
 
 def _newton_evaluator(robot, ev, q, target, tol, zero, max_iter=30):

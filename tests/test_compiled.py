@@ -212,3 +212,38 @@ def test_plant_equals_independent_schur_solve(path):
             assert np.abs(ps.lam - lam).max() < 1e-9 * max(1.0, np.abs(lam).max())
             assert np.abs(ps.phi - st.phi).max() < 1e-13
             assert 1e-14 < ps.rcond <= 1.0
+
+
+def test_native_lu_equals_lapack():
+    """kernels.lu (written out for n <= 24) against LAPACK's dgesv/dgecon through scipy: the
+    same solution to rounding, and the same rcond estimate (which may take another path on a
+    tie, so it must at least bracket the exact rcond_1 like LAPACK's: rcond <= est <= n rcond)."""
+    from scipy.linalg import lapack
+
+    from flatforce.kernels.lu import NATIVE_MAX, lu_resolve, lu_solve
+
+    rng = np.random.default_rng(7)
+    same = 0
+    for trial in range(400):
+        n = int(rng.integers(1, NATIVE_MAX + 1))
+        A = rng.normal(size=(n, n))
+        if trial % 4 == 0 and n > 1:
+            A[:, 0] = A[:, 1] + 1e-7 * rng.normal(size=n)  # ill-conditioned
+        b = rng.normal(size=n)
+        At, x = np.ascontiguousarray(A.T), b.copy()
+        iw, fw = np.zeros(2 * n + 4, np.int32), np.zeros(4 * n + 2)
+        rc = lu_solve(At, x, iw, fw)
+        lu, piv, x_ref, _ = lapack.dgesv(A, b)
+        rc_ref, _ = lapack.dgecon(lu, np.abs(A).sum(axis=0).max(), norm="1")
+        exact = 1.0 / (np.abs(A).sum(axis=0).max() * np.abs(np.linalg.inv(A)).sum(axis=0).max())
+        assert np.abs(x - x_ref).max() <= 1e-13 * np.abs(x_ref).max() / rc_ref
+        assert exact * (1 - 1e-9) <= rc <= n * exact * (1 + 1e-9)
+        same += abs(rc - rc_ref) <= 1e-10 * rc_ref
+        y = b.copy()
+        lu_resolve(At, iw[4 : 4 + n], y, iw)
+        np.testing.assert_array_equal(y, x)
+    assert same >= 390  # the estimates agree but for rare ties
+    # an exactly singular matrix: rcond 0, the right-hand side left alone
+    A = np.array([[1.0, 2.0], [2.0, 4.0]])
+    x = np.array([1.0, 1.0])
+    assert lu_solve(np.ascontiguousarray(A.T), x, np.zeros(8, np.int32), np.zeros(10)) == 0.0

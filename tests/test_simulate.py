@@ -51,7 +51,10 @@ def test_plant_with_mass_error(arm):
     nominal = ff.simulate(full, ctrl, q0, v0, duration=3.0, dt=2e-3)
     same = ff.simulate(full.with_robot(arm.with_mass_scale(1.0)), ctrl, q0, v0, duration=3.0, dt=2e-3)
     heavy = ff.simulate(heavy_plant, ctrl, q0, v0, duration=3.0, dt=2e-3)
-    assert np.array_equal(same.q, nominal.q)
+    # the nominal run's plant reuses the controller's rows and RNEA (H = b − M q̈*); the
+    # separate scale-1 plant evaluates its own rows and nonLinearEffects: two algorithms,
+    # equal to rounding over the whole run
+    assert np.abs(same.q - nominal.q).max() < 1e-12 and np.abs(same.lam - nominal.lam).max() < 1e-9
     assert nominal.summary()["max_abs_lambda_hat_error"] < 1e-8
     # 10 % heavier: the same torques no longer give the reference force or position
     assert heavy.summary()["max_abs_lambda_hat_error"] > 0.1

@@ -4,7 +4,7 @@ The symbols are registered with LLVM by name (``llvmlite.binding.add_symbol``) w
 module is imported, so kernels that call them can be cached on disk (``cache=True``):
 the cached machine code refers to the name, not to an address of this process.
 
-:func:`lu_solve` solves A x = b in place and returns the 1-norm reciprocal condition
+:func:`lapack_lu_solve` solves A x = b in place and returns the 1-norm reciprocal condition
 estimate rcond₁ = 1 / (‖A‖₁ ‖A⁻¹‖₁) (LAPACK's estimate of ‖A⁻¹‖₁, as ``dgecon``).
 """
 
@@ -31,7 +31,19 @@ dgecon = types.ExternalFunction(
 
 
 @njit(cache=True)
-def lu_solve(At, b, iwork, fwork):
+def norm1(At):
+    """‖A‖₁, the largest column sum of |A|, for A column-major in At (column j is row j)."""
+    anorm = 0.0
+    for j in range(At.shape[0]):
+        s = 0.0
+        for i in range(At.shape[1]):
+            s += abs(At[j, i])
+        anorm = max(anorm, s)
+    return anorm
+
+
+@njit(cache=True)
+def lapack_lu_solve(At, b, iwork, fwork):
     r"""Solve A x = b (n × n) in place by LU with partial pivoting; return rcond₁.
 
     Args:
@@ -46,13 +58,7 @@ def lu_solve(At, b, iwork, fwork):
     n = At.shape[0]
     if n == 0:
         return 1.0
-    anorm = 0.0
-    for j in range(n):  # column j of A is row j of At
-        s = 0.0
-        for i in range(n):
-            s += abs(At[j, i])
-        if s > anorm:
-            anorm = s
+    anorm = norm1(At)
     iwork[0] = n
     iwork[1] = 1
     iwork[2] = 0
@@ -73,8 +79,8 @@ def lu_solve(At, b, iwork, fwork):
 
 
 @njit(cache=True)
-def lu_resolve(LUt, ipiv, b, iwork):
-    """Solve A x = b in place with the factors of an earlier :func:`lu_solve` (LUt, ipiv)."""
+def lapack_lu_resolve(LUt, ipiv, b, iwork):
+    """Solve A x = b in place with the factors of an earlier :func:`lapack_lu_solve` (LUt, ipiv)."""
     n = LUt.shape[0]
     if n == 0:
         return

@@ -17,8 +17,8 @@ NDIM = 16
 NI = 8
 # float segments
 (F_FM, F_FPAR, F_P, F_R, F_JL, F_ACC, F_W, F_VAL, F_J, F_DRIFT, F_SPAR, F_REF, F_L0, F_L1,
- F_PMAT, F_W1, F_FW, F_LU2, F_RC2) = range(19)  # fmt: skip
-NF = 19
+ F_PMAT, F_W1, F_FW, F_LU2, F_RC2, F_NT) = range(20)  # fmt: skip
+NF = 20
 HDR = NDIM + NI + NF
 
 

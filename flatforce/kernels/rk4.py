@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .lapack import lu_solve
+from .lu import lu_solve
 
 
 @njit(cache=True)

@@ -17,10 +17,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .lapack import lu_resolve, lu_solve
+from .lu import lu_resolve, lu_solve
 from .layout import (
     D_L, D_M, D_NB, D_NF, D_NH, D_NOPS, D_NROWS, D_NSIG, D_NTERMS, D_NV, D_PREF, D_R,
-    F_ACC, F_DRIFT, F_FM, F_FPAR, F_FW, F_J, F_JL, F_L0, F_L1, F_LU2, F_P, F_PMAT, F_R, F_RC2,
+    F_ACC, F_DRIFT, F_FM, F_FPAR, F_FW, F_J, F_JL, F_L0, F_L1, F_LU2, F_NT, F_P, F_PMAT, F_R, F_RC2,
     F_REF, F_SPAR, F_VAL, F_W, F_W1, I_FJOINT, I_FMASK, I_OPS, I_RBAR, I_RHAT,
     I_SEXT, I_SROWS, I_STERMS, NDIM, NI,
 )  # fmt: skip
@@ -91,7 +91,9 @@ def control_chart(t, q, v, Jw, dJw, X, I, F, iw, out, flags):
     """Step 1 of the law; returns rcond₁ of the chart and leaves q̈* in ``out``.
 
     ``flags``: 1 evaluates the rows (else they are already in the buffers), 2 the
-    reference at t (else the F_REF buffer holds it)."""
+    reference at t (else the F_REF buffer holds it), 4 reuses the chart's LU factors left in
+    F_W1 and ``iw`` by :func:`~flatforce.kernels.newton.newton_point` at this q (its rcond₁
+    in the last entry of F_NT)."""
     n, r, m, l, nb, nh, nsig = I[D_NV], I[D_R], I[D_M], I[D_L], I[D_NB], I[D_NH], I[D_NSIG]
     if flags & 1:
         eval_packed(q, v, Jw, dJw, X, I, F)
@@ -129,10 +131,14 @@ def control_chart(t, q, v, Jw, dJw, X, I, F, iw, out, flags):
         for k in range(m):
             s -= L1[i, k] * out[o_e + m + k] + L0[i, k] * out[o_e + k]
         out[o_qdd + r + i] = s
-    for i in range(n):
-        for j in range(n):
-            W1[j, i] = J[i, j]
-    rc = lu_solve(W1, out[o_qdd : o_qdd + n], iw, fw)
+    if flags & 4:
+        lu_resolve(W1, iw[4 : 4 + n], out[o_qdd : o_qdd + n], iw)
+        rc = _f(I, F, F_NT, 3 * n + 1)[3 * n]
+    else:
+        for i in range(n):
+            for j in range(n):
+                W1[j, i] = J[i, j]
+        rc = lu_solve(W1, out[o_qdd : o_qdd + n], iw, fw)
     out[o_qdd + n + r] = rc
     return rc
 

@@ -1,0 +1,55 @@
+r"""One Newton iteration of the flat parametrization on the chart ξ(q) = (φ(q), ψ(q)).
+
+After a Pinocchio pass at q, :func:`newton_point` evaluates the rows, the residual
+‖ξ(q) − ξ*‖ and factors the chart [Jφ; Jψ] once; then either the residual is below the
+tolerance and the same factors give the velocity q̇ = [Jφ; Jψ]⁻¹ (0, ψ̇*), or they give the
+Newton step δq = −[Jφ; Jψ]⁻¹ (ξ(q) − ξ*) (to be applied as q ⊕ δq).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .lu import lu_solve
+from .layout import D_NV, D_R, F_FW, F_J, F_NT, F_VAL, F_W1
+from .step import _f, eval_packed
+
+
+@njit(cache=True)
+def newton_point(q, Jw, X, I, F, iw, S, tol):
+    """Rows at q after a position pass (with q̇ = 0: no drift is needed, so J̇_w is not read),
+    the residual against ξ* = (0, S[0, :m]) and, with the chart factored once, either the
+    velocity for (0, S[1, :m]) (converged) or the step; both in the F_NT segment (a
+    zero q̇, δq, q̇, then rcond₁).  The chart's work arrays are the control step's (F_W1, F_FW, iw).
+    Returns (residual, rcond₁ of the chart, converged)."""
+    n, r = I[D_NV], I[D_R]
+    NT = _f(I, F, F_NT, 3 * n + 1)
+    v0, dq, v = NT[:n], NT[n : 2 * n], NT[2 * n : 3 * n]
+    eval_packed(q, v0, Jw, Jw, X, I, F)
+    val = _f(I, F, F_VAL, n)
+    J = _f(I, F, F_J, n * n).reshape((n, n))
+    At = _f(I, F, F_W1, n * n).reshape((n, n))
+    s = 0.0
+    for k in range(n):
+        e = val[k] - (S[0, k - r] if k >= r else 0.0)
+        s += e * e
+        dq[k] = -e
+        v[k] = S[1, k - r] if k >= r else 0.0
+        for c in range(n):
+            At[c, k] = J[k, c]  # column-major chart
+    nrm = np.sqrt(s)
+    converged = nrm < tol
+    rc = lu_solve(At, v if converged else dq, iw, _f(I, F, F_FW, 4 * n + 2))
+    NT[3 * n] = rc
+    return nrm, rc, converged
+
+
+@njit(cache=True)
+def predict(q, v, a, h, euclidean, d, q_out):
+    """The predictor of the next sample: d = q̇ h + ½ q̈ h², and q ⊕ d = q + d into q_out for
+    a Euclidean robot (else the caller integrates)."""
+    for j in range(v.shape[0]):
+        d[j] = h * v[j] + 0.5 * h * h * a[j]
+        if euclidean:
+            q_out[j] = q[j] + d[j]
