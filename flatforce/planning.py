@@ -276,6 +276,7 @@ def plan(
     target, rate = np.zeros(n), np.zeros(n)
     newton = _Newton(robot, ev, tol) if not ev.python else None  # a NumPy row: the Python Newton
     euclidean, d, q_pred = robot.is_euclidean, np.zeros(n), np.zeros(robot.nq)
+    qa, qb = lay["qdd"]
     k_done = 0
     for k, t in enumerate(times):
         S = samples[k]
@@ -294,12 +295,12 @@ def plan(
         try:
             if rc < ctrl.min_margin:
                 raise ctrl._chart_error(q, rc)
-            out = ctrl.step(t, q, v, S, factored=newton is not None and newton.factored)
+            out = ctrl.step(t, q, v, S, newton is not None and newton.factored)
         except SingularityError as exc:
             complete, message = False, f"t = {t:.6g} s: {exc}"
             break
-        out_all[k] = out._buf
-        a = out.qdd
+        out_all[k] = buf = out._buf
+        a = buf[qa:qb]
         Q[k], V[k] = q, v
         k_done = k + 1
 
@@ -319,31 +320,52 @@ class _Newton:
     r"""Newton on ξ(q) = ξ* and then q̇ = [Jφ; Jψ]⁻¹ (0, ψ̇*), compiled: per iterate one
     position pass and one kernel (:func:`~flatforce.kernels.newton.newton_point`) that
     evaluates the rows, the residual and one LU of the chart, used for the step or, at
-    convergence, for the velocity.  A step that does not lower the residual is halved
-    (down to 1e-4); a chart too singular for LU (rcond₁ ≤ 1e-12) hands over to the
-    least-squares Newton of :func:`_newton_evaluator`."""
+    convergence, for the velocity.  Full steps while the residual falls (from a good
+    predictor: one step); otherwise steps halved down to 1e-4 from the best point, and a
+    chart too singular for LU (rcond₁ ≤ 1e-12) hands over to the least-squares Newton of
+    :func:`_newton_evaluator`."""
 
     def __init__(self, robot, ev, tol, max_iter=30):
         self.robot, self.ev, self.tol, self.max_iter = robot, ev, tol, max_iter
         nt, n = ev.views[("f", L.F_NT)], robot.nv
         self.dq, self.v = nt[n : 2 * n], nt[2 * n : 3 * n]
         self.zero = np.zeros(robot.nv)
+        self.euclidean = robot.is_euclidean
+        self.factored = False
 
     def _point(self, q, S, tol):
+        """(residual, rcond₁, converged, next iterate q ⊕ δq) at q."""
         ev = self.ev
         ev.position_pass(q)
-        return newton_point(q, ev.Jw, ev.X, ev.I, ev.F, ev.iw, S, tol)
+        q_next = np.empty_like(q)
+        nrm, rc, converged = newton_point(q, ev.Jw, ev.X, ev.I, ev.F, ev.iw, S, tol, self.euclidean, q_next)
+        if not (converged or self.euclidean):
+            q_next = self.robot.integrate(q, self.dq)
+        return nrm, rc, converged, q_next
 
     def solve(self, q, S):
         """(q, q̇, residual, rcond₁ of the chart at q) from the start q, for the reference
         sample S (3 × rows: ψ rows first)."""
-        robot, tol = self.robot, self.tol
         self.factored = False
-        best, best_q, best_dq, step = np.inf, q, None, 1.0
-        for _ in range(4 * self.max_iter):
-            nrm, rc, converged = self._point(q, S, tol)
+        prev, good = np.inf, q
+        for _ in range(self.max_iter):
+            nrm, rc, converged, q_next = self._point(q, S, self.tol)
             if converged:
                 self.factored = True  # the chart's LU at q is in the step's buffers
+                return q, self.v.copy(), nrm, rc
+            if not (nrm < prev and rc > 1e-12):
+                break
+            prev, good, q = nrm, q, q_next
+        return self._damped(good if nrm >= prev else q, S)
+
+    def _damped(self, q, S):
+        """Newton with step halving from the best point (and least squares when singular)."""
+        robot, tol = self.robot, self.tol
+        best, best_q, best_dq, step = np.inf, q, None, 1.0
+        for _ in range(4 * self.max_iter):
+            nrm, rc, converged, _ = self._point(q, S, tol)
+            if converged:
+                self.factored = True
                 return q, self.v.copy(), nrm, rc
             if nrm < best:
                 if not rc > 1e-12:
@@ -354,7 +376,8 @@ class _Newton:
                 if step < 1e-4:
                     break
             q = robot.integrate(best_q, step * best_dq)
-        nrm, rc, _ = self._point(best_q, S, np.inf)  # the velocity at the best point
+        nrm, rc, _, _ = self._point(best_q, S, np.inf)  # the velocity at the best point
+        self.factored = True
         return best_q, self.v.copy(), nrm, rc
 
     def _least_squares(self, q, S):

@@ -17,11 +17,12 @@ from .step import _f, eval_packed
 
 
 @njit(cache=True)
-def newton_point(q, Jw, X, I, F, iw, S, tol):
+def newton_point(q, Jw, X, I, F, iw, S, tol, euclidean, q_next):
     """Rows at q after a position pass (with q̇ = 0: no drift is needed, so J̇_w is not read),
     the residual against ξ* = (0, S[0, :m]) and, with the chart factored once, either the
     velocity for (0, S[1, :m]) (converged) or the step; both in the F_NT segment (a
     zero q̇, δq, q̇, then rcond₁).  The chart's work arrays are the control step's (F_W1, F_FW, iw).
+    For a Euclidean robot the next iterate q ⊕ δq = q + δq goes into q_next.
     Returns (residual, rcond₁ of the chart, converged)."""
     n, r = I[D_NV], I[D_R]
     NT = _f(I, F, F_NT, 3 * n + 1)
@@ -42,6 +43,9 @@ def newton_point(q, Jw, X, I, F, iw, S, tol):
     converged = nrm < tol
     rc = lu_solve(At, v if converged else dq, iw, _f(I, F, F_FW, 4 * n + 2))
     NT[3 * n] = rc
+    if euclidean and not converged:
+        for k in range(n):
+            q_next[k] = q[k] + dq[k]
     return nrm, rc, converged
 
 
