@@ -22,7 +22,6 @@ import os
 import platform
 import statistics
 import sys
-import time
 import timeit
 from pathlib import Path
 
@@ -165,36 +164,42 @@ def measure(name, rounds, target_s, sim_time, plan_samples):
     tau = out.tau
     numpy_ctrl = ff.FlatController(sysm, ctrl.reference, ctrl.gains, split=ctrl.split, backend="numpy")
     dev = float(np.abs(numpy_ctrl(0.1, q, v).tau - tau).max())
+    # plan: whole calls on N and 2N samples; the per-sample cost is the slope (t_2N - t_N) / N,
+    # the setup (first configuration, controller) the rest.  simulate: the loop's own wall time.
+    # All of them run in the same interleaved rounds as the floor, so load drifts hit them alike.
+    grids = {k: np.linspace(0.0, k * 1e-3, k + 1) for k in (plan_samples, 2 * plan_samples)}
+    plans = {}
+
+    def plan_run(k):
+        def run():
+            plans[k] = ff.plan(sysm, reference, grids[k], q_guess=q, split=ctrl.split)
+        return run
+
+    dt = 1e-3
+    sim_walls, sims = [], []
+
+    def sim_run():
+        r = ff.simulate(sysm, ctrl, q, v, duration=sim_time, dt=dt)
+        sim_walls.append(r.wall_time / max(1, r.t.size - 1) * 1e6)
+        sims[:] = [r]
+
     benches = [
         ("floor", floor),
         ("step", lambda: ctrl(0.1, q, v)),
         ("step_numpy", lambda: numpy_ctrl(0.1, q, v)),
         ("plant", lambda: plant.accel(q, v, tau)),
+        ("plan_N", plan_run(plan_samples)),
+        ("plan_2N", plan_run(2 * plan_samples)),
+        ("sim", sim_run),
     ]
     res = run_suite(benches, rounds, target_s)
-    # plan: whole calls on N and 2N samples (median of three each): the per-sample cost is the
-    # slope (t_2N - t_N) / N, the setup (first configuration, controller) the rest
-    def plan_time(k):
-        times = np.linspace(0.0, k * 1e-3, k + 1)
-        ts = []
-        for _ in range(3):
-            t0 = time.perf_counter()
-            p = ff.plan(sysm, reference, times, q_guess=q, split=ctrl.split)
-            ts.append(time.perf_counter() - t0)
-        return statistics.median(ts), p
-
-    t1, _ = plan_time(plan_samples)
-    t2, p = plan_time(2 * plan_samples)
+    t1, t2 = res["plan_N"]["median"] * 1e-6, res["plan_2N"]["median"] * 1e-6
     plan_per_sample = (t2 - t1) / plan_samples * 1e6
     plan_setup = (t1 - plan_per_sample * 1e-6 * (plan_samples + 1)) * 1e3
-    dt = 1e-3
-    sim_t = []
-    for _ in range(3):
-        r = ff.simulate(sysm, ctrl, q, v, duration=sim_time, dt=dt)
-        sim_t.append(r.wall_time / max(1, r.t.size - 1) * 1e6)
+    p, r = plans[2 * plan_samples], sims[0]
     fl = res["floor"]["median"]
     st = res["step"]["median"]
-    sim = statistics.median(sim_t)
+    sim = statistics.median(sim_walls[-rounds:])
     return {
         "case": name, "n": sysm.n, "r": sysm.r, "l": sysm.l, "tracked": ctrl.split.hat_names, "frames": nframes,
         "floor_us": fl, "floor_spread": (res["floor"]["p10"], res["floor"]["p90"]),

@@ -265,14 +265,13 @@ class FlatController:
             eval_packed(q, v, ev.Jw, ev.dJw, ev.X, ev.I, ev.F)
             ev.python_rows(q, v)
         flags = (1 if compiled else 0) | (4 if factored else 0)
-        if ref is not None:
-            self._ref_view[:] = ref
-        else:
+        if ref is None:
             flags |= 2
+            ref = self._ref_view
             for i in self._ref_external:
-                self._ref_view[:, i] = self.reference.signals[i].derivatives(float(t))
+                ref[:, i] = self.reference.signals[i].derivatives(float(t))
         out = np.empty(self._nout)
-        rc = control_chart(t, q, v, ev.Jw, ev.dJw, ev.X, ev.I, ev.F, ev.iw, out, flags)
+        rc = control_chart(t, q, v, ev.Jw, ev.dJw, ev.X, ev.I, ev.F, ev.iw, out, flags, ref)
         if rc < self.min_margin:
             raise self._chart_error(q, rc)
         return out

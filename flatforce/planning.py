@@ -18,6 +18,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+import pinocchio as pin
 
 from .controller import FlatController
 from .errors import DimensionError, InfeasibleError, SingularityError
@@ -275,14 +276,15 @@ def plan(
     v = a = np.zeros(n)
     target, rate = np.zeros(n), np.zeros(n)
     newton = _Newton(robot, ev, tol) if not ev.python else None  # a NumPy row: the Python Newton
-    euclidean, d, q_pred = robot.is_euclidean, np.zeros(n), np.zeros(robot.nq)
+    euclidean, d = robot.is_euclidean, np.zeros(n)
     qa, qb = lay["qdd"]
     k_done = 0
     for k, t in enumerate(times):
         S = samples[k]
         if k > 0:
+            q_pred = np.empty_like(q)
             predict(q, v, a, t - times[k - 1], euclidean, d, q_pred)
-            q = q_pred.copy() if euclidean else robot.integrate(q, d)
+            q = q_pred if euclidean else robot.integrate(q, d)
         if newton is not None:
             q, v, res, rc = newton.solve(q, S)
         else:
@@ -336,7 +338,10 @@ class _Newton:
     def _point(self, q, S, tol):
         """(residual, rcond₁, converged, next iterate q ⊕ δq) at q."""
         ev = self.ev
-        ev.position_pass(q)
+        if ev.fetch:
+            ev.position_pass(q)
+        else:  # the placements are read in place: the pass is one Pinocchio call
+            pin.computeJointJacobians(ev.model, ev.data, q)
         q_next = np.empty_like(q)
         nrm, rc, converged = newton_point(q, ev.Jw, ev.X, ev.I, ev.F, ev.iw, S, tol, self.euclidean, q_next)
         if not (converged or self.euclidean):

@@ -21,7 +21,7 @@ from .lu import lu_resolve, lu_solve
 from .layout import (
     D_L, D_M, D_NB, D_NF, D_NH, D_NOPS, D_NROWS, D_NSIG, D_NTERMS, D_NV, D_PREF, D_R,
     F_ACC, F_DRIFT, F_FM, F_FPAR, F_FW, F_J, F_JL, F_L0, F_L1, F_LU2, F_NT, F_P, F_PMAT, F_R, F_RC2,
-    F_REF, F_SPAR, F_VAL, F_W, F_W1, I_FJOINT, I_FMASK, I_OPS, I_RBAR, I_RHAT,
+    F_SPAR, F_VAL, F_W, F_W1, I_FJOINT, I_FMASK, I_OPS, I_RBAR, I_RHAT,
     I_SEXT, I_SROWS, I_STERMS, NDIM, NI,
 )  # fmt: skip
 from .rows import OP_INTS, frame_kinematics, write_rows
@@ -87,17 +87,16 @@ def reference_packed(t, I, F, ref):
 
 
 @njit(cache=True)
-def control_chart(t, q, v, Jw, dJw, X, I, F, iw, out, flags):
+def control_chart(t, q, v, Jw, dJw, X, I, F, iw, out, flags, ref):
     """Step 1 of the law; returns rcond₁ of the chart and leaves q̈* in ``out``.
 
     ``flags``: 1 evaluates the rows (else they are already in the buffers), 2 the
-    reference at t (else the F_REF buffer holds it), 4 reuses the chart's LU factors left in
+    reference at t into ``ref`` (else ``ref`` holds it: 3 × rows, ψ rows then λ̂ rows), 4 reuses the chart's LU factors left in
     F_W1 and ``iw`` by :func:`~flatforce.kernels.newton.newton_point` at this q (its rcond₁
     in the last entry of F_NT)."""
-    n, r, m, l, nb, nh, nsig = I[D_NV], I[D_R], I[D_M], I[D_L], I[D_NB], I[D_NH], I[D_NSIG]
+    n, r, m, l, nb, nh = I[D_NV], I[D_R], I[D_M], I[D_L], I[D_NB], I[D_NH]
     if flags & 1:
         eval_packed(q, v, Jw, dJw, X, I, F)
-    ref = _f(I, F, F_REF, 3 * nsig).reshape((3, nsig))
     if flags & 2:
         reference_packed(t, I, F, ref)
     val = _f(I, F, F_VAL, n)
