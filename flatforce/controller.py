@@ -231,21 +231,28 @@ class FlatController:
         the λ̂ rows) replaces the reference at t when given (plans sample it once).
         ``factored`` (the plan's Newton only): the chart's LU at this q is already in the work
         buffers."""
-        out = self._first_solve(t, q, v, ref, factored)
+        out = np.empty(self._nout)
+        self.step_into(t, q, v, ref, out, factored)
+        return ControlOutput(out, self._lay)
+
+    def step_into(self, t, q, v, ref, out: np.ndarray, factored: bool = False) -> None:
+        """:meth:`step` writing the output vector (layout :func:`~flatforce.kernels.step.out_layout`)
+        into ``out``, e.g. a row of a plan's table."""
+        ev = self._first_solve(t, q, v, ref, factored, out)
         a, b = self._qdd
         self.rnea = tau_dyn = pin.rnea(self.model, self.data, q, v, out[a:b])  # M q̈* + H
-        rs = control_split(tau_dyn, self.evaluator.I, self.evaluator.F, self.evaluator.iw, out)
+        rs = control_split(tau_dyn, ev.I, ev.F, ev.iw, out)
         if rs < self.min_margin:
             raise self._split_error(q, rs)
-        return ControlOutput(out, self._lay)
 
     def step_and_plant(self, t: float, q: np.ndarray, v: np.ndarray, plant) -> tuple[ControlOutput, PlantState]:
         """:meth:`step` and the plant's forward dynamics under its τ at the same (q, v), for a
         plant that shares this controller's rows (:meth:`Plant.shares_rows_with`): after RNEA
         and CRBA, one kernel does the law's second solve and the plant's KKT solve."""
-        out = self._first_solve(t, q, v, None, False)
+        out = np.empty(self._nout)
+        ev = self._first_solve(t, q, v, None, False, out)
         a, b = self._qdd
-        ev, pev = self.evaluator, plant.evaluator
+        pev = plant.evaluator
         self.rnea = tau_dyn = pin.rnea(self.model, self.data, q, v, out[a:b])
         M = pin.crba(self.model, self.data, q)
         res = np.empty(plant.size)
@@ -254,8 +261,8 @@ class FlatController:
             raise self._split_error(q, rs)
         return ControlOutput(out, self._lay), PlantState(res, plant.n, plant.r, rc)
 
-    def _first_solve(self, t, q, v, ref, factored=False) -> np.ndarray:
-        """The rows, the reference, e, ė and the chart solve q̈* into a new output vector."""
+    def _first_solve(self, t, q, v, ref, factored, out) -> Evaluator:
+        """The rows, the reference, e, ė and the chart solve q̈* into the output vector."""
         ev = self.evaluator
         ev.pinocchio_pass(q, v)
         compiled = not ev.python
@@ -270,11 +277,10 @@ class FlatController:
             ref = self._ref_view
             for i in self._ref_external:
                 ref[:, i] = self.reference.signals[i].derivatives(float(t))
-        out = np.empty(self._nout)
         rc = control_chart(t, q, v, ev.Jw, ev.dJw, ev.X, ev.I, ev.F, ev.iw, out, flags, ref)
         if rc < self.min_margin:
             raise self._chart_error(q, rc)
-        return out
+        return ev
 
     def _chart_error(self, q, rc) -> ChartSingularError:
         return ChartSingularError(

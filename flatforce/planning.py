@@ -297,12 +297,11 @@ def plan(
         try:
             if rc < ctrl.min_margin:
                 raise ctrl._chart_error(q, rc)
-            out = ctrl.step(t, q, v, S, newton is not None and newton.factored)
+            ctrl.step_into(t, q, v, S, out_all[k], newton is not None and newton.factored)
         except SingularityError as exc:
             complete, message = False, f"t = {t:.6g} s: {exc}"
             break
-        out_all[k] = buf = out._buf
-        a = buf[qa:qb]
+        a = out_all[k, qa:qb]
         Q[k], V[k] = q, v
         k_done = k + 1
 
@@ -338,10 +337,7 @@ class _Newton:
     def _point(self, q, S, tol):
         """(residual, rcond₁, converged, next iterate q ⊕ δq) at q."""
         ev = self.ev
-        if ev.fetch:
-            ev.position_pass(q)
-        else:  # the placements are read in place: the pass is one Pinocchio call
-            pin.computeJointJacobians(ev.model, ev.data, q)
+        ev.position_pass(q)
         q_next = np.empty_like(q)
         nrm, rc, converged = newton_point(q, ev.Jw, ev.X, ev.I, ev.F, ev.iw, S, tol, self.euclidean, q_next)
         if not (converged or self.euclidean):
@@ -351,16 +347,25 @@ class _Newton:
     def solve(self, q, S):
         """(q, q̇, residual, rcond₁ of the chart at q) from the start q, for the reference
         sample S (3 × rows: ψ rows first)."""
+        ev, tol, eu = self.ev, self.tol, self.euclidean
+        Jw, X, I, F, iw = ev.Jw, ev.X, ev.I, ev.F, ev.iw
+        bare = not ev.fetch  # the placements are read in place: the pass is one Pinocchio call
         self.factored = False
         prev, good = np.inf, q
         for _ in range(self.max_iter):
-            nrm, rc, converged, q_next = self._point(q, S, self.tol)
+            if bare:
+                pin.computeJointJacobians(ev.model, ev.data, q)
+            else:
+                ev.position_pass(q)
+            q_next = np.empty_like(q)
+            nrm, rc, converged = newton_point(q, Jw, X, I, F, iw, S, tol, eu, q_next)
             if converged:
                 self.factored = True  # the chart's LU at q is in the step's buffers
                 return q, self.v.copy(), nrm, rc
             if not (nrm < prev and rc > 1e-12):
                 break
-            prev, good, q = nrm, q, q_next
+            prev, good = nrm, q
+            q = q_next if eu else self.robot.integrate(q, self.dq)
         return self._damped(good if nrm >= prev else q, S)
 
     def _damped(self, q, S):
