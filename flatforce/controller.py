@@ -13,8 +13,8 @@ and λ̂ = λ̂_ref (2.13).  Each solve returns its margin rcond₁ (:mod:`flatf
 below ``min_margin`` the step raises instead of returning huge torques.
 
 The step runs compiled (:mod:`flatforce.kernels.step`): one Pinocchio pass
-(``computeJointJacobiansTimeVariation``), the parent joints' placements, a kernel for
-rows + reference + first solve, RNEA, a kernel for the second solve.  :meth:`law_numpy`
+(``computeJointJacobians``; J_w and the joint placements read in place, J̇_w formed in the
+kernel), a kernel for rows + reference + first solve, RNEA, a kernel for the second solve.  :meth:`law_numpy`
 is the same law in NumPy, the compiled path's test oracle (``backend="numpy"``).
 """
 
@@ -238,7 +238,12 @@ class FlatController:
     def step_into(self, t, q, v, ref, out: np.ndarray, factored: bool = False) -> None:
         """:meth:`step` writing the output vector (layout :func:`~flatforce.kernels.step.out_layout`)
         into ``out``, e.g. a row of a plan's table."""
-        ev = self._first_solve(t, q, v, ref, factored, out)
+        self._first_solve(t, q, v, ref, factored, out)
+        self._second_solve(q, v, out)
+
+    def _second_solve(self, q, v, out) -> None:
+        """RNEA at q̈* (in ``out``) and the split solve into ``out``."""
+        ev = self.evaluator
         a, b = self._qdd
         self.rnea = tau_dyn = pin.rnea(self.model, self.data, q, v, out[a:b])  # M q̈* + H
         rs = control_split(tau_dyn, ev.I, ev.F, ev.iw, out)
@@ -269,7 +274,7 @@ class FlatController:
         if not compiled:
             from .kernels.step import eval_packed
 
-            eval_packed(q, v, ev.Jw, ev.dJw, ev.X, ev.I, ev.F)
+            eval_packed(q, v, ev.Jw, ev.X, ev.I, ev.F)
             ev.python_rows(q, v)
         flags = (1 if compiled else 0) | (4 if factored else 0)
         if ref is None:
@@ -277,7 +282,7 @@ class FlatController:
             ref = self._ref_view
             for i in self._ref_external:
                 ref[:, i] = self.reference.signals[i].derivatives(float(t))
-        rc = control_chart(t, q, v, ev.Jw, ev.dJw, ev.X, ev.I, ev.F, ev.iw, out, flags, ref)
+        rc = control_chart(t, q, v, ev.Jw, ev.X, ev.I, ev.F, ev.iw, out, flags, ref)
         if rc < self.min_margin:
             raise self._chart_error(q, rc)
         return ev

@@ -8,8 +8,8 @@ it.  A function that cannot compile (a user's own Python subclass, an expression
 evaluated by its NumPy ``evaluate`` after :func:`~flatforce.functions.kinematics_pass`,
 into the same buffers — the two paths agree to rounding (tests/test_compiled.py).
 
-Per evaluation: ``computeJointJacobiansTimeVariation`` (placements, J_w, J̇_w), one
-placement read per distinct parent joint, one kernel call.
+Per evaluation: ``computeJointJacobians`` (placements and J_w, both read in place; J̇_w is
+formed in the kernel from J_w and q̇), one kernel call.
 """
 
 from __future__ import annotations
@@ -142,6 +142,12 @@ class Evaluator:
         pk = L.Pack()
         pk.dims[L.D_NV], pk.dims[L.D_NF], pk.dims[L.D_NOPS], pk.dims[L.D_NROWS] = nv, nf, len(ops), nrows
         pk.dims[L.D_NQ] = self.model.nq
+        pk.dims[L.D_NJ] = self.model.njoints
+        # the joint tree (parent, first velocity column, columns) for J̇_w from J_w and q̇
+        pk.ints(L.I_JTREE, [[int(p), j.idx_v, j.nv] if i else [0, 0, 0]
+                            for i, (j, p) in enumerate(zip(self.model.joints, self.model.parents))])  # fmt: skip
+        pk.floats(L.F_OV, np.zeros((self.model.njoints, 6)))
+        pk.floats(L.F_DJ, np.zeros((6, nv)))
         pk.ints(L.I_FJOINT, fjoint)
         pk.ints(L.I_FMASK, fmask)
         pk.ints(L.I_OPS, ops)
@@ -158,7 +164,7 @@ class Evaluator:
         self.value = self.views[("f", L.F_VAL)]
         self.J = self.views[("f", L.F_J)]
         self.drift = self.views[("f", L.F_DRIFT)]
-        self.Jw, self.dJw = self.data.J, self.data.dJ  # views into pin.Data, filled in place
+        self.Jw = self.data.J  # a view into pin.Data, filled in place by the pass
         # the joint placements: a view of data.oMi itself when its layout allows, else a copy
         # of the parent joints' placements made at each pass
         self.X = placements_view(self.data, self.model.njoints)
@@ -173,20 +179,14 @@ class Evaluator:
         """True when every row is compiled (no NumPy fallback)."""
         return not self.python
 
-    def pinocchio_pass(self, q, v) -> None:
-        """The one Pinocchio pass: placements, J_w, J̇_w (read in place, as :attr:`X` is)."""
-        pin.computeJointJacobiansTimeVariation(self.model, self.data, q, v)
-        X = self.X
-        for j, M in self.fetch:  # only when data.oMi could not be viewed
-            X[j, :9] = M.rotation.ravel(order="F")
-            X[j, 9:] = M.translation
-
-    def position_pass(self, q) -> None:
-        """The pass of a configuration alone: placements and J_w (``computeJointJacobians``;
-        J̇_w is left as it was, so rows evaluated after it must use q̇ = 0)."""
+    def pinocchio_pass(self, q, v=None) -> None:
+        """The one Pinocchio pass, of the configuration alone (``computeJointJacobians``): the
+        placements and J_w, read in place (:attr:`X`, :attr:`Jw`).  J̇_w needs no Pinocchio
+        call: the kernels form it from J_w and q̇ (:func:`~flatforce.kernels.rows.joint_jacobian_rate`),
+        so ``v`` is not used here."""
         pin.computeJointJacobians(self.model, self.data, q)
         X = self.X
-        for j, M in self.fetch:
+        for j, M in self.fetch:  # only when data.oMi could not be viewed
             X[j, :9] = M.rotation.ravel(order="F")
             X[j, 9:] = M.translation
 
@@ -206,5 +206,5 @@ class Evaluator:
     def evaluate(self, q, v) -> None:
         """Fill :attr:`value`, :attr:`J`, :attr:`drift` at (q, v)."""
         self.pinocchio_pass(q, v)
-        eval_packed(q, v, self.Jw, self.dJw, self.X, self.I, self.F)
+        eval_packed(q, v, self.Jw, self.X, self.I, self.F)
         self.python_rows(q, v)

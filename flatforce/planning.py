@@ -286,7 +286,7 @@ def plan(
             predict(q, v, a, t - times[k - 1], euclidean, d, q_pred)
             q = q_pred if euclidean else robot.integrate(q, d)
         if newton is not None:
-            q, v, res, rc = newton.solve(q, S)
+            q, v, res, rc = newton.solve(q, S, t, out_all[k])
         else:
             target[r:], rate[r:] = S[0, :m], S[1, :m]
             q, res = _newton_evaluator(robot, ev, q, target, tol, np.zeros(n))
@@ -297,7 +297,10 @@ def plan(
         try:
             if rc < ctrl.min_margin:
                 raise ctrl._chart_error(q, rc)
-            ctrl.step_into(t, q, v, S, out_all[k], newton is not None and newton.factored)
+            if newton is not None and newton.charted:  # the first solve came with the Newton
+                ctrl._second_solve(q, v, out_all[k])
+            else:
+                ctrl.step_into(t, q, v, S, out_all[k], newton is not None and newton.factored)
         except SingularityError as exc:
             complete, message = False, f"t = {t:.6g} s: {exc}"
             break
@@ -332,35 +335,38 @@ class _Newton:
         self.dq, self.v = nt[n : 2 * n], nt[2 * n : 3 * n]
         self.zero = np.zeros(robot.nv)
         self.euclidean = robot.is_euclidean
-        self.factored = False
+        self.factored = self.charted = False
+        self.no_out = np.zeros(0)
 
     def _point(self, q, S, tol):
         """(residual, rcond₁, converged, next iterate q ⊕ δq) at q."""
         ev = self.ev
-        ev.position_pass(q)
+        ev.pinocchio_pass(q)
         q_next = np.empty_like(q)
-        nrm, rc, converged = newton_point(q, ev.Jw, ev.X, ev.I, ev.F, ev.iw, S, tol, self.euclidean, q_next)
+        nrm, rc, converged = newton_point(q, ev.Jw, ev.X, ev.I, ev.F, ev.iw, S, tol, self.euclidean, q_next,
+                                          0.0, self.no_out)  # fmt: skip
         if not (converged or self.euclidean):
             q_next = self.robot.integrate(q, self.dq)
         return nrm, rc, converged, q_next
 
-    def solve(self, q, S):
+    def solve(self, q, S, t, out):
         """(q, q̇, residual, rcond₁ of the chart at q) from the start q, for the reference
-        sample S (3 × rows: ψ rows first)."""
+        sample S (3 × rows: ψ rows first) at time t.  When the full-step Newton converges,
+        the control step's first solve is done too, into ``out`` (``self.charted``)."""
         ev, tol, eu = self.ev, self.tol, self.euclidean
         Jw, X, I, F, iw = ev.Jw, ev.X, ev.I, ev.F, ev.iw
         bare = not ev.fetch  # the placements are read in place: the pass is one Pinocchio call
-        self.factored = False
+        self.factored = self.charted = False
         prev, good = np.inf, q
         for _ in range(self.max_iter):
             if bare:
                 pin.computeJointJacobians(ev.model, ev.data, q)
             else:
-                ev.position_pass(q)
+                ev.pinocchio_pass(q)
             q_next = np.empty_like(q)
-            nrm, rc, converged = newton_point(q, Jw, X, I, F, iw, S, tol, eu, q_next)
+            nrm, rc, converged = newton_point(q, Jw, X, I, F, iw, S, tol, eu, q_next, t, out)
             if converged:
-                self.factored = True  # the chart's LU at q is in the step's buffers
+                self.factored = self.charted = True  # and the chart's LU at q is in the buffers
                 return q, self.v.copy(), nrm, rc
             if not (nrm < prev and rc > 1e-12):
                 break

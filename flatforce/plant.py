@@ -82,7 +82,7 @@ class Plant:
         if ev.python:
             return self._accel_mixed(q, v, tau, M, h)
         out = np.empty(self._n + 2 * self._r + 1)
-        rc = plant_kkt(q, v, tau, M, h, self.baumgarte, ev.Jw, ev.dJw, ev.X, ev.I, ev.F, ev.iw, out)
+        rc = plant_kkt(q, v, tau, M, h, self.baumgarte, ev.Jw, ev.X, ev.I, ev.F, ev.iw, out)
         return PlantState(out, self._n, self._r, rc)
 
     def shares_rows_with(self, controller) -> bool:

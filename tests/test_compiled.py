@@ -247,3 +247,23 @@ def test_native_lu_equals_lapack():
     A = np.array([[1.0, 2.0], [2.0, 4.0]])
     x = np.array([1.0, 1.0])
     assert lu_solve(np.ascontiguousarray(A.T), x, np.zeros(8, np.int32), np.zeros(10)) == 0.0
+
+
+def test_joint_jacobian_rate_equals_pinocchio(solo12, ur5):
+    """J̇_w formed from J_w and q̇ (kernels.rows.joint_jacobian_rate) against Pinocchio's
+    computeJointJacobiansTimeVariation, on a free-flyer and a fixed arm at random states."""
+    from flatforce.kernels import layout as L
+    from flatforce.kernels.rows import joint_jacobian_rate
+
+    rng = np.random.default_rng(2)
+    for robot in (solo12, ur5):
+        model, data = robot.model, robot.model.createData()
+        ev = Evaluator(robot, [])
+        jtree = ev.views[("i", L.I_JTREE)]
+        for _ in range(5):
+            q = robot.integrate(robot.q_reference, rng.normal(scale=0.7, size=robot.nv))
+            v = rng.normal(scale=2.0, size=robot.nv)
+            pin.computeJointJacobiansTimeVariation(model, data, q, v)
+            dJ = np.zeros((6, robot.nv))
+            joint_jacobian_rate(data.J, v, jtree, np.zeros((model.njoints, 6)), dJ)
+            assert np.abs(dJ - data.dJ).max() < 1e-13 * max(1.0, np.abs(data.dJ).max())

@@ -7,3 +7,30 @@ from Python into compiled code.  The NumPy implementation of the same quantities
 functions' own ``evaluate`` and :meth:`FlatController.law_numpy`) is kept beside them as
 their test oracle.
 """
+
+import hashlib as _hashlib
+from pathlib import Path as _Path
+
+
+def _drop_stale_cache() -> None:
+    """numba keys a cached kernel on its own file's time stamp, and freezes the module globals
+    it reads (the slot numbers of :mod:`.layout`) into the machine code: a kernel compiled
+    before layout.py changed would be reused with the old slots.  A stamp of layout.py beside
+    the cache removes the cached kernels when it differs (a source checkout being edited; a
+    fresh install has no cache)."""
+    here = _Path(__file__).parent
+    cache = here / "__pycache__"
+    try:
+        digest = _hashlib.sha256((here / "layout.py").read_bytes()).hexdigest()
+        stamp = cache / "layout.sha256"
+        if stamp.exists() and stamp.read_text() == digest:
+            return
+        cache.mkdir(exist_ok=True)
+        for f in list(cache.glob("*.nbi")) + list(cache.glob("*.nbc")):
+            f.unlink(missing_ok=True)
+        stamp.write_text(digest)
+    except OSError:  # a read-only install: numba then caches elsewhere or not at all
+        pass
+
+
+_drop_stale_cache()

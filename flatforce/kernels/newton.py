@@ -13,21 +13,24 @@ from numba import njit
 
 from .lu import lu_solve
 from .layout import D_NV, D_R, F_FW, F_J, F_NT, F_VAL, F_W1
-from .step import _f, eval_packed
+from .step import _f, control_chart, eval_packed
 
 
 @njit(cache=True)
-def newton_point(q, Jw, X, I, F, iw, S, tol, euclidean, q_next):
+def newton_point(q, Jw, X, I, F, iw, S, tol, euclidean, q_next, t, out):
     """Rows at q after a position pass (with q̇ = 0: no drift is needed, so J̇_w is not read),
     the residual against ξ* = (0, S[0, :m]) and, with the chart factored once, either the
     velocity for (0, S[1, :m]) (converged) or the step; both in the F_NT segment (a
     zero q̇, δq, q̇, then rcond₁).  The chart's work arrays are the control step's (F_W1, F_FW, iw).
-    For a Euclidean robot the next iterate q ⊕ δq = q + δq goes into q_next.
+    For a Euclidean robot the next iterate q ⊕ δq = q + δq goes into q_next.  At convergence,
+    when ``out`` is not empty, the control step's first solve at (q, q̇) follows on the same
+    factors (:func:`~flatforce.kernels.step.control_chart`, reference S, time t): the rows
+    with q̇, e, ė and q̈* into ``out``, J̇_w formed from J_w and q̇ (no second Pinocchio pass).
     Returns (residual, rcond₁ of the chart, converged)."""
     n, r = I[D_NV], I[D_R]
     NT = _f(I, F, F_NT, 3 * n + 1)
     v0, dq, v = NT[:n], NT[n : 2 * n], NT[2 * n : 3 * n]
-    eval_packed(q, v0, Jw, Jw, X, I, F)
+    eval_packed(q, v0, Jw, X, I, F)
     val = _f(I, F, F_VAL, n)
     J = _f(I, F, F_J, n * n).reshape((n, n))
     At = _f(I, F, F_W1, n * n).reshape((n, n))
@@ -43,6 +46,8 @@ def newton_point(q, Jw, X, I, F, iw, S, tol, euclidean, q_next):
     converged = nrm < tol
     rc = lu_solve(At, v if converged else dq, iw, _f(I, F, F_FW, 4 * n + 2))
     NT[3 * n] = rc
+    if converged and out.shape[0] > 0:
+        control_chart(t, q, v, Jw, X, I, F, iw, out, 5, S)  # rows (1), the chart's factors (4)
     if euclidean and not converged:
         for k in range(n):
             q_next[k] = q[k] + dq[k]

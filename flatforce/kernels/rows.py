@@ -1,6 +1,7 @@
 r"""The fused rows f(q), J = ∂f/∂q and J̇v of every compiled holonomic function, from one
-Pinocchio pass ``computeJointJacobiansTimeVariation`` (world-frame joint Jacobians J_w and
-their time derivative J̇_w, both read in place) and the joint placements X (one row per
+Pinocchio pass ``computeJointJacobians`` (world-frame joint Jacobians J_w, read in place; their
+time derivative J̇_w is formed here from J_w and q̇, :func:`joint_jacobian_rate`, as
+``computeJointJacobiansTimeVariation`` forms it) and the joint placements X (one row per
 joint: rotation column-major, then translation; a view of ``data.oMi``, see
 :func:`flatforce.evaluator.placements_view`).
 
@@ -93,6 +94,36 @@ def frame_kinematics(Jw, dJw, X, v, fjoint, fM, fmask, P, R, JL, ACC, W):
         W[k, 0] = w0
         W[k, 1] = w1
         W[k, 2] = w2
+
+
+@njit(cache=True)
+def joint_jacobian_rate(Jw, v, jtree, OV, dJ):
+    r"""J̇_w from J_w and q̇, as ``computeJointJacobiansTimeVariation`` forms it: the world
+    spatial velocity of every joint (at the world origin), in tree order,
+
+        ov_i = ov_parent(i) + J_w[:, cols(i)] q̇[cols(i)],
+
+    then dJ[:, c] = ov_joint(c) × J_w[:, c], the motion cross product
+    (v, ω) × (v', ω') = (ω × v' + v × ω', ω × ω').  ``jtree`` rows: (parent, first column,
+    columns) per joint (row 0, the world, unused); OV (njoints × 6) is work."""
+    for a in range(6):
+        OV[0, a] = 0.0
+    for i in range(1, jtree.shape[0]):
+        par, c0, nc = jtree[i, 0], jtree[i, 1], jtree[i, 2]
+        for a in range(6):
+            s = OV[par, a]
+            for c in range(c0, c0 + nc):
+                s += Jw[a, c] * v[c]
+            OV[i, a] = s
+        l0, l1, l2, w0, w1, w2 = OV[i, 0], OV[i, 1], OV[i, 2], OV[i, 3], OV[i, 4], OV[i, 5]
+        for c in range(c0, c0 + nc):
+            j0, j1, j2, j3, j4, j5 = Jw[0, c], Jw[1, c], Jw[2, c], Jw[3, c], Jw[4, c], Jw[5, c]
+            dJ[0, c] = (w1 * j2 - w2 * j1) + (l1 * j5 - l2 * j4)
+            dJ[1, c] = (w2 * j0 - w0 * j2) + (l2 * j3 - l0 * j5)
+            dJ[2, c] = (w0 * j1 - w1 * j0) + (l0 * j4 - l1 * j3)
+            dJ[3, c] = w1 * j5 - w2 * j4
+            dJ[4, c] = w2 * j3 - w0 * j5
+            dJ[5, c] = w0 * j4 - w1 * j3
 
 
 @njit(cache=True)

@@ -19,12 +19,12 @@ from numba import njit
 
 from .lu import lu_resolve, lu_solve
 from .layout import (
-    D_L, D_M, D_NB, D_NF, D_NH, D_NOPS, D_NROWS, D_NSIG, D_NTERMS, D_NV, D_PREF, D_R,
+    D_L, D_M, D_NB, D_NF, D_NH, D_NJ, D_NOPS, D_NROWS, D_NSIG, D_NTERMS, D_NV, D_PREF, D_R, F_DJ, F_OV, I_JTREE,
     F_ACC, F_DRIFT, F_FM, F_FPAR, F_FW, F_J, F_JL, F_L0, F_L1, F_LU2, F_NT, F_P, F_PMAT, F_R, F_RC2,
     F_SPAR, F_VAL, F_W, F_W1, I_FJOINT, I_FMASK, I_OPS, I_RBAR, I_RHAT,
     I_SEXT, I_SROWS, I_STERMS, NDIM, NI,
 )  # fmt: skip
-from .rows import OP_INTS, frame_kinematics, write_rows
+from .rows import OP_INTS, frame_kinematics, joint_jacobian_rate, write_rows
 from .signals import eval_rows
 
 
@@ -55,9 +55,10 @@ def out_layout(n, r, l):
 
 
 @njit(cache=True)
-def eval_packed(q, v, Jw, dJw, X, I, F):
-    """Frames and rows of the packed functions into the F_VAL / F_J / F_DRIFT buffers."""
-    nv, nf, nops, nrows = I[D_NV], I[D_NF], I[D_NOPS], I[D_NROWS]
+def eval_packed(q, v, Jw, X, I, F):
+    """Frames and rows of the packed functions into the F_VAL / F_J / F_DRIFT buffers, from J_w
+    and the placements X of a position pass (J̇_w formed here, :func:`joint_jacobian_rate`)."""
+    nv, nf, nops, nrows, nj = I[D_NV], I[D_NF], I[D_NOPS], I[D_NROWS], I[D_NJ]
     fjoint = _i(I, I_FJOINT, nf)
     fmask = _i(I, I_FMASK, nf * nv).reshape((nf, nv))
     ops = _i(I, I_OPS, nops * OP_INTS).reshape((nops, OP_INTS))
@@ -71,7 +72,11 @@ def eval_packed(q, v, Jw, dJw, X, I, F):
     val = _f(I, F, F_VAL, nrows)
     J = _f(I, F, F_J, nrows * nv).reshape((nrows, nv))
     drift = _f(I, F, F_DRIFT, nrows)
-    frame_kinematics(Jw, dJw, X, v, fjoint, fM, fmask, P, R, JL, ACC, W)
+    dJ = _f(I, F, F_DJ, 6 * nv).reshape((6, nv))
+    if nf > 0:
+        jtree = _i(I, I_JTREE, 3 * nj).reshape((nj, 3))
+        joint_jacobian_rate(Jw, v, jtree, _f(I, F, F_OV, 6 * nj).reshape((nj, 6)), dJ)
+    frame_kinematics(Jw, dJ, X, v, fjoint, fM, fmask, P, R, JL, ACC, W)
     write_rows(q, v, ops, fpar, P, R, JL, ACC, W, val, J, drift)
 
 
@@ -87,7 +92,7 @@ def reference_packed(t, I, F, ref):
 
 
 @njit(cache=True)
-def control_chart(t, q, v, Jw, dJw, X, I, F, iw, out, flags, ref):
+def control_chart(t, q, v, Jw, X, I, F, iw, out, flags, ref):
     """Step 1 of the law; returns rcond₁ of the chart and leaves q̈* in ``out``.
 
     ``flags``: 1 evaluates the rows (else they are already in the buffers), 2 the
@@ -96,7 +101,7 @@ def control_chart(t, q, v, Jw, dJw, X, I, F, iw, out, flags, ref):
     in the last entry of F_NT)."""
     n, r, m, l, nb, nh = I[D_NV], I[D_R], I[D_M], I[D_L], I[D_NB], I[D_NH]
     if flags & 1:
-        eval_packed(q, v, Jw, dJw, X, I, F)
+        eval_packed(q, v, Jw, X, I, F)
     if flags & 2:
         reference_packed(t, I, F, ref)
     val = _f(I, F, F_VAL, n)
@@ -228,7 +233,7 @@ def _kkt(M, J, drift, phi, v, wb, K, iw, fw, out):
 
 
 @njit(cache=True)
-def plant_kkt(q, v, tau, M, h, wb, Jw, dJw, X, I, F, iw, out):
+def plant_kkt(q, v, tau, M, h, wb, Jw, X, I, F, iw, out):
     r"""Constrained forward dynamics with Baumgarte drift control:
 
         [M  Jφᵀ] [ q̈]   [τ − h                     ]
@@ -237,7 +242,7 @@ def plant_kkt(q, v, tau, M, h, wb, Jw, dJw, X, I, F, iw, out):
     out = (q̈ (n), λ (r), φ (r), max |φ|); returns rcond₁ of the KKT matrix (symmetric, so its
     row-major copy is already the column-major one LAPACK reads)."""
     n, r = I[D_NV], I[D_R]
-    eval_packed(q, v, Jw, dJw, X, I, F)
+    eval_packed(q, v, Jw, X, I, F)
     N = n + r
     for i in range(n):
         out[i] = tau[i] - h[i]
