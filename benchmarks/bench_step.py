@@ -120,6 +120,31 @@ def case_talos():
     return sysm, ctrl, q, np.zeros(sysm.n), ref
 
 
+def scaling_rows(rounds, target_s):
+    """The step's cost against the number of functions and of signal terms, on panda: the
+    case as it is; every position row its own function; every reference row a sum of 8
+    sines.  The same rows either way, so the step should cost the same up to a small constant
+    per function and per term."""
+    sysm, ctrl, q, v, ref = case_panda()
+    robot = sysm.robot
+    table = sysm.constraints[0]
+    tcp = ff.FramePosition("panda_hand_tcp", axes=[[1, 0, 0]], name="tcp.x"), ff.FramePosition(
+        "panda_hand_tcp", axes=[[0, 1, 0]], name="tcp.y")
+    split = ff.ConstrainedSystem(robot, [table], [*tcp, *sysm.outputs[1:]])
+    sums = ff.Reference(
+        {k: sum((ff.Sine(0.001, 0.1 * (i + 1)) for i in range(8)), ff.Constant(0.0)) + s
+         for k, s in ref.outputs.items()}, ref.forces)  # fmt: skip
+    variants = [
+        ("as configured", ctrl),
+        ("one function per position row", ff.FlatController(split, ref, ctrl.gains, split=ctrl.split)),
+        ("8 sine terms on every reference row", ff.FlatController(sysm, sums, ctrl.gains, split=ctrl.split)),
+    ]
+    res = run_suite([(name, (lambda c=c: c(0.1, q, v))) for name, c in variants], rounds, target_s)
+    return [(name, len(c.system.constraints) + len(c.system.outputs),
+             sum(len(sig.compile() or []) for sig in c.reference.signals), res[name]["median"])
+            for name, c in variants]  # fmt: skip
+
+
 CASES = {
     "paper_full": lambda: case_config("paper_full"),
     "paper_under": lambda: case_config("paper_under"),
@@ -250,7 +275,7 @@ def machine():
             f"flatforce {ff.__version__}, load average {os.getloadavg()[0]:.2f}")  # fmt: skip
 
 
-def table(rows, trows, info):
+def table(rows, trows, info, srows=None):
     lines = [f"Machine: {info}", "",
              "| case | n | r | l | tracked | floor µs | step µs (p10–p90) | step / floor | NumPy step µs "
              "| plan µs/sample (/floor) | plan setup ms | simulate µs/step (/floor) | real-time factor | plant eval µs |",
@@ -268,6 +293,10 @@ def table(rows, trows, info):
     lines.append("")
     lines.append("Simulate: RK4 at dt = 1 ms, the law evaluated at every stage, so per step the controller "
                  "and the plant each run 4 times; the real-time factor is simulated time over CPU time.")  # fmt: skip
+    if srows:
+        lines += ["", "Scaling (panda_table, the same rows): the step against the number of functions and signal terms.", "",
+                  "| variant | functions | signal terms | step µs |", "|---|--:|--:|--:|"]  # fmt: skip
+        lines += [f"| {name} | {nf} | {nt} | {us:.1f} |" for name, nf, nt, us in srows]
     if trows:
         lines += ["", "TSID (a QP on Pinocchio, C++) on its own robots and contact sets, in the same process:", "",
                   "| TSID case | flatforce case | floor µs | TSID step µs (/floor) | flatforce step µs (/floor) "
@@ -297,7 +326,8 @@ def main(argv=None):
               f"plan {row['plan_ratio']:.1f}x  sim {row['sim_ratio']:.1f}x (RTF {row['real_time_factor']:.1f}, "
               f"{row['sim_stop']})  |tau - numpy| {row['compiled_vs_numpy_tau']:.1e}", flush=True)  # fmt: skip
     trows = tsid_rows(rounds, target)
-    text = table(rows, trows, machine())
+    srows = scaling_rows(rounds, target) if "panda_table" in args.cases.split(",") else None
+    text = table(rows, trows, machine(), srows)
     print(text)
     Path(args.out).write_text("# Benchmark: `python benchmarks/bench_step.py`\n\n" + text)
     if args.json:
