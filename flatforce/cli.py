@@ -88,24 +88,18 @@ def _viz_after_run(args, job, result):
 
 def _structure_along(job, p):
     """Closest approach of the plan to each singular set: the smallest margin (rcond₁, the
-    controller's own measure, recorded by the plan) and when; a sign change of det between
-    two samples is a crossing (margin 0 in between)."""
-    sysm, split = job.system, job.controller.split
-    worst = {"chart": [np.inf, None, None], "nonorthogonality": [np.inf, None, None]}
-    prev = None
-    for k, q in enumerate(p.q):
-        st = sysm.kinematics(q)
-        A = np.hstack([st.J_phi.T @ split.Rbar, sysm.actuation.P])
-        dets = (np.linalg.det(st.J_chart), np.linalg.det(A))
-        for key, margin in (("chart", p.rcond_chart[k]), ("nonorthogonality", p.rcond_split[k])):
-            if margin < worst[key][0]:
-                worst[key][:2] = margin, float(p.t[k])
-        if prev is not None:
-            for key, d0, d1 in zip(worst, prev, dets):
-                if d0 * d1 < 0 and worst[key][2] is None:
-                    worst[key][2] = (float(p.t[k - 1]), float(p.t[k]))
-                    worst[key][:2] = 0.0, float(p.t[k])
-        prev = dets
+    controller's own measure, recorded by the plan) and when; a sign change of a determinant
+    between two samples (the controller's LU factors, as a run sees them) is a crossing."""
+    worst = {}
+    for key, margin, sign in (("chart", p.rcond_chart, p.det_sign_chart),
+                              ("nonorthogonality", p.rcond_split, p.det_sign_split)):  # fmt: skip
+        k = int(np.argmin(margin))
+        entry = [float(margin[k]), float(p.t[k]), None]
+        flips = np.flatnonzero(sign[1:] != sign[:-1])
+        if flips.size:
+            i = int(flips[0])
+            entry = [0.0, float(p.t[i + 1]), (float(p.t[i]), float(p.t[i + 1]))]
+        worst[key] = entry
     return worst
 
 

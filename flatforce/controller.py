@@ -29,9 +29,10 @@ from .errors import ChartSingularError, DimensionError, NonOrthogonalityError
 from .evaluator import Evaluator
 from .gains import Gains
 from .kernels import layout as L
+from .kernels.lu import det_sign as _nb_det_sign
 from .kernels.lu import lu_solve as _nb_lu_solve
 from .kernels.step import control_chart, control_split, control_split_plant, out_layout
-from .linalg import lu_solve
+from .linalg import det_sign, lu_solve
 from .margins import MIN_MARGIN
 from .plant import PlantState
 from .reference import BoundReference, Reference, ReferenceSample
@@ -52,6 +53,8 @@ class ControlOutput:
         qdd: the commanded acceleration q̈* (nv).
         phi: constraint value φ(q) (r).
         rcond_chart, rcond_split: margins of [Jφ; Jψ] and [Jφᵀ R̄  P] (rcond₁).
+        det_sign_chart, det_sign_split: the signs of their determinants (±1): a change
+            between two evaluations is a crossing of the singular set.
     """
 
     __slots__ = ("_buf", "_lay")
@@ -75,10 +78,13 @@ class ControlOutput:
 
     rcond_chart = property(lambda s: float(s._buf[s._lay["rcond_chart"][0]]))
     rcond_split = property(lambda s: float(s._buf[s._lay["rcond_split"][0]]))
+    det_sign_chart = property(lambda s: float(s._buf[s._lay["det_sign_chart"][0]]))
+    det_sign_split = property(lambda s: float(s._buf[s._lay["det_sign_split"][0]]))
 
     def as_dict(self) -> dict:
         d = {k: self._get(k).copy() for k in self._FIELDS}
         d["rcond_chart"], d["rcond_split"] = self.rcond_chart, self.rcond_split
+        d["det_sign_chart"], d["det_sign_split"] = self.det_sign_chart, self.det_sign_split
         return d
 
     def __repr__(self) -> str:
@@ -184,12 +190,13 @@ class FlatController:
         rows, ext, terms, spar = self.reference.tables
         P = sysm.actuation.P
         prefactor = nb == 0 and n > 0
-        lu2, piv2, rc2 = np.zeros((n, n)) if prefactor else np.zeros(0), None, 1.0
+        lu2, piv2, rc2, sign2 = np.zeros((n, n)) if prefactor else np.zeros(0), None, 1.0, 1.0
         if prefactor:  # [Jφᵀ R̄  P] = P: factor it once
             lu2 = np.ascontiguousarray(P.T)
             iw = np.zeros(4 * n + 8, dtype=np.int32)
             rc2 = _nb_lu_solve(lu2, np.zeros(n), iw, np.zeros(4 * n + 2))
             piv2 = iw[4 : 4 + n].copy()
+            sign2 = float(_nb_det_sign(lu2, piv2))
 
         def extra(pk, nrows):
             d = pk.dims
@@ -208,7 +215,7 @@ class FlatController:
             pk.floats(L.F_W1, np.zeros((n, n)))
             pk.floats(L.F_FW, np.zeros(4 * n + 2))
             pk.floats(L.F_LU2, lu2)
-            pk.floats(L.F_RC2, [rc2])
+            pk.floats(L.F_RC2, [rc2, sign2])
             pk.floats(L.F_NT, np.zeros(3 * n + 1))  # Newton of the plan: q̇ = 0, δq, q̇, rcond₁
 
         self.evaluator = ev = Evaluator(sysm.robot, sysm.constraints + sysm.outputs, extra=extra)
@@ -326,4 +333,5 @@ class FlatController:
             lambda_expected=lam, lambda_bar=lam_bar, lambda_hat_ref=ref.lam, psi=st.psi,
             psi_ref=ref.psi, psi_ref_dot=ref.dpsi, psi_ref_ddot=ref.ddpsi, e=e, e_dot=ed,
             qdd=qdd, phi=st.phi, rcond_chart=rc_chart, rcond_split=rc_split,
+            det_sign_chart=det_sign(st.J_chart), det_sign_split=det_sign(A),
         )  # fmt: skip

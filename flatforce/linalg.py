@@ -33,3 +33,8 @@ def lu_solve(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, float]:
 def rcond(A: np.ndarray) -> float:
     """rcond₁(A), the margin of a square matrix (1 for an empty one, 0 for a singular one)."""
     return lu_solve(A, np.zeros(A.shape[0]))[1]
+
+
+def det_sign(A: np.ndarray) -> float:
+    """sign det A (±1, 0 for a singular A, 1 for an empty one)."""
+    return float(np.linalg.slogdet(A)[0]) if A.size else 1.0

@@ -39,6 +39,8 @@ class Plan:
         t (T,) [s]; q (T, nq); v, a (T, nv); tau (T, nv); tau_bar (T, l);
         lam (T, r) constraint forces; psi_ref (T, n − r); lambda_hat_ref (T, r − n + l);
         rcond_chart, rcond_split (T,) the controller's health along the plan;
+        det_sign_chart, det_sign_split (T,) the signs of the two determinants (a change
+        between samples: a crossing of the singular set);
         names: row and coordinate names; complete: False when a singularity or an
         infeasible point cut the plan short (``message`` says where).
     """
@@ -54,6 +56,8 @@ class Plan:
     lambda_hat_ref: np.ndarray
     rcond_chart: np.ndarray
     rcond_split: np.ndarray
+    det_sign_chart: np.ndarray | None = None
+    det_sign_split: np.ndarray | None = None
     names: dict = field(default_factory=dict)
     complete: bool = True
     message: str = ""
@@ -316,7 +320,8 @@ def plan(
     return Plan(
         times[:k_done], Q[:k_done], V[:k_done], col("qdd"), col("tau"), col("tau_bar"),
         col("lambda_expected"), col("psi_ref"), col("lambda_hat_ref"), col("rcond_chart")[:, 0],
-        col("rcond_split")[:, 0], names, complete, message,
+        col("rcond_split")[:, 0], col("det_sign_chart")[:, 0], col("det_sign_split")[:, 0], names,
+        complete, message,
     )  # fmt: skip
 
 

@@ -54,7 +54,8 @@ class SimulationResult:
         efforts; lam (T, r) the plant's constraint forces; lambda_expected (T, r) the
         controller's prediction; lambda_hat, lambda_hat_ref (T, r − n + l) tracked
         force rows; psi, psi_ref, e, e_dot (T, n − r) true outputs and errors; phi (T, r);
-        rcond_chart, rcond_split (T,) the controller's health;
+        rcond_chart, rcond_split (T,) the controller's health; det_sign_chart,
+        det_sign_split (T,) the signs of the two determinants;
         names: coordinate and row names; stop_reason, message; wall_time [s].
     """
 
@@ -74,6 +75,8 @@ class SimulationResult:
     phi: np.ndarray
     rcond_chart: np.ndarray
     rcond_split: np.ndarray
+    det_sign_chart: np.ndarray | None = None
+    det_sign_split: np.ndarray | None = None
     names: dict = field(default_factory=dict)
     stop_reason: str = STOP_COMPLETED
     message: str = ""
@@ -124,6 +127,7 @@ class StopPolicy:
 
     def __init__(self, min_margin: float = MIN_MARGIN, max_violation: float = 1e-3, min_kkt: float = 1e-14):
         self.min_margin, self.max_violation, self.min_kkt = float(min_margin), float(max_violation), min_kkt
+        self._last = None  # (t, sign det chart, sign det split) of the previous sample
 
     def kkt(self, t: float, rc: float) -> None:
         if rc < self.min_kkt:
@@ -131,6 +135,16 @@ class StopPolicy:
 
     def sample(self, t: float, out, ps: PlantState) -> None:
         rc_c, rc_s = out.rcond_chart, out.rcond_split
+        sc, ss = out.det_sign_chart, out.det_sign_split
+        last = self._last
+        self._last = (t, sc, ss)
+        if last is not None:  # a determinant that changed sign: the path crossed its singular set
+            if sc != last[1]:
+                raise _Stop(STOP_CHART, f"det [Jphi; Jpsi] changed sign between t = {last[0]:.6g} and "
+                                        f"{t:.6g} s: the path crossed the chart's singular set")  # fmt: skip
+            if ss != last[2]:
+                raise _Stop(STOP_NONORTH, f"det [Jphi^T Rbar P] changed sign between t = {last[0]:.6g} and "
+                                          f"{t:.6g} s: the path crossed the non-orthogonality singular set")  # fmt: skip
         if rc_c < self.min_margin:
             raise _Stop(STOP_CHART, f"t = {t:.6g} s: chart [Jphi; Jpsi] margin {rc_c:.3g} < {self.min_margin:g}")
         if rc_s < self.min_margin:
@@ -182,7 +196,8 @@ class Recorder:
             res[name] = cols[name]
         if not self.same_model:
             res["psi"], res["e_dot"] = self.psi[:k], self.e_dot[:k]
-        res["rcond_chart"], res["rcond_split"] = cols["rcond_chart"][:, 0], cols["rcond_split"][:, 0]
+        for key in ("rcond_chart", "rcond_split", "det_sign_chart", "det_sign_split"):
+            res[key] = cols[key][:, 0]
         res["lam"], res["phi"] = self.plant_buf[:k, n : n + r], self.plant_buf[:k, n + r : n + 2 * r]
         res["lambda_hat"] = res["lam"][:, self.rhat]
         res["e"] = res["psi"] - res["psi_ref"]

@@ -112,6 +112,25 @@ def test_early_stop_keeps_partial_results(tmp_path, capsys):
     assert 100 < len(c["t"]) < 4001 and c["t"][-1] == pytest.approx(doc["summary"]["t_end"])
 
 
+def test_a_crossing_stops_the_run_where_check_finds_it(tmp_path, capsys):
+    """joint2 actuated alone on the paper's arm: the reference crosses x = 0, where
+    [Jphi^T P] is singular, between two samples whose margins both stay above the threshold.
+    The determinant's sign change stops the run (exit 1, partial results) inside the
+    interval that check reports."""
+    args = ["--set", "actuation.active=[joint2]"]
+    assert main(["check", str(CONFIGS / "paper_under.yaml"), *args]) == 1
+    out = capsys.readouterr().out
+    line = next(l for l in out.splitlines() if "nonorthogonality" in l)
+    t0, t1 = (float(x) for x in line.split("between t = ")[1].split(" s")[0].split(" and "))
+    code = main(["run", str(CONFIGS / "paper_under.yaml"), *args, "-o", str(tmp_path), "-q", "--no-plot"])
+    assert code == 1
+    s = json.loads((tmp_path / "paper_under.json").read_text())["summary"]
+    assert s["stop_reason"] == "non_orthogonal" and "changed sign between t = " in s["message"]
+    assert t0 <= s["t_end"] <= t1 + 1e-9
+    c = read_csv(tmp_path / "paper_under.csv")
+    assert c["t"][-1] == pytest.approx(s["t_end"]) and s["min_rcond_split"] > 1e-6  # no margin stop
+
+
 def test_inspect_and_robots(capsys):
     assert main(["inspect", str(ROOT / "robots" / "two_link_arm.urdf")]) == 0
     out = capsys.readouterr().out

@@ -201,3 +201,21 @@ def lu_resolve(LUt, ipiv, b, iwork):
         return
     _apply_pivots(ipiv, b)
     _solve_lu(LUt, b)
+
+
+@njit(cache=True, error_model="numpy")
+def det_sign(LUt, ipiv):
+    """sign det A (+1, −1, or 0) from the LU factors of :func:`lu_solve` (LAPACK's or the
+    written-out ones: the same storage): the signs of U's diagonal and one flip per row
+    interchange.  A sign change between two evaluations of a continuous A(q) means a
+    singular A in between."""
+    s = 1.0
+    for k in range(LUt.shape[0]):
+        u = LUt[k, k]
+        if u == 0.0:
+            return 0.0
+        if u < 0.0:
+            s = -s
+        if ipiv[k] != k + 1:
+            s = -s
+    return s

@@ -9,7 +9,8 @@ Control step, split in two around the one Pinocchio call that needs q̈* (RNEA):
    [Jφᵀ R̄  P] (λ̄, τ̄) = b − Jφᵀ R̂ λ̂_ref; τ = P τ̄, λ = R̄ λ̄ + R̂ λ̂_ref.
 
 Output vector (``out``), in this order: τ (n), τ̄ (l), λ (r), λ̄ (n − l), λ̂_ref (r − n + l),
-ψ, ψ_ref, ψ̇_ref, ψ̈_ref, e, ė (n − r each), q̈* (n), φ (r), rcond_chart, rcond_split.
+ψ, ψ_ref, ψ̇_ref, ψ̈_ref, e, ė (n − r each), q̈* (n), φ (r), rcond_chart, rcond_split,
+det_sign_chart, det_sign_split (the signs of the two determinants, from the LU factors).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .lu import lu_resolve, lu_solve
+from .lu import det_sign, lu_resolve, lu_solve
 from .layout import (
     D_L, D_M, D_NB, D_NF, D_NH, D_NJ, D_NOPS, D_NROWS, D_NSIG, D_NTERMS, D_NV, D_PREF, D_R, F_DJ, F_OV, I_JTREE,
     F_ACC, F_DRIFT, F_FM, F_FPAR, F_FW, F_J, F_JL, F_L0, F_L1, F_LU2, F_NT, F_P, F_PMAT, F_R, F_RC2,
@@ -46,7 +47,8 @@ def out_layout(n, r, l):
     sizes = [("tau", n), ("tau_bar", l), ("lambda_expected", r), ("lambda_bar", nb),
              ("lambda_hat_ref", nh), ("psi", m), ("psi_ref", m), ("psi_ref_dot", m),
              ("psi_ref_ddot", m), ("e", m), ("e_dot", m), ("qdd", n), ("phi", r),
-             ("rcond_chart", 1), ("rcond_split", 1)]  # fmt: skip
+             ("rcond_chart", 1), ("rcond_split", 1), ("det_sign_chart", 1),
+             ("det_sign_split", 1)]  # fmt: skip
     out, k = {}, 0
     for name, s in sizes:
         out[name] = (k, k + s)
@@ -144,6 +146,7 @@ def control_chart(t, q, v, Jw, X, I, F, iw, out, flags, ref):
                 W1[j, i] = J[i, j]
         rc = lu_solve(W1, out[o_qdd : o_qdd + n], iw, fw)
     out[o_qdd + n + r] = rc
+    out[o_qdd + n + r + 2] = det_sign(W1, iw[4 : 4 + n]) if rc > 0.0 else 0.0
     return rc
 
 
@@ -165,7 +168,8 @@ def control_split(b, I, F, iw, out):
     if I[D_PREF]:
         LU = _f(I, F, F_LU2, n * n).reshape((n, n))
         lu_resolve(LU, iw[3 * n + 8 : 4 * n + 8], x, iw)
-        rc = _f(I, F, F_RC2, 1)[0]
+        rc = _f(I, F, F_RC2, 2)[0]
+        sign = _f(I, F, F_RC2, 2)[1]
     else:
         W1 = _f(I, F, F_W1, n * n).reshape((n, n))
         for j in range(nb):
@@ -175,6 +179,7 @@ def control_split(b, I, F, iw, out):
             for c in range(n):
                 W1[nb + j, c] = Pm[c, j]
         rc = lu_solve(W1, x, iw, _f(I, F, F_FW, 4 * n + 2))
+        sign = det_sign(W1, iw[4 : 4 + n]) if rc > 0.0 else 0.0
     for c in range(n):  # τ = P τ̄
         s = 0.0
         for j in range(l):
@@ -188,6 +193,7 @@ def control_split(b, I, F, iw, out):
     for k in range(nh):
         out[o_lam + rhat[k]] = out[o_hat + k]
     out[o_hat + nh + 6 * m + n + r + 1] = rc
+    out[o_hat + nh + 6 * m + n + r + 3] = sign
     return rc
 
 
