@@ -5,11 +5,15 @@
 name: solo12_stand
 robot:
   example_robot_data: solo12            # root: free_flyer (the set's default), SRDF "standing" posture
-constraints:                            # the feet stay where they stand (m)
-  - {name: FL_FOOT, type: frame_position, frame: FL_FOOT, target: [0.1946, 0.16891, 0.019103]}
-  - {name: FR_FOOT, type: frame_position, frame: FR_FOOT, target: [0.1946, -0.16891, 0.019103]}
-  - {name: HL_FOOT, type: frame_position, frame: HL_FOOT, target: [-0.1946, 0.16891, 0.019103]}
-  - {name: HR_FOOT, type: frame_position, frame: HR_FOOT, target: [-0.1946, -0.16891, 0.019103]}
+constraints:                            # the feet stay where they stand (m), on flat ground:
+  - {name: FL_FOOT, type: frame_position, frame: FL_FOOT, target: [0.1946, 0.16891, 0.019103],
+     contact: {normal: [0, 0, 1], friction: 0.7}}   # the ground pushes up; Coulomb mu = 0.7
+  - {name: FR_FOOT, type: frame_position, frame: FR_FOOT, target: [0.1946, -0.16891, 0.019103],
+     contact: {normal: [0, 0, 1], friction: 0.7}}
+  - {name: HL_FOOT, type: frame_position, frame: HL_FOOT, target: [-0.1946, 0.16891, 0.019103],
+     contact: {normal: [0, 0, 1], friction: 0.7}}
+  - {name: HR_FOOT, type: frame_position, frame: HR_FOOT, target: [-0.1946, -0.16891, 0.019103],
+     contact: {normal: [0, 0, 1], friction: 0.7}}
 outputs:
   - {name: base, type: frame_placement, frame: base_link}   # base.x .y .z .rx .ry .rz
 controlled_forces: [FR_FOOT.x, FR_FOOT.y, HL_FOOT.x, HL_FOOT.y, HR_FOOT.y, HR_FOOT.z]

@@ -12,6 +12,7 @@ state and input from the flat outputs; :func:`simulate` runs the constrained pla
 """
 
 from .actuation import Actuation
+from .contacts import Contact
 from .controller import ControlOutput, FlatController
 from .errors import (
     ChartSingularError,
@@ -71,6 +72,7 @@ def __getattr__(name):
     raise AttributeError(f"module 'flatforce' has no attribute {name!r}")
 
 __all__ = [
+    "Contact",
     "Actuation", "ChartSingularError", "ChartState", "ConfigError", "ConstrainedSystem",
     "Constant", "ConstraintViolationError", "ControlOutput", "DimensionError", "Expression",
     "ExpressionError", "ExpressionFunction", "FlatController", "FlatforceError",

@@ -31,12 +31,20 @@ def _out_dir(args, job) -> Path:
 def _fmt_summary(s: dict) -> str:
     lines = [f"  stop reason             : {s['stop_reason']}" + (f" ({s['message']})" if s["message"] else "")]
     lines.append(f"  simulated               : {s['t_end']:.4g} s, {s['samples']} samples, {s['wall_time']:.2f} s wall")
-    lines.append(f"  max |e| after {s['transient']:g} s      : {s['max_abs_e_after_transient']:.3e}")
+    e_after = s["max_abs_e_after_transient"]
+    lines.append(f"  max |e| after {s['transient']:g} s      : "
+                 + ("no samples after the transient" if e_after is None else f"{e_after:.3e}"))
     for row, v in s["rms_e"].items():
         lines.append(f"  rms e[{row}]".ljust(26) + f": {v:.3e}")
     lines.append(f"  max |lambda_hat - ref|  : {s['max_abs_lambda_hat_error']:.3e}")
     lines.append(f"  max |phi|               : {s['max_abs_phi']:.3e}")
     lines.append(f"  min margin chart / split: {s['min_rcond_chart']:.3e} / {s['min_rcond_split']:.3e}")
+    for name, c in s.get("contacts", {}).items():
+        extra = f", min friction margin {c['min_friction_margin']:.4g} N" if "min_friction_margin" in c else ""
+        bad = "" if c["first_violation_t"] is None else f"  VIOLATED ({c['first_violation']}) from t = {c['first_violation_t']:.4g} s"
+        lines.append(f"  contact {name}".ljust(26) + f": min normal force {c['min_normal_force']:.4g} N{extra}{bad}")
+    for w in s.get("warnings", []):
+        lines.append(f"  WARNING {w}")
     return "\n".join(lines)
 
 
@@ -123,8 +131,38 @@ def cmd_check(args) -> int:
             ok &= val >= threshold
             where = f"crosses between t = {crossing[0]:.4g} and {crossing[1]:.4g} s" if crossing else f"at t = {t:.4g} s"
             print(f"  closest approach, {key:<17}: margin {val:.3e} {where}  {flag}")
-    print("check " + ("passed" if ok else f"FAILED (threshold {threshold:g})"))
+        ok &= _print_feasibility(job, p)
+    print("check " + ("passed" if ok else f"FAILED (threshold {threshold:g} on the margins; contacts and efforts >= 0)"))
     return EXIT_OK if ok else EXIT_STOPPED
+
+
+def _feasibility(job, p):
+    """The contact margins (:mod:`flatforce.contacts`) and the effort margins along a plan."""
+    from .contacts import effort_margins
+
+    contacts = job.system.contacts.margins(p.t, p.q, p.lam) if job.system.contacts else []
+    return contacts, effort_margins(job.system, p.tau_bar)
+
+
+def _print_feasibility(job, p) -> bool:
+    """One line per contact and per actuator over limit; True when all are feasible."""
+    contacts, efforts = _feasibility(job, p)
+    ok = True
+    for m in contacts:
+        msg = m.message()
+        if msg is None:
+            worst = ", ".join(f"{c} {np.min(v):.4g}" for c, v in m.margins.items())
+            print(f"  contact {m.name}: ok (smallest margins: {worst})")
+        else:
+            print(f"  contact {msg}  FAILS")
+            ok = False
+    for name, margin in efforts.items():
+        bad = np.flatnonzero(margin < 0)
+        if bad.size:
+            k = int(np.argmin(margin))
+            print(f"  effort {name}: |tau| exceeds the URDF limit by {-margin[k]:.4g} from t = {p.t[bad[0]]:.4g} s  FAILS")
+            ok = False
+    return ok
 
 
 def _actuator_limits(job) -> np.ndarray:
@@ -147,6 +185,14 @@ def cmd_plan(args) -> int:
     out = _out_dir(args, job)
     out.mkdir(parents=True, exist_ok=True)
     header, cols = plan_columns(p)
+    contacts, efforts = _feasibility(job, p)
+    for m in contacts:
+        for cond, values in m.margins.items():
+            header.append(f"margin_{m.name}_{cond}")
+            cols.append(values)
+    for name, values in efforts.items():
+        header.append(f"margin_effort_{name}")
+        cols.append(values)
     csv = atomic_write_text(out / f"{job.name}_plan.csv", table_csv(header, cols))
     print(f"flatforce plan {job.name}: {len(p.t)} samples" + ("" if p.complete else f"; stopped: {p.message}"))
     lims = _actuator_limits(job)
@@ -157,18 +203,26 @@ def cmd_plan(args) -> int:
             t_over = p.t[np.argmax(np.abs(p.tau_bar[:, k]) > lims[k])]
             print(f"  WARNING torque {name}: max |tau| = {peak:.4g} N m exceeds the URDF effort limit {lims[k]:.4g} (first at t = {t_over:.4g} s)")
             flags += 1
+    in_contact = {row for f in job.system.constraints if f.contact is not None for row in f.rows}
     for i, row in enumerate(p.names["constraints"]):
+        if row in in_contact:  # a declared contact is checked as a whole below
+            continue
         s = np.sign(p.lam[:, i])
         change = np.flatnonzero(s[1:] * s[:-1] < 0)
         if change.size:
             print(f"  WARNING force {row}: changes sign {change.size} time(s), first at t = {p.t[change[0] + 1]:.4g} s "
                   f"(a unilateral contact would separate)")  # fmt: skip
             flags += 1
+    for m in contacts:
+        msg = m.message()
+        if msg is not None:
+            print(f"  WARNING contact {msg}")
+            flags += 1
     files = [str(csv)]
     if not args.no_plot:
         from .plotting import figure_plan
 
-        fig = figure_plan(p, title=f"{job.name}: flat parametrization", effort_limits=lims)
+        fig = figure_plan(p, title=f"{job.name}: flat parametrization", effort_limits=lims, contacts=contacts)
         files.append(str(save_figure(out / f"{job.name}_plan.png", fig)))
     print(f"  {flags} warning(s); wrote " + ", ".join(files))
     return EXIT_OK if p.complete else EXIT_STOPPED

@@ -127,6 +127,7 @@ class SimulationSpec(SpecModel):
     max_violation: Annotated[float, Field(gt=0)] = 1e-3
     min_margin: Annotated[float, Field(ge=0)] = MIN_MARGIN
     record_every: Annotated[int, Field(ge=1)] = 1
+    stop_on_contact_violation: bool = True
     initial: InitialSpec = InitialSpec()
 
     @model_validator(mode="after")

@@ -70,7 +70,7 @@ class Job:
             self.plant, self.controller, self.q0, self.v0, s.duration, s.dt,
             control_period=s.control_period, baumgarte=s.baumgarte, projection=s.projection,
             max_violation=s.max_violation, min_margin=s.min_margin, record_every=s.record_every,
-            progress=progress,
+            progress=progress, stop_on_contact_violation=s.stop_on_contact_violation,
         )  # fmt: skip
 
     def plan_times(self) -> np.ndarray:

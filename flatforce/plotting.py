@@ -78,11 +78,12 @@ def figure_result(result, title: str = ""):
     return fig
 
 
-def figure_plan(p, title: str = "", effort_limits: np.ndarray | None = None):
-    """Flat parametrization: q, τ̄ (with effort limits) and λ along the plan."""
+def figure_plan(p, title: str = "", effort_limits: np.ndarray | None = None, contacts=None):
+    """Flat parametrization: q, τ̄ (with effort limits) and λ along the plan, and when
+    contacts are declared their smallest margin per contact (unilateral and friction, N)."""
     plt = _mpl()
     nm = p.names
-    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    fig, axes = plt.subplots(4 if contacts else 3, 1, figsize=(9, 10 if contacts else 8), sharex=True)
     scalar = [i for i, n in enumerate(nm["q"]) if not n.startswith("root_joint.")]
     _lines(axes[0], p.t, p.q[:, scalar], [nm["q"][i] for i in scalar])
     axes[0].set_ylabel("q [rad]")
@@ -97,7 +98,13 @@ def figure_plan(p, title: str = "", effort_limits: np.ndarray | None = None):
     _lines(axes[2], p.t, p.lam, nm["constraints"])
     axes[2].axhline(0.0, color="k", lw=0.6)
     axes[2].set_ylabel("lambda [N]")
-    axes[2].set_xlabel("time [s]")
+    if contacts:
+        for k, m in enumerate(contacts[:_MAX_LINES]):
+            force = [v for c, v in m.margins.items() if c in ("normal", "friction")]
+            axes[3].plot(p.t, np.minimum.reduce(force), color=f"C{k}", lw=1.2, label=m.name)
+        axes[3].axhline(0.0, color="r", lw=0.8)
+        axes[3].set_ylabel("contact margin [N]")
+    axes[-1].set_xlabel("time [s]")
     for a in axes:
         a.grid(alpha=0.3)
         a.legend(fontsize=7, loc="upper right")

@@ -64,5 +64,9 @@ class Kind:
     @classmethod
     def from_spec(cls, spec):
         """The object a validated config spec describes: by default the spec's keys but
-        ``type`` as keyword arguments."""
-        return cls(**{k: getattr(spec, k) for k in type(spec).model_fields if k != "type"})
+        ``type`` as keyword arguments (a nested spec with a ``build()``, such as a contact,
+        passed built)."""
+        def value(x):
+            return x.build() if hasattr(x, "build") and callable(x.build) else x
+
+        return cls(**{k: value(getattr(spec, k)) for k in type(spec).model_fields if k != "type"})

@@ -40,6 +40,28 @@ class RotationSpec(SpecModel):
         return self.rpy if self.rpy is not None else (self.quaternion if self.quaternion is not None else self.matrix)
 
 
+class SoleSpec(SpecModel):
+    """A rectangular sole in the sole frame [m]: x: [x_min, x_max], y: [y_min, y_max]."""
+
+    x: Annotated[list[float], Field(min_length=2, max_length=2)]
+    y: Annotated[list[float], Field(min_length=2, max_length=2)]
+
+
+class ContactSpec(SpecModel):
+    """A contact: the world normal in which the environment pushes, the Coulomb friction
+    coefficient (none: unilateral without friction), and for a 6-D sole its rectangle."""
+
+    normal: Vec3 | None = None
+    friction: Annotated[float, Field(ge=0)] | None = None
+    sole: SoleSpec | None = None
+
+    def build(self):
+        from .contacts import Contact
+
+        sole = None if self.sole is None else (*self.sole.x, *self.sole.y)
+        return Contact(self.normal, self.friction, sole)
+
+
 def tagged_union(kinds):
     """The pydantic union of the specs of registered kinds (``{tag: class}``), told apart by
     their ``type`` key."""

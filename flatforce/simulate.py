@@ -15,6 +15,7 @@ controller singularity, a singular KKT matrix, a NaN, a constraint violation abo
 
 from __future__ import annotations
 
+import sys
 import time as _time
 from dataclasses import dataclass, field
 
@@ -39,6 +40,7 @@ STOP_NONORTH = "non_orthogonal"
 STOP_KKT = "singular_kkt"
 STOP_NAN = "nan"
 STOP_VIOLATION = "constraint_violation"
+STOP_CONTACT = "contact_violation"
 STOP_INTERRUPTED = "interrupted"
 
 #: Largest number of integration steps a single run may take.
@@ -56,7 +58,10 @@ class SimulationResult:
         force rows; psi, psi_ref, e, e_dot (T, n − r) true outputs and errors; phi (T, r);
         rcond_chart, rcond_split (T,) the controller's health; det_sign_chart,
         det_sign_split (T,) the signs of the two determinants;
-        names: coordinate and row names; stop_reason, message; wall_time [s].
+        names: coordinate and row names; contacts: per declared contact, the smallest
+        margins of the plant's forces and the first violation (:mod:`flatforce.contacts`);
+        warnings: contact violations that did not stop the run; stop_reason, message;
+        wall_time [s].
     """
 
     t: np.ndarray
@@ -78,6 +83,8 @@ class SimulationResult:
     det_sign_chart: np.ndarray | None = None
     det_sign_split: np.ndarray | None = None
     names: dict = field(default_factory=dict)
+    contacts: dict = field(default_factory=dict)
+    warnings: list = field(default_factory=list)
     stop_reason: str = STOP_COMPLETED
     message: str = ""
     wall_time: float = 0.0
@@ -88,8 +95,8 @@ class SimulationResult:
         return self.stop_reason == STOP_COMPLETED
 
     def summary(self, transient: float = 0.0) -> dict:
-        """Residuals of the run: max |e| after ``transient`` [s], RMS errors, max |λ̂ − λ̂_ref|,
-        max |φ|, smallest margins, stop reason."""
+        """Residuals of the run: max |e| after ``transient`` [s] (None when no sample is that
+        late), RMS errors, max |λ̂ − λ̂_ref|, max |φ|, smallest margins, contacts, stop reason."""
         after = self.t >= self.t[0] + transient if self.t.size else np.zeros(0, bool)
 
         def mx(x, mask=None):
@@ -102,7 +109,7 @@ class SimulationResult:
             "t_end": float(self.t[-1]) if self.t.size else 0.0,
             "stop_reason": self.stop_reason,
             "message": self.message,
-            "max_abs_e_after_transient": mx(self.e, after),
+            "max_abs_e_after_transient": mx(self.e, after) if after.any() else None,
             "transient": transient,
             "rms_e": {r: float(np.sqrt(np.mean(self.e[:, i] ** 2))) for i, r in enumerate(rows_e)}
             if self.t.size else {},
@@ -110,6 +117,8 @@ class SimulationResult:
             "max_abs_phi": mx(self.phi),
             "min_rcond_chart": float(self.rcond_chart.min()) if self.t.size else float("nan"),
             "min_rcond_split": float(self.rcond_split.min()) if self.t.size else float("nan"),
+            **({"contacts": self.contacts} if self.contacts else {}),
+            **({"warnings": list(self.warnings)} if self.warnings else {}),
             "wall_time": self.wall_time,
         }  # fmt: skip
 
@@ -289,6 +298,7 @@ def simulate(
     record_every: int = 1,
     t0: float = 0.0,
     progress: bool = False,
+    stop_on_contact_violation: bool = True,
 ) -> SimulationResult:
     r"""Simulate the constrained plant ``system`` under ``controller`` from (q0, v0) for
     ``duration`` [s] with step ``dt`` [s].
@@ -305,7 +315,9 @@ def simulate(
         min_margin: stop when a margin of the law (rcond₁ of the chart or of [Jφᵀ R̄  P],
             :mod:`flatforce.margins`) falls below this, before torques blow up.
         record_every: keep every k-th step.
-        progress: show a progress bar on stderr.
+        progress: show a progress bar on stderr (only when it is a terminal).
+        stop_on_contact_violation: stop when a declared contact of the plant would lift off,
+            slip or tip (:mod:`flatforce.contacts`); False records the first one as a warning.
     """
     robot = system.robot
     q = np.array(q0, dtype=float)
@@ -361,8 +373,10 @@ def simulate(
             policy.kkt(ts, ps.rcond)
         return ps.qdd
 
+    contacts = system.contacts
+    warnings: list[str] = []
     bar = None
-    if progress:
+    if progress and sys.stderr.isatty():  # a progress bar only on a terminal, never in a log
         from tqdm import tqdm
 
         bar = tqdm(total=steps, unit="step", desc=f"simulate {robot.name}", leave=False, mininterval=0.5, delay=1.0)
@@ -382,6 +396,13 @@ def simulate(
             if k % record_every == 0:
                 rec.record(t, q, v, out, ps)
             policy.sample(t, out, ps)
+            if contacts:
+                bad = contacts.violation(q, ps.lam)
+                if bad is not None:
+                    if stop_on_contact_violation:
+                        raise _Stop(STOP_CONTACT, f"t = {t:.6g} s: {bad}")
+                    if not warnings:
+                        warnings.append(f"t = {t:.6g} s: {bad} (the run went on: stop_on_contact_violation is off)")
             if k == steps:
                 break
             q, v, finite = rk4.step(accel, t, q, v, ps.qdd, dt)
@@ -406,4 +427,8 @@ def simulate(
         if bar is not None:
             bar.close()
     wall = _time.perf_counter() - wall
-    return rec.result(names, stop, message, wall, dt)
+    res = rec.result(names, stop, message, wall, dt)
+    res.warnings = warnings
+    if contacts and res.t.size:
+        res.contacts = {m.name: m.summary() for m in contacts.margins(res.t, res.q, res.lam)}
+    return res

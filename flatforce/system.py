@@ -182,6 +182,15 @@ class ConstrainedSystem:
                 raise DimensionError(f"v must be {self.n} finite numbers, got shape {v.shape}")
 
     @property
+    def contacts(self):
+        """The declared contacts (:class:`~flatforce.contacts.ContactModel`; false when none)."""
+        if getattr(self, "_contacts", None) is None:
+            from .contacts import ContactModel
+
+            self._contacts = ContactModel(self)
+        return self._contacts
+
+    @property
     def evaluator(self):
         """The compiled evaluator of all rows (φ then ψ), built on first use."""
         if self._evaluator is None:

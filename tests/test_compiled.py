@@ -177,6 +177,9 @@ def test_compiled_step_equals_numpy_on_shipped_configs(path):
             exact = 1.0 / (np.abs(A).sum(0).max() * np.abs(np.linalg.inv(A)).sum(0).max())
             for est in (est_a, est_b):
                 assert exact * (1 - 1e-9) <= est <= sysm.n * exact, (path.stem, est, exact)
+        # the determinants' signs from the kernels' LU factors, against slogdet
+        assert a.det_sign_chart == b.det_sign_chart == np.linalg.slogdet(st.J_chart)[0]
+        assert a.det_sign_split == b.det_sign_split == np.linalg.slogdet(split)[0]
 
 
 def schur_forward_dynamics(robot, q, v, tau, J, gamma):

@@ -95,6 +95,7 @@ class HolonomicFunction(Kind):
 
     name: str = ""
     registry = KINDS
+    contact = None  # a flatforce.Contact when the constraint is a contact
     _bound: bool = False
 
     @property
@@ -112,6 +113,8 @@ class HolonomicFunction(Kind):
         bound._bind(robot)
         bound._bound = True
         bound.nv = robot.nv
+        if bound.contact is not None:
+            bound.check_contact()
         return bound
 
     def _bind(self, robot) -> None:
@@ -141,6 +144,20 @@ class HolonomicFunction(Kind):
             f"a {type(self).__name__} has no additive target to offset "
             f"(offset one of: {', '.join(t for t, k in KINDS.items() if k.offset is not HolonomicFunction.offset)})"
         )
+
+    def check_contact(self) -> None:
+        """Raise when :attr:`contact` does not fit this function's rows (the default: a kind
+        that cannot be a contact)."""
+        raise DimensionError(
+            f"{self.name}: a {type(self).__name__} cannot be a contact (contacts are frame_position "
+            "rows (a point) or a frame_placement (a sole))"
+        )
+
+    def contact_wrench(self, lam, q, model, data):
+        """The contact's force from its rows' λ (T × dim) at the configurations q (T × nq):
+        (world force (T × 3), and for a sole the force and torque in the sole frame (T × 3
+        each), else None, None)."""
+        raise NotImplementedError
 
     def sketch(self) -> Sketch | None:
         """What the viewer draws for this function as a constraint (None: nothing)."""

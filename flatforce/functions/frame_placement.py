@@ -25,11 +25,13 @@ class FramePlacement(HolonomicFunction, tag="frame_placement"):
     Args:
         frame: frame name.
         target: a ``pin.SE3``, or None (identity) — or give ``position`` / ``rotation``.
+        contact: a :class:`~flatforce.Contact` when the frame is a sole on the ground (its
+            normal is the frame's z axis; give ``sole`` for the centre-of-pressure check).
     """
 
     @lazy_spec
     def Spec():
-        from ..schema import RotationSpec, SpecModel, Vec3
+        from ..schema import ContactSpec, RotationSpec, SpecModel, Vec3
 
         class Spec(SpecModel):
             """Frame position (3 world axes) and orientation (log3): 6 rows."""
@@ -39,16 +41,20 @@ class FramePlacement(HolonomicFunction, tag="frame_placement"):
             frame: str
             position: Vec3 = [0.0, 0.0, 0.0]
             rotation: RotationSpec | None = None
+            contact: ContactSpec | None = None
 
         return Spec
 
     @classmethod
     def from_spec(cls, spec):
-        return cls(spec.frame, None, spec.name, spec.position, spec.rotation.value() if spec.rotation else None)
+        return cls(spec.frame, None, spec.name, spec.position, spec.rotation.value() if spec.rotation else None,
+                   spec.contact.build() if spec.contact else None)  # fmt: skip
 
-    def __init__(self, frame: str, target=None, name: str | None = None, position=None, rotation=None):
+    def __init__(self, frame: str, target=None, name: str | None = None, position=None, rotation=None,
+                 contact=None):  # fmt: skip
         self.frame = frame
         self.name = name or frame
+        self.contact = contact
         if isinstance(target, pin.SE3):
             position, rotation = target.translation, target.rotation
         elif target is not None:
@@ -81,3 +87,20 @@ class FramePlacement(HolonomicFunction, tag="frame_placement"):
     def sketch(self) -> Sketch:
         """A point, and arrows for the three force rows (the torque rows are not drawn)."""
         return self._position.sketch()
+
+    def check_contact(self) -> None:
+        if self.contact.normal is not None:
+            raise DimensionError(f"{self.name}: a sole contact's normal is its frame's z axis; leave 'normal' out")
+
+    def contact_wrench(self, lam, q, model, data):
+        """World force (rows x, y, z), and the force and torque in the sole frame: the log3
+        rows' force is the torque Jlog3(R_targetᵀ R)ᵀ λ_rot in the frame's own axes."""
+        force = lam[:, :3]
+        fl, tl = np.zeros_like(force), np.zeros_like(force)
+        fid, target = self._orientation.frame_id, self._orientation.target
+        for k in range(lam.shape[0]):
+            pin.framesForwardKinematics(model, data, q[k])
+            R = data.oMf[fid].rotation
+            fl[k] = R.T @ force[k]
+            tl[k] = pin.Jlog3(target.T @ R).T @ lam[k, 3:]
+        return force, fl, tl

@@ -7,6 +7,7 @@ from typing import Literal
 import numpy as np
 import pinocchio as pin
 
+from ..errors import DimensionError
 from ..registry import lazy_spec
 from .base import LWA, Anchor, AxisRows, Sketch
 
@@ -22,6 +23,9 @@ class FramePosition(AxisRows, tag="frame_position"):
             default the three world axes.
         target: c_i [m], one number or one per row.
         name: row name (single row) or prefix (``name.x`` ...).
+        contact: a :class:`~flatforce.Contact` when the point touches the environment: three
+            axes (a point contact, friction optional) or one axis along the normal (a
+            frictionless sliding contact).
 
     Jacobian A·J_lin (world-aligned), drift A·(classical acceleration at q̈ = 0).
     A constraint force λᵢ of this row is a force [N] along a_i at the frame origin.
@@ -29,7 +33,7 @@ class FramePosition(AxisRows, tag="frame_position"):
 
     @lazy_spec
     def Spec():
-        from ..schema import SpecModel, Vec3
+        from ..schema import ContactSpec, SpecModel, Vec3
 
         class Spec(SpecModel):
             """Frame origin along world axes: f = a·p − target [m]."""
@@ -39,12 +43,14 @@ class FramePosition(AxisRows, tag="frame_position"):
             frame: str
             axes: list[Vec3] | None = None
             target: float | list[float] = 0.0
+            contact: ContactSpec | None = None
 
         return Spec
 
-    def __init__(self, frame: str, axes=None, target=0.0, name: str | None = None):
+    def __init__(self, frame: str, axes=None, target=0.0, name: str | None = None, contact=None):
         self.frame = frame
         self.name = name or frame
+        self.contact = contact
         self._init_axes(axes, target)
 
     def _bind(self, robot):
@@ -78,3 +84,24 @@ class FramePosition(AxisRows, tag="frame_position"):
         else:
             shape, direction = "point", None
         return Sketch(self.frame_id, shape, direction, tuple((i, self.frame_id, A[i]) for i in range(k)))
+
+    def check_contact(self) -> None:
+        c = self.contact
+        if c.sole is not None:
+            raise DimensionError(f"{self.name}: a sole needs a frame_placement constraint, not a frame_position")
+        if c.normal is None:
+            raise DimensionError(f"{self.name}: a point contact needs its normal (the world direction the environment pushes in)")
+        n = np.asarray(c.normal)
+        if self.dim == 1:
+            if abs(abs(float(self.axes[0] @ n)) - 1.0) > 1e-9:
+                raise DimensionError(f"{self.name}: a one-row contact is a sliding contact: its axis {self.axes[0].tolist()} "
+                                     f"must be along the normal {list(c.normal)}")  # fmt: skip
+            if c.friction is not None:
+                raise DimensionError(f"{self.name}: a one-row sliding contact carries no friction force; leave 'friction' out "
+                                     "(or constrain all three axes)")  # fmt: skip
+        elif self.dim != 3:
+            raise DimensionError(f"{self.name}: a contact needs 3 axes (a point) or 1 along the normal (sliding), got {self.dim}")
+
+    def contact_wrench(self, lam, q, model, data):
+        """f = Σ λᵢ aᵢ in the world; no torque (a point)."""
+        return lam @ self.axes, None, None

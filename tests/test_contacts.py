@@ -1,0 +1,138 @@
+"""Contacts: the conditions against independent constructions, and check / plan / run."""
+
+import json
+
+import numpy as np
+import pytest
+
+import flatforce as ff
+from flatforce.cli import main
+from flatforce.contacts import FRICTION, NORMAL, Contact, _cop_yaw
+from conftest import ROOT
+
+CONFIGS = ROOT / "configs"
+
+
+def pulling_solo12(tmp_path, fz=-3.0, extra=""):
+    """The shipped solo12 config with HR_FOOT's vertical force reference set to fz [N]."""
+    text = (CONFIGS / "solo12_stand.yaml").read_text()
+    text = text.replace("HR_FOOT.z: 6.13", f"HR_FOOT.z: {fz}") + extra
+    p = tmp_path / "solo12_pull.yaml"
+    p.write_text(text)
+    return p
+
+
+def test_point_contact_margins_are_the_exact_cone():
+    """A point with three world-axis rows: f = λ; the friction margin is μ f_n − |f_t|, zero on
+    the cone's surface, the same for any rotation of the rows' axes."""
+    robot = ff.Robot.from_example_robot_data("solo12")
+    R = np.linalg.qr(np.random.default_rng(0).normal(size=(3, 3)))[0]
+    for axes in (np.eye(3), R):
+        foot = ff.FramePosition("FL_FOOT", axes=axes, contact=Contact([0, 0, 2], 0.5)).bind(robot)
+        sysm = type("S", (), {"constraints": [foot], "robot": robot, "r": 3})()
+        cm = ff.contacts.ContactModel(sysm)
+        f_world = np.array([[0.3, 0.4, 1.0], [0.0, 0.0, -1.0], [3.0, 4.0, 10.0]])  # on, under, inside
+        lam = f_world @ np.linalg.inv(foot.axes)  # rows λ with Σ λ_i a_i = f
+        m = cm.margins(np.arange(3.0), np.zeros((3, robot.nq)), lam)[0].margins
+        np.testing.assert_allclose(m[NORMAL], [1.0, -1.0, 10.0], atol=1e-12)
+        np.testing.assert_allclose(m[FRICTION], [0.0, -0.5, 0.0], atol=1e-12)
+
+
+def test_sole_margins_against_corner_forces():
+    """Wrenches made of four corner forces, each inside its friction pyramid, satisfy the
+    centre-of-pressure and yaw conditions (margins ≥ 0); a wrench whose CoP is outside does
+    not.  Independent of the closed-form bounds: the wrench is built, not solved."""
+    rng = np.random.default_rng(1)
+    sole, mu = (-0.1, 0.15, -0.05, 0.06), 0.6
+    corners = np.array([[x, y, 0.0] for x in sole[:2] for y in sole[2:]])
+    F, T = [], []
+    for _ in range(500):
+        fz = rng.uniform(0.1, 10.0, 4)
+        ft = rng.uniform(-1, 1, (4, 2)) * mu * fz[:, None]
+        f = np.column_stack([ft, fz])
+        F.append(f.sum(0))
+        T.append(np.cross(corners, f).sum(0))
+    cop, yaw = _cop_yaw(np.array(F), np.array(T), sole, mu)
+    assert cop.min() >= -1e-12 and yaw.min() >= -1e-9
+    # the largest yaw torque the corners can give (equal normal forces, each tangential force
+    # at its pyramid's edge, turning about the centre) sits exactly on the bound
+    c = np.array([0.5 * (sole[0] + sole[1]), 0.5 * (sole[2] + sole[3]), 0.0])
+    f = np.array([[-mu * np.sign(y - c[1]), mu * np.sign(x - c[0]), 1.0] for x, y, _ in corners])
+    cop, yaw = _cop_yaw(f.sum(0)[None], np.cross(corners, f).sum(0)[None], sole, mu)
+    np.testing.assert_allclose(yaw, [0.0], atol=1e-12)
+    # one point force at (x, y) = (0.2, 0): the CoP is that point, 0.05 m outside
+    f = np.array([[0.0, 0.0, 5.0]])
+    cop, _ = _cop_yaw(f, np.cross([0.2, 0.0, 0.0], f), sole, mu)
+    np.testing.assert_allclose(cop, [-0.05], atol=1e-12)
+
+
+@pytest.mark.parametrize("entry, match", [
+    ("{name: c, type: frame_position, frame: FL_FOOT, axes: [[1, 0, 0], [0, 1, 0]], contact: {normal: [0, 0, 1]}}",
+     r"constraints\[0\] \(c\): c: a contact needs 3 axes \(a point\) or 1 along the normal"),
+    ("{name: c, type: frame_position, frame: FL_FOOT, axes: [[0, 0, 1]], contact: {normal: [0, 0, 1], friction: 0.5}}",
+     "a one-row sliding contact carries no friction force"),
+    ("{name: c, type: frame_position, frame: FL_FOOT, contact: {normal: [0, 0, 1], sole: {x: [0, 1], y: [0, 1]}}}",
+     "a sole needs a frame_placement"),
+    ("{name: c, type: frame_position, frame: FL_FOOT, contact: {friction: 0.5}}", "a point contact needs its normal"),
+    ("{name: c, type: joint, joint: FL_KFE, contact: {normal: [0, 0, 1]}}", "unknown key"),
+])  # fmt: skip
+def test_bad_contacts_are_named(tmp_path, capsys, entry, match):
+    text = (CONFIGS / "solo12_stand.yaml").read_text()
+    start = text.index("constraints:")
+    end = text.index("outputs:")
+    p = tmp_path / "bad.yaml"
+    p.write_text(text[:start] + f"constraints:\n  - {entry}\n" + text[end:])
+    assert main(["check", str(p)]) == 2
+    assert __import__("re").search(match, capsys.readouterr().err)
+
+
+def test_check_plan_and_run_on_a_pulling_foot(tmp_path, capsys):
+    """The issue's case: HR_FOOT's vertical force reference at -3 N pulls on the ground and
+    makes FL_FOOT pull too.  check exits 1 naming both; plan writes the margins; run stops
+    with partial results, or goes on with a warning when told to."""
+    assert main(["check", str(CONFIGS / "solo12_stand.yaml")]) == 0
+    assert "check passed" in capsys.readouterr().out
+    cfg = pulling_solo12(tmp_path)
+    assert main(["check", str(cfg)]) == 1
+    out = capsys.readouterr().out
+    assert "HR_FOOT: normal force -3 N < 0 from t = 0 s (unilateral)  FAILS" in out
+    assert "FL_FOOT: normal force" in out and "check FAILED" in out
+    assert main(["plan", str(cfg), "-o", str(tmp_path), "--no-plot"]) == 0
+    header = (tmp_path / "solo12_stand_plan.csv").read_text().splitlines()[0].split(",")
+    assert {"margin_HR_FOOT_normal", "margin_HR_FOOT_friction", "margin_effort_FL_HAA"} <= set(header)
+    assert main(["run", str(cfg), "-o", str(tmp_path), "-q", "--no-plot"]) == 1
+    s = json.loads((tmp_path / "solo12_stand.json").read_text())["summary"]
+    assert s["stop_reason"] == "contact_violation" and "normal force" in s["message"]
+    assert s["contacts"]["HR_FOOT"]["min_normal_force"] == pytest.approx(-3.0, abs=1e-6)
+    assert s["contacts"]["HR_FOOT"]["first_violation_t"] == 0.0
+    cfg2 = pulling_solo12(tmp_path, extra="")
+    code = main(["run", str(cfg2), "-o", str(tmp_path), "-q", "--no-plot",
+                 "--set", "simulation.stop_on_contact_violation=false", "--set", "simulation.duration=0.2"])  # fmt: skip
+    assert code == 0
+    s = json.loads((tmp_path / "solo12_stand.json").read_text())["summary"]
+    assert s["stop_reason"] == "completed" and "normal force" in s["warnings"][0]
+    assert s["contacts"]["FL_FOOT"]["first_violation"] == "normal"
+
+
+def test_sole_wrench_is_the_rows_generalized_force():
+    """A sole's rows carry a wrench: Jᵀλ of its six rows equals the generalized force of the
+    force f (world, at the frame origin) and torque τ (frame axes) that contact_wrench gives,
+    J_lin(LOCAL_WORLD_ALIGNED)ᵀ f + J_ang(LOCAL)ᵀ τ, away from the target orientation too."""
+    import pinocchio as pin
+
+    robot = ff.Robot.from_example_robot_data("talos")
+    rng = np.random.default_rng(3)
+    q = robot.integrate(robot.q_reference, rng.normal(scale=0.2, size=robot.nv))
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, robot.q_reference)
+    fid = robot.frame_id("left_sole_link")
+    sole = ff.FramePlacement("left_sole_link", target=data.oMf[fid], name="L",
+                             contact=Contact(friction=0.5, sole=(-0.1, 0.1, -0.05, 0.05))).bind(robot)  # fmt: skip
+    ff.functions.kinematics_pass(robot.model, data, q, np.zeros(robot.nv))
+    _, J, _ = sole.evaluate(robot.model, data, q, np.zeros(robot.nv))
+    lam = rng.normal(size=6)
+    f, fl, tl = sole.contact_wrench(lam[None], q[None], robot.model, robot.model.createData())
+    J_lin = pin.getFrameJacobian(robot.model, data, fid, pin.LOCAL_WORLD_ALIGNED)[:3]
+    J_ang = pin.getFrameJacobian(robot.model, data, fid, pin.LOCAL)[3:]
+    np.testing.assert_allclose(J.T @ lam, J_lin.T @ f[0] + J_ang.T @ tl[0], atol=1e-12)
+    np.testing.assert_allclose(fl[0], data.oMf[fid].rotation.T @ f[0], atol=1e-14)
