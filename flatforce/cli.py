@@ -48,6 +48,14 @@ def _fmt_summary(s: dict) -> str:
     return "\n".join(lines)
 
 
+def _print_distribution(job) -> None:
+    d = job.info.get("distribution")
+    if d is not None:
+        k = int(np.argmin(d.margin))
+        print(f"forces: auto ({d.solver}): lambda_hat_ref for {d.rows} on {d.t.size} samples; smallest contact "
+              f"margin {d.margin[k]:.4g} N at t = {d.t[k]:.4g} s ({d.binding[k]} binding)")  # fmt: skip
+
+
 def cmd_run(args) -> int:
     from .job import Job
     from .results import result_columns, save_figure, save_json, save_npz, table_csv, atomic_write_text
@@ -55,6 +63,7 @@ def cmd_run(args) -> int:
     job = Job.from_file(args.config, args.set or ())
     print(f"flatforce run {job.name}: {job.system}")
     print(str(job.structure0))
+    _print_distribution(job)
     result = job.simulate(progress=not args.quiet)
     out = _out_dir(args, job)
     out.mkdir(parents=True, exist_ok=True)
@@ -74,6 +83,10 @@ def cmd_run(args) -> int:
         plt.close(fig)
     doc = {"name": job.name, "config": job.config.raw, "structure": job.structure0.as_dict(),
            "summary": summary, "files": files}  # fmt: skip
+    d = job.info.get("distribution")
+    if d is not None:
+        doc["force_distribution"] = {"solver": d.solver, "rows": d.rows, "min_margin": float(d.margin.min()),
+                                     "t_min_margin": float(d.t[int(np.argmin(d.margin))])}  # fmt: skip
     files["json"] = str(out / f"{job.name}.json")
     save_json(out / f"{job.name}.json", doc)
     print("summary:")
@@ -118,6 +131,7 @@ def cmd_check(args) -> int:
     print(f"flatforce check {job.name}: {job.system}")
     print("at the initial state:")
     print(str(job.structure0))
+    _print_distribution(job)
     threshold = job.config.spec.simulation.min_margin
     p = job.plan()
     ok = p.complete

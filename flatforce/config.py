@@ -73,9 +73,17 @@ class ActuationSpec(SpecModel):
         return self
 
 
+class DistributionSpec(SpecModel):
+    """How ``forces: auto`` chooses λ̂_ref (flatforce.distribution)."""
+
+    smooth: Annotated[float, Field(ge=0)] = 1e-3
+    pyramid: Annotated[int, Field(ge=4)] = 8
+
+
 class ReferenceSpec(SpecModel):
     outputs: dict[str, float | SignalSpec]
-    forces: dict[str, float | SignalSpec] = {}
+    forces: Literal["auto"] | dict[str, float | SignalSpec] = {}
+    distribution: DistributionSpec = DistributionSpec()
 
 
 class GainsSpec(SpecModel):
@@ -308,10 +316,11 @@ class Config:
 
     def build_reference(self) -> rf.Reference:
         r = self.spec.reference
+        forces = {} if r.forces == "auto" else r.forces  # auto: chosen by the Job (flatforce.distribution)
         try:
             return rf.Reference(
                 {k: build_signal(v) for k, v in r.outputs.items()},
-                {k: build_signal(v) for k, v in r.forces.items()},
+                {k: build_signal(v) for k, v in forces.items()},
             )
         except FlatforceError as exc:
             raise ConfigError(f"reference: {exc}") from None

@@ -54,11 +54,14 @@ class Job:
             st.raise_if_singular()
         except FlatforceError as exc:
             raise ConfigError(f"simulation.initial: the initial state is singular: {exc}") from None
+        info = {}
+        if cfg.spec.reference.forces == "auto":
+            reference, info["distribution"] = _distribute(cfg, system, reference, q0, st)
         try:
             ctrl = FlatController(system, reference, gains, q_split=q0, min_margin=cfg.spec.simulation.min_margin)
         except GainsError as exc:
             raise ConfigError(f"gains: {exc}") from None
-        return cls(cfg, system, plant, reference, ctrl, q0, v0, st)
+        return cls(cfg, system, plant, reference, ctrl, q0, v0, st, info)
 
     @property
     def name(self) -> str:
@@ -74,10 +77,7 @@ class Job:
         )  # fmt: skip
 
     def plan_times(self) -> np.ndarray:
-        s = self.config.spec.simulation
-        dt = self.config.spec.plan.dt or max(s.dt, s.duration / 2000)
-        n = int(round(s.duration / dt))
-        return np.linspace(0.0, n * dt, n + 1)
+        return plan_times(self.config)
 
     def plan(self) -> Plan:
         return plan(
@@ -86,6 +86,29 @@ class Job:
             min_margin=0.0,
         )  # fmt: skip
 
+
+
+def plan_times(cfg: Config) -> np.ndarray:
+    """The grid of ``flatforce plan`` / ``check`` [s]: ``plan.dt`` (default max(dt, duration/2000))."""
+    s = cfg.spec.simulation
+    dt = cfg.spec.plan.dt or max(s.dt, s.duration / 2000)
+    n = int(round(s.duration / dt))
+    return np.linspace(0.0, n * dt, n + 1)
+
+
+def _distribute(cfg: Config, system, reference, q0, st):
+    """``reference.forces: auto``: λ̂_ref from :func:`~flatforce.distribution.distribute_forces`
+    on the plan grid, as splines."""
+    from .distribution import distribute_forces
+
+    d_spec = cfg.spec.reference.distribution
+    s = cfg.spec.simulation
+    try:
+        d = distribute_forces(system, reference, plan_times(cfg), q_guess=q0, branch=s.initial.branch or None, split=st.split,
+                              smooth=d_spec.smooth, pyramid=d_spec.pyramid)  # fmt: skip
+        return d.reference(reference.outputs), d
+    except FlatforceError as exc:
+        raise ConfigError(f"reference.forces: {exc}") from None
 
 
 def initial_state_from_config(cfg: Config, system: ConstrainedSystem, reference: Reference):

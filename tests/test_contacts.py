@@ -136,3 +136,60 @@ def test_sole_wrench_is_the_rows_generalized_force():
     J_ang = pin.getFrameJacobian(robot.model, data, fid, pin.LOCAL)[3:]
     np.testing.assert_allclose(J.T @ lam, J_lin.T @ f[0] + J_ang.T @ tl[0], atol=1e-12)
     np.testing.assert_allclose(fl[0], data.oMf[fid].rotation.T @ f[0], atol=1e-14)
+
+
+def auto_solo12(tmp_path):
+    """solo12 standing, friction 0.7, with forces: auto and no initial error (the run then
+    follows the plan the distribution was made on)."""
+    text = (CONFIGS / "solo12_stand.yaml").read_text()
+    a, b = text.index("  forces:"), text.index("gains:")
+    text = text[:a] + "  forces: auto\n" + text[b:]
+    text = text.replace("initial: {offset: {base.z: 0.01}, v: reference}", "initial: {v: reference}")
+    p = tmp_path / "solo12_auto.yaml"
+    p.write_text(text)
+    return p
+
+
+def test_force_distribution_keeps_every_foot_in_its_cone(tmp_path):
+    """forces: auto on solo12: along the whole run every foot's normal force and exact
+    friction-cone margin stay at or above the margin the optimiser reported; λ̂ is tracked."""
+    from flatforce.job import Job
+
+    job = Job.from_file(auto_solo12(tmp_path))
+    d = job.info["distribution"]
+    assert d.margin.min() > 1.0 and set(d.binding) <= set(job.system.contacts.names)
+    res = job.simulate()
+    assert res.completed, res.message
+    assert np.abs(res.lambda_hat - res.lambda_hat_ref).max() < 1e-8
+    worst = np.inf
+    for m in job.system.contacts.margins(res.t, res.q, res.lam):
+        s_t = np.interp(res.t, d.t, d.margin)
+        assert np.all(m.margins[NORMAL] >= s_t - 1e-3) and np.all(m.margins[FRICTION] >= s_t - 1e-3)
+        worst = min(worst, m.margins[FRICTION].min())
+    assert worst >= d.margin.min() - 1e-3
+
+
+def test_force_distribution_is_optimal(tmp_path):
+    """At a few samples the LP solution is optimal by its own optimality conditions (primal
+    feasibility, dual feasibility, complementary slackness, zero duality gap, from HiGHS's
+    marginals), and an interior-point solve of the same LP reaches the same margin."""
+    from flatforce.distribution import LinearProgram, distribute_forces
+    from flatforce.job import Job
+
+    job = Job.from_file(auto_solo12(tmp_path))
+    sysm, split = job.system, job.controller.split
+    times = np.linspace(0.0, 2.0, 5)
+    d = distribute_forces(sysm, job.reference, times, q_guess=job.q0, split=split, smooth=0.0)
+    p = ff.plan(sysm, d.reference(job.reference.outputs), times, q_guess=job.q0, split=split)
+    for k in range(times.size):
+        lp = LinearProgram.at(sysm, split, p.q[k], p.v[k], p.a[k], smooth=0.0)
+        x, s, _ = lp.solve()
+        res = lp.result
+        assert s == pytest.approx(d.margin[k], abs=1e-9)
+        z, y = res.x, res.ineqlin.marginals  # y ≤ 0: d(objective)/d(b_ub)
+        slack = lp.b_ub - lp.A_ub @ z
+        assert slack.min() >= -1e-9 and y.max() <= 1e-12
+        assert np.abs(lp.cost - lp.A_ub.T @ y).max() < 1e-9  # stationarity (z free)
+        assert np.abs(y * slack).max() < 1e-7  # complementary slackness
+        assert lp.cost @ z == pytest.approx(lp.b_ub @ y, abs=1e-7)  # no duality gap
+        assert lp.solve("highs-ipm")[1] == pytest.approx(s, abs=1e-6)
