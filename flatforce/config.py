@@ -244,6 +244,13 @@ def _clean_loc(loc: Sequence, raw: Any) -> list:
 
 _TAGS = set(fn.KINDS) | set(signals.SIGNALS)
 _PRIMITIVES = {"float", "int", "str", "bool", "list", "dict"}
+_MAX_PROBLEMS = 10
+
+
+def _is_union_echo(err) -> bool:
+    """A union member's complaint about a value another member was meant for (e.g. 'Input
+    should be a valid number' beside the real problem of a signal): shown only alone."""
+    return any(isinstance(k, str) and k.split("[")[0] in _PRIMITIVES for k in err["loc"])
 _TYPE_WORDS = {"float", "int", "str", "list", "dict", "function-after", "tagged-union", "union"}
 
 
@@ -394,6 +401,8 @@ def load_config(path: str | Path | None = None, text: str | None = None, overrid
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         problem = getattr(exc, "problem", None) or str(exc)
         raise ConfigError(f"{p or 'config'}: malformed YAML{where}: {problem}") from None
+    if raw is None:
+        raise ConfigError(f"{p or 'config'}: the file is empty")
     if not isinstance(raw, dict):
         raise ConfigError(f"{p or 'config'}: the top level must be a mapping of keys, got {type(raw).__name__}")
     for item in overrides:
@@ -410,16 +419,24 @@ def load_config(path: str | Path | None = None, text: str | None = None, overrid
             return (e["type"] == "missing", primitive, -len(e["loc"]))
 
         errors = sorted(exc.errors(), key=rank)
-        err = errors[0]
-        loc = _clean_loc(err["loc"], raw)
-        line = lines.line(loc)
-        where = f" (line {line})" if line else ""
-        msg = err["msg"].removeprefix("Value error, ")
-        if err["type"] == "extra_forbidden":
-            msg = "unknown key"
-        elif err["type"] == "union_tag_invalid":
-            msg = f"unknown type {err.get('input', {}).get('type')!r}; expected one of {err['ctx']['expected_tags']}"
-        more = f" (and {len(exc.errors()) - 1} more problems)" if len(exc.errors()) > 1 else ""
-        raise ConfigError(f"{format_path(loc) or 'config'}{where}: {msg}{more}") from None
+        problems, seen = [], set()
+        for err in errors:
+            loc = _clean_loc(err["loc"], raw)
+            line = lines.line(loc)
+            where = f" (line {line})" if line else ""
+            msg = err["msg"].removeprefix("Value error, ")
+            if err["type"] == "extra_forbidden":
+                msg = "unknown key"
+            elif err["type"] == "union_tag_invalid":
+                msg = f"unknown type {err.get('input', {}).get('type')!r}; expected one of {err['ctx']['expected_tags']}"
+            text = f"{format_path(loc) or 'config'}{where}: {msg}"
+            if text not in seen and not (problems and _is_union_echo(err)):
+                seen.add(text)
+                problems.append(text)
+        shown = problems[:_MAX_PROBLEMS]
+        more = f"\n  ... and {len(problems) - len(shown)} more" if len(problems) > len(shown) else ""
+        if len(shown) == 1:
+            raise ConfigError(shown[0]) from None
+        raise ConfigError(f"{len(problems)} problems:\n  " + "\n  ".join(shown) + more) from None
     name = spec.name or (p.stem if p else "run")
     return Config(spec, raw, p, name)

@@ -8,6 +8,7 @@ union the config reads.
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Union
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -23,20 +24,26 @@ Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 
 
 class RotationSpec(SpecModel):
-    """A rotation: exactly one of rpy [rad], quaternion (x, y, z, w) or a 3×3 matrix."""
+    """A rotation: exactly one of rpy [rad], rpy_deg [deg], quaternion (x, y, z, w) or a 3×3
+    matrix.  An rpy angle above 2π in magnitude is refused (degrees given as radians)."""
 
     rpy: Vec3 | None = None
+    rpy_deg: Vec3 | None = None
     quaternion: Annotated[list[float], Field(min_length=4, max_length=4)] | None = None
     matrix: list[Vec3] | None = None
 
     @model_validator(mode="after")
     def _one(self):
-        given = [k for k in ("rpy", "quaternion", "matrix") if getattr(self, k) is not None]
+        given = [k for k in ("rpy", "rpy_deg", "quaternion", "matrix") if getattr(self, k) is not None]
         if len(given) != 1:
-            raise ValueError(f"give exactly one of rpy, quaternion, matrix (got {given or 'none'})")
+            raise ValueError(f"give exactly one of rpy, rpy_deg, quaternion, matrix (got {given or 'none'})")
+        if self.rpy is not None and max(abs(a) for a in self.rpy) > 2 * math.pi:
+            raise ValueError(f"rpy {self.rpy} is in radians and has an angle above 2 pi; for degrees write rpy_deg: {self.rpy}")
         return self
 
     def value(self):
+        if self.rpy_deg is not None:
+            return [math.radians(a) for a in self.rpy_deg]
         return self.rpy if self.rpy is not None else (self.quaternion if self.quaternion is not None else self.matrix)
 
 

@@ -1,0 +1,63 @@
+"""The small things a new user ran into (issue 8): each gets a clear answer now."""
+
+import json
+import os
+import re
+
+import numpy as np
+import pytest
+
+from flatforce.cli import main
+from conftest import ROOT
+
+CONFIGS = ROOT / "configs"
+
+
+def _config(tmp_path, text, name="c.yaml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_every_problem_is_shown_one_per_line(tmp_path, capsys):
+    text = (CONFIGS / "paper_full.yaml").read_text()
+    text = text.replace("simulation:\n", "simulation:\n  colour: red\n").replace("dt: 0.001", "dt: -1")
+    assert main(["check", str(_config(tmp_path, text))]) == 2
+    err = capsys.readouterr().err
+    assert "2 problems:" in err
+    assert re.search(r"simulation\.colour \(line \d+\): unknown key", err)
+    assert re.search(r"simulation\.dt \(line \d+\): Input should be greater than 0", err)
+
+
+def test_empty_file_says_so(tmp_path, capsys):
+    assert main(["check", str(_config(tmp_path, "# nothing here\n"))]) == 2
+    assert "the file is empty" in capsys.readouterr().err
+
+
+def test_rpy_in_degrees():
+    """rpy: [180, 0, 0] (degrees as radians) is refused with a pointer to rpy_deg."""
+    from flatforce.schema import RotationSpec
+
+    with pytest.raises(ValueError, match="for degrees write rpy_deg"):
+        RotationSpec(rpy=[180, 0, 0])
+    np.testing.assert_allclose(RotationSpec(rpy_deg=[90, 0, 45]).value(), [np.pi / 2, 0, np.pi / 4])
+
+
+def test_results_respect_the_umask(tmp_path):
+    old = os.umask(0o022)
+    try:
+        assert main(["plan", str(CONFIGS / "paper_full.yaml"), "-o", str(tmp_path), "--no-plot",
+                     "--set", "simulation.duration=0.5"]) == 0  # fmt: skip
+    finally:
+        os.umask(old)
+    assert (os.stat(tmp_path / "paper_full_plan.csv").st_mode & 0o777) == 0o644
+
+
+def test_summary_when_the_run_ends_before_the_transient(tmp_path, capsys):
+    code = main(["run", str(CONFIGS / "paper_full.yaml"), "-o", str(tmp_path), "--no-plot",
+                 "--set", "simulation.duration=0.5"])  # fmt: skip
+    assert code == 0
+    captured = capsys.readouterr()
+    assert "no samples after the transient" in captured.out
+    assert json.loads((tmp_path / "paper_full.json").read_text())["summary"]["max_abs_e_after_transient"] is None
+    assert "step/s" not in captured.err and "it/s" not in captured.err  # no progress bar off a terminal
