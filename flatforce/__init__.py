@@ -12,7 +12,9 @@ state and input from the flat outputs; :func:`simulate` runs the constrained pla
 """
 
 from .actuation import Actuation
+from .actuators import ActuatorChoice, advise_actuators
 from .contacts import Contact
+from .distribution import ForceDistribution, distribute_forces
 from .controller import ControlOutput, FlatController
 from .errors import (
     ChartSingularError,
@@ -72,7 +74,7 @@ def __getattr__(name):
     raise AttributeError(f"module 'flatforce' has no attribute {name!r}")
 
 __all__ = [
-    "Contact",
+    "ActuatorChoice", "Contact", "ForceDistribution", "advise_actuators", "distribute_forces",
     "Actuation", "ChartSingularError", "ChartState", "ConfigError", "ConstrainedSystem",
     "Constant", "ConstraintViolationError", "ControlOutput", "DimensionError", "Expression",
     "ExpressionError", "ExpressionFunction", "FlatController", "FlatforceError",

@@ -242,6 +242,28 @@ def cmd_plan(args) -> int:
     return EXIT_OK if p.complete else EXIT_STOPPED
 
 
+def cmd_actuators(args) -> int:
+    import json
+
+    from .actuators import advise_actuators
+    from .job import Job
+
+    job = Job.from_file(args.config, args.set or ())
+    p = job.plan()
+    choices = advise_actuators(job.system, p, count=args.count, top=args.top)
+    if args.json:
+        print(json.dumps([c.as_dict() for c in choices], indent=2))
+        return EXIT_OK
+    L = args.count or job.system.l
+    print(f"flatforce actuators {job.name}: sets of {L} actuated joints along the planned reference "
+          f"({len(p.t)} samples over {p.t[-1]:.4g} s), best first")  # fmt: skip
+    for c in choices:
+        where = (f"crosses the singular set {len(c.crossings)} time(s), first between t = {c.crossings[0][0]:.4g} "
+                 f"and {c.crossings[0][1]:.4g} s" if c.crossings else f"smallest margin {c.min_margin:.3e} at t = {c.t_min:.4g} s")  # fmt: skip
+        print(f"  {', '.join(c.actuators):<40} {where}")
+    return EXIT_OK
+
+
 def _load_robot(spec: str):
     from .robot import Robot
 
@@ -295,6 +317,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", help="results folder")
     p.add_argument("--no-plot", action="store_true")
     p.set_defaults(func=cmd_plan)
+    p = config_cmd("actuators", "rank the sets of actuated joints by their non-orthogonality margin along the plan")
+    p.add_argument("--count", type=int, help="number of actuators L (default: the config's)")
+    p.add_argument("--top", type=int, help="show the K best")
+    p.add_argument("--json", action="store_true", help="a JSON list of {actuators, min_margin, t_min, crossings}")
+    p.set_defaults(func=cmd_actuators)
     p = sub.add_parser("inspect", help="joints, frames, nq/nv and limits of a robot")
     p.add_argument("robot", help="URDF path or example-robot-data name")
     p.set_defaults(func=cmd_inspect)
