@@ -111,3 +111,76 @@ def figure_plan(p, title: str = "", effort_limits: np.ndarray | None = None, con
     fig.suptitle(title + ("" if p.complete else "  [plan incomplete]"))
     fig.tight_layout()
     return fig
+
+
+def singular_grids(system, joints, ranges=None, q=None, split=None, n: int = 121) -> dict:
+    r"""det [Jφ; Jψ], det [Jφᵀ R̄  P] and φ over a grid of two joint coordinates, the other
+    coordinates held at ``q`` (default the robot's reference posture).
+
+    Args:
+        joints: two 1-dof joint names (a, b).
+        ranges: ((a_min, a_max), (b_min, b_max)) [rad or m] (default ±π).
+        split: the force split for R̄ (default the system's at ``q``).
+
+    Returns a dict: ``a``, ``b`` (n,), ``det_chart``, ``det_split`` (n × n, rows over b),
+    ``phi`` (n × n × r).
+    """
+    robot = system.robot
+    ja, jb = (robot.joint(j, where="singular_map") for j in joints)
+    if ja.nq != 1 or jb.nq != 1:
+        raise ValueError(f"singular_map needs two 1-dof joints with one coordinate each, got {joints}")
+    q = robot.q_reference.copy() if q is None else np.array(q, dtype=float)
+    ranges = ranges or ((-np.pi, np.pi), (-np.pi, np.pi))
+    a, b = np.linspace(*ranges[0], n), np.linspace(*ranges[1], n)
+    if split is None:
+        from .controller import fixed_split
+
+        split = fixed_split(system) or system.structure(q).split
+    if split is None:
+        from .errors import NonOrthogonalityError
+
+        raise NonOrthogonalityError("singular_map: no force split at the held configuration q; give split= (a controller's .split)")
+    Rbar, P = split.Rbar, system.actuation.P
+    det_chart, det_split = np.zeros((n, n)), np.zeros((n, n))
+    phi = np.zeros((n, n, system.r))
+    for i, vb in enumerate(b):
+        for k, va in enumerate(a):
+            q[ja.idx_q], q[jb.idx_q] = va, vb
+            st = system.kinematics(q)
+            det_chart[i, k] = np.linalg.det(st.J_chart)
+            det_split[i, k] = np.linalg.det(np.hstack([st.J_phi.T @ Rbar, P]))
+            phi[i, k] = st.phi
+    return {"a": a, "b": b, "det_chart": det_chart, "det_split": det_split, "phi": phi, "joints": tuple(joints)}
+
+
+def singular_map(system, joints, ranges=None, q=None, plan=None, split=None, n: int = 121, ax=None):
+    r"""The singular sets on a map of two joint coordinates (the others held at ``q``):
+    det [Jφ; Jψ] = 0 (the chart, red), det [Jφᵀ R̄  P] = 0 (non-orthogonality, blue), the
+    constraint manifold φ = 0 (black) and, when given, the planned path (green).  For the
+    paper's arm on (joint1, joint2) this is the picture behind figures 6–9: the path must stay
+    on φ = 0 between the two families of curves.  Returns the Figure.
+    """
+    plt = _mpl()
+    g = singular_grids(system, joints, ranges, q, split, n)
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(6.5, 5.5))
+    else:
+        fig = ax.figure
+    A, B = np.meshgrid(g["a"], g["b"])
+    ax.contour(A, B, g["det_chart"], levels=[0.0], colors="C3", linewidths=1.6)
+    ax.contour(A, B, g["det_split"], levels=[0.0], colors="C0", linewidths=1.6)
+    for k in range(g["phi"].shape[2]):
+        ax.contour(A, B, g["phi"][:, :, k], levels=[0.0], colors="k", linewidths=1.0, linestyles="--")
+    handles = [plt.Line2D([], [], color="C3", lw=1.6, label="det [Jphi; Jpsi] = 0 (chart)"),
+               plt.Line2D([], [], color="C0", lw=1.6, label="det [Jphi^T Rbar P] = 0 (non-orthogonality)"),
+               plt.Line2D([], [], color="k", lw=1.0, ls="--", label="phi = 0")]  # fmt: skip
+    if plan is not None:
+        robot = system.robot
+        ia, ib = (robot.joint(j).idx_q for j in joints)
+        ax.plot(plan.q[:, ia], plan.q[:, ib], color="C2", lw=2.2)
+        handles.append(plt.Line2D([], [], color="C2", lw=2.2, label="planned path"))
+    ax.set_xlabel(f"{joints[0]} [rad]")
+    ax.set_ylabel(f"{joints[1]} [rad]")
+    ax.legend(handles=handles, fontsize=7, loc="upper right")
+    ax.set_title("singular sets and the constraint manifold")
+    return fig

@@ -42,3 +42,21 @@ def test_greedy_search_beyond_the_subset_cap():
     assert greedy[0].min_margin >= exhaustive[0].min_margin - 1e-12
     margins = [c.min_margin for c in exhaustive]
     assert margins == sorted(margins, reverse=True)
+
+
+def test_singular_map_of_the_paper_arm(tmp_path):
+    """The map's determinants on the paper's arm against the closed forms: det [Jphi; Jpsi]
+    = ±sin(theta2) (the chart fails at theta2 = 0) and, joint1 actuated, det [Jphi^T P] =
+    ±sin(theta1 + theta2); the figure draws."""
+    from flatforce.plotting import singular_grids, singular_map
+
+    job = Job.from_file(CONFIGS / "paper_under.yaml")
+    g = singular_grids(job.system, ("joint1", "joint2"), n=41, split=job.controller.split)
+    A, B = np.meshgrid(g["a"], g["b"])
+    for det, closed in ((g["det_chart"], np.sin(B)), (g["det_split"], np.sin(A + B))):
+        ratio = det[np.abs(closed) > 1e-3] / closed[np.abs(closed) > 1e-3]
+        assert np.allclose(ratio, ratio[0], atol=1e-12) and abs(abs(ratio[0]) - 1.0) < 1e-12
+    fig = singular_map(job.system, ("joint1", "joint2"), plan=job.plan(), n=41, q=job.q0)
+    path = tmp_path / "map.png"
+    fig.savefig(path)
+    assert path.stat().st_size > 10_000
