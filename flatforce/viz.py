@@ -28,6 +28,8 @@ from .results import atomic_write_text
 TRACKED_COLOR = 0xF28E1C  # λ̂: orange
 FOLLOW_COLOR = 0x1F77B4  # λ̄: blue
 SURFACE_COLOR = 0x8FBC8F
+INFEASIBLE_COLOR = 0xE0201B  # an arrow while its contact would lift off, slip or tip
+CONE_COLOR = 0x9467BD
 PATH_COLOR = 0xD62728
 
 
@@ -91,6 +93,7 @@ class ForceArrow:
     frame_id: int
     direction: np.ndarray
     tracked: bool
+    contact: str | None = None  # the declared contact the row belongs to
 
 
 def _rotation_y_to(d: np.ndarray) -> np.ndarray:
@@ -127,6 +130,8 @@ class Scene:
         self.force_scale = force_scale
         self.arrows: list[ForceArrow] = []
         self.objects = len(visual.geometryObjects)
+        self.cones = 0
+        self.red_frames = 0  # animation frames with at least one infeasible contact
 
     # -- decorations
     def draw_constraints(self, q: np.ndarray, tracked_rows=()) -> None:
@@ -152,10 +157,13 @@ class Scene:
                         obj = g.Cylinder(2.5, 0.006), g.MeshPhongMaterial(color=SURFACE_COLOR)
                     self.viewer[path].set_object(*obj)
                     self.viewer[path].set_transform(T)
+                contact = f.name if f.contact is not None else None
                 for k, frame_id, direction in sk.arrows:
-                    self._arrow(f"forces/{f.rows[k]}", row + k, frame_id, direction, f.rows[k] in tracked_rows)
+                    self._arrow(f"forces/{f.rows[k]}", row + k, frame_id, direction, f.rows[k] in tracked_rows, contact)
+            if f.contact is not None and f.contact.friction is not None:
+                self._cone(f, sk)
             row += f.dim
-        self.objects += drawn + len(self.arrows)
+        self.objects += drawn + len(self.arrows) + self.cones
 
     def _marker(self, path, p):
         g = self.mc.geometry
@@ -164,14 +172,45 @@ class Scene:
         T[:3, 3] = p
         self.viewer[path].set_transform(T)
 
-    def _arrow(self, path, row, frame_id, direction, tracked):
+    def _arrow(self, path, row, frame_id, direction, tracked, contact=None):
         g = self.mc.geometry
         color = TRACKED_COLOR if tracked else FOLLOW_COLOR
         shaft = np.eye(4)
         shaft[1, 3] = 0.5  # unit cylinder from the origin along +y
         self.viewer[path]["shaft"].set_object(g.Cylinder(1.0, 0.012), g.MeshLambertMaterial(color=color))
         self.viewer[path]["shaft"].set_transform(shaft)
-        self.arrows.append(ForceArrow(path, row, frame_id, np.asarray(direction, float), tracked))
+        if contact is not None:  # the same arrow in red, shown while the contact is infeasible
+            self.viewer[path]["shaft_red"].set_object(g.Cylinder(1.0, 0.016), g.MeshLambertMaterial(color=INFEASIBLE_COLOR))
+            self.viewer[path]["shaft_red"].set_transform(shaft)
+            self.viewer[path]["shaft_red"].set_property("visible", False)
+        self.arrows.append(ForceArrow(path, row, frame_id, np.asarray(direction, float), tracked, contact))
+
+    def _cone(self, f, sketch, height: float = 0.12) -> None:
+        """The friction cone of a contact: apex at the contact point, axis along the normal
+        (a sole's: its z axis at the drawn configuration), half-angle atan μ."""
+        g = self.mc.geometry
+        p = self.data.oMf[sketch.frame_id].translation
+        n = np.asarray(f.contact.normal) if f.contact.normal is not None else self.data.oMf[sketch.frame_id].rotation[:, 2]
+        T = np.eye(4)
+        T[:3, :3] = _rotation_y_to(n)
+        T[:3, 3] = p + 0.5 * height * n / np.linalg.norm(n)
+        cone = g.Cylinder(height, radiusTop=height * f.contact.friction, radiusBottom=0.0)
+        self.viewer[f"contacts/{f.name}"].set_object(cone, g.MeshPhongMaterial(color=CONE_COLOR, opacity=0.3, transparent=True))
+        self.viewer[f"contacts/{f.name}"].set_transform(T)
+        self.cones += 1
+
+    def infeasible(self, t, q, lam) -> np.ndarray:
+        """(T × arrows) True where the arrow's contact is infeasible at the samples."""
+        t, q, lam = np.atleast_1d(t), np.atleast_2d(q), np.atleast_2d(lam)
+        bad = np.zeros((t.size, len(self.arrows)), dtype=bool)
+        contacts = self.system.contacts
+        if not contacts or not any(a.contact for a in self.arrows):
+            return bad
+        ok = {m.name: np.logical_and.reduce([v >= 0 for v in m.margins.values()]) for m in contacts.margins(t, q, lam)}
+        for i, a in enumerate(self.arrows):
+            if a.contact is not None:
+                bad[:, i] = ~ok[a.contact]
+        return bad
 
     def draw_path(self, points: np.ndarray, name: str = "reference") -> None:
         """A polyline through 3-D points (N × 3) [m]."""
@@ -203,12 +242,17 @@ class Scene:
         self.viewer[arrow.path].set_transform(T)
 
     def show(self, q: np.ndarray, lam: np.ndarray | None = None) -> None:
-        """Put the robot (and arrows, if forces are given) at q now."""
+        """Put the robot (and arrows, if forces are given) at q now; an arrow turns red while
+        its contact is infeasible."""
         self.pviz.display(q)
         if lam is not None and self.arrows:
+            bad = self.infeasible([0.0], q, lam)[0]
             pin.framesForwardKinematics(self.model, self.data, q)
-            for a in self.arrows:
+            for a, red in zip(self.arrows, bad):
                 self._place_arrow(a, lam[a.row])
+                if a.contact is not None:
+                    self.viewer[a.path]["shaft"].set_property("visible", not red)
+                    self.viewer[a.path]["shaft_red"].set_property("visible", bool(red))
 
     def animation(self, t: np.ndarray, q: np.ndarray, lam: np.ndarray, fps: int = 30, speed: float = 1.0):
         """A meshcat Animation of the samples (t, q, λ), resampled at ``fps`` frames per
@@ -218,16 +262,21 @@ class Scene:
         n_frames = max(2, int(np.floor((t[-1] - t[0]) / speed * fps)) + 1)
         times = t[0] + np.arange(n_frames) * speed / fps
         idx = np.clip(np.searchsorted(t, times), 0, len(t) - 1)
+        bad = self.infeasible(t[idx], q[idx], lam[idx])
+        self.red_frames = int(bad.any(axis=1).sum())
         for frame, k in enumerate(idx):
             with anim.at_frame(self.viewer, frame) as f:
                 for path, T in self._geometry_transforms(q[k]):
                     f[path].set_transform(T)
                 if self.arrows:
                     pin.updateFramePlacements(self.model, self.data)
-                    for a in self.arrows:  # animation tracks: position, quaternion, scale
+                    for i, a in enumerate(self.arrows):  # animation tracks: position, quaternion, scale
                         T, length = self._arrow_transform(a, lam[k, a.row])
                         f[a.path].set_transform(T)
                         f[a.path].set_property("scale", "vector3", [1.0, length, 1.0])
+                        if a.contact is not None:  # red while the contact is infeasible
+                            f[a.path]["shaft"].set_property("visible", "boolean", not bad[frame, i])
+                            f[a.path]["shaft_red"].set_property("visible", "boolean", bool(bad[frame, i]))
         return anim, n_frames
 
 
@@ -306,7 +355,9 @@ def _legend_html(scene: Scene, tracked, force_scale, name) -> str:
         'font:12px sans-serif;padding:6px 8px;border-radius:4px;z-index:10">'
         f"<b>{name}</b><br>force arrows: {force_scale * 100:.3g} cm per N {rows}"
         f'<div><span style="display:inline-block;width:14px;height:2px;background:#{PATH_COLOR:06x};margin-right:6px;vertical-align:middle"></span>output reference path</div>'
-        "</div>"
+        + (f'<div><span style="display:inline-block;width:14px;height:3px;background:#{INFEASIBLE_COLOR:06x};margin-right:6px;vertical-align:middle"></span>'
+           f'contact infeasible (lifts off, slips or tips); cones: friction</div>' if scene.cones or any(a.contact for a in scene.arrows) else "")
+        + "</div>"
     )
 
 

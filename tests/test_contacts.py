@@ -193,3 +193,26 @@ def test_force_distribution_is_optimal(tmp_path):
         assert np.abs(y * slack).max() < 1e-7  # complementary slackness
         assert lp.cost @ z == pytest.approx(lp.b_ub @ y, abs=1e-7)  # no duality gap
         assert lp.solve("highs-ipm")[1] == pytest.approx(s, abs=1e-6)
+
+
+@pytest.mark.slow
+def test_viewer_draws_cones_and_turns_infeasible_arrows_red(tmp_path):
+    """Each declared friction contact gets a cone; arrows of an infeasible contact switch to
+    their red twin in the frames where it is infeasible, and only there."""
+    from flatforce import viz
+    from flatforce.job import Job
+
+    pulling = Job.from_file(pulling_solo12(tmp_path))
+    cfg = pulling.config.spec.simulation
+    cfg.duration, cfg.stop_on_contact_violation = 0.3, False
+    bad = pulling.simulate()
+    good_job = Job.from_file(CONFIGS / "solo12_stand.yaml")
+    good_job.config.spec.simulation.duration = 0.3
+    good = good_job.simulate()
+    with viz.Server() as server:
+        s_bad = viz.build_scene(server.viewer, pulling.system, bad)
+        s_good = viz.build_scene(server.viewer, good_job.system, good)
+    assert s_bad.cones == s_good.cones == 4
+    assert s_bad.red_frames == s_bad.n_frames and s_good.red_frames == 0
+    red = s_bad.infeasible(bad.t[:1], bad.q[:1], bad.lam[:1])[0]
+    assert {a.contact for a, r in zip(s_bad.arrows, red) if r} == {"FL_FOOT", "HR_FOOT"}
