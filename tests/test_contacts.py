@@ -1,6 +1,7 @@
 """Contacts: the conditions against independent constructions, and check / plan / run."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -216,3 +217,14 @@ def test_viewer_draws_cones_and_turns_infeasible_arrows_red(tmp_path):
     assert s_bad.red_frames == s_bad.n_frames and s_good.red_frames == 0
     red = s_bad.infeasible(bad.t[:1], bad.q[:1], bad.lam[:1])[0]
     assert {a.contact for a, r in zip(s_bad.arrows, red) if r} == {"FL_FOOT", "HR_FOOT"}
+
+
+def test_force_distribution_names_the_time_and_contact_when_infeasible(tmp_path, capsys):
+    """With μ = 0.01 the feet cannot push the base sideways: forces: auto is an input error
+    naming the first infeasible time and the binding contact."""
+    p = auto_solo12(tmp_path)
+    p.write_text(p.read_text().replace("friction: 0.7", "friction: 0.01"))
+    assert main(["check", str(p)]) == 2
+    err = capsys.readouterr().err
+    assert re.search(r"reference\.forces: .*no force distribution keeps every contact at t = [0-9.]+ s: "
+                     r"contact (FL|FR|HL|HR)_FOOT binds \(best margin -", err)  # fmt: skip
