@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import DimensionError
+from .kernels.contacts import point_violation
 
 NORMAL, FRICTION, COP, YAW = "normal", "friction", "cop", "yaw"
 CONDITIONS = {NORMAL: ("normal force", "N", "unilateral"), FRICTION: ("friction margin", "N", "friction cone"),
@@ -171,7 +172,8 @@ class ContactModel:
         for k, (f, row, c) in enumerate(points):
             self._G[3 * k : 3 * k + 3, row : row + f.dim] = f.axes.T
         self._N = np.array([c.normal for _, _, c in points]).reshape(-1, 3)
-        self._mu = np.array([np.nan if c.friction is None else c.friction for _, _, c in points])
+        self._mu = np.array([-1.0 if c.friction is None else c.friction for _, _, c in points])
+        self._out = np.zeros(1)
         self._soles = [(f, row, c) for f, row, c in self.items if (f, row, c) not in points]
 
     def __bool__(self) -> bool:
@@ -181,18 +183,12 @@ class ContactModel:
         """The first violated condition at one state (q, λ), as a message, or None: the cheap
         check a run makes at every sample (points in one product, soles one by one)."""
         if self._points:
-            F = (self._G @ lam).reshape(-1, 3)
-            fn = np.einsum("ij,ij->i", F, self._N)
-            bad = np.flatnonzero(fn < 0)
-            if bad.size:
-                k = int(bad[0])
-                return f"{self._points[k][0].name}: normal force {fn[k]:.4g} N < 0 (unilateral)"
-            ft = np.linalg.norm(F - fn[:, None] * self._N, axis=1)
-            with np.errstate(invalid="ignore"):
-                slip = np.flatnonzero(self._mu * fn - ft < 0)
-            if slip.size:
-                k = int(slip[0])
-                return f"{self._points[k][0].name}: friction margin {self._mu[k] * fn[k] - ft[k]:.4g} N < 0 (friction cone)"
+            code = point_violation(self._G, self._N, self._mu, lam, self._out)
+            if code >= 0:
+                name, value = self._points[code // 2][0].name, self._out[0]
+                if code % 2 == 0:
+                    return f"{name}: normal force {value:.4g} N < 0 (unilateral)"
+                return f"{name}: friction margin {value:.4g} N < 0 (friction cone)"
         for f, row, c in self._soles:
             m = self.margins([0.0], q[None, :], lam[None, :], only=[(f, row, c)])[0]
             msg = m.message()
