@@ -15,7 +15,7 @@ from .actuation import Actuation
 from .actuators import ActuatorChoice, advise_actuators
 from .contacts import Contact
 from .distribution import ForceDistribution, distribute_forces
-from .controller import ControlOutput, FlatController
+from .controller import ControlOutput, FlatController, ForceFeedback
 from .errors import (
     ChartSingularError,
     ConfigError,
@@ -43,6 +43,7 @@ from .functions import (
     JointCoordinate,
 )
 from .gains import Gains
+from .perturbation import PerturbedPlant, PlantEffects, perturbed_plant
 from .planning import Plan, initial_state, plan, project_state, solve_configuration
 from .reference import (
     Constant,
@@ -75,6 +76,7 @@ def __getattr__(name):
 
 __all__ = [
     "ActuatorChoice", "Contact", "ForceDistribution", "advise_actuators", "distribute_forces",
+    "ForceFeedback", "PerturbedPlant", "PlantEffects", "perturbed_plant",
     "Actuation", "ChartSingularError", "ChartState", "ConfigError", "ConstrainedSystem",
     "Constant", "ConstraintViolationError", "ControlOutput", "DimensionError", "Expression",
     "ExpressionError", "ExpressionFunction", "FlatController", "FlatforceError",

@@ -148,11 +148,39 @@ class SimulationSpec(SpecModel):
         return self
 
 
-class PlantSpec(SpecModel):
-    """Model errors of the simulated plant (the controller keeps the nominal model)."""
+class FrictionSpec(SpecModel):
+    viscous: Annotated[float, Field(ge=0)] = 0.0
+    coulomb: Annotated[float, Field(ge=0)] = 0.0
 
-    mass_scale: Annotated[float, Field(gt=0)] = 1.0
+
+class NoiseSpec(SpecModel):
+    q: Annotated[float, Field(ge=0)] = 0.0
+    v: Annotated[float, Field(ge=0)] = 0.0
+    force: Annotated[float, Field(ge=0)] = 0.0
+
+
+class PlantSpec(SpecModel):
+    """Model errors and running effects of the simulated plant (the controller keeps the
+    nominal model): flatforce.perturbation."""
+
+    mass_scale: Annotated[float, Field(gt=0)] | dict[str, Annotated[float, Field(gt=0)]] = 1.0
+    com_offset: dict[str, Vec3] = {}
     constraint_offsets: dict[str, float] = {}
+    constraint_tilt: dict[str, Vec3] = {}
+    friction: dict[str, FrictionSpec] = {}
+    friction_smoothing: Annotated[float, Field(gt=0)] = 1e-3
+    saturation: Literal["urdf"] | dict[str, Annotated[float, Field(gt=0)]] | None = None
+    noise: NoiseSpec = NoiseSpec()
+    seed: int = 0
+    delay: Annotated[int, Field(ge=0)] = 0
+
+
+class ForceFeedbackSpec(SpecModel):
+    """λ̂_cmd = λ̂_ref + kp e + ki ∫ e dt on the tracked rows (a force sensor in the loop)."""
+
+    kp: Annotated[float, Field(ge=0)] = 0.0
+    ki: Annotated[float, Field(ge=0)] = 0.0
+    i_max: Annotated[float, Field(gt=0)] = 1e3
 
 
 class OutputSpec(SpecModel):
@@ -177,6 +205,7 @@ class ConfigSpec(SpecModel):
     gains: GainsSpec
     simulation: SimulationSpec
     plant: PlantSpec = PlantSpec()
+    force_feedback: ForceFeedbackSpec | None = None
     plan: PlanSpec = PlanSpec()
     output: OutputSpec = OutputSpec()
 
@@ -281,7 +310,7 @@ class Config:
         except FlatforceError as exc:
             raise ConfigError(f"robot: {exc}") from None
 
-    def build_system(self, robot: Robot | None = None, plant: bool = False) -> ConstrainedSystem:
+    def build_system(self, robot: Robot | None = None) -> ConstrainedSystem:
         robot = robot or self.build_robot()
         s = self.spec
         funcs = {}
@@ -290,17 +319,11 @@ class Config:
             for i, f in enumerate(getattr(s, section)):
                 try:
                     func = build_function(f)
-                    if plant and section == "constraints" and f.name in s.plant.constraint_offsets:
-                        func = _offset(func, s.plant.constraint_offsets[f.name])
                     func.bind(robot)  # resolve names now, to report the key path
                 except FlatforceError as exc:
                     raise ConfigError(f"{section}[{i}] ({f.name}): {exc}") from None
                 built.append(func)
             funcs[section] = built
-        if plant:
-            unknown = set(s.plant.constraint_offsets) - {f.name for f in s.constraints}
-            if unknown:
-                raise ConfigError(f"plant.constraint_offsets: unknown constraint {sorted(unknown)}; constraints are {[f.name for f in s.constraints]}")
         try:
             act = s.actuation
             if act.matrix is not None:
@@ -314,12 +337,35 @@ class Config:
         except FlatforceError as exc:
             raise ConfigError(str(exc)) from None
 
-    def build_plant(self, system: ConstrainedSystem) -> ConstrainedSystem:
+    def build_plant(self, system: ConstrainedSystem):
+        """The plant: ``system`` itself, or a :class:`~flatforce.perturbation.PerturbedPlant`."""
         p = self.spec.plant
-        if p.mass_scale == 1.0 and not p.constraint_offsets:
+        if p == PlantSpec():
             return system
-        robot = system.robot.with_mass_scale(p.mass_scale) if p.mass_scale != 1.0 else system.robot
-        return self.build_system(robot, plant=True)
+        from .perturbation import perturbed_plant
+
+        for name in p.constraint_offsets:
+            f = next((g for g in system.constraints if g.name == name), None)
+            if f is not None:
+                _offset(f, p.constraint_offsets[name])  # the error names the key
+        try:
+            return perturbed_plant(
+                system, mass_scale=p.mass_scale, com_offset=p.com_offset, constraint_offsets=p.constraint_offsets,
+                constraint_tilt=p.constraint_tilt, friction={k: (v.viscous, v.coulomb) for k, v in p.friction.items()},
+                friction_smoothing=p.friction_smoothing, saturation=p.saturation,
+                noise={k: v for k, v in p.noise.model_dump().items() if v}, seed=p.seed, delay=p.delay,
+            )  # fmt: skip
+        except FlatforceError as exc:
+            raise ConfigError(f"plant: {exc}") from None
+
+    def build_force_feedback(self):
+        """The :class:`~flatforce.ForceFeedback` of ``force_feedback:``, or None."""
+        fb = self.spec.force_feedback
+        if fb is None:
+            return None
+        from .controller import ForceFeedback
+
+        return ForceFeedback(fb.kp, fb.ki, fb.i_max)
 
     def build_reference(self) -> rf.Reference:
         r = self.spec.reference

@@ -25,7 +25,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 import pinocchio as pin
 
-from .errors import ChartSingularError, DimensionError, NonOrthogonalityError
+from .errors import ChartSingularError, DimensionError, GainsError, NonOrthogonalityError
 from .evaluator import Evaluator
 from .gains import Gains
 from .kernels import layout as L
@@ -95,6 +95,56 @@ for _name in ControlOutput._FIELDS:  # the vector fields, read-only views of the
     setattr(ControlOutput, _name, property(lambda s, _n=_name: s._get(_n)))
 
 
+class ForceFeedback:
+    r"""An outer loop on the tracked force rows, for when a force sensor exists:
+
+        λ̂_cmd = λ̂_ref + K_p e + K_i ∫ e dt,   e = λ̂_ref − λ̂_meas,
+
+    with anti-windup: the integral action is clamped to |K_i ∫ e dt| ≤ ``i_max`` [N].
+
+    Stability.  The flat law makes the plant's force a static map of the command,
+    λ̂_meas = G λ̂_cmd + d (G = I on the controller's own model; a model error moves G and d),
+    and the sensor's sample is one control period T old.  Then
+    e_k = (I − G) λ̂_ref − d − G (K_p e_{k−1} + K_i I_{k−1}),  I_k = I_{k−1} + T e_k,
+    which converges to e = 0 (the force is tracked despite G ≠ I and d) iff both roots of
+
+        z² − (1 − G K_p − T G K_i) z − G K_p
+
+    lie inside the unit circle (scalar G; each eigenvalue of G for a matrix): for small T K_i,
+    |G K_p| < 1 and 0 < T G K_i < 2 (1 + G K_p).  A proportional gain K_p ≥ 1 makes the loop
+    oscillate against the sample delay; tests/test_perturbation.py checks the condition.
+
+    Args:
+        kp: K_p [1] (scalar or one per tracked row).
+        ki: K_i [1/s].
+        i_max: the clamp of the integral action [N].
+    """
+
+    def __init__(self, kp=0.0, ki=0.0, i_max: float = 1e3):
+        self.kp, self.ki, self.i_max = np.asarray(kp, float), np.asarray(ki, float), float(i_max)
+        if np.any(self.kp < 0) or np.any(self.ki < 0) or not self.i_max > 0:
+            raise GainsError(f"force_feedback: kp, ki must be >= 0 and i_max > 0, got {kp}, {ki}, {i_max}")
+        self.reset()
+
+    def reset(self) -> None:
+        self.e = self.integral = 0.0
+        self.t_last = None
+
+    def update(self, t: float, lam_ref: np.ndarray, lam_meas: np.ndarray) -> None:
+        """Take a measurement λ̂_meas at time t [s]."""
+        e = np.asarray(lam_ref, float) - np.asarray(lam_meas, float)
+        if self.t_last is not None:
+            self.integral = self.integral + e * (t - self.t_last)
+            if np.any(self.ki > 0):
+                cap = self.i_max / np.maximum(self.ki, 1e-300)
+                self.integral = np.clip(self.integral, -cap, cap)
+        self.e, self.t_last = e, t
+
+    def command(self, lam_ref: np.ndarray) -> np.ndarray:
+        """λ̂_cmd for the reference λ̂_ref."""
+        return lam_ref + self.kp * self.e + self.ki * self.integral
+
+
 @runtime_checkable
 class Controller(Protocol):
     """What :func:`~flatforce.simulate` needs of a controller: its system (the model it
@@ -137,6 +187,8 @@ class FlatController:
         min_margin: smallest rcond₁ of the two solves; below it a step raises
             :class:`ChartSingularError` / :class:`NonOrthogonalityError`.
         backend: ``"compiled"`` (default) or ``"numpy"`` (the reference implementation).
+        force_feedback: a :class:`ForceFeedback` outer loop on the tracked rows (needs a
+            force measurement: ``simulate`` feeds it the plant's forces).
 
     Call ``ctrl(t, q, v)`` [s, nq, nv] → :class:`ControlOutput`.
     """
@@ -150,10 +202,12 @@ class FlatController:
         q_split: np.ndarray | None = None,
         min_margin: float = MIN_MARGIN,
         backend: str = "compiled",
+        force_feedback: ForceFeedback | None = None,
     ):
         if backend not in ("compiled", "numpy"):
             raise DimensionError(f"backend must be 'compiled' or 'numpy', got {backend!r}")
         self.system = system
+        self.force_feedback = force_feedback
         self.gains = gains
         self.m = system.n - system.r
         self.Lambda0, self.Lambda1 = gains.matrices(self.m)
@@ -227,9 +281,18 @@ class FlatController:
 
     # ------------------------------------------------------------------ the step
     def __call__(self, t: float, q: np.ndarray, v: np.ndarray) -> ControlOutput:
+        fb = self.force_feedback
         if self.backend == "numpy":
             st = self.system.kinematics(q, v, self.data, backend="numpy")
-            return self.law_numpy(st, self.reference(t))
+            ref = self.reference(t)
+            if fb is not None:
+                ref.lam = fb.command(ref.lam)
+            return self.law_numpy(st, ref)
+        if fb is not None:  # λ̂ rows of the reference replaced by the outer loop's command
+            S = self.reference.sample(float(t))
+            m = self.system.n - self.system.r
+            S[0, m:] = fb.command(S[0, m:])
+            return self.step(t, q, v, S)
         return self.step(t, q, v)
 
     def step(self, t: float, q: np.ndarray, v: np.ndarray, ref: np.ndarray | None = None,

@@ -28,7 +28,7 @@ class Job:
 
     config: Config
     system: ConstrainedSystem
-    plant: ConstrainedSystem
+    plant: object  # the ConstrainedSystem itself, or a PerturbedPlant
     reference: Reference
     controller: FlatController
     q0: np.ndarray
@@ -48,7 +48,7 @@ class Job:
         gains = cfg.build_gains()
         q0, v0 = initial_state_from_config(cfg, system, reference)
         if plant is not system:  # the real robot starts on the real (plant's) constraint
-            q0, v0 = project_state(plant, q0, v0)
+            q0, v0 = project_state(getattr(plant, "system", plant), q0, v0)
         st = system.structure(q0)
         try:
             st.raise_if_singular()
@@ -58,7 +58,8 @@ class Job:
         if cfg.spec.reference.forces == "auto":
             reference, info["distribution"] = _distribute(cfg, system, reference, q0, st)
         try:
-            ctrl = FlatController(system, reference, gains, q_split=q0, min_margin=cfg.spec.simulation.min_margin)
+            ctrl = FlatController(system, reference, gains, q_split=q0, min_margin=cfg.spec.simulation.min_margin,
+                                  force_feedback=cfg.build_force_feedback())  # fmt: skip
         except GainsError as exc:
             raise ConfigError(f"gains: {exc}") from None
         return cls(cfg, system, plant, reference, ctrl, q0, v0, st, info)

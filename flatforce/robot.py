@@ -352,6 +352,11 @@ class Robot:
         for i in range(model.njoints):
             I = model.inertias[i]
             model.inertias[i] = pin.Inertia(I.mass * scale, I.lever, I.inertia * scale)
+        return self.with_model(model)
+
+    def with_model(self, model: pin.Model) -> Robot:
+        """The same robot (names, geometry, locked joints) on another model of the same
+        structure, e.g. one with other inertias (a perturbed plant)."""
         robot = Robot(
             model, name=self.name, urdf_path=self.urdf_path, package_dirs=self.package_dirs,
             root=self.root, q_reference=self.q_reference, locked_joints=self.locked_joints,

@@ -31,6 +31,7 @@ from .errors import (
 from .margins import MIN_MARGIN
 from .kernels.rk4 import block_rate, combine, stage
 from .kernels.step import out_layout
+from .perturbation import EffectsRuntime, PerturbedPlant
 from .plant import Plant, PlantState
 from .planning import project_state
 
@@ -57,7 +58,9 @@ class SimulationResult:
         controller's prediction; lambda_hat, lambda_hat_ref (T, r − n + l) tracked
         force rows; psi, psi_ref, e, e_dot (T, n − r) true outputs and errors; phi (T, r);
         rcond_chart, rcond_split (T,) the controller's health; det_sign_chart,
-        det_sign_split (T,) the signs of the two determinants;
+        det_sign_split (T,) the signs of the two determinants; tau_applied (T, nv) the effort
+        the plant applied (saturated, delayed; with plant effects only), beside ``tau``, the
+        one asked for; lambda_hat_cmd (T, r − n + l) the force-feedback loop's command;
         names: coordinate and row names; contacts: per declared contact, the smallest
         margins of the plant's forces and the first violation (:mod:`flatforce.contacts`);
         warnings: contact violations that did not stop the run; stop_reason, message;
@@ -82,6 +85,8 @@ class SimulationResult:
     rcond_split: np.ndarray
     det_sign_chart: np.ndarray | None = None
     det_sign_split: np.ndarray | None = None
+    tau_applied: np.ndarray | None = None
+    lambda_hat_cmd: np.ndarray | None = None
     names: dict = field(default_factory=dict)
     contacts: dict = field(default_factory=dict)
     warnings: list = field(default_factory=list)
@@ -319,6 +324,9 @@ def simulate(
         stop_on_contact_violation: stop when a declared contact of the plant would lift off,
             slip or tip (:mod:`flatforce.contacts`); False records the first one as a warning.
     """
+    effects = None
+    if isinstance(system, PerturbedPlant):
+        system, effects = system.system, system.effects
     robot = system.robot
     q = np.array(q0, dtype=float)
     v = np.array(v0, dtype=float)
@@ -341,19 +349,39 @@ def simulate(
         if hold < 1 or abs(hold * dt - control_period) > 1e-9 * control_period:
             raise DimensionError(f"control_period {control_period} s must be a multiple of dt = {dt} s")
     record_every = max(1, int(record_every))
+    rt = EffectsRuntime(system, effects, controller.split.rhat) if effects is not None and effects.active else None
+    if rt is not None and effects.delay and not hold:
+        raise DimensionError(f"a delay of {effects.delay} control samples needs a control_period (the zero-order hold)")
+    fb = getattr(controller, "force_feedback", None)
+    if fb is not None:
+        fb.reset()
+    rhat = list(controller.split.rhat)
     plant = Plant(system, baumgarte)
     rk4 = RK4(robot)
     policy = StopPolicy(min_margin, max_violation)
-    rec = Recorder(plant, controller, steps // record_every + 1, held=bool(hold))
+    rec = Recorder(plant, controller, steps // record_every + 1, held=bool(hold) or rt is not None)
+    tau_applied = np.zeros((steps // record_every + 1, system.n)) if rt is not None else None
     names = {**system.names(), "tracked": [system.constraint_rows[i] for i in controller.split.rhat]}
     stop, message = STOP_COMPLETED, ""
     tau_held = None
 
     last = [t0, q, v]  # the last stage state, to tell a NaN from a singularity
 
-    shared = not hold and plant.shares_rows_with(controller)
+    shared = not hold and rt is None and plant.shares_rows_with(controller)
 
-    if shared and hasattr(controller, "step_and_plant"):
+    def command(ts, qs, vs):
+        """The control at a stage or sample: measured state in, (output, applied τ) out."""
+        if rt is None:
+            out = controller(ts, qs, vs)
+            return out, out.tau
+        out = controller(ts, *rt.measure(qs, vs))
+        return out, rt.saturate(out.tau_bar)
+
+    if rt is not None:
+        def control_and_plant(ts, qs, vs):
+            out, tau = command(ts, qs, vs)
+            return out, plant.accel(qs, vs, tau + rt.friction(vs))
+    elif shared and hasattr(controller, "step_and_plant"):
         fused = controller.step_and_plant
 
         def control_and_plant(ts, qs, vs):
@@ -368,7 +396,10 @@ def simulate(
     def accel(ts, qs, vs):
         """q̈ at a stage (the control evaluated there, or held)."""
         last[0], last[1], last[2] = ts, qs, vs
-        ps = plant.accel(qs, vs, tau_held) if hold else control_and_plant(ts, qs, vs)[1]
+        if hold:
+            ps = plant.accel(qs, vs, tau_held if rt is None else tau_held + rt.friction(vs))
+        else:
+            ps = control_and_plant(ts, qs, vs)[1]
         if ps.rcond < min_kkt:
             policy.kkt(ts, ps.rcond)
         return ps.qdd
@@ -383,17 +414,25 @@ def simulate(
     wall = _time.perf_counter()
     t = t0
     try:
+        ps = None
         for k in range(steps + 1):
             t = t0 + k * dt
+            if fb is not None and ps is not None and (hold == 0 or k % hold == 0):
+                meas = ps.lam[rhat] if rt is None else rt.measure_force(ps.lam[rhat])
+                fb.update(t, controller.reference(t).lam, meas)  # the sensor's last sample
             if hold == 0:
                 out, ps = control_and_plant(t, q, v)
+                applied = out.tau if rt is None else None
             else:
                 if k % hold == 0:
-                    out = controller(t, q, v)
-                    tau_held = out.tau
-                ps = plant.accel(q, v, out.tau)
+                    out, tau_cmd = command(t, q, v)
+                    tau_held = tau_cmd if rt is None else rt.delayed(tau_cmd)
+                applied = tau_held
+                ps = plant.accel(q, v, tau_held if rt is None else tau_held + rt.friction(v))
             policy.kkt(t, ps.rcond)
             if k % record_every == 0:
+                if tau_applied is not None:
+                    tau_applied[rec.k] = applied if applied is not None else rt.saturate(out.tau_bar)
                 rec.record(t, q, v, out, ps)
             policy.sample(t, out, ps)
             if contacts:
@@ -429,6 +468,11 @@ def simulate(
     wall = _time.perf_counter() - wall
     res = rec.result(names, stop, message, wall, dt)
     res.warnings = warnings
+    if tau_applied is not None:
+        res.tau_applied = tau_applied[: res.t.size]
+    if fb is not None and res.t.size:  # the recorded λ̂_ref was the outer loop's command
+        res.lambda_hat_cmd = res.lambda_hat_ref
+        res.lambda_hat_ref = np.ascontiguousarray(controller.reference(res.t).lam.reshape(res.t.size, -1))
     if contacts and res.t.size:
         res.contacts = {m.name: m.summary() for m in contacts.margins(res.t, res.q, res.lam)}
     return res

@@ -162,10 +162,11 @@ class ConstrainedSystem:
             "constraints": self.constraint_rows, "outputs": self.output_rows,
         }  # fmt: skip
 
-    def with_robot(self, robot) -> ConstrainedSystem:
-        """The same constraints, outputs and actuation on another robot model (e.g. a plant
-        with mass errors for robustness studies)."""
+    def with_robot(self, robot, constraints=None) -> ConstrainedSystem:
+        """The same constraints (or the given ones), outputs and actuation on another robot
+        model (e.g. a plant with mass errors for robustness studies)."""
         c, o, a, cf = self._spec
+        c = c if constraints is None else constraints
         if isinstance(a, Actuation):
             a = Actuation.from_matrix(robot, a.P, a.names)
         return ConstrainedSystem(robot, c, o, a, cf)

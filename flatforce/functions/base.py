@@ -145,6 +145,15 @@ class HolonomicFunction(Kind):
             f"(offset one of: {', '.join(t for t, k in KINDS.items() if k.offset is not HolonomicFunction.offset)})"
         )
 
+    def tilt(self, R: np.ndarray) -> HolonomicFunction:
+        """A copy whose world axes are turned by the rotation R (a tilted surface; a plant
+        model error).
+
+        Raises:
+            FlatforceError: for a kind without world axes (the default).
+        """
+        raise FlatforceError(f"a {type(self).__name__} has no world axes to tilt (tilt frame_position or frames_coincide rows)")
+
     def check_contact(self) -> None:
         """Raise when :attr:`contact` does not fit this function's rows (the default: a kind
         that cannot be a contact)."""
@@ -219,6 +228,17 @@ class AxisRows(HolonomicFunction):
         moved = copy.copy(self)
         moved.target = self.target + float(delta)
         return moved
+
+    def tilt(self, R: np.ndarray) -> HolonomicFunction:
+        """The rows a_i · (…) − c_i with a_i turned to R a_i (targets kept)."""
+        turned = copy.copy(self)
+        turned.axes = self.axes @ np.asarray(R).T
+        c = self.contact
+        if c is not None and c.normal is not None:  # the surface's normal turns with it
+            from ..contacts import Contact
+
+            turned.contact = Contact(tuple(np.asarray(R) @ np.asarray(c.normal)), c.friction, c.sole)
+        return turned
 
 
 def stack_rows(functions: Sequence[HolonomicFunction]) -> list[str]:
