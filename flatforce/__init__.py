@@ -57,6 +57,7 @@ from .reference import (
 )
 from .robot import Robot, example_robot_data_names
 from .simulate import SimulationResult, simulate
+from .sweep import SweepResult, sweep
 from .structure import ForceSplit, Structure
 from .system import ChartState, ConstrainedSystem
 
@@ -76,7 +77,7 @@ def __getattr__(name):
 
 __all__ = [
     "ActuatorChoice", "Contact", "ForceDistribution", "advise_actuators", "distribute_forces",
-    "ForceFeedback", "PerturbedPlant", "PlantEffects", "perturbed_plant",
+    "ForceFeedback", "PerturbedPlant", "PlantEffects", "SweepResult", "perturbed_plant", "sweep",
     "Actuation", "ChartSingularError", "ChartState", "ConfigError", "ConstrainedSystem",
     "Constant", "ConstraintViolationError", "ControlOutput", "DimensionError", "Expression",
     "ExpressionError", "ExpressionFunction", "FlatController", "FlatforceError",

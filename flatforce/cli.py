@@ -264,6 +264,20 @@ def cmd_actuators(args) -> int:
     return EXIT_OK
 
 
+def cmd_sweep(args) -> int:
+    from .sweep import sweep
+
+    res = sweep(args.config, grid=args.grid or (), random=args.random or (), samples=args.samples, seed=args.seed,
+                workers=args.workers, backend=args.backend, address=args.address, out=args.output,
+                overrides=args.set or ())  # fmt: skip
+    stopped = [r for r in res.rows if r.get("stop_reason") != "completed"]
+    print(f"flatforce sweep: {len(res.rows)} runs ({res.skipped} already in {res.out}), {len(stopped)} stopped early")
+    for r in stopped[:10]:
+        print(f"  {r['run']} {dict((k, r.get(k)) for k in res.keys)}: {r['stop_reason']} {r.get('message', '')}")
+    print("wrote " + ", ".join(res.files.values()))
+    return EXIT_OK
+
+
 def _load_robot(spec: str):
     from .robot import Robot
 
@@ -322,6 +336,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--top", type=int, help="show the K best")
     p.add_argument("--json", action="store_true", help="a JSON list of {actuators, min_margin, t_min, crossings}")
     p.set_defaults(func=cmd_actuators)
+    p = config_cmd("sweep", "many runs of a config over grids and random draws, one table")
+    p.add_argument("--grid", action="append", metavar="KEY=V1,V2,...", help="values of a key (repeatable; all combinations)")
+    p.add_argument("--random", action="append", metavar="KEY=normal(MU,SIGMA)|uniform(A,B)", help="a random key (repeatable)")
+    p.add_argument("--samples", type=int, default=1, help="random draws per grid combination")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workers", type=int, help="processes or Dask workers (default: the CPU count)")
+    p.add_argument("--backend", choices=["local", "dask"], default="local")
+    p.add_argument("--address", help="a running Dask scheduler (tcp://host:port); default: a LocalCluster on 127.0.0.1")
+    p.add_argument("-o", "--output", help="results folder (default: OUTPUT_DIR/NAME_sweep)")
+    p.set_defaults(func=cmd_sweep)
     p = sub.add_parser("inspect", help="joints, frames, nq/nv and limits of a robot")
     p.add_argument("robot", help="URDF path or example-robot-data name")
     p.set_defaults(func=cmd_inspect)
