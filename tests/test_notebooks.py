@@ -23,8 +23,24 @@ def test_notebook_runs(path, monkeypatch):
         if cell["cell_type"] == "code":
             code = "".join(cell["source"])
             exec(compile(code, f"{path.name}[cell {i}]", "exec"), ns)  # noqa: S102 - our own notebook
+    CHECKS[path.name](ns)
+
+
+def _paper(ns):
     assert ns["res"].completed and ns["res_u"].completed
     assert (ns["res_u"].tau[:, 1] == 0).all()
+
+
+def _robustness(ns):
+    f_open, e_open = ns["errors"](ns["open_loop"])
+    f_fb, e_fb = ns["errors"](ns["with_fb"])
+    assert f_fb * 10 < f_open and e_fb <= e_open * (1 + 1e-9)
+    assert len(ns["mc"].rows) == 50 and all(r["stop_reason"] == "completed" for r in ns["mc"].rows)
+    r = ns["runs"]["joint1 saturated at 5 N m"]
+    assert abs(r.tau_applied[:, 0]).max() <= 5.0 + 1e-12
+
+
+CHECKS = {"paper_example.ipynb": _paper, "04_robustness.ipynb": _robustness}
 
 
 def test_there_are_notebooks():
