@@ -123,3 +123,11 @@ def test_plant_and_force_feedback_from_yaml(tmp_path, capsys):
     p.write_text(bad)
     assert main(["check", str(p)]) == 2
     assert "plant: friction: unknown joint 'elbow'" in capsys.readouterr().err
+
+
+def test_urdf_saturation_limits(paper):
+    """saturation: urdf clips each actuator at its joint's URDF effort limit (200 N m on the arm)."""
+    _, full, _, _ = paper
+    rt = EffectsRuntime(full, ff.PlantEffects(saturation="urdf"), [0])
+    np.testing.assert_array_equal(rt.limit, full.robot.effort_limits()[:2])
+    np.testing.assert_allclose(rt.saturate(np.array([250.0, -300.0])), [200.0, -200.0])
