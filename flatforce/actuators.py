@@ -19,11 +19,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from .actuation import Actuation
 from .errors import DimensionError, NonOrthogonalityError
-from .kernels.lu import det_sign, lu_solve
+from .kernels.lu import batch_margins
 from .structure import choose_split
 
 
@@ -42,22 +41,6 @@ class ActuatorChoice:
                 "crossings": [list(c) for c in self.crossings]}  # fmt: skip
 
 
-@njit(cache=True)
-def _margins(A, rc, sign):
-    """rcond₁ and sign det of each A[k] (T × n × n), by the compiled LU."""
-    T, n = A.shape[0], A.shape[1]
-    At = np.empty((n, n))
-    b = np.zeros(n)
-    iw = np.zeros(2 * n + 4, np.int32)
-    fw = np.zeros(4 * n + 2)
-    for k in range(T):
-        for i in range(n):
-            for j in range(n):
-                At[j, i] = A[k, i, j]
-        rc[k] = lu_solve(At, b, iw, fw)
-        sign[k] = det_sign(At, iw[4 : 4 + n]) if rc[k] > 0.0 else 0.0
-
-
 def _candidates(system) -> list[str]:
     """The joints that can carry an actuator: every 1-dof joint."""
     return [name for name, j in system.robot.joints.items() if j.nv == 1]
@@ -73,7 +56,7 @@ def _evaluate(system, t, J_phi, joints) -> ActuatorChoice:
     Rbar = split.Rbar
     A = np.concatenate([np.transpose(J_phi, (0, 2, 1)) @ Rbar, np.broadcast_to(act.P, (t.size,) + act.P.shape)], axis=2)
     rc, sign = np.zeros(t.size), np.zeros(t.size)
-    _margins(np.ascontiguousarray(A), rc, sign)
+    batch_margins(np.ascontiguousarray(A), rc, sign)
     flips = np.flatnonzero(sign[1:] != sign[:-1])
     k = int(np.argmin(rc))
     crossings = [[float(t[i]), float(t[i + 1])] for i in flips]

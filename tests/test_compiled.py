@@ -270,3 +270,36 @@ def test_joint_jacobian_rate_equals_pinocchio(solo12, ur5):
             dJ = np.zeros((6, robot.nv))
             joint_jacobian_rate(data.J, v, jtree, np.zeros((model.njoints, 6)), dJ)
             assert np.abs(dJ - data.dJ).max() < 1e-13 * max(1.0, np.abs(data.dJ).max())
+
+
+@pytest.mark.parametrize("local", [False, True])
+def test_orientation_axis_selection(ur5, local):
+    """FrameOrientation(axes=..., local=...): the compiled rows equal the NumPy ones, the
+    Jacobian is the derivative of the value (finite differences on the manifold), and with
+    world axes x, y the two rows are the tilts a_i · log3(R R_tᵀ)."""
+    rng = np.random.default_rng(8)
+    q = ur5.integrate(ur5.q_reference, rng.normal(scale=0.4, size=ur5.nv))
+    v = rng.normal(size=ur5.nv)
+    data = ur5.model.createData()
+    pin.framesForwardKinematics(ur5.model, data, q)
+    fid = ur5.frame_id("tool0")
+    target = pin.exp3(np.array([0.2, -0.1, 0.3])) @ data.oMf[fid].rotation
+    f = ff.FrameOrientation("tool0", target=target, axes=[[1, 0, 0], [0, 1, 0]], local=local, name="tilt")
+    assert f.rows == ["tilt.rx", "tilt.ry"]
+    assert_evaluator_matches(ur5, [f], q, v)
+    b = f.bind(ur5)
+    kinematics_pass(ur5.model, data, q, v)
+    val, J, _ = b.evaluate(ur5.model, data, q, v)
+    R = data.oMf[fid].rotation
+    e_world = pin.log3(R @ target.T) if not local else pin.log3(target.T @ R)
+    np.testing.assert_allclose(val, e_world[:2], atol=1e-12)
+    h, dq = 1e-6, rng.normal(size=ur5.nv)
+    fd = (b.evaluate(ur5.model, *_pass(ur5, ur5.integrate(q, h * dq)))[0]
+          - b.evaluate(ur5.model, *_pass(ur5, ur5.integrate(q, -h * dq)))[0]) / (2 * h)  # fmt: skip
+    np.testing.assert_allclose(fd, J @ dq, atol=1e-7)
+
+
+def _pass(robot, q):
+    data = robot.model.createData()
+    kinematics_pass(robot.model, data, q, np.zeros(robot.nv))
+    return data, q, np.zeros(robot.nv)

@@ -9,7 +9,7 @@ import pinocchio as pin
 
 from ..errors import DimensionError
 from ..registry import lazy_spec
-from .base import LOCAL, HolonomicFunction
+from .base import LOCAL, HolonomicFunction, _axes_matrix
 
 
 def _rotation(target, name: str) -> np.ndarray:
@@ -73,14 +73,22 @@ class FrameOrientation(HolonomicFunction, tag="frame_orientation"):
     angular acceleration at q̈ = 0, ω the local angular velocity; see :func:`jlog3_rate`).  Rows ``name.rx/ry/rz``
     [rad]; a constraint force on them is a torque [N·m].  Valid away from |f| = π.
 
+    Axis selection: with ``axes`` (1–3 unit vectors a_i) the rows are a_i · (R_target e), the
+    components of the rotation error about world axes (for small errors, the tilt about a_i),
+    or with ``local=True`` a_i · e, about the target frame's own axes.  E.g. a tool flat on a
+    table: ``axes=[[1, 0, 0], [0, 1, 0]]`` constrains the two tilts and leaves the rotation about
+    the normal free.  Rows ``name.rx, .ry, .rz`` (world or local axes) or ``name.r0 ...``.
+
     Args:
         frame: frame name.
         target: 3×3 rotation, roll-pitch-yaw [rad], or quaternion (x, y, z, w).
+        axes: the selected components (default all three, local and world alike).
+        local: select about the target frame's axes instead of the world's.
     """
 
     @lazy_spec
     def Spec():
-        from ..schema import RotationSpec, SpecModel
+        from ..schema import RotationSpec, SpecModel, Vec3
 
         class Spec(SpecModel):
             """Frame orientation vs a target rotation, log3 coordinates [rad]."""
@@ -89,21 +97,33 @@ class FrameOrientation(HolonomicFunction, tag="frame_orientation"):
             name: str
             frame: str
             target: RotationSpec | None = None
+            axes: list[Vec3] | None = None
+            local: bool = False
 
         return Spec
 
     @classmethod
     def from_spec(cls, spec):
-        return cls(spec.frame, spec.target.value() if spec.target else None, spec.name)
+        return cls(spec.frame, spec.target.value() if spec.target else None, spec.name, spec.axes, spec.local)
 
-    def __init__(self, frame: str, target=None, name: str | None = None):
+    def __init__(self, frame: str, target=None, name: str | None = None, axes=None, local: bool = False):
         self.frame = frame
         self.name = name or frame
         self.target = _rotation(target, self.name)
+        self.local = bool(local)
+        self.axes = None
+        if axes is not None:
+            A, suffix = _axes_matrix(axes, self.name)
+            self.axes = A
+            self._suffix = [".r" + s[1:] if s else "" for s in suffix]  # .rx / .r0 ..., or the name alone
+            # the selection of e: world axes a_i · (R_t e), or local ones a_i · e
+            self._S = A if self.local else A @ self.target
 
     @property
     def rows(self) -> list[str]:
-        return [f"{self.name}.rx", f"{self.name}.ry", f"{self.name}.rz"]
+        if self.axes is None:
+            return [f"{self.name}.rx", f"{self.name}.ry", f"{self.name}.rz"]
+        return [self.name + s for s in self._suffix]
 
     def _bind(self, robot):
         self.frame_id = robot.frame_id(self.frame, where=self.name)
@@ -116,12 +136,18 @@ class FrameOrientation(HolonomicFunction, tag="frame_orientation"):
         w = pin.getFrameVelocity(model, data, self.frame_id, LOCAL).angular
         alpha = pin.getFrameAcceleration(model, data, self.frame_id, LOCAL).angular
         drift = Jl @ alpha + jlog3_rate(e, Jl @ w, w)
-        return e, J, drift
+        if self.axes is None:
+            return e, J, drift
+        S = self._S
+        return S @ e, S @ J, S @ drift
 
     def compile(self, frames):
         from ..evaluator import Op
         from ..kernels.rows import KIND_ORIENTATION
 
-        return [Op(KIND_ORIENTATION, 0, 3, frames.slot(self.frame_id), 0, self.target.ravel(), ia=0b111)]
+        if self.axes is None:
+            return [Op(KIND_ORIENTATION, 0, 3, frames.slot(self.frame_id), 0, self.target.ravel(), ia=0b111)]
+        return [Op(KIND_ORIENTATION, 0, self.dim, frames.slot(self.frame_id), 0,
+                   np.concatenate([self.target.ravel(), self._S.ravel()]), ia=0, ib=1)]  # fmt: skip
 
 

@@ -13,16 +13,20 @@ from pathlib import Path as _Path
 
 
 def _drop_stale_cache() -> None:
-    """numba keys a cached kernel on its own file's time stamp, and freezes the module globals
-    it reads (the slot numbers of :mod:`.layout`) into the machine code: a kernel compiled
-    before layout.py changed would be reused with the old slots.  A stamp of layout.py beside
-    the cache removes the cached kernels when it differs (a source checkout being edited; a
-    fresh install has no cache)."""
+    """numba keys a cached kernel on its own file's time stamp only, though it freezes the
+    globals it reads (the slot numbers of :mod:`.layout`) and the kernels it calls in other
+    files into its machine code: a kernel compiled before layout.py or a callee changed would
+    be reused stale.  A stamp of every kernel source beside the cache removes the cached
+    kernels when any of them differs (a source checkout being edited; a fresh install has no
+    cache)."""
     here = _Path(__file__).parent
     cache = here / "__pycache__"
     try:
-        digest = _hashlib.sha256((here / "layout.py").read_bytes()).hexdigest()
-        stamp = cache / "layout.sha256"
+        h = _hashlib.sha256()
+        for src in sorted(here.glob("*.py")):
+            h.update(src.name.encode() + src.read_bytes())
+        digest = h.hexdigest()
+        stamp = cache / "kernels.sha256"
         if stamp.exists() and stamp.read_text() == digest:
             return
         cache.mkdir(exist_ok=True)

@@ -15,6 +15,7 @@ column-major, A[i, j] = At[j, i]; it is overwritten by the factors.
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
 from .lapack import lapack_lu_resolve, lapack_lu_solve, norm1
@@ -219,3 +220,19 @@ def det_sign(LUt, ipiv):
         if ipiv[k] != k + 1:
             s = -s
     return s
+
+
+@njit(cache=True, error_model="numpy")
+def batch_margins(A, rc, sign):
+    """rcond₁ and sign det of each A[k] of a stack (T × n × n), into rc and sign (T,)."""
+    T, n = A.shape[0], A.shape[1]
+    At = np.empty((n, n))
+    b = np.zeros(n)
+    iw = np.zeros(2 * n + 4, np.int32)
+    fw = np.zeros(4 * n + 2)
+    for k in range(T):
+        for i in range(n):
+            for j in range(n):
+                At[j, i] = A[k, i, j]
+        rc[k] = lu_solve(At, b, iw, fw)
+        sign[k] = det_sign(At, iw[4 : 4 + n]) if rc[k] > 0.0 else 0.0

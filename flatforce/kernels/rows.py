@@ -266,6 +266,24 @@ def write_rows(q, v, ops, fpar, P, R, JL, ACC, W, val, J, drift):
             for a in range(3):
                 ed[a] = Jl[a, 0] * wl[0] + Jl[a, 1] * wl[1] + Jl[a, 2] * wl[2]
             jlog3_rate(e, ed, wl, rate)
+            if ops[o, 7] == 1:  # k rows S e, the selection S (k × 3) after R_t's 9 numbers
+                for i in range(k):
+                    row = row0 + i
+                    sv, sd = 0.0, 0.0
+                    m0 = m1 = m2 = 0.0
+                    for a in range(3):
+                        sa = fpar[off + 9 + 3 * i + a]
+                        sv += sa * e[a]
+                        sd += sa * (Jl[a, 0] * al[0] + Jl[a, 1] * al[1] + Jl[a, 2] * al[2] + rate[a])
+                        for c in range(3):
+                            m0 += sa * Jl[a, c] * R[fa, 0, c]
+                            m1 += sa * Jl[a, c] * R[fa, 1, c]
+                            m2 += sa * Jl[a, c] * R[fa, 2, c]
+                    val[row] = sv
+                    drift[row] = sd
+                    for c in range(nv):
+                        J[row, c] = m0 * JL[fa, 3, c] + m1 * JL[fa, 4, c] + m2 * JL[fa, 5, c]
+                continue
             mask = ops[o, 6]
             row = row0
             for a in range(3):
