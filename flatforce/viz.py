@@ -139,6 +139,8 @@ class Scene:
         as each function's :meth:`~flatforce.HolonomicFunction.sketch` describes them."""
         g = self.mc.geometry
         pin.framesForwardKinematics(self.model, self.data, q)
+        pts = np.array([f.translation for f in self.data.oMf])
+        patch = float(np.clip(0.6 * np.ptp(pts, axis=0).max(), 0.3, 1.5))  # [m], scaled to the robot
         row, drawn = 0, 0
         for f in self.system.constraints:
             sk = f.sketch()
@@ -151,10 +153,10 @@ class Scene:
                 else:
                     T = np.eye(4)
                     T[:3, :3], T[:3, 3] = _rotation_y_to(sk.direction), p
-                    if sk.shape == "plane":  # the plane a·x = c through the contact point
-                        obj = g.Box([2.5, 0.004, 2.5]), g.MeshPhongMaterial(color=SURFACE_COLOR, opacity=0.45, transparent=True)
-                    else:  # a line along its direction
-                        obj = g.Cylinder(2.5, 0.006), g.MeshPhongMaterial(color=SURFACE_COLOR)
+                    if sk.shape == "plane":  # a finite translucent patch of the plane a·x = c at the contact
+                        obj = g.Box([patch, 0.004, patch]), g.MeshPhongMaterial(color=SURFACE_COLOR, opacity=0.3, transparent=True)
+                    else:  # a segment of the line, centred at the contact
+                        obj = g.Cylinder(patch, 0.006), g.MeshPhongMaterial(color=SURFACE_COLOR, opacity=0.6, transparent=True)
                     self.viewer[path].set_object(*obj)
                     self.viewer[path].set_transform(T)
                 contact = f.name if f.contact is not None else None
