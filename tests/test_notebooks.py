@@ -40,8 +40,23 @@ def _robustness(ns):
     assert abs(r.tau_applied[:, 0]).max() <= 5.0 + 1e-12
 
 
-CHECKS = {"paper_example.ipynb": _paper, "04_robustness.ipynb": _robustness}
+CHECKS = {"01_paper_two_link.ipynb": _paper, "03_closed_chains_and_legs.ipynb": lambda ns: _legs(ns),
+          "04_robustness.ipynb": _robustness}
 
 
 def test_there_are_notebooks():
     assert NOTEBOOKS and all(os.path.getsize(p) > 1000 for p in NOTEBOOKS)
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_no_outputs_are_stored(path):
+    """Notebooks are kept without outputs (clear them before committing)."""
+    for i, cell in enumerate(json.loads(Path(path).read_text())["cells"]):
+        if cell["cell_type"] == "code":
+            assert not cell.get("outputs") and cell.get("execution_count") is None, f"{path.name} cell {i} has outputs"
+
+
+def _legs(ns):
+    assert ns["res_fb"].completed and abs(ns["res_fb"].phi).max() < 1e-9
+    assert ns["runs"]["hand-picked"].completed and ns["runs"]["forces: auto"].completed
+    assert ns["talos"].completed
