@@ -40,7 +40,7 @@ def _robustness(ns):
     assert abs(r.tau_applied[:, 0]).max() <= 5.0 + 1e-12
 
 
-CHECKS = {"01_paper_two_link.ipynb": _paper, "03_closed_chains_and_legs.ipynb": lambda ns: _legs(ns),
+CHECKS = {"01_paper_two_link.ipynb": _paper, "02_manipulators.ipynb": lambda ns: _manipulators(ns), "03_closed_chains_and_legs.ipynb": lambda ns: _legs(ns),
           "04_robustness.ipynb": _robustness}
 
 
@@ -54,6 +54,11 @@ def test_no_outputs_are_stored(path):
     for i, cell in enumerate(json.loads(Path(path).read_text())["cells"]):
         if cell["cell_type"] == "code":
             assert not cell.get("outputs") and cell.get("execution_count") is None, f"{path.name} cell {i} has outputs"
+
+
+def _manipulators(ns):
+    assert ns["res"].completed and ns["res_p"].completed and ns["res_w"].completed
+    assert abs(ns["res_w"].lambda_hat - ns["res_w"].lambda_hat_ref).max() < 1e-6
 
 
 def _legs(ns):
