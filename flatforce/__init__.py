@@ -42,6 +42,7 @@ from .functions import (
     HolonomicFunction,
     JointCoordinate,
 )
+from .flatsys import FlatTrajectory, to_flatsys, trajectory_reference
 from .gains import Gains
 from .perturbation import PerturbedPlant, PlantEffects, perturbed_plant
 from .planning import Plan, initial_state, plan, project_state, solve_configuration
@@ -77,6 +78,7 @@ def __getattr__(name):
 
 __all__ = [
     "ActuatorChoice", "Contact", "ForceDistribution", "advise_actuators", "distribute_forces",
+    "FlatTrajectory", "to_flatsys", "trajectory_reference",
     "ForceFeedback", "PerturbedPlant", "PlantEffects", "SweepResult", "perturbed_plant", "sweep",
     "Actuation", "ChartSingularError", "ChartState", "ConfigError", "ConstrainedSystem",
     "Constant", "ConstraintViolationError", "ControlOutput", "DimensionError", "Expression",
