@@ -41,7 +41,12 @@ def _robustness(ns):
 
 
 CHECKS = {"01_paper_two_link.ipynb": _paper, "02_manipulators.ipynb": lambda ns: _manipulators(ns), "03_closed_chains_and_legs.ipynb": lambda ns: _legs(ns),
-          "04_robustness.ipynb": _robustness}
+          "04_robustness.ipynb": _robustness, "05_library_use.ipynb": lambda ns: _library(ns)}
+
+
+def _library(ns):
+    assert abs(ns["log"][-1000:, 1]).max() < 1e-3  # the hand-written loop tracks
+    assert ns["res"].completed and ns["c_us"] > 0  # the cost is measured and shown, never asserted
 
 
 def test_there_are_notebooks():
