@@ -29,6 +29,40 @@ def _lines(ax, t, arr, names, style="-", prefix=""):
         ax.text(0.99, 0.02, f"(+{len(names) - _MAX_LINES} more rows)", transform=ax.transAxes, ha="right", fontsize=7)
 
 
+_STYLE = {"x": "-", "y": "--", "z": ":", "rx": "-", "ry": "--", "rz": ":"}
+
+
+def _is_torque(row: str) -> bool:
+    """A log3 row (``name.rx`` …, ``name.r0`` …): its force is a torque [N·m]."""
+    suffix = row.rsplit(".", 1)[-1] if "." in row else ""
+    return len(suffix) == 2 and suffix[0] == "r" and (suffix[1] in "xyz" or suffix[1].isdigit())
+
+
+def _force_panel(ax, t, lam, lam_ref, rows, tracked):
+    """Constraint forces grouped per function (one colour each, a line style per component),
+    forces [N] on the left axis and torques [N·m] on a right one; every tracked reference is a
+    wide translucent band of its row's colour, each in the legend."""
+    groups = list(dict.fromkeys(r.rsplit(".", 1)[0] if "." in r else r for r in rows))
+    torque_rows = [r for r in rows if _is_torque(r)]
+    axT = ax.twinx() if torque_rows and len(torque_rows) < len(rows) else None
+    handles = []
+    for i, row in enumerate(rows[: 4 * _MAX_LINES]):
+        g = row.rsplit(".", 1)[0] if "." in row else row
+        color = f"C{groups.index(g) % 10}"
+        style = _STYLE.get(row.rsplit(".", 1)[-1], "-")
+        a = axT if (axT is not None and row in torque_rows) else ax
+        handles += a.plot(t, lam[:, i], style, color=color, lw=1.2, label=row + (" [N m]" if row in torque_rows else ""))
+        if row in tracked:
+            j = tracked.index(row)
+            handles += a.plot(t, lam_ref[:, j], "-", color=color, lw=4.0, alpha=0.25, label=f"ref {row}")
+    ax.set_ylabel("force [N]" if len(torque_rows) < len(rows) else "torque [N m]")
+    if axT is not None:
+        axT.set_ylabel("torque [N m]")
+    ax.set_title("constraint forces" + (" (bands: tracked references)" if tracked else " (follow the motion)"))
+    ax.set_xlabel("time [s]")
+    ax.legend(handles=handles, fontsize=6, loc="upper right", ncol=2 if len(handles) > 8 else 1)
+
+
 def figure_result(result, title: str = ""):
     """A 2 × 2 matplotlib Figure of a :class:`~flatforce.SimulationResult`."""
     plt = _mpl()
@@ -61,15 +95,7 @@ def figure_result(result, title: str = ""):
     ax.set_xlabel("time [s]")
     ax.legend(fontsize=7, loc="upper right")
 
-    ax = axes[1, 1]
-    _lines(ax, t, result.lam, nm["constraints"])
-    tracked = nm.get("tracked", [])
-    for j, n in enumerate(tracked[:_MAX_LINES]):
-        ax.plot(t, result.lambda_hat_ref[:, j], "k--", lw=0.9, label=f"ref {n}" if j < 3 else None)
-    ax.set_title("contact forces" + (" (dashed: tracked reference)" if tracked else " (follow the motion)"))
-    ax.set_ylabel("lambda [N]")
-    ax.set_xlabel("time [s]")
-    ax.legend(fontsize=7, loc="upper right")
+    _force_panel(axes[1, 1], t, result.lam, result.lambda_hat_ref, nm["constraints"], nm.get("tracked", []))
     for a in axes.ravel():
         a.grid(alpha=0.3)
     stop = "" if result.stop_reason == "completed" else f"  [stopped: {result.stop_reason}]"
