@@ -342,7 +342,7 @@ def _camera(viewer, system, q):
     T[:3, 3] = center
     viewer["/Cameras/default"].set_transform(T)
     # the camera position is in meshcat's y-up frame: (x, z_world, -y_world)
-    viewer["/Cameras/default/rotated/<object>"].set_property("position", [0.6 * extent, 0.5 * extent, 2.2 * extent])
+    viewer["/Cameras/default/rotated/<object>"].set_property("position", [0.45 * extent, 0.4 * extent, 1.6 * extent])
 
 
 def _legend_html(scene: Scene, tracked, force_scale, name) -> str:
