@@ -70,3 +70,17 @@ def _legs(ns):
     assert ns["res_fb"].completed and abs(ns["res_fb"].phi).max() < 1e-9
     assert ns["runs"]["hand-picked"].completed and ns["runs"]["forces: auto"].completed
     assert ns["talos"].completed
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_notebook_runs_in_a_fresh_kernel(path, tmp_path):
+    """The notebook as Jupyter runs it: nbclient in a fresh kernel, top to bottom, from its own
+    folder (outputs are not written back)."""
+    nbclient = pytest.importorskip("nbclient")
+    nbformat = pytest.importorskip("nbformat")
+    nb = nbformat.read(path, as_version=4)
+    client = nbclient.NotebookClient(nb, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}})
+    client.execute()
+    errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.get("output_type") == "error"]
+    assert not errors
