@@ -79,7 +79,8 @@ def figure_result(result, title: str = ""):
     ax.set_title("reference position and tracking error")
     h1, l1 = ax.get_legend_handles_labels()
     h2, l2 = ax2.get_legend_handles_labels()
-    ax.legend(h1 + h2, l1 + l2, fontsize=7, loc="upper right")
+    k = min(len(h1), 6)  # at most 6 rows named: their reference and their error
+    ax.legend(h1[:k] + h2[:k], l1[:k] + l2[:k], fontsize=7, loc="upper right", ncol=2 if k > 3 else 1)
 
     ax = axes[0, 1]
     scalar = [i for i, n in enumerate(nm["q"]) if not n.startswith("root_joint.")]
@@ -121,9 +122,9 @@ def figure_plan(p, title: str = "", effort_limits: np.ndarray | None = None, con
                 axes[1].axhline(lim, color=f"C{k}", ls=":", lw=0.8)
                 axes[1].axhline(-lim, color=f"C{k}", ls=":", lw=0.8)
     axes[1].set_ylabel("tau [N m]")
-    _lines(axes[2], p.t, p.lam, nm["constraints"])
+    _force_panel(axes[2], p.t, p.lam, p.lambda_hat_ref, nm["constraints"], nm.get("tracked", []))
     axes[2].axhline(0.0, color="k", lw=0.6)
-    axes[2].set_ylabel("lambda [N]")
+    axes[2].set_xlabel("")
     if contacts:
         for k, m in enumerate(contacts[:_MAX_LINES]):
             force = [v for c, v in m.margins.items() if c in ("normal", "friction")]
@@ -131,9 +132,10 @@ def figure_plan(p, title: str = "", effort_limits: np.ndarray | None = None, con
         axes[3].axhline(0.0, color="r", lw=0.8)
         axes[3].set_ylabel("contact margin [N]")
     axes[-1].set_xlabel("time [s]")
-    for a in axes:
+    for i, a in enumerate(axes):
         a.grid(alpha=0.3)
-        a.legend(fontsize=7, loc="upper right")
+        if i != 2:  # the force panel has its own legend (forces and torques, two axes)
+            a.legend(fontsize=7, loc="upper right")
     fig.suptitle(title + ("" if p.complete else "  [plan incomplete]"))
     fig.tight_layout()
     return fig
