@@ -401,8 +401,12 @@ def set_path(data: dict, dotted: str, value_text: str) -> None:
     except yaml.YAMLError as exc:
         raise ConfigError(f"--set {dotted}: value {value_text!r} is not valid YAML: {exc}") from None
     parts: list = []
-    for token in re.findall(r"[^.\[\]]+|\[\d+\]", dotted):
-        parts.append(int(token[1:-1]) if token.startswith("[") else token)
+    # key.path, [index], or ["a key with dots"] / ['...'] (force rows such as HR_FOOT.z)
+    for token in re.findall(r"\[\"[^\"]*\"\]|\['[^']*'\]|\[\d+\]|[^.\[\]]+", dotted):
+        if token.startswith("[\"") or token.startswith("['"):
+            parts.append(token[2:-2])
+        else:
+            parts.append(int(token[1:-1]) if token.startswith("[") else token)
     if not parts:
         raise ConfigError(f"--set: empty key path in {dotted!r}")
     node = data

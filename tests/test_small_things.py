@@ -61,3 +61,16 @@ def test_summary_when_the_run_ends_before_the_transient(tmp_path, capsys):
     assert "no samples after the transient" in captured.out
     assert json.loads((tmp_path / "paper_full.json").read_text())["summary"]["max_abs_e_after_transient"] is None
     assert "step/s" not in captured.err and "it/s" not in captured.err  # no progress bar off a terminal
+
+
+def test_set_reaches_keys_with_dots(capsys):
+    """--set 'reference.forces["HR_FOOT.z"]=-3' (a row name with a dot): the issue's pulling
+    foot from the command line; check fails on it."""
+    from flatforce.config import set_path
+
+    data = {"reference": {"forces": {"HR_FOOT.z": 6.13}}}
+    set_path(data, 'reference.forces["HR_FOOT.z"]', "-3")
+    set_path(data, "reference.forces['a.b']", "1")
+    assert data["reference"]["forces"] == {"HR_FOOT.z": -3, "a.b": 1}
+    assert main(["check", str(CONFIGS / "solo12_stand.yaml"), "--set", 'reference.forces["HR_FOOT.z"]=-3']) == 1
+    assert "HR_FOOT: normal force -3 N < 0 from t = 0 s (unilateral)" in capsys.readouterr().out
