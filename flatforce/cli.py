@@ -179,17 +179,6 @@ def _print_feasibility(job, p) -> bool:
     return ok
 
 
-def _actuator_limits(job) -> np.ndarray:
-    eff = job.system.robot.effort_limits()
-    P = job.system.actuation.P
-    lims = []
-    for k in range(P.shape[1]):
-        col = P[:, k]
-        nz = np.flatnonzero(col)
-        lims.append(eff[nz[0]] if nz.size == 1 and col[nz[0]] == 1.0 else np.inf)
-    return np.array(lims)
-
-
 def cmd_plan(args) -> int:
     from .job import Job
     from .results import atomic_write_text, plan_columns, save_figure, table_csv
@@ -209,7 +198,7 @@ def cmd_plan(args) -> int:
         cols.append(values)
     csv = atomic_write_text(out / f"{job.name}_plan.csv", table_csv(header, cols))
     print(f"flatforce plan {job.name}: {len(p.t)} samples" + ("" if p.complete else f"; stopped: {p.message}"))
-    lims = _actuator_limits(job)
+    lims = job.system.actuator_limits()
     flags = 0
     for k, name in enumerate(p.names["actuators"]):
         peak = np.abs(p.tau_bar[:, k]).max(initial=0.0)

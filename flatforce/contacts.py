@@ -226,14 +226,7 @@ class ContactModel:
 
 
 def effort_margins(system, tau_bar: np.ndarray) -> dict[str, np.ndarray]:
-    """limit − |τ̄_k| [N·m or N] per actuator (T,), against the URDF effort limits (an
-    actuator that is not a single joint has no limit: +inf)."""
-    eff = system.robot.effort_limits()
-    P = system.actuation.P
-    out = {}
-    for k, name in enumerate(system.actuation.names):
-        col = P[:, k]
-        nz = np.flatnonzero(col)
-        lim = eff[nz[0]] / abs(col[nz[0]]) if nz.size == 1 else np.inf
-        out[name] = lim - np.abs(tau_bar[:, k])
-    return out
+    """limit − |τ̄_k| [N·m or N] per actuator (T,), against the URDF effort limits
+    (:meth:`~flatforce.ConstrainedSystem.actuator_limits`)."""
+    lim = system.actuator_limits()
+    return {name: lim[k] - np.abs(tau_bar[:, k]) for k, name in enumerate(system.actuation.names)}

@@ -30,6 +30,7 @@ import pinocchio as pin
 from scipy.optimize import linprog
 
 from .errors import InfeasibleError, ReferenceSpecError
+from .controller import fixed_split
 from .planning import plan
 from .reference import Reference, Spline
 
@@ -142,14 +143,14 @@ def distribute_forces(system, reference: Reference, times, q_guess=None, branch=
     times = np.asarray(times, dtype=float)
     if split is None:
         q0 = plan(system, Reference(reference.outputs, {}), times[:1], q_guess=q_guess, branch=branch,
-                  split=_any_split(system), min_margin=0.0).q[0]  # fmt: skip
+                  split=fixed_split(system), min_margin=0.0).q[0]  # fmt: skip
         split = system.structure(q0).split
     hat_rows = split.hat_names
     zero = Reference(reference.outputs, {row: 0.0 for row in hat_rows})
     p = plan(system, zero, times, q_guess=q_guess, branch=branch, split=split, min_margin=0.0)
     if not p.complete:
         raise InfeasibleError(f"forces: auto: the motion cannot be planned: {p.message}")
-    eff = _effort_limits(system)
+    eff = system.actuator_limits()
     data = system.model.createData()
     T = p.t.size
     lam_hat, margin, binding = np.zeros((T, len(hat_rows))), np.zeros(T), []
@@ -186,7 +187,7 @@ class LinearProgram:
         n, l = system.n, system.l
         nb, nh = n - l, len(split.rhat)
         data = system.model.createData() if data is None else data
-        eff = _effort_limits(system) if eff is None else eff
+        eff = system.actuator_limits() if eff is None else eff
         st = system.kinematics(q)
         b = pin.rnea(system.model, data, q, v, a)
         A = np.hstack([st.J_phi.T @ split.Rbar, system.actuation.P])
@@ -238,21 +239,3 @@ class LinearProgram:
         soft = [i for i, nm in enumerate(self.names) if nm is not None]
         binding = self.names[min(soft, key=lambda i: slack[i])] if soft else None
         return res.x[:nh], float(res.x[nh]), binding
-
-
-def _any_split(system):
-    """A split only for planning the motion (which does not depend on it)."""
-    from .controller import fixed_split
-
-    return fixed_split(system)
-
-
-def _effort_limits(system) -> np.ndarray:
-    eff = system.robot.effort_limits()
-    P = system.actuation.P
-    out = np.full(P.shape[1], np.inf)
-    for k in range(P.shape[1]):
-        nz = np.flatnonzero(P[:, k])
-        if nz.size == 1:
-            out[k] = eff[nz[0]] / abs(P[nz[0], k])
-    return out

@@ -156,11 +156,7 @@ class EffectsRuntime:
         self.P = system.actuation.P
         lim = np.full(self.P.shape[1], np.inf)
         if effects.saturation == "urdf":
-            eff = robot.effort_limits()
-            for k in range(self.P.shape[1]):
-                nz = np.flatnonzero(self.P[:, k])
-                if nz.size == 1:
-                    lim[k] = eff[nz[0]] / abs(self.P[nz[0], k])
+            lim = system.actuator_limits()
         elif isinstance(effects.saturation, Mapping):
             names = system.actuation.names
             for a, val in effects.saturation.items():

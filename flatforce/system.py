@@ -182,6 +182,19 @@ class ConstrainedSystem:
             if v.shape != (self.n,) or not np.all(np.isfinite(v)):
                 raise DimensionError(f"v must be {self.n} finite numbers, got shape {v.shape}")
 
+    def actuator_limits(self) -> np.ndarray:
+        """|τ̄_k| ≤ limit_k [N·m or N] per actuator from the URDF effort limits: an actuator that
+        drives one coordinate j (column P[:, k] = p e_j) gets effort_j / |p|; any other has none
+        (+inf)."""
+        eff = self.robot.effort_limits()
+        P = self.actuation.P
+        out = np.full(P.shape[1], np.inf)
+        for k in range(P.shape[1]):
+            nz = np.flatnonzero(P[:, k])
+            if nz.size == 1:
+                out[k] = eff[nz[0]] / abs(P[nz[0], k])
+        return out
+
     @property
     def contacts(self):
         """The declared contacts (:class:`~flatforce.contacts.ContactModel`; false when none)."""
