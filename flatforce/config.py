@@ -344,10 +344,6 @@ class Config:
             return system
         from .perturbation import perturbed_plant
 
-        for name in p.constraint_offsets:
-            f = next((g for g in system.constraints if g.name == name), None)
-            if f is not None:
-                _offset(f, p.constraint_offsets[name])  # the error names the key
         try:
             return perturbed_plant(
                 system, mass_scale=p.mass_scale, com_offset=p.com_offset, constraint_offsets=p.constraint_offsets,
@@ -383,15 +379,6 @@ class Config:
             return self.spec.gains.build()
         except FlatforceError as exc:
             raise ConfigError(f"gains: {exc}") from None
-
-
-def _offset(func, delta: float):
-    """A copy of a constraint whose rows are moved by delta [m or rad] (plant model error):
-    f_plant = f − delta, as the function's kind defines it (:meth:`HolonomicFunction.offset`)."""
-    try:
-        return func.offset(delta)
-    except FlatforceError as exc:
-        raise ConfigError(f"plant.constraint_offsets.{func.name}: {exc}") from None
 
 
 def set_path(data: dict, dotted: str, value_text: str) -> None:

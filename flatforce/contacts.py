@@ -135,15 +135,17 @@ class ContactMargins:
         out["first_violation"] = None if v is None else v[0]
         return out
 
-    def message(self) -> str | None:
+    def message(self, when: bool = True) -> str | None:
         """One line for the first violated condition, e.g. ``HR_FOOT: normal force -3.0 N < 0
-        from t = 0 s (unilateral)``; None when every condition holds."""
+        from t = 0 s (unilateral)`` (without the time for ``when=False``); None when every
+        condition holds."""
         v = self.first_violation()
         if v is None:
             return None
         cond, t0, worst = v
         what, unit, kind = CONDITIONS[cond]
-        return f"{self.name}: {what} {worst:.4g} {unit} < 0 from t = {t0:.4g} s ({kind})"
+        since = f" from t = {t0:.4g} s" if when else ""
+        return f"{self.name}: {what} {worst:.4g} {unit} < 0{since} ({kind})"
 
 
 class ContactModel:
@@ -191,9 +193,9 @@ class ContactModel:
                 return f"{name}: friction margin {value:.4g} N < 0 (friction cone)"
         for f, row, c in self._soles:
             m = self.margins([0.0], q[None, :], lam[None, :], only=[(f, row, c)])[0]
-            msg = m.message()
+            msg = m.message(when=False)
             if msg is not None:
-                return msg.split(" from t = ")[0] + " (" + msg.rsplit("(", 1)[1]
+                return msg
         return None
 
     @property

@@ -78,22 +78,14 @@ def _contact_rows(contacts, q, pyramid):
     """Linear forms of λ (r,) whose values must be ≥ s (margins) or ≥ 0 (hard): lists of
     (row vector, name, soft)."""
     out = []
-    data = contacts.data
+    r = contacts.system.r
     for f, row, c in contacts.items:
-        r = contacts.system.r
-        if c.sole is None:
-            A = np.zeros((3, r))
-            A[:, row : row + f.dim] = f.axes.T  # f = A λ (world)
-            n = np.asarray(c.normal)
-        else:  # local force F_l = Rᵀ λ_xyz, torque T_l = Jlog3ᵀ λ_rot
-            pin.framesForwardKinematics(contacts.model, data, q)
-            fid, target = f._orientation.frame_id, f._orientation.target
-            R = data.oMf[fid].rotation
-            A = np.zeros((3, r))
-            A[:, row : row + 3] = R.T
-            Tq = np.zeros((3, r))
-            Tq[:, row + 3 : row + 6] = pin.Jlog3(target.T @ R).T
-            n = np.array([0.0, 0.0, 1.0])
+        _, Fc, Tc, n = f.contact_map(q, contacts.model, contacts.data)
+        A = np.zeros((3, r))  # the force in the normal's frame, A λ
+        A[:, row : row + f.dim] = Fc
+        if Tc is not None:
+            Tq = np.zeros((3, r))  # the torque in the sole frame, Tq λ
+            Tq[:, row : row + f.dim] = Tc
         fn = n @ A
         out.append((fn, f.name, True))
         if c.friction is not None:

@@ -117,12 +117,18 @@ def perturbed_plant(
     for f in system.constraints:
         g = f
         if constraint_offsets and f.name in constraint_offsets:
-            g = g.offset(constraint_offsets[f.name])
+            try:
+                g = g.offset(constraint_offsets[f.name])
+            except FlatforceError as exc:
+                raise type(exc)(f"constraint_offsets.{f.name}: {exc}") from None
         if constraint_tilt and f.name in constraint_tilt:
             rv = np.asarray(constraint_tilt[f.name], dtype=float)
             if rv.shape != (3,) or not np.all(np.isfinite(rv)):
                 raise DimensionError(f"constraint_tilt.{f.name}: a rotation vector of 3 numbers [rad]")
-            g = g.tilt(pin.exp3(rv))
+            try:
+                g = g.tilt(pin.exp3(rv))
+            except FlatforceError as exc:
+                raise type(exc)(f"constraint_tilt.{f.name}: {exc}") from None
         cons.append(g)
     plant_system = system.with_robot(plant_robot, constraints=cons)
     effects = PlantEffects(dict(friction or {}), float(friction_smoothing), saturation, dict(noise or {}), int(seed), int(delay))

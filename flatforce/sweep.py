@@ -121,7 +121,6 @@ def _run_id(params: dict, seed: int, base: Sequence[str]) -> str:
 def run_one(config_path: str, params: dict, seed: int, base_overrides: Sequence[str], out_dir: str, run_id: str) -> dict:
     """One run of the sweep (module level, so a process pool or a Dask worker can call it):
     the row of the table; never raises."""
-    from .contacts import CONDITIONS  # noqa: F401 (import the package in the worker)
     from .job import Job
     from .results import save_json
 

@@ -283,21 +283,21 @@ def test_plant_constraint_offset_moves_the_real_line(tmp_path, capsys):
     z_tip = -(np.cos(c["q_joint1"]) + np.cos(c["q_joint1"] + c["q_joint2"]))
     assert np.abs(c["phi_line"]).max() < 1e-9  # recorded φ is the plant's
     assert np.abs(z_tip + 1.21).max() < 1e-9
-    from flatforce import ConfigError
-    from flatforce.config import _offset
     import flatforce as ff
 
-    with pytest.raises(ConfigError, match=r"constraint_offsets.R: a FrameOrientation has no additive target.*frame_position"):
-        _offset(ff.FrameOrientation("tip", name="R"), 0.01)
+    paper = ff.Robot.from_urdf(ROOT / "robots" / "two_link_arm.urdf")
+    tilt = ff.ConstrainedSystem(paper, [ff.FrameOrientation("tip", axes=[[0, 1, 0]], name="R")],
+                                [ff.FramePosition("tip", axes=[[1, 0, 0]], name="x")])  # fmt: skip
+    with pytest.raises(ff.FlatforceError, match=r"constraint_offsets.R: a FrameOrientation has no additive target.*frame_position"):
+        ff.perturbed_plant(tilt, constraint_offsets={"R": 0.01})
     original = ff.FramePosition("tip", axes=[[0, 0, -1]], target=1.2, name="line")
-    moved = _offset(original, 0.01)
+    moved = original.offset(0.01)
     assert moved.target.tolist() == [1.21] and original.target.tolist() == [1.2]  # a copy
     # every kind that can be offset moves its value by -delta at the same q
-    paper = ff.Robot.from_urdf(ROOT / "robots" / "two_link_arm.urdf")
     q = np.array([0.3, -0.7])
     for f in (ff.JointCoordinate("joint1", 0.2), ff.FramesCoincide("tip", "universe", target=[0.1, 0, 0.2]),
               ff.ExpressionFunction("cos(joint1) - L", {"L": 0.5}, name="c"), original):
-        before, after = (g.bind(paper) for g in (f, _offset(f, 0.01)))
+        before, after = (g.bind(paper) for g in (f, f.offset(0.01)))
         data = paper.model.createData()
         ff.functions.kinematics_pass(paper.model, data, q, np.zeros(2))
         np.testing.assert_allclose(after.evaluate(paper.model, data, q, np.zeros(2))[0],

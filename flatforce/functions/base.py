@@ -162,11 +162,23 @@ class HolonomicFunction(Kind):
             "rows (a point) or a frame_placement (a sole))"
         )
 
+    def contact_map(self, q, model, data):
+        """The contact's wrench as linear maps of its rows' λ at one configuration q:
+        (F_world, F_c, T_c, n_c) with the world force F_world λ, the force F_c λ and torque
+        T_c λ (None for a point) in the frame the contact's normal n_c is given in (the world
+        for a point, the sole frame for a sole); each map is 3 × dim.  The force
+        distribution's LP is built on these maps."""
+        raise NotImplementedError
+
     def contact_wrench(self, lam, q, model, data):
         """The contact's force from its rows' λ (T × dim) at the configurations q (T × nq):
         (world force (T × 3), and for a sole the force and torque in the sole frame (T × 3
-        each), else None, None)."""
-        raise NotImplementedError
+        each), else None, None), by :meth:`contact_map` at each sample."""
+        force, fl, tl = (np.zeros((lam.shape[0], 3)) for _ in range(3))
+        for k in range(lam.shape[0]):
+            Fw, Fc, Tc, _ = self.contact_map(q[k], model, data)
+            force[k], fl[k], tl[k] = Fw @ lam[k], Fc @ lam[k], Tc @ lam[k]
+        return force, fl, tl
 
     def sketch(self) -> Sketch | None:
         """What the viewer draws for this function as a constraint (None: nothing)."""

@@ -92,15 +92,14 @@ class FramePlacement(HolonomicFunction, tag="frame_placement"):
         if self.contact.normal is not None:
             raise DimensionError(f"{self.name}: a sole contact's normal is its frame's z axis; leave 'normal' out")
 
-    def contact_wrench(self, lam, q, model, data):
-        """World force (rows x, y, z), and the force and torque in the sole frame: the log3
-        rows' force is the torque Jlog3(R_targetᵀ R)ᵀ λ_rot in the frame's own axes."""
-        force = lam[:, :3]
-        fl, tl = np.zeros_like(force), np.zeros_like(force)
-        fid, target = self._orientation.frame_id, self._orientation.target
-        for k in range(lam.shape[0]):
-            pin.framesForwardKinematics(model, data, q[k])
-            R = data.oMf[fid].rotation
-            fl[k] = R.T @ force[k]
-            tl[k] = pin.Jlog3(target.T @ R).T @ lam[k, 3:]
-        return force, fl, tl
+    def contact_map(self, q, model, data):
+        """World force: rows x, y, z.  In the sole frame: force Rᵀ λ_xyz and, the log3 rows'
+        force being a torque in the frame's own axes, torque Jlog3(R_targetᵀ R)ᵀ λ_rot; the
+        normal is the sole's z axis."""
+        pin.framesForwardKinematics(model, data, q)
+        R = data.oMf[self._orientation.frame_id].rotation
+        Fw, Fc, Tc = np.zeros((3, 6)), np.zeros((3, 6)), np.zeros((3, 6))
+        Fw[:, :3] = np.eye(3)
+        Fc[:, :3] = R.T
+        Tc[:, 3:] = pin.Jlog3(self._orientation.target.T @ R).T
+        return Fw, Fc, Tc, np.array([0.0, 0.0, 1.0])

@@ -102,6 +102,10 @@ class FramePosition(AxisRows, tag="frame_position"):
         elif self.dim != 3:
             raise DimensionError(f"{self.name}: a contact needs 3 axes (a point) or 1 along the normal (sliding), got {self.dim}")
 
+    def contact_map(self, q, model, data):
+        """f = Σ λᵢ aᵢ = Aᵀ λ in the world, the normal's frame; no torque (a point)."""
+        return self.axes.T, self.axes.T, None, np.asarray(self.contact.normal, dtype=float)
+
     def contact_wrench(self, lam, q, model, data):
-        """f = Σ λᵢ aᵢ in the world; no torque (a point)."""
+        """f = Σ λᵢ aᵢ in the world for every sample at once (the map does not depend on q)."""
         return lam @ self.axes, None, None
