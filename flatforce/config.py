@@ -148,28 +148,32 @@ class SimulationSpec(SpecModel):
         return self
 
 
+NonNegative = Annotated[float, Field(ge=0)]
+Positive = Annotated[float, Field(gt=0)]
+
+
 class FrictionSpec(SpecModel):
-    viscous: Annotated[float, Field(ge=0)] = 0.0
-    coulomb: Annotated[float, Field(ge=0)] = 0.0
+    viscous: NonNegative = 0.0
+    coulomb: NonNegative = 0.0
 
 
 class NoiseSpec(SpecModel):
-    q: Annotated[float, Field(ge=0)] = 0.0
-    v: Annotated[float, Field(ge=0)] = 0.0
-    force: Annotated[float, Field(ge=0)] = 0.0
+    q: NonNegative = 0.0
+    v: NonNegative = 0.0
+    force: NonNegative = 0.0
 
 
 class PlantSpec(SpecModel):
     """Model errors and running effects of the simulated plant (the controller keeps the
     nominal model): flatforce.perturbation."""
 
-    mass_scale: Annotated[float, Field(gt=0)] | dict[str, Annotated[float, Field(gt=0)]] = 1.0
+    mass_scale: Positive | dict[str, Positive] = 1.0
     com_offset: dict[str, Vec3] = {}
     constraint_offsets: dict[str, float] = {}
     constraint_tilt: dict[str, Vec3] = {}
     friction: dict[str, FrictionSpec] = {}
-    friction_smoothing: Annotated[float, Field(gt=0)] = 1e-3
-    saturation: Literal["urdf"] | dict[str, Annotated[float, Field(gt=0)]] | None = None
+    friction_smoothing: Positive = 1e-3
+    saturation: Literal["urdf"] | dict[str, Positive] | None = None
     noise: NoiseSpec = NoiseSpec()
     seed: int = 0
     delay: Annotated[int, Field(ge=0)] = 0
@@ -178,9 +182,9 @@ class PlantSpec(SpecModel):
 class ForceFeedbackSpec(SpecModel):
     """λ̂_cmd = λ̂_ref + kp e + ki ∫ e dt on the tracked rows (a force sensor in the loop)."""
 
-    kp: Annotated[float, Field(ge=0)] = 0.0
-    ki: Annotated[float, Field(ge=0)] = 0.0
-    i_max: Annotated[float, Field(gt=0)] = 1e3
+    kp: NonNegative = 0.0
+    ki: NonNegative = 0.0
+    i_max: Positive = 1e3
 
 
 class OutputSpec(SpecModel):

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .controller import FlatController
+from .controller import FlatController, fixed_split
 from .errors import DimensionError, FlatforceError, InfeasibleError
 from .gains import Gains
 from .plant import Plant
@@ -48,12 +48,13 @@ def to_flatsys(system, split=None, q_guess=None, name: str | None = None):
     n, r = system.n, system.r
     m = n - r
     q_guess = robot.q_reference.copy() if q_guess is None else np.asarray(q_guess, dtype=float)
-    zero = Reference({row: 0.0 for row in system.output_rows}, {})
-    split = split if split is not None else FlatController(system, Reference(zero.outputs, _zero_forces(system, q_guess)),
-                                                            Gains.critical(1.0), q_split=q_guess).split  # fmt: skip
+    if split is None:  # as FlatController chooses it: fixed by the system, else at q_guess
+        split = fixed_split(system) or system.structure(q_guess).split
+        if split is None:
+            raise FlatforceError(f"to_flatsys: no force split at q_guess = {np.round(q_guess, 4).tolist()} (non-orthogonal)")
     rhat = list(split.rhat)
-    forces = {system.constraint_rows[i]: 0.0 for i in rhat}
-    ctrl = FlatController(system, Reference(zero.outputs, forces), Gains.critical(1.0), split=split, min_margin=0.0)
+    zero = Reference({row: 0.0 for row in system.output_rows}, {system.constraint_rows[i]: 0.0 for i in rhat})
+    ctrl = FlatController(system, zero, Gains.critical(1.0), split=split, min_margin=0.0)
     plant = Plant(system, baumgarte=0.0)
     P = system.actuation.P
     last = {"q": q_guess.copy()}
@@ -98,14 +99,6 @@ def to_flatsys(system, split=None, q_guess=None, name: str | None = None):
     return fs.FlatSystem(forward, reverse, updfcn=updfcn, outfcn=outfcn, inputs=system.actuation.names,
                          outputs=labels, states=[f"q_{c}" for c in robot.v_names] + [f"v_{c}" for c in robot.v_names],
                          name=name or robot.name)  # fmt: skip
-
-
-def _zero_forces(system, q):
-    """Zero references for whatever rows the automatic split tracks at q."""
-    st = system.structure(q)
-    if st.split is None:
-        raise FlatforceError(f"to_flatsys: no force split at q = {np.round(q, 4).tolist()}: {st.split_error}")
-    return {row: 0.0 for row in st.split.hat_names}
 
 
 class FlatTrajectory(Signal):
