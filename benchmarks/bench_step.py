@@ -33,9 +33,9 @@ ROOT = Path(__file__).resolve().parents[1]
 SHARED_BENCH = ROOT.parent / "shared" / "bench"
 
 import flatforce as ff  # noqa: E402
-from flatforce.evaluator import FrameTable  # noqa: E402
-from flatforce.job import Job  # noqa: E402
-from flatforce.plant import Plant  # noqa: E402
+from flatforce.model.evaluator import FrameTable  # noqa: E402
+from flatforce.app.job import Job  # noqa: E402
+from flatforce.model.dynamics import Plant  # noqa: E402
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 

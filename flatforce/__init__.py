@@ -11,11 +11,7 @@ coordinates ψ(q) along the constraint surface and r − n + l constraint forces
 state and input from the flat outputs; :func:`simulate` runs the constrained plant.
 """
 
-from .actuation import Actuation
-from .actuators import ActuatorChoice, advise_actuators
-from .contacts import Contact
-from .distribution import ForceDistribution, distribute_forces
-from .controller import ControlOutput, FlatController, ForceFeedback
+# the foundation
 from .errors import (
     ChartSingularError,
     ConfigError,
@@ -32,8 +28,13 @@ from .errors import (
     SingularityError,
     UnknownNameError,
 )
-from .expressions import Expression
-from .functions import (
+
+# the model
+from .model.actuation import Actuation
+from .model.chart import project_state, solve_configuration
+from .model.contacts import Contact
+from .model.expressions import Expression
+from .model.functions import (
     ExpressionFunction,
     FrameOrientation,
     FramePlacement,
@@ -42,11 +43,16 @@ from .functions import (
     HolonomicFunction,
     JointCoordinate,
 )
-from .flatsys import FlatTrajectory, to_flatsys, trajectory_reference
-from .gains import Gains
-from .perturbation import PerturbedPlant, PlantEffects, perturbed_plant
-from .planning import Plan, initial_state, plan, project_state, solve_configuration
-from .reference import (
+from .model.robot import Robot, example_robot_data_names
+from .model.structure import ForceSplit, Structure
+from .model.system import ChartState, ConstrainedSystem
+
+# the law
+from .law.controller import FlatController
+from .law.feedback import ForceFeedback
+from .law.gains import Gains
+from .law.protocol import ControlOutput, Controller
+from .law.reference import (
     Constant,
     MinimumJerk,
     Polynomial,
@@ -56,15 +62,32 @@ from .reference import (
     Spline,
     Sum,
 )
-from .robot import Robot, example_robot_data_names
-from .simulate import SimulationResult, simulate
-from .sweep import SweepResult, sweep
-from .structure import ForceSplit, Structure
-from .system import ChartState, ConstrainedSystem
+
+# planning
+from .planning.actuators import ActuatorChoice, advise_actuators
+from .planning.distribution import ForceDistribution, distribute_forces
+from .planning.flatsys import FlatTrajectory, to_flatsys, trajectory_reference
+from .planning.parametrization import Plan, initial_state, plan
+
+# simulation
+from .sim.perturbation import PerturbedPlant, PlantEffects, perturbed_plant
+from .sim.result import SimulationResult
+from .sim.simulate import simulate
+
+# the application's library entry point
+from .app.sweep import SweepResult, sweep
 
 __version__ = "0.1.0"
 
-_LAZY = ("viz", "plotting", "config", "job", "results", "cli")
+#: ``ff.NAME`` → the module it loads on first use (heavier imports: meshcat, matplotlib, pydantic).
+_LAZY = {
+    "viz": "view.viz",
+    "plotting": "view.plotting",
+    "config": "app.config",
+    "job": "app.job",
+    "results": "app.results",
+    "cli": "app.cli",
+}
 
 
 def __getattr__(name):
@@ -73,15 +96,16 @@ def __getattr__(name):
     if name in _LAZY:
         import importlib
 
-        return importlib.import_module(f".{name}", __name__)
+        return importlib.import_module(f".{_LAZY[name]}", __name__)
     raise AttributeError(f"module 'flatforce' has no attribute {name!r}")
+
 
 __all__ = [
     "ActuatorChoice", "Contact", "ForceDistribution", "advise_actuators", "distribute_forces",
     "FlatTrajectory", "to_flatsys", "trajectory_reference",
     "ForceFeedback", "PerturbedPlant", "PlantEffects", "SweepResult", "perturbed_plant", "sweep",
     "Actuation", "ChartSingularError", "ChartState", "ConfigError", "ConstrainedSystem",
-    "Constant", "ConstraintViolationError", "ControlOutput", "DimensionError", "Expression",
+    "Constant", "ConstraintViolationError", "ControlOutput", "Controller", "DimensionError", "Expression",
     "ExpressionError", "ExpressionFunction", "FlatController", "FlatforceError",
     "ForceSelectionError", "ForceSplit", "FrameOrientation", "FramePlacement", "FramePosition",
     "FramesCoincide", "Gains", "GainsError", "HolonomicFunction", "InfeasibleError",

@@ -1,7 +1,7 @@
 """The building blocks of the config schema that the kinds of functions and signals share.
 
 Every spec is a pydantic model that forbids unknown keys and non-finite numbers.  A kind of
-holonomic function (:mod:`flatforce.functions`) or reference signal (:mod:`flatforce.signals`)
+holonomic function (:mod:`flatforce.model.functions`) or reference signal (:mod:`flatforce.law.signals`)
 declares its own spec next to its class; :func:`tagged_union` makes the ``type:``-discriminated
 union the config reads.
 """
@@ -52,21 +52,6 @@ class SoleSpec(SpecModel):
 
     x: Annotated[list[float], Field(min_length=2, max_length=2)]
     y: Annotated[list[float], Field(min_length=2, max_length=2)]
-
-
-class ContactSpec(SpecModel):
-    """A contact: the world normal in which the environment pushes, the Coulomb friction
-    coefficient (none: unilateral without friction), and for a 6-D sole its rectangle."""
-
-    normal: Vec3 | None = None
-    friction: Annotated[float, Field(ge=0)] | None = None
-    sole: SoleSpec | None = None
-
-    def build(self):
-        from .contacts import Contact
-
-        sole = None if self.sole is None else (*self.sole.x, *self.sole.y)
-        return Contact(self.normal, self.friction, sole)
 
 
 def tagged_union(kinds):

@@ -4,9 +4,9 @@ import json
 
 import numpy as np
 
-from flatforce.actuators import advise_actuators
-from flatforce.cli import main
-from flatforce.job import Job
+from flatforce.planning.actuators import advise_actuators
+from flatforce.app.cli import main
+from flatforce.app.job import Job
 from conftest import ROOT
 
 CONFIGS = ROOT / "configs"
@@ -48,7 +48,7 @@ def test_singular_map_of_the_paper_arm(tmp_path):
     """The map's determinants on the paper's arm against the closed forms: det [Jphi; Jpsi]
     = ±sin(theta2) (the chart fails at theta2 = 0) and, joint1 actuated, det [Jphi^T P] =
     ±sin(theta1 + theta2); the figure draws."""
-    from flatforce.plotting import singular_grids, singular_map
+    from flatforce.view.plotting import singular_grids, singular_map
 
     job = Job.from_file(CONFIGS / "paper_under.yaml")
     g = singular_grids(job.system, ("joint1", "joint2"), n=41, split=job.controller.split)

@@ -5,9 +5,9 @@ references, |φ| stays small, and flatforce check passes."""
 import numpy as np
 import pytest
 
-from flatforce.actuators import advise_actuators
-from flatforce.cli import main
-from flatforce.job import Job
+from flatforce.planning.actuators import advise_actuators
+from flatforce.app.cli import main
+from flatforce.app.job import Job
 from conftest import ROOT
 
 CONFIGS = ROOT / "configs"

@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-from flatforce.cli import main
+from flatforce.app.cli import main
 from conftest import ROOT
 
 CONFIGS = ROOT / "configs"
@@ -220,7 +220,7 @@ def test_set_overrides_and_their_errors(tmp_path, capsys):
 
 
 def test_atomic_write_never_leaves_a_truncated_file(tmp_path, monkeypatch):
-    from flatforce import results
+    from flatforce import files as results
 
     target = tmp_path / "r.csv"
     results.atomic_write_text(target, "old,complete\n")
@@ -299,6 +299,6 @@ def test_plant_constraint_offset_moves_the_real_line(tmp_path, capsys):
               ff.ExpressionFunction("cos(joint1) - L", {"L": 0.5}, name="c"), original):
         before, after = (g.bind(paper) for g in (f, f.offset(0.01)))
         data = paper.model.createData()
-        ff.functions.kinematics_pass(paper.model, data, q, np.zeros(2))
+        ff.model.functions.kinematics_pass(paper.model, data, q, np.zeros(2))
         np.testing.assert_allclose(after.evaluate(paper.model, data, q, np.zeros(2))[0],
                                    before.evaluate(paper.model, data, q, np.zeros(2))[0] - 0.01, atol=1e-15)

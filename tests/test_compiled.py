@@ -17,10 +17,10 @@ import pytest
 import scipy.linalg
 
 import flatforce as ff
-from flatforce.evaluator import Evaluator
-from flatforce.functions import evaluate_all, kinematics_pass
-from flatforce.job import Job
-from flatforce.plant import Plant
+from flatforce.model.evaluator import Evaluator
+from flatforce.model.functions import evaluate_all, kinematics_pass
+from flatforce.app.job import Job
+from flatforce.model.dynamics import Plant
 from test_functions import arm_functions, near_rotation
 
 CONFIGS = sorted((Path(__file__).resolve().parents[1] / "configs").glob("*.yaml"))
@@ -71,7 +71,7 @@ def test_placements_view_is_data_oMi_and_the_copy_fallback_agrees(solo12, monkey
     """Evaluator.X reads data.oMi in place (every joint, after every pass); where that memory
     cannot be viewed the evaluator copies the parent joints' placements instead, with the
     same rows to the last bit."""
-    import flatforce.evaluator as fe
+    import flatforce.model.evaluator as fe
 
     rng = np.random.default_rng(11)
     fns = [ff.FramePosition(f, name=f).bind(solo12) for f in ("FL_FOOT", "HR_FOOT")]

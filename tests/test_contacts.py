@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import flatforce as ff
-from flatforce.cli import main
-from flatforce.contacts import FRICTION, NORMAL, Contact, _cop_yaw
+from flatforce.app.cli import main
+from flatforce.model.contacts import FRICTION, NORMAL, Contact, _cop_yaw
 from conftest import ROOT
 
 CONFIGS = ROOT / "configs"
@@ -31,7 +31,7 @@ def test_point_contact_margins_are_the_exact_cone():
     for axes in (np.eye(3), R):
         foot = ff.FramePosition("FL_FOOT", axes=axes, contact=Contact([0, 0, 2], 0.5)).bind(robot)
         sysm = type("S", (), {"constraints": [foot], "robot": robot, "r": 3})()
-        cm = ff.contacts.ContactModel(sysm)
+        cm = ff.model.contacts.ContactModel(sysm)
         f_world = np.array([[0.3, 0.4, 1.0], [0.0, 0.0, -1.0], [3.0, 4.0, 10.0]])  # on, under, inside
         lam = f_world @ np.linalg.inv(foot.axes)  # rows λ with Σ λ_i a_i = f
         m = cm.margins(np.arange(3.0), np.zeros((3, robot.nq)), lam)[0].margins
@@ -129,7 +129,7 @@ def test_sole_wrench_is_the_rows_generalized_force():
     fid = robot.frame_id("left_sole_link")
     sole = ff.FramePlacement("left_sole_link", target=data.oMf[fid], name="L",
                              contact=Contact(friction=0.5, sole=(-0.1, 0.1, -0.05, 0.05))).bind(robot)  # fmt: skip
-    ff.functions.kinematics_pass(robot.model, data, q, np.zeros(robot.nv))
+    ff.model.functions.kinematics_pass(robot.model, data, q, np.zeros(robot.nv))
     _, J, _ = sole.evaluate(robot.model, data, q, np.zeros(robot.nv))
     lam = rng.normal(size=6)
     f, fl, tl = sole.contact_wrench(lam[None], q[None], robot.model, robot.model.createData())
@@ -154,7 +154,7 @@ def auto_solo12(tmp_path):
 def test_force_distribution_keeps_every_foot_in_its_cone(tmp_path):
     """forces: auto on solo12: along the whole run every foot's normal force and exact
     friction-cone margin stay at or above the margin the optimiser reported; λ̂ is tracked."""
-    from flatforce.job import Job
+    from flatforce.app.job import Job
 
     job = Job.from_file(auto_solo12(tmp_path))
     d = job.info["distribution"]
@@ -174,8 +174,8 @@ def test_force_distribution_is_optimal(tmp_path):
     """At a few samples the LP solution is optimal by its own optimality conditions (primal
     feasibility, dual feasibility, complementary slackness, zero duality gap, from HiGHS's
     marginals), and an interior-point solve of the same LP reaches the same margin."""
-    from flatforce.distribution import LinearProgram, distribute_forces
-    from flatforce.job import Job
+    from flatforce.planning.distribution import LinearProgram, distribute_forces
+    from flatforce.app.job import Job
 
     job = Job.from_file(auto_solo12(tmp_path))
     sysm, split = job.system, job.controller.split
@@ -200,8 +200,8 @@ def test_force_distribution_is_optimal(tmp_path):
 def test_viewer_draws_cones_and_turns_infeasible_arrows_red(tmp_path):
     """Each declared friction contact gets a cone; arrows of an infeasible contact switch to
     their red twin in the frames where it is infeasible, and only there."""
-    from flatforce import viz
-    from flatforce.job import Job
+    from flatforce.view import viz
+    from flatforce.app.job import Job
 
     pulling = Job.from_file(pulling_solo12(tmp_path))
     cfg = pulling.config.spec.simulation

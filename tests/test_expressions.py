@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import flatforce as ff
-from flatforce.expressions import Expression
+from flatforce.model.expressions import Expression
 
 VARS = ["a", "b", "c"]
 

@@ -11,7 +11,7 @@ import pinocchio as pin
 import pytest
 
 import flatforce as ff
-from flatforce.functions import jlog3_rate, kinematics_pass
+from flatforce.model.functions import jlog3_rate, kinematics_pass
 
 
 def value(fn, robot, q):

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 import flatforce as ff
-from flatforce import config as cf
-from flatforce.functions import KINDS
+from flatforce.app import config as cf
+from flatforce.model.functions import KINDS
 from flatforce.registry import Registry, lazy_spec
-from flatforce.signals import SIGNALS
+from flatforce.law.signals import SIGNALS
 from conftest import ROOT
 
 DOC = (ROOT / "docs" / "config.md").read_text()
@@ -56,7 +56,7 @@ def test_each_function_kind_builds_from_its_spec_as_from_python(tag, arm):
     assert type(built) is KINDS[tag] and built.rows == by_hand.rows
     q, v = np.array([0.3, -0.8]), np.array([0.5, 1.1])
     data = arm.model.createData()
-    ff.functions.kinematics_pass(arm.model, data, q, v)
+    ff.model.functions.kinematics_pass(arm.model, data, q, v)
     for a, b in zip(built.evaluate(arm.model, data, q, v), by_hand.evaluate(arm.model, data, q, v)):
         np.testing.assert_array_equal(a, b)
 

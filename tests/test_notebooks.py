@@ -63,3 +63,20 @@ def test_no_outputs_are_stored(path):
     for i, cell in enumerate(json.loads(Path(path).read_text())["cells"]):
         if cell["cell_type"] == "code":
             assert not cell.get("outputs") and cell.get("execution_count") is None, f"{path.name} cell {i} has outputs"
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_cells_have_ids_and_the_notebook_validates(path):
+    """Every cell has a unique ``id`` (nbformat 4.5; a missing one is a warning today and an
+    error in later nbformat), and the file validates without nbformat normalizing it."""
+    import warnings
+
+    import nbformat
+
+    raw = json.loads(Path(path).read_text())
+    ids = [cell.get("id") for cell in raw["cells"]]
+    assert all(ids) and len(set(ids)) == len(ids), f"{path.name}: cell ids {ids}"
+    assert (raw["nbformat"], raw["nbformat_minor"]) >= (4, 5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        nbformat.validate(raw)

@@ -5,8 +5,8 @@ import pinocchio as pin
 import pytest
 
 import flatforce as ff
-from flatforce.cli import main
-from flatforce.perturbation import EffectsRuntime
+from flatforce.app.cli import main
+from flatforce.sim.perturbation import EffectsRuntime
 from conftest import ARM_URDF, ROOT, arm_systems
 
 REF = ff.Reference({"x": ff.Sine(0.3, 0.25, offset=0.3)}, {"line": ff.Sine(2.0, 0.5, offset=5.0)})

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import flatforce as ff
-import flatforce.planning as planning
+import flatforce.planning.parametrization as planning
 from conftest import arm_systems
 
 REF = ff.Reference({"x": ff.Sine(0.3, 0.25, offset=0.3)}, {"line": 5.0})

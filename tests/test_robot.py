@@ -115,6 +115,6 @@ def test_core_imports_without_the_heavy_parts():
     import sys
 
     code = ("import sys, flatforce as ff; heavy = [m for m in ('meshcat', 'matplotlib', 'pydantic') if m in sys.modules];"
-            "print(heavy); ff.viz; print('meshcat' in sys.modules or 'flatforce.viz' in sys.modules)")  # fmt: skip
+            "print(heavy); ff.viz; print('meshcat' in sys.modules or 'flatforce.view.viz' in sys.modules)")  # fmt: skip
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split("\n")
     assert out[0] == "[]" and out[1] == "True"

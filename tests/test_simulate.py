@@ -147,7 +147,7 @@ def test_rk4_rate_solves_only_the_lie_group_blocks(solo12):
     block; it equals the dense solve of the whole matrix."""
     import pinocchio as pin
 
-    from flatforce.simulate import RK4
+    from flatforce.sim.integrator import RK4
 
     rk = RK4(solo12)
     assert rk.lie.tolist() == list(range(6))

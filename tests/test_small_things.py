@@ -7,7 +7,7 @@ import re
 import numpy as np
 import pytest
 
-from flatforce.cli import main
+from flatforce.app.cli import main
 from conftest import ROOT
 
 CONFIGS = ROOT / "configs"
@@ -66,7 +66,7 @@ def test_summary_when_the_run_ends_before_the_transient(tmp_path, capsys):
 def test_set_reaches_keys_with_dots(capsys):
     """--set 'reference.forces["HR_FOOT.z"]=-3' (a row name with a dot): the issue's pulling
     foot from the command line; check fails on it."""
-    from flatforce.config import set_path
+    from flatforce.app.config import set_path
 
     data = {"reference": {"forces": {"HR_FOOT.z": 6.13}}}
     set_path(data, 'reference.forces["HR_FOOT.z"]', "-3")

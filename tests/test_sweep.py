@@ -5,7 +5,7 @@ import json
 import pytest
 
 import flatforce as ff
-from flatforce.cli import main
+from flatforce.app.cli import main
 from conftest import ROOT
 
 CONFIG = ROOT / "configs" / "paper_full.yaml"

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import flatforce as ff
-from flatforce.cli import main
+from flatforce.app.cli import main
 from conftest import ROOT
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
@@ -76,7 +76,7 @@ def test_view_command_exports_a_saved_result(tmp_path):
 
 def test_two_configurations_give_different_scenes(arm_full_system):
     """Without a browser: the exported scene encodes the pose (different q, different HTML)."""
-    from flatforce import viz
+    from flatforce.view import viz
 
     with viz.Server() as s1:
         viz.build_scene(s1.viewer, arm_full_system, q=np.array([-0.66, 1.81]))
@@ -114,7 +114,7 @@ def test_live_viewer_on_loopback_and_clean_shutdown(tmp_path):
 
 
 def test_jupyter_animation_object(arm_full_system):
-    from flatforce import viz
+    from flatforce.view import viz
 
     ref = ff.Reference({"x": ff.Sine(0.2, 0.5, offset=0.3)}, {"line": 5.0})
     q0, v0 = ff.initial_state(arm_full_system, ref, branch={"joint2": "positive"})
@@ -126,7 +126,7 @@ def test_jupyter_animation_object(arm_full_system):
 
 def test_example_robot_data_meshes_are_exported(tmp_path):
     """ur5 from example-robot-data: every visual mesh of the URDF reaches the scene."""
-    from flatforce import viz
+    from flatforce.view import viz
 
     ur5 = ff.Robot.from_example_robot_data("ur5")
     visual = ur5.load_visual_model()
@@ -147,7 +147,7 @@ def test_example_robot_data_meshes_are_exported(tmp_path):
 def test_force_arrow_ends_at_contact_plus_scaled_force(arm_full_system, lam):
     """The arrow's tip is at p_contact + λ · scale · a (the row direction): length |λ|·scale,
     pointing along −a for a negative force, (almost) nothing for a zero force."""
-    from flatforce import viz
+    from flatforce.view import viz
 
     q = np.array([-0.66, 1.81])
     with viz.Server() as s:

@@ -29,13 +29,13 @@ from .rows import OP_INTS, frame_kinematics, joint_jacobian_rate, write_rows
 from .signals import eval_rows
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _f(I, F, slot, size):
     o = I[NDIM + NI + slot]
     return F[o : o + size]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _i(I, slot, size):
     o = I[NDIM + slot]
     return I[o : o + size]

@@ -1,0 +1,406 @@
+"""The ``flatforce`` command: run, check, plan, inspect, robots.
+
+Exit codes: 0 success; 1 a run stopped early or a check failed (results are still
+written); 2 bad input (one line naming the key and the problem, no traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import FlatforceError
+
+EXIT_OK, EXIT_STOPPED, EXIT_INPUT = 0, 1, 2
+
+
+def _robots_dir() -> Path | None:
+    for cand in (Path.cwd() / "robots", Path(__file__).resolve().parents[1] / "robots"):
+        if cand.is_dir():
+            return cand
+    return None
+
+
+def _out_dir(args, job) -> Path:
+    return Path(args.output) if args.output else Path(job.config.spec.output.dir)
+
+
+def _fmt_summary(s: dict) -> str:
+    lines = [f"  stop reason             : {s['stop_reason']}" + (f" ({s['message']})" if s["message"] else "")]
+    lines.append(f"  simulated               : {s['t_end']:.4g} s, {s['samples']} samples, {s['wall_time']:.2f} s wall")
+    e_after = s["max_abs_e_after_transient"]
+    lines.append(f"  max |e| after {s['transient']:g} s      : "
+                 + ("no samples after the transient" if e_after is None else f"{e_after:.3e}"))
+    for row, v in s["rms_e"].items():
+        lines.append(f"  rms e[{row}]".ljust(26) + f": {v:.3e}")
+    lines.append(f"  max |lambda_hat - ref|  : {s['max_abs_lambda_hat_error']:.3e}")
+    lines.append(f"  max |phi|               : {s['max_abs_phi']:.3e}")
+    lines.append(f"  min margin chart / split: {s['min_rcond_chart']:.3e} / {s['min_rcond_split']:.3e}")
+    for name, c in s.get("contacts", {}).items():
+        extra = f", min friction margin {c['min_friction_margin']:.4g} N" if "min_friction_margin" in c else ""
+        bad = "" if c["first_violation_t"] is None else f"  VIOLATED ({c['first_violation']}) from t = {c['first_violation_t']:.4g} s"
+        lines.append(f"  contact {name}".ljust(26) + f": min normal force {c['min_normal_force']:.4g} N{extra}{bad}")
+    for w in s.get("warnings", []):
+        lines.append(f"  WARNING {w}")
+    return "\n".join(lines)
+
+
+def _print_distribution(job) -> None:
+    d = job.info.get("distribution")
+    if d is not None:
+        k = int(np.argmin(d.margin))
+        print(f"forces: auto ({d.solver}): lambda_hat_ref for {d.rows} on {d.t.size} samples; smallest contact "
+              f"margin {d.margin[k]:.4g} N at t = {d.t[k]:.4g} s ({d.binding[k]} binding)")  # fmt: skip
+
+
+def cmd_run(args) -> int:
+    from .job import Job
+    from ..files import atomic_write_text
+    from .results import result_columns, save_figure, save_json, save_npz, table_csv
+
+    job = Job.from_file(args.config, args.set or ())
+    print(f"flatforce run {job.name}: {job.system}")
+    print(str(job.structure0))
+    _print_distribution(job)
+    result = job.simulate(progress=not args.quiet)
+    out = _out_dir(args, job)
+    out.mkdir(parents=True, exist_ok=True)
+    summary = result.summary(transient=job.config.spec.output.transient)
+    files = {}
+    header, cols = result_columns(result)
+    files["csv"] = str(atomic_write_text(out / f"{job.name}.csv", table_csv(header, cols)))
+    files["npz"] = str(save_npz(out / f"{job.name}.npz", result, {"config": job.config.raw, "name": job.name,
+                                                                 "config_path": str(job.config.path)}))  # fmt: skip
+    if not args.no_plot:
+        from ..view.plotting import figure_result
+
+        fig = figure_result(result, title=job.name)
+        files["png"] = str(save_figure(out / f"{job.name}.png", fig))
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+    doc = {"name": job.name, "config": job.config.raw, "structure": job.structure0.as_dict(),
+           "summary": summary, "files": files}  # fmt: skip
+    d = job.info.get("distribution")
+    if d is not None:
+        doc["force_distribution"] = {"solver": d.solver, "rows": d.rows, "min_margin": float(d.margin.min()),
+                                     "t_min_margin": float(d.t[int(np.argmin(d.margin))])}  # fmt: skip
+    files["json"] = str(out / f"{job.name}.json")
+    save_json(out / f"{job.name}.json", doc)
+    print("summary:")
+    print(_fmt_summary(summary))
+    print("wrote " + ", ".join(files.values()))
+    if getattr(args, "html", None) or getattr(args, "meshcat", False):
+        _viz_after_run(args, job, result)
+    return EXIT_OK if result.completed else EXIT_STOPPED
+
+
+def _viz_after_run(args, job, result):
+    _show(args, result, job.system, job.config.name)
+
+
+def _show(args, result, system, title):
+    """The viewer's outputs a command asked for: ``--html FILE`` and/or ``--meshcat``."""
+    from ..view import viz
+
+    if args.html:
+        print(f"wrote {viz.export_html(result, system, args.html, title=title, speed=args.speed)}")
+    if args.meshcat:
+        viz.play_live(result, system, speed=args.speed, zmq_url=args.zmq_url)
+
+
+def _structure_along(job, p):
+    """Closest approach of the plan to each singular set: the smallest margin (rcond₁, the
+    controller's own measure, recorded by the plan) and when; a sign change of a determinant
+    between two samples (the controller's LU factors, as a run sees them) is a crossing."""
+    worst = {}
+    for key, margin, sign in (("chart", p.rcond_chart, p.det_sign_chart),
+                              ("nonorthogonality", p.rcond_split, p.det_sign_split)):  # fmt: skip
+        k = int(np.argmin(margin))
+        entry = [float(margin[k]), float(p.t[k]), None]
+        flips = np.flatnonzero(sign[1:] != sign[:-1])
+        if flips.size:
+            i = int(flips[0])
+            entry = [0.0, float(p.t[i + 1]), (float(p.t[i]), float(p.t[i + 1]))]
+        worst[key] = entry
+    return worst
+
+
+def cmd_check(args) -> int:
+    from .job import Job
+
+    job = Job.from_file(args.config, args.set or ())
+    print(f"flatforce check {job.name}: {job.system}")
+    print("at the initial state:")
+    print(str(job.structure0))
+    _print_distribution(job)
+    threshold = job.config.spec.simulation.min_margin
+    p = job.plan()
+    ok = p.complete
+    print(f"along the planned reference ({len(p.t)} samples over {p.t[-1] if len(p.t) else 0:.4g} s):")
+    if not p.complete:
+        print(f"  plan stopped: {p.message}")
+    if len(p.t):
+        worst = _structure_along(job, p)
+        for key, (val, t, crossing) in worst.items():
+            flag = "ok" if val >= threshold else "FAILS"
+            ok &= val >= threshold
+            where = f"crosses between t = {crossing[0]:.4g} and {crossing[1]:.4g} s" if crossing else f"at t = {t:.4g} s"
+            print(f"  closest approach, {key:<17}: margin {val:.3e} {where}  {flag}")
+        ok &= _print_feasibility(job, p)
+    print("check " + ("passed" if ok else f"FAILED (threshold {threshold:g} on the margins; contacts and efforts >= 0)"))
+    return EXIT_OK if ok else EXIT_STOPPED
+
+
+def _feasibility(job, p):
+    """The contact margins (:mod:`flatforce.contacts`) and the effort margins along a plan."""
+    from ..model.contacts import effort_margins
+
+    contacts = job.system.contacts.margins(p.t, p.q, p.lam) if job.system.contacts else []
+    return contacts, effort_margins(job.system, p.tau_bar)
+
+
+def _print_feasibility(job, p) -> bool:
+    """One line per contact and per actuator over limit; True when all are feasible."""
+    contacts, efforts = _feasibility(job, p)
+    ok = True
+    for m in contacts:
+        msg = m.message()
+        if msg is None:
+            worst = ", ".join(f"{c} {np.min(v):.4g}" for c, v in m.margins.items())
+            print(f"  contact {m.name}: ok (smallest margins: {worst})")
+        else:
+            print(f"  contact {msg}  FAILS")
+            ok = False
+    for name, margin in efforts.items():
+        bad = np.flatnonzero(margin < 0)
+        if bad.size:
+            k = int(np.argmin(margin))
+            print(f"  effort {name}: |tau| exceeds the URDF limit by {-margin[k]:.4g} from t = {p.t[bad[0]]:.4g} s  FAILS")
+            ok = False
+    return ok
+
+
+def cmd_plan(args) -> int:
+    from .job import Job
+    from ..files import atomic_write_text
+    from .results import plan_columns, save_figure, table_csv
+
+    job = Job.from_file(args.config, args.set or ())
+    p = job.plan()
+    out = _out_dir(args, job)
+    out.mkdir(parents=True, exist_ok=True)
+    header, cols = plan_columns(p)
+    contacts, efforts = _feasibility(job, p)
+    for m in contacts:
+        for cond, values in m.margins.items():
+            header.append(f"margin_{m.name}_{cond}")
+            cols.append(values)
+    for name, values in efforts.items():
+        header.append(f"margin_effort_{name}")
+        cols.append(values)
+    csv = atomic_write_text(out / f"{job.name}_plan.csv", table_csv(header, cols))
+    print(f"flatforce plan {job.name}: {len(p.t)} samples" + ("" if p.complete else f"; stopped: {p.message}"))
+    lims = job.system.actuator_limits()
+    flags = 0
+    for k, name in enumerate(p.names["actuators"]):
+        peak = np.abs(p.tau_bar[:, k]).max(initial=0.0)
+        if peak > lims[k]:
+            t_over = p.t[np.argmax(np.abs(p.tau_bar[:, k]) > lims[k])]
+            print(f"  WARNING torque {name}: max |tau| = {peak:.4g} N m exceeds the URDF effort limit {lims[k]:.4g} (first at t = {t_over:.4g} s)")
+            flags += 1
+    in_contact = {row for f in job.system.constraints if f.contact is not None for row in f.rows}
+    for i, row in enumerate(p.names["constraints"]):
+        if row in in_contact:  # a declared contact is checked as a whole below
+            continue
+        s = np.sign(p.lam[:, i])
+        change = np.flatnonzero(s[1:] * s[:-1] < 0)
+        if change.size:
+            print(f"  WARNING force {row}: changes sign {change.size} time(s), first at t = {p.t[change[0] + 1]:.4g} s "
+                  f"(a unilateral contact would separate)")  # fmt: skip
+            flags += 1
+    for m in contacts:
+        msg = m.message()
+        if msg is not None:
+            print(f"  WARNING contact {msg}")
+            flags += 1
+    files = [str(csv)]
+    if not args.no_plot:
+        from ..view.plotting import figure_plan
+
+        fig = figure_plan(p, title=f"{job.name}: flat parametrization", effort_limits=lims, contacts=contacts)
+        files.append(str(save_figure(out / f"{job.name}_plan.png", fig)))
+    print(f"  {flags} warning(s); wrote " + ", ".join(files))
+    return EXIT_OK if p.complete else EXIT_STOPPED
+
+
+def cmd_actuators(args) -> int:
+    import json
+
+    from ..planning.actuators import advise_actuators
+    from .job import Job
+
+    job = Job.from_file(args.config, args.set or ())
+    p = job.plan()
+    choices = advise_actuators(job.system, p, count=args.count, top=args.top)
+    if args.json:
+        print(json.dumps([c.as_dict() for c in choices], indent=2))
+        return EXIT_OK
+    L = args.count or job.system.l
+    print(f"flatforce actuators {job.name}: sets of {L} actuated joints along the planned reference "
+          f"({len(p.t)} samples over {p.t[-1]:.4g} s), best first")  # fmt: skip
+    for c in choices:
+        where = (f"crosses the singular set {len(c.crossings)} time(s), first between t = {c.crossings[0][0]:.4g} "
+                 f"and {c.crossings[0][1]:.4g} s" if c.crossings else f"smallest margin {c.min_margin:.3e} at t = {c.t_min:.4g} s")  # fmt: skip
+        print(f"  {', '.join(c.actuators):<40} {where}")
+    return EXIT_OK
+
+
+def cmd_sweep(args) -> int:
+    from .sweep import sweep
+
+    res = sweep(args.config, grid=args.grid or (), random=args.random or (), samples=args.samples, seed=args.seed,
+                workers=args.workers, backend=args.backend, address=args.address, out=args.output,
+                overrides=args.set or ())  # fmt: skip
+    stopped = [r for r in res.rows if r.get("stop_reason") != "completed"]
+    print(f"flatforce sweep: {len(res.rows)} runs ({res.skipped} already in {res.out}), {len(stopped)} stopped early")
+    for r in stopped[:10]:
+        print(f"  {r['run']} {dict((k, r.get(k)) for k in res.keys)}: {r['stop_reason']} {r.get('message', '')}")
+    print("wrote " + ", ".join(res.files.values()))
+    return EXIT_OK
+
+
+def _load_robot(spec: str):
+    from ..model.robot import Robot
+
+    path = Path(spec)
+    if path.suffix.lower() == ".urdf" or path.exists():
+        return Robot.from_urdf(path)
+    return Robot.from_example_robot_data(spec)
+
+
+def cmd_inspect(args) -> int:
+    robot = _load_robot(args.robot)
+    print(robot.describe())
+    return EXIT_OK
+
+
+def cmd_robots(args) -> int:
+    from ..model.robot import example_robot_data_names
+
+    d = _robots_dir()
+    print("robots/ (URDF files):")
+    for f in sorted(d.glob("*.urdf")) if d else []:
+        print(f"  {f}")
+    print("example-robot-data names:")
+    print("  " + ", ".join(example_robot_data_names()))
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="flatforce", description="Flatness-based position/force control of constrained robots.")
+    ap.add_argument("--debug", action="store_true", help="show Python tracebacks")
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    def config_cmd(name, help_):
+        p = sub.add_parser(name, help=help_)
+        p.add_argument("config", help="YAML config file")
+        p.add_argument("--set", action="append", metavar="KEY.PATH=VALUE", help="override a config value (repeatable)")
+        return p
+
+    p = config_cmd("run", "simulate a config and write CSV, NPZ, PNG and JSON results")
+    p.add_argument("-o", "--output", help="results folder (default: output.dir of the config)")
+    p.add_argument("--no-plot", action="store_true", help="do not write the PNG figure")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--html", metavar="FILE", help="also write a standalone HTML animation")
+    p.add_argument("--meshcat", action="store_true", help="play the result in a live meshcat viewer")
+    p.add_argument("--speed", type=float, default=1.0, help="playback speed factor for --meshcat")
+    p.add_argument("--zmq-url", help="connect to a running meshcat server (e.g. tcp://127.0.0.1:6000) instead of starting one")
+    p.set_defaults(func=cmd_run)
+    p = config_cmd("check", "structure at the initial state and along the planned reference")
+    p.set_defaults(func=cmd_check)
+    p = config_cmd("plan", "flat parametrization of the reference to CSV and PNG")
+    p.add_argument("-o", "--output", help="results folder")
+    p.add_argument("--no-plot", action="store_true")
+    p.set_defaults(func=cmd_plan)
+    p = config_cmd("actuators", "rank the sets of actuated joints by their non-orthogonality margin along the plan")
+    p.add_argument("--count", type=int, help="number of actuators L (default: the config's)")
+    p.add_argument("--top", type=int, help="show the K best")
+    p.add_argument("--json", action="store_true", help="a JSON list of {actuators, min_margin, t_min, crossings}")
+    p.set_defaults(func=cmd_actuators)
+    p = config_cmd("sweep", "many runs of a config over grids and random draws, one table")
+    p.add_argument("--grid", action="append", metavar="KEY=V1,V2,...", help="values of a key (repeatable; all combinations)")
+    p.add_argument("--random", action="append", metavar="KEY=normal(MU,SIGMA)|uniform(A,B)", help="a random key (repeatable)")
+    p.add_argument("--samples", type=int, default=1, help="random draws per grid combination")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workers", type=int, help="processes or Dask workers (default: the CPU count)")
+    p.add_argument("--backend", choices=["local", "dask"], default="local")
+    p.add_argument("--address", help="a running Dask scheduler (tcp://host:port); default: a LocalCluster on 127.0.0.1")
+    p.add_argument("-o", "--output", help="results folder (default: OUTPUT_DIR/NAME_sweep)")
+    p.set_defaults(func=cmd_sweep)
+    p = sub.add_parser("inspect", help="joints, frames, nq/nv and limits of a robot")
+    p.add_argument("robot", help="URDF path or example-robot-data name")
+    p.set_defaults(func=cmd_inspect)
+    p = sub.add_parser("robots", help="the robots in robots/ and the example-robot-data names")
+    p.set_defaults(func=cmd_robots)
+    p = sub.add_parser("view", help="replay a result file (.npz)")
+    p.add_argument("result", help="a RESULT.npz written by flatforce run")
+    p.add_argument("--html", metavar="FILE", help="write a standalone HTML animation")
+    p.add_argument("--meshcat", action="store_true", help="play in a live meshcat viewer")
+    p.add_argument("--speed", type=float, default=1.0)
+    p.add_argument("--zmq-url", help="connect to a running meshcat server instead of starting one")
+    p.set_defaults(func=cmd_view)
+    return ap
+
+
+def cmd_view(args) -> int:
+    """``flatforce view RESULT.npz [--html FILE] [--meshcat]``: the result file and the config
+    stored in it are read here; the viewer gets the result and the system."""
+    import yaml
+
+    from .config import load_config
+    from .results import load_npz
+
+    result, extra = load_npz(args.result)
+    if "config" not in extra:
+        raise FlatforceError(f"{args.result} holds no config: write it with flatforce run")
+    cfg = load_config(text=yaml.safe_dump(extra["config"]))
+    cfg_path = extra.get("config_path")
+    if cfg_path and cfg_path != "None":
+        cfg.path = Path(cfg_path)
+    if not args.html and not args.meshcat:
+        raise FlatforceError("view: give --html FILE and/or --meshcat")
+    _show(args, result, cfg.build_system(), cfg.name)
+    return 0
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except FlatforceError as exc:
+        if args.debug:
+            raise
+        print(f"flatforce: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        print("flatforce: interrupted", file=sys.stderr)
+        return 130
+    except OSError as exc:  # a results folder that cannot be written, a full disk ...
+        if args.debug:
+            raise
+        print(f"flatforce: error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "), file=sys.stderr)
+        return EXIT_INPUT
+    except Exception as exc:  # an internal error: say so, in one line, unless --debug
+        if args.debug:
+            raise
+        print(f"flatforce: internal error ({type(exc).__name__}): {exc} (run with --debug for a traceback)", file=sys.stderr)
+        return 3
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,483 @@
+"""YAML configuration → flatforce objects, validated with a schema.
+
+A config is data: it is read with ``yaml.safe_load`` (no tags, no code) and validated
+by pydantic models that forbid unknown keys and non-finite numbers.  Every error names
+the key path (``constraints[0].frame``) and, when the file is known, its line.  See
+``docs/config.md`` for every key and its unit.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import yaml
+from pydantic import Field, ValidationError, field_validator, model_validator
+
+from ..model import functions as fn
+from ..law import reference as rf
+from ..law import signals
+from ..model.actuation import Actuation
+from ..errors import ConfigError, FlatforceError
+from ..law.gains import Gains
+from ..margins import MIN_MARGIN
+from ..model.robot import Robot
+from ..schema import SpecModel, Vec3, tagged_union
+from ..sim.simulate import MAX_STEPS
+from ..model.system import ConstrainedSystem
+
+
+FunctionSpec = tagged_union(fn.KINDS)
+"""A holonomic function in a config: the union of every registered kind's spec (``type`` tag)."""
+
+
+def build_function(spec) -> fn.HolonomicFunction:
+    """The holonomic function a spec describes (not yet bound to a robot)."""
+    return fn.KINDS.from_spec(spec)
+
+
+build_signal = signals.from_spec
+SignalSpec = signals.signal_spec()
+
+
+# ---------------------------------------------------------------- sections
+class RobotSpec(SpecModel):
+    urdf: str | None = None
+    example_robot_data: str | None = None
+    package_dirs: list[str] | None = None
+    root: Literal["fixed", "free_flyer"] | None = None
+    gravity: Vec3 | None = None
+    locked_joints: dict[str, float | list[float]] = {}
+
+    @model_validator(mode="after")
+    def _source(self):
+        if (self.urdf is None) == (self.example_robot_data is None):
+            raise ValueError("give exactly one of 'urdf' (a file) or 'example_robot_data' (a name)")
+        return self
+
+
+class ActuationSpec(SpecModel):
+    active: list[str] | None = None
+    matrix: list[list[float]] | None = None
+    names: list[str] | None = None
+
+    @model_validator(mode="after")
+    def _one(self):
+        if self.active is not None and self.matrix is not None:
+            raise ValueError("give 'active' (joint names) or 'matrix' (P), not both")
+        if self.names is not None and self.matrix is None:
+            raise ValueError("'names' goes with 'matrix'")
+        return self
+
+
+class DistributionSpec(SpecModel):
+    """How ``forces: auto`` chooses λ̂_ref (flatforce.distribution)."""
+
+    smooth: Annotated[float, Field(ge=0)] = 1e-3
+    pyramid: Annotated[int, Field(ge=4)] = 8
+
+
+class ReferenceSpec(SpecModel):
+    outputs: dict[str, float | SignalSpec]
+    forces: Literal["auto"] | dict[str, float | SignalSpec] = {}
+    distribution: DistributionSpec = DistributionSpec()
+
+
+class GainsSpec(SpecModel):
+    natural_frequency: float | list[float] | None = None
+    damping_ratio: float | list[float] = 1.0
+    Lambda0: float | list[float] | list[list[float]] | None = None
+    Lambda1: float | list[float] | list[list[float]] | None = None
+
+    @model_validator(mode="after")
+    def _one(self):
+        freq = self.natural_frequency is not None
+        mats = self.Lambda0 is not None or self.Lambda1 is not None
+        if freq == mats:
+            raise ValueError("give natural_frequency (and damping_ratio) or Lambda0 and Lambda1")
+        if mats and (self.Lambda0 is None or self.Lambda1 is None):
+            raise ValueError("Lambda0 and Lambda1 go together")
+        return self
+
+    def build(self) -> Gains:
+        if self.natural_frequency is not None:
+            return Gains.from_frequency(self.natural_frequency, self.damping_ratio)
+        return Gains(self.Lambda0, self.Lambda1)
+
+
+class InitialSpec(SpecModel):
+    """Initial state: ψ(0) (outputs, absolute) or e(0) (offset), or a q projected onto φ = 0."""
+
+    outputs: dict[str, float] | None = None
+    offset: dict[str, float] | None = None
+    q: list[float] | None = None
+    q_guess: list[float] | None = None
+    branch: dict[str, Literal["positive", "negative"]] = {}
+    v: Literal["zero", "reference"] = "reference"
+
+    @model_validator(mode="after")
+    def _one(self):
+        given = [k for k in ("outputs", "offset", "q") if getattr(self, k) is not None]
+        if len(given) > 1:
+            raise ValueError(f"give one of outputs, offset or q (got {given})")
+        return self
+
+
+class SimulationSpec(SpecModel):
+    duration: Annotated[float, Field(gt=0)]
+    dt: Annotated[float, Field(gt=0)] = 1e-3
+    control_period: Annotated[float, Field(gt=0)] | None = None
+    baumgarte: Annotated[float, Field(ge=0)] = 10.0
+    projection: bool = False
+    max_violation: Annotated[float, Field(gt=0)] = 1e-3
+    min_margin: Annotated[float, Field(ge=0)] = MIN_MARGIN
+    record_every: Annotated[int, Field(ge=1)] = 1
+    stop_on_contact_violation: bool = True
+    initial: InitialSpec = InitialSpec()
+
+    @model_validator(mode="after")
+    def _steps(self):
+        steps = self.duration / self.dt
+        if steps > MAX_STEPS:
+            raise ValueError(
+                f"duration / dt = {self.duration:g} / {self.dt:g} = {steps:.3g} steps exceeds the limit of {MAX_STEPS}"
+            )
+        return self
+
+
+NonNegative = Annotated[float, Field(ge=0)]
+Positive = Annotated[float, Field(gt=0)]
+
+
+class FrictionSpec(SpecModel):
+    viscous: NonNegative = 0.0
+    coulomb: NonNegative = 0.0
+
+
+class NoiseSpec(SpecModel):
+    q: NonNegative = 0.0
+    v: NonNegative = 0.0
+    force: NonNegative = 0.0
+
+
+class PlantSpec(SpecModel):
+    """Model errors and running effects of the simulated plant (the controller keeps the
+    nominal model): flatforce.perturbation."""
+
+    mass_scale: Positive | dict[str, Positive] = 1.0
+    com_offset: dict[str, Vec3] = {}
+    constraint_offsets: dict[str, float] = {}
+    constraint_tilt: dict[str, Vec3] = {}
+    friction: dict[str, FrictionSpec] = {}
+    friction_smoothing: Positive = 1e-3
+    saturation: Literal["urdf"] | dict[str, Positive] | None = None
+    noise: NoiseSpec = NoiseSpec()
+    seed: int = 0
+    delay: Annotated[int, Field(ge=0)] = 0
+
+
+class ForceFeedbackSpec(SpecModel):
+    """λ̂_cmd = λ̂_ref + kp e + ki ∫ e dt on the tracked rows (a force sensor in the loop)."""
+
+    kp: NonNegative = 0.0
+    ki: NonNegative = 0.0
+    i_max: Positive = 1e3
+
+
+class OutputSpec(SpecModel):
+    dir: str = "results"
+    transient: Annotated[float, Field(ge=0)] = 2.0
+
+
+class PlanSpec(SpecModel):
+    dt: Annotated[float, Field(gt=0)] | None = None
+
+
+class ConfigSpec(SpecModel):
+    """The whole file."""
+
+    name: str | None = None
+    robot: RobotSpec
+    constraints: list[FunctionSpec] = []
+    outputs: list[FunctionSpec] = []
+    actuation: ActuationSpec = ActuationSpec()
+    controlled_forces: Literal["auto"] | list[str] = "auto"
+    reference: ReferenceSpec
+    gains: GainsSpec
+    simulation: SimulationSpec
+    plant: PlantSpec = PlantSpec()
+    force_feedback: ForceFeedbackSpec | None = None
+    plan: PlanSpec = PlanSpec()
+    output: OutputSpec = OutputSpec()
+
+    @field_validator("name")
+    @classmethod
+    def _name(cls, v):
+        if v is not None and not re.fullmatch(r"[A-Za-z0-9_.-]+", v):
+            raise ValueError("name may use letters, digits, '_', '-' and '.' only (it names files)")
+        return v
+
+
+# ---------------------------------------------------------------- loading
+class _LineIndex:
+    """Key path → line number, from yaml's node tree (for error messages)."""
+
+    def __init__(self, text: str):
+        try:
+            self.root = yaml.compose(text, Loader=yaml.SafeLoader)
+        except yaml.YAMLError:
+            self.root = None
+
+    def line(self, path: Sequence) -> int | None:
+        node = self.root
+        line = None
+        for key in path:
+            if isinstance(node, yaml.MappingNode):
+                for k, v in node.value:
+                    if k.value == str(key):
+                        line, node = k.start_mark.line + 1, v
+                        break
+                else:
+                    return line
+            elif isinstance(node, yaml.SequenceNode) and isinstance(key, int) and key < len(node.value):
+                node = node.value[key]
+                line = node.start_mark.line + 1
+            else:
+                return line
+        return line
+
+
+def format_path(path: Sequence) -> str:
+    out = ""
+    for k in path:
+        out += f"[{k}]" if isinstance(k, int) else (f".{k}" if out else str(k))
+    return out
+
+
+def _clean_loc(loc: Sequence, raw: Any) -> list:
+    """Drop pydantic's union-tag and type entries from an error location."""
+    out, node = [], raw
+    for k in loc:
+        if isinstance(node, Mapping) and k in node:
+            out.append(k)
+            node = node[k]
+        elif isinstance(node, list) and isinstance(k, int) and k < len(node):
+            out.append(k)
+            node = node[k]
+        elif isinstance(node, Mapping) and isinstance(k, str) and (k in _TAGS or "[" in k or k in _TYPE_WORDS):
+            continue  # a discriminator tag or a union member name
+        else:
+            out.append(k)
+            node = None
+    return out
+
+
+_TAGS = set(fn.KINDS) | set(signals.SIGNALS)
+_PRIMITIVES = {"float", "int", "str", "bool", "list", "dict"}
+_MAX_PROBLEMS = 10
+
+
+def _is_union_echo(err) -> bool:
+    """A union member's complaint about a value another member was meant for (e.g. 'Input
+    should be a valid number' beside the real problem of a signal): shown only alone."""
+    return any(isinstance(k, str) and k.split("[")[0] in _PRIMITIVES for k in err["loc"])
+_TYPE_WORDS = {"float", "int", "str", "list", "dict", "function-after", "tagged-union", "union"}
+
+
+@dataclass
+class Config:
+    """A validated config: the schema object, the raw data and where it came from."""
+
+    spec: ConfigSpec
+    raw: dict
+    path: Path | None
+    name: str
+
+    @property
+    def base_dir(self) -> Path:
+        return self.path.parent if self.path else Path.cwd()
+
+    # ---------------- building
+    def build_robot(self) -> Robot:
+        rs = self.spec.robot
+        try:
+            if rs.urdf is not None:
+                urdf = Path(rs.urdf)
+                if not urdf.is_absolute():
+                    urdf = self.base_dir / urdf
+                pkg = [str(self.base_dir / p) for p in rs.package_dirs] if rs.package_dirs else None
+                return Robot.from_urdf(urdf, pkg, rs.root or "fixed", rs.gravity, rs.locked_joints or None)
+            return Robot.from_example_robot_data(rs.example_robot_data, rs.root, rs.gravity, rs.locked_joints or None)
+        except FlatforceError as exc:
+            raise ConfigError(f"robot: {exc}") from None
+
+    def build_system(self, robot: Robot | None = None) -> ConstrainedSystem:
+        robot = robot or self.build_robot()
+        s = self.spec
+        funcs = {}
+        for section in ("constraints", "outputs"):
+            built = []
+            for i, f in enumerate(getattr(s, section)):
+                try:
+                    func = build_function(f)
+                    func.bind(robot)  # resolve names now, to report the key path
+                except FlatforceError as exc:
+                    raise ConfigError(f"{section}[{i}] ({f.name}): {exc}") from None
+                built.append(func)
+            funcs[section] = built
+        try:
+            act = s.actuation
+            if act.matrix is not None:
+                actuated = Actuation.from_matrix(robot, act.matrix, act.names)
+            else:
+                actuated = act.active
+        except FlatforceError as exc:
+            raise ConfigError(f"actuation: {exc}") from None
+        try:
+            return ConstrainedSystem(robot, funcs["constraints"], funcs["outputs"], actuated, s.controlled_forces)
+        except FlatforceError as exc:
+            raise ConfigError(str(exc)) from None
+
+    def build_plant(self, system: ConstrainedSystem):
+        """The plant: ``system`` itself, or a :class:`~flatforce.perturbation.PerturbedPlant`."""
+        p = self.spec.plant
+        if p == PlantSpec():
+            return system
+        from ..sim.perturbation import perturbed_plant
+
+        try:
+            return perturbed_plant(
+                system, mass_scale=p.mass_scale, com_offset=p.com_offset, constraint_offsets=p.constraint_offsets,
+                constraint_tilt=p.constraint_tilt, friction={k: (v.viscous, v.coulomb) for k, v in p.friction.items()},
+                friction_smoothing=p.friction_smoothing, saturation=p.saturation,
+                noise={k: v for k, v in p.noise.model_dump().items() if v}, seed=p.seed, delay=p.delay,
+            )  # fmt: skip
+        except FlatforceError as exc:
+            raise ConfigError(f"plant: {exc}") from None
+
+    def build_force_feedback(self):
+        """The :class:`~flatforce.ForceFeedback` of ``force_feedback:``, or None."""
+        fb = self.spec.force_feedback
+        if fb is None:
+            return None
+        from ..law.feedback import ForceFeedback
+
+        return ForceFeedback(fb.kp, fb.ki, fb.i_max)
+
+    def build_reference(self) -> rf.Reference:
+        r = self.spec.reference
+        forces = {} if r.forces == "auto" else r.forces  # auto: chosen by the Job (flatforce.distribution)
+        try:
+            return rf.Reference(
+                {k: build_signal(v) for k, v in r.outputs.items()},
+                {k: build_signal(v) for k, v in forces.items()},
+            )
+        except FlatforceError as exc:
+            raise ConfigError(f"reference: {exc}") from None
+
+    def build_gains(self) -> Gains:
+        try:
+            return self.spec.gains.build()
+        except FlatforceError as exc:
+            raise ConfigError(f"gains: {exc}") from None
+
+
+def set_path(data: dict, dotted: str, value_text: str) -> None:
+    """Apply one ``--set key.path=value`` (value parsed as YAML, so 2, [1, 2] and names work)."""
+    try:
+        value = yaml.safe_load(value_text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"--set {dotted}: value {value_text!r} is not valid YAML: {exc}") from None
+    parts: list = []
+    # key.path, [index], or ["a key with dots"] / ['...'] (force rows such as HR_FOOT.z)
+    for token in re.findall(r"\[\"[^\"]*\"\]|\['[^']*'\]|\[\d+\]|[^.\[\]]+", dotted):
+        if token.startswith("[\"") or token.startswith("['"):
+            parts.append(token[2:-2])
+        else:
+            parts.append(int(token[1:-1]) if token.startswith("[") else token)
+    if not parts:
+        raise ConfigError(f"--set: empty key path in {dotted!r}")
+    node = data
+    for i, key in enumerate(parts[:-1]):
+        nxt = parts[i + 1]
+        if isinstance(key, int):
+            if not isinstance(node, list) or key >= len(node):
+                raise ConfigError(f"--set {dotted}: {format_path(parts[: i + 1])} does not exist")
+            node = node[key]
+        else:
+            if not isinstance(node, dict):
+                raise ConfigError(f"--set {dotted}: {format_path(parts[:i])} is not a mapping")
+            node = node.setdefault(key, [] if isinstance(nxt, int) else {})
+    last = parts[-1]
+    if isinstance(last, int):
+        if not isinstance(node, list) or last >= len(node):
+            raise ConfigError(f"--set {dotted}: index {last} does not exist")
+        node[last] = value
+    elif isinstance(node, dict):
+        node[last] = value
+    else:
+        raise ConfigError(f"--set {dotted}: {format_path(parts[:-1])} is not a mapping")
+
+
+def load_config(path: str | Path | None = None, text: str | None = None, overrides: Sequence[str] = ()) -> Config:
+    """Read, override and validate a config file (or YAML text).
+
+    Raises:
+        ConfigError: with the key path and line of the first problem.
+    """
+    p = Path(path) if path is not None else None
+    if text is None:
+        if p is None:
+            raise ConfigError("no config given")
+        if not p.is_file():
+            raise ConfigError(f"config file not found: {p}")
+        text = p.read_text(encoding="utf-8")
+    try:
+        raw = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise ConfigError(f"{p or 'config'}: malformed YAML{where}: {problem}") from None
+    if raw is None:
+        raise ConfigError(f"{p or 'config'}: the file is empty")
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{p or 'config'}: the top level must be a mapping of keys, got {type(raw).__name__}")
+    for item in overrides:
+        if "=" not in item:
+            raise ConfigError(f"--set takes key.path=value, got {item!r}")
+        key, val = item.split("=", 1)
+        set_path(raw, key.strip(), val)
+    lines = _LineIndex(text)
+    try:
+        spec = ConfigSpec.model_validate(raw)
+    except ValidationError as exc:
+        def rank(e):  # real problems first; within a union, the member the input was meant for
+            primitive = any(isinstance(k, str) and k.split("[")[0] in _PRIMITIVES for k in e["loc"])
+            return (e["type"] == "missing", primitive, -len(e["loc"]))
+
+        errors = sorted(exc.errors(), key=rank)
+        problems, seen = [], set()
+        for err in errors:
+            loc = _clean_loc(err["loc"], raw)
+            line = lines.line(loc)
+            where = f" (line {line})" if line else ""
+            msg = err["msg"].removeprefix("Value error, ")
+            if err["type"] == "extra_forbidden":
+                msg = "unknown key"
+            elif err["type"] == "union_tag_invalid":
+                msg = f"unknown type {err.get('input', {}).get('type')!r}; expected one of {err['ctx']['expected_tags']}"
+            text = f"{format_path(loc) or 'config'}{where}: {msg}"
+            if text not in seen and not (problems and _is_union_echo(err)):
+                seen.add(text)
+                problems.append(text)
+        shown = problems[:_MAX_PROBLEMS]
+        more = f"\n  ... and {len(problems) - len(shown)} more" if len(problems) > len(shown) else ""
+        if len(shown) == 1:
+            raise ConfigError(shown[0]) from None
+        raise ConfigError(f"{len(problems)} problems:\n  " + "\n  ".join(shown) + more) from None
+    name = spec.name or (p.stem if p else "run")
+    return Config(spec, raw, p, name)

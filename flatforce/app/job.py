@@ -1,0 +1,163 @@
+"""A config turned into objects: robot, system, plant, reference, gains, controller and a
+consistent initial state — the one place the command line, notebooks and scripts share.
+
+    job = Job.from_file("configs/paper_full.yaml")
+    result = job.simulate()
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .config import Config, load_config
+from ..law.controller import FlatController
+from ..errors import ConfigError, FlatforceError, GainsError
+from ..model.chart import project_state, solve_configuration
+from ..planning.parametrization import Plan, plan
+from ..law.reference import Reference
+from ..sim.result import SimulationResult
+from ..sim.simulate import simulate
+from ..model.structure import Structure
+from ..model.system import ConstrainedSystem
+
+
+@dataclass
+class Job:
+    """Everything one config describes, built and checked."""
+
+    config: Config
+    system: ConstrainedSystem
+    plant: object  # the ConstrainedSystem itself, or a PerturbedPlant
+    reference: Reference
+    controller: FlatController
+    q0: np.ndarray
+    v0: np.ndarray
+    structure0: Structure
+    info: dict = field(default_factory=dict)
+
+    @classmethod
+    def from_file(cls, path: str | Path, overrides=()) -> Job:
+        return cls.from_config(load_config(path, overrides=overrides))
+
+    @classmethod
+    def from_config(cls, cfg: Config) -> Job:
+        system = cfg.build_system()
+        plant = cfg.build_plant(system)
+        reference = cfg.build_reference()
+        gains = cfg.build_gains()
+        q0, v0 = initial_state_from_config(cfg, system, reference)
+        if plant is not system:  # the real robot starts on the real (plant's) constraint
+            q0, v0 = project_state(getattr(plant, "system", plant), q0, v0)
+        st = system.structure(q0)
+        try:
+            st.raise_if_singular()
+        except FlatforceError as exc:
+            raise ConfigError(f"simulation.initial: the initial state is singular: {exc}") from None
+        info = {}
+        if cfg.spec.reference.forces == "auto":
+            reference, info["distribution"] = _distribute(cfg, system, reference, q0, st)
+        try:
+            ctrl = FlatController(system, reference, gains, q_split=q0, min_margin=cfg.spec.simulation.min_margin,
+                                  force_feedback=cfg.build_force_feedback())  # fmt: skip
+        except GainsError as exc:
+            raise ConfigError(f"gains: {exc}") from None
+        return cls(cfg, system, plant, reference, ctrl, q0, v0, st, info)
+
+    @property
+    def name(self) -> str:
+        return self.config.name
+
+    def simulate(self, progress: bool = False) -> SimulationResult:
+        s = self.config.spec.simulation
+        return simulate(
+            self.plant, self.controller, self.q0, self.v0, s.duration, s.dt,
+            control_period=s.control_period, baumgarte=s.baumgarte, projection=s.projection,
+            max_violation=s.max_violation, min_margin=s.min_margin, record_every=s.record_every,
+            progress=progress, stop_on_contact_violation=s.stop_on_contact_violation,
+        )  # fmt: skip
+
+    def plan_times(self) -> np.ndarray:
+        return plan_times(self.config)
+
+    def plan(self) -> Plan:
+        return plan(
+            self.system, self.reference, self.plan_times(), q_guess=self.q0,
+            branch=self.config.spec.simulation.initial.branch or None, split=self.controller.split,
+            min_margin=0.0,
+        )  # fmt: skip
+
+
+
+def plan_times(cfg: Config) -> np.ndarray:
+    """The grid of ``flatforce plan`` / ``check`` [s]: ``plan.dt`` (default max(dt, duration/2000))."""
+    s = cfg.spec.simulation
+    dt = cfg.spec.plan.dt or max(s.dt, s.duration / 2000)
+    n = int(round(s.duration / dt))
+    return np.linspace(0.0, n * dt, n + 1)
+
+
+def _distribute(cfg: Config, system, reference, q0, st):
+    """``reference.forces: auto``: λ̂_ref from :func:`~flatforce.distribution.distribute_forces`
+    on the plan grid, as splines."""
+    from ..planning.distribution import distribute_forces
+
+    d_spec = cfg.spec.reference.distribution
+    s = cfg.spec.simulation
+    try:
+        d = distribute_forces(system, reference, plan_times(cfg), q_guess=q0, branch=s.initial.branch or None, split=st.split,
+                              smooth=d_spec.smooth, pyramid=d_spec.pyramid)  # fmt: skip
+        return d.reference(reference.outputs), d
+    except FlatforceError as exc:
+        raise ConfigError(f"reference.forces: {exc}") from None
+
+
+def initial_state_from_config(cfg: Config, system: ConstrainedSystem, reference: Reference):
+    """(q0, v0) on φ = 0 from ``simulation.initial``."""
+    ini = cfg.spec.simulation.initial
+    robot = system.robot
+    ref0 = Reference(reference.outputs, {})
+    try:
+        bound = ref0.bind(system.output_rows, [])
+    except FlatforceError as exc:
+        raise ConfigError(f"reference.outputs: {exc}") from None
+    r0 = bound(0.0)
+    guess = None
+    if ini.q_guess is not None:
+        guess = np.asarray(ini.q_guess, dtype=float)
+        if guess.shape != (robot.nq,):
+            raise ConfigError(f"simulation.initial.q_guess: {guess.size} numbers for nq = {robot.nq} ({', '.join(robot.q_names)})")
+    try:
+        if ini.q is not None:
+            q = np.asarray(ini.q, dtype=float)
+            if q.shape != (robot.nq,):
+                raise ConfigError(f"simulation.initial.q: {q.size} numbers for nq = {robot.nq} ({', '.join(robot.q_names)})")
+            q, _ = project_state(system, q)
+            residual = np.abs(system.constraint_value(q)).max(initial=0.0)
+            if residual > 1e-9:
+                raise ConfigError(f"simulation.initial.q: could not be projected onto phi = 0 (residual {residual:.3g})")
+        else:
+            psi = r0.psi.copy()
+            for key, values in (("outputs", ini.outputs), ("offset", ini.offset)):
+                for row, val in (values or {}).items():
+                    if row not in system.output_rows:
+                        raise ConfigError(
+                            f"simulation.initial.{key}: unknown output row {row!r}; output rows are {system.output_rows}"
+                        )
+                    i = system.output_rows.index(row)
+                    psi[i] = val if key == "outputs" else psi[i] + val
+            q = solve_configuration(system, psi, guess, ini.branch or None)
+    except ConfigError:
+        raise
+    except FlatforceError as exc:
+        raise ConfigError(f"simulation.initial: {exc}") from None
+    if ini.v == "zero":
+        return q, np.zeros(system.n)
+    st = system.kinematics(q)
+    try:
+        v = np.linalg.solve(st.J_chart, np.concatenate([np.zeros(system.r), r0.dpsi]))
+    except np.linalg.LinAlgError:
+        raise ConfigError("simulation.initial: the chart [Jphi; Jpsi] is singular at the initial state") from None
+    return q, v

@@ -1,0 +1,47 @@
+"""A polynomial in time."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Annotated, Literal
+
+import numpy as np
+
+from ...errors import DimensionError
+from ...kernels.signals import SIG_POLYNOMIAL
+from ...registry import lazy_spec
+from .base import Signal
+
+
+class Polynomial(Signal, tag="polynomial"):
+    r"""r(t) = Σ c_k t^k (coefficients in ascending powers)."""
+
+    @lazy_spec
+    def Spec():
+        from pydantic import Field
+
+        from ...schema import SpecModel
+
+        class Spec(SpecModel):
+            """Σ c_k t^k, coefficients in ascending powers."""
+
+            type: Literal["polynomial"]
+            coefficients: Annotated[list[float], Field(min_length=1)]
+
+        return Spec
+
+    def __init__(self, coefficients: Sequence[float]):
+        c = np.asarray(coefficients, dtype=float).ravel()
+        if c.size == 0 or not np.all(np.isfinite(c)):
+            raise DimensionError(
+                f"polynomial coefficients must be finite numbers, got {coefficients!r}"
+            )
+        self.poly = np.polynomial.Polynomial(c)
+
+    def derivatives(self, t):
+        t = np.asarray(t, dtype=float)
+        return np.stack([self.poly(t), self.poly.deriv(1)(t), self.poly.deriv(2)(t)])
+
+    def compile(self):
+        c = self.poly.coef
+        return [(SIG_POLYNOMIAL, [c.size, *c])]

@@ -1,0 +1,67 @@
+"""A scalar expression in joint coordinates (parsed safely), e.g. the paper's (3.15)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Literal
+
+import numpy as np
+
+from ..expressions import Expression
+from ...registry import lazy_spec
+from .base import HolonomicFunction
+from .joint_coordinate import joint_angle
+
+
+class ExpressionFunction(HolonomicFunction, tag="expression"):
+    r"""A scalar expression in joint names:  f(q) = expr(θ), e.g. the paper's (3.15)
+
+        φ(q) = cos θ₁ + cos(θ₁ + θ₂) − L.
+
+    Parsed safely (:class:`flatforce.expressions.Expression`); Jacobian ∇f placed at the
+    joints' velocity indices, drift θ̇ᵀ ∇²f θ̇, both exact.
+
+    Args:
+        expr: the expression text; names are 1-dof joint names, parameters or ``pi``/``e``.
+        parameters: named numbers used in the text.
+    """
+
+    @lazy_spec
+    def Spec():
+        from ...schema import SpecModel
+
+        class Spec(SpecModel):
+            """A scalar expression in joint names and named parameters (safe whitelist)."""
+
+            type: Literal["expression"]
+            name: str
+            expr: str
+            parameters: dict[str, float] = {}
+
+        return Spec
+
+    def __init__(self, expr: str, parameters: Mapping[str, float] | None = None, name: str | None = None):
+        self.expr = str(expr)
+        self.parameters = dict(parameters or {})
+        self.name = name or "expr"
+
+    @property
+    def rows(self) -> list[str]:
+        return [self.name]
+
+    def _bind(self, robot):
+        scalar = [n for n, j in robot.joints.items() if j.nv == 1]
+        self._expression = Expression(self.expr, scalar, self.parameters)
+        self._joints = [robot.joint(n) for n in self._expression.used]
+        self._iv = np.array([j.idx_v for j in self._joints], dtype=int)
+
+    def _evaluate(self, model, data, q, v):
+        values = {j.name: joint_angle(j, q) for j in self._joints}
+        jet = self._expression.jet(values)
+        J = np.zeros((1, self.nv))
+        J[0, self._iv] = jet.g
+        dth = v[self._iv]
+        return np.array([jet.f]), J, np.array([dth @ jet.h @ dth])
+
+    def offset(self, delta: float) -> ExpressionFunction:
+        return ExpressionFunction(f"({self.expr}) - ({float(delta)!r})", self.parameters, self.name)

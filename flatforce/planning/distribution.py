@@ -1,0 +1,232 @@
+r"""Force distribution: choose the tracked forces λ̂_ref(t) so that every contact holds.
+
+Along a planned motion (q, q̇, q̈)(t) — which does not depend on λ̂ — the law's second
+solve is affine in λ̂:
+
+    [Jφᵀ R̄  P] (λ̄, τ̄) = b − Jφᵀ R̂ λ̂,   b = RNEA(q, q̇, q̈),
+    λ = R̄ λ̄ + R̂ λ̂ = c(t) + D(t) λ̂,   τ̄ = e(t) + E(t) λ̂.
+
+So at each time the best λ̂ is a small linear program (scipy's HiGHS, ``linprog``):
+
+    maximise  s − w Σ|λ̂ − λ̂_prev|
+    subject to, for every declared contact (:mod:`flatforce.contacts`) with world force f(λ):
+        n·f ≥ s                                      (unilateral)
+        μ cos(π/k) n·f − t_j·f ≥ s,  j = 1 … k       (friction: the inscribed k-sided pyramid)
+        a sole's centre of pressure inside it and its yaw torque within the Coulomb bound,
+    and every actuator within its URDF effort limit |τ̄| ≤ τ_max.
+
+s [N] is the smallest force margin; because the pyramid is inscribed, the exact circular
+cone's margin is at least s.  The smoothing weight w [1/N] (small) keeps λ̂_ref(t) from
+jumping between equally good solutions.  The distribution is then interpolated by cubic
+splines into a reference the controller tracks exactly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from scipy.optimize import linprog
+
+from ..errors import InfeasibleError, ReferenceSpecError
+from .parametrization import plan
+from ..law.reference import Reference, Spline
+
+
+@dataclass
+class ForceDistribution:
+    """λ̂_ref chosen on a time grid.
+
+    Attributes:
+        t (T,) [s]; lambda_hat (T, r − n + l) [N, N·m], columns in ``rows`` order;
+        margin (T,) the smallest contact force margin s [N] the optimiser reached (≥ 0:
+        every contact holds); binding (T,) the contact whose margin is the smallest;
+        rows: the tracked constraint rows; solver: which solver was used.
+    """
+
+    t: np.ndarray
+    lambda_hat: np.ndarray
+    margin: np.ndarray
+    binding: list
+    rows: list
+    solver: str = "scipy.optimize.linprog (HiGHS)"
+
+    def signals(self) -> dict:
+        """One cubic spline per tracked row through the distribution (not-a-knot ends)."""
+        if self.t.size < 2:
+            raise ReferenceSpecError("a force distribution needs at least two times to interpolate")
+        return {row: Spline(self.t, self.lambda_hat[:, i], bc_type="not-a-knot") for i, row in enumerate(self.rows)}
+
+    def reference(self, outputs) -> Reference:
+        """A :class:`Reference` with the given output signals and these forces."""
+        return Reference(outputs, self.signals())
+
+
+def _pyramid(normal: np.ndarray, k: int) -> np.ndarray:
+    """k unit tangent directions (k × 3) perpendicular to the normal."""
+    a = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    u = np.cross(normal, a)
+    u /= np.linalg.norm(u)
+    w = np.cross(normal, u)
+    ang = 2 * np.pi * np.arange(k) / k
+    return np.cos(ang)[:, None] * u + np.sin(ang)[:, None] * w
+
+
+def _contact_rows(contacts, q, pyramid):
+    """Linear forms of λ (r,) whose values must be ≥ s (margins) or ≥ 0 (hard): lists of
+    (row vector, name, soft)."""
+    out = []
+    r = contacts.system.r
+    for f, row, c in contacts.items:
+        _, Fc, Tc, n = f.contact_map(q, contacts.model, contacts.data)
+        A = np.zeros((3, r))  # the force in the normal's frame, A λ
+        A[:, row : row + f.dim] = Fc
+        if Tc is not None:
+            Tq = np.zeros((3, r))  # the torque in the sole frame, Tq λ
+            Tq[:, row : row + f.dim] = Tc
+        fn = n @ A
+        out.append((fn, f.name, True))
+        if c.friction is not None:
+            mu = c.friction * np.cos(np.pi / pyramid)
+            for t in _pyramid(n, pyramid):
+                out.append((mu * fn - t @ A, f.name, True))
+        if c.sole is not None:
+            xmin, xmax, ymin, ymax = c.sole
+            fz, tx, ty = A[2], Tq[0], Tq[1]
+            # CoP (−τ_y / f_z, τ_x / f_z) inside the rectangle, multiplied through by f_z > 0
+            out += [(-ty - xmin * fz, f.name, False), (xmax * fz + ty, f.name, False),
+                    (tx - ymin * fz, f.name, False), (ymax * fz - tx, f.name, False)]  # fmt: skip
+            if c.friction is not None:  # |yaw| bound: the four signs of the two absolute values
+                mu = c.friction
+                cx, cy = 0.5 * (xmin + xmax), 0.5 * (ymin + ymax)
+                X, Y = 0.5 * (xmax - xmin), 0.5 * (ymax - ymin)
+                fx, fy = A[0], A[1]
+                tcx, tcy = tx - cy * fz, ty + cx * fz  # τ_c = τ − c × f, c = (cx, cy, 0)
+                tcz = Tq[2] - (cx * fy - cy * fx)
+                for s1 in (1.0, -1.0):
+                    for s2 in (1.0, -1.0):
+                        out.append((mu * (X + Y) * fz - s1 * (Y * fx + mu * tcx) - s2 * (X * fy + mu * tcy) - tcz, f.name, False))
+                        out.append((mu * (X + Y) * fz - s1 * (Y * fx - mu * tcx) - s2 * (X * fy - mu * tcy) + tcz, f.name, False))
+    return out
+
+
+def distribute_forces(system, reference: Reference, times, q_guess=None, branch=None, split=None,
+                      smooth: float = 1e-3, pyramid: int = 8) -> ForceDistribution:  # fmt: skip
+    r"""λ̂_ref(t) on the grid ``times`` that maximises the smallest contact margin (see the
+    module), within the actuators' effort limits.
+
+    Args:
+        reference: its outputs give the motion; its forces (if any) are ignored.
+        split: the force split (default the system's at the first planned configuration).
+        smooth: the weight w [1/N] of Σ|λ̂ − λ̂_prev| (0: none).
+        pyramid: sides k ≥ 4 of the inscribed friction pyramid.
+
+    Raises:
+        InfeasibleError: at the first time where no distribution keeps every contact (the
+            best margin is negative), naming the time, the binding contact and the margin.
+    """
+    contacts = system.contacts
+    if not contacts:
+        raise ReferenceSpecError("forces: auto needs declared contacts (a 'contact:' on the constraints)")
+    if pyramid < 4:
+        raise ReferenceSpecError(f"the friction pyramid needs at least 4 sides, got {pyramid}")
+    times = np.asarray(times, dtype=float)
+    if split is None:
+        q0 = plan(system, Reference(reference.outputs, {}), times[:1], q_guess=q_guess, branch=branch,
+                  split=system.fixed_split(), min_margin=0.0).q[0]  # fmt: skip
+        split = system.structure(q0).split
+    hat_rows = split.hat_names
+    zero = Reference(reference.outputs, {row: 0.0 for row in hat_rows})
+    p = plan(system, zero, times, q_guess=q_guess, branch=branch, split=split, min_margin=0.0)
+    if not p.complete:
+        raise InfeasibleError(f"forces: auto: the motion cannot be planned: {p.message}")
+    eff = system.actuator_limits()
+    data = system.model.createData()
+    T = p.t.size
+    lam_hat, margin, binding = np.zeros((T, len(hat_rows))), np.zeros(T), []
+    prev = None
+    for k in range(T):
+        lp = LinearProgram.at(system, split, p.q[k], p.v[k], p.a[k], prev, smooth, pyramid, eff, data)
+        x, s, name = lp.solve()
+        if x is None or s < 0:
+            worst = "the effort limits" if x is None else f"contact {name}"
+            detail = "" if x is None else f" (best margin {s:.4g} N)"
+            raise InfeasibleError(f"forces: auto: no force distribution keeps every contact at t = {p.t[k]:.4g} s: "
+                                  f"{worst} binds{detail}")  # fmt: skip
+        lam_hat[k], margin[k] = x, s
+        binding.append(name)
+        prev = x
+    return ForceDistribution(p.t.copy(), lam_hat, margin, binding, hat_rows)
+
+
+@dataclass
+class LinearProgram:
+    """The LP of one time, min costᵀz s.t. A_ub z ≤ b_ub, bounds, over z = (λ̂, s, u);
+    ``names[i]`` is the contact of a soft (margin) row, None for a hard one."""
+
+    cost: np.ndarray
+    A_ub: np.ndarray
+    b_ub: np.ndarray
+    bounds: list
+    names: list
+    nh: int
+
+    @classmethod
+    def at(cls, system, split, q, v, a, prev=None, smooth=1e-3, pyramid=8, eff=None, data=None):
+        """The LP at the planned state (q, q̇, q̈), λ̂_prev the previous time's solution."""
+        n, l = system.n, system.l
+        nb, nh = n - l, len(split.rhat)
+        data = system.model.createData() if data is None else data
+        eff = system.actuator_limits() if eff is None else eff
+        st = system.kinematics(q)
+        b = pin.rnea(system.model, data, q, v, a)
+        A = np.hstack([st.J_phi.T @ split.Rbar, system.actuation.P])
+        X0 = np.linalg.solve(A, b)
+        X1 = -np.linalg.solve(A, st.J_phi.T @ split.Rhat) if nh else np.zeros((n, 0))
+        c, D = split.Rbar @ X0[:nb], split.Rbar @ X1[:nb] + split.Rhat  # λ = c + D λ̂
+        e, E = X0[nb:], X1[nb:]  # τ̄ = e + E λ̂
+        nz = 2 * nh + 1
+        A_ub, b_ub, names = [], [], []
+        for g, name, soft in _contact_rows(system.contacts, q, pyramid):  # g·λ ≥ s (soft) or ≥ 0
+            row = np.zeros(nz)
+            row[:nh] = -(g @ D)
+            row[nh] = 1.0 if soft else 0.0
+            A_ub.append(row)
+            b_ub.append(g @ c)
+            names.append(name if soft else None)
+        for k in np.flatnonzero(np.isfinite(eff)):  # |e + E λ̂| ≤ τ_max
+            for sgn in (1.0, -1.0):
+                row = np.zeros(nz)
+                row[:nh] = sgn * E[k]
+                A_ub.append(row)
+                b_ub.append(eff[k] - sgn * e[k])
+                names.append(None)
+        w = smooth if prev is not None else 0.0
+        if nh and w > 0:
+            for i in range(nh):  # u_i ≥ ±(λ̂_i − prev_i)
+                for sgn in (1.0, -1.0):
+                    row = np.zeros(nz)
+                    row[i], row[nh + 1 + i] = sgn, -1.0
+                    A_ub.append(row)
+                    b_ub.append(sgn * prev[i])
+                    names.append(None)
+        cost = np.zeros(nz)
+        cost[nh] = -1.0
+        cost[nh + 1 :] = w
+        bounds = [(None, None)] * (nh + 1) + [(0, None)] * nh
+        return cls(cost, np.array(A_ub), np.array(b_ub), bounds, names, nh)
+
+    def solve(self, method: str = "highs"):
+        """(λ̂, s, binding contact), or (None, −inf, None) when the hard rows are infeasible."""
+        res = linprog(self.cost, A_ub=self.A_ub, b_ub=self.b_ub, bounds=self.bounds, method=method)
+        self.result = res
+        if res.status == 3:
+            raise InfeasibleError("forces: auto: the contact margins are unbounded (no contact bears the load)")
+        if res.status != 0:
+            return None, -np.inf, None
+        nh = self.nh
+        slack = self.b_ub - self.A_ub @ res.x
+        soft = [i for i, nm in enumerate(self.names) if nm is not None]
+        binding = self.names[min(soft, key=lambda i: slack[i])] if soft else None
+        return res.x[:nh], float(res.x[nh]), binding

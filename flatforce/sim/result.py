@@ -1,0 +1,96 @@
+r"""What a run recorded, and why it ended: :class:`SimulationResult` and the stop reasons."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+STOP_COMPLETED = "completed"
+STOP_CHART = "singular_chart"
+STOP_NONORTH = "non_orthogonal"
+STOP_KKT = "singular_kkt"
+STOP_NAN = "nan"
+STOP_VIOLATION = "constraint_violation"
+STOP_CONTACT = "contact_violation"
+STOP_INTERRUPTED = "interrupted"
+
+
+@dataclass
+class SimulationResult:
+    r"""Everything a run recorded, sample k at time t[k] (T samples).
+
+    Attributes:
+        t (T,) [s]; q (T, nq); v (T, nv); tau (T, nv) and tau_bar (T, l) the applied
+        efforts; lam (T, r) the plant's constraint forces; lambda_expected (T, r) the
+        controller's prediction; lambda_hat, lambda_hat_ref (T, r − n + l) tracked
+        force rows; psi, psi_ref, e, e_dot (T, n − r) true outputs and errors; phi (T, r);
+        rcond_chart, rcond_split (T,) the controller's health; det_sign_chart,
+        det_sign_split (T,) the signs of the two determinants; tau_applied (T, nv) the effort
+        the plant applied (saturated, delayed; with plant effects only), beside ``tau``, the
+        one asked for; lambda_hat_cmd (T, r − n + l) the force-feedback loop's command;
+        names: coordinate and row names; contacts: per declared contact, the smallest
+        margins of the plant's forces and the first violation (:mod:`flatforce.contacts`);
+        warnings: contact violations that did not stop the run; stop_reason, message;
+        wall_time [s].
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    tau: np.ndarray
+    tau_bar: np.ndarray
+    lam: np.ndarray
+    lambda_expected: np.ndarray
+    lambda_hat: np.ndarray
+    lambda_hat_ref: np.ndarray
+    psi: np.ndarray
+    psi_ref: np.ndarray
+    e: np.ndarray
+    e_dot: np.ndarray
+    phi: np.ndarray
+    rcond_chart: np.ndarray
+    rcond_split: np.ndarray
+    det_sign_chart: np.ndarray | None = None
+    det_sign_split: np.ndarray | None = None
+    tau_applied: np.ndarray | None = None
+    lambda_hat_cmd: np.ndarray | None = None
+    names: dict = field(default_factory=dict)
+    contacts: dict = field(default_factory=dict)
+    warnings: list = field(default_factory=list)
+    stop_reason: str = STOP_COMPLETED
+    message: str = ""
+    wall_time: float = 0.0
+    dt: float = 0.0
+
+    @property
+    def completed(self) -> bool:
+        return self.stop_reason == STOP_COMPLETED
+
+    def summary(self, transient: float = 0.0) -> dict:
+        """Residuals of the run: max |e| after ``transient`` [s] (None when no sample is that
+        late), RMS errors, max |λ̂ − λ̂_ref|, max |φ|, smallest margins, contacts, stop reason."""
+        after = self.t >= self.t[0] + transient if self.t.size else np.zeros(0, bool)
+
+        def mx(x, mask=None):
+            x = x if mask is None else x[mask]
+            return float(np.abs(x).max()) if x.size else 0.0
+
+        rows_e = self.names.get("outputs", [])
+        return {
+            "samples": int(self.t.size),
+            "t_end": float(self.t[-1]) if self.t.size else 0.0,
+            "stop_reason": self.stop_reason,
+            "message": self.message,
+            "max_abs_e_after_transient": mx(self.e, after) if after.any() else None,
+            "transient": transient,
+            "rms_e": {r: float(np.sqrt(np.mean(self.e[:, i] ** 2))) for i, r in enumerate(rows_e)}
+            if self.t.size else {},
+            "max_abs_lambda_hat_error": mx(self.lambda_hat - self.lambda_hat_ref),
+            "max_abs_phi": mx(self.phi),
+            "min_rcond_chart": float(self.rcond_chart.min()) if self.t.size else float("nan"),
+            "min_rcond_split": float(self.rcond_split.min()) if self.t.size else float("nan"),
+            **({"contacts": self.contacts} if self.contacts else {}),
+            **({"warnings": list(self.warnings)} if self.warnings else {}),
+            "wall_time": self.wall_time,
+        }  # fmt: skip

@@ -1,0 +1,306 @@
+r"""Constrained-dynamics simulation of a plant driven by a controller.
+
+The plant (:class:`~flatforce.model.dynamics.Plant`, a :class:`~flatforce.ConstrainedSystem`
+possibly different from the controller's: mass errors, constraint offsets) gives q̈ and λ by a
+KKT solve with Baumgarte drift control, and the state advances by classical RK4 on the manifold
+(:mod:`.integrator`).  The control is evaluated at every RK4 stage, or held (zero-order hold)
+over ``control_period``.  An optional projection after each step puts q back on φ = 0 and q̇
+on Jφ q̇ = 0.
+
+A run is assembled, then stepped, then closed (:class:`Run`):
+
+1. the coupling of controller and plant at one (t, q, v) (:meth:`Run.coupling`): the fused
+   step of a controller that shares the plant's rows, the plain call, or the call through
+   the plant effects (saturation, delay, noise, friction);
+2. per control sample (:meth:`Run.sample`): the force sensor's sample for the feedback loop,
+   the control and the plant, the record, the stop policy (:mod:`.stops`), the contacts;
+3. the RK4 step to the next sample, the optional projection;
+4. the result (:mod:`.result`), with what stopped the run.
+
+A run stops cleanly — keeping everything recorded so far and saying why — on a controller
+singularity, a singular KKT matrix, a NaN, a constraint violation above ``max_violation``, an
+infeasible contact or Ctrl-C.  The simulator sees the controller only through the
+:class:`~flatforce.law.protocol.Controller` protocol.
+"""
+
+from __future__ import annotations
+
+import sys
+import time as _time
+
+import numpy as np
+
+from ..errors import DimensionError, FlatforceError, NonOrthogonalityError, SingularityError
+from ..law.protocol import FusedController
+from ..margins import MIN_MARGIN
+from ..model.chart import project_state
+from ..model.dynamics import Plant
+from .integrator import RK4
+from .perturbation import EffectsRuntime, PerturbedPlant
+from .recorder import Recorder
+from .result import (
+    STOP_CHART,
+    STOP_COMPLETED,
+    STOP_CONTACT,
+    STOP_INTERRUPTED,
+    STOP_NAN,
+    STOP_NONORTH,
+    SimulationResult,
+)
+from .stops import Stop, StopPolicy
+
+#: Largest number of integration steps a single run may take.
+MAX_STEPS = 20_000_000
+
+
+def simulate(
+    system,
+    controller,
+    q0: np.ndarray,
+    v0: np.ndarray,
+    duration: float,
+    dt: float = 1e-3,
+    control_period: float | None = None,
+    baumgarte: float = 10.0,
+    projection: bool = False,
+    max_violation: float = 1e-3,
+    min_margin: float = MIN_MARGIN,
+    record_every: int = 1,
+    t0: float = 0.0,
+    progress: bool = False,
+    stop_on_contact_violation: bool = True,
+) -> SimulationResult:
+    r"""Simulate the constrained plant ``system`` under ``controller`` from (q0, v0) for
+    ``duration`` [s] with step ``dt`` [s].
+
+    Args:
+        system: the plant's :class:`~flatforce.ConstrainedSystem`, or a
+            :class:`~flatforce.PerturbedPlant` (a system with plant effects).
+        controller: a :class:`~flatforce.law.protocol.Controller` (``system``, ``split`` and
+            ``ctrl(t, q, v)`` → :class:`~flatforce.ControlOutput`), e.g. a
+            :class:`~flatforce.FlatController`.
+        control_period: zero-order hold period [s] (a multiple of dt); None evaluates the
+            control at every RK4 stage (continuous-time control).
+        baumgarte: drift-control frequency ω_b [rad/s] (0: none).
+        projection: project onto φ = 0, Jφ q̇ = 0 after each step.
+        max_violation: stop when max |φ| exceeds this [m or rad].
+        min_margin: stop when a margin of the law (rcond₁ of the chart or of [Jφᵀ R̄  P],
+            :mod:`flatforce.margins`) falls below this, before torques blow up.
+        record_every: keep every k-th step.
+        progress: show a progress bar on stderr (only when it is a terminal).
+        stop_on_contact_violation: stop when a declared contact of the plant would lift off,
+            slip or tip (:mod:`flatforce.model.contacts`); False records the first one as a warning.
+    """
+    effects = None
+    if isinstance(system, PerturbedPlant):
+        system, effects = system.system, system.effects
+    q, v = _check_inputs(system, controller, q0, v0, duration, dt)
+    steps, hold = _grid(duration, dt, control_period)
+    run = Run(system, controller, effects, steps, dt, hold, baumgarte, projection,
+              StopPolicy(min_margin, max_violation), max(1, int(record_every)), stop_on_contact_violation)  # fmt: skip
+    return run.execute(t0, q, v, progress)
+
+
+def _check_inputs(system, controller, q0, v0, duration, dt):
+    """The initial state as float arrays, checked against the plant; the controller checked
+    against the protocol; duration and dt positive."""
+    q = np.array(q0, dtype=float)
+    v = np.array(v0, dtype=float)
+    system.check_state(q, v)
+    for attr in ("system", "split"):
+        if not hasattr(controller, attr) or not callable(controller):
+            raise FlatforceError(
+                f"controller must have .system, .split and be callable as ctrl(t, q, v) (the Controller "
+                f"protocol); a {type(controller).__name__} has no {attr!r}"
+            )
+    for name, val in (("duration", duration), ("dt", dt)):
+        if not np.isfinite(val) or val <= 0:
+            raise DimensionError(f"{name} must be a positive finite number [s], got {val}")
+    return q, v
+
+
+def _grid(duration, dt, control_period) -> tuple[int, int]:
+    """(steps, hold): the number of RK4 steps and the zero-order hold in steps (0: none)."""
+    steps = int(round(duration / dt))
+    if steps > MAX_STEPS:
+        raise DimensionError(f"duration / dt = {steps} steps exceeds the limit of {MAX_STEPS}")
+    hold = 0
+    if control_period is not None:
+        hold = int(round(control_period / dt))
+        if hold < 1 or abs(hold * dt - control_period) > 1e-9 * control_period:
+            raise DimensionError(f"control_period {control_period} s must be a multiple of dt = {dt} s")
+    return steps, hold
+
+
+class Run:
+    """One simulation, assembled once: the plant, the integrator, the stop policy, the
+    recorder and the coupling of controller and plant; :meth:`execute` steps it."""
+
+    def __init__(self, system, controller, effects, steps, dt, hold, baumgarte, projection, policy,
+                 record_every, stop_on_contact_violation):  # fmt: skip
+        self.system, self.controller = system, controller
+        self.steps, self.dt, self.hold, self.projection = steps, dt, hold, projection
+        self.policy, self.record_every, self.stop_on_contact = policy, record_every, stop_on_contact_violation
+        rt = EffectsRuntime(system, effects, controller.split.rhat) if effects is not None and effects.active else None
+        if rt is not None and effects.delay and not hold:
+            raise DimensionError(f"a delay of {effects.delay} control samples needs a control_period (the zero-order hold)")
+        self.rt = rt
+        self.fb = getattr(controller, "force_feedback", None)
+        if self.fb is not None:
+            self.fb.reset()
+        self.rhat = list(controller.split.rhat)
+        self.plant = Plant(system, baumgarte)
+        self.rk4 = RK4(system.robot)
+        samples = steps // record_every + 1
+        self.rec = Recorder(self.plant, controller, samples, held=bool(hold) or rt is not None)
+        self.tau_applied = np.zeros((samples, system.n)) if rt is not None else None
+        self.names = {**system.names(), "tracked": [system.constraint_rows[i] for i in controller.split.rhat]}
+        self.contacts = system.contacts
+        self.warnings: list[str] = []
+        self.tau_held = None
+        self.last = [0.0, None, None]  # the last stage state, to tell a NaN from a singularity
+        self.control_and_plant = self.coupling()
+
+    # ------------------------------------------------------------ step 1: the coupling
+    def command(self, ts, qs, vs):
+        """The control at a stage or sample: measured state in, (output, applied τ) out."""
+        rt, controller = self.rt, self.controller
+        if rt is None:
+            out = controller(ts, qs, vs)
+            return out, out.tau
+        out = controller(ts, *rt.measure(qs, vs))
+        return out, rt.saturate(out.tau_bar)
+
+    def coupling(self):
+        """``f(t, q, v) → (ControlOutput, PlantState)``: the control and the plant's response at
+        one state, without a hold: through the plant effects; fused in one kernel for a
+        controller that shares the plant's rows; or the plain call then the plant."""
+        rt, plant, controller = self.rt, self.plant, self.controller
+        if rt is not None:
+            def through_effects(ts, qs, vs):
+                out, tau = self.command(ts, qs, vs)
+                return out, plant.accel(qs, vs, tau + rt.friction(vs))
+
+            return through_effects
+        if not self.hold and isinstance(controller, FusedController) and controller.shares_rows_with(plant):
+            fused = controller.step_and_plant
+            return lambda ts, qs, vs: fused(ts, qs, vs, plant)
+
+        def plain(ts, qs, vs):
+            out = controller(ts, qs, vs)
+            return out, plant.accel(qs, vs, out.tau)
+
+        return plain
+
+    def held_accel(self, qs, vs):
+        """The plant under the held effort τ (plus friction with plant effects)."""
+        rt = self.rt
+        return self.plant.accel(qs, vs, self.tau_held if rt is None else self.tau_held + rt.friction(vs))
+
+    def accel(self, ts, qs, vs):
+        """q̈ at an RK4 stage (the control evaluated there, or held)."""
+        last = self.last
+        last[0], last[1], last[2] = ts, qs, vs
+        ps = self.held_accel(qs, vs) if self.hold else self.control_and_plant(ts, qs, vs)[1]
+        if ps.rcond < self.policy.min_kkt:
+            self.policy.kkt(ts, ps.rcond)
+        return ps.qdd
+
+    # ------------------------------------------------------------ step 2: one control sample
+    def sample(self, k, t, q, v, ps_prev):
+        """Sample k at t: the feedback loop's sensor sample, the control and the plant, the
+        record, the stop policy and the contacts; returns the plant's state."""
+        hold, rt, fb = self.hold, self.rt, self.fb
+        if fb is not None and ps_prev is not None and (hold == 0 or k % hold == 0):
+            meas = ps_prev.lam[self.rhat] if rt is None else rt.measure_force(ps_prev.lam[self.rhat])
+            fb.update(t, self.controller.reference(t).lam, meas)  # the sensor's last sample
+        if hold == 0:
+            out, ps = self.control_and_plant(t, q, v)
+            applied = out.tau if rt is None else None
+        else:
+            if k % hold == 0:
+                out, tau_cmd = self.command(t, q, v)
+                self.tau_held = tau_cmd if rt is None else rt.delayed(tau_cmd)
+                self.out = out
+            out = self.out
+            applied = self.tau_held
+            ps = self.held_accel(q, v)
+        self.policy.kkt(t, ps.rcond)
+        if k % self.record_every == 0:
+            if self.tau_applied is not None:
+                self.tau_applied[self.rec.k] = applied if applied is not None else rt.saturate(out.tau_bar)
+            self.rec.record(t, q, v, out, ps)
+        self.policy.sample(t, out, ps)
+        if self.contacts:
+            self.check_contacts(t, q, ps)
+        return ps
+
+    def check_contacts(self, t, q, ps):
+        """The declared contacts under the plant's forces: a stop, or the first warning."""
+        bad = self.contacts.violation(q, ps.lam)
+        if bad is None:
+            return
+        if self.stop_on_contact:
+            raise Stop(STOP_CONTACT, f"t = {t:.6g} s: {bad}")
+        if not self.warnings:
+            self.warnings.append(f"t = {t:.6g} s: {bad} (the run went on: stop_on_contact_violation is off)")
+
+    # ------------------------------------------------------------ steps 2-3 over time, step 4
+    def execute(self, t0, q, v, progress=False) -> SimulationResult:
+        """Step from (t0, q, v) to the end or to a stop; the result of what was recorded."""
+        self.last[:] = [t0, q, v]
+        bar = None
+        if progress and sys.stderr.isatty():  # a progress bar only on a terminal, never in a log
+            from tqdm import tqdm
+
+            bar = tqdm(total=self.steps, unit="step", desc=f"simulate {self.system.robot.name}", leave=False,
+                       mininterval=0.5, delay=1.0)  # fmt: skip
+        stop, message = STOP_COMPLETED, ""
+        wall = _time.perf_counter()
+        t, dt, steps = t0, self.dt, self.steps
+        try:
+            ps = None
+            for k in range(steps + 1):
+                t = t0 + k * dt
+                ps = self.sample(k, t, q, v, ps)
+                if k == steps:
+                    break
+                q, v, finite = self.rk4.step(self.accel, t, q, v, ps.qdd, dt)
+                if not finite:
+                    self.policy.non_finite(t + dt)
+                if self.projection:
+                    q, v = project_state(self.system, q, v)
+                if bar is not None and k % 200 == 0:
+                    bar.update(200 if k else 1)
+        except Stop as s:
+            stop, message = s.reason, s.message
+        except SingularityError as exc:
+            stop, message = self.singular_stop(t, exc)
+        except KeyboardInterrupt:
+            stop, message = STOP_INTERRUPTED, f"t = {t:.6g} s: interrupted"
+        finally:
+            if bar is not None:
+                bar.close()
+        return self.result(stop, message, _time.perf_counter() - wall)
+
+    def singular_stop(self, t, exc) -> tuple[str, str]:
+        """The stop reason of a singular step: a NaN state, or the matrix that was singular."""
+        last = self.last
+        if not (np.all(np.isfinite(last[1])) and np.all(np.isfinite(last[2]))):
+            return STOP_NAN, f"t = {last[0]:.6g} s: state became non-finite"
+        if isinstance(exc, NonOrthogonalityError):
+            return STOP_NONORTH, f"t = {t:.6g} s: {exc}"
+        return STOP_CHART, f"t = {t:.6g} s: {exc}"
+
+    def result(self, stop, message, wall) -> SimulationResult:
+        """Step 4: the recorded fields, the applied efforts, the feedback command, the contacts."""
+        res = self.rec.result(self.names, stop, message, wall, self.dt)
+        res.warnings = self.warnings
+        if self.tau_applied is not None:
+            res.tau_applied = self.tau_applied[: res.t.size]
+        if self.fb is not None and res.t.size:  # the recorded λ̂_ref was the outer loop's command
+            res.lambda_hat_cmd = res.lambda_hat_ref
+            res.lambda_hat_ref = np.ascontiguousarray(self.controller.reference(res.t).lam.reshape(res.t.size, -1))
+        if self.contacts and res.t.size:
+            res.contacts = {m.name: m.summary() for m in self.contacts.margins(res.t, res.q, res.lam)}
+        return res

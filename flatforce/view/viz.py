@@ -1,0 +1,447 @@
+r"""See the robot: meshcat live viewer and standalone HTML animations.
+
+Both show the robot's visual model (pinocchio's ``MeshcatVisualizer``), every
+constraint where it lives — a plane for a one-row frame position (normal a, offset c),
+a line for two rows, a marker for a point or a loop closure — the path of the output
+reference, and each constraint force as an arrow from the contact point, of length
+λ · ``force_scale`` [m/N] along the row's direction.  Tracked force rows (λ̂) are
+orange, rows that follow the motion (λ̄) blue; a legend in the HTML gives the scale.
+
+meshcat is imported lazily: the core library does not need it.  Every meshcat server
+this module starts binds to 127.0.0.1 and is stopped when the call ends.
+"""
+
+from __future__ import annotations
+
+import atexit
+import contextlib
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import FlatforceError
+from ..files import atomic_write_text
+
+TRACKED_COLOR = 0xF28E1C  # λ̂: orange
+FOLLOW_COLOR = 0x1F77B4  # λ̄: blue
+SURFACE_COLOR = 0x8FBC8F
+INFEASIBLE_COLOR = 0xE0201B  # an arrow while its contact would lift off, slip or tip
+CONE_COLOR = 0x9467BD
+PATH_COLOR = 0xD62728
+
+
+def _meshcat():
+    try:
+        import meshcat
+        import meshcat.animation
+        import meshcat.geometry
+        import meshcat.transformations
+    except ImportError as exc:  # pragma: no cover - meshcat is a dependency
+        raise FlatforceError(f"the viewer needs meshcat (pip install meshcat): {exc}") from exc
+    return meshcat
+
+
+# --------------------------------------------------------------------------- servers
+class Server:
+    """A meshcat server subprocess on 127.0.0.1, stopped by :meth:`close` (and at exit)."""
+
+    def __init__(self, zmq_url: str | None = None):
+        mc = _meshcat()
+        with contextlib.redirect_stdout(None):
+            self.viewer = mc.Visualizer(zmq_url=zmq_url)
+        self.proc = getattr(self.viewer.window, "server_proc", None)
+        self.url = self.viewer.url()
+        if zmq_url is None and "127.0.0.1" not in self.url:  # pragma: no cover - meshcat's default
+            self.close()
+            raise FlatforceError(f"meshcat server did not bind to 127.0.0.1: {self.url}")
+        atexit.register(self.close)
+
+    @property
+    def pid(self) -> int | None:
+        return self.proc.pid if self.proc is not None else None
+
+    def scene_html(self) -> str:
+        """meshcat's static export: the whole scene and animation in one HTML page."""
+        return self.viewer.static_html()
+
+    def close(self) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=5)
+            except Exception:  # pragma: no cover
+                self.proc.kill()
+                self.proc.wait(timeout=5)
+        with contextlib.suppress(Exception):
+            self.viewer.window.zmq_socket.close(linger=0)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+# --------------------------------------------------------------------------- scene
+@dataclass
+class ForceArrow:
+    path: str
+    row: int
+    frame_id: int
+    direction: np.ndarray
+    tracked: bool
+    contact: str | None = None  # the declared contact the row belongs to
+
+
+def _rotation_y_to(d: np.ndarray) -> np.ndarray:
+    """A rotation taking the y axis (meshcat cylinders) onto the unit vector d."""
+    y = np.array([0.0, 1.0, 0.0])
+    d = d / np.linalg.norm(d)
+    c = float(y @ d)
+    if c < -1 + 1e-12:
+        return np.diag([1.0, -1.0, -1.0])
+    v = np.cross(y, d)
+    K = pin.skew(v)
+    return np.eye(3) + K + K @ K / (1 + c)
+
+
+class Scene:
+    """The robot, its constraints, the reference path and the force arrows in one viewer."""
+
+    def __init__(self, system, viewer, force_scale: float | None = None, root: str = "robot"):
+        from pinocchio.visualize import MeshcatVisualizer
+
+        self.system = system
+        self.viewer = viewer
+        self.mc = _meshcat()
+        robot = system.robot
+        visual = robot.load_visual_model()
+        self.pviz = MeshcatVisualizer(robot.model, visual, visual)
+        with contextlib.redirect_stdout(None):
+            self.pviz.initViewer(viewer=viewer)
+            self.pviz.loadViewerModel(rootNodeName=root)
+        self.model = robot.model
+        self.data = robot.model.createData()
+        self.visual = visual
+        self.visual_data = visual.createData()
+        self.force_scale = force_scale
+        self.arrows: list[ForceArrow] = []
+        self.objects = len(visual.geometryObjects)
+        self.cones = 0
+        self.red_frames = 0  # animation frames with at least one infeasible contact
+
+    # -- decorations
+    def draw_constraints(self, q: np.ndarray, tracked_rows=()) -> None:
+        """Planes, lines and markers where the constraints live, and one arrow per force row,
+        as each function's :meth:`~flatforce.HolonomicFunction.sketch` describes them."""
+        g = self.mc.geometry
+        pin.framesForwardKinematics(self.model, self.data, q)
+        pts = np.array([f.translation for f in self.data.oMf])
+        patch = float(np.clip(0.6 * np.ptp(pts, axis=0).max(), 0.3, 1.5))  # [m], scaled to the robot
+        row, drawn = 0, 0
+        for f in self.system.constraints:
+            sk = f.sketch()
+            if sk is not None:
+                drawn += 1
+                path = f"constraints/{f.name}"
+                p = self.data.oMf[sk.frame_id].translation
+                if sk.shape == "point":
+                    self._marker(path, p)
+                else:
+                    T = np.eye(4)
+                    T[:3, :3], T[:3, 3] = _rotation_y_to(sk.direction), p
+                    if sk.shape == "plane":  # a finite translucent patch of the plane a·x = c at the contact
+                        obj = g.Box([patch, 0.004, patch]), g.MeshPhongMaterial(color=SURFACE_COLOR, opacity=0.3, transparent=True)
+                    else:  # a segment of the line, centred at the contact
+                        obj = g.Cylinder(patch, 0.006), g.MeshPhongMaterial(color=SURFACE_COLOR, opacity=0.6, transparent=True)
+                    self.viewer[path].set_object(*obj)
+                    self.viewer[path].set_transform(T)
+                contact = f.name if f.contact is not None else None
+                for k, frame_id, direction in sk.arrows:
+                    self._arrow(f"forces/{f.rows[k]}", row + k, frame_id, direction, f.rows[k] in tracked_rows, contact)
+            if f.contact is not None and f.contact.friction is not None:
+                self._cone(f, sk)
+            row += f.dim
+        self.objects += drawn + len(self.arrows) + self.cones
+
+    def _marker(self, path, p):
+        g = self.mc.geometry
+        self.viewer[path].set_object(g.Sphere(0.03), g.MeshPhongMaterial(color=SURFACE_COLOR))
+        T = np.eye(4)
+        T[:3, 3] = p
+        self.viewer[path].set_transform(T)
+
+    def _arrow(self, path, row, frame_id, direction, tracked, contact=None):
+        g = self.mc.geometry
+        color = TRACKED_COLOR if tracked else FOLLOW_COLOR
+        shaft = np.eye(4)
+        shaft[1, 3] = 0.5  # unit cylinder from the origin along +y
+        self.viewer[path]["shaft"].set_object(g.Cylinder(1.0, 0.012), g.MeshLambertMaterial(color=color))
+        self.viewer[path]["shaft"].set_transform(shaft)
+        if contact is not None:  # the same arrow in red, shown while the contact is infeasible
+            self.viewer[path]["shaft_red"].set_object(g.Cylinder(1.0, 0.016), g.MeshLambertMaterial(color=INFEASIBLE_COLOR))
+            self.viewer[path]["shaft_red"].set_transform(shaft)
+            self.viewer[path]["shaft_red"].set_property("visible", False)
+        self.arrows.append(ForceArrow(path, row, frame_id, np.asarray(direction, float), tracked, contact))
+
+    def _cone(self, f, sketch, height: float = 0.12) -> None:
+        """The friction cone of a contact: apex at the contact point, axis along the normal
+        (a sole's: its z axis at the drawn configuration), half-angle atan μ."""
+        g = self.mc.geometry
+        p = self.data.oMf[sketch.frame_id].translation
+        n = np.asarray(f.contact.normal) if f.contact.normal is not None else self.data.oMf[sketch.frame_id].rotation[:, 2]
+        T = np.eye(4)
+        T[:3, :3] = _rotation_y_to(n)
+        T[:3, 3] = p + 0.5 * height * n / np.linalg.norm(n)
+        cone = g.Cylinder(height, radiusTop=height * f.contact.friction, radiusBottom=0.0)
+        self.viewer[f"contacts/{f.name}"].set_object(cone, g.MeshPhongMaterial(color=CONE_COLOR, opacity=0.3, transparent=True))
+        self.viewer[f"contacts/{f.name}"].set_transform(T)
+        self.cones += 1
+
+    def infeasible(self, t, q, lam) -> np.ndarray:
+        """(T × arrows) True where the arrow's contact is infeasible at the samples."""
+        t, q, lam = np.atleast_1d(t), np.atleast_2d(q), np.atleast_2d(lam)
+        bad = np.zeros((t.size, len(self.arrows)), dtype=bool)
+        contacts = self.system.contacts
+        if not contacts or not any(a.contact for a in self.arrows):
+            return bad
+        ok = {m.name: np.logical_and.reduce([v >= 0 for v in m.margins.values()]) for m in contacts.margins(t, q, lam)}
+        for i, a in enumerate(self.arrows):
+            if a.contact is not None:
+                bad[:, i] = ~ok[a.contact]
+        return bad
+
+    def draw_path(self, points: np.ndarray, name: str = "reference") -> None:
+        """A polyline through 3-D points (N × 3) [m]."""
+        if points is None or len(points) < 2:
+            return
+        g = self.mc.geometry
+        pts = np.asarray(points, dtype=np.float32).T
+        self.viewer[f"paths/{name}"].set_object(g.Line(g.PointsGeometry(pts), g.LineBasicMaterial(color=PATH_COLOR, linewidth=2)))
+        self.objects += 1
+
+    # -- poses
+    def _geometry_transforms(self, q):
+        pin.forwardKinematics(self.model, self.data, q)
+        pin.updateGeometryPlacements(self.model, self.data, self.visual, self.visual_data)
+        for i, obj in enumerate(self.visual.geometryObjects):
+            yield self.pviz.getViewerNodeName(obj, pin.GeometryType.VISUAL), self.visual_data.oMg[i].homogeneous
+
+    def _arrow_transform(self, arrow: ForceArrow, lam: float):
+        """(pose, length [m]) of an arrow: from the contact point along sign(λ)·a, |λ|·scale long
+        (a floor of 0.1 mm keeps the transform invertible for a zero force)."""
+        p = self.data.oMf[arrow.frame_id].translation
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = _rotation_y_to(arrow.direction if lam >= 0 else -arrow.direction), p
+        return T, max(abs(float(lam)) * self.force_scale, 1e-4)
+
+    def _place_arrow(self, arrow: ForceArrow, lam: float) -> None:
+        T, length = self._arrow_transform(arrow, lam)
+        T[:3, 1] *= length  # meshcat takes the scale from the matrix (set_property("scale") is ignored)
+        self.viewer[arrow.path].set_transform(T)
+
+    def show(self, q: np.ndarray, lam: np.ndarray | None = None) -> None:
+        """Put the robot (and arrows, if forces are given) at q now; an arrow turns red while
+        its contact is infeasible."""
+        self.pviz.display(q)
+        if lam is not None and self.arrows:
+            bad = self.infeasible([0.0], q, lam)[0]
+            pin.framesForwardKinematics(self.model, self.data, q)
+            for a, red in zip(self.arrows, bad):
+                self._place_arrow(a, lam[a.row])
+                if a.contact is not None:
+                    self.viewer[a.path]["shaft"].set_property("visible", not red)
+                    self.viewer[a.path]["shaft_red"].set_property("visible", bool(red))
+
+    def animation(self, t: np.ndarray, q: np.ndarray, lam: np.ndarray, fps: int = 30, speed: float = 1.0):
+        """A meshcat Animation of the samples (t, q, λ), resampled at ``fps`` frames per
+        second of (sped-up) viewing time."""
+        mc = self.mc
+        anim = mc.animation.Animation(default_framerate=fps)
+        n_frames = max(2, int(np.floor((t[-1] - t[0]) / speed * fps)) + 1)
+        times = t[0] + np.arange(n_frames) * speed / fps
+        idx = np.clip(np.searchsorted(t, times), 0, len(t) - 1)
+        bad = self.infeasible(t[idx], q[idx], lam[idx])
+        self.red_frames = int(bad.any(axis=1).sum())
+        for frame, k in enumerate(idx):
+            with anim.at_frame(self.viewer, frame) as f:
+                for path, T in self._geometry_transforms(q[k]):
+                    f[path].set_transform(T)
+                if self.arrows:
+                    pin.updateFramePlacements(self.model, self.data)
+                    for i, a in enumerate(self.arrows):  # animation tracks: position, quaternion, scale
+                        T, length = self._arrow_transform(a, lam[k, a.row])
+                        f[a.path].set_transform(T)
+                        f[a.path].set_property("scale", "vector3", [1.0, length, 1.0])
+                        if a.contact is not None:  # red while the contact is infeasible
+                            f[a.path]["shaft"].set_property("visible", "boolean", not bad[frame, i])
+                            f[a.path]["shaft_red"].set_property("visible", "boolean", bool(bad[frame, i]))
+        return anim, n_frames
+
+
+def _auto_force_scale(lam: np.ndarray) -> float:
+    """Scale so that the largest force draws 0.25 m long [m/N]."""
+    peak = float(np.abs(lam).max(initial=0.0))
+    return 0.25 / peak if peak > 0 else 0.01
+
+
+def reference_path(system, result) -> np.ndarray | None:
+    r"""The Cartesian path of the output reference, for outputs that are frame positions.
+
+    For the frame of the first output with position rows (its
+    :meth:`~flatforce.HolonomicFunction.anchor`), stack every position row on it (outputs
+    with ψ_ref, constraints with their targets) as A p = b and move the simulated point
+    onto it with the least-squares step p_ref = p + A⁺ (b − A p).
+    """
+    anchors = [(col, a) for col, a in _anchors(system.outputs) if a is not None]
+    if not anchors:
+        return None
+    frame = anchors[0][1].frame_id
+    rows_A, rows_b = [], []
+    for col, a in anchors:
+        if a.frame_id == frame:
+            k = len(a.target)
+            rows_A.append(a.axes)
+            rows_b.append(result.psi_ref[:, col + a.first : col + a.first + k] + a.target)
+    for _, a in _anchors(system.constraints):
+        if a is not None and a.frame_id == frame:
+            rows_A.append(a.axes)
+            rows_b.append(np.tile(a.target, (len(result.t), 1)))
+    A = np.vstack(rows_A)
+    b = np.hstack(rows_b)
+    model = system.robot.model
+    data = model.createData()
+    pts = []
+    Ap = np.linalg.pinv(A)
+    for k in range(len(result.t)):
+        pin.framesForwardKinematics(model, data, result.q[k])
+        p = data.oMf[frame].translation
+        pts.append(p + Ap @ (b[k] - A @ p))
+    return np.array(pts)
+
+
+def _anchors(functions):
+    """(first column, :meth:`~flatforce.HolonomicFunction.anchor`) of each function."""
+    col = 0
+    for f in functions:
+        yield col, f.anchor()
+        col += f.dim
+
+
+def _camera(viewer, system, q):
+    """Look at the robot from the side (−y), a little above."""
+    data = system.robot.model.createData()
+    pin.framesForwardKinematics(system.robot.model, data, q)
+    pts = np.array([f.translation for f in data.oMf])
+    center = pts.mean(axis=0)
+    extent = max(0.5, float(np.ptp(pts, axis=0).max()))
+    T = np.eye(4)
+    T[:3, 3] = center
+    viewer["/Cameras/default"].set_transform(T)
+    # the camera position is in meshcat's y-up frame: (x, z_world, -y_world)
+    viewer["/Cameras/default/rotated/<object>"].set_property("position", [0.45 * extent, 0.4 * extent, 1.6 * extent])
+
+
+def _legend_html(scene: Scene, tracked, force_scale, name) -> str:
+    rows = "".join(
+        f'<div><span style="display:inline-block;width:14px;height:4px;background:#{(TRACKED_COLOR if a.tracked else FOLLOW_COLOR):06x};'
+        f'margin-right:6px;vertical-align:middle"></span>{a.path.split("/", 1)[1]}'
+        f' ({"tracked" if a.tracked else "follows"})</div>'
+        for a in scene.arrows
+    )
+    return (
+        '<div id="flatforce-legend" style="position:fixed;left:10px;bottom:10px;background:rgba(255,255,255,0.85);'
+        'font:12px sans-serif;padding:6px 8px;border-radius:4px;z-index:10">'
+        f"<b>{name}</b><br>force arrows: {force_scale * 100:.3g} cm per N {rows}"
+        f'<div><span style="display:inline-block;width:14px;height:2px;background:#{PATH_COLOR:06x};margin-right:6px;vertical-align:middle"></span>output reference path</div>'
+        + (f'<div><span style="display:inline-block;width:14px;height:3px;background:#{INFEASIBLE_COLOR:06x};margin-right:6px;vertical-align:middle"></span>'
+           f'contact infeasible (lifts off, slips or tips); cones: friction</div>' if scene.cones or any(a.contact for a in scene.arrows) else "")
+        + "</div>"
+    )
+
+
+def build_scene(server_viewer, system, result=None, q=None, force_scale=None, speed=1.0, fps=30):
+    """Fill a viewer with the robot, decorations and (for a result) the animation."""
+    tracked = result.names.get("tracked", []) if result is not None else []
+    q0 = result.q[0] if result is not None else q
+    if force_scale is None:
+        force_scale = _auto_force_scale(result.lam) if result is not None else 0.01
+    scene = Scene(system, server_viewer, force_scale)
+    scene.draw_constraints(q0, tracked)
+    _camera(server_viewer, system, q0)
+    if result is not None:
+        scene.draw_path(reference_path(system, result))
+        scene.show(q0, result.lam[0])
+        anim, n = scene.animation(result.t, result.q, result.lam, fps=fps, speed=speed)
+        server_viewer.set_animation(anim, play=True, repetitions=1)
+        scene.n_frames = n
+    else:
+        scene.show(q0)
+        scene.n_frames = 0
+    return scene
+
+
+def export_html(result, system, path, title=None, force_scale=None, speed=1.0, fps=30) -> Path:
+    """Write a standalone HTML file with the whole animation embedded (meshcat's static
+    export), openable offline in any browser; returns the path.  ``title`` names it in the
+    legend (default: the robot's name)."""
+    name = title or system.robot.name
+    with Server() as server:
+        scene = build_scene(server.viewer, system, result, force_scale=force_scale, speed=speed, fps=fps)
+        html = server.scene_html()
+    legend = _legend_html(scene, result.names.get("tracked", []), scene.force_scale, name)
+    html = html.replace("</body>", legend + "\n</body>", 1) if "</body>" in html else html + legend
+    return atomic_write_text(path, html)
+
+
+def animate(result, system, force_scale=None, speed=1.0, height=500):
+    """The animation as an HTML object for a Jupyter cell (standalone: works offline)."""
+    from IPython.display import HTML
+
+    with Server() as server:
+        scene = build_scene(server.viewer, system, result, force_scale=force_scale, speed=speed)
+        html = server.scene_html()
+    del scene
+    srcdoc = html.replace("&", "&amp;").replace('"', "&quot;")
+    return HTML(f'<iframe srcdoc="{srcdoc}" style="width:100%;height:{height}px;border:none"></iframe>')
+
+
+def show(system, q, height=400, zmq_url=None):
+    """Show the system at q: returns (server, scene); in Jupyter display
+    ``server.viewer.jupyter_cell()``.  Call ``server.close()`` when done."""
+    server = Server(zmq_url)
+    scene = build_scene(server.viewer, system, q=np.asarray(q, dtype=float))
+    return server, scene
+
+
+def play_live(result, system, speed=1.0, zmq_url=None, force_scale=None, out=print) -> dict:
+    """Start (or connect to) a meshcat server on 127.0.0.1, load the model and play the
+    result at ``speed`` × real time; the server this call started is stopped at the end."""
+    if not speed > 0:
+        raise FlatforceError(f"--speed must be > 0, got {speed}")
+    server = Server(zmq_url)
+    try:
+        out(f"meshcat viewer: {server.url}" + (f" (server pid {server.pid})" if server.pid else ""))
+        scale = force_scale or _auto_force_scale(result.lam)
+        scene = build_scene(server.viewer, system, q=result.q[0], force_scale=scale)
+        scene.draw_path(reference_path(system, result))
+        tracked = result.names.get("tracked", [])
+        out(f"force arrows: {scale * 100:.3g} cm per N; orange = tracked {tracked or '(none)'}, blue = follow the motion")
+        t0 = time.perf_counter()
+        frames = 0
+        step = max(1, int(round((1 / 30) * speed / max(result.dt, 1e-9))))
+        for k in range(0, len(result.t), step):
+            wait = (result.t[k] - result.t[0]) / speed - (time.perf_counter() - t0)
+            if wait > 0:
+                time.sleep(wait)
+            scene.show(result.q[k], result.lam[k])
+            frames += 1
+        n_objects = server.scene_html().count("handle_command_bytearray")
+        out(f"meshcat: sent the model ({scene.objects} objects) and {frames} frames; scene holds {n_objects} commands")
+        return {"url": server.url, "pid": server.pid, "frames": frames, "objects": scene.objects}
+    finally:
+        server.close()
+        out("meshcat server stopped")
