@@ -1,5 +1,6 @@
-"""A config turned into objects: robot, system, plant, reference, gains, controller and a
-consistent initial state — the one place the command line, notebooks and scripts share.
+"""A config turned into objects — system, reference, gains, a consistent initial state,
+controller, plant — in one pass down the layers (:meth:`Job.from_config`): the one place the
+command line, notebooks and scripts share.
 
     job = Job.from_file("configs/paper_full.yaml")
     result = job.simulate()
@@ -12,16 +13,16 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import Config, load_config
-from ..law.controller import FlatController
 from ..errors import ConfigError, FlatforceError, GainsError
-from ..model.chart import project_state, solve_configuration
-from ..planning.parametrization import Plan, plan
+from ..law.controller import FlatController
 from ..law.reference import Reference
-from ..sim.result import SimulationResult
-from ..sim.simulate import simulate
+from ..model.chart import project_state, solve_configuration
 from ..model.structure import Structure
 from ..model.system import ConstrainedSystem
+from ..planning.parametrization import Plan, plan
+from ..sim.result import SimulationResult
+from ..sim.simulate import simulate
+from .config import Config, load_config
 
 
 @dataclass
@@ -44,26 +45,19 @@ class Job:
 
     @classmethod
     def from_config(cls, cfg: Config) -> Job:
-        system = cfg.build_system()
-        plant = cfg.build_plant(system)
-        reference = cfg.build_reference()
-        gains = cfg.build_gains()
-        q0, v0 = initial_state_from_config(cfg, system, reference)
-        if plant is not system:  # the real robot starts on the real (plant's) constraint
-            q0, v0 = project_state(getattr(plant, "system", plant), q0, v0)
-        st = system.structure(q0)
-        try:
-            st.raise_if_singular()
-        except FlatforceError as exc:
-            raise ConfigError(f"simulation.initial: the initial state is singular: {exc}") from None
+        """Assemble the config's objects in one pass down the layers; each step is given only
+        what it needs, and a step's error names the config key it came from."""
+        system = cfg.build_system()                                  # 1. model: robot, φ, ψ, P
+        reference, gains = cfg.build_reference(), cfg.build_gains()  # 2. what the law tracks, how
+        q0, v0 = initial_state_from_config(cfg, system, reference)   # 3. a start on φ = 0
+        st = _structure_at_start(system, q0)                         #    (the model's rank conditions)
         info = {}
-        if cfg.spec.reference.forces == "auto":
+        if cfg.spec.reference.forces == "auto":                      # 4. λ̂_ref from the plan, if asked
             reference, info["distribution"] = _distribute(cfg, system, reference, q0, st)
-        try:
-            ctrl = FlatController(system, reference, gains, q_split=q0, min_margin=cfg.spec.simulation.min_margin,
-                                  force_feedback=cfg.build_force_feedback())  # fmt: skip
-        except GainsError as exc:
-            raise ConfigError(f"gains: {exc}") from None
+        ctrl = _controller(cfg, system, reference, gains, q0)        # 5. the law
+        plant = cfg.build_plant(system)                              # 6. the plant, and its start
+        if plant is not system:  # the real robot starts on the real (plant's) constraint
+            q0, v0 = project_state(plant.system, q0, v0)
         return cls(cfg, system, plant, reference, ctrl, q0, v0, st, info)
 
     @property
@@ -89,6 +83,25 @@ class Job:
             min_margin=0.0,
         )  # fmt: skip
 
+
+def _structure_at_start(system, q0) -> Structure:
+    """The system's structure at the initial state; a singular one is a config error."""
+    st = system.structure(q0)
+    try:
+        st.raise_if_singular()
+    except FlatforceError as exc:
+        raise ConfigError(f"simulation.initial: the initial state is singular: {exc}") from None
+    return st
+
+
+def _controller(cfg: Config, system, reference, gains, q0) -> FlatController:
+    """The law: R̄/R̂ fixed at the initial state, the margins of ``simulation.min_margin``, the
+    force-feedback loop of ``force_feedback:``."""
+    try:
+        return FlatController(system, reference, gains, q_split=q0, min_margin=cfg.spec.simulation.min_margin,
+                              force_feedback=cfg.build_force_feedback())  # fmt: skip
+    except GainsError as exc:
+        raise ConfigError(f"gains: {exc}") from None
 
 
 def plan_times(cfg: Config) -> np.ndarray:
