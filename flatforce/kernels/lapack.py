@@ -30,7 +30,7 @@ dgecon = types.ExternalFunction(
 )
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def norm1(At):
     """‖A‖₁, the largest column sum of |A|, for A column-major in At (column j is row j)."""
     anorm = 0.0
@@ -42,7 +42,7 @@ def norm1(At):
     return anorm
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def lapack_lu_solve(At, b, iwork, fwork):
     r"""Solve A x = b (n × n) in place by LU with partial pivoting; return rcond₁.
 
@@ -78,7 +78,7 @@ def lapack_lu_solve(At, b, iwork, fwork):
     return fwork[1]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def lapack_lu_resolve(LUt, ipiv, b, iwork):
     """Solve A x = b in place with the factors of an earlier :func:`lapack_lu_solve` (LUt, ipiv)."""
     n = LUt.shape[0]

@@ -13,10 +13,11 @@ from numba import njit
 
 from .lu import lu_solve
 from .layout import D_NV, D_R, F_FW, F_J, F_NT, F_VAL, F_W1
-from .step import _f, control_chart, eval_packed
+from .step import _f, _f2, control_chart, control_chart_basic, eval_packed, eval_packed_basic
+from .variant import variant
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def newton_point(q, Jw, X, I, F, iw, S, tol, euclidean, q_next, t, out):
     """Rows at q after a position pass (with q̇ = 0: no drift is needed, so J̇_w is not read),
     the residual against ξ* = (0, S[0, :m]) and, with the chart factored once, either the
@@ -32,8 +33,8 @@ def newton_point(q, Jw, X, I, F, iw, S, tol, euclidean, q_next, t, out):
     v0, dq, v = NT[:n], NT[n : 2 * n], NT[2 * n : 3 * n]
     eval_packed(q, v0, Jw, X, I, F)
     val = _f(I, F, F_VAL, n)
-    J = _f(I, F, F_J, n * n).reshape((n, n))
-    At = _f(I, F, F_W1, n * n).reshape((n, n))
+    J = _f2(I, F, F_J, n, n)
+    At = _f2(I, F, F_W1, n, n)
     s = 0.0
     for k in range(n):
         e = val[k] - (S[0, k - r] if k >= r else 0.0)
@@ -54,7 +55,7 @@ def newton_point(q, Jw, X, I, F, iw, S, tol, euclidean, q_next, t, out):
     return nrm, rc, converged
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def predict(q, v, a, h, euclidean, d, q_out):
     """The predictor of the next sample: d = q̇ h + ½ q̈ h², and q ⊕ d = q + d into q_out for
     a Euclidean robot (else the caller integrates)."""
@@ -62,3 +63,8 @@ def predict(q, v, a, h, euclidean, d, q_out):
         d[j] = h * v[j] + 0.5 * h * h * a[j]
         if euclidean:
             q_out[j] = q[j] + d[j]
+
+
+#: :func:`newton_point` without the orientation rows (:mod:`.variant`)
+newton_point_basic = variant(newton_point, "newton_point_basic", eval_packed=eval_packed_basic,
+                             control_chart=control_chart_basic)  # fmt: skip

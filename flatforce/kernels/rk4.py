@@ -19,7 +19,7 @@ from numba import njit
 from .lu import lu_solve
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def stage(q, v, Kd, Kv, i, c, euclidean, d, qs, vs, a):
     """The state of stage i (1–3) from stage i − 1, c = cᵢ h [s], after storing that stage's
     acceleration a as k_{i−1}^v (and k₀^δ = q̇ for i = 1): δᵢ into d, vᵢ into vs, and for a
@@ -35,7 +35,7 @@ def stage(q, v, Kd, Kv, i, c, euclidean, d, qs, vs, a):
             Kd[i, j] = vs[j]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def combine(q, v, Kd, Kv, h, euclidean, dq, q_new, v_new, a):
     """The step, after storing the last stage's acceleration a as k₃^v: q̇⁺ into v_new, the
     increment h/6 Σ wᵢ kᵢ^δ into dq, and for a Euclidean robot q⁺ = q + dq into q_new; True
@@ -53,7 +53,7 @@ def combine(q, v, Kd, Kv, h, euclidean, dq, q_new, v_new, a):
     return finite
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def block_rate(D, vs, idx, At, iw, fw, out):
     """kᵢ^δ = D⁻¹ vᵢ for D = dIntegrate(q, δᵢ) block diagonal: the identity on every
     coordinate but those in ``idx`` (the Lie-group joints' velocity indices), whose block is

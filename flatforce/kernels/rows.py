@@ -29,6 +29,8 @@ import math
 import numpy as np
 from numba import njit
 
+from .variant import variant
+
 KIND_POSITION = 0
 KIND_DIFFERENCE = 1
 KIND_ORIENTATION = 2
@@ -38,7 +40,7 @@ KIND_JOINT = 3
 OP_INTS = 8
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def frame_kinematics(Jw, dJw, X, v, fjoint, fM, fmask, P, R, JL, ACC, W):
     """Placement (P, R), LWA Jacobian JL (6 × nv), classical acceleration ACC (lin, ang, world)
     and angular velocity W (world) of every frame; see the module docstring."""
@@ -96,7 +98,7 @@ def frame_kinematics(Jw, dJw, X, v, fjoint, fM, fmask, P, R, JL, ACC, W):
         W[k, 2] = w2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def joint_jacobian_rate(Jw, v, jtree, OV, dJ):
     r"""J̇_w from J_w and q̇, as ``computeJointJacobiansTimeVariation`` forms it: the world
     spatial velocity of every joint (at the world origin), in tree order,
@@ -126,7 +128,7 @@ def joint_jacobian_rate(Jw, v, jtree, OV, dJ):
             dJ[5, c] = w0 * j4 - w1 * j3
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def log3(Rm, e):
     r"""e = log3(R) (3,), θ = |e| ∈ [0, π]: θ = atan2(|vee(R − Rᵀ)|/2, (tr R − 1)/2), the axis from
     the skew part, or from the symmetric part near θ = π.  Returns θ."""
@@ -162,7 +164,7 @@ def log3(Rm, e):
     return th
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _c_coeffs(th2):
     """c(θ) = 1/θ² − cot(θ/2)/(2θ) and c'(θ)/θ, with series below θ = 0.2."""
     if th2 < 0.04:
@@ -177,7 +179,7 @@ def _c_coeffs(th2):
     return c, dc
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def jlog3(e, Jl):
     r"""Jlog3 = I + ½[e]× + c(θ)[e]×² (the inverse right Jacobian: d/dt log3 R = Jlog3 ω)."""
     th2 = e[0] * e[0] + e[1] * e[1] + e[2] * e[2]
@@ -191,14 +193,14 @@ def jlog3(e, Jl):
             Jl[i, j] = (1.0 if i == j else 0.0) + 0.5 * S[i, j] + c * s2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _cross(a, b, out):
     out[0] = a[1] * b[2] - a[2] * b[1]
     out[1] = a[2] * b[0] - a[0] * b[2]
     out[2] = a[0] * b[1] - a[1] * b[0]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def jlog3_rate(e, ed, w, out):
     r"""(d/dt Jlog3) ω = ½ ė × ω + ċ e × (e × ω) + c (ė × (e × ω) + e × (ė × ω)),
     ċ = (c'(θ)/θ) eᵀė (see :func:`flatforce.functions.jlog3_rate`)."""
@@ -219,7 +221,63 @@ def jlog3_rate(e, ed, w, out):
         out[i] = 0.5 * edw[i] + cd * t1[i] + c * (t2[i] + t3[i])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
+def orientation_rows(o, ops, fpar, R, JL, ACC, W, val, J, drift, Rerr, e, Jl, wl, al, ed, rate):
+    """The rows of orientation op o: log3(R_tᵀ R) on the selected axes (or k rows S e), their
+    Jacobian Jlog3 Rᵀ J_ang and their exact drift (see the module docstring); the 3-vectors and
+    3 × 3 matrices after ``drift`` are work."""
+    nv = J.shape[1]
+    row0, k, fa, off = ops[o, 1], ops[o, 2], ops[o, 3], ops[o, 5]
+    # R_err = R_tᵀ R, stored row-major as 9 numbers of R_t at off; rows: ops[o, 6] = mask
+    for a in range(3):
+        for b in range(3):
+            s = 0.0
+            for c in range(3):
+                s += fpar[off + 3 * c + a] * R[fa, c, b]
+            Rerr[a, b] = s
+    log3(Rerr, e)
+    jlog3(e, Jl)
+    for a in range(3):  # local angular velocity and acceleration: Rᵀ (world)
+        wl[a] = R[fa, 0, a] * W[fa, 0] + R[fa, 1, a] * W[fa, 1] + R[fa, 2, a] * W[fa, 2]
+        al[a] = R[fa, 0, a] * ACC[fa, 3] + R[fa, 1, a] * ACC[fa, 4] + R[fa, 2, a] * ACC[fa, 5]
+    for a in range(3):
+        ed[a] = Jl[a, 0] * wl[0] + Jl[a, 1] * wl[1] + Jl[a, 2] * wl[2]
+    jlog3_rate(e, ed, wl, rate)
+    if ops[o, 7] == 1:  # k rows S e, the selection S (k × 3) after R_t's 9 numbers
+        for i in range(k):
+            row = row0 + i
+            sv, sd = 0.0, 0.0
+            m0 = m1 = m2 = 0.0
+            for a in range(3):
+                sa = fpar[off + 9 + 3 * i + a]
+                sv += sa * e[a]
+                sd += sa * (Jl[a, 0] * al[0] + Jl[a, 1] * al[1] + Jl[a, 2] * al[2] + rate[a])
+                for c in range(3):
+                    m0 += sa * Jl[a, c] * R[fa, 0, c]
+                    m1 += sa * Jl[a, c] * R[fa, 1, c]
+                    m2 += sa * Jl[a, c] * R[fa, 2, c]
+            val[row] = sv
+            drift[row] = sd
+            for c in range(nv):
+                J[row, c] = m0 * JL[fa, 3, c] + m1 * JL[fa, 4, c] + m2 * JL[fa, 5, c]
+        return
+    mask = ops[o, 6]
+    row = row0
+    for a in range(3):
+        if not (mask >> a) & 1:
+            continue
+        val[row] = e[a]
+        drift[row] = Jl[a, 0] * al[0] + Jl[a, 1] * al[1] + Jl[a, 2] * al[2] + rate[a]
+        # Jlog3 Rᵀ J_ang: (Jl Rᵀ)[a, b] = Σ_c Jl[a, c] R[b, c]
+        m0 = Jl[a, 0] * R[fa, 0, 0] + Jl[a, 1] * R[fa, 0, 1] + Jl[a, 2] * R[fa, 0, 2]
+        m1 = Jl[a, 0] * R[fa, 1, 0] + Jl[a, 1] * R[fa, 1, 1] + Jl[a, 2] * R[fa, 1, 2]
+        m2 = Jl[a, 0] * R[fa, 2, 0] + Jl[a, 1] * R[fa, 2, 1] + Jl[a, 2] * R[fa, 2, 2]
+        for c in range(nv):
+            J[row, c] = m0 * JL[fa, 3, c] + m1 * JL[fa, 4, c] + m2 * JL[fa, 5, c]
+        row += 1
+
+
+@njit(cache=True, error_model="numpy")
 def write_rows(q, v, ops, fpar, P, R, JL, ACC, W, val, J, drift):
     """Write every op's rows into (val, J, drift); rows of other (Python) functions are left."""
     nv = v.shape[0]
@@ -251,53 +309,7 @@ def write_rows(q, v, ops, fpar, P, R, JL, ACC, W, val, J, drift):
                         J[row, c] = (a0 * (JL[fa, 0, c] - JL[fb, 0, c]) + a1 * (JL[fa, 1, c] - JL[fb, 1, c])
                                      + a2 * (JL[fa, 2, c] - JL[fb, 2, c]))  # fmt: skip
         elif kind == KIND_ORIENTATION:
-            # R_err = R_tᵀ R, stored row-major as 9 numbers of R_t at off; rows: ops[o, 6] = mask
-            for a in range(3):
-                for b in range(3):
-                    s = 0.0
-                    for c in range(3):
-                        s += fpar[off + 3 * c + a] * R[fa, c, b]
-                    Rerr[a, b] = s
-            log3(Rerr, e)
-            jlog3(e, Jl)
-            for a in range(3):  # local angular velocity and acceleration: Rᵀ (world)
-                wl[a] = R[fa, 0, a] * W[fa, 0] + R[fa, 1, a] * W[fa, 1] + R[fa, 2, a] * W[fa, 2]
-                al[a] = R[fa, 0, a] * ACC[fa, 3] + R[fa, 1, a] * ACC[fa, 4] + R[fa, 2, a] * ACC[fa, 5]
-            for a in range(3):
-                ed[a] = Jl[a, 0] * wl[0] + Jl[a, 1] * wl[1] + Jl[a, 2] * wl[2]
-            jlog3_rate(e, ed, wl, rate)
-            if ops[o, 7] == 1:  # k rows S e, the selection S (k × 3) after R_t's 9 numbers
-                for i in range(k):
-                    row = row0 + i
-                    sv, sd = 0.0, 0.0
-                    m0 = m1 = m2 = 0.0
-                    for a in range(3):
-                        sa = fpar[off + 9 + 3 * i + a]
-                        sv += sa * e[a]
-                        sd += sa * (Jl[a, 0] * al[0] + Jl[a, 1] * al[1] + Jl[a, 2] * al[2] + rate[a])
-                        for c in range(3):
-                            m0 += sa * Jl[a, c] * R[fa, 0, c]
-                            m1 += sa * Jl[a, c] * R[fa, 1, c]
-                            m2 += sa * Jl[a, c] * R[fa, 2, c]
-                    val[row] = sv
-                    drift[row] = sd
-                    for c in range(nv):
-                        J[row, c] = m0 * JL[fa, 3, c] + m1 * JL[fa, 4, c] + m2 * JL[fa, 5, c]
-                continue
-            mask = ops[o, 6]
-            row = row0
-            for a in range(3):
-                if not (mask >> a) & 1:
-                    continue
-                val[row] = e[a]
-                drift[row] = Jl[a, 0] * al[0] + Jl[a, 1] * al[1] + Jl[a, 2] * al[2] + rate[a]
-                # Jlog3 Rᵀ J_ang: (Jl Rᵀ)[a, b] = Σ_c Jl[a, c] R[b, c]
-                m0 = Jl[a, 0] * R[fa, 0, 0] + Jl[a, 1] * R[fa, 0, 1] + Jl[a, 2] * R[fa, 0, 2]
-                m1 = Jl[a, 0] * R[fa, 1, 0] + Jl[a, 1] * R[fa, 1, 1] + Jl[a, 2] * R[fa, 1, 2]
-                m2 = Jl[a, 0] * R[fa, 2, 0] + Jl[a, 1] * R[fa, 2, 1] + Jl[a, 2] * R[fa, 2, 2]
-                for c in range(nv):
-                    J[row, c] = m0 * JL[fa, 3, c] + m1 * JL[fa, 4, c] + m2 * JL[fa, 5, c]
-                row += 1
+            orientation_rows(o, ops, fpar, R, JL, ACC, W, val, J, drift, Rerr, e, Jl, wl, al, ed, rate)
         else:  # KIND_JOINT: ops[o, 6] = idx_q, ops[o, 7] = idx_v; nq = 2 for continuous joints
             iq, iv = ops[o, 6], ops[o, 7]
             if fb == 2:
@@ -309,3 +321,12 @@ def write_rows(q, v, ops, fpar, P, R, JL, ACC, W, val, J, drift):
             for c in range(nv):
                 J[row0, c] = 0.0
             J[row0, iv] = 1.0
+
+
+@njit(cache=True, error_model="numpy")
+def _no_orientation(o, ops, fpar, R, JL, ACC, W, val, J, drift, Rerr, e, Jl, wl, al, ed, rate):
+    """The orientation callee of the ``*_basic`` kernels: never reached (no orientation op)."""
+
+
+#: :func:`write_rows` for ops without orientation rows (:mod:`.variant`)
+write_rows_basic = variant(write_rows, "write_rows_basic", orientation_rows=_no_orientation)

@@ -25,7 +25,7 @@ SIG_MINIMUM_JERK = 3
 SIG_PPOLY = 4
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _term(kind, p, off, t):
     if kind == SIG_CONSTANT:
         return p[off], 0.0, 0.0
@@ -72,7 +72,7 @@ def _term(kind, p, off, t):
     return f, (3 * c0 * h + 2 * c1) * h + c2, 6 * c0 * h + 2 * c1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def eval_rows(t, rows, ext, terms, par, out):
     """out[0:3, i] = (r, ṙ, r̈) of row i at time t [s]; rows[i:i+2] bound its terms; rows with
     ``ext[i]`` set are external (left as they are)."""
@@ -92,7 +92,7 @@ def eval_rows(t, rows, ext, terms, par, out):
         out[2, i] = d2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def eval_rows_times(ts, rows, ext, terms, par, out):
     """out[k] = the (3, rows) sample at ts[k], for an array of times."""
     for k in range(ts.shape[0]):

@@ -25,20 +25,46 @@ from .layout import (
     F_SPAR, F_VAL, F_W, F_W1, I_FJOINT, I_FMASK, I_OPS, I_RBAR, I_RHAT,
     I_SEXT, I_SROWS, I_STERMS, NDIM, NI,
 )  # fmt: skip
-from .rows import OP_INTS, frame_kinematics, joint_jacobian_rate, write_rows
+from .rows import OP_INTS, frame_kinematics, joint_jacobian_rate, write_rows, write_rows_basic
+from .variant import variant
 from .signals import eval_rows
 
 
-@njit(cache=True, inline="always")
+# Segment views of the packed tables.  Explicit signatures: one compiled version each, however
+# many call sites (a slot number is a global constant, which numba would otherwise type as a
+# literal and compile one specialization per slot), and the reshape is compiled once here, not
+# at every call site (each costs ~0.07 s of compile time).
+_I1, _F1 = "int64[::1]", "float64[::1]"
+
+
+@njit(f"{_F1}({_I1}, {_F1}, int64, int64)", cache=True)
 def _f(I, F, slot, size):
     o = I[NDIM + NI + slot]
     return F[o : o + size]
 
 
-@njit(cache=True, inline="always")
+@njit(f"float64[:, ::1]({_I1}, {_F1}, int64, int64, int64)", cache=True)
+def _f2(I, F, slot, a, b):
+    o = I[NDIM + NI + slot]
+    return F[o : o + a * b].reshape((a, b))
+
+
+@njit(f"float64[:, :, ::1]({_I1}, {_F1}, int64, int64, int64, int64)", cache=True)
+def _f3(I, F, slot, a, b, c):
+    o = I[NDIM + NI + slot]
+    return F[o : o + a * b * c].reshape((a, b, c))
+
+
+@njit(f"{_I1}({_I1}, int64, int64)", cache=True)
 def _i(I, slot, size):
     o = I[NDIM + slot]
     return I[o : o + size]
+
+
+@njit(f"int64[:, ::1]({_I1}, int64, int64, int64)", cache=True)
+def _i2(I, slot, a, b):
+    o = I[NDIM + slot]
+    return I[o : o + a * b].reshape((a, b))
 
 
 def out_layout(n, r, l):
@@ -56,44 +82,44 @@ def out_layout(n, r, l):
     return out, k
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def eval_packed(q, v, Jw, X, I, F):
     """Frames and rows of the packed functions into the F_VAL / F_J / F_DRIFT buffers, from J_w
     and the placements X of a position pass (J̇_w formed here, :func:`joint_jacobian_rate`)."""
     nv, nf, nops, nrows, nj = I[D_NV], I[D_NF], I[D_NOPS], I[D_NROWS], I[D_NJ]
     fjoint = _i(I, I_FJOINT, nf)
-    fmask = _i(I, I_FMASK, nf * nv).reshape((nf, nv))
-    ops = _i(I, I_OPS, nops * OP_INTS).reshape((nops, OP_INTS))
-    fM = _f(I, F, F_FM, nf * 16).reshape((nf, 4, 4))
+    fmask = _i2(I, I_FMASK, nf, nv)
+    ops = _i2(I, I_OPS, nops, OP_INTS)
+    fM = _f3(I, F, F_FM, nf, 4, 4)
     fpar = F[I[NDIM + NI + F_FPAR] :]
-    P = _f(I, F, F_P, nf * 3).reshape((nf, 3))
-    R = _f(I, F, F_R, nf * 9).reshape((nf, 3, 3))
-    JL = _f(I, F, F_JL, nf * 6 * nv).reshape((nf, 6, nv))
-    ACC = _f(I, F, F_ACC, nf * 6).reshape((nf, 6))
-    W = _f(I, F, F_W, nf * 3).reshape((nf, 3))
+    P = _f2(I, F, F_P, nf, 3)
+    R = _f3(I, F, F_R, nf, 3, 3)
+    JL = _f3(I, F, F_JL, nf, 6, nv)
+    ACC = _f2(I, F, F_ACC, nf, 6)
+    W = _f2(I, F, F_W, nf, 3)
     val = _f(I, F, F_VAL, nrows)
-    J = _f(I, F, F_J, nrows * nv).reshape((nrows, nv))
+    J = _f2(I, F, F_J, nrows, nv)
     drift = _f(I, F, F_DRIFT, nrows)
-    dJ = _f(I, F, F_DJ, 6 * nv).reshape((6, nv))
+    dJ = _f2(I, F, F_DJ, 6, nv)
     if nf > 0:
-        jtree = _i(I, I_JTREE, 3 * nj).reshape((nj, 3))
-        joint_jacobian_rate(Jw, v, jtree, _f(I, F, F_OV, 6 * nj).reshape((nj, 6)), dJ)
+        jtree = _i2(I, I_JTREE, nj, 3)
+        joint_jacobian_rate(Jw, v, jtree, _f2(I, F, F_OV, nj, 6), dJ)
     frame_kinematics(Jw, dJ, X, v, fjoint, fM, fmask, P, R, JL, ACC, W)
     write_rows(q, v, ops, fpar, P, R, JL, ACC, W, val, J, drift)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def reference_packed(t, I, F, ref):
     """ζ(t): ref[0:3, :] = (value, rate, acceleration) of the ψ rows, then the λ̂ rows."""
     nsig, nterms = I[D_NSIG], I[D_NTERMS]
     rows = _i(I, I_SROWS, nsig + 1)
     ext = _i(I, I_SEXT, nsig)
-    terms = _i(I, I_STERMS, 2 * nterms).reshape((nterms, 2))
+    terms = _i2(I, I_STERMS, nterms, 2)
     par = F[I[NDIM + NI + F_SPAR] :]
     eval_rows(t, rows, ext, terms, par, ref)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def control_chart(t, q, v, Jw, X, I, F, iw, out, flags, ref):
     """Step 1 of the law; returns rcond₁ of the chart and leaves q̈* in ``out``.
 
@@ -107,11 +133,11 @@ def control_chart(t, q, v, Jw, X, I, F, iw, out, flags, ref):
     if flags & 2:
         reference_packed(t, I, F, ref)
     val = _f(I, F, F_VAL, n)
-    J = _f(I, F, F_J, n * n).reshape((n, n))
+    J = _f2(I, F, F_J, n, n)
     drift = _f(I, F, F_DRIFT, n)
-    L0 = _f(I, F, F_L0, m * m).reshape((m, m))
-    L1 = _f(I, F, F_L1, m * m).reshape((m, m))
-    W1 = _f(I, F, F_W1, n * n).reshape((n, n))
+    L0 = _f2(I, F, F_L0, m, m)
+    L1 = _f2(I, F, F_L1, m, m)
+    W1 = _f2(I, F, F_W1, n, n)
     fw = _f(I, F, F_FW, 4 * n + 2)
     o_psi = n + l + r + nb + nh
     o_e = o_psi + 4 * m
@@ -150,12 +176,12 @@ def control_chart(t, q, v, Jw, X, I, F, iw, out, flags, ref):
     return rc
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def control_split(b, I, F, iw, out):
     """Step 2 of the law at b = RNEA(q, q̇, q̈*); returns rcond₁ of [Jφᵀ R̄  P]."""
     n, r, m, l, nb, nh = I[D_NV], I[D_R], I[D_M], I[D_L], I[D_NB], I[D_NH]
-    J = _f(I, F, F_J, n * n).reshape((n, n))
-    Pm = _f(I, F, F_PMAT, n * l).reshape((n, l))
+    J = _f2(I, F, F_J, n, n)
+    Pm = _f2(I, F, F_PMAT, n, l)
     rbar = _i(I, I_RBAR, nb)
     rhat = _i(I, I_RHAT, nh)
     o_lam, o_hat = n + l, n + l + r + nb
@@ -166,12 +192,12 @@ def control_split(b, I, F, iw, out):
             s -= J[rhat[k], c] * out[o_hat + k]
         x[c] = s
     if I[D_PREF]:
-        LU = _f(I, F, F_LU2, n * n).reshape((n, n))
+        LU = _f2(I, F, F_LU2, n, n)
         lu_resolve(LU, iw[3 * n + 8 : 4 * n + 8], x, iw)
         rc = _f(I, F, F_RC2, 2)[0]
         sign = _f(I, F, F_RC2, 2)[1]
     else:
-        W1 = _f(I, F, F_W1, n * n).reshape((n, n))
+        W1 = _f2(I, F, F_W1, n, n)
         for j in range(nb):
             for c in range(n):
                 W1[j, c] = J[rbar[j], c]
@@ -197,12 +223,12 @@ def control_split(b, I, F, iw, out):
     return rc
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def chart_velocity(I, F, iw, rates, v):
     """v = [Jφ; Jψ]⁻¹ (0, ψ̇) from the last evaluated chart rows; returns rcond₁."""
     n, r = I[D_NV], I[D_R]
-    J = _f(I, F, F_J, n * n).reshape((n, n))
-    W1 = _f(I, F, F_W1, n * n).reshape((n, n))
+    J = _f2(I, F, F_J, n, n)
+    W1 = _f2(I, F, F_W1, n, n)
     for i in range(n):
         v[i] = 0.0 if i < r else rates[i - r]
         for j in range(n):
@@ -210,7 +236,7 @@ def chart_velocity(I, F, iw, rates, v):
     return lu_solve(W1, v, iw, _f(I, F, F_FW, 4 * n + 2))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _kkt(M, J, drift, phi, v, wb, K, iw, fw, out):
     """Fill K = [[M, Jᵀ], [J, 0]] and γ = −J̇q̇ − 2ω_b Jq̇ − ω_b² φ (out[:n] holds τ − H already),
     solve in place, flip the sign of the force rows and append φ and max |φ|; return rcond₁."""
@@ -238,7 +264,7 @@ def _kkt(M, J, drift, phi, v, wb, K, iw, fw, out):
     return rc
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def plant_kkt(q, v, tau, M, h, wb, Jw, X, I, F, iw, out):
     r"""Constrained forward dynamics with Baumgarte drift control:
 
@@ -252,11 +278,11 @@ def plant_kkt(q, v, tau, M, h, wb, Jw, X, I, F, iw, out):
     N = n + r
     for i in range(n):
         out[i] = tau[i] - h[i]
-    return _kkt(M, _f(I, F, F_J, r * n).reshape((r, n)), _f(I, F, F_DRIFT, r), _f(I, F, F_VAL, r), v, wb,
-                _f(I, F, F_W1, N * N).reshape((N, N)), iw, _f(I, F, F_FW, 4 * N + 2), out)  # fmt: skip
+    return _kkt(M, _f2(I, F, F_J, r, n), _f(I, F, F_DRIFT, r), _f(I, F, F_VAL, r), v, wb,
+                _f2(I, F, F_W1, N, N), iw, _f(I, F, F_FW, 4 * N + 2), out)  # fmt: skip
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def plant_kkt_shared(ctrl, M, b, v, wb, Ic, Fc, Ip, Fp, iw, out):
     """:func:`plant_kkt` on the constraint rows the control step just evaluated at the same
     (q, v) (the first r rows of its chart, in Ic/Fc), with H = b − M q̈* from its RNEA and τ
@@ -271,15 +297,21 @@ def plant_kkt_shared(ctrl, M, b, v, wb, Ic, Fc, Ip, Fp, iw, out):
         for j in range(n):
             s += M[i, j] * qdd[j]
         out[i] = s
-    J = _f(Ic, Fc, F_J, n * n).reshape((n, n))[:r]
+    J = _f2(Ic, Fc, F_J, n, n)[:r]
     return _kkt(M, J, _f(Ic, Fc, F_DRIFT, r), _f(Ic, Fc, F_VAL, r), v, wb,
-                _f(Ip, Fp, F_W1, N * N).reshape((N, N)), iw, _f(Ip, Fp, F_FW, 4 * N + 2), out)  # fmt: skip
+                _f2(Ip, Fp, F_W1, N, N), iw, _f(Ip, Fp, F_FW, 4 * N + 2), out)  # fmt: skip
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def control_split_plant(b, M, v, wb, I, F, iw, out, Ip, Fp, iwp, res):
     """:func:`control_split` then :func:`plant_kkt_shared` under the τ it gives, in one call:
     returns (rcond₁ of [Jφᵀ R̄  P], rcond₁ of the KKT matrix)."""
     rs = control_split(b, I, F, iw, out)
     rc = plant_kkt_shared(out, M, b, v, wb, I, F, Ip, Fp, iwp, res)
     return rs, rc
+
+
+# The kernels that evaluate rows, without the orientation rows (:mod:`.variant`).
+eval_packed_basic = variant(eval_packed, "eval_packed_basic", write_rows=write_rows_basic)
+control_chart_basic = variant(control_chart, "control_chart_basic", eval_packed=eval_packed_basic)
+plant_kkt_basic = variant(plant_kkt, "plant_kkt_basic", eval_packed=eval_packed_basic)

@@ -27,7 +27,7 @@ from ..errors import ChartSingularError, DimensionError, NonOrthogonalityError
 from ..kernels import layout as L
 from ..kernels.lu import det_sign as _nb_det_sign
 from ..kernels.lu import lu_solve as _nb_lu_solve
-from ..kernels.step import control_chart, control_split, control_split_plant, out_layout
+from ..kernels.step import control_split, control_split_plant, out_layout
 from ..linalg import det_sign, lu_solve
 from ..margins import MIN_MARGIN
 from ..model.chart import project_state
@@ -227,9 +227,7 @@ class FlatController:
         ev.pinocchio_pass(q, v)
         compiled = not ev.python
         if not compiled:
-            from ..kernels.step import eval_packed
-
-            eval_packed(q, v, ev.Jw, ev.X, ev.I, ev.F)
+            ev.kernels.eval_packed(q, v, ev.Jw, ev.X, ev.I, ev.F)
             ev.python_rows(q, v)
         flags = (1 if compiled else 0) | (4 if factored else 0)
         if ref is None:
@@ -237,7 +235,7 @@ class FlatController:
             ref = self._ref_view
             for i in self._ref_external:
                 ref[:, i] = self.reference.signals[i].derivatives(float(t))
-        rc = control_chart(t, q, v, ev.Jw, ev.X, ev.I, ev.F, ev.iw, out, flags, ref)
+        rc = ev.kernels.control_chart(t, q, v, ev.Jw, ev.X, ev.I, ev.F, ev.iw, out, flags, ref)
         if rc < self.min_margin:
             raise self._chart_error(q, rc)
         return ev

@@ -27,7 +27,6 @@ import pinocchio as pin
 
 from .evaluator import Evaluator
 from ..kernels import layout as L
-from ..kernels.step import plant_kkt
 from ..linalg import lu_solve
 
 
@@ -88,7 +87,7 @@ class Plant:
         if ev.python:
             return self._accel_mixed(q, v, tau, M, h)
         out = np.empty(self._n + 2 * self._r + 1)
-        rc = plant_kkt(q, v, tau, M, h, self.baumgarte, ev.Jw, ev.X, ev.I, ev.F, ev.iw, out)
+        rc = ev.kernels.plant_kkt(q, v, tau, M, h, self.baumgarte, ev.Jw, ev.X, ev.I, ev.F, ev.iw, out)
         return PlantState(out, self._n, self._r, rc)
 
     def _accel_mixed(self, q, v, tau, M, h) -> PlantState:

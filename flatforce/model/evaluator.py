@@ -18,8 +18,8 @@ import numpy as np
 import pinocchio as pin
 
 from ..kernels import layout as L
-from ..kernels.rows import OP_INTS
-from ..kernels.step import eval_packed
+from ..kernels import newton, step
+from ..kernels.rows import KIND_ORIENTATION, OP_INTS
 from .functions.base import kinematics_pass
 
 
@@ -104,6 +104,23 @@ def compile_functions(model, functions):
     return table, ops, fpar, python, row
 
 
+class KernelSet:
+    """The kernels that evaluate rows, in the version an evaluator's ops need: the ``*_basic``
+    ones (:mod:`flatforce.kernels.variant`) when no op is an orientation, so a config without
+    orientation rows never compiles them."""
+
+    __slots__ = ("eval_packed", "control_chart", "plant_kkt", "newton_point", "orientation")
+
+    def __init__(self, orientation: bool):
+        self.orientation = orientation
+        if orientation:
+            self.eval_packed, self.control_chart = step.eval_packed, step.control_chart
+            self.plant_kkt, self.newton_point = step.plant_kkt, newton.newton_point
+        else:
+            self.eval_packed, self.control_chart = step.eval_packed_basic, step.control_chart_basic
+            self.plant_kkt, self.newton_point = step.plant_kkt_basic, newton.newton_point_basic
+
+
 class Evaluator:
     r"""f(q), J (rows × nv) and J̇v of ``functions`` (bound) into :attr:`value`, :attr:`J`,
     :attr:`drift` — views into the packed arrays the kernels read.
@@ -124,6 +141,7 @@ class Evaluator:
         table, ops, fpar, python, nrows = compile_functions(self.model, self.functions)
         self.python = python
         self.nrows = nrows
+        self.kernels = KernelSet(bool(len(ops)) and bool((ops[:, 0] == KIND_ORIENTATION).any()))
         nv = self.model.nv
         fjoint, fM, fmask = table.tables()
         nf = len(table.frames)
@@ -193,5 +211,5 @@ class Evaluator:
     def evaluate(self, q, v) -> None:
         """Fill :attr:`value`, :attr:`J`, :attr:`drift` at (q, v)."""
         self.pinocchio_pass(q, v)
-        eval_packed(q, v, self.Jw, self.X, self.I, self.F)
+        self.kernels.eval_packed(q, v, self.Jw, self.X, self.I, self.F)
         self.python_rows(q, v)

@@ -22,7 +22,7 @@ import pinocchio as pin
 
 from ..errors import DimensionError, SingularityError
 from ..kernels import layout as L
-from ..kernels.newton import newton_point, predict
+from ..kernels.newton import predict
 from ..law.controller import FlatController
 from ..law.gains import Gains
 from ..law.reference import Reference
@@ -205,7 +205,7 @@ class _Newton:
         ev = self.ev
         ev.pinocchio_pass(q)
         q_next = np.empty_like(q)
-        nrm, rc, converged = newton_point(q, ev.Jw, ev.X, ev.I, ev.F, ev.iw, S, tol, self.euclidean, q_next,
+        nrm, rc, converged = ev.kernels.newton_point(q, ev.Jw, ev.X, ev.I, ev.F, ev.iw, S, tol, self.euclidean, q_next,
                                           0.0, self.no_out)  # fmt: skip
         if not (converged or self.euclidean):
             q_next = self.robot.integrate(q, self.dq)
@@ -217,6 +217,7 @@ class _Newton:
         the control step's first solve is done too, into ``out`` (``self.charted``)."""
         ev, tol, eu = self.ev, self.tol, self.euclidean
         Jw, X, I, F, iw = ev.Jw, ev.X, ev.I, ev.F, ev.iw
+        newton_point = ev.kernels.newton_point
         bare = not ev.fetch  # the placements are read in place: the pass is one Pinocchio call
         self.factored = self.charted = False
         prev, good = np.inf, q
