@@ -56,11 +56,28 @@ def _print_distribution(job) -> None:
               f"margin {d.margin[k]:.4g} N at t = {d.t[k]:.4g} s ({d.binding[k]} binding)")  # fmt: skip
 
 
+def _first_run(args, warm_up: bool = False) -> None:
+    """Say why a first run is slow (the kernels compile, once); with ``warm_up`` and when the
+    command was started from the shell, compile the simulation's kernels in a second process
+    meanwhile (:mod:`flatforce.app.warm`)."""
+    from ..kernels import cache_is_cold
+
+    if not cache_is_cold():
+        return
+    print("compiling kernels (first run only) ...", flush=True)
+    if warm_up and getattr(args, "shell", False):
+        from .warm import compile_first, start
+
+        if start(args.config, args.set or ()) is not None:
+            compile_first()
+
+
 def cmd_run(args) -> int:
     from .job import Job
     from ..files import atomic_write_text
     from .results import result_columns, save_figure, save_json, save_npz, table_csv
 
+    _first_run(args, warm_up=True)
     job = Job.from_file(args.config, args.set or ())
     print(f"flatforce run {job.name}: {job.system}")
     print(str(job.structure0))
@@ -132,6 +149,7 @@ def _structure_along(job, p):
 def cmd_check(args) -> int:
     from .job import Job
 
+    _first_run(args)
     job = Job.from_file(args.config, args.set or ())
     print(f"flatforce check {job.name}: {job.system}")
     print("at the initial state:")
@@ -189,6 +207,7 @@ def cmd_plan(args) -> int:
     from ..files import atomic_write_text
     from .results import plan_columns, save_figure, table_csv
 
+    _first_run(args)
     job = Job.from_file(args.config, args.set or ())
     p = job.plan()
     out = _out_dir(args, job)
@@ -378,8 +397,11 @@ def cmd_view(args) -> int:
 
 
 def main(argv=None) -> int:
+    """The ``flatforce`` command; ``argv`` None reads the shell's arguments (the console script,
+    ``python -m flatforce``), a list is an in-process call (tests, scripts)."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.shell = argv is None
     try:
         return args.func(args)
     except FlatforceError as exc:

@@ -239,9 +239,10 @@ class ConstrainedSystem:
         """φ(q) (r,)."""
         return self.kinematics(q).phi
 
-    def force_split(self, q: np.ndarray, tol: float = SINGULAR_TOL) -> ForceSplit:
-        """R̄/R̂ at q: the user's ``controlled_forces`` rank-checked, or the automatic choice."""
-        st = self.kinematics(q)
+    def force_split(self, q: np.ndarray, tol: float = SINGULAR_TOL, backend: str = "compiled") -> ForceSplit:
+        """R̄/R̂ at q: the user's ``controlled_forces`` rank-checked, or the automatic choice
+        (``backend`` of :meth:`kinematics`)."""
+        st = self.kinematics(q, backend=backend)
         return choose_split(st.J_phi, self.actuation, self.constraint_rows, self.controlled_forces, tol)
 
     def fixed_split(self) -> ForceSplit | None:

@@ -27,7 +27,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-from scipy.optimize import linprog
 
 from ..errors import InfeasibleError, ReferenceSpecError
 from .parametrization import plan
@@ -219,6 +218,8 @@ class LinearProgram:
 
     def solve(self, method: str = "highs"):
         """(λ̂, s, binding contact), or (None, −inf, None) when the hard rows are infeasible."""
+        from scipy.optimize import linprog  # on use: scipy.optimize costs 0.1 s to import
+
         res = linprog(self.cost, A_ub=self.A_ub, b_ub=self.b_ub, bounds=self.bounds, method=method)
         self.result = res
         if res.status == 3:

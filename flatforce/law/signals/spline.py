@@ -6,7 +6,6 @@ from collections.abc import Sequence
 from typing import Annotated, Literal
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from ...errors import DimensionError
 from ...kernels.signals import SIG_PPOLY
@@ -48,6 +47,8 @@ class Spline(Signal, tag="spline"):
             raise DimensionError("spline times and values must be finite")
         if np.any(np.diff(t) <= 0):
             raise DimensionError(f"spline times must increase strictly, got {t.tolist()}")
+        from scipy.interpolate import CubicSpline  # on use: scipy.interpolate costs 0.2 s to import
+
         self.spline = CubicSpline(t, y, bc_type=bc_type)
         self.t_range = (t[0], t[-1])
 

@@ -1,0 +1,118 @@
+"""The first run: what compiles, where it is cached, what the user is told, and the warm-up
+process that compiles the simulation's kernels on the second core (flatforce.app.warm)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import re
+from pathlib import Path
+
+import numpy as np
+
+import flatforce as ff
+from flatforce import kernels
+from flatforce.app.cli import main
+from flatforce.app.job import Job
+from flatforce.kernels import newton, step
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_console_script_points_at_the_cli():
+    line = re.search(r'^flatforce = "([\w.]+):(\w+)"$', (ROOT / "pyproject.toml").read_text(), re.M)
+    module, func = line.groups()
+    import importlib
+
+    assert getattr(importlib.import_module(module), func) is main
+
+
+def test_a_config_without_orientation_rows_uses_the_basic_kernels():
+    """paper_full has position rows only: its evaluator's kernels are the *_basic variants, which
+    never reach the orientation code; talos (sole placements) takes the full ones.  Both give the
+    same rows (the compiled-vs-NumPy tests check each against the oracle).  Most robot configs
+    (ur5_table, solo12_stand, talos_stand) have orientation rows; the paper's arm and the five-bar
+    have none."""
+    arm = Job.from_file(ROOT / "configs/paper_full.yaml")
+    ks = arm.controller.evaluator.kernels
+    assert not ks.orientation and ks.control_chart is step.control_chart_basic
+    assert ks.eval_packed is step.eval_packed_basic and ks.newton_point is newton.newton_point_basic
+    robot = ff.Robot.from_urdf(ROOT / "robots/two_link_arm.urdf")
+    sysm = ff.ConstrainedSystem(robot, [ff.FrameOrientation("tip", axes=[[0, 0, 1]], name="yaw")],
+                                [ff.JointCoordinate("joint1")], actuated=["joint1", "joint2"])  # fmt: skip
+    assert sysm.evaluator.kernels.orientation and sysm.evaluator.kernels.eval_packed is step.eval_packed
+
+
+def test_basic_and_full_kernels_agree_on_rows_without_orientation():
+    job = Job.from_file(ROOT / "configs/five_bar.yaml")  # a loop closure and a point
+    ev = job.controller.evaluator
+    assert not ev.kernels.orientation
+    rng = np.random.default_rng(3)
+    q, v = job.q0 + 0.05 * rng.standard_normal(job.q0.size), rng.standard_normal(job.v0.size)
+    ev.pinocchio_pass(q, v)
+    step.eval_packed_basic(q, v, ev.Jw, ev.X, ev.I, ev.F)
+    basic = (ev.value.copy(), ev.J.copy(), ev.drift.copy())
+    step.eval_packed(q, v, ev.Jw, ev.X, ev.I, ev.F)
+    for a, b in zip(basic, (ev.value, ev.J, ev.drift)):
+        assert np.array_equal(a, b)
+
+
+def test_the_warm_up_compiles_the_signatures_the_run_uses():
+    """The warm-up builds the config's objects and calls the RK4, signal and fused-step kernels;
+    a run afterwards adds no new signature to them (it loads what the warm-up compiled)."""
+    from flatforce.app.warm import warm
+    from flatforce.kernels import rk4, signals
+
+    assert warm(ROOT / "configs/paper_full.yaml") == ["rk4", "signals", "control_split_plant"]
+    before = {k.__name__: len(k.signatures) for k in (step.control_split_plant, rk4.stage, rk4.combine, signals.eval_rows)}
+    assert all(before.values()), before
+    job = Job.from_file(ROOT / "configs/paper_full.yaml", ["simulation.duration=0.01"])
+    assert job.simulate().completed
+    after = {k.__name__: len(k.signatures) for k in (step.control_split_plant, rk4.stage, rk4.combine, signals.eval_rows)}
+    assert after == before
+
+
+def test_the_warm_up_of_a_free_flyer_and_a_bad_config(tmp_path):
+    from flatforce.app.warm import main as warm_main
+    from flatforce.app.warm import warm
+
+    assert warm(ROOT / "configs/solo12_stand.yaml") == ["rk4", "signals", "control_split_plant"]
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("robot: {urdf: nowhere.urdf}\n")
+    assert warm_main([str(bad)]) == 1  # the run reports the problem; the warm-up just stops
+
+
+def test_first_run_says_why_it_is_slow(tmp_path, monkeypatch, capsys):
+    """A cold cache: one line says the kernels compile; an in-process call starts no second
+    process (only the shell command does)."""
+    from flatforce.app import warm
+
+    monkeypatch.setattr(kernels, "cache_is_cold", lambda: True)
+    started = []
+    monkeypatch.setattr(warm, "start", lambda *a: started.append(a))
+    code = main(["run", str(ROOT / "configs/paper_full.yaml"), "-o", str(tmp_path), "--no-plot", "-q",
+                 "--set", "simulation.duration=0.05"])  # fmt: skip
+    out = capsys.readouterr().out
+    assert code == 0 and out.splitlines()[0] == "compiling kernels (first run only) ..." and started == []
+    monkeypatch.setattr(kernels, "cache_is_cold", lambda: False)
+    main(["run", str(ROOT / "configs/paper_full.yaml"), "-o", str(tmp_path), "--no-plot", "-q",
+          "--set", "simulation.duration=0.05"])  # fmt: skip
+    assert "compiling kernels" not in capsys.readouterr().out
+
+
+def test_the_cache_stamp_follows_numba_to_its_cache_dir(tmp_path):
+    """With the cache elsewhere than beside the sources (NUMBA_CACHE_DIR; numba's user-wide
+    cache when the package folder is read-only), the stamp of the kernel sources lives there
+    too, and a stale cached kernel there is removed."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    code = ("import flatforce.kernels as k; d = k.cache_dir(); print(d); "
+            "print((d / 'kernels.sha256').read_text() == k._digest())")  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True).stdout.split()
+    cache = Path(out[0])
+    assert cache.is_relative_to(tmp_path) and out[1] == "True"
+    (cache / "kernels.sha256").write_text("a stamp of other sources")
+    stale = cache / "step.control_chart-1.py311.nbi"
+    stale.write_text("stale")
+    subprocess.run([sys.executable, "-c", "import flatforce.kernels"], env=env, check=True)
+    assert not stale.exists() and (cache / "kernels.sha256").read_text() != "a stamp of other sources"
