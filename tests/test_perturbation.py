@@ -131,3 +131,28 @@ def test_urdf_saturation_limits(paper):
     rt = EffectsRuntime(full, ff.PlantEffects(saturation="urdf"), [0])
     np.testing.assert_array_equal(rt.limit, full.robot.effort_limits()[:2])
     np.testing.assert_allclose(rt.saturate(np.array([250.0, -300.0])), [200.0, -200.0])
+
+
+def test_summary_reports_the_force_error_over_the_whole_run_and_after_the_transient(tmp_path, capsys):
+    """Issue 14's case: the paper's arm with a 10 % heavier plant.  The force-feedback loop
+    (ki = 50) takes a while to integrate the error away, so its whole-run maximum looks like no
+    improvement; after the 2 s transient it is two orders of magnitude below the open loop's."""
+    import json
+
+    text = (ROOT / "configs" / "paper_full.yaml").read_text().replace("../robots/", str(ROOT / "robots") + "/")
+    summaries = {}
+    for name, extra in (("open", ""), ("fb", "force_feedback: {ki: 50}\n")):
+        p = tmp_path / f"{name}.yaml"
+        p.write_text(text + "plant: {mass_scale: 1.1}\n" + extra)
+        assert main(["run", str(p), "-o", str(tmp_path / name), "-q", "--no-plot"]) == 0
+        summaries[name] = json.loads((tmp_path / name / "paper_full.json").read_text())["summary"]
+        res = np.load(tmp_path / name / "paper_full.npz")
+        t, err = res["t"], np.abs(res["lambda_hat"] - res["lambda_hat_ref"]).max(axis=1)
+        s = summaries[name]
+        assert s["transient"] == 2.0
+        assert s["max_abs_lambda_hat_error"] == err.max()  # recomputed from the result file
+        assert s["max_abs_lambda_hat_error_after_transient"] == err[t >= 2.0].max()
+    assert "whole run" in capsys.readouterr().out
+    open_, fb = summaries["open"], summaries["fb"]
+    assert fb["max_abs_lambda_hat_error"] > 0.5 * open_["max_abs_lambda_hat_error"]  # the whole run hides it
+    assert fb["max_abs_lambda_hat_error_after_transient"] < 0.02 * open_["max_abs_lambda_hat_error_after_transient"]

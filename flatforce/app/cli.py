@@ -36,7 +36,9 @@ def _fmt_summary(s: dict) -> str:
                  + ("no samples after the transient" if e_after is None else f"{e_after:.3e}"))
     for row, v in s["rms_e"].items():
         lines.append(f"  rms e[{row}]".ljust(26) + f": {v:.3e}")
-    lines.append(f"  max |lambda_hat - ref|  : {s['max_abs_lambda_hat_error']:.3e}")
+    lam_after = s["max_abs_lambda_hat_error_after_transient"]
+    lines.append(f"  max |lambda_hat - ref|  : {s['max_abs_lambda_hat_error']:.3e} whole run, "
+                 + ("no samples after the transient" if lam_after is None else f"{lam_after:.3e} after {s['transient']:g} s"))
     lines.append(f"  max |phi|               : {s['max_abs_phi']:.3e}")
     lines.append(f"  min margin chart / split: {s['min_rcond_chart']:.3e} / {s['min_rcond_split']:.3e}")
     for name, c in s.get("contacts", {}).items():

@@ -34,8 +34,8 @@ import yaml
 
 from ..errors import ConfigError, FlatforceError
 
-METRICS = ("max_abs_e_after_transient", "max_abs_lambda_hat_error", "max_abs_phi", "min_rcond_chart",
-           "min_rcond_split", "min_contact_normal_force", "min_contact_friction_margin", "peak_abs_tau_bar")  # fmt: skip
+METRICS = ("max_abs_e_after_transient", "max_abs_lambda_hat_error", "max_abs_lambda_hat_error_after_transient",
+           "max_abs_phi", "min_rcond_chart", "min_rcond_split", "min_contact_normal_force", "min_contact_friction_margin", "peak_abs_tau_bar")  # fmt: skip
 _DIST = re.compile(r"^\s*(normal|uniform)\(\s*([-+0-9.eE]+)\s*,\s*([-+0-9.eE]+)\s*\)\s*$")
 
 

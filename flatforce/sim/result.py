@@ -69,7 +69,9 @@ class SimulationResult:
 
     def summary(self, transient: float = 0.0) -> dict:
         """Residuals of the run: max |e| after ``transient`` [s] (None when no sample is that
-        late), RMS errors, max |λ̂ − λ̂_ref|, max |φ|, smallest margins, contacts, stop reason."""
+        late), RMS errors, max |λ̂ − λ̂_ref| [N, N·m] over the whole run and after the transient
+        (a force-feedback loop or a model error shows in the difference), max |φ|, smallest
+        margins, contacts, stop reason."""
         after = self.t >= self.t[0] + transient if self.t.size else np.zeros(0, bool)
 
         def mx(x, mask=None):
@@ -87,6 +89,8 @@ class SimulationResult:
             "rms_e": {r: float(np.sqrt(np.mean(self.e[:, i] ** 2))) for i, r in enumerate(rows_e)}
             if self.t.size else {},
             "max_abs_lambda_hat_error": mx(self.lambda_hat - self.lambda_hat_ref),
+            "max_abs_lambda_hat_error_after_transient": mx(self.lambda_hat - self.lambda_hat_ref, after)
+            if after.any() else None,
             "max_abs_phi": mx(self.phi),
             "min_rcond_chart": float(self.rcond_chart.min()) if self.t.size else float("nan"),
             "min_rcond_split": float(self.rcond_split.min()) if self.t.size else float("nan"),
