@@ -43,7 +43,8 @@ from .model.functions import (
     HolonomicFunction,
     JointCoordinate,
 )
-from .model.robot import Robot, example_robot_data_names
+from .model.robot import Robot
+from .model.urdf import example_robot_data_names
 from .model.structure import ForceSplit, Structure
 from .model.system import ChartState, ConstrainedSystem
 

@@ -176,7 +176,7 @@ def cmd_check(args) -> int:
 
 
 def _feasibility(job, p):
-    """The contact margins (:mod:`flatforce.contacts`) and the effort margins along a plan."""
+    """The contact margins (:mod:`flatforce.model.contacts`) and the effort margins along a plan."""
     from ..model.contacts import effort_margins
 
     contacts = job.system.contacts.margins(p.t, p.q, p.lam) if job.system.contacts else []
@@ -310,7 +310,7 @@ def cmd_inspect(args) -> int:
 
 
 def cmd_robots(args) -> int:
-    from ..model.robot import example_robot_data_names
+    from ..model.urdf import example_robot_data_names
 
     d = _robots_dir()
     print("robots/ (URDF files):")

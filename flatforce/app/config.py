@@ -74,7 +74,7 @@ class ActuationSpec(SpecModel):
 
 
 class DistributionSpec(SpecModel):
-    """How ``forces: auto`` chooses λ̂_ref (flatforce.distribution)."""
+    """How ``forces: auto`` chooses λ̂_ref (flatforce.planning.distribution)."""
 
     smooth: Annotated[float, Field(ge=0)] = 1e-3
     pyramid: Annotated[int, Field(ge=4)] = 8
@@ -165,7 +165,7 @@ class NoiseSpec(SpecModel):
 
 class PlantSpec(SpecModel):
     """Model errors and running effects of the simulated plant (the controller keeps the
-    nominal model): flatforce.perturbation."""
+    nominal model): flatforce.sim.perturbation."""
 
     mass_scale: Positive | dict[str, Positive] = 1.0
     com_offset: dict[str, Vec3] = {}
@@ -342,7 +342,7 @@ class Config:
             raise ConfigError(str(exc)) from None
 
     def build_plant(self, system: ConstrainedSystem):
-        """The plant: ``system`` itself, or a :class:`~flatforce.perturbation.PerturbedPlant`."""
+        """The plant: ``system`` itself, or a :class:`~flatforce.sim.perturbation.PerturbedPlant`."""
         p = self.spec.plant
         if p == PlantSpec():
             return system
@@ -369,7 +369,7 @@ class Config:
 
     def build_reference(self) -> rf.Reference:
         r = self.spec.reference
-        forces = {} if r.forces == "auto" else r.forces  # auto: chosen by the Job (flatforce.distribution)
+        forces = {} if r.forces == "auto" else r.forces  # auto: chosen by the Job (flatforce.planning.distribution)
         try:
             return rf.Reference(
                 {k: build_signal(v) for k, v in r.outputs.items()},

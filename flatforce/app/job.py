@@ -113,7 +113,7 @@ def plan_times(cfg: Config) -> np.ndarray:
 
 
 def _distribute(cfg: Config, system, reference, q0, st):
-    """``reference.forces: auto``: λ̂_ref from :func:`~flatforce.distribution.distribute_forces`
+    """``reference.forces: auto``: λ̂_ref from :func:`~flatforce.planning.distribution.distribute_forces`
     on the plan grid, as splines."""
     from ..planning.distribution import distribute_forces
 

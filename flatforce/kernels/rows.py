@@ -3,7 +3,7 @@ Pinocchio pass ``computeJointJacobians`` (world-frame joint Jacobians J_w, read 
 time derivative J̇_w is formed here from J_w and q̇, :func:`joint_jacobian_rate`, as
 ``computeJointJacobiansTimeVariation`` forms it) and the joint placements X (one row per
 joint: rotation column-major, then translation; a view of ``data.oMi``, see
-:func:`flatforce.evaluator.placements_view`).
+:func:`flatforce.model.evaluator.placements_view`).
 
 For a frame at p (world) with rotation R on joint j (columns S(j) of its support):
 
@@ -203,7 +203,7 @@ def _cross(a, b, out):
 @njit(cache=True, error_model="numpy")
 def jlog3_rate(e, ed, w, out):
     r"""(d/dt Jlog3) ω = ½ ė × ω + ċ e × (e × ω) + c (ė × (e × ω) + e × (ė × ω)),
-    ċ = (c'(θ)/θ) eᵀė (see :func:`flatforce.functions.jlog3_rate`)."""
+    ċ = (c'(θ)/θ) eᵀė (see :func:`flatforce.model.functions.jlog3_rate`)."""
     th2 = e[0] * e[0] + e[1] * e[1] + e[2] * e[2]
     c, dc = _c_coeffs(th2)
     ew = np.empty(3)

@@ -256,7 +256,7 @@ class FlatController:
         )
 
     def law_numpy(self, st, ref: ReferenceSample) -> ControlOutput:
-        r"""(2.12) in NumPy at a :class:`~flatforce.system.ChartState` and a reference sample:
+        r"""(2.12) in NumPy at a :class:`~flatforce.model.system.ChartState` and a reference sample:
         the compiled step's oracle."""
         sysm = self.system
         e = st.psi - ref.psi

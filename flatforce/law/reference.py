@@ -1,6 +1,6 @@
 r"""Reference trajectories ζ(t) = (ψ_ref(t), λ̂_ref(t)) with exact derivatives.
 
-A :class:`Reference` names one signal (:mod:`flatforce.signals`) per output row of ψ and per
+A :class:`Reference` names one signal (:mod:`flatforce.law.signals`) per output row of ψ and per
 tracked force row of λ̂; :meth:`Reference.bind` orders them as a system's rows, and the
 :class:`BoundReference` it returns evaluates all compiled rows in one kernel call, at a
 scalar time or over an array of times.
@@ -15,7 +15,7 @@ import numpy as np
 
 from ..errors import ReferenceSpecError
 from ..kernels.signals import eval_rows, eval_rows_times
-from .signals import (  # noqa: F401 (re-exported: flatforce.reference.Sine ...)
+from .signals import (  # noqa: F401 (re-exported: flatforce.law.reference.Sine ...)
     Constant,
     MinimumJerk,
     Polynomial,

@@ -18,6 +18,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import RobotLoadError, UnknownNameError
+from . import urdf
 
 ROOT_FIXED = "fixed"
 ROOT_FREE_FLYER = "free_flyer"
@@ -146,25 +147,10 @@ class Robot:
             raise RobotLoadError(f"root must be 'fixed' or 'free_flyer', got {root!r}")
         if not path.is_file():
             raise RobotLoadError(f"URDF file not found: {path}")
-        urdf_name = _validate_urdf(path)
-        try:
-            if root == ROOT_FREE_FLYER:
-                model = pin.buildModelFromUrdf(
-                    str(path), pin.JointModelFreeFlyer(), ROOT_JOINT_NAME
-                )
-            else:
-                model = pin.buildModelFromUrdf(str(path))
-        except Exception as exc:  # pinocchio raises plain RuntimeError/ValueError
-            raise RobotLoadError(f"Pinocchio could not build a model from {path}: {exc}") from exc
+        model, urdf_name = urdf.build_model(path, root == ROOT_FREE_FLYER, ROOT_JOINT_NAME)
         if package_dirs is None:
             package_dirs = [path.parent, path.parent.parent, path.parent.parent.parent]
-        q_ref = None
-        if srdf is not None and posture is not None:
-            try:
-                pin.loadReferenceConfigurations(model, str(srdf), False)
-                q_ref = np.array(model.referenceConfigurations[posture])
-            except Exception as exc:
-                raise RobotLoadError(f"posture {posture!r} not read from {srdf}: {exc}") from exc
+        q_ref = urdf.reference_posture(model, srdf, posture) if srdf is not None and posture is not None else None
         robot = cls(
             model,
             name=name or urdf_name or path.stem,
@@ -194,30 +180,11 @@ class Robot:
         own choice (free-flyer for legged robots); :attr:`q_reference` is the SRDF
         reference posture when the set names one (e.g. solo12 ``standing``).
         """
-        loader = example_robot_data_loader(name)
-        df_path = os.path.join(loader.path, loader.urdf_subpath, loader.urdf_filename)
-        from example_robot_data.utils import getModelPath
-
-        try:
-            model_path = getModelPath(df_path)
-        except Exception as exc:
-            raise RobotLoadError(f"example-robot-data has no URDF for {name!r}: {exc}") from exc
-        urdf = os.path.join(model_path, df_path)
-        srdf = posture = None
-        if loader.srdf_filename:
-            srdf = os.path.join(model_path, loader.path, loader.srdf_subpath, loader.srdf_filename)
-            posture = loader.ref_posture
+        src = urdf.example_robot_data_files(name)
         if root is None:
-            root = ROOT_FREE_FLYER if loader.free_flyer else ROOT_FIXED
-        robot = cls.from_urdf(
-            urdf,
-            package_dirs=[os.path.normpath(os.path.join(model_path, "../.."))],
-            root=root,
-            gravity=gravity,
-            name=name,
-            srdf=srdf,
-            posture=posture,
-        )
+            root = ROOT_FREE_FLYER if src.free_flyer else ROOT_FIXED
+        robot = cls.from_urdf(src.urdf, package_dirs=src.package_dirs, root=root, gravity=gravity, name=name,
+                              srdf=src.srdf, posture=src.posture)  # fmt: skip
         if locked_joints:
             robot = robot.locked(locked_joints)
         return robot
@@ -369,78 +336,5 @@ class Robot:
         """The visual geometry (meshes) of the robot, reduced like the model."""
         if self.urdf_path is None:
             raise RobotLoadError(f"robot {self.name!r} was not loaded from a URDF: no geometry")
-        root = pin.JointModelFreeFlyer() if self.root == ROOT_FREE_FLYER else None
-        args = [str(self.urdf_path), self.package_dirs]
-        try:
-            if root is not None:
-                full, _, visual = pin.buildModelsFromUrdf(*args, root, root_joint_name=ROOT_JOINT_NAME)
-            else:
-                full, _, visual = pin.buildModelsFromUrdf(*args)
-        except Exception as exc:
-            raise RobotLoadError(f"visual meshes of {self.urdf_path} not loaded: {exc}") from exc
-        if self.locked_joints:
-            ids = [full.getJointId(n) for n in self.locked_joints]
-            _, visual = pin.buildReducedModel(full, visual, ids, self._lock_q)
-        return visual
-
-
-def _validate_urdf(path: Path) -> str:
-    """Parse the URDF with yourdfpy (no meshes) and return the robot name.
-
-    Raises RobotLoadError naming the file and, for XML errors, the line.
-    """
-    try:
-        from lxml import etree
-    except ImportError:  # pragma: no cover - lxml comes with yourdfpy
-        etree = None
-    if etree is not None:
-        try:  # strict XML first: yourdfpy silently recovers from broken XML
-            etree.parse(str(path), etree.XMLParser(recover=False, resolve_entities=False, no_network=True))
-        except etree.XMLSyntaxError as exc:
-            raise RobotLoadError(f"{path}: malformed XML at line {exc.lineno}: {exc.msg}") from None
-    try:
-        import yourdfpy
-
-        urdf = yourdfpy.URDF.load(
-            str(path),
-            build_scene_graph=False,
-            load_meshes=False,
-            build_collision_scene_graph=False,
-            load_collision_meshes=False,
-        )
-    except Exception as exc:
-        if etree is not None and isinstance(exc, etree.XMLSyntaxError):
-            raise RobotLoadError(f"{path}: malformed XML at line {exc.lineno}: {exc.msg}") from exc
-        raise RobotLoadError(f"{path}: not a valid URDF: {exc}") from exc
-    if urdf.robot is None or not urdf.robot.links:
-        raise RobotLoadError(f"{path}: URDF has no links")
-    links = {lk.name for lk in urdf.robot.links}
-    for j in urdf.robot.joints:
-        for role, link in (("parent", j.parent), ("child", j.child)):
-            if link not in links:
-                raise RobotLoadError(f"{path}: joint {j.name!r} names unknown {role} link {link!r}")
-    return urdf.robot.name
-
-
-def example_robot_data_names() -> list[str]:
-    """The names the installed example-robot-data loaders know."""
-    try:
-        from example_robot_data.robots_loader import ROBOTS
-    except ImportError as exc:
-        raise RobotLoadError(
-            "example-robot-data loaders not installed (pip install example-robot-data-loaders)"
-        ) from exc
-    return sorted(ROBOTS)
-
-
-def example_robot_data_loader(name: str):
-    """The loader class of an example-robot-data robot (not instantiated: no meshes loaded)."""
-    names = example_robot_data_names()
-    from example_robot_data.robots_loader import ROBOTS
-
-    if name not in ROBOTS:
-        raise UnknownNameError("example-robot-data robot", name, names)
-    loader = ROBOTS[name]
-    if not loader.urdf_filename:
-        raise RobotLoadError(f"example-robot-data robot {name!r} is SDF-only; give a URDF instead")
-    return loader
+        return urdf.visual_model(self.urdf_path, self.package_dirs, self.root == ROOT_FREE_FLYER, ROOT_JOINT_NAME,
+                                 list(self.locked_joints), self._lock_q)  # fmt: skip

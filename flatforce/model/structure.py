@@ -98,7 +98,7 @@ def choose_split(
 
     Args:
         J_phi: r × n constraint Jacobian at the configuration.
-        actuation: the :class:`~flatforce.actuation.Actuation`.
+        actuation: the :class:`~flatforce.model.actuation.Actuation`.
         rows: constraint row names.
         controlled: names of the rows to track (λ̂), or None for the automatic choice.
 

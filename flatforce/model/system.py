@@ -197,7 +197,7 @@ class ConstrainedSystem:
 
     @property
     def contacts(self):
-        """The declared contacts (:class:`~flatforce.contacts.ContactModel`; false when none)."""
+        """The declared contacts (:class:`~flatforce.model.contacts.ContactModel`; false when none)."""
         if getattr(self, "_contacts", None) is None:
             from .contacts import ContactModel
 

@@ -9,7 +9,7 @@ solve is affine in λ̂:
 So at each time the best λ̂ is a small linear program (scipy's HiGHS, ``linprog``):
 
     maximise  s − w Σ|λ̂ − λ̂_prev|
-    subject to, for every declared contact (:mod:`flatforce.contacts`) with world force f(λ):
+    subject to, for every declared contact (:mod:`flatforce.model.contacts`) with world force f(λ):
         n·f ≥ s                                      (unilateral)
         μ cos(π/k) n·f − t_j·f ≥ s,  j = 1 … k       (friction: the inscribed k-sided pyramid)
         a sole's centre of pressure inside it and its yaw torque within the Coulomb bound,

@@ -30,7 +30,7 @@ class SimulationResult:
         the plant applied (saturated, delayed; with plant effects only), beside ``tau``, the
         one asked for; lambda_hat_cmd (T, r − n + l) the force-feedback loop's command;
         names: coordinate and row names; contacts: per declared contact, the smallest
-        margins of the plant's forces and the first violation (:mod:`flatforce.contacts`);
+        margins of the plant's forces and the first violation (:mod:`flatforce.model.contacts`);
         warnings: contact violations that did not stop the run; stop_reason, message;
         wall_time [s].
     """

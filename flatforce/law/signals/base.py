@@ -55,7 +55,7 @@ def finite(x, what: str) -> float:
 
 
 def as_signal(x) -> Signal:
-    """A number becomes a :class:`~flatforce.signals.Constant`; a Signal stays itself."""
+    """A number becomes a :class:`~flatforce.law.signals.Constant`; a Signal stays itself."""
     if isinstance(x, Signal):
         return x
     if isinstance(x, (int, float, np.floating, np.integer)):

@@ -1,7 +1,7 @@
 """Holonomic functions: the rows of φ(q) (constraints) and ψ(q) (outputs).
 
 One module per kind; each class declares its YAML tag and spec, its compiled ops, how a
-plant offset moves it and what the viewer draws (see :mod:`flatforce.functions.base`).
+plant offset moves it and what the viewer draws (see :mod:`flatforce.model.functions.base`).
 :data:`KINDS` maps every YAML ``type`` to its class; config, viewer and plant read it.
 """
 

@@ -18,7 +18,7 @@ class ExpressionFunction(HolonomicFunction, tag="expression"):
 
         φ(q) = cos θ₁ + cos(θ₁ + θ₂) − L.
 
-    Parsed safely (:class:`flatforce.expressions.Expression`); Jacobian ∇f placed at the
+    Parsed safely (:class:`flatforce.model.expressions.Expression`); Jacobian ∇f placed at the
     joints' velocity indices, drift θ̇ᵀ ∇²f θ̇, both exact.
 
     Args:
