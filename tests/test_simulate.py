@@ -159,3 +159,45 @@ def test_rk4_rate_solves_only_the_lie_group_blocks(solo12):
         np.testing.assert_allclose(rk.rate(q, delta, vs), np.linalg.solve(D, vs), rtol=0, atol=1e-12)
     arm_rk = RK4(ff.Robot.from_urdf(__import__("conftest").ARM_URDF))
     assert arm_rk.euclidean and arm_rk.lie.size == 0
+
+
+class _PlainController:
+    """A controller that implements only the Controller protocol (no fused step): the run
+    takes the plain path, the plant's own KKT solve after the law."""
+
+    def __init__(self, ctrl):
+        self.inner, self.system, self.split = ctrl, ctrl.system, ctrl.split
+        self.force_feedback = ctrl.force_feedback
+
+    def __call__(self, t, q, v):
+        return self.inner(t, q, v)
+
+    def reference(self, t):
+        return self.inner.reference(t)
+
+
+@pytest.mark.parametrize("feedback", [None, ff.ForceFeedback(kp=0.3, ki=20.0)], ids=["no_feedback", "feedback"])
+def test_the_fused_step_equals_the_plain_protocol_path(arm_full_system, feedback):
+    """A FlatController is a FusedController: the run does the law's second solve and the
+    plant's KKT solve in one kernel.  A wrapper that offers only the Controller protocol goes
+    through the law and then the plant's own KKT kernel (a second implementation of the same
+    forward dynamics); both runs agree, with and without a force-feedback loop (the fused step
+    applies its command as the plain call does; on the controller's own model the loop's error
+    stays at rounding, so the two commands agree too)."""
+    q0, v0 = start(arm_full_system)
+    ctrl = ff.FlatController(arm_full_system, REF, ff.Gains.critical(5.0), force_feedback=feedback)
+    plain = _PlainController(ctrl)
+    assert isinstance(ctrl, ff.Controller) and isinstance(plain, ff.Controller)
+    from flatforce.law.protocol import FusedController
+    from flatforce.model.dynamics import Plant
+
+    assert isinstance(ctrl, FusedController) and not isinstance(plain, FusedController)
+    assert ctrl.shares_rows_with(Plant(arm_full_system))
+    fused = ff.simulate(arm_full_system, ctrl, q0, v0, duration=2.0, dt=1e-3)
+    other = ff.simulate(arm_full_system, plain, q0, v0, duration=2.0, dt=1e-3)
+    assert fused.completed and other.completed
+    np.testing.assert_allclose(fused.q, other.q, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(fused.lam, other.lam, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(fused.tau_bar, other.tau_bar, rtol=0, atol=1e-9)
+    if feedback is not None:
+        np.testing.assert_allclose(fused.lambda_hat_cmd, other.lambda_hat_cmd, rtol=0, atol=1e-9)
