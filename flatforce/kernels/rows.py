@@ -38,6 +38,8 @@ KIND_JOINT = 3
 
 #: ints per op: kind, row0, nrows, frame_a, frame_b, float offset, int a, int b
 OP_INTS = 8
+#: whether :func:`write_rows` evaluates orientation ops (False in :data:`write_rows_basic`)
+WITH_ORIENTATION = True
 
 
 @njit(cache=True, error_model="numpy")
@@ -222,62 +224,6 @@ def jlog3_rate(e, ed, w, out):
 
 
 @njit(cache=True, error_model="numpy")
-def orientation_rows(o, ops, fpar, R, JL, ACC, W, val, J, drift, Rerr, e, Jl, wl, al, ed, rate):
-    """The rows of orientation op o: log3(R_tᵀ R) on the selected axes (or k rows S e), their
-    Jacobian Jlog3 Rᵀ J_ang and their exact drift (see the module docstring); the 3-vectors and
-    3 × 3 matrices after ``drift`` are work."""
-    nv = J.shape[1]
-    row0, k, fa, off = ops[o, 1], ops[o, 2], ops[o, 3], ops[o, 5]
-    # R_err = R_tᵀ R, stored row-major as 9 numbers of R_t at off; rows: ops[o, 6] = mask
-    for a in range(3):
-        for b in range(3):
-            s = 0.0
-            for c in range(3):
-                s += fpar[off + 3 * c + a] * R[fa, c, b]
-            Rerr[a, b] = s
-    log3(Rerr, e)
-    jlog3(e, Jl)
-    for a in range(3):  # local angular velocity and acceleration: Rᵀ (world)
-        wl[a] = R[fa, 0, a] * W[fa, 0] + R[fa, 1, a] * W[fa, 1] + R[fa, 2, a] * W[fa, 2]
-        al[a] = R[fa, 0, a] * ACC[fa, 3] + R[fa, 1, a] * ACC[fa, 4] + R[fa, 2, a] * ACC[fa, 5]
-    for a in range(3):
-        ed[a] = Jl[a, 0] * wl[0] + Jl[a, 1] * wl[1] + Jl[a, 2] * wl[2]
-    jlog3_rate(e, ed, wl, rate)
-    if ops[o, 7] == 1:  # k rows S e, the selection S (k × 3) after R_t's 9 numbers
-        for i in range(k):
-            row = row0 + i
-            sv, sd = 0.0, 0.0
-            m0 = m1 = m2 = 0.0
-            for a in range(3):
-                sa = fpar[off + 9 + 3 * i + a]
-                sv += sa * e[a]
-                sd += sa * (Jl[a, 0] * al[0] + Jl[a, 1] * al[1] + Jl[a, 2] * al[2] + rate[a])
-                for c in range(3):
-                    m0 += sa * Jl[a, c] * R[fa, 0, c]
-                    m1 += sa * Jl[a, c] * R[fa, 1, c]
-                    m2 += sa * Jl[a, c] * R[fa, 2, c]
-            val[row] = sv
-            drift[row] = sd
-            for c in range(nv):
-                J[row, c] = m0 * JL[fa, 3, c] + m1 * JL[fa, 4, c] + m2 * JL[fa, 5, c]
-        return
-    mask = ops[o, 6]
-    row = row0
-    for a in range(3):
-        if not (mask >> a) & 1:
-            continue
-        val[row] = e[a]
-        drift[row] = Jl[a, 0] * al[0] + Jl[a, 1] * al[1] + Jl[a, 2] * al[2] + rate[a]
-        # Jlog3 Rᵀ J_ang: (Jl Rᵀ)[a, b] = Σ_c Jl[a, c] R[b, c]
-        m0 = Jl[a, 0] * R[fa, 0, 0] + Jl[a, 1] * R[fa, 0, 1] + Jl[a, 2] * R[fa, 0, 2]
-        m1 = Jl[a, 0] * R[fa, 1, 0] + Jl[a, 1] * R[fa, 1, 1] + Jl[a, 2] * R[fa, 1, 2]
-        m2 = Jl[a, 0] * R[fa, 2, 0] + Jl[a, 1] * R[fa, 2, 1] + Jl[a, 2] * R[fa, 2, 2]
-        for c in range(nv):
-            J[row, c] = m0 * JL[fa, 3, c] + m1 * JL[fa, 4, c] + m2 * JL[fa, 5, c]
-        row += 1
-
-
-@njit(cache=True, error_model="numpy")
 def write_rows(q, v, ops, fpar, P, R, JL, ACC, W, val, J, drift):
     """Write every op's rows into (val, J, drift); rows of other (Python) functions are left."""
     nv = v.shape[0]
@@ -309,7 +255,54 @@ def write_rows(q, v, ops, fpar, P, R, JL, ACC, W, val, J, drift):
                         J[row, c] = (a0 * (JL[fa, 0, c] - JL[fb, 0, c]) + a1 * (JL[fa, 1, c] - JL[fb, 1, c])
                                      + a2 * (JL[fa, 2, c] - JL[fb, 2, c]))  # fmt: skip
         elif kind == KIND_ORIENTATION:
-            orientation_rows(o, ops, fpar, R, JL, ACC, W, val, J, drift, Rerr, e, Jl, wl, al, ed, rate)
+            if WITH_ORIENTATION:  # a compile-time constant: False prunes the branch (write_rows_basic)
+                # R_err = R_tᵀ R, stored row-major as 9 numbers of R_t at off; rows: ops[o, 6] = mask
+                for a in range(3):
+                    for b in range(3):
+                        s = 0.0
+                        for c in range(3):
+                            s += fpar[off + 3 * c + a] * R[fa, c, b]
+                        Rerr[a, b] = s
+                log3(Rerr, e)
+                jlog3(e, Jl)
+                for a in range(3):  # local angular velocity and acceleration: Rᵀ (world)
+                    wl[a] = R[fa, 0, a] * W[fa, 0] + R[fa, 1, a] * W[fa, 1] + R[fa, 2, a] * W[fa, 2]
+                    al[a] = R[fa, 0, a] * ACC[fa, 3] + R[fa, 1, a] * ACC[fa, 4] + R[fa, 2, a] * ACC[fa, 5]
+                for a in range(3):
+                    ed[a] = Jl[a, 0] * wl[0] + Jl[a, 1] * wl[1] + Jl[a, 2] * wl[2]
+                jlog3_rate(e, ed, wl, rate)
+                if ops[o, 7] == 1:  # k rows S e, the selection S (k × 3) after R_t's 9 numbers
+                    for i in range(k):
+                        row = row0 + i
+                        sv, sd = 0.0, 0.0
+                        m0 = m1 = m2 = 0.0
+                        for a in range(3):
+                            sa = fpar[off + 9 + 3 * i + a]
+                            sv += sa * e[a]
+                            sd += sa * (Jl[a, 0] * al[0] + Jl[a, 1] * al[1] + Jl[a, 2] * al[2] + rate[a])
+                            for c in range(3):
+                                m0 += sa * Jl[a, c] * R[fa, 0, c]
+                                m1 += sa * Jl[a, c] * R[fa, 1, c]
+                                m2 += sa * Jl[a, c] * R[fa, 2, c]
+                        val[row] = sv
+                        drift[row] = sd
+                        for c in range(nv):
+                            J[row, c] = m0 * JL[fa, 3, c] + m1 * JL[fa, 4, c] + m2 * JL[fa, 5, c]
+                    continue
+                mask = ops[o, 6]
+                row = row0
+                for a in range(3):
+                    if not (mask >> a) & 1:
+                        continue
+                    val[row] = e[a]
+                    drift[row] = Jl[a, 0] * al[0] + Jl[a, 1] * al[1] + Jl[a, 2] * al[2] + rate[a]
+                    # Jlog3 Rᵀ J_ang: (Jl Rᵀ)[a, b] = Σ_c Jl[a, c] R[b, c]
+                    m0 = Jl[a, 0] * R[fa, 0, 0] + Jl[a, 1] * R[fa, 0, 1] + Jl[a, 2] * R[fa, 0, 2]
+                    m1 = Jl[a, 0] * R[fa, 1, 0] + Jl[a, 1] * R[fa, 1, 1] + Jl[a, 2] * R[fa, 1, 2]
+                    m2 = Jl[a, 0] * R[fa, 2, 0] + Jl[a, 1] * R[fa, 2, 1] + Jl[a, 2] * R[fa, 2, 2]
+                    for c in range(nv):
+                        J[row, c] = m0 * JL[fa, 3, c] + m1 * JL[fa, 4, c] + m2 * JL[fa, 5, c]
+                    row += 1
         else:  # KIND_JOINT: ops[o, 6] = idx_q, ops[o, 7] = idx_v; nq = 2 for continuous joints
             iq, iv = ops[o, 6], ops[o, 7]
             if fb == 2:
@@ -323,10 +316,7 @@ def write_rows(q, v, ops, fpar, P, R, JL, ACC, W, val, J, drift):
             J[row0, iv] = 1.0
 
 
-@njit(cache=True, error_model="numpy")
-def _no_orientation(o, ops, fpar, R, JL, ACC, W, val, J, drift, Rerr, e, Jl, wl, al, ed, rate):
-    """The orientation callee of the ``*_basic`` kernels: never reached (no orientation op)."""
-
-
-#: :func:`write_rows` for ops without orientation rows (:mod:`.variant`)
-write_rows_basic = variant(write_rows, "write_rows_basic", orientation_rows=_no_orientation)
+#: :func:`write_rows` for ops without orientation rows (:mod:`.variant`): with the global
+#: ``WITH_ORIENTATION`` False, numba prunes the orientation branch before typing it, so neither it
+#: nor log3, Jlog3 and its rate are compiled.
+write_rows_basic = variant(write_rows, "write_rows_basic", WITH_ORIENTATION=False)

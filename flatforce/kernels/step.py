@@ -30,38 +30,37 @@ from .variant import variant
 from .signals import eval_rows
 
 
-# Segment views of the packed tables.  Explicit signatures: one compiled version each, however
-# many call sites (a slot number is a global constant, which numba would otherwise type as a
-# literal and compile one specialization per slot), and the reshape is compiled once here, not
-# at every call site (each costs ~0.07 s of compile time).
-_I1, _F1 = "int64[::1]", "float64[::1]"
+# Segment views of the packed tables, inlined into each kernel at numba's IR level.  Not a
+# separate compiled function: numba would compile one specialization per literal slot number
+# (~30 of them), and with one explicit signature instead LLVM does not inline the view, which
+# cost 0.35-0.75 us per control step (measured on paper_full and ur5_table).
 
 
-@njit(f"{_F1}({_I1}, {_F1}, int64, int64)", cache=True)
+@njit(cache=True, inline="always")
 def _f(I, F, slot, size):
     o = I[NDIM + NI + slot]
     return F[o : o + size]
 
 
-@njit(f"float64[:, ::1]({_I1}, {_F1}, int64, int64, int64)", cache=True)
+@njit(cache=True, inline="always")
 def _f2(I, F, slot, a, b):
     o = I[NDIM + NI + slot]
     return F[o : o + a * b].reshape((a, b))
 
 
-@njit(f"float64[:, :, ::1]({_I1}, {_F1}, int64, int64, int64, int64)", cache=True)
+@njit(cache=True, inline="always")
 def _f3(I, F, slot, a, b, c):
     o = I[NDIM + NI + slot]
     return F[o : o + a * b * c].reshape((a, b, c))
 
 
-@njit(f"{_I1}({_I1}, int64, int64)", cache=True)
+@njit(cache=True, inline="always")
 def _i(I, slot, size):
     o = I[NDIM + slot]
     return I[o : o + size]
 
 
-@njit(f"int64[:, ::1]({_I1}, int64, int64, int64)", cache=True)
+@njit(cache=True, inline="always")
 def _i2(I, slot, a, b):
     o = I[NDIM + slot]
     return I[o : o + a * b].reshape((a, b))
