@@ -113,6 +113,10 @@ class FlatController:
 
     # ------------------------------------------------------------------ compiled tables
     def _build(self) -> None:
+        """Once, when the controller is built: the tables the step's kernels read — the fused
+        rows of φ then ψ (the chart), the reference's signal terms, Λ0 and Λ1, R̄/R̂ and P —
+        and, when n = l (R̄ empty, so [Jφᵀ R̄  P] = P is constant), the LU factors of P, so that
+        step 3 of the law is a back substitution."""
         sysm, split = self.system, self.split
         n, r, l = sysm.n, sysm.r, sysm.l
         nb, nh, m = n - l, r - n + l, self.m
@@ -191,7 +195,8 @@ class FlatController:
         self._second_solve(q, v, out)
 
     def _second_solve(self, q, v, out) -> None:
-        """RNEA at q̈* (in ``out``) and the split solve into ``out``."""
+        """Steps 2 and 3 of the law: b = RNEA(q, q̇, q̈*) = M q̈* + H (q̈* in ``out``), then
+        [Jφᵀ R̄  P] (λ̄, τ̄) = b − Jφᵀ R̂ λ̂_ref into ``out``."""
         ev = self.evaluator
         a, b = self._qdd
         self.rnea = tau_dyn = pin.rnea(self.model, self.data, q, v, out[a:b])  # M q̈* + H
@@ -222,7 +227,8 @@ class FlatController:
                 and not plant.evaluator.python)  # fmt: skip
 
     def _first_solve(self, t, q, v, ref, factored, out) -> Evaluator:
-        """The rows, the reference, e, ė and the chart solve q̈* into the output vector."""
+        """Step 1 of the law: the rows φ, ψ and their J, J̇q̇ (one Pinocchio pass), the reference
+        at t, e and ė, and the chart solve [Jφ; Jψ] q̈* = ξ̈* − J̇q̇ into the output vector."""
         ev = self.evaluator
         ev.pinocchio_pass(q, v)
         compiled = not ev.python
