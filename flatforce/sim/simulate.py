@@ -157,7 +157,7 @@ class Run:
         self.names = {**system.names(), "tracked": [system.constraint_rows[i] for i in controller.split.rhat]}
         self.contacts = system.contacts
         self.warnings: list[str] = []
-        self.tau_held = None
+        self.tau_held = self.out = None  # the held effort and the control output it came from
         self.last = [0.0, None, None]  # the last stage state, to tell a NaN from a singularity
         self.control_and_plant = self.coupling()
 
