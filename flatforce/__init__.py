@@ -8,7 +8,9 @@ with n = nv degrees of freedom and l ≥ n − r actuators.  Under the non-ortho
 condition rank [Jφᵀ P] = n the system is flat with flat output (ψ, λ̂): n − r
 coordinates ψ(q) along the constraint surface and r − n + l constraint forces λ̂.
 :class:`FlatController` tracks both without a force sensor; :func:`plan` gives every
-state and input from the flat outputs; :func:`simulate` runs the constrained plant.
+state and input from the flat outputs; :func:`simulate` runs the constrained plant.  A
+:class:`Task` is a sequence of :class:`Phase` s over one deck of functions (contacts made and
+broken), driven by a :class:`PhasedController`.
 """
 
 # the foundation
@@ -23,6 +25,7 @@ from .errors import (
     GainsError,
     InfeasibleError,
     NonOrthogonalityError,
+    PhaseError,
     ReferenceSpecError,
     RobotLoadError,
     SingularityError,
@@ -47,11 +50,13 @@ from .model.robot import Robot
 from .model.urdf import example_robot_data_names
 from .model.structure import ForceSplit, Structure
 from .model.system import ChartState, ConstrainedSystem
+from .model.task import Phase, Task
 
 # the law
 from .law.controller import FlatController
 from .law.feedback import ForceFeedback
 from .law.gains import Gains
+from .law.phased import PhasedController
 from .law.protocol import ControlOutput, Controller
 from .law.reference import (
     Constant,
@@ -68,7 +73,8 @@ from .law.reference import (
 from .planning.actuators import ActuatorChoice, advise_actuators
 from .planning.distribution import ForceDistribution, distribute_forces
 from .planning.flatsys import FlatTrajectory, to_flatsys, trajectory_reference
-from .planning.parametrization import Plan, initial_state, plan
+from .planning.parametrization import Plan, TaskPlan, initial_state, plan, plan_task
+from .planning.switching import SwitchTolerance, check_task
 
 # simulation
 from .sim.perturbation import PerturbedPlant, PlantEffects, perturbed_plant
@@ -114,4 +120,5 @@ __all__ = [
     "ReferenceSpecError", "Robot", "RobotLoadError", "Signal", "SimulationResult", "Sine",
     "SingularityError", "Spline", "Structure", "Sum", "UnknownNameError",
     "example_robot_data_names", "initial_state", "plan", "project_state", "simulate", "solve_configuration",
+    "Phase", "PhaseError", "PhasedController", "SwitchTolerance", "Task", "TaskPlan", "check_task", "plan_task",
 ]  # fmt: skip

@@ -102,6 +102,11 @@ class ForceSelectionError(NonOrthogonalityError):
     """The chosen tracked force rows (λ̂) leave [Jφᵀ R̄  P] singular."""
 
 
+class PhaseError(FlatforceError):
+    """A task's phases or switches are ill-formed (an unknown row, a phase that cannot be flat,
+    a released row that is no output afterwards) or incompatible (a switch that would jump)."""
+
+
 class ConstraintViolationError(FlatforceError):
     """The state left the constraint surface by more than allowed."""
 

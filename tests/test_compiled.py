@@ -155,16 +155,25 @@ def test_compiled_reference_equals_numpy_signals():
 
 @pytest.mark.parametrize("path", CONFIGS, ids=[p.stem for p in CONFIGS])
 def test_compiled_step_equals_numpy_on_shipped_configs(path):
+    """Every shipped config; of a phased one, every phase's law (times inside the phase)."""
     job = Job.from_file(path)
-    sysm, ctrl = job.system, job.controller
-    numpy = ff.FlatController(sysm, job.reference, ctrl.gains, split=ctrl.split, backend="numpy")
+    if job.task is None:
+        laws = [(job.system, job.controller, job.reference, 0.0)]
+    else:
+        laws = [(p.system, c, c.reference, p.t_start) for p, c in zip(job.task.phases, job.controller.controllers)]
+    for sysm, ctrl, ref, t0 in laws:
+        _compiled_equals_numpy(path, job, sysm, ctrl, ref, t0)
+
+
+def _compiled_equals_numpy(path, job, sysm, ctrl, ref, t0):
+    numpy = ff.FlatController(sysm, ref, ctrl.gains, split=ctrl.split, backend="numpy")
     rng = np.random.default_rng(1)
     states = [(job.q0, job.v0)]
     for _ in range(4):  # random states near the start, on and off the constraint
         q = sysm.robot.integrate(job.q0, rng.normal(scale=0.05, size=sysm.n))
         states.append((q, job.v0 + rng.normal(scale=0.3, size=sysm.n)))
     for k, (q, v) in enumerate(states):
-        t = 0.37 * k
+        t = t0 + 0.37 * k
         a, b = ctrl(t, q, v), numpy(t, q, v)
         for name in a._FIELDS:
             x, y = getattr(a, name), getattr(b, name)
@@ -198,8 +207,13 @@ def schur_forward_dynamics(robot, q, v, tau, J, gamma):
 
 @pytest.mark.parametrize("path", CONFIGS, ids=[p.stem for p in CONFIGS])
 def test_plant_equals_independent_schur_solve(path):
+    """Every shipped config's plant; of a phased one, every phase's constraint set."""
     job = Job.from_file(path)
-    sysm = job.system
+    for sysm in [job.system] if job.task is None else [p.system for p in job.task.phases]:
+        _plant_equals_schur(job, sysm)
+
+
+def _plant_equals_schur(job, sysm):
     rng = np.random.default_rng(2)
     for wb in (0.0, 10.0):
         plant = Plant(sysm, baumgarte=wb)
@@ -212,8 +226,8 @@ def test_plant_equals_independent_schur_solve(path):
             a, lam = schur_forward_dynamics(sysm.robot, q, v, tau, st.J_phi, gamma)
             ps = plant.accel(q, v, tau)
             assert np.abs(ps.qdd - a).max() < 1e-9 * max(1.0, np.abs(a).max())
-            assert np.abs(ps.lam - lam).max() < 1e-9 * max(1.0, np.abs(lam).max())
-            assert np.abs(ps.phi - st.phi).max() < 1e-13
+            assert np.abs(ps.lam - lam).max(initial=0.0) < 1e-9 * max(1.0, np.abs(lam).max(initial=0.0))
+            assert np.abs(ps.phi - st.phi).max(initial=0.0) < 1e-13  # (a free phase has no rows)
             assert 1e-14 < ps.rcond <= 1.0
 
 

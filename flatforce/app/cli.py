@@ -84,7 +84,20 @@ def cmd_run(args) -> int:
     print(f"flatforce run {job.name}: {job.system}")
     print(str(job.structure0))
     _print_distribution(job)
+    problems = []
+    if job.task is not None:
+        _print_phases(job)
+        mode = job.config.spec.switching.continuity
+        if mode != "off":
+            _, problems = job.check_task()
+            if problems and mode == "strict":
+                for line in problems:
+                    print(f"  {line}")
+                print(f"run refused: {len(problems)} problem(s) in the phases and switches (switching.continuity: "
+                      f"strict; 'warn' runs anyway)")  # fmt: skip
+                return EXIT_STOPPED
     result = job.simulate(progress=not args.quiet)
+    result.warnings = [f"check: {line}" for line in problems] + result.warnings
     out = _out_dir(args, job)
     out.mkdir(parents=True, exist_ok=True)
     summary = result.summary(transient=job.config.spec.output.transient)
@@ -111,10 +124,33 @@ def cmd_run(args) -> int:
     save_json(out / f"{job.name}.json", doc)
     print("summary:")
     print(_fmt_summary(summary))
+    if result.phase is not None:
+        _print_switches(result.switches, planned=False)
+        for ph in summary["phases"]:
+            e = ph["max_abs_e_after_transient"]
+            print(f"  phase {ph['name']:<12} max |e| after {summary['transient']:g} s "
+                  + ("-" if e is None else f"{e:.3e}") + f", max |lambda_hat - ref| {ph['max_abs_lambda_hat_error']:.3e}, "
+                  f"max |phi| {ph['max_abs_phi']:.3e}")  # fmt: skip
     print("wrote " + ", ".join(files.values()))
     if getattr(args, "html", None) or getattr(args, "meshcat", False):
         _viz_after_run(args, job, result)
     return EXIT_OK if result.completed else EXIT_STOPPED
+
+
+def _print_phases(job) -> None:
+    """A task's phases: interval, rows and tracked forces, one line each."""
+    print("phases:")
+    for p in job.phases:
+        print(f"  {p.name:<12} [{p.t_start:g}, {p.t_end:g}] s  constraints {', '.join(p.constraint_rows) or '-'}; "
+              f"outputs {', '.join(p.output_rows) or '-'}; tracked {', '.join(p.tracked_rows) or '-'}")  # fmt: skip
+
+
+def _print_switches(switches, planned: bool) -> None:
+    for s in switches:
+        lam = ", ".join(f"{r} {v:.3g} N" for r, v in s["lambda_released"].items())
+        when = f"t = {s['t']:g} s" if planned else f"t = {s['t']:g} s (planned {s['t_planned']:g})"
+        print(f"  switch {s['before']} -> {s['after']} at {when}: released {s['released'] or '-'}, added "
+              f"{s['added'] or '-'}, max |d tau_bar| {s['max_abs_dtau_bar']:.3e}" + (f", lambda before release {lam}" if lam else ""))
 
 
 def _viz_after_run(args, job, result):
@@ -153,6 +189,8 @@ def cmd_check(args) -> int:
 
     _first_run(args)
     job = Job.from_file(args.config, args.set or ())
+    if job.task is not None:
+        return _check_task(job)
     print(f"flatforce check {job.name}: {job.system}")
     print("at the initial state:")
     print(str(job.structure0))
@@ -173,6 +211,30 @@ def cmd_check(args) -> int:
         ok &= _print_feasibility(job, p)
     print("check " + ("passed" if ok else f"FAILED (threshold {threshold:g} on the margins; contacts and efforts >= 0)"))
     return EXIT_OK if ok else EXIT_STOPPED
+
+
+def _check_task(job) -> int:
+    """``check`` of a phased config: every phase along its plan, every switch; one line per problem."""
+    print(f"flatforce check {job.name}: {job.system}")
+    print("at the initial state:")
+    print(str(job.structure0))
+    _print_phases(job)
+    tp, problems = job.check_task()
+    n = sum(p.t.size for p in tp.phases)
+    print(f"along the planned reference ({n} samples over {len(tp.phases)} phases):")
+    for k, p in enumerate(tp.phases):
+        if p.t.size:
+            print(f"  phase {job.task.phases[k].name:<12} margins chart {p.rcond_chart.min():.3e}, split "
+                  f"{p.rcond_split.min():.3e}")  # fmt: skip
+    _print_switches(tp.switches, planned=True)
+    for line in problems:
+        print(f"  FAILS {line}")
+    tol = job.config.switch_tolerance()
+    print("check " + ("passed" if not problems else
+                      f"FAILED: {len(problems)} problem(s) (margins >= {job.config.spec.simulation.min_margin:g}; "
+                      f"switch tolerances: force {tol.force:g}, value {tol.value:g}, velocity {tol.velocity:g}, "
+                      f"acceleration {tol.acceleration:g}, tau_jump {tol.tau_jump:g})"))  # fmt: skip
+    return EXIT_OK if not problems else EXIT_STOPPED
 
 
 def _feasibility(job, p):
@@ -212,6 +274,8 @@ def cmd_plan(args) -> int:
     _first_run(args)
     job = Job.from_file(args.config, args.set or ())
     p = job.plan()
+    if job.task is not None:
+        return _plan_task(args, job, p)
     out = _out_dir(args, job)
     out.mkdir(parents=True, exist_ok=True)
     header, cols = plan_columns(p)
@@ -258,6 +322,33 @@ def cmd_plan(args) -> int:
     return EXIT_OK if p.complete else EXIT_STOPPED
 
 
+def _plan_task(args, job, tp) -> int:
+    """``plan`` of a phased config: the merged plan to CSV (a ``phase`` column, NaN where a row
+    is inactive) and PNG (phases shaded), the problems of :func:`_check_task` as warnings."""
+    from ..files import atomic_write_text
+    from ..planning.switching import check_task
+    from .results import plan_columns, save_figure, table_csv
+
+    problems = check_task(job.controller, tp, job.config.switch_tolerance(), job.config.spec.simulation.min_margin)
+    p = tp.merged()
+    out = _out_dir(args, job)
+    out.mkdir(parents=True, exist_ok=True)
+    header, cols = plan_columns(p)
+    csv = atomic_write_text(out / f"{job.name}_plan.csv", table_csv(header, cols))
+    print(f"flatforce plan {job.name}: {len(p.t)} samples over {len(tp.phases)} phases" + ("" if tp.complete else f"; stopped: {tp.message}"))
+    _print_switches(tp.switches, planned=True)
+    for line in problems:
+        print(f"  WARNING {line}")
+    files = [str(csv)]
+    if not args.no_plot:
+        from ..view.plotting import figure_plan
+
+        fig = figure_plan(p, title=f"{job.name}: flat parametrization", effort_limits=job.task.phases[0].system.actuator_limits())
+        files.append(str(save_figure(out / f"{job.name}_plan.png", fig)))
+    print(f"  {len(problems)} warning(s); wrote " + ", ".join(files))
+    return EXIT_OK if tp.complete else EXIT_STOPPED
+
+
 def cmd_actuators(args) -> int:
     import json
 
@@ -265,6 +356,9 @@ def cmd_actuators(args) -> int:
     from .job import Job
 
     job = Job.from_file(args.config, args.set or ())
+    if job.task is not None:
+        raise FlatforceError("actuators: the adviser ranks one constraint set; a phased config has several "
+                             "(run it on one phase's constraints and outputs)")  # fmt: skip
     p = job.plan()
     choices = advise_actuators(job.system, p, count=args.count, top=args.top)
     if args.json:
@@ -394,7 +488,7 @@ def cmd_view(args) -> int:
         cfg.path = Path(cfg_path)
     if not args.html and not args.meshcat:
         raise FlatforceError("view: give --html FILE and/or --meshcat")
-    _show(args, result, cfg.build_system(), cfg.name)
+    _show(args, result, cfg.build_task() if cfg.phased else cfg.build_system(), cfg.name)
     return 0
 
 

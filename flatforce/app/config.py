@@ -133,6 +133,7 @@ class SimulationSpec(SpecModel):
     baumgarte: Annotated[float, Field(ge=0)] = 10.0
     projection: bool = False
     max_violation: Annotated[float, Field(gt=0)] = 1e-3
+    max_velocity_violation: Annotated[float, Field(gt=0)] = 1e-3
     min_margin: Annotated[float, Field(ge=0)] = MIN_MARGIN
     record_every: Annotated[int, Field(ge=1)] = 1
     stop_on_contact_violation: bool = True
@@ -196,6 +197,54 @@ class PlanSpec(SpecModel):
     dt: Annotated[float, Field(gt=0)] | None = None
 
 
+class UntilSpec(SpecModel):
+    """When a phase ends: ``time`` (task time [s]) or ``duration`` [s] after it starts."""
+
+    time: Annotated[float, Field(gt=0)] | None = None
+    duration: Annotated[float, Field(gt=0)] | None = None
+
+    @model_validator(mode="after")
+    def _one(self):
+        if (self.time is None) == (self.duration is None):
+            raise ValueError("give exactly one of time (task time [s]) or duration [s]")
+        return self
+
+
+class PhaseSpec(SpecModel):
+    """One phase: its constraint rows, output rows, tracked force rows and gains."""
+
+    name: str
+    until: UntilSpec | None = None
+    constraints: list[str] = []
+    outputs: list[str] = []
+    controlled_forces: Literal["auto"] | list[str] = "auto"
+    gains: GainsSpec | None = None
+
+
+class ToleranceSpec(SpecModel):
+    """How close to 0 a switch's conditions must hold (flatforce.planning.switching)."""
+
+    value: NonNegative = 1e-6
+    velocity: NonNegative = 1e-6
+    acceleration: NonNegative = 1e-6
+    force: NonNegative = 1e-6
+    tau_jump: NonNegative = 1e-6
+    contact: NonNegative = 1e-6
+
+
+class SwitchingSpec(SpecModel):
+    """``strict``: ``run`` checks every phase and switch first and refuses a failing task;
+    ``warn``: runs anyway and records the problems as warnings; ``off``: no checks."""
+
+    continuity: Literal["strict", "warn", "off"] = "strict"
+    tolerance: ToleranceSpec = ToleranceSpec()
+
+    @field_validator("continuity", mode="before")
+    @classmethod
+    def _off(cls, v):
+        return "off" if v is False else v  # YAML 1.1 reads a bare `off` as false
+
+
 class ConfigSpec(SpecModel):
     """The whole file."""
 
@@ -203,6 +252,9 @@ class ConfigSpec(SpecModel):
     robot: RobotSpec
     constraints: list[FunctionSpec] = []
     outputs: list[FunctionSpec] = []
+    functions: list[FunctionSpec] = []
+    phases: list[PhaseSpec] | None = None
+    switching: SwitchingSpec = SwitchingSpec()
     actuation: ActuationSpec = ActuationSpec()
     controlled_forces: Literal["auto"] | list[str] = "auto"
     reference: ReferenceSpec
@@ -212,6 +264,32 @@ class ConfigSpec(SpecModel):
     force_feedback: ForceFeedbackSpec | None = None
     plan: PlanSpec = PlanSpec()
     output: OutputSpec = OutputSpec()
+
+    @model_validator(mode="after")
+    def _phased(self):
+        if self.phases is None:
+            if self.functions:
+                raise ValueError("functions: the deck of a phased task goes with phases (without phases, use "
+                                 "constraints and outputs)")  # fmt: skip
+            return self
+        given = [k for k in ("constraints", "outputs") if getattr(self, k)]
+        if given:
+            raise ValueError(f"with phases, declare every function once under functions and name its rows in the "
+                             f"phases; {given} go there")  # fmt: skip
+        if not self.functions:
+            raise ValueError("phases need functions: the deck of holonomic functions the phases name")
+        if not self.phases:
+            raise ValueError("phases: give at least one phase")
+        if self.controlled_forces != "auto":
+            raise ValueError("with phases, controlled_forces is given per phase")
+        if self.reference.forces == "auto":
+            raise ValueError("reference.forces: auto (the force distribution) is not supported with phases yet; "
+                             "give each tracked row's signal")  # fmt: skip
+        if self.force_feedback is not None:
+            raise ValueError("force_feedback is not supported with phases yet")
+        if self.plant != PlantSpec():
+            raise ValueError("plant: model errors and plant effects are not supported with phases yet")
+        return self
 
     @field_validator("name")
     @classmethod
@@ -340,6 +418,44 @@ class Config:
             return ConstrainedSystem(robot, funcs["constraints"], funcs["outputs"], actuated, s.controlled_forces)
         except FlatforceError as exc:
             raise ConfigError(str(exc)) from None
+
+    @property
+    def phased(self) -> bool:
+        return self.spec.phases is not None
+
+    def build_task(self, robot: Robot | None = None):
+        """The :class:`~flatforce.Task` of ``functions:`` and ``phases:``."""
+        from ..model.task import Phase, Task
+
+        robot = robot or self.build_robot()
+        s = self.spec
+        funcs = []
+        for i, f in enumerate(s.functions):
+            try:
+                func = build_function(f)
+                func.bind(robot)
+            except FlatforceError as exc:
+                raise ConfigError(f"functions[{i}] ({f.name}): {exc}") from None
+            funcs.append(func)
+        phases = []
+        for i, ph in enumerate(s.phases):
+            until = None if ph.until is None else {k: v for k, v in ph.until.model_dump().items() if v is not None}
+            try:
+                gains = None if ph.gains is None else ph.gains.build()
+            except FlatforceError as exc:
+                raise ConfigError(f"phases[{i}].gains: {exc}") from None
+            phases.append(Phase(ph.name, until, ph.constraints, ph.outputs, ph.controlled_forces, gains))
+        try:
+            act = s.actuation
+            actuated = Actuation.from_matrix(robot, act.matrix, act.names) if act.matrix is not None else act.active
+            return Task(robot, funcs, phases, actuated)
+        except FlatforceError as exc:
+            raise ConfigError(f"phases: {exc}") from None
+
+    def switch_tolerance(self):
+        from ..planning.switching import SwitchTolerance
+
+        return SwitchTolerance(**self.spec.switching.tolerance.model_dump())
 
     def build_plant(self, system: ConstrainedSystem):
         """The plant: ``system`` itself, or a :class:`~flatforce.sim.perturbation.PerturbedPlant`."""

@@ -15,11 +15,14 @@ import numpy as np
 
 from ..errors import ConfigError, FlatforceError, GainsError
 from ..law.controller import FlatController
+from ..law.phased import PhasedController
+from ..model.task import Task, switch_steps
+from ..planning.switching import check_task
 from ..law.reference import Reference
 from ..model.chart import project_state, solve_configuration
 from ..model.structure import Structure
 from ..model.system import ConstrainedSystem
-from ..planning.parametrization import Plan, plan
+from ..planning.parametrization import Plan, TaskPlan, phase_starts, plan, plan_task
 from ..sim.result import SimulationResult
 from ..sim.simulate import simulate
 from .config import Config, load_config
@@ -47,6 +50,8 @@ class Job:
     def from_config(cls, cfg: Config) -> Job:
         """Assemble the config's objects in one pass down the layers; each step is given only
         what it needs, and a step's error names the config key it came from."""
+        if cfg.phased:
+            return cls._from_phased(cfg)
         system = cfg.build_system()                                  # 1. model: robot, φ, ψ, P
         reference, gains = cfg.build_reference(), cfg.build_gains()  # 2. what the law tracks, how
         q0, v0 = initial_state_from_config(cfg, system, reference)   # 3. a start on φ = 0
@@ -60,23 +65,75 @@ class Job:
             q0, v0 = project_state(plant.system, q0, v0)
         return cls(cfg, system, plant, reference, ctrl, q0, v0, st, info)
 
+    @classmethod
+    def _from_phased(cls, cfg: Config) -> Job:
+        """The same pass for a phased config: the task (one system per phase), the reference on
+        the task clock and the gains, the start on phase 0's constraints, each phase's start
+        (only when an automatic split depends on q), the phased law; the plant is the task."""
+        task = cfg.build_task()                                      # 1. model: one system per phase
+        reference, gains = cfg.build_reference(), cfg.build_gains()  # 2. what the law tracks, how
+        s = cfg.spec.simulation
+        try:
+            task.check_duration(s.duration)
+            first = task.phases[0]
+            ref0 = Reference({r: reference.outputs[r] for r in first.output_rows if r in reference.outputs}, {})
+            q0, v0 = initial_state_from_config(cfg, first.system, ref0)  # 3. a start on phase 0's φ = 0
+            q_starts = phase_starts(task, reference, q0)             #    (each phase's start, if a split needs it)
+            ctrl = PhasedController(task, reference, gains, q_starts=q_starts, min_margin=s.min_margin)  # 4. the law
+            hold = 0 if s.control_period is None else int(round(s.control_period / s.dt))
+            switch_steps(task, 0.0, s.dt, hold, int(round(s.duration / s.dt)))  # switches on the (control) grid
+        except GainsError as exc:
+            raise ConfigError(f"gains: {exc}") from None
+        except ConfigError:
+            raise
+        except FlatforceError as exc:
+            raise ConfigError(str(exc)) from None
+        st = _structure_at_start(first.system, q0, ctrl.splits[0])
+        return cls(cfg, task, task, reference, ctrl, q0, v0, st, {})  # 5. the plant: the task itself
+
     @property
     def name(self) -> str:
         return self.config.name
 
+    @property
+    def task(self) -> Task | None:
+        """The :class:`~flatforce.Task` of a phased config (None otherwise)."""
+        return self.system if isinstance(self.system, Task) else None
+
+    @property
+    def phases(self) -> list[PhaseRows]:
+        """Each phase: name, t_start, t_end [s] (the last ends with the run), constraint_rows,
+        output_rows, tracked_rows.  An unphased config is one phase."""
+        s = self.config.spec.simulation
+        if self.task is None:
+            sysm = self.system
+            return [PhaseRows("main", 0.0, s.duration, sysm.constraint_rows, sysm.output_rows, self.controller.split.hat_names)]
+        return [PhaseRows(p.name, p.t_start, min(p.t_end, s.duration), p.constraint_rows, p.output_rows,
+                          self.controller.splits[k].hat_names) for k, p in enumerate(self.task.phases)]  # fmt: skip
+
     def simulate(self, progress: bool = False) -> SimulationResult:
         s = self.config.spec.simulation
+        extra = {"max_velocity_violation": s.max_velocity_violation,
+                 "contact_tol": self.config.spec.switching.tolerance.contact} if self.task is not None else {}  # fmt: skip
         return simulate(
             self.plant, self.controller, self.q0, self.v0, s.duration, s.dt,
             control_period=s.control_period, baumgarte=s.baumgarte, projection=s.projection,
             max_violation=s.max_violation, min_margin=s.min_margin, record_every=s.record_every,
-            progress=progress, stop_on_contact_violation=s.stop_on_contact_violation,
+            progress=progress, stop_on_contact_violation=s.stop_on_contact_violation, **extra,
         )  # fmt: skip
 
     def plan_times(self) -> np.ndarray:
         return plan_times(self.config)
 
-    def plan(self) -> Plan:
+    def check_task(self) -> tuple[TaskPlan, list[str]]:
+        """A phased config's plan and its problems, one line each (:func:`~flatforce.planning.switching.check_task`)."""
+        tp = self.plan()
+        return tp, check_task(self.controller, tp, self.config.switch_tolerance(), self.config.spec.simulation.min_margin)
+
+    def plan(self) -> Plan | TaskPlan:
+        if self.task is not None:
+            return plan_task(self.controller, self.plan_times(), q_guess=self.q0,
+                             branch=self.config.spec.simulation.initial.branch or None)  # fmt: skip
         return plan(
             self.system, self.reference, self.plan_times(), q_guess=self.q0,
             branch=self.config.spec.simulation.initial.branch or None, split=self.controller.split,
@@ -84,9 +141,24 @@ class Job:
         )  # fmt: skip
 
 
-def _structure_at_start(system, q0) -> Structure:
+@dataclass(frozen=True)
+class PhaseRows:
+    """One phase of a job: its name, [t_start, t_end] [s] and rows."""
+
+    name: str
+    t_start: float
+    t_end: float
+    constraint_rows: list[str]
+    output_rows: list[str]
+    tracked_rows: list[str]
+
+    def as_dict(self) -> dict:
+        return {k: getattr(self, k) for k in ("name", "t_start", "t_end", "constraint_rows", "output_rows", "tracked_rows")}
+
+
+def _structure_at_start(system, q0, split=None) -> Structure:
     """The system's structure at the initial state; a singular one is a config error."""
-    st = system.structure(q0)
+    st = system.structure(q0, split)
     try:
         st.raise_if_singular()
     except FlatforceError as exc:

@@ -5,6 +5,8 @@ CSV columns of a simulation: ``t``, ``q_<coord>``, ``v_<coord>``, ``tau_bar_<act
 (τ̄, the actuated torques), ``lambda_<row>`` (all constraint rows, plant),
 ``lambda_expected_<row>`` (the controller's λ_expected), ``lambda_ref_<row>`` (tracked
 rows), ``psi_<row>``, ``psi_ref_<row>``, ``e_<row>``, ``phi_<row>``.  Units: SI (s, rad, m, N·m, N).
+A task's run adds ``phase`` (the phase index of the sample, after ``t``); its row columns
+span every row of the task and hold NaN (``nan``) where the row is not active.
 """
 
 from __future__ import annotations
@@ -31,6 +33,9 @@ def result_columns(result) -> tuple[list[str], list[np.ndarray]]:
     """The CSV header and columns of a :class:`~flatforce.SimulationResult`."""
     nm = result.names
     header, cols = ["t"], [result.t]
+    if result.phase is not None:  # a task: the phase index of each sample (names["phases"])
+        header.append("phase")
+        cols.append(result.phase)
 
     def add(prefix, names, arr):
         for i, n in enumerate(names):
@@ -54,6 +59,9 @@ def plan_columns(p) -> tuple[list[str], list[np.ndarray]]:
     """The CSV header and columns of a :class:`~flatforce.Plan`."""
     nm = p.names
     header, cols = ["t"], [p.t]
+    if p.phase is not None:
+        header.append("phase")
+        cols.append(p.phase)
     for prefix, names, arr in (
         ("q", nm["q"], p.q), ("v", nm["v"], p.v), ("a", nm["v"], p.a),
         ("tau", nm["actuators"], p.tau_bar), ("lambda", nm["constraints"], p.lam),
@@ -73,8 +81,12 @@ def save_npz(path, result, extra: dict | None = None) -> Path:
     """The result's arrays, names and stop reason in one compressed .npz (see :func:`load_npz`)."""
     meta = {"names": result.names, "stop_reason": result.stop_reason, "message": result.message,
             "dt": result.dt, "wall_time": result.wall_time, **(extra or {})}  # fmt: skip
+    arrays = {k: getattr(result, k) for k in _ARRAYS}
+    if result.phase is not None:  # a task's run: the phase of each sample and the switch records
+        arrays["phase"] = result.phase
+        meta["switches"] = to_jsonable(result.switches)
     buf = io.BytesIO()
-    np.savez_compressed(buf, **{k: getattr(result, k) for k in _ARRAYS}, meta=np.array(json.dumps(meta)))
+    np.savez_compressed(buf, **arrays, meta=np.array(json.dumps(meta)))
     return atomic_write_bytes(path, buf.getvalue())
 
 
@@ -89,11 +101,14 @@ def load_npz(path):
         with np.load(path, allow_pickle=False) as z:
             meta = json.loads(str(z["meta"]))
             arrays = {k: z[k] for k in _ARRAYS}
+            phase = z["phase"] if "phase" in z.files else None
     except (KeyError, ValueError, OSError) as exc:
         raise FlatforceError(f"{path} is not a flatforce result file: {exc}") from None
-    extra = {k: v for k, v in meta.items() if k not in ("names", "stop_reason", "message", "dt", "wall_time")}
+    own = ("names", "stop_reason", "message", "dt", "wall_time", "switches")
+    extra = {k: v for k, v in meta.items() if k not in own}
     res = SimulationResult(**arrays, names=meta["names"], stop_reason=meta["stop_reason"],
-                           message=meta["message"], wall_time=meta["wall_time"], dt=meta["dt"])  # fmt: skip
+                           message=meta["message"], wall_time=meta["wall_time"], dt=meta["dt"], phase=phase,
+                           switches=meta.get("switches", []))  # fmt: skip
     return res, extra
 
 

@@ -9,9 +9,9 @@ from numba import njit
 
 
 @njit(cache=True)
-def point_violation(G, N, mu, lam, out):
+def point_violation(G, N, mu, lam, out, tol):
     """The first violated point contact: returns k·2 + c (c = 0 unilateral, 1 friction) and its
-    margin in out[0], or −1 when every contact holds."""
+    margin in out[0], or −1 when every contact holds (a margin ≥ −tol holds)."""
     K = N.shape[0]
     r = lam.shape[0]
     for k in range(K):
@@ -21,13 +21,13 @@ def point_violation(G, N, mu, lam, out):
             f1 += G[3 * k + 1, j] * lam[j]
             f2 += G[3 * k + 2, j] * lam[j]
         fn = f0 * N[k, 0] + f1 * N[k, 1] + f2 * N[k, 2]
-        if fn < 0.0:
+        if fn < -tol:
             out[0] = fn
             return 2 * k
         if mu[k] >= 0.0:
             t0, t1, t2 = f0 - fn * N[k, 0], f1 - fn * N[k, 1], f2 - fn * N[k, 2]
             m = mu[k] * fn - np.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
-            if m < 0.0:
+            if m < -tol:
                 out[0] = m
                 return 2 * k + 1
     return -1

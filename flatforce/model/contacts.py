@@ -147,8 +147,8 @@ class ContactMargins:
                 first = (cond, float(self.t[bad[0]]), float(np.min(np.where(np.isfinite(m), m, -np.inf))))
         return first
 
-    def summary(self) -> dict:
-        v = self.first_violation()
+    def summary(self, tol: float = 0.0) -> dict:
+        v = self.first_violation(tol)
         out = {"min_normal_force": float(np.min(self.margins[NORMAL])) if self.t.size else float("nan")}
         if FRICTION in self.margins:
             out["min_friction_margin"] = float(np.min(self.margins[FRICTION])) if self.t.size else float("nan")
@@ -159,11 +159,11 @@ class ContactMargins:
         out["first_violation"] = None if v is None else v[0]
         return out
 
-    def message(self, when: bool = True) -> str | None:
+    def message(self, when: bool = True, tol: float = 0.0) -> str | None:
         """One line for the first violated condition, e.g. ``HR_FOOT: normal force -3.0 N < 0
         from t = 0 s (unilateral)`` (without the time for ``when=False``); None when every
         condition holds."""
-        v = self.first_violation()
+        v = self.first_violation(tol)
         if v is None:
             return None
         cond, t0, worst = v
@@ -205,11 +205,13 @@ class ContactModel:
     def __bool__(self) -> bool:
         return bool(self.items)
 
-    def violation(self, q, lam) -> str | None:
+    def violation(self, q, lam, tol: float = 0.0) -> str | None:
         """The first violated condition at one state (q, λ), as a message, or None: the cheap
-        check a run makes at every sample (points in one product, soles one by one)."""
+        check a run makes at every sample (points in one product, soles one by one).  ``tol``
+        [N] is the band a margin may fall below 0 by (a phased task's releases and
+        touchdowns, where the normal force is 0 by design)."""
         if self._points:
-            code = point_violation(self._G, self._N, self._mu, lam, self._out)
+            code = point_violation(self._G, self._N, self._mu, lam, self._out, tol)
             if code >= 0:
                 name, value = self._points[code // 2][0].name, self._out[0]
                 if code % 2 == 0:
@@ -217,7 +219,7 @@ class ContactModel:
                 return f"{name}: friction margin {value:.4g} N < 0 (friction cone)"
         for f, row, c in self._soles:
             m = self.margins([0.0], q[None, :], lam[None, :], only=[(f, row, c)])[0]
-            msg = m.message(when=False)
+            msg = m.message(when=False, tol=tol)
             if msg is not None:
                 return msg
         return None

@@ -93,6 +93,7 @@ def choose_split(
     rows: Sequence[str],
     controlled: Sequence[str] | None = None,
     tol: float = SINGULAR_TOL,
+    allowed: Sequence[int] | None = None,
 ) -> ForceSplit:
     r"""Choose R̄/R̂ at a configuration (or check the user's choice of tracked rows).
 
@@ -101,6 +102,8 @@ def choose_split(
         actuation: the :class:`~flatforce.model.actuation.Actuation`.
         rows: constraint row names.
         controlled: names of the rows to track (λ̂), or None for the automatic choice.
+        allowed: for the automatic choice, the indices of the rows R̄ may use (a task keeps
+            R̄ across its switches: only rows that stay constraints); default all.
 
     Raises:
         ForceSelectionError: the named rows leave Nᵀ Jφᵀ R̄ singular.
@@ -143,8 +146,14 @@ def choose_split(
         return ForceSplit((), tuple(range(r)), rows)
     if r < m_bar:
         raise DimensionError(f"l = {l} < n - r = {n} - {r}: not enough actuators")
-    _, _, piv = scipy.linalg.qr(K, pivoting=True, mode="economic")
-    rbar = tuple(sorted(int(i) for i in piv[:m_bar]))
+    cand = list(range(r)) if allowed is None else sorted(int(i) for i in allowed)
+    if len(cand) < m_bar:
+        raise ForceSelectionError(
+            f"R-bar needs n - l = {m_bar} following rows among {[rows[i] for i in cand]}, which has {len(cand)}",
+            rcond=0.0, singular_values=np.zeros(0),
+        )  # fmt: skip
+    _, _, piv = scipy.linalg.qr(K[:, cand], pivoting=True, mode="economic")
+    rbar = tuple(sorted(cand[int(i)] for i in piv[:m_bar]))
     s = np.linalg.svd(K[:, list(rbar)], compute_uv=False)
     if _rcond(s) < tol or s[-1] < tol:
         raise NonOrthogonalityError(

@@ -20,15 +20,17 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from ..errors import DimensionError, SingularityError
+from ..errors import DimensionError, PhaseError, SingularityError
 from ..kernels import layout as L
 from ..kernels.newton import predict
 from ..law.controller import FlatController
 from ..law.gains import Gains
+from ..law.phased import PhasedController, phase_reference
 from ..law.reference import Reference
 from ..linalg import lu_solve
 from ..margins import MIN_MARGIN
 from ..model.chart import solve_configuration
+from ..model.task import Task
 
 
 @dataclass
@@ -42,7 +44,8 @@ class Plan:
         det_sign_chart, det_sign_split (T,) the signs of the two determinants (a change
         between samples: a crossing of the singular set);
         names: row and coordinate names; complete: False when a singularity or an
-        infeasible point cut the plan short (``message`` says where).
+        infeasible point cut the plan short (``message`` says where); phase (T,): of a task's
+        merged plan (:class:`~flatforce.planning.switching.TaskPlan`), each sample's phase.
     """
 
     t: np.ndarray
@@ -61,6 +64,7 @@ class Plan:
     names: dict = field(default_factory=dict)
     complete: bool = True
     message: str = ""
+    phase: np.ndarray | None = None
 
 
 def initial_state(
@@ -111,6 +115,9 @@ def plan(
 ) -> Plan:
     r"""The flat parametrization of ``reference`` on the time grid ``times``.
 
+    ``system`` may be a :class:`~flatforce.Task` (``split``: one per phase, or None): the
+    result is then a :class:`~flatforce.planning.switching.TaskPlan`, phase by phase.
+
     The reference is evaluated once over the whole grid; per sample, Newton on the
     manifold from the predictor q ⊕ (q̇ h + ½ q̈ h²), q̇ from the chart, then the compiled
     control step at e = 0.  If a time is singular or infeasible, the plan stops there
@@ -119,6 +126,8 @@ def plan(
     times = np.asarray(times, dtype=float)
     if times.ndim != 1 or times.size == 0 or np.any(np.diff(times) <= 0) or not np.all(np.isfinite(times)):
         raise DimensionError("plan times must be a non-empty increasing 1-D array")
+    if isinstance(system, Task):
+        return _plan_task(system, reference, times, q_guess, branch, split, min_margin)
     ref_out = _bind_outputs(system, reference)
     q = solve_configuration(system, ref_out(times[0]).psi, q_guess, branch)
     ctrl = FlatController(system, reference, Gains.critical(1.0), split=split, q_split=None if split else q,
@@ -180,6 +189,101 @@ def plan(
         col("rcond_split")[:, 0], col("det_sign_chart")[:, 0], col("det_sign_split")[:, 0], names,
         complete, message,
     )  # fmt: skip
+
+
+def _plan_task(task, reference, times, q_guess, branch, splits, min_margin):
+    """:func:`plan` of a :class:`~flatforce.Task`: a :class:`TaskPlan` (``splits``: one per
+    phase, or None), with the law's splits at each phase's start."""
+    first = task.phases[0]
+    ref0 = Reference({r: reference.outputs[r] for r in first.output_rows if r in reference.outputs})
+    q0 = solve_configuration(first.system, _bind_outputs(first.system, ref0)(times[0]).psi, q_guess, branch)
+    ctrl = PhasedController(task, reference, Gains.critical(1.0), splits=splits,
+                            q_starts=None if splits else phase_starts(task, reference, q0), min_margin=min_margin)  # fmt: skip
+    return plan_task(ctrl, times, q_guess=q0, min_margin=min_margin)
+
+
+@dataclass
+class TaskPlan:
+    """The plan of each phase (``phases[k]``, a :class:`~flatforce.Plan` on [t_k, t_{k+1}]), and
+    one record per switch (:func:`check_task`); ``complete`` False when a phase's plan stopped."""
+
+    task: Task
+    phases: list[Plan]
+    switches: list[dict] = field(default_factory=list)
+    complete: bool = True
+    message: str = ""
+
+    def merged(self) -> Plan:
+        """One :class:`~flatforce.Plan` over the task: the row fields on every row of the task
+        (NaN where inactive); at a switch time the new phase's sample; ``phase`` (T,) and
+        ``names["phases"]`` say which phase each sample is in."""
+        task, parts = self.task, self.phases
+        keep = [np.ones(p.t.size, bool) for p in parts]
+        for j in range(len(parts) - 1):
+            if parts[j].t.size and parts[j + 1].t.size and parts[j].t[-1] >= parts[j + 1].t[0]:
+                keep[j][-1] = False
+        rows = {"constraints": task.rows("constraints"), "outputs": task.rows("outputs"),
+                "tracked": [x for x in task._row_of if any(x in p.names["tracked"] for p in parts)]}  # fmt: skip
+        T = int(sum(k.sum() for k in keep))
+        plain = {}
+        for f in ("t", "q", "v", "a", "tau", "tau_bar", "rcond_chart", "rcond_split", "det_sign_chart", "det_sign_split"):
+            plain[f] = np.concatenate([getattr(p, f)[k] for p, k in zip(parts, keep)])
+        rowf = {}
+        for f, key in (("lam", "constraints"), ("psi_ref", "outputs"), ("lambda_hat_ref", "tracked")):
+            arr, i = np.full((T, len(rows[key])), np.nan), 0
+            for p, k in zip(parts, keep):
+                c = int(k.sum())
+                for j, name in enumerate(p.names[key]):
+                    arr[i : i + c, rows[key].index(name)] = getattr(p, f)[k, j]
+                i += c
+            rowf[f] = arr
+        names = {**parts[0].names, **rows, "phases": task.names}
+        out = Plan(plain["t"], plain["q"], plain["v"], plain["a"], plain["tau"], plain["tau_bar"], rowf["lam"],
+                   rowf["psi_ref"], rowf["lambda_hat_ref"], plain["rcond_chart"], plain["rcond_split"],
+                   plain["det_sign_chart"], plain["det_sign_split"], names, self.complete, self.message,
+                   np.concatenate([np.full(int(k.sum()), j, np.int64) for j, k in enumerate(keep)]))  # fmt: skip
+        return out
+
+
+def phase_starts(task: Task, reference, q0) -> list[np.ndarray] | None:
+    """The configuration at each phase's start, on its constraints, at ψ_ref(t_k) (Newton from
+    the previous one, :func:`~flatforce.solve_configuration`); None when every phase's split
+    is fixed without it (l = n, n − l = r, or named rows)."""
+    if all(p.system.fixed_split() is not None for p in task.phases):
+        return None
+    qs, q = [np.asarray(q0, dtype=float)], np.asarray(q0, dtype=float)
+    for p in task.phases[1:]:
+        missing = [r for r in p.output_rows if r not in reference.outputs]
+        if missing:
+            raise PhaseError(f"phase {p.name!r}: no signal for the output rows {missing} (reference.outputs)")
+        psi = np.array([reference.outputs[r].derivatives(p.t_start)[0] for r in p.output_rows])
+        q = solve_configuration(p.system, psi, q)
+        qs.append(q)
+    return qs
+
+
+def plan_task(controller: PhasedController, times, q_guess=None, branch=None, min_margin: float = 0.0) -> TaskPlan:
+    """The flat parametrization of every phase of ``controller.task`` (its splits, its
+    reference) on the grid ``times`` [s]: phase k on the grid times inside [t_k, t_{k+1}],
+    both ends included, from where phase k − 1 ended."""
+    task = controller.task
+    times = np.asarray(times, dtype=float)
+    plans, q, complete, message = [], q_guess, True, ""
+    for k, ph in enumerate(task.phases):
+        lo, hi = ph.t_start, min(ph.t_end, times[-1])
+        if lo > times[-1]:
+            break
+        inner = times[(times > lo + 1e-12) & (times < hi - 1e-12)]
+        tk = np.concatenate([[lo], inner, [hi] if hi > lo else []])
+        ref = phase_reference(task, controller.reference, k, controller.splits[k])
+        p = plan(ph.system, ref, tk, q_guess=q, branch=branch if k == 0 else None, split=controller.splits[k],
+                 min_margin=min_margin)  # fmt: skip
+        plans.append(p)
+        if not p.complete:
+            complete, message = False, f"phase {ph.name!r}: {p.message}"
+            break
+        q = p.q[-1]
+    return TaskPlan(task, plans, [], complete, message)
 
 
 class _Newton:

@@ -14,6 +14,8 @@ STOP_NAN = "nan"
 STOP_VIOLATION = "constraint_violation"
 STOP_CONTACT = "contact_violation"
 STOP_INTERRUPTED = "interrupted"
+STOP_TOUCHDOWN_POSITION = "touchdown_position"
+STOP_TOUCHDOWN_VELOCITY = "touchdown_velocity"
 
 
 @dataclass
@@ -33,6 +35,13 @@ class SimulationResult:
         margins of the plant's forces and the first violation (:mod:`flatforce.model.contacts`);
         warnings: contact violations that did not stop the run; stop_reason, message;
         wall_time [s].
+
+        Of a task (:class:`~flatforce.Task`): phase (T,) the phase index of each sample
+        (``names["phases"]`` their names); the row fields span every row of the task
+        (``names``), NaN where a row is not active in the sample's phase; switches: one dict
+        per switch (planned and actual time, the two phases, released and added rows, max
+        |Δτ̄| of the two laws at the same state, the plant's force on the released rows just
+        before, φ and J v of the added rows); phase_contacts: the contacts' margins per phase.
     """
 
     t: np.ndarray
@@ -62,6 +71,9 @@ class SimulationResult:
     message: str = ""
     wall_time: float = 0.0
     dt: float = 0.0
+    phase: np.ndarray | None = None
+    switches: list = field(default_factory=list)
+    phase_contacts: list = field(default_factory=list)
 
     @property
     def completed(self) -> bool:
@@ -73,9 +85,11 @@ class SimulationResult:
         (a force-feedback loop or a model error shows in the difference), max |φ|, smallest
         margins, contacts, stop reason."""
         after = self.t >= self.t[0] + transient if self.t.size else np.zeros(0, bool)
+        phased = self.phase is not None
 
         def mx(x, mask=None):
             x = x if mask is None else x[mask]
+            x = x[~np.isnan(x)] if phased else x  # a task's rows hold NaN where they are inactive
             return float(np.abs(x).max()) if x.size else 0.0
 
         rows_e = self.names.get("outputs", [])
@@ -86,7 +100,7 @@ class SimulationResult:
             "message": self.message,
             "max_abs_e_after_transient": mx(self.e, after) if after.any() else None,
             "transient": transient,
-            "rms_e": {r: float(np.sqrt(np.mean(self.e[:, i] ** 2))) for i, r in enumerate(rows_e)}
+            "rms_e": {r: float(np.sqrt((np.nanmean if phased else np.mean)(self.e[:, i] ** 2))) for i, r in enumerate(rows_e)}
             if self.t.size else {},
             "max_abs_lambda_hat_error": mx(self.lambda_hat - self.lambda_hat_ref),
             "max_abs_lambda_hat_error_after_transient": mx(self.lambda_hat - self.lambda_hat_ref, after)
@@ -96,5 +110,35 @@ class SimulationResult:
             "min_rcond_split": float(self.rcond_split.min()) if self.t.size else float("nan"),
             **({"contacts": self.contacts} if self.contacts else {}),
             **({"warnings": list(self.warnings)} if self.warnings else {}),
+            **({"switches": list(self.switches), "phases": self.phase_summaries(transient)} if phased else {}),
             "wall_time": self.wall_time,
         }  # fmt: skip
+
+    def phase_summaries(self, transient: float = 0.0) -> list[dict]:
+        """Per phase of a task: its interval, max |e| after ``transient`` [s] from the phase's
+        start (None when the phase is shorter), max |λ̂ − λ̂_ref|, max |φ| and its contacts'
+        smallest margins, each over the phase's own rows."""
+        out = []
+        names = self.names.get("phases", [])
+        per_contacts = self.phase_contacts
+        for j, name in enumerate(names):
+            sel = self.phase == j
+            if not sel.any():
+                continue
+            t = self.t[sel]
+
+            def mx(x, mask=None):
+                x = x[sel] if mask is None else x[sel][mask]
+                x = x[~np.isnan(x)]
+                return float(np.abs(x).max()) if x.size else 0.0
+
+            late = t >= t[0] + transient
+            nxt = self.t[self.phase > j]
+            out.append({
+                "name": name, "t_start": float(t[0]), "t_end": float(nxt[0] if nxt.size else t[-1]),
+                "max_abs_e_after_transient": mx(self.e, late) if late.any() else None,
+                "max_abs_lambda_hat_error": mx(self.lambda_hat - self.lambda_hat_ref),
+                "max_abs_phi": mx(self.phi),
+                "contacts": per_contacts[j] if j < len(per_contacts) else {},
+            })  # fmt: skip
+        return out

@@ -35,6 +35,7 @@ from ..law.protocol import FusedController
 from ..margins import MIN_MARGIN
 from ..model.chart import project_state
 from ..model.dynamics import Plant
+from ..model.task import Task
 from .integrator import RK4
 from .perturbation import EffectsRuntime, PerturbedPlant
 from .recorder import Recorder
@@ -69,6 +70,8 @@ def simulate(
     t0: float = 0.0,
     progress: bool = False,
     stop_on_contact_violation: bool = True,
+    max_velocity_violation: float = 1e-3,
+    contact_tol: float = 1e-6,
 ) -> SimulationResult:
     r"""Simulate the constrained plant ``system`` under ``controller`` from (q0, v0) for
     ``duration`` [s] with step ``dt`` [s].
@@ -90,15 +93,47 @@ def simulate(
         progress: show a progress bar on stderr (only when it is a terminal).
         stop_on_contact_violation: stop when a declared contact of the plant would lift off,
             slip or tip (:mod:`flatforce.model.contacts`); False records the first one as a warning.
+        max_velocity_violation: of a task, the largest |J_A q̇| [m/s or rad/s] at which the
+            plant adds the rows A at a touchdown (:mod:`.phased`).
+        contact_tol: of a task, the band [N] a contact margin may fall below 0 by (its
+            releases and touchdowns, where the normal force is 0 by design).
+
+    ``system`` may be a :class:`~flatforce.Task` with a
+    :class:`~flatforce.law.phased.PhasedController`: its plant switches constraint sets with
+    the phases (:mod:`.phased`).
     """
     effects = None
     if isinstance(system, PerturbedPlant):
         system, effects = system.system, system.effects
+    if isinstance(system, Task):
+        return _simulate_task(system, controller, effects, q0, v0, duration, dt, control_period, baumgarte, projection,
+                              max_violation, min_margin, record_every, t0, progress, stop_on_contact_violation,
+                              max_velocity_violation, contact_tol)  # fmt: skip
     q, v = _check_inputs(system, controller, q0, v0, duration, dt)
     steps, hold = _grid(duration, dt, control_period)
     run = Run(system, controller, effects, steps, dt, hold, baumgarte, projection,
               StopPolicy(min_margin, max_violation), max(1, int(record_every)), stop_on_contact_violation)  # fmt: skip
     return run.execute(t0, q, v, progress)
+
+
+def _simulate_task(task, controller, effects, q0, v0, duration, dt, control_period, baumgarte, projection,
+                   max_violation, min_margin, record_every, t0, progress, stop_on_contact, max_velocity,
+                   contact_tol) -> SimulationResult:  # fmt: skip
+    """A task's run (:func:`~flatforce.sim.phased.simulate_task`): one :class:`Run` per phase."""
+    from .phased import check_task_inputs, simulate_task
+
+    check_task_inputs(task, controller, effects)
+    q, v = _check_inputs(task.phases[task.phase_index(t0)].system, controller, q0, v0, duration, dt)
+    steps, hold = _grid(duration, dt, control_period)
+    task.check_duration(duration, t0)
+    every = max(1, int(record_every))
+
+    def make_run(system, ctrl, k, samples):
+        return Run(system, ctrl, None, k, dt, hold, baumgarte, projection, StopPolicy(min_margin, max_violation),
+                   every, stop_on_contact, samples=samples, contact_tol=contact_tol)  # fmt: skip
+
+    return simulate_task(task, controller, q, v, steps, dt, hold, t0, make_run, every, progress, max_violation,
+                         max_velocity)  # fmt: skip
 
 
 def _check_inputs(system, controller, q0, v0, duration, dt):
@@ -137,8 +172,9 @@ class Run:
     recorder and the coupling of controller and plant; :meth:`execute` steps it."""
 
     def __init__(self, system, controller, effects, steps, dt, hold, baumgarte, projection, policy,
-                 record_every, stop_on_contact_violation):  # fmt: skip
+                 record_every, stop_on_contact_violation, samples=None, contact_tol=0.0):  # fmt: skip
         self.system, self.controller = system, controller
+        self.contact_tol = float(contact_tol)
         self.steps, self.dt, self.hold, self.projection = steps, dt, hold, projection
         self.policy, self.record_every, self.stop_on_contact = policy, record_every, stop_on_contact_violation
         rt = EffectsRuntime(system, effects, controller.split.rhat) if effects is not None and effects.active else None
@@ -151,7 +187,7 @@ class Run:
         self.rhat = list(controller.split.rhat)
         self.plant = Plant(system, baumgarte)
         self.rk4 = RK4(system.robot)
-        samples = steps // record_every + 1
+        samples = steps // record_every + 1 if samples is None else samples
         self.rec = Recorder(self.plant, controller, samples, held=bool(hold) or rt is not None)
         self.tau_applied = np.zeros((samples, system.n)) if rt is not None else None
         self.names = {**system.names(), "tracked": [system.constraint_rows[i] for i in controller.split.rhat]}
@@ -237,7 +273,7 @@ class Run:
 
     def check_contacts(self, t, q, ps):
         """The declared contacts under the plant's forces: a stop, or the first warning."""
-        bad = self.contacts.violation(q, ps.lam)
+        bad = self.contacts.violation(q, ps.lam, self.contact_tol)
         if bad is None:
             return
         if self.stop_on_contact:
@@ -255,33 +291,49 @@ class Run:
 
             bar = tqdm(total=self.steps, unit="step", desc=f"simulate {self.system.robot.name}", leave=False,
                        mininterval=0.5, delay=1.0)  # fmt: skip
-        stop, message = STOP_COMPLETED, ""
         wall = _time.perf_counter()
-        t, dt, steps = t0, self.dt, self.steps
+        self.t_now = t0
         try:
-            ps = None
-            for k in range(steps + 1):
-                t = t0 + k * dt
-                ps = self.sample(k, t, q, v, ps)
-                if k == steps:
-                    break
-                q, v, finite = self.rk4.step(self.accel, t, q, v, ps.qdd, dt)
-                if not finite:
-                    self.policy.non_finite(t + dt)
-                if self.projection:
-                    q, v = project_state(self.system, q, v)
-                if bar is not None and k % 200 == 0:
-                    bar.update(200 if k else 1)
-        except Stop as s:
-            stop, message = s.reason, s.message
-        except SingularityError as exc:
-            stop, message = self.singular_stop(t, exc)
-        except KeyboardInterrupt:
-            stop, message = STOP_INTERRUPTED, f"t = {t:.6g} s: interrupted"
+            self.advance(t0, 0, self.steps, q, v, True, bar)
+            stop, message = STOP_COMPLETED, ""
+        except BaseException as exc:
+            stop, message = self.stopped(exc)
         finally:
             if bar is not None:
                 bar.close()
         return self.result(stop, message, _time.perf_counter() - wall)
+
+    def advance(self, t0, k0, k1, q, v, final=True, bar=None, ps=None):
+        """Samples k0 … k1 − 1 at t = t0 + k dt, each followed by its RK4 step, and the sample
+        k1 too when ``final``; returns (q, v) at k1 dt.  A stop raises (:meth:`stopped`)."""
+        dt = self.dt
+        for k in range(k0, k1 + 1):
+            t = self.t_now = t0 + k * dt
+            if k == k1 and not final:
+                break
+            ps = self.sample(k, t, q, v, ps)
+            if k == k1:
+                break
+            q, v, finite = self.rk4.step(self.accel, t, q, v, ps.qdd, dt)
+            if not finite:
+                self.policy.non_finite(t + dt)
+            if self.projection:
+                q, v = project_state(self.system, q, v)
+            if bar is not None and k % 200 == 0:
+                bar.update(200 if k else 1)
+        return q, v
+
+    def stopped(self, exc) -> tuple[str, str]:
+        """(stop reason, message) of the exception that ended a run early (re-raised when it
+        is none of the run's stops)."""
+        t = self.t_now
+        if isinstance(exc, Stop):
+            return exc.reason, exc.message
+        if isinstance(exc, SingularityError):
+            return self.singular_stop(t, exc)
+        if isinstance(exc, KeyboardInterrupt):
+            return STOP_INTERRUPTED, f"t = {t:.6g} s: interrupted"
+        raise exc
 
     def singular_stop(self, t, exc) -> tuple[str, str]:
         """The stop reason of a singular step: a NaN state, or the matrix that was singular."""
@@ -302,5 +354,5 @@ class Run:
             res.lambda_hat_cmd = res.lambda_hat_ref
             res.lambda_hat_ref = np.ascontiguousarray(self.controller.reference(res.t).lam.reshape(res.t.size, -1))
         if self.contacts and res.t.size:
-            res.contacts = {m.name: m.summary() for m in self.contacts.margins(res.t, res.q, res.lam)}
+            res.contacts = {m.name: m.summary(self.contact_tol) for m in self.contacts.margins(res.t, res.q, res.lam)}
         return res

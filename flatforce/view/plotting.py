@@ -99,10 +99,32 @@ def figure_result(result, title: str = ""):
     _force_panel(axes[1, 1], t, result.lam, result.lambda_hat_ref, nm["constraints"], nm.get("tracked", []))
     for a in axes.ravel():
         a.grid(alpha=0.3)
+    shade_phases(axes.ravel(), t, result.phase, nm.get("phases", []))
     stop = "" if result.stop_reason == "completed" else f"  [stopped: {result.stop_reason}]"
     fig.suptitle(f"{title}{stop}")
     fig.tight_layout()
     return fig
+
+
+def shade_phases(axes, t, phase, names) -> None:
+    """A task's phases as shaded bands (alternate phases grey) on every axis, each named at the
+    top of the first; nothing for a run without phases."""
+    if phase is None or not len(t):
+        return
+    starts = [int(i) for i in np.flatnonzero(np.r_[True, phase[1:] != phase[:-1]])]
+    for j, i0 in enumerate(starts):
+        t0 = t[i0]
+        t1 = t[starts[j + 1]] if j + 1 < len(starts) else t[-1]
+        k = int(phase[i0])
+        for a in axes:
+            if k % 2:
+                a.axvspan(t0, t1, color="0.5", alpha=0.12, lw=0)
+            if j:
+                a.axvline(t0, color="0.35", lw=0.7, ls="--")
+        if k < len(names):
+            ax = axes[0]
+            ax.text(0.5 * (t0 + t1), 0.02, names[k], transform=ax.get_xaxis_transform(), ha="center", va="bottom",
+                    fontsize=7, color="0.25")  # fmt: skip
 
 
 def figure_plan(p, title: str = "", effort_limits: np.ndarray | None = None, contacts=None):
@@ -136,6 +158,7 @@ def figure_plan(p, title: str = "", effort_limits: np.ndarray | None = None, con
         a.grid(alpha=0.3)
         if i != 2:  # the force panel has its own legend (forces and torques, two axes)
             a.legend(fontsize=7, loc="upper right")
+    shade_phases(list(axes), p.t, getattr(p, "phase", None), nm.get("phases", []))
     fig.suptitle(title + ("" if p.complete else "  [plan incomplete]"))
     fig.tight_layout()
     return fig

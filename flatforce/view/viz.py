@@ -108,12 +108,43 @@ def _rotation_y_to(d: np.ndarray) -> np.ndarray:
     return np.eye(3) + K + K @ K / (1 + c)
 
 
+class TaskView:
+    """What the viewer draws of a :class:`~flatforce.Task`: every function that is a constraint
+    in some phase (its rows in the order of a task result's ``lam`` columns) and every one that
+    is an output in some phase (``psi_ref`` columns).  A row's columns are NaN in the phases
+    where it is inactive, and the scene hides its surface and arrows there."""
+
+    def __init__(self, task):
+        from ..model.contacts import ContactModel
+
+        self.robot = task.robot
+        self.constraints = self._deck(task, task.rows("constraints"))
+        self.outputs = self._deck(task, task.rows("outputs"))
+        self.r = sum(f.dim for f in self.constraints)
+        self.contacts = ContactModel(self)
+
+    @staticmethod
+    def _deck(task, rows):
+        out = []
+        for f in task.functions.values():
+            idx = [i for i, x in enumerate(f.rows) if x in rows]
+            if idx:
+                out.append(f.select(idx))
+        return out
+
+
+def drawable(system):
+    """The system itself, or the :class:`TaskView` of a task."""
+    return TaskView(system) if hasattr(system, "phases") and hasattr(system, "functions") else system
+
+
 class Scene:
     """The robot, its constraints, the reference path and the force arrows in one viewer."""
 
     def __init__(self, system, viewer, force_scale: float | None = None, root: str = "robot"):
         from pinocchio.visualize import MeshcatVisualizer
 
+        system = drawable(system)
         self.system = system
         self.viewer = viewer
         self.mc = _meshcat()
@@ -132,6 +163,7 @@ class Scene:
         self.objects = len(visual.geometryObjects)
         self.cones = 0
         self.red_frames = 0  # animation frames with at least one infeasible contact
+        self.surfaces: list[tuple[str, list[int]]] = []  # (viewer path, its force rows) per drawn constraint
 
     # -- decorations
     def draw_constraints(self, q: np.ndarray, tracked_rows=()) -> None:
@@ -159,6 +191,7 @@ class Scene:
                         obj = g.Cylinder(patch, 0.006), g.MeshPhongMaterial(color=SURFACE_COLOR, opacity=0.6, transparent=True)
                     self.viewer[path].set_object(*obj)
                     self.viewer[path].set_transform(T)
+                self.surfaces.append((path, list(range(row, row + f.dim))))
                 contact = f.name if f.contact is not None else None
                 for k, frame_id, direction in sk.arrows:
                     self._arrow(f"forces/{f.rows[k]}", row + k, frame_id, direction, f.rows[k] in tracked_rows, contact)
@@ -208,7 +241,8 @@ class Scene:
         contacts = self.system.contacts
         if not contacts or not any(a.contact for a in self.arrows):
             return bad
-        ok = {m.name: np.logical_and.reduce([v >= 0 for v in m.margins.values()]) for m in contacts.margins(t, q, lam)}
+        ok = {m.name: np.logical_and.reduce([(v >= 0) | np.isnan(v) for v in m.margins.values()])  # NaN: inactive
+              for m in contacts.margins(t, q, lam)}  # fmt: skip
         for i, a in enumerate(self.arrows):
             if a.contact is not None:
                 bad[:, i] = ~ok[a.contact]
@@ -251,10 +285,15 @@ class Scene:
             bad = self.infeasible([0.0], q, lam)[0]
             pin.framesForwardKinematics(self.model, self.data, q)
             for a, red in zip(self.arrows, bad):
-                self._place_arrow(a, lam[a.row])
+                active = not np.isnan(lam[a.row])
+                self._place_arrow(a, lam[a.row] if active else 0.0)
+                self.viewer[a.path].set_property("visible", active)
                 if a.contact is not None:
                     self.viewer[a.path]["shaft"].set_property("visible", not red)
                     self.viewer[a.path]["shaft_red"].set_property("visible", bool(red))
+        if lam is not None:
+            for path, rows in self.surfaces:  # a task's constraint: drawn only while it is active
+                self.viewer[path].set_property("visible", bool(np.any(~np.isnan(lam[rows]))))
 
     def animation(self, t: np.ndarray, q: np.ndarray, lam: np.ndarray, fps: int = 30, speed: float = 1.0):
         """A meshcat Animation of the samples (t, q, λ), resampled at ``fps`` frames per
@@ -266,16 +305,23 @@ class Scene:
         idx = np.clip(np.searchsorted(t, times), 0, len(t) - 1)
         bad = self.infeasible(t[idx], q[idx], lam[idx])
         self.red_frames = int(bad.any(axis=1).sum())
+        switched = bool(np.isnan(lam).any())  # a task's run: rows come and go with the phases
         for frame, k in enumerate(idx):
             with anim.at_frame(self.viewer, frame) as f:
                 for path, T in self._geometry_transforms(q[k]):
                     f[path].set_transform(T)
+                if switched:
+                    for path, rows in self.surfaces:
+                        f[path].set_property("visible", "boolean", bool(np.any(~np.isnan(lam[k, rows]))))
                 if self.arrows:
                     pin.updateFramePlacements(self.model, self.data)
                     for i, a in enumerate(self.arrows):  # animation tracks: position, quaternion, scale
-                        T, length = self._arrow_transform(a, lam[k, a.row])
+                        active = not np.isnan(lam[k, a.row])
+                        T, length = self._arrow_transform(a, lam[k, a.row] if active else 0.0)
                         f[a.path].set_transform(T)
                         f[a.path].set_property("scale", "vector3", [1.0, length, 1.0])
+                        if switched:
+                            f[a.path].set_property("visible", "boolean", active)
                         if a.contact is not None:  # red while the contact is infeasible
                             f[a.path]["shaft"].set_property("visible", "boolean", not bad[frame, i])
                             f[a.path]["shaft_red"].set_property("visible", "boolean", bool(bad[frame, i]))
@@ -284,7 +330,7 @@ class Scene:
 
 def _auto_force_scale(lam: np.ndarray) -> float:
     """Scale so that the largest force draws 0.25 m long [m/N]."""
-    peak = float(np.abs(lam).max(initial=0.0))
+    peak = float(np.nanmax(np.abs(lam), initial=0.0)) if np.size(lam) else 0.0
     return 0.25 / peak if peak > 0 else 0.01
 
 
@@ -296,6 +342,7 @@ def reference_path(system, result) -> np.ndarray | None:
     with ψ_ref, constraints with their targets) as A p = b and move the simulated point
     onto it with the least-squares step p_ref = p + A⁺ (b − A p).
     """
+    system = drawable(system)
     anchors = [(col, a) for col, a in _anchors(system.outputs) if a is not None]
     if not anchors:
         return None
@@ -306,20 +353,27 @@ def reference_path(system, result) -> np.ndarray | None:
             k = len(a.target)
             rows_A.append(a.axes)
             rows_b.append(result.psi_ref[:, col + a.first : col + a.first + k] + a.target)
-    for _, a in _anchors(system.constraints):
+    for col, a in _anchors(system.constraints):
         if a is not None and a.frame_id == frame:
-            rows_A.append(a.axes)
-            rows_b.append(np.tile(a.target, (len(result.t), 1)))
+            k = len(a.target)
+            rows_A.append(a.axes)  # a task's constraint rows count only while active (λ not NaN)
+            active = ~np.isnan(result.lam[:, col + a.first : col + a.first + k])
+            rows_b.append(np.where(active, a.target, np.nan))
     A = np.vstack(rows_A)
     b = np.hstack(rows_b)
     model = system.robot.model
     data = model.createData()
     pts = []
-    Ap = np.linalg.pinv(A)
+    switched = bool(np.isnan(b).any())
+    Ap = None if switched else np.linalg.pinv(A)
     for k in range(len(result.t)):
         pin.framesForwardKinematics(model, data, result.q[k])
         p = data.oMf[frame].translation
-        pts.append(p + Ap @ (b[k] - A @ p))
+        if switched:  # the rows active at this sample
+            m = ~np.isnan(b[k])
+            pts.append(p + np.linalg.pinv(A[m]) @ (b[k, m] - A[m] @ p) if m.any() else p.copy())
+        else:
+            pts.append(p + Ap @ (b[k] - A @ p))
     return np.array(pts)
 
 

@@ -146,6 +146,23 @@ class HolonomicFunction(Kind):
         shared frame table; None (the default) evaluates this function with NumPy instead."""
         return None
 
+    def select(self, indices: Sequence[int]) -> HolonomicFunction:
+        """The function restricted to some of its rows (their indices, in order), with the
+        same row names: a phase of a :class:`~flatforce.Task` may use one row of it
+        (``HR_FOOT.z``).  Every kind can be used whole; a kind whose rows can be taken apart
+        overrides this (the point kinds along world axes).
+
+        Raises:
+            DimensionError: a strict subset of a kind whose rows cannot be taken apart.
+        """
+        idx = [int(i) for i in indices]
+        if idx == list(range(self.dim)):
+            return self
+        raise DimensionError(
+            f"{self.name}: a {type(self).__name__} is used whole; its rows {self.rows} cannot be "
+            f"taken apart (name the function, or use a frame_position / frames_coincide function per row)"
+        )
+
     def offset(self, delta: float) -> HolonomicFunction:
         """A copy whose rows are moved by δ [m or rad]: f_plant = f − δ (a plant model error).
 
@@ -247,6 +264,24 @@ class AxisRows(HolonomicFunction):
     @property
     def rows(self) -> list[str]:
         return [self.name + s for s in self._suffix]
+
+    def select(self, indices: Sequence[int]) -> HolonomicFunction:
+        """The rows a_i · (…) − c_i for the given i only, names kept (``HR_FOOT.z``).  Of a
+        contact, the normal row alone stays a (frictionless, sliding) contact; other strict
+        subsets carry none."""
+        idx = [int(i) for i in indices]
+        if idx == list(range(self.dim)):
+            return self
+        sub = copy.copy(self)
+        sub.axes, sub.target = self.axes[idx], self.target[idx]
+        sub._suffix = [self._suffix[i] for i in idx]
+        c, sub.contact = self.contact, None
+        if c is not None and c.normal is not None and len(idx) == 1:
+            if abs(abs(float(sub.axes[0] @ np.asarray(c.normal))) - 1.0) < 1e-9:  # the normal row alone
+                from ..contacts import Contact
+
+                sub.contact = Contact(c.normal)  # a sliding contact: unilateral, no friction force
+        return sub
 
     def offset(self, delta: float) -> HolonomicFunction:
         moved = copy.copy(self)

@@ -1,0 +1,312 @@
+r"""A task: a sequence of phases, each a constraint set over one deck of holonomic functions.
+
+Every holonomic function is declared once (the *deck*); a phase says which of its rows are
+constraints φ and which are outputs ψ.  A function keeps its identity across phases and only
+changes its role, so at a switch the chart [Jφ; Jψ] is the same matrix with its rows
+reordered, and [Jφᵀ R̄  P] is unchanged when R̄ is kept (:meth:`Task.choose_splits`).
+
+Phase k runs on [t_k, t_{k+1}) of the task clock [s]; its own
+:class:`~flatforce.ConstrainedSystem` is built once, here.  At the switch k → k+1 the rows
+
+* D = C_k \ C_{k+1} are *released* (each must be an output of phase k+1), and
+* A = C_{k+1} \ C_k are *added* (a touchdown: each should have been an output of phase k).
+
+What makes a switch exact (τ̄ continuous) is checked along a plan by
+:mod:`flatforce.planning.switching`; this module checks only what is structural: names,
+r_k ≥ n − l in every phase, the output count, released rows becoming outputs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import FlatforceError, PhaseError
+from .actuation import Actuation
+from .functions import HolonomicFunction
+from .structure import SINGULAR_TOL, ForceSplit, choose_split
+from .system import ConstrainedSystem
+
+
+@dataclass
+class Phase:
+    """One phase of a :class:`Task`.
+
+    Args:
+        name: the phase's name (unique in the task).
+        until: when it ends: ``{"time": T}`` (task time [s]) or ``{"duration": d}`` [s]; None
+            for the last phase (it ends with the run).
+        constraints, outputs: items of the deck: a function's name (all of its rows) or one
+            row's name (``HR_FOOT.z``).
+        controlled_forces: ``"auto"`` (R̄ kept across the task's switches,
+            :meth:`Task.choose_splits`) or the constraint rows whose forces λ̂ are tracked.
+        gains: this phase's :class:`~flatforce.Gains` (None: the task's).
+    """
+
+    name: str
+    until: Mapping[str, float] | None = None
+    constraints: Sequence[str] = ()
+    outputs: Sequence[str] = ()
+    controlled_forces: str | Sequence[str] = "auto"
+    gains: object = None
+
+
+@dataclass
+class PhaseInfo:
+    """A phase as built: its time interval [s], rows and system."""
+
+    name: str
+    t_start: float
+    t_end: float
+    system: ConstrainedSystem
+    gains: object = None
+
+    @property
+    def constraint_rows(self) -> list[str]:
+        return self.system.constraint_rows
+
+    @property
+    def output_rows(self) -> list[str]:
+        return self.system.output_rows
+
+    def as_dict(self, split: ForceSplit | None = None) -> dict:
+        d = {"name": self.name, "t_start": self.t_start, "t_end": self.t_end,
+             "constraint_rows": list(self.constraint_rows), "output_rows": list(self.output_rows)}  # fmt: skip
+        if split is not None:
+            d["tracked_rows"] = split.hat_names
+        return d
+
+
+@dataclass
+class SwitchInfo:
+    """The switch from phase ``before`` to phase ``after`` at ``t`` [s]: the released rows D
+    and the added rows A (row names)."""
+
+    index: int  # the switch between phases index and index + 1
+    t: float
+    before: str
+    after: str
+    released: list[str] = field(default_factory=list)
+    added: list[str] = field(default_factory=list)
+
+
+def _times(phases: Sequence[Phase]) -> list[tuple[float, float]]:
+    """[t_start, t_end) of each phase from the ``until`` of its predecessors."""
+    out, t = [], 0.0
+    for k, ph in enumerate(phases):
+        last = k == len(phases) - 1
+        u = ph.until
+        if u is None:
+            if not last:
+                raise PhaseError(f"phase {ph.name!r}: only the last phase may leave out 'until' ({{time: T}} or {{duration: d}})")
+            out.append((t, np.inf))
+            break
+        if not isinstance(u, Mapping) or len(u) != 1 or next(iter(u)) not in ("time", "duration"):
+            raise PhaseError(f"phase {ph.name!r}: until must be {{time: T}} or {{duration: d}}, got {u!r}")
+        key, val = next(iter(u.items()))
+        val = float(val)
+        end = val if key == "time" else t + val
+        if not np.isfinite(end) or end <= t:
+            raise PhaseError(f"phase {ph.name!r}: until {key} = {val:g} s gives the interval [{t:g}, {end:g}) s: a phase must last > 0 s")
+        out.append((t, end))
+        t = end
+    return out
+
+
+class Task:
+    r"""A robot, one deck of holonomic functions and a sequence of phases over it.
+
+    Args:
+        robot: a :class:`flatforce.Robot`.
+        functions: the deck: every holonomic function once (unique names).
+        phases: the :class:`Phase` list, in time order (at least one).
+        actuated: the active joints or an :class:`~flatforce.Actuation` (as for a system).
+
+    One :class:`~flatforce.ConstrainedSystem` per phase is built here (``phases[k].system``);
+    a switch swaps systems, it never changes one.
+
+    Raises:
+        PhaseError: an unknown function or row, a row named twice in a phase, a phase that
+            cannot be flat (r < n − l, wrong output count), a released row that is no
+            output afterwards, a phase with no positive duration.
+    """
+
+    def __init__(self, robot, functions: Sequence[HolonomicFunction], phases: Sequence[Phase],
+                 actuated: Sequence[str] | Actuation | None = None):  # fmt: skip
+        self.robot = robot
+        funcs = [functions] if isinstance(functions, HolonomicFunction) else list(functions)
+        names = [f.name for f in funcs]
+        dup = sorted({x for x in names if names.count(x) > 1})
+        if dup:
+            raise PhaseError(f"functions: names must be unique; repeated: {dup}")
+        self.functions = {f.name: f.bind(robot) for f in funcs}
+        self._row_of = {row: (f.name, i) for f in self.functions.values() for i, row in enumerate(f.rows)}
+        if not phases:
+            raise PhaseError("a task needs at least one phase")
+        pnames = [p.name for p in phases]
+        dup = sorted({x for x in pnames if pnames.count(x) > 1})
+        if dup:
+            raise PhaseError(f"phases: names must be unique; repeated: {dup}")
+        self.actuation = actuated if isinstance(actuated, Actuation) else Actuation.from_joints(robot, actuated)
+        self.specs = list(phases)
+        self.phases: list[PhaseInfo] = []
+        for ph, (t0, t1) in zip(phases, _times(phases)):
+            cons, outs = self._items(ph, "constraints"), self._items(ph, "outputs")
+            taken = [r for f in cons + outs for r in f.rows]
+            twice = sorted({r for r in taken if taken.count(r) > 1})
+            if twice:
+                raise PhaseError(f"phase {ph.name!r}: rows {twice} are named twice (a row is a constraint or an output, once)")
+            n, r, l = robot.nv, len([x for f in cons for x in f.rows]), self.actuation.l
+            if r < n - l:
+                raise PhaseError(f"phase {ph.name!r}: l = {l} < n - r = {n} - {r} = {n - r}: no flat output "
+                                 f"(constraints {[x for f in cons for x in f.rows] or 'none'})")  # fmt: skip
+            try:
+                system = ConstrainedSystem(robot, cons, outs, self.actuation, ph.controlled_forces)
+            except FlatforceError as exc:
+                raise PhaseError(f"phase {ph.name!r}: {exc}") from None
+            self.phases.append(PhaseInfo(ph.name, t0, t1, system, ph.gains))
+        self.switches = [self._switch(k) for k in range(len(self.phases) - 1)]
+
+    def _items(self, ph: Phase, section: str) -> list[HolonomicFunction]:
+        """The phase's functions for ``constraints`` or ``outputs``: whole functions, or the
+        named rows of one (rows of one function named apart are merged, in row order)."""
+        picked: dict[str, list[int]] = {}
+        for item in getattr(ph, section) or ():
+            if item in self.functions:
+                idx = list(range(self.functions[item].dim))
+            elif item in self._row_of:
+                fname, i = self._row_of[item]
+                idx = [i]
+                item = fname
+            else:
+                raise PhaseError(f"phase {ph.name!r}: {section}: unknown function or row {item!r}; functions "
+                                 f"{list(self.functions)}, rows {list(self._row_of)}")  # fmt: skip
+            have = picked.setdefault(item, [])
+            again = [self.functions[item].rows[i] for i in idx if i in have]
+            if again:
+                raise PhaseError(f"phase {ph.name!r}: {section}: rows {again} are named twice")
+            have += idx
+        out = []
+        for fname, idx in picked.items():
+            try:
+                out.append(self.functions[fname].select(sorted(idx)))
+            except FlatforceError as exc:
+                raise PhaseError(f"phase {ph.name!r}: {section}: {exc}") from None
+        return out
+
+    def _switch(self, k: int) -> SwitchInfo:
+        a, b = self.phases[k], self.phases[k + 1]
+        D = [x for x in a.constraint_rows if x not in b.constraint_rows]
+        A = [x for x in b.constraint_rows if x not in a.constraint_rows]
+        lost = [x for x in D if x not in b.output_rows]
+        if lost:
+            raise PhaseError(f"switch {a.name!r} -> {b.name!r} at t = {a.t_end:g} s: released rows {lost} are not outputs "
+                             f"of {b.name!r} (a released constraint keeps its identity as an output; outputs of "
+                             f"{b.name!r}: {b.output_rows})")  # fmt: skip
+        return SwitchInfo(k, a.t_end, a.name, b.name, D, A)
+
+    # ---------------------------------------------------------------- sizes and time
+    @property
+    def n(self) -> int:
+        return self.robot.nv
+
+    @property
+    def l(self) -> int:
+        return self.actuation.l
+
+    @property
+    def model(self):
+        return self.robot.model
+
+    @property
+    def names(self) -> list[str]:
+        return [p.name for p in self.phases]
+
+    def phase_index(self, t) -> int | np.ndarray:
+        """The phase that task time t [s] (scalar or array) is in: phase k holds [t_k, t_{k+1})."""
+        starts = np.array([p.t_start for p in self.phases[1:]])
+        k = np.searchsorted(starts, np.asarray(t, dtype=float), side="right")
+        return int(k) if np.ndim(k) == 0 else k
+
+    def phase(self, t: float) -> PhaseInfo:
+        return self.phases[self.phase_index(t)]
+
+    def rows(self, role: str) -> list[str]:
+        """Every row that is a constraint (``role="constraints"``) or an output
+        (``"outputs"``) in some phase, in deck order."""
+        used = {x for p in self.phases for x in (p.constraint_rows if role == "constraints" else p.output_rows)}
+        return [x for x in self._row_of if x in used]
+
+    def check_duration(self, duration: float, t0: float = 0.0) -> None:
+        """Every phase must start before the run ends (t0 + duration [s])."""
+        end = t0 + duration
+        late = [p.name for p in self.phases[1:] if p.t_start >= end - 1e-12]
+        if late:
+            raise PhaseError(f"phases {late} start at or after the end of the run (t = {end:g} s): lengthen the run "
+                             f"or drop them")  # fmt: skip
+
+    # ---------------------------------------------------------------- force splits
+    def choose_splits(self, q_starts: Sequence[np.ndarray], tol: float = SINGULAR_TOL) -> list[ForceSplit]:
+        r"""R̄/R̂ of every phase, keeping R̄ across switches where the phases allow it.
+
+        A phase with ``controlled_forces`` named keeps the user's rows.  For an automatic
+        phase, the previous phase's R̄ is kept when all of its rows are still constraints;
+        otherwise R̄ is chosen by column-pivoted QR at ``q_starts[k]`` (the configuration at
+        the phase's start) among the rows that stay constraints for as many of the
+        following phases as still leave n − l of them, so the next release can keep it too.
+        Whether each split is nonsingular along the phase is checked along a plan.
+        """
+        out: list[ForceSplit] = []
+        n, l = self.n, self.l
+        nb = n - l
+        prev: list[str] | None = None
+        for k, ph in enumerate(self.phases):
+            sysm = ph.system
+            rows = sysm.constraint_rows
+            fixed = sysm.fixed_split()
+            if fixed is not None:
+                split = fixed
+            elif prev is not None and all(x in rows for x in prev):
+                rbar = tuple(rows.index(x) for x in prev)
+                split = ForceSplit(tuple(sorted(rbar)), tuple(i for i in range(len(rows)) if i not in rbar), tuple(rows))
+            else:
+                keep = list(rows)
+                for later in self.phases[k + 1 :]:
+                    nxt = [x for x in keep if x in later.constraint_rows]
+                    if len(nxt) < nb:
+                        break
+                    keep = nxt
+                J = sysm.kinematics(q_starts[k]).J_phi
+                try:
+                    split = choose_split(J, sysm.actuation, rows, None, tol, allowed=[rows.index(x) for x in keep])
+                except FlatforceError as exc:
+                    raise PhaseError(f"phase {ph.name!r}: controlled_forces auto: {exc}") from None
+            prev = split.bar_names
+            out.append(split)
+        return out
+
+    def __repr__(self) -> str:
+        parts = ", ".join(f"{p.name} [{p.t_start:g}, {p.t_end:g}) s: r={p.system.r}" for p in self.phases)
+        return f"Task({self.robot.name}: n={self.n}, l={self.l}; {parts})"
+
+
+def switch_steps(task: Task, t0: float, dt: float, hold: int, steps: int) -> list[int]:
+    """The step index of each switch on the grid t0 + k dt; a switch off the grid (or off the
+    control grid, every ``hold`` steps) is refused with the nearest grid times."""
+    out = []
+    period = dt * max(hold, 1)
+    for sw in task.switches:
+        x = (sw.t - t0) / period
+        j = int(round(x))
+        if abs(j - x) * period > 1e-9 * max(1.0, abs(sw.t)):
+            lo, hi = t0 + np.floor(x) * period, t0 + np.ceil(x) * period
+            grid = "control grid (control_period)" if hold else "step grid (dt)"
+            raise PhaseError(f"phase {sw.after!r}: its switch time {sw.t:.9g} s is not on the {grid} of {period:g} s; "
+                             f"the nearest grid times are {lo:.9g} s and {hi:.9g} s")  # fmt: skip
+        k = j * max(hold, 1)
+        if not 0 < k < steps:
+            raise PhaseError(f"phase {sw.after!r} starts at t = {sw.t:g} s, outside the run ({t0:g}, {t0 + steps * dt:g}) s")
+        out.append(k)
+    return out

@@ -1,0 +1,175 @@
+r"""Simulation of a :class:`~flatforce.Task`: the plant's constraint set switches with the phases.
+
+Every phase's plant, integrator, recorder and stop policy are assembled before the first step
+(one :class:`~flatforce.sim.simulate.Run` per phase, recorders sized to the phase's samples),
+so a switch allocates nothing of the run: it hands the state to the next phase's run.  A
+switch time must lie on the step grid (and on the control grid with a zero-order hold).
+
+At a switch t_s, with the state (q, q̇) reached by the old phase:
+
+1. both laws are evaluated at (t_s, q, q̇): max |Δτ̄| is recorded, and the old plant's force on
+   the released rows D under the old law, λ_D(t_s⁻);
+2. the plant drops D, and adds the rows A only when |φ_A(q)| ≤ ``max_violation`` and
+   |J_A q̇| ≤ ``max_velocity_violation``; otherwise the run stops with ``touchdown_position``
+   or ``touchdown_velocity`` and keeps what it recorded;
+3. the new phase's run takes over; its first sample is the one at t_s.
+
+The result spans every row of the task: a row's columns hold NaN in the phases where the row
+is not active (not a constraint, not an output, not tracked).
+"""
+
+from __future__ import annotations
+
+import sys
+import time as _time
+
+import numpy as np
+
+from ..errors import DimensionError, PhaseError
+from ..model.task import Task, switch_steps
+from .result import STOP_COMPLETED, STOP_TOUCHDOWN_POSITION, STOP_TOUCHDOWN_VELOCITY, SimulationResult
+from .stops import Stop
+
+_ROW_FIELDS = {  # result field → the names key of its columns
+    "lam": "constraints", "lambda_expected": "constraints", "phi": "constraints",
+    "psi": "outputs", "psi_ref": "outputs", "e": "outputs", "e_dot": "outputs",
+    "lambda_hat": "tracked", "lambda_hat_ref": "tracked",
+}  # fmt: skip
+_PLAIN_FIELDS = ("t", "q", "v", "tau", "tau_bar", "rcond_chart", "rcond_split", "det_sign_chart", "det_sign_split")
+
+
+def simulate_task(task: Task, controller, q, v, steps, dt, hold, t0, make_run, record_every, progress,
+                  max_violation, max_velocity_violation) -> SimulationResult:  # fmt: skip
+    """The run of a task (see the module); ``make_run(system, controller, steps, samples)``
+    assembles one phase's :class:`~flatforce.sim.simulate.Run`."""
+    ctrls = getattr(controller, "controllers", None)
+    if getattr(controller, "task", None) is None or ctrls is None or len(ctrls) != len(task.phases):
+        raise PhaseError(f"a task's plant needs the task's controller (a PhasedController of its {len(task.phases)} "
+                         f"phases), got a {type(controller).__name__}")  # fmt: skip
+    if [p.name for p in controller.task.phases] != task.names:
+        raise PhaseError(f"the controller's phases {controller.task.names} are not the plant's {task.names}")
+    ks = switch_steps(task, t0, dt, hold, steps)
+    bounds = list(zip([0] + ks, ks + [steps]))
+    runs = []
+    for j, (ka, kb) in enumerate(bounds):
+        last = j == len(bounds) - 1
+        samples = len(range(ka + (-ka) % record_every, kb + (1 if last else 0), record_every))
+        runs.append(make_run(task.phases[j].system, ctrls[j], kb - ka, samples))
+    bar = None
+    if progress and sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(total=steps, unit="step", desc=f"simulate {task.robot.name}", leave=False, mininterval=0.5, delay=1.0)
+    wall = _time.perf_counter()
+    stop, message, switches, done = STOP_COMPLETED, "", [], 0
+    try:
+        for j, (ka, kb) in enumerate(bounds):
+            run = runs[j]
+            run.t_now = t0 + ka * dt
+            done = j + 1
+            try:
+                if j:
+                    switches.append(_switch(task, j, runs[j - 1], run, t0 + ka * dt, q, v, max_violation,
+                                            max_velocity_violation))  # fmt: skip
+                q, v = run.advance(t0, ka, kb, q, v, j == len(bounds) - 1, bar)
+            except BaseException as exc:
+                stop, message = run.stopped(exc)
+                break
+    finally:
+        if bar is not None:
+            bar.close()
+    wall = _time.perf_counter() - wall
+    parts = [runs[j].result(stop if j == done - 1 else STOP_COMPLETED, "", 0.0) for j in range(done)]
+    return merge(task, parts, stop, message, wall, dt, switches, controller)
+
+
+def _switch(task, j, old, new, t, q, v, max_violation, max_velocity) -> dict:
+    """Step 1-2 of a switch into phase j at t (see the module): the record, or a stop."""
+    sw = task.switches[j - 1]
+    out_old = old.controller(t, q, v)
+    tau_old = out_old.tau_bar.copy()
+    ps = old.plant.accel(q, v, out_old.tau)
+    rows_old = old.system.constraint_rows
+    lam_d = {r: float(ps.lam[rows_old.index(r)]) for r in sw.released}
+    rec = {"t_planned": sw.t, "t": t, "before": sw.before, "after": sw.after, "released": list(sw.released),
+           "added": list(sw.added), "lambda_released": lam_d}  # fmt: skip
+    if sw.added:
+        st = new.system.kinematics(q, v)
+        rows_new = new.system.constraint_rows
+        idx = [rows_new.index(r) for r in sw.added]
+        phi, vel = st.phi[idx], st.J_phi[idx] @ v
+        rec["phi_added"] = dict(zip(sw.added, phi.tolist()))
+        rec["velocity_added"] = dict(zip(sw.added, vel.tolist()))
+        i = int(np.argmax(np.abs(phi)))
+        if abs(phi[i]) > max_violation:
+            raise Stop(STOP_TOUCHDOWN_POSITION, f"t = {t:.6g} s: touchdown of {sw.added[i]} at phi = {phi[i]:.3g} "
+                                                f"(|phi| > max_violation = {max_violation:g}) entering phase {sw.after!r}")  # fmt: skip
+        i = int(np.argmax(np.abs(vel)))
+        if abs(vel[i]) > max_velocity:
+            raise Stop(STOP_TOUCHDOWN_VELOCITY, f"t = {t:.6g} s: touchdown of {sw.added[i]} at J v = {vel[i]:.3g} "
+                                                f"(|J v| > max_velocity_violation = {max_velocity:g}) entering phase {sw.after!r}")  # fmt: skip
+    out_new = new.controller(t, q, v)
+    rec["max_abs_dtau_bar"] = float(np.abs(out_new.tau_bar - tau_old).max(initial=0.0))
+    rec["dtau_bar"] = (out_new.tau_bar - tau_old).tolist()
+    return rec
+
+
+def _union(task: Task, controller) -> dict:
+    tracked = {x for s in controller.splits for x in s.hat_names}
+    return {"constraints": task.rows("constraints"), "outputs": task.rows("outputs"),
+            "tracked": [x for x in task._row_of if x in tracked]}  # fmt: skip
+
+
+def merge(task: Task, parts: list[SimulationResult], stop, message, wall, dt, switches, controller) -> SimulationResult:
+    """One result over the phases' results: plain fields stacked; row fields on the task's
+    rows, NaN where a row is not active; the phase of each sample; the switch records."""
+    rows = _union(task, controller)
+    T = sum(p.t.size for p in parts)
+    out = {}
+    for f in _PLAIN_FIELDS:
+        out[f] = np.concatenate([getattr(p, f) for p in parts]) if parts else np.zeros(0)
+    for f, key in _ROW_FIELDS.items():
+        arr = np.full((T, len(rows[key])), np.nan)
+        i = 0
+        for p in parts:
+            k = p.t.size
+            for c, name in enumerate(p.names[key]):
+                arr[i : i + k, rows[key].index(name)] = getattr(p, f)[:, c]
+            i += k
+        out[f] = arr
+    phase = np.concatenate([np.full(p.t.size, j, dtype=np.int64) for j, p in enumerate(parts)]) if parts else np.zeros(0, np.int64)
+    names = {**parts[0].names, **rows, "phases": task.names} if parts else {"phases": task.names, **rows}
+    res = SimulationResult(**out, names=names, stop_reason=stop, message=message, wall_time=wall, dt=dt, phase=phase,
+                           switches=switches)  # fmt: skip
+    res.warnings = [w for p in parts for w in p.warnings]
+    res.contacts = _merge_contacts([p.contacts for p in parts])
+    res.phase_contacts = [p.contacts for p in parts]
+    return res
+
+
+def _merge_contacts(per_phase: list[dict]) -> dict:
+    """Per contact, the smallest margins over the phases it is active in, and its first violation."""
+    out: dict = {}
+    for c in per_phase:
+        for name, s in c.items():
+            if name not in out:
+                out[name] = dict(s)
+                continue
+            m = out[name]
+            for key, val in s.items():
+                if key.startswith("min_"):
+                    m[key] = min(m.get(key, np.inf), val)
+            if m["first_violation_t"] is None and s["first_violation_t"] is not None:
+                m["first_violation_t"], m["first_violation"] = s["first_violation_t"], s["first_violation"]
+    return out
+
+
+def check_task_inputs(task, controller, effects):
+    """What a task's run does not support yet, refused with the reason."""
+    if effects is not None:
+        raise DimensionError("plant effects and model errors (PerturbedPlant) are not supported for a task yet: "
+                             "simulate the task's own model")  # fmt: skip
+    if getattr(controller, "force_feedback", None) is not None:
+        raise DimensionError("a force-feedback loop is not supported for a task yet")
+
+

@@ -1,0 +1,265 @@
+"""Tasks that make and break contact (flatforce.model.task, law.phased, sim.phased,
+planning.switching): the closed form in every phase, exact switches, the jump formula of an
+incompatible one, and every refusal with its message."""
+
+import json
+
+import numpy as np
+import pinocchio as pin
+import pytest
+import yaml
+
+import flatforce as ff
+from flatforce.app.cli import main
+from flatforce.app.job import Job
+from conftest import ARM_URDF, ROOT
+
+CONFIGS = ROOT / "configs"
+ARM = CONFIGS / "arm_touch_press_lift.yaml"
+UR5 = CONFIGS / "ur5_touch_slide_lift.yaml"
+
+
+def critical(t, e0, ed0, w):
+    """e(t), ė(t) of ë + 2ω ė + ω² e = 0 from (e0, ė0) at t = 0."""
+    c = ed0 + w * e0
+    return (e0 + c * t) * np.exp(-w * t), (c - w * (e0 + c * t)) * np.exp(-w * t)
+
+
+@pytest.fixture(scope="module")
+def arm_run():
+    job = Job.from_file(ARM)
+    return job, job.simulate()
+
+
+@pytest.fixture(scope="module")
+def ur5_run():
+    job = Job.from_file(UR5)
+    return job, job.simulate()
+
+
+@pytest.mark.parametrize("case", ["arm_run", "ur5_run"])
+def test_every_phase_follows_the_closed_form_and_switches_exactly(case, request):
+    job, res = request.getfixturevalue(case)
+    assert res.completed, res.message
+    w = job.config.spec.gains.natural_frequency
+    names = res.names
+    assert names["phases"] == [p.name for p in job.phases] and res.phase[0] == 0 and res.phase[-1] == len(job.phases) - 1
+    for j, ph in enumerate(job.phases):
+        sel = np.flatnonzero(res.phase == j)
+        t = res.t[sel] - res.t[sel[0]]
+        assert abs(res.t[sel[0]] - ph.t_start) < 1e-12
+        cols = [names["outputs"].index(r) for r in ph.output_rows]
+        inactive = [i for i in range(len(names["outputs"])) if i not in cols]
+        assert np.isnan(res.e[np.ix_(sel, inactive)]).all()  # rows that are constraints here
+        for i in cols:
+            e, ed = critical(t, res.e[sel[0], i], res.e_dot[sel[0], i], w)
+            assert np.abs(res.e[sel, i] - e).max() < 1e-9, (ph.name, names["outputs"][i])
+            if j + 1 < len(job.phases) and ph.output_rows[cols.index(i)] in job.phases[j + 1].output_rows:
+                # a shared row: the next phase starts from where this phase's closed form arrives
+                k = np.flatnonzero(res.phase == j + 1)[0]
+                e1, ed1 = critical(res.t[k] - res.t[sel[0]], res.e[sel[0], i], res.e_dot[sel[0], i], w)
+                assert abs(res.e[k, i] - e1) < 1e-9 and abs(res.e_dot[k, i] - ed1) < 1e-9
+        if ph.constraint_rows:
+            c = [names["constraints"].index(r) for r in ph.constraint_rows]
+            assert np.abs(res.phi[np.ix_(sel, c)]).max() <= 1e-9
+            tr = [names["tracked"].index(r) for r in ph.tracked_rows]
+            assert np.abs(res.lambda_hat[np.ix_(sel, tr)] - res.lambda_hat_ref[np.ix_(sel, tr)]).max() < 1e-8
+    assert len(res.switches) == len(job.phases) - 1
+    for sw in res.switches:
+        assert sw["t"] == sw["t_planned"] and sw["max_abs_dtau_bar"] < 1e-6, sw
+        assert all(abs(x) < 1e-8 for x in sw["lambda_released"].values())
+    tp, problems = job.check_task()
+    assert problems == [] and [s["max_abs_dtau_bar"] < 1e-9 for s in tp.switches] == [True, True]
+
+
+def test_the_job_api_of_a_phased_config(arm_run):
+    """job.phases lists the phases; job.controller(t, q, v) is the law of the phase t is in."""
+    job, res = arm_run
+    assert [(p.name, p.t_start, p.t_end, p.constraint_rows, p.tracked_rows) for p in job.phases] == [
+        ("approach", 0.0, 2.0, [], []), ("press", 2.0, 6.0, ["line"], ["line"]), ("lift", 6.0, 8.0, [], [])]
+    k = int(np.searchsorted(res.t, 3.0))
+    out = job.controller(res.t[k], res.q[k], res.v[k])
+    press = job.controller.controllers[1](res.t[k], res.q[k], res.v[k])
+    assert out.tau.shape == (2,) and np.array_equal(out.tau, press.tau)
+    assert np.abs(out.tau - res.tau[k]).max() < 1e-12  # the law the run applied at that sample
+    assert job.controller(2.0, res.q[k], res.v[k]).lambda_hat_ref.size == 1  # t_s belongs to the new phase
+
+
+def test_an_unphased_config_written_as_one_phase_is_bit_identical(tmp_path):
+    """The phased path adds nothing to a phase's step: paper_full as a one-phase task gives the
+    same numbers, bit for bit, as the plain config (and the plain path is today's: the phases
+    did not touch it)."""
+    plain = Job.from_file(CONFIGS / "paper_full.yaml", ["simulation.duration=2.0"])
+    raw = yaml.safe_load((CONFIGS / "paper_full.yaml").read_text())
+    raw["robot"]["urdf"] = str(ROOT / "robots" / "two_link_arm.urdf")
+    raw["functions"] = raw.pop("constraints") + raw.pop("outputs")
+    del raw["controlled_forces"]
+    raw["phases"] = [{"name": "all", "constraints": ["line"], "outputs": ["x"]}]
+    cfg = tmp_path / "one.yaml"
+    cfg.write_text(yaml.safe_dump(raw))
+    one = Job.from_file(cfg, ["simulation.duration=2.0"])
+    assert one.task is not None and len(one.phases) == 1
+    a, b = plain.simulate(), one.simulate()
+    for f in ("t", "q", "v", "tau", "tau_bar", "lam", "lambda_hat", "lambda_hat_ref", "psi", "e", "e_dot", "phi"):
+        assert np.array_equal(getattr(a, f), getattr(b, f)), f
+    assert a.phase is None and (b.phase == 0).all()
+
+
+def test_run_writes_the_phase_column_switches_and_per_phase_summary(tmp_path, capsys):
+    assert main(["run", str(ARM), "-o", str(tmp_path), "-q", "--set", "simulation.duration=6.5"]) == 0
+    out = capsys.readouterr().out
+    assert "switch approach -> press at t = 2 s" in out and "phase press" in out
+    lines = (tmp_path / "arm_touch_press_lift.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    assert header[:2] == ["t", "phase"]
+    row = dict(zip(header, lines[1].split(",")))  # t = 0: approach, the line is an output
+    assert row["phase"] == "0" and row["lambda_line"] == "nan" and row["psi_line"] != "nan"
+    row = dict(zip(header, lines[3001].split(",")))  # t = 3: press
+    assert row["phase"] == "1" and row["psi_line"] == "nan" and abs(float(row["lambda_line"]) + 5.0) < 1e-8
+    doc = json.loads((tmp_path / "arm_touch_press_lift.json").read_text())
+    s = doc["summary"]
+    assert [w["name"] for w in s["phases"]] == ["approach", "press", "lift"]
+    assert [(x["before"], x["after"], x["released"], x["added"]) for x in s["switches"]] == [
+        ("approach", "press", [], ["line"]), ("press", "lift", ["line"], [])]
+    assert s["phases"][1]["max_abs_phi"] < 1e-9 and s["phases"][1]["contacts"]["line"]["first_violation"] is None
+    res, _ = __import__("flatforce.app.results", fromlist=["load_npz"]).load_npz(tmp_path / "arm_touch_press_lift.npz")
+    assert (res.phase == np.repeat([0, 1, 2], [2000, 4000, 501])).all() and len(res.switches) == 2
+
+
+def test_check_and_plan_of_a_phased_config(tmp_path, capsys):
+    assert main(["check", str(UR5)]) == 0
+    out = capsys.readouterr().out
+    assert "check passed" in out and "switch approach -> press at t = 1.5 s" in out
+    assert main(["plan", str(ARM), "-o", str(tmp_path), "--no-plot"]) == 0
+    header = (tmp_path / "arm_touch_press_lift_plan.csv").read_text().splitlines()[0].split(",")
+    assert header[:2] == ["t", "phase"] and "lambda_line" in header and "psi_ref_line" in header
+
+
+def _press_state_at_release(job, res):
+    k = int(np.flatnonzero(res.phase == 2)[0])
+    return res.t[k], res.q[k], res.v[k]
+
+
+def test_an_incompatible_release_jumps_by_the_formula(tmp_path, capsys):
+    """5 N left on the released row (the second force ramp removed): check names the switch, the
+    row and the force; with continuity: warn the run goes on, and the jump of τ̄ it records is
+    [Jφᵀ R̄ P]⁻¹ (M [Jφ; Jψ]⁻¹ Δξ̈* + J_Dᵀ λ_D), computed here from CRBA and NumPy Jacobians."""
+    sets = ["reference.forces.line.terms[1].end=0.0", "switching.continuity=warn", "simulation.duration=6.5"]
+    job = Job.from_file(ARM, sets)
+    _, problems = job.check_task()
+    assert len(problems) == 2, problems
+    assert "switch 'press' -> 'lift' at t = 6 s: rows ['line']: lambda_hat_ref = [-5.0] N" in problems[0]
+    assert "tau_bar jumps by" in problems[1]
+    res = job.simulate()
+    assert res.completed
+    sw = res.switches[1]
+    t, q, v = _press_state_at_release(job, res)
+    press, lift = job.task.phases[1].system, job.task.phases[2].system
+    robot = press.robot
+    M = pin.crba(robot.model, robot.model.createData(), q)
+    M = np.triu(M) + np.triu(M, 1).T
+    w = job.config.spec.gains.natural_frequency
+    ref = job.reference
+    a = press.kinematics(q, v, backend="numpy")
+    b = lift.kinematics(q, v, backend="numpy")
+    rx, rl = ref.outputs["x"].derivatives(t), ref.outputs["line"].derivatives(t)
+    ex, edx = a.psi[0] - rx[0], a.J_psi[0] @ v - rx[1]
+    xdd_x = rx[2] - 2 * w * edx - w * w * ex  # the x row: the same wanted acceleration in both phases
+    qdd_a = np.linalg.solve(a.J_chart, np.array([0.0, xdd_x]) - a.drift_chart)
+    i_line = lift.output_rows.index("line")
+    el, edl = b.psi[i_line] - rl[0], b.J_psi[i_line] @ v - rl[1]
+    xi_b = np.zeros(2)
+    xi_b[lift.output_rows.index("x")] = xdd_x
+    xi_b[i_line] = rl[2] - 2 * w * edl - w * w * el
+    qdd_b = np.linalg.solve(b.J_chart, xi_b - b.drift_chart)
+    lam_d = ref.forces["line"].derivatives(t)[0]
+    want = M @ (qdd_b - qdd_a) + a.J_phi[0] * lam_d  # [Jφᵀ R̄ P] = P = I here (l = n)
+    got = np.array(sw["dtau_bar"])
+    assert abs(lam_d + 5.0) < 1e-12 and np.abs(want).max() > 1.0
+    assert np.abs(got - want).max() <= 1e-9 * np.abs(want).max(), (got, want)
+
+
+def test_strict_run_refuses_an_incompatible_switch(tmp_path, capsys):
+    code = main(["run", str(ARM), "-o", str(tmp_path), "-q", "--set", "reference.forces.line.terms[1].end=0.0"])
+    assert code == 1
+    out = capsys.readouterr().out
+    assert "lambda_hat_ref = [-5.0] N at the switch" in out and "run refused" in out
+    assert not (tmp_path / "arm_touch_press_lift.csv").exists()
+
+
+def test_a_late_touchdown_stops_with_partial_results(tmp_path, capsys):
+    """The approach not finished at the switch: the plant refuses the new row (off the grid of
+    its tolerances) and keeps what it recorded."""
+    code = main(["run", str(ARM), "-o", str(tmp_path), "-q", "--no-plot", "--set", "switching.continuity=off",
+                 "--set", "reference.outputs.line.terms[0].t0=0.2"])  # fmt: skip
+    assert code == 1
+    doc = json.loads((tmp_path / "arm_touch_press_lift.json").read_text())["summary"]
+    assert doc["stop_reason"] == "touchdown_velocity" and "touchdown of line at J v" in doc["message"]
+    assert doc["samples"] == 2000 and doc["t_end"] == pytest.approx(1.999)
+    code = main(["run", str(ARM), "-o", str(tmp_path), "-q", "--no-plot", "--set", "switching.continuity=off",
+                 "--set", "phases[0].until.time=1.5"])  # fmt: skip
+    assert code == 1
+    doc = json.loads((tmp_path / "arm_touch_press_lift.json").read_text())["summary"]
+    assert doc["stop_reason"] == "touchdown_position" and "|phi| > max_violation" in doc["message"]
+
+
+def _write(tmp_path, text):
+    p = tmp_path / "c.yaml"
+    p.write_text(text.replace("../robots", str(ROOT / "robots")))
+    return str(p)
+
+
+@pytest.mark.parametrize("old,new,match", [
+    ("outputs: [x, line]}\n  - {name: press", "outputs: [x, lin]}\n  - {name: press",
+     "phase 'approach': outputs: unknown function or row 'lin'"),
+    ("until: {time: 2.0}", "until: {time: 2.0005}",
+     "phase 'press': its switch time 2.0005 s is not on the step grid (dt) of 0.001 s; the nearest grid times are 2 s and 2.001 s"),
+    ("until: {time: 6.0}", "until: {time: 2.0}", "phase 'press': until time = 2 s gives the interval [2, 2) s"),
+    ("constraints: [line], outputs: [x]", "constraints: [line], outputs: [x, x]", "rows ['x'] are named twice"),
+    ("reference:", "plant: {mass_scale: 1.1}\nreference:", "plant: model errors and plant effects are not supported with phases"),
+    ("  - {name: x, type", "  - {name: line, type", "functions: names must be unique; repeated: ['line']"),
+])  # fmt: skip
+def test_bad_phased_configs_exit_2_with_the_reason(tmp_path, capsys, old, new, match):
+    text = ARM.read_text()
+    assert old in text
+    assert main(["run", _write(tmp_path, text.replace(old, new, 1)), "-o", str(tmp_path), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert match in err and err.count("\n") == 1, err
+
+
+def test_a_free_phase_of_the_underactuated_arm_is_refused(tmp_path, capsys):
+    text = ARM.read_text().replace("actuation: {active: [joint1, joint2]}", "actuation: {active: [joint1]}")
+    assert main(["check", _write(tmp_path, text)]) == 2
+    assert "phase 'approach': l = 1 < n - r = 2 - 0 = 2: no flat output" in capsys.readouterr().err
+
+
+def test_a_released_row_must_become_an_output(arm):
+    line = ff.FramePosition("tip", axes=[[0, 0, -1]], target=1.2, name="line")
+    x = ff.FramePosition("tip", axes=[[1, 0, 0]], name="x")
+    q2 = ff.JointCoordinate("joint2", name="q2")
+    with pytest.raises(ff.PhaseError, match=r"released rows \['line'\] are not outputs of 'free'"):
+        ff.Task(arm, [line, x, q2], [ff.Phase("press", {"time": 1.0}, ["line"], ["x"]), ff.Phase("free", None, [], ["x", "q2"])])
+
+
+def test_one_row_of_a_function_and_the_kept_rbar(arm):
+    """A phase names one row of a 3-axis function; R̄ (n − l = 1 for the under-actuated arm)
+    is kept across a switch that adds a row, and a named split that changes it is refused."""
+    tip = ff.FramePosition("tip", axes=[[1, 0, 0], [0, 1, 0], [0, 0, -1]], target=[0.4, 0.0, 1.2], name="tip")
+    task = ff.Task(arm, [tip], [ff.Phase("slide", {"time": 1.0}, ["tip.z"], ["tip.x"]),
+                                ff.Phase("hold", None, ["tip.z", "tip.x"], [])], actuated=["joint1"])  # fmt: skip
+    assert task.phases[0].constraint_rows == ["tip.z"] and task.switches[0].added == ["tip.x"]
+    q = ff.solve_configuration(task.phases[0].system, [-0.1], None, {"joint2": "positive"})
+    splits = task.choose_splits([q, q])
+    assert splits[0].bar_names == splits[1].bar_names == ["tip.z"] and splits[1].hat_names == ["tip.x"]
+    ref = ff.Reference({"tip.x": ff.MinimumJerk(-0.1, 0.0, 0.5)}, {"tip.x": 0.0})  # x - 0.4: 0 at rest from 0.5 s
+    rows = tuple(task.phases[1].constraint_rows)
+    moved = ff.ForceSplit((rows.index("tip.x"),), (rows.index("tip.z"),), rows)  # R-bar moved onto the new row
+    ref_moved = ff.Reference(ref.outputs, {"tip.z": 0.0})
+    ctrl = ff.PhasedController(task, ref_moved, ff.Gains.from_frequency(5.0), splits=[splits[0], moved])
+    tp = ff.plan(task, ref, np.linspace(0, 2, 201), q_guess=q, branch={"joint2": "positive"})
+    problems = ff.check_task(ctrl, tp)
+    assert any("R-bar changes from ['tip.z'] to ['tip.x']" in p for p in problems), problems
+    auto = ff.PhasedController(task, ref, ff.Gains.from_frequency(5.0), q_starts=[q, q])
+    assert ff.check_task(auto, tp) == []
+    with pytest.raises(ff.PhaseError, match="unknown function or row 'tip.w'"):
+        ff.Task(arm, [tip], [ff.Phase("p", None, ["tip.w"], ["tip.x"])], actuated=["joint1"])
