@@ -25,6 +25,40 @@ def critical(t, e0, ed0, w):
     return (e0 + c * t) * np.exp(-w * t), (c - w * (e0 + c * t)) * np.exp(-w * t)
 
 
+def law_fully_actuated(system, reference, w, t, q, v):
+    """τ̄ of (2.12) for l = n (P = I, every constraint row tracked), in NumPy from CRBA,
+    nonLinearEffects and the functions' own Jacobians: τ̄ = M q̈* + H − Jφᵀ λ̂_ref with
+    [Jφ; Jψ] q̈* = (0, ψ̈_ref − 2ω ė − ω² e) − J̇ q̇ (critical damping ω)."""
+    robot = system.robot
+    data = robot.model.createData()
+    M = pin.crba(robot.model, data, q)
+    M = np.triu(M) + np.triu(M, 1).T
+    h = pin.nonLinearEffects(robot.model, data, q, v)
+    st = system.kinematics(q, v, backend="numpy")
+    R = np.array([reference.outputs[r].derivatives(t) for r in system.output_rows]).reshape(-1, 3)
+    e, ed = st.psi - R[:, 0], st.J_psi @ v - R[:, 1]
+    xi = np.concatenate([np.zeros(system.r), R[:, 2] - 2 * w * ed - w * w * e])
+    qdd = np.linalg.solve(st.J_chart, xi - st.drift_chart)
+    lam = np.array([reference.forces[r].derivatives(t)[0] for r in system.constraint_rows])
+    return M @ qdd + h - st.J_phi.T @ lam
+
+
+def phase_w(job, j):
+    return (job.config.spec.phases[j].gains or job.config.spec.gains).natural_frequency
+
+
+def recorded_jump_equals_the_law(job, res, j):
+    """The run's Δτ̄ at the switch into phase j against both phases' laws in NumPy at the
+    switch state (the first sample of phase j); returns that Δτ̄."""
+    k = int(np.flatnonzero(res.phase == j)[0])
+    t, q, v = res.t[k], res.q[k], res.v[k]
+    a = law_fully_actuated(job.task.phases[j - 1].system, job.reference, phase_w(job, j - 1), t, q, v)
+    b = law_fully_actuated(job.task.phases[j].system, job.reference, phase_w(job, j), t, q, v)
+    got = np.array(res.switches[j - 1]["dtau_bar"])
+    assert np.abs(got - (b - a)).max() <= 1e-9 * max(np.abs(b - a).max(), 1e-3), (got, b - a)
+    return b - a
+
+
 @pytest.fixture(scope="module")
 def arm_run():
     job = Job.from_file(ARM)
@@ -37,17 +71,25 @@ def ur5_run():
     return job, job.simulate()
 
 
-@pytest.mark.parametrize("case", ["arm_run", "ur5_run"])
+@pytest.fixture(scope="module")
+def arm_press_gains_run():
+    """The arm with gains of its own in the press phase (ω = 9 rad/s there, 5 elsewhere)."""
+    job = Job.from_file(ARM, ["phases[1].gains.natural_frequency=9.0"])
+    return job, job.simulate()
+
+
+@pytest.mark.parametrize("case", ["arm_run", "ur5_run", "arm_press_gains_run"])
 def test_every_phase_follows_the_closed_form_and_switches_exactly(case, request):
     job, res = request.getfixturevalue(case)
     assert res.completed, res.message
-    w = job.config.spec.gains.natural_frequency
     names = res.names
     assert names["phases"] == [p.name for p in job.phases] and res.phase[0] == 0 and res.phase[-1] == len(job.phases) - 1
     for j, ph in enumerate(job.phases):
         sel = np.flatnonzero(res.phase == j)
         t = res.t[sel] - res.t[sel[0]]
         assert abs(res.t[sel[0]] - ph.t_start) < 1e-12
+        g = job.config.spec.phases[j].gains or job.config.spec.gains
+        w = g.natural_frequency
         cols = [names["outputs"].index(r) for r in ph.output_rows]
         inactive = [i for i in range(len(names["outputs"])) if i not in cols]
         assert np.isnan(res.e[np.ix_(sel, inactive)]).all()  # rows that are constraints here
@@ -65,9 +107,14 @@ def test_every_phase_follows_the_closed_form_and_switches_exactly(case, request)
             tr = [names["tracked"].index(r) for r in ph.tracked_rows]
             assert np.abs(res.lambda_hat[np.ix_(sel, tr)] - res.lambda_hat_ref[np.ix_(sel, tr)]).max() < 1e-8
     assert len(res.switches) == len(job.phases) - 1
-    for sw in res.switches:
-        assert sw["t"] == sw["t_planned"] and sw["max_abs_dtau_bar"] < 1e-6, sw
-        assert all(abs(x) < 1e-8 for x in sw["lambda_released"].values())
+    for j, sw in enumerate(res.switches, start=1):
+        assert sw["t"] == sw["t_planned"] and all(abs(x) < 1e-8 for x in sw["lambda_released"].values())
+        if phase_w(job, j - 1) == phase_w(job, j):
+            assert sw["max_abs_dtau_bar"] < 1e-6, sw
+        else:  # new gains act on the shared rows' residual error: a jump, by the laws' own formula
+            jump = recorded_jump_equals_the_law(job, res, j)
+            if j == 1:  # e_x(2 s) ~ 2.5e-5 m is left of the initial offset: measurably
+                assert np.abs(jump).max() > 1e-5
     tp, problems = job.check_task()
     assert problems == [] and [s["max_abs_dtau_bar"] < 1e-9 for s in tp.switches] == [True, True]
 
@@ -263,3 +310,31 @@ def test_one_row_of_a_function_and_the_kept_rbar(arm):
     assert ff.check_task(auto, tp) == []
     with pytest.raises(ff.PhaseError, match="unknown function or row 'tip.w'"):
         ff.Task(arm, [tip], [ff.Phase("p", None, ["tip.w"], ["tip.x"])], actuated=["joint1"])
+
+
+def test_check_names_each_switch_condition(tmp_path, capsys):
+    """A touchdown the approach has not finished (reference value and velocity left on the
+    line at 2 s), a force that pulls on the unilateral line, a touchdown of a row that was no
+    output: one line each, naming the switch or the phase, the rows and the numbers."""
+    text = ARM.read_text()
+    late = _write(tmp_path, text.replace("t0: 0.0, duration: 2.0", "t0: 0.2, duration: 2.0"))
+    assert main(["check", late]) == 1
+    out = capsys.readouterr().out
+    assert "FAILS switch 'approach' -> 'press' at t = 2 s: rows ['line'] change role with reference value [-0.000856]" in out
+    assert "rows ['line'] change role with reference velocity [0.01215]" in out
+    assert "rows ['line'] change role with reference acceleration" in out  # and the jump it causes
+    assert "tau_bar jumps by" in out
+    pull = _write(tmp_path, text.replace("end: -5.0, t0: 2.0", "end: 5.0, t0: 2.0").replace("end: 5.0, t0: 5.0", "end: -5.0, t0: 5.0"))
+    assert main(["check", pull]) == 1
+    out = capsys.readouterr().out
+    assert "FAILS phase 'press' [2, 6] s: contact line: normal force -5 N < 0 from t = 2" in out
+
+
+def test_warn_runs_an_incompatible_task_and_records_why(tmp_path, capsys):
+    code = main(["run", str(ARM), "-o", str(tmp_path), "-q", "--no-plot", "--set", "switching.continuity=warn",
+                 "--set", "simulation.duration=6.5", "--set", "reference.forces.line.terms[1].end=0.0"])  # fmt: skip
+    assert code == 0
+    s = json.loads((tmp_path / "arm_touch_press_lift.json").read_text())["summary"]
+    assert any(w.startswith("check: switch 'press' -> 'lift' at t = 6 s: rows ['line']: lambda_hat_ref = [-5.0] N")
+               for w in s["warnings"])
+    assert s["switches"][1]["max_abs_dtau_bar"] > 1.0 and abs(s["switches"][1]["lambda_released"]["line"] + 5.0) < 1e-6
