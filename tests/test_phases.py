@@ -338,3 +338,19 @@ def test_warn_runs_an_incompatible_task_and_records_why(tmp_path, capsys):
     assert any(w.startswith("check: switch 'press' -> 'lift' at t = 6 s: rows ['line']: lambda_hat_ref = [-5.0] N")
                for w in s["warnings"])
     assert s["switches"][1]["max_abs_dtau_bar"] > 1.0 and abs(s["switches"][1]["lambda_released"]["line"] + 5.0) < 1e-6
+
+
+def test_a_run_started_inside_a_phase(arm_run):
+    """ff.simulate of a task from t0 inside a phase starts in that phase: inside the press
+    phase it is bit for bit the plain run of the press system; across the release it switches."""
+    job, res = arm_run
+    k = int(np.searchsorted(res.t, 3.0))
+    t0, q, v = res.t[k], res.q[k], res.v[k]
+    inside = ff.simulate(job.task, job.controller, q, v, 1.0, 1e-3, t0=t0)
+    plain = ff.simulate(job.task.phases[1].system, job.controller.controllers[1], q, v, 1.0, 1e-3, t0=t0)
+    assert (inside.phase == 1).all() and inside.switches == []
+    for f in ("q", "v", "tau_bar", "lam", "e"):
+        assert np.array_equal(getattr(inside, f), getattr(plain, f)), f
+    across = ff.simulate(job.task, job.controller, q, v, 4.0, 1e-3, t0=t0)
+    assert [s["after"] for s in across.switches] == ["lift"] and across.phase[-1] == 2
+    assert np.abs(across.q - res.q[k : k + 4001]).max() < 1e-12

@@ -292,9 +292,10 @@ class Task:
         return f"Task({self.robot.name}: n={self.n}, l={self.l}; {parts})"
 
 
-def switch_steps(task: Task, t0: float, dt: float, hold: int, steps: int) -> list[int]:
-    """The step index of each switch on the grid t0 + k dt; a switch off the grid (or off the
-    control grid, every ``hold`` steps) is refused with the nearest grid times."""
+def switch_steps(task: Task, t0: float, dt: float, hold: int, steps: int) -> list[tuple[int, int]]:
+    """(switch index, step index k) of each switch inside the run (t0, t0 + steps dt) on the
+    grid t0 + k dt; a switch off the grid (or off the control grid, every ``hold`` steps) is
+    refused with the nearest grid times, whether the run reaches it or not."""
     out = []
     period = dt * max(hold, 1)
     for sw in task.switches:
@@ -306,7 +307,6 @@ def switch_steps(task: Task, t0: float, dt: float, hold: int, steps: int) -> lis
             raise PhaseError(f"phase {sw.after!r}: its switch time {sw.t:.9g} s is not on the {grid} of {period:g} s; "
                              f"the nearest grid times are {lo:.9g} s and {hi:.9g} s")  # fmt: skip
         k = j * max(hold, 1)
-        if not 0 < k < steps:
-            raise PhaseError(f"phase {sw.after!r} starts at t = {sw.t:g} s, outside the run ({t0:g}, {t0 + steps * dt:g}) s")
-        out.append(k)
+        if 0 < k < steps:
+            out.append((sw.index, k))
     return out

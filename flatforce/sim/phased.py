@@ -48,11 +48,13 @@ def simulate_task(task: Task, controller, q, v, steps, dt, hold, t0, make_run, r
                          f"phases), got a {type(controller).__name__}")  # fmt: skip
     if [p.name for p in controller.task.phases] != task.names:
         raise PhaseError(f"the controller's phases {controller.task.names} are not the plant's {task.names}")
-    ks = switch_steps(task, t0, dt, hold, steps)
+    j0 = task.phase_index(t0)  # the phase the run starts in, then one per switch it reaches
+    ks = [k for _, k in switch_steps(task, t0, dt, hold, steps)]
     bounds = list(zip([0] + ks, ks + [steps]))
+    phases = list(range(j0, j0 + len(bounds)))
     runs = []
-    for j, (ka, kb) in enumerate(bounds):
-        last = j == len(bounds) - 1
+    for j, (ka, kb) in zip(phases, bounds):
+        last = j == phases[-1]
         samples = len(range(ka + (-ka) % record_every, kb + (1 if last else 0), record_every))
         runs.append(make_run(task.phases[j].system, ctrls[j], kb - ka, samples))
     bar = None
@@ -63,15 +65,15 @@ def simulate_task(task: Task, controller, q, v, steps, dt, hold, t0, make_run, r
     wall = _time.perf_counter()
     stop, message, switches, done = STOP_COMPLETED, "", [], 0
     try:
-        for j, (ka, kb) in enumerate(bounds):
-            run = runs[j]
+        for i, (ka, kb) in enumerate(bounds):
+            run = runs[i]
             run.t_now = t0 + ka * dt
-            done = j + 1
+            done = i + 1
             try:
-                if j:
-                    switches.append(_switch(task, j, runs[j - 1], run, t0 + ka * dt, q, v, max_violation,
+                if i:
+                    switches.append(_switch(task, phases[i], runs[i - 1], run, t0 + ka * dt, q, v, max_violation,
                                             max_velocity_violation))  # fmt: skip
-                q, v = run.advance(t0, ka, kb, q, v, j == len(bounds) - 1, bar)
+                q, v = run.advance(t0, ka, kb, q, v, i == len(bounds) - 1, bar)
             except BaseException as exc:
                 stop, message = run.stopped(exc)
                 break
@@ -79,8 +81,8 @@ def simulate_task(task: Task, controller, q, v, steps, dt, hold, t0, make_run, r
         if bar is not None:
             bar.close()
     wall = _time.perf_counter() - wall
-    parts = [runs[j].result(stop if j == done - 1 else STOP_COMPLETED, "", 0.0) for j in range(done)]
-    return merge(task, parts, stop, message, wall, dt, switches, controller)
+    parts = [runs[i].result(stop if i == done - 1 else STOP_COMPLETED, "", 0.0) for i in range(done)]
+    return merge(task, parts, phases[:done], stop, message, wall, dt, switches, controller)
 
 
 def _switch(task, j, old, new, t, q, v, max_violation, max_velocity) -> dict:
@@ -120,9 +122,11 @@ def _union(task: Task, controller) -> dict:
             "tracked": [x for x in task._row_of if x in tracked]}  # fmt: skip
 
 
-def merge(task: Task, parts: list[SimulationResult], stop, message, wall, dt, switches, controller) -> SimulationResult:
-    """One result over the phases' results: plain fields stacked; row fields on the task's
-    rows, NaN where a row is not active; the phase of each sample; the switch records."""
+def merge(task: Task, parts: list[SimulationResult], phases: list[int], stop, message, wall, dt, switches,
+          controller) -> SimulationResult:  # fmt: skip
+    """One result over the phases' results (``parts[i]`` of phase ``phases[i]``): plain fields
+    stacked; row fields on the task's rows, NaN where a row is not active; the phase of each
+    sample; the switch records."""
     rows = _union(task, controller)
     T = sum(p.t.size for p in parts)
     out = {}
@@ -137,13 +141,15 @@ def merge(task: Task, parts: list[SimulationResult], stop, message, wall, dt, sw
                 arr[i : i + k, rows[key].index(name)] = getattr(p, f)[:, c]
             i += k
         out[f] = arr
-    phase = np.concatenate([np.full(p.t.size, j, dtype=np.int64) for j, p in enumerate(parts)]) if parts else np.zeros(0, np.int64)
+    phase = np.concatenate([np.full(p.t.size, j, dtype=np.int64) for j, p in zip(phases, parts)]) if parts else np.zeros(0, np.int64)
     names = {**parts[0].names, **rows, "phases": task.names} if parts else {"phases": task.names, **rows}
     res = SimulationResult(**out, names=names, stop_reason=stop, message=message, wall_time=wall, dt=dt, phase=phase,
                            switches=switches)  # fmt: skip
     res.warnings = [w for p in parts for w in p.warnings]
     res.contacts = _merge_contacts([p.contacts for p in parts])
-    res.phase_contacts = [p.contacts for p in parts]
+    res.phase_contacts = [{} for _ in task.phases]
+    for j, p in zip(phases, parts):
+        res.phase_contacts[j] = p.contacts
     return res
 
 

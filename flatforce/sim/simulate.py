@@ -125,7 +125,6 @@ def _simulate_task(task, controller, effects, q0, v0, duration, dt, control_peri
     check_task_inputs(task, controller, effects)
     q, v = _check_inputs(task.phases[task.phase_index(t0)].system, controller, q0, v0, duration, dt)
     steps, hold = _grid(duration, dt, control_period)
-    task.check_duration(duration, t0)
     every = max(1, int(record_every))
 
     def make_run(system, ctrl, k, samples):
