@@ -349,8 +349,10 @@ def test_a_run_started_inside_a_phase(arm_run):
     inside = ff.simulate(job.task, job.controller, q, v, 1.0, 1e-3, t0=t0)
     plain = ff.simulate(job.task.phases[1].system, job.controller.controllers[1], q, v, 1.0, 1e-3, t0=t0)
     assert (inside.phase == 1).all() and inside.switches == []
-    for f in ("q", "v", "tau_bar", "lam", "e"):
+    for f in ("q", "v", "tau_bar", "lam"):
         assert np.array_equal(getattr(inside, f), getattr(plain, f)), f
+    x = inside.names["outputs"].index("x")  # the task's result spans the line row too (NaN here)
+    assert np.isnan(inside.e[:, 1 - x]).all() and np.array_equal(inside.e[:, x], plain.e[:, 0])
     across = ff.simulate(job.task, job.controller, q, v, 4.0, 1e-3, t0=t0)
     assert [s["after"] for s in across.switches] == ["lift"] and across.phase[-1] == 2
     assert np.abs(across.q - res.q[k : k + 4001]).max() < 1e-12
