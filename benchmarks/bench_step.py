@@ -260,6 +260,68 @@ def tsid_rows(rounds, target_s):
     return rows
 
 
+PHASED = {"arm_touch_press_lift": 3.0, "ur5_touch_slide_lift": 3.0}  # config → a time inside its press phase [s]
+
+
+def phased_rows(rounds, target_s, window=0.2):
+    """Issue 15's figure: the simulator's step inside one phase of a task against the plain
+    step of that phase's system, timed in the same interleaved rounds, from the same state
+    (the task's run inside a phase is the plain run, bit for bit: this measures what the
+    phases' dispatch adds).  Also the whole task's run over its switches, and
+    ``PhasedController.__call__`` (the phase lookup by t) against the phase's own law."""
+    rows = []
+    for name, t_in in PHASED.items():
+        job = Job.from_file(ROOT / "configs" / f"{name}.yaml")
+        task, ctrl = job.task, job.controller
+        j = task.phase_index(t_in)
+        res = job.simulate()
+        k = int(np.searchsorted(res.t, t_in))
+        t0, q, v = res.t[k], res.q[k], res.v[k]
+        sysm, law = task.phases[j].system, ctrl.controllers[j]
+        walls = {"phased": [], "plain": []}
+
+        def run(which):
+            def go():
+                plant = task if which == "phased" else sysm
+                c = ctrl if which == "phased" else law
+                r = ff.simulate(plant, c, q, v, window, 1e-3, t0=t0)
+                walls[which].append(r.wall_time / max(1, r.t.size - 1) * 1e6)
+            return go
+
+        whole = []
+
+        def run_whole():
+            r = job.simulate()
+            whole.append(r.wall_time / max(1, r.t.size - 1) * 1e6)
+
+        res_t = run_suite([("phased", run("phased")), ("plain", run("plain")), ("whole", run_whole),
+                           ("call_phased", lambda: ctrl(t0, q, v)), ("call_plain", lambda: law(t0, q, v))],
+                          rounds, target_s)  # fmt: skip
+        ph, pl = statistics.median(walls["phased"][-rounds:]), statistics.median(walls["plain"][-rounds:])
+        rows.append({"case": name, "phase": task.phases[j].name, "phased_us_per_step": ph, "plain_us_per_step": pl,
+                     "ratio": ph / pl, "whole_us_per_step": statistics.median(whole[-rounds:]),
+                     "switches": len(res.switches), "max_dtau": max(s["max_abs_dtau_bar"] for s in res.switches),
+                     "call_phased_us": res_t["call_phased"]["median"], "call_plain_us": res_t["call_plain"]["median"]})  # fmt: skip
+        r = rows[-1]
+        print(f"{name:<22} {r['phase']}: phased {ph:6.1f} µs/step, plain {pl:6.1f} ({r['ratio']:.3f}x); whole run "
+              f"{r['whole_us_per_step']:.1f} µs/step over {r['switches']} switches (max |d tau_bar| {r['max_dtau']:.1e}); "
+              f"call {r['call_phased_us']:.1f} vs {r['call_plain_us']:.1f} µs", flush=True)  # fmt: skip
+    return rows
+
+
+def phased_table(prows):
+    lines = ["", "Phases (issue 15): the simulator's step inside one phase of a task and the plain step of that "
+             "phase's system, from the same state, in the same rounds (RK4, dt = 1 ms); the whole task's run "
+             "with its switches; `ctrl(t, q, v)` of the task (the phase looked up from t) and of the phase's law.", "",
+             "| config | phase | phased µs/step | plain µs/step | phased / plain | whole run µs/step | switches "
+             "(max \|Δτ̄\|) | call µs: task / phase |", "|---|---|--:|--:|--:|--:|--:|--:|"]  # fmt: skip
+    for r in prows:
+        lines.append(f"| {r['case']} | {r['phase']} | {r['phased_us_per_step']:.1f} | {r['plain_us_per_step']:.1f} | "
+                     f"**{r['ratio']:.3f}** | {r['whole_us_per_step']:.1f} | {r['switches']} ({r['max_dtau']:.1e}) | "
+                     f"{r['call_phased_us']:.1f} / {r['call_plain_us']:.1f} |")  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
 def machine():
     cpu = "unknown"
     try:
@@ -315,9 +377,14 @@ def main(argv=None):
     ap.add_argument("--cases", default=",".join(CASES))
     ap.add_argument("--quick", action="store_true", help="fewer rounds, shorter runs")
     ap.add_argument("--json", help="also write the rows as JSON")
+    ap.add_argument("--no-phases", action="store_true", help="skip the phased-task rows")
+    ap.add_argument("--phases-only", action="store_true", help="only the phased-task rows (printed, no file written)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results.md"))
     args = ap.parse_args(argv)
     rounds, target, sim_time, plan_n = (7, 0.002, 0.1, 100) if args.quick else (21, 0.004, 0.5, 500)
+    if args.phases_only:
+        print(phased_table(phased_rows(rounds, target)))
+        return
     rows = []
     for name in args.cases.split(","):
         row = measure(name, rounds, target, sim_time, plan_n)
@@ -327,11 +394,12 @@ def main(argv=None):
               f"{row['sim_stop']})  |tau - numpy| {row['compiled_vs_numpy_tau']:.1e}", flush=True)  # fmt: skip
     trows = tsid_rows(rounds, target)
     srows = scaling_rows(rounds, target) if "panda_table" in args.cases.split(",") else None
-    text = table(rows, trows, machine(), srows)
+    prows = [] if args.no_phases else phased_rows(rounds, target)
+    text = table(rows, trows, machine(), srows) + (phased_table(prows) if prows else "")
     print(text)
     Path(args.out).write_text("# Benchmark: `python benchmarks/bench_step.py`\n\n" + text)
     if args.json:
-        Path(args.json).write_text(json.dumps({"rows": rows, "tsid": trows}, indent=2))
+        Path(args.json).write_text(json.dumps({"rows": rows, "tsid": trows, "phases": prows}, indent=2))
 
 
 if __name__ == "__main__":

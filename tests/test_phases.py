@@ -356,3 +356,18 @@ def test_a_run_started_inside_a_phase(arm_run):
     across = ff.simulate(job.task, job.controller, q, v, 4.0, 1e-3, t0=t0)
     assert [s["after"] for s in across.switches] == ["lift"] and across.phase[-1] == 2
     assert np.abs(across.q - res.q[k : k + 4001]).max() < 1e-12
+
+
+def test_auto_split_says_when_no_rbar_can_be_kept(arm):
+    """The under-actuated arm (n - l = 1) trading its constraint row for another: no row stays
+    a constraint across the switch, so no R-bar can be kept, and check says so."""
+    tip = ff.FramePosition("tip", axes=[[1, 0, 0], [0, 0, -1]], target=[0.4, 1.2], name="tip")
+    task = ff.Task(arm, [tip], [ff.Phase("on_z", {"time": 1.0}, ["tip.z"], ["tip.x"]),
+                                ff.Phase("on_x", None, ["tip.x"], ["tip.z"])], actuated=["joint1"])  # fmt: skip
+    ref = ff.Reference({"tip.x": ff.MinimumJerk(-0.1, 0.0, 0.5), "tip.z": 0.0})
+    tp = ff.plan(task, ref, np.linspace(0, 1.5, 151), branch={"joint2": "positive"})
+    problems = ff.check_task(tp_ctrl := ff.PhasedController(task, ref, ff.Gains.from_frequency(5.0),
+                                                            q_starts=[p.q[0] for p in tp.phases]), tp)  # fmt: skip
+    assert tp_ctrl.splits[0].bar_names == ["tip.z"] and tp_ctrl.splits[1].bar_names == ["tip.x"]
+    assert any("no split can keep it: only no rows stay constraints across the switch, and R-bar needs n - l = 1" in p
+               for p in problems), problems

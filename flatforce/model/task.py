@@ -18,6 +18,7 @@ r_k ≥ n − l in every phase, the output count, released rows becoming outputs
 
 from __future__ import annotations
 
+import bisect
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -168,6 +169,7 @@ class Task:
                 raise PhaseError(f"phase {ph.name!r}: {exc}") from None
             self.phases.append(PhaseInfo(ph.name, t0, t1, system, ph.gains))
         self.switches = [self._switch(k) for k in range(len(self.phases) - 1)]
+        self._starts = tuple(p.t_start for p in self.phases[1:])
 
     def _items(self, ph: Phase, section: str) -> list[HolonomicFunction]:
         """The phase's functions for ``constraints`` or ``outputs``: whole functions, or the
@@ -226,8 +228,9 @@ class Task:
 
     def phase_index(self, t) -> int | np.ndarray:
         """The phase that task time t [s] (scalar or array) is in: phase k holds [t_k, t_{k+1})."""
-        starts = np.array([p.t_start for p in self.phases[1:]])
-        k = np.searchsorted(starts, np.asarray(t, dtype=float), side="right")
+        if isinstance(t, (float, int)):  # a control call: bisect on the precomputed starts
+            return bisect.bisect_right(self._starts, t)
+        k = np.searchsorted(np.array(self._starts), np.asarray(t, dtype=float), side="right")
         return int(k) if np.ndim(k) == 0 else k
 
     def phase(self, t: float) -> PhaseInfo:

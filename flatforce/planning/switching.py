@@ -109,8 +109,13 @@ def _switch_check(controller, ref, sw, p_before: Plan, tol: SwitchTolerance):
     if not_out:
         probs.append(f"{head}: added rows {not_out} were not outputs of {sw.before!r} (the chart changes, not only its row order)")
     if sorted(split_a.bar_names) != sorted(split_b.bar_names):
-        probs.append(f"{head}: R-bar changes from {split_a.bar_names} to {split_b.bar_names} (keep the following rows: "
-                     f"released rows must be tracked before, added rows tracked after)")  # fmt: skip
+        task = controller.task
+        stay = [r for r in task.phases[k].constraint_rows if r in task.phases[k + 1].constraint_rows]
+        nb = task.n - task.l
+        why = (f"no split can keep it: only {stay or 'no rows'} stay constraints across the switch, and R-bar needs "
+               f"n - l = {nb}" if len(stay) < nb else
+               "keep the following rows: released rows must be tracked before, added rows tracked after")  # fmt: skip
+        probs.append(f"{head}: R-bar changes from {split_a.bar_names} to {split_b.bar_names} ({why})")
     for rows, forces in ((sw.released, True), (sw.added, True)):
         tracked = [r for r in rows if r in ref.forces]
         if tracked:
