@@ -33,6 +33,13 @@ assert f_fb * 10 < f_open and e_fb <= e_open * (1 + 1e-9)
 assert len(mc.rows) == 50 and all(r["stop_reason"] == "completed" for r in mc.rows)
 assert abs(runs["joint1 saturated at 5 N m"].tau_applied[:, 0]).max() <= 5.0 + 1e-12
 """,
+    "06_phases.ipynb": """
+assert res.completed and res_u.completed and problems == [] and problems_u == []
+assert max(s["max_abs_dtau_bar"] for s in res.switches + res_u.switches) < 1e-6
+assert any("lambda_hat_ref = [-5.0] N" in p for p in problems_5n) and rel_5n < 1e-9
+assert any("reference acceleration [-0.15]" in p for p in problems_sp) and rel_sp < 1e-9
+assert res_sp.completed and res_sp.switches[0]["max_abs_dtau_bar"] > 1e-3 and code_check == 1
+""",
     "05_library_use.ipynb": """
 assert abs(log[-1000:, 1]).max() < 1e-3  # the hand-written loop tracks
 assert res.completed and c_us > 0  # the cost is measured and shown, never asserted
