@@ -163,3 +163,23 @@ def test_force_arrow_ends_at_contact_plus_scaled_force(arm_full_system, lam):
     p = scene.data.oMf[arrow.frame_id].translation
     expected = p + lam * 0.04 * np.array([0.0, 0.0, -1.0])
     assert np.abs(tip - expected).max() < 1e-4 + 1e-12
+
+
+def test_a_task_shows_a_constraint_only_while_it_is_active():
+    """The arm's line (surface and force arrow) is hidden while the tip is free and shown while
+    it presses: the animation's visibility tracks follow the phase of each frame."""
+    from flatforce.app.job import Job
+    from flatforce.view import viz
+
+    job = Job.from_file(ROOT / "configs" / "arm_touch_press_lift.yaml", ["simulation.duration=3"])
+    res = job.simulate()
+    with viz.Server() as server:
+        scene = viz.build_scene(server.viewer, job.task, res)
+        anim, n = scene.animation(res.t, res.q, res.lam, fps=10)
+    assert scene.surfaces == [("constraints/line", [0])] and [a.path for a in scene.arrows] == ["forces/line"]
+    tracks = {p.lower(): clip.tracks for p, clip in anim.clips.items()}  # meshcat paths by their string
+    times = res.t[0] + np.arange(n) / 10
+    pressing = [bool(x) for x in times >= 2.0]
+    for path in ("/meshcat/constraints/line", "/meshcat/forces/line"):
+        vis = tracks[path]["visible"]
+        assert list(vis.frames) == list(range(n)) and list(vis.values) == pressing, path

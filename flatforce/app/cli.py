@@ -138,11 +138,15 @@ def cmd_run(args) -> int:
 
 
 def _print_phases(job) -> None:
-    """A task's phases: interval, rows and tracked forces, one line each."""
+    """A task's phases: interval, rows and tracked forces, one line each; the phases the run
+    ends before."""
     print("phases:")
     for p in job.phases:
         print(f"  {p.name:<12} [{p.t_start:g}, {p.t_end:g}] s  constraints {', '.join(p.constraint_rows) or '-'}; "
               f"outputs {', '.join(p.output_rows) or '-'}; tracked {', '.join(p.tracked_rows) or '-'}")  # fmt: skip
+    late = job.task.unreached(job.config.spec.simulation.duration)
+    if late:
+        print(f"  not reached: {', '.join(late)} (simulation.duration = {job.config.spec.simulation.duration:g} s ends before)")
 
 
 def _print_switches(switches, planned: bool) -> None:

@@ -74,7 +74,6 @@ class Job:
         reference, gains = cfg.build_reference(), cfg.build_gains()  # 2. what the law tracks, how
         s = cfg.spec.simulation
         try:
-            task.check_duration(s.duration)
             first = task.phases[0]
             ref0 = Reference({r: reference.outputs[r] for r in first.output_rows if r in reference.outputs}, {})
             q0, v0 = initial_state_from_config(cfg, first.system, ref0)  # 3. a start on phase 0's φ = 0
@@ -102,14 +101,15 @@ class Job:
 
     @property
     def phases(self) -> list[PhaseRows]:
-        """Each phase: name, t_start, t_end [s] (the last ends with the run), constraint_rows,
-        output_rows, tracked_rows.  An unphased config is one phase."""
+        """Each phase the run reaches: name, t_start, t_end [s] (the last ends with the run),
+        constraint_rows, output_rows, tracked_rows.  An unphased config is one phase."""
         s = self.config.spec.simulation
         if self.task is None:
             sysm = self.system
             return [PhaseRows("main", 0.0, s.duration, sysm.constraint_rows, sysm.output_rows, self.controller.split.hat_names)]
         return [PhaseRows(p.name, p.t_start, min(p.t_end, s.duration), p.constraint_rows, p.output_rows,
-                          self.controller.splits[k].hat_names) for k, p in enumerate(self.task.phases)]  # fmt: skip
+                          self.controller.splits[k].hat_names)
+                for k, p in enumerate(self.task.phases) if p.t_start < s.duration]  # fmt: skip
 
     def simulate(self, progress: bool = False) -> SimulationResult:
         s = self.config.spec.simulation

@@ -242,13 +242,11 @@ class Task:
         used = {x for p in self.phases for x in (p.constraint_rows if role == "constraints" else p.output_rows)}
         return [x for x in self._row_of if x in used]
 
-    def check_duration(self, duration: float, t0: float = 0.0) -> None:
-        """Every phase must start before the run ends (t0 + duration [s])."""
+    def unreached(self, duration: float, t0: float = 0.0) -> list[str]:
+        """The phases a run from t0 over ``duration`` [s] ends before (they start at or after
+        its end)."""
         end = t0 + duration
-        late = [p.name for p in self.phases[1:] if p.t_start >= end - 1e-12]
-        if late:
-            raise PhaseError(f"phases {late} start at or after the end of the run (t = {end:g} s): lengthen the run "
-                             f"or drop them")  # fmt: skip
+        return [p.name for p in self.phases[1:] if p.t_start >= end - 1e-12]
 
     # ---------------------------------------------------------------- force splits
     def choose_splits(self, q_starts: Sequence[np.ndarray], tol: float = SINGULAR_TOL) -> list[ForceSplit]:
