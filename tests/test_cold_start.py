@@ -78,6 +78,7 @@ def test_the_warm_up_of_a_free_flyer_and_a_bad_config(tmp_path):
     from flatforce.app.warm import warm
 
     assert warm(ROOT / "configs/solo12_stand.yaml") == ["rk4", "signals", "control_split_plant"]
+    assert warm(ROOT / "configs/ur5_touch_slide_lift.yaml") == ["rk4", "signals", "control_split_plant"]  # phased
     bad = tmp_path / "bad.yaml"
     bad.write_text("robot: {urdf: nowhere.urdf}\n")
     assert warm_main([str(bad)]) == 1  # the run reports the problem; the warm-up just stops

@@ -54,7 +54,7 @@ def warm(config_path, overrides=()) -> list[str]:
     from .config import load_config
 
     cfg = load_config(config_path, overrides=overrides)
-    system = cfg.build_system()
+    system = cfg.build_task().phases[0].system if cfg.phased else cfg.build_system()  # a task: its first phase
     robot, n = system.robot, system.n
     q = robot.q_reference.copy()
     v = np.zeros(n)
