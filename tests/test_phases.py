@@ -12,7 +12,8 @@ import yaml
 import flatforce as ff
 from flatforce.app.cli import main
 from flatforce.app.job import Job
-from conftest import ARM_URDF, ROOT
+from flatforce.app.results import load_npz
+from conftest import ROOT
 
 CONFIGS = ROOT / "configs"
 ARM = CONFIGS / "arm_touch_press_lift.yaml"
@@ -169,7 +170,7 @@ def test_run_writes_the_phase_column_switches_and_per_phase_summary(tmp_path, ca
     assert [(x["before"], x["after"], x["released"], x["added"]) for x in s["switches"]] == [
         ("approach", "press", [], ["line"]), ("press", "lift", ["line"], [])]
     assert s["phases"][1]["max_abs_phi"] < 1e-9 and s["phases"][1]["contacts"]["line"]["first_violation"] is None
-    res, _ = __import__("flatforce.app.results", fromlist=["load_npz"]).load_npz(tmp_path / "arm_touch_press_lift.npz")
+    res, _ = load_npz(tmp_path / "arm_touch_press_lift.npz")
     assert (res.phase == np.repeat([0, 1, 2], [2000, 4000, 501])).all() and len(res.switches) == 2
 
 
