@@ -6,7 +6,8 @@ name: ur5_table
 robot:
   example_robot_data: ur5
 constraints:
-  - {name: table, type: frame_position, frame: tool0, axes: [[0, 0, 1]], target: 0.10}
+  - {name: table, type: frame_position, frame: tool0, axes: [[0, 0, 1]], target: 0.10,
+     contact: {normal: [0, 0, 1]}}              # frictionless sliding: the table only pushes
 outputs:
   - {name: tool, type: frame_position, frame: tool0, axes: [[1, 0, 0], [0, 1, 0]]}   # rows tool.x, tool.y
   - {name: tool_R, type: frame_orientation, frame: tool0, target: {rpy: [3.141592653589793, 0, 0]}}

@@ -80,6 +80,7 @@ from .planning.switching import SwitchTolerance, check_task
 from .sim.perturbation import PerturbedPlant, PlantEffects, perturbed_plant
 from .sim.result import SimulationResult
 from .sim.simulate import simulate
+from .sim.mujoco_plant import MujocoParams, MujocoPlant
 
 # the application's library entry point
 from .app.sweep import SweepResult, sweep
@@ -120,5 +121,5 @@ __all__ = [
     "ReferenceSpecError", "Robot", "RobotLoadError", "Signal", "SimulationResult", "Sine",
     "SingularityError", "Spline", "Structure", "Sum", "UnknownNameError",
     "example_robot_data_names", "initial_state", "plan", "project_state", "simulate", "solve_configuration",
-    "Phase", "PhaseError", "PhasedController", "SwitchTolerance", "Task", "TaskPlan", "check_task", "plan_task",
+    "MujocoParams", "MujocoPlant", "Phase", "PhaseError", "PhasedController", "SwitchTolerance", "Task", "TaskPlan", "check_task", "plan_task",
 ]  # fmt: skip

@@ -45,6 +45,15 @@ def _fmt_summary(s: dict) -> str:
         extra = f", min friction margin {c['min_friction_margin']:.4g} N" if "min_friction_margin" in c else ""
         bad = "" if c["first_violation_t"] is None else f"  VIOLATED ({c['first_violation']}) from t = {c['first_violation_t']:.4g} s"
         lines.append(f"  contact {name}".ljust(26) + f": min normal force {c['min_normal_force']:.4g} N{extra}{bad}")
+    mj = s.get("mujoco")
+    if mj:
+        fe = mj["force_error"]
+        lines.append(f"  force vs rigid prediction: {fe['whole_run']:.3e} whole run, "
+                     + ("no samples after the transient" if fe["after_transient"] is None else f"{fe['after_transient']:.3e} after {s['transient']:g} s"))
+        for name in mj["max_penetration"]:
+            off = mj["liftoff"][name]
+            lines.append(f"  contact {name}".ljust(26) + f": max penetration {mj['max_penetration'][name]:.3g} m, slip "
+                         f"{mj['slip'][name]:.3g} m" + (f", LIFTS OFF {len(off)} time(s), first at t = {off[0][0]:.4g} s" if off else ""))
     for w in s.get("warnings", []):
         lines.append(f"  WARNING {w}")
     return "\n".join(lines)
@@ -80,8 +89,9 @@ def cmd_run(args) -> int:
     from .results import result_columns, save_figure, save_json, save_npz, table_csv
 
     _first_run(args, warm_up=True)
-    job = Job.from_file(args.config, args.set or ())
-    print(f"flatforce run {job.name}: {job.system}")
+    overrides = list(args.set or ()) + ([f"simulation.engine={args.engine}"] if getattr(args, "engine", None) else [])
+    job = Job.from_file(args.config, overrides)
+    print(f"flatforce run {job.name}: {job.system}" + (" in MuJoCo" if job.config.spec.simulation.engine == "mujoco" else ""))
     print(str(job.structure0))
     _print_distribution(job)
     problems = []
@@ -353,6 +363,19 @@ def _plan_task(args, job, tp) -> int:
     return EXIT_OK if tp.complete else EXIT_STOPPED
 
 
+def cmd_export_mujoco(args) -> int:
+    """``flatforce export-mujoco CONFIG -o model.xml``: the MuJoCo plant's model as MJCF."""
+    from ..files import atomic_write_text
+    from .job import Job
+
+    job = Job.from_file(args.config, args.set or ())
+    plant = job.mujoco_plant()
+    path = atomic_write_text(Path(args.output), plant.spec.to_xml())
+    print(f"wrote {path}: {plant.m.nbody - 1} bodies, {plant.m.njnt} joints, {plant.m.nsite} sites, "
+          f"{len(plant.contacts)} contact pairs, {plant.m.neq} equalities")  # fmt: skip
+    return EXIT_OK
+
+
 def cmd_actuators(args) -> int:
     import json
 
@@ -438,7 +461,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--meshcat", action="store_true", help="play the result in a live meshcat viewer")
     p.add_argument("--speed", type=float, default=1.0, help="playback speed factor for --meshcat")
     p.add_argument("--zmq-url", help="connect to a running meshcat server (e.g. tcp://127.0.0.1:6000) instead of starting one")
+    p.add_argument("--engine", choices=["own", "mujoco"], help="the plant: flatforce's rigid one (default) or MuJoCo's soft contacts")
     p.set_defaults(func=cmd_run)
+    p = config_cmd("export-mujoco", "write the config's MuJoCo model (robot, contacts, equalities) as MJCF")
+    p.add_argument("-o", "--output", required=True, help="the .xml file to write")
+    p.set_defaults(func=cmd_export_mujoco)
     p = config_cmd("check", "structure at the initial state and along the planned reference")
     p.set_defaults(func=cmd_check)
     p = config_cmd("plan", "flat parametrization of the reference to CSV and PNG")

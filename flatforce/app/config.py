@@ -126,6 +126,26 @@ class InitialSpec(SpecModel):
         return self
 
 
+class MujocoSpec(SpecModel):
+    """MuJoCo's settings when ``simulation.engine: mujoco`` (flatforce.sim.mujoco_plant)."""
+
+    timestep: Annotated[float, Field(gt=0)] = 1e-3
+    solref: Annotated[list[float], Field(min_length=2, max_length=2)] = [0.002, 1.0]
+    solimp: Annotated[list[float], Field(min_length=5, max_length=5)] = [0.99, 0.999, 0.001, 0.5, 2.0]
+    cone: Literal["elliptic", "pyramidal"] = "elliptic"
+    impratio: Annotated[float, Field(ge=1)] = 10.0
+    noslip_iterations: Annotated[int, Field(ge=0)] = 3
+    integrator: Literal["implicitfast", "euler", "implicit"] = "implicitfast"
+    radius: Annotated[float, Field(gt=0)] = 1e-4
+    sole_thickness: Annotated[float, Field(gt=0)] = 0.01
+    slider_mass: Annotated[float, Field(gt=0)] = 1e-3
+
+    def params(self) -> dict:
+        d = self.model_dump()
+        d["solref"], d["solimp"] = tuple(d["solref"]), tuple(d["solimp"])
+        return d
+
+
 class SimulationSpec(SpecModel):
     duration: Annotated[float, Field(gt=0)]
     dt: Annotated[float, Field(gt=0)] = 1e-3
@@ -137,6 +157,8 @@ class SimulationSpec(SpecModel):
     min_margin: Annotated[float, Field(ge=0)] = MIN_MARGIN
     record_every: Annotated[int, Field(ge=1)] = 1
     stop_on_contact_violation: bool = True
+    engine: Literal["own", "mujoco"] = "own"
+    mujoco: MujocoSpec = MujocoSpec()
     initial: InitialSpec = InitialSpec()
 
     @model_validator(mode="after")

@@ -111,8 +111,30 @@ class Job:
                           self.controller.splits[k].hat_names)
                 for k, p in enumerate(self.task.phases) if p.t_start < s.duration]  # fmt: skip
 
+    def mujoco_plant(self):
+        """The MuJoCo plant of the config's system or task (``simulation.mujoco`` settings), with
+        the plant's model errors when ``plant:`` gives some."""
+        from ..sim.mujoco_plant import MujocoPlant
+        from ..sim.perturbation import PerturbedPlant
+
+        plant = self.plant
+        if isinstance(plant, PerturbedPlant):
+            if plant.effects is not None and plant.effects.active:
+                raise ConfigError("simulation.engine: mujoco takes the plant's model errors, not its running effects "
+                                  "(friction, saturation, noise, delay) yet")  # fmt: skip
+            plant = plant.system
+        if self.config.spec.force_feedback is not None:
+            raise ConfigError("simulation.engine: mujoco: force_feedback is not supported with the MuJoCo plant yet")
+        try:
+            return MujocoPlant(plant, **self.config.spec.simulation.mujoco.params())
+        except FlatforceError as exc:
+            raise ConfigError(f"simulation.engine: mujoco: {exc}") from None
+
     def simulate(self, progress: bool = False) -> SimulationResult:
         s = self.config.spec.simulation
+        if s.engine == "mujoco":
+            return simulate(self.mujoco_plant(), self.controller, self.q0, self.v0, s.duration, s.control_period or s.dt,
+                            max_violation=s.max_violation, record_every=s.record_every, progress=progress)  # fmt: skip
         extra = {"max_velocity_violation": s.max_velocity_violation,
                  "contact_tol": self.config.spec.switching.tolerance.contact} if self.task is not None else {}  # fmt: skip
         return simulate(

@@ -74,6 +74,7 @@ class SimulationResult:
     phase: np.ndarray | None = None
     switches: list = field(default_factory=list)
     phase_contacts: list = field(default_factory=list)
+    measured: dict | None = None
 
     @property
     def completed(self) -> bool:
@@ -111,8 +112,40 @@ class SimulationResult:
             **({"contacts": self.contacts} if self.contacts else {}),
             **({"warnings": list(self.warnings)} if self.warnings else {}),
             **({"switches": list(self.switches), "phases": self.phase_summaries(transient)} if phased else {}),
+            **({"mujoco": self.contact_summary(transient)} if self.measured else {}),
             "wall_time": self.wall_time,
         }  # fmt: skip
+
+    def contact_summary(self, transient: float = 0.0) -> dict:
+        """What only a real contact shows (a MuJoCo run's ``measured``): per contact the deepest
+        penetration [m], the slip [m] of a contact with friction (the tangential path of its frame
+        while it pushes; a frictionless contact slides by design: None), the lift-off intervals [s]
+        (no normal force while the law has it as a constraint, once any contact carries load: the
+        start, at zero penetration, settles first); the force error against the rigid prediction max |λ − λ_expected|
+        [N, N·m] over the whole run and after ``transient`` [s]."""
+        m = self.measured
+        out = {"engine": m.get("engine", "mujoco"), "max_penetration": {}, "slip": {}, "liftoff": {}}
+        rows = self.names.get("constraints", [])
+        loaded = np.flatnonzero((m["normal_force"] > 0.0).any(axis=1)) if self.t.size else np.zeros(0, int)
+        settle = int(loaded[0]) if loaded.size else self.t.size  # before any contact carries load: settling
+        for k, name in enumerate(m["contacts"]):
+            out["max_penetration"][name] = float(m["penetration"][:, k].max(initial=0.0))
+            frictional = m.get("frictional", [True] * len(m["contacts"]))[k]
+            out["slip"][name] = (float(m["slip"][-1, k]) if self.t.size else 0.0) if frictional else None
+            cols = [i for i, r in enumerate(rows) if r == name or r.startswith(name + ".")]
+            active = ~np.isnan(self.lambda_expected[:, cols]).all(axis=1) if cols else np.ones(self.t.size, bool)
+            off = active & ~(m["normal_force"][:, k] > 0.0)
+            off[:settle] = False
+            out["liftoff"][name] = _intervals(self.t, off)
+        err = np.abs(self.lam - self.lambda_expected)
+        after = self.t >= self.t[0] + transient if self.t.size else np.zeros(0, bool)
+
+        def mx(x):
+            x = x[~np.isnan(x)]
+            return float(x.max()) if x.size else 0.0
+
+        out["force_error"] = {"whole_run": mx(err), "after_transient": mx(err[after]) if after.any() else None}
+        return out
 
     def phase_summaries(self, transient: float = 0.0) -> list[dict]:
         """Per phase of a task: its interval, max |e| after ``transient`` [s] from the phase's
@@ -142,3 +175,13 @@ class SimulationResult:
                 "contacts": per_contacts[j] if j < len(per_contacts) else {},
             })  # fmt: skip
         return out
+
+
+def _intervals(t: np.ndarray, mask: np.ndarray) -> list[list[float]]:
+    """[t_first, t_last] [s] of each run of True samples."""
+    out, k = [], np.flatnonzero(mask)
+    if not k.size:
+        return out
+    breaks = np.flatnonzero(np.diff(k) > 1)
+    starts, ends = np.r_[k[0], k[breaks + 1]], np.r_[k[breaks], k[-1]]
+    return [[float(t[a]), float(t[b])] for a, b in zip(starts, ends)]

@@ -37,6 +37,7 @@ from ..model.chart import project_state
 from ..model.dynamics import Plant
 from ..model.task import Task
 from .integrator import RK4
+from .mujoco_plant import MujocoPlant, run_mujoco
 from .perturbation import EffectsRuntime, PerturbedPlant
 from .recorder import Recorder
 from .result import (
@@ -102,6 +103,10 @@ def simulate(
     :class:`~flatforce.law.phased.PhasedController`: its plant switches constraint sets with
     the phases (:mod:`.phased`).
     """
+    if isinstance(system, MujocoPlant):  # MuJoCo: soft, unilateral contacts (.mujoco_plant)
+        q, v = _check_inputs(system.task.phases[0].system if system.task else system.system, controller, q0, v0, duration, dt)
+        return run_mujoco(system, controller, q, v, duration, dt, t0=t0, record_every=max(1, int(record_every)),
+                          progress=progress, max_violation=max_violation)  # fmt: skip
     effects = None
     if isinstance(system, PerturbedPlant):
         system, effects = system.system, system.effects

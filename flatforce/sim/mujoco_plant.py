@@ -1,0 +1,504 @@
+r"""MuJoCo as the plant: soft, unilateral, frictional contacts in place of flatforce's rigid KKT plant.
+
+The robot is the Pinocchio model converted by :mod:`.mujoco_model`; the environment comes from
+the constraints (:class:`MujocoPlant`):
+
+* a contact on a ``frame_position`` (a tool on a surface, a point foot) is a sphere of radius ρ
+  at the frame, touching a plane through the constraint's surface, moved by ρ along the normal so
+  that the frame lies on the surface when the sphere touches;
+* a sole (a ``frame_placement`` contact) is a box of the declared rectangle whose bottom face is
+  the sole frame's xy plane, on a plane through the target placement;
+* the friction is ``contact.friction`` (none: a frictionless contact, ``condim`` 1);
+* a bilateral constraint without ``contact:`` is an equality: a point on a plane or a line is a
+  site-to-site ``connect`` to a light body on slide joints in the plane or along the line
+  (``diagexact``, so the constraint stays stiff), a fixed point or a loop closure a ``connect``.
+
+Only the declared pairs collide (explicit ``<pair>``s, every geom's contype/conaffinity 0).
+
+**The loop** (per control sample at t = t0 + k dt): ``mj_step1`` (positions, velocities,
+collisions at the current state) → the state in Pinocchio's coordinates → the law → τ through
+``qfrc_applied`` → ``mj_step2`` (the constraint forces at this state, then the step), and with
+dt a multiple of MuJoCo's timestep, ``mj_step`` under the held τ for the rest of the sample.  The
+measured forces are mapped onto the constraint rows: for a point, λ = A f with f the contact
+force on the robot and A the rows' world axes; for a sole, λ solves the map from λ to the
+sole-frame wrench (:meth:`~flatforce.HolonomicFunction.contact_map`); for an equality, the same
+from the connect's force.  So λ, λ̂ and the law's prediction λ_expected land in the same
+:class:`~flatforce.SimulationResult` as with the own plant.
+"""
+
+from __future__ import annotations
+
+import sys
+import time as _time
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import DimensionError, FlatforceError, SingularityError
+from ..model.functions import FramePlacement, FramePosition, FramesCoincide
+from ..model.task import Task
+from .mujoco_model import StateMap, build_spec, compile_model, mujoco_module, wxyz
+from .result import STOP_COMPLETED, STOP_INTERRUPTED, STOP_NAN, STOP_CHART, STOP_NONORTH, SimulationResult
+
+
+@dataclass(frozen=True)
+class MujocoParams:
+    """MuJoCo's settings for near-rigid contacts (the defaults a prototype measured: a 20 N push
+    penetrated 0.4 µm; three noslip iterations stop the static-friction creep).
+
+    Attributes:
+        timestep [s]; solref (time constant [s], damping ratio) and solimp of every contact and
+        equality; cone (``elliptic`` | ``pyramidal``); impratio; noslip_iterations; integrator
+        (``implicitfast`` | ``euler`` | ``implicit``); radius [m] of a point contact's sphere
+        (small: a rigid point contact holds the frame itself, a sphere rolls about its contact
+        point, and its centre moves by radius × angle; 0.1 mm held solo12's feet to 0.17 mm of
+        slip over 1 s against 2.7 mm with 5 mm);
+        sole_thickness [m] of a sole's box; slider_mass [kg] of the bodies that carry a point on a
+        plane or a line.
+    """
+
+    timestep: float = 1e-3
+    solref: tuple[float, float] = (0.002, 1.0)
+    solimp: tuple[float, float, float, float, float] = (0.99, 0.999, 0.001, 0.5, 2.0)
+    cone: str = "elliptic"
+    impratio: float = 10.0
+    noslip_iterations: int = 3
+    integrator: str = "implicitfast"
+    radius: float = 1e-4
+    sole_thickness: float = 0.01
+    slider_mass: float = 1e-3
+
+
+_INTEGRATORS = {"implicitfast": "mjINT_IMPLICITFAST", "euler": "mjINT_EULER", "implicit": "mjINT_IMPLICIT"}
+_CONES = {"elliptic": "mjCONE_ELLIPTIC", "pyramidal": "mjCONE_PYRAMIDAL"}
+
+
+def _z_to(n):
+    """The rotation (w, x, y, z) that takes z to the unit vector n."""
+    n = np.asarray(n, float) / np.linalg.norm(n)
+    z = np.array([0.0, 0.0, 1.0])
+    axis = np.cross(z, n)
+    s, c = np.linalg.norm(axis), float(z @ n)
+    if s < 1e-12:
+        return [1.0, 0.0, 0.0, 0.0] if c > 0 else [0.0, 1.0, 0.0, 0.0]
+    return wxyz(pin.exp3(axis / s * np.arctan2(s, c)))
+
+
+def _complement(A):
+    """An orthonormal basis (rows) of the directions orthogonal to the rows of A."""
+    _, _, Vt = np.linalg.svd(np.atleast_2d(A))
+    return Vt[np.atleast_2d(A).shape[0] :]
+
+
+class _Item:
+    """One constraint function in the MuJoCo model: how its force is measured."""
+
+    def __init__(self, f, kind, rows):
+        self.f, self.kind, self.rows = f, kind, rows
+        self.robot_geom = self.env_geom = self.eq = self.site = -1
+        self.rail = None  # (joint ids, axes, origin) of a slider body
+
+
+class MujocoPlant:
+    r"""The MuJoCo plant of a :class:`~flatforce.ConstrainedSystem` or a :class:`~flatforce.Task`
+    (see the module), accepted by :func:`~flatforce.simulate` in place of the system.
+
+    Args:
+        system: the plant's system or task (its constraints make the environment).
+        **params: :class:`MujocoParams` fields.
+
+    Raises:
+        FlatforceError: a constraint MuJoCo cannot express (named), or mujoco missing.
+    """
+
+    def __init__(self, system, **params):
+        self.mujoco = mj = mujoco_module()
+        try:
+            self.params = p = MujocoParams(**params)
+        except TypeError as exc:
+            raise DimensionError(f"mujoco: {exc}") from None
+        self.system = system
+        self.task = system if isinstance(system, Task) else None
+        self.robot = system.robot
+        if self.task is not None:
+            funcs = _task_constraints(self.task)
+        else:
+            funcs = list(system.constraints)
+        self.functions = funcs
+        self.rows = [r for f in funcs for r in f.rows]
+        spec = build_spec(self.robot, p.timestep)
+        o = spec.option
+        o.integrator = getattr(mj.mjtIntegrator, _INTEGRATORS[p.integrator])
+        o.cone = getattr(mj.mjtCone, _CONES[p.cone])
+        o.impratio = float(p.impratio)
+        o.noslip_iterations = int(p.noslip_iterations)
+        self.items = []
+        diagexact = False
+        for f in funcs:
+            item = self._environment(spec, f)
+            diagexact |= item.rail is not None
+            self.items.append(item)
+        if diagexact:  # a light slider's connect stays stiff only with the exact diagonal
+            o.enableflags |= mj.mjtEnableBit.mjENBL_DIAGEXACT
+        self.spec = spec
+        self.m = compile_model(spec)
+        self.d = mj.MjData(self.m)
+        self.smap = StateMap(self.robot, self.m)
+        self._ids()
+        self.model = self.robot.model
+        self.data = self.model.createData()
+        self.contacts = [it for it in self.items if it.kind in ("point", "sole")]
+        self._pair = {}
+        for k, it in enumerate(self.contacts):  # the sign of the force on the robot's geom
+            self._pair[(it.env_geom, it.robot_geom)] = (k, 1.0)  # the robot is geom 1
+            self._pair[(it.robot_geom, it.env_geom)] = (k, -1.0)  # the robot is geom 0
+
+    # ------------------------------------------------------------------ the environment
+    def _environment(self, spec, f) -> _Item:
+        mj, p = self.mujoco, self.params
+        c = f.contact
+        name = f.name
+        def body_of(fid):
+            j = self.robot.model.frames[fid].parentJoint
+            return spec.worldbody if j == 0 else spec.body(self.robot.model.names[j])
+
+        if isinstance(f, FramePosition) and c is not None:
+            it = _Item(f, "point", f.rows)
+            n = np.asarray(c.normal, float)
+            A = f.axes
+            p_s = np.linalg.lstsq(A, f.target, rcond=None)[0]  # a point of the surface (the target point)
+            fr = self.robot.model.frames[f.frame_id]
+            body_of(f.frame_id).add_geom(name=f"ff_{name}_robot", type=mj.mjtGeom.mjGEOM_SPHERE, size=[p.radius, 0, 0],
+                                         pos=[float(x) for x in fr.placement.translation], contype=0, conaffinity=0)  # fmt: skip
+            spec.worldbody.add_geom(name=f"ff_{name}_env", type=mj.mjtGeom.mjGEOM_PLANE, size=[0, 0, 1],
+                                    pos=[float(x) for x in p_s - p.radius * n], quat=_z_to(n), contype=0, conaffinity=0)  # fmt: skip
+            self._pair_spec(spec, f"ff_{name}_robot", f"ff_{name}_env", c.friction)
+            return it
+        if isinstance(f, FramePlacement) and c is not None and c.sole is not None:
+            it = _Item(f, "sole", f.rows)
+            fid = f._position.frame_id
+            fr = self.robot.model.frames[fid]
+            xmin, xmax, ymin, ymax = c.sole
+            h = p.sole_thickness / 2
+            local = pin.SE3(np.eye(3), np.array([(xmin + xmax) / 2, (ymin + ymax) / 2, h]))
+            P = fr.placement * local
+            body_of(fid).add_geom(name=f"ff_{name}_robot", type=mj.mjtGeom.mjGEOM_BOX,
+                                  size=[(xmax - xmin) / 2, (ymax - ymin) / 2, h], pos=[float(x) for x in P.translation],
+                                  quat=wxyz(P.rotation), contype=0, conaffinity=0)  # fmt: skip
+            R_t = f._orientation.target
+            spec.worldbody.add_geom(name=f"ff_{name}_env", type=mj.mjtGeom.mjGEOM_PLANE, size=[0, 0, 1],
+                                    pos=[float(x) for x in f._position.target], quat=wxyz(R_t), contype=0, conaffinity=0)  # fmt: skip
+            self._pair_spec(spec, f"ff_{name}_robot", f"ff_{name}_env", c.friction)
+            return it
+        if c is not None:
+            raise FlatforceError(f"{name}: its contact has no MuJoCo counterpart here (point contacts on frame_position "
+                                 f"rows and soles on frame_placement do)")  # fmt: skip
+        if isinstance(f, FramePosition):
+            it = _Item(f, "equality", f.rows)
+            A = f.axes
+            site = self.robot.model.frames[f.frame_id].name
+            if f.dim == 3:
+                p_w = np.linalg.solve(A, f.target)
+                spec.worldbody.add_site(name=f"ff_{name}_anchor", pos=[float(x) for x in p_w])
+            else:
+                free = _complement(A)  # the directions along the plane (two) or the line (one)
+                p0 = np.linalg.lstsq(A, f.target, rcond=None)[0]
+                b = spec.worldbody.add_body(name=f"ff_{name}_slider", pos=[float(x) for x in p0])
+                b.explicitinertial = True
+                b.mass = p.slider_mass
+                b.fullinertia = [1e-9, 1e-9, 1e-9, 0.0, 0.0, 0.0]
+                for k, u in enumerate(free):
+                    b.add_joint(name=f"ff_{name}_slide{k}", type=mj.mjtJoint.mjJNT_SLIDE, axis=[float(x) for x in u])
+                b.add_site(name=f"ff_{name}_anchor")
+                it.rail = ([f"ff_{name}_slide{k}" for k in range(len(free))], free, p0)
+            self._connect(spec, name, site, f"ff_{name}_anchor")
+            return it
+        if isinstance(f, FramesCoincide) and f.dim == 3:
+            it = _Item(f, "equality", f.rows)
+            if np.any(np.abs(f.target) > 0):
+                raise FlatforceError(f"{name}: a loop closure with a target offset has no MuJoCo connect here")
+            frames = self.robot.model.frames
+            self._connect(spec, name, frames[f.id_a].name, frames[f.id_b].name)
+            return it
+        raise FlatforceError(f"{name}: a {type(f).__name__} constraint without contact has no MuJoCo equality here "
+                             f"(frame_position rows, three-axis frames_coincide and contacts convert)")  # fmt: skip
+
+    def _pair_spec(self, spec, g1, g2, mu):
+        p = self.params
+        pair = spec.add_pair(geomname1=g1, geomname2=g2)
+        pair.condim = 1 if mu is None else 3
+        m = 0.0 if mu is None else float(mu)
+        pair.friction = [m, m, 0.005, 0.0001, 0.0001]
+        pair.solref = [float(x) for x in p.solref]
+        pair.solimp = [float(x) for x in p.solimp]
+
+    def _connect(self, spec, name, site1, site2):
+        mj, p = self.mujoco, self.params
+        eq = spec.add_equality(name=f"ff_{name}_eq", type=mj.mjtEq.mjEQ_CONNECT, objtype=mj.mjtObj.mjOBJ_SITE,
+                               name1=site1, name2=site2)  # fmt: skip
+        eq.solref = [float(x) for x in p.solref]
+        eq.solimp = [float(x) for x in p.solimp]
+
+    def _ids(self):
+        mj, m = self.mujoco, self.m
+        for it in self.items:
+            n = it.f.name
+            if it.kind in ("point", "sole"):
+                it.robot_geom = mj.mj_name2id(m, mj.mjtObj.mjOBJ_GEOM, f"ff_{n}_robot")
+                it.env_geom = mj.mj_name2id(m, mj.mjtObj.mjOBJ_GEOM, f"ff_{n}_env")
+            else:
+                it.eq = mj.mj_name2id(m, mj.mjtObj.mjOBJ_EQUALITY, f"ff_{n}_eq")
+            if it.rail is not None:
+                names, axes, p0 = it.rail
+                it.rail = ([int(m.joint(x).qposadr[0]) for x in names], [int(m.joint(x).dofadr[0]) for x in names], axes, p0)
+
+    # ------------------------------------------------------------------ state and forces
+    def reset(self, q, v) -> None:
+        """MuJoCo's state at the Pinocchio state (q, v); sliders placed under their frames."""
+        mj, m, d = self.mujoco, self.m, self.d
+        mj.mj_resetData(m, d)
+        qpos, qvel = self.smap.to_mj(q, v)
+        d.qpos[:], d.qvel[:] = qpos, qvel
+        model, data = self.model, self.data
+        pin.forwardKinematics(model, data, q, v)
+        pin.updateFramePlacements(model, data)
+        for it in self.items:
+            if it.rail is None:
+                continue
+            qa, da, axes, p0 = it.rail
+            p = data.oMf[it.f.frame_id].translation
+            vel = pin.getFrameVelocity(model, data, it.f.frame_id, pin.LOCAL_WORLD_ALIGNED).linear
+            for k, u in enumerate(axes):
+                d.qpos[qa[k]], d.qvel[da[k]] = float(u @ (p - p0)), float(u @ vel)
+        mj.mj_forward(m, d)
+
+    def set_active(self, rows) -> None:
+        """Equalities on while their rows are constraints (a task's phase)."""
+        for it in self.items:
+            if it.eq >= 0:
+                self.d.eq_active[it.eq] = int(all(r in rows for r in it.rows))
+
+    def measure(self, q, lam, normal, pen) -> None:
+        """The constraint forces of the last ``mj_step2`` on the rows (``lam``), each contact's
+        normal force [N] (``normal``) and deepest penetration [m] (``pen``, ≥ 0)."""
+        mj, m, d = self.mujoco, self.m, self.d
+        K = len(self.contacts)
+        force, torque = np.zeros((K, 3)), np.zeros((K, 3))
+        normal[:] = 0.0
+        pen[:] = 0.0
+        f6 = np.zeros(6)
+        origin = None
+        for i in range(d.ncon):
+            c = d.contact[i]
+            key = self._pair.get((int(c.geom[0]), int(c.geom[1])))
+            if key is None or c.efc_address < 0:
+                continue
+            k, sign = key
+            mj.mj_contactForce(m, d, i, f6)
+            Rc = c.frame.reshape(3, 3)
+            f_w = sign * (Rc.T @ f6[:3])  # Rcᵀ f is the force by geom 0 on geom 1: signed onto the robot
+            force[k] += f_w
+            normal[k] += f6[0]
+            pen[k] = max(pen[k], -float(c.dist))
+            if self.contacts[k].kind == "sole":
+                if origin is None:
+                    origin = self._frame_origins(q)
+                torque[k] += np.cross(np.asarray(c.pos) - origin[k], f_w)
+        row = 0
+        kc = 0
+        for it in self.items:
+            dim = it.f.dim
+            if it.kind == "point":
+                lam[row : row + dim] = it.f.axes @ force[kc]
+                kc += 1
+            elif it.kind == "sole":
+                _, Fc, Tc, _ = it.f.contact_map(q, self.model, self.data)
+                R = self.data.oMf[it.f._position.frame_id].rotation
+                lam[row : row + dim] = np.linalg.solve(np.vstack([Fc, Tc]), np.concatenate([R.T @ force[kc], R.T @ torque[kc]]))
+                kc += 1
+            else:
+                lam[row : row + dim] = self._equality_force(it)
+            row += dim
+
+    def _frame_origins(self, q):
+        pin.framesForwardKinematics(self.model, self.data, q)
+        return [self.data.oMf[it.f._position.frame_id].translation.copy() if it.kind == "sole" else None
+                for it in self.contacts]  # fmt: skip
+
+    def _equality_force(self, it):
+        mj, d = self.mujoco, self.d
+        if not d.eq_active[it.eq]:
+            return np.zeros(it.f.dim)
+        sel = np.flatnonzero((d.efc_type == mj.mjtConstraint.mjCNSTR_EQUALITY) & (d.efc_id == it.eq))
+        f = d.efc_force[sel[:3]]  # a connect: the world force on site 1's body (the robot)
+        return it.f.axes @ f
+
+    def __repr__(self) -> str:
+        return f"MujocoPlant({self.robot.name}: {len(self.contacts)} contacts, {len(self.items) - len(self.contacts)} equalities)"
+
+
+def _task_constraints(task):
+    """Every function that is a constraint in some phase of a task, restricted to those rows."""
+    rows = task.rows("constraints")
+    out = []
+    for f in task.functions.values():
+        idx = [i for i, x in enumerate(f.rows) if x in rows]
+        if idx:
+            out.append(f.select(idx))
+    return out
+
+
+def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, record_every=1, progress=False,
+               max_violation=1e-3, min_margin=0.0) -> SimulationResult:  # fmt: skip
+    """Drive ``plant`` with ``controller`` from (q0, v0) for ``duration`` [s], one control sample
+    every ``dt`` [s] (a multiple of the plant's timestep; see the module).  Stops early, keeping
+    its records, on a singular law, a non-finite state, or an equality row's |φ| above
+    ``max_violation`` (a contact's φ is what the contact does: no stop)."""
+    mj, m, d = plant.mujoco, plant.m, plant.d
+    h = plant.params.timestep
+    sub = int(round(dt / h))
+    if sub < 1 or abs(sub * h - dt) > 1e-9 * dt:
+        raise DimensionError(f"dt = {dt} s must be a multiple of the MuJoCo timestep {h} s")
+    steps = int(round(duration / dt))
+    task = plant.task
+    rows_c = plant.rows
+    phases = task.phases if task is not None else None
+    ctrls = controller.controllers if task is not None else [controller]
+    systems = [ph.system for ph in phases] if task is not None else [controller.system]
+    outs_u = task.rows("outputs") if task is not None else list(controller.system.output_rows)
+    tracked = [x for x in rows_c if any(x in c.split.hat_names for c in ctrls)] if task is not None else \
+        controller.split.hat_names  # fmt: skip
+    maps = []  # per phase: where its constraint, output and tracked rows go in the union
+    for sysm, c in zip(systems, ctrls):
+        maps.append(([rows_c.index(r) for r in sysm.constraint_rows], [outs_u.index(r) for r in sysm.output_rows],
+                     [tracked.index(r) for r in c.split.hat_names]))  # fmt: skip
+    T = steps // record_every + 1
+    R, Mo, H, K = len(rows_c), len(outs_u), len(tracked), len(plant.contacts)
+    nan = np.nan
+    rec = {k: np.full((T, w), nan) for k, w in (("lambda_expected", R), ("phi", R), ("psi", Mo), ("psi_ref", Mo),
+                                                ("e", Mo), ("e_dot", Mo), ("lambda_hat_ref", H))}  # fmt: skip
+    t_arr, Q, V = np.zeros(T), np.zeros((T, plant.robot.nq)), np.zeros((T, plant.robot.nv))
+    tau_a, tbar = np.zeros((T, plant.robot.nv)), None
+    lam_a = np.zeros((T, R))
+    rc_c, rc_s, sg_c, sg_s = np.zeros(T), np.zeros(T), np.zeros(T), np.zeros(T)
+    normal_a, pen_a, slip_a = np.zeros((T, K)), np.zeros((T, K)), np.zeros((T, K))
+    phase_a = np.zeros(T, np.int64)
+    lam, normal, pen, slip = np.zeros(R), np.zeros(K), np.zeros(K), np.zeros(K)
+    ev = _constraint_evaluator(plant)
+    eq_rows = [i for it in plant.items if it.kind == "equality" for i in range(plant.rows.index(it.rows[0]), plant.rows.index(it.rows[0]) + it.f.dim)]
+    plant.reset(q0, v0)
+    bad_qacc = int(mj.mjtWarning.mjWARN_BADQACC)
+    j_active = -1
+    bar = None
+    if progress and sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(total=steps, unit="step", desc=f"mujoco {plant.robot.name}", leave=False, mininterval=0.5, delay=1.0)
+    stop, message, n = STOP_COMPLETED, "", 0
+    wall = _time.perf_counter()
+    t = t0
+    try:
+        for k in range(steps + 1):
+            t = t0 + k * dt
+            j = task.phase_index(t) if task is not None else 0
+            if j != j_active:
+                if task is not None:
+                    plant.set_active(systems[j].constraint_rows)
+                j_active = j
+            mj.mj_step1(m, d)
+            q, v = plant.smap.to_pin(d.qpos, d.qvel)
+            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+                stop, message = STOP_NAN, f"t = {t:.6g} s: state became non-finite"
+                break
+            out = ctrls[j](t, q, v)
+            d.qfrc_applied[:] = plant.smap.force_to_mj(q, out.tau)
+            mj.mj_step2(m, d)
+            if d.warning[bad_qacc].number:  # MuJoCo reset the state: say so and stop, keep the records
+                stop, message = STOP_NAN, f"t = {t:.6g} s: MuJoCo: the simulation is unstable (NaN, Inf or huge acceleration)"
+                break
+            plant.measure(q, lam, normal, pen)
+            _slip(plant, q, v, normal, slip, dt)
+            if k % record_every == 0:
+                ev.evaluate(q, v)
+                i = n
+                t_arr[i], Q[i], V[i], tau_a[i], lam_a[i] = t, q, v, out.tau, lam
+                if tbar is None:
+                    tbar = np.zeros((T, out.tau_bar.size))
+                tbar[i] = out.tau_bar
+                ci, oi, hi = maps[j]
+                rec["lambda_expected"][i, ci] = out.lambda_expected
+                rec["phi"][i, ci] = ev.value[ci]
+                rec["psi"][i, oi], rec["psi_ref"][i, oi] = out.psi, out.psi_ref
+                rec["e"][i, oi], rec["e_dot"][i, oi] = out.e, out.e_dot
+                rec["lambda_hat_ref"][i, hi] = out.lambda_hat_ref
+                rc_c[i], rc_s[i], sg_c[i], sg_s[i] = out.rcond_chart, out.rcond_split, out.det_sign_chart, out.det_sign_split
+                normal_a[i], pen_a[i], phase_a[i] = normal, pen, j
+                slip_a[i] = slip
+                n += 1
+                if eq_rows and np.abs(ev.value[eq_rows]).max() > max_violation:
+                    bad = max(eq_rows, key=lambda r: abs(ev.value[r]))
+                    stop, message = "constraint_violation", f"t = {t:.6g} s: |phi[{rows_c[bad]}]| = {abs(ev.value[bad]):.3g} > {max_violation:g}"
+                    break
+            if k == steps:
+                break
+            for _ in range(sub - 1):
+                mj.mj_step(m, d)
+            if d.warning[bad_qacc].number:
+                stop, message = STOP_NAN, f"t = {t:.6g} s: MuJoCo: the simulation is unstable (NaN, Inf or huge acceleration)"
+                break
+            if bar is not None and k % 200 == 0:
+                bar.update(200 if k else 1)
+    except SingularityError as exc:
+        from ..errors import NonOrthogonalityError
+
+        stop = STOP_NONORTH if isinstance(exc, NonOrthogonalityError) else STOP_CHART
+        message = f"t = {t:.6g} s: {exc}"
+    except KeyboardInterrupt:
+        stop, message = STOP_INTERRUPTED, f"t = {t:.6g} s: interrupted"
+    finally:
+        if bar is not None:
+            bar.close()
+    wall = _time.perf_counter() - wall
+    sl = slice(0, n)
+    names = {"q": plant.robot.q_names, "v": plant.robot.v_names, "actuators": list(ctrls[0].system.actuation.names),
+             "constraints": list(rows_c), "outputs": list(outs_u), "tracked": list(tracked)}  # fmt: skip
+    if task is not None:
+        names["phases"] = task.names
+    lam_hat = lam_a[:, [rows_c.index(x) for x in tracked]].copy()
+    if task is not None:  # measured on a tracked row only while it is tracked
+        lam_hat[np.isnan(rec["lambda_hat_ref"])] = nan
+    res = SimulationResult(
+        t=t_arr[sl], q=Q[sl], v=V[sl], tau=tau_a[sl], tau_bar=(tbar if tbar is not None else np.zeros((T, 0)))[sl],
+        lam=lam_a[sl], lambda_expected=rec["lambda_expected"][sl], lambda_hat=lam_hat[sl],
+        lambda_hat_ref=rec["lambda_hat_ref"][sl], psi=rec["psi"][sl], psi_ref=rec["psi_ref"][sl], e=rec["e"][sl],
+        e_dot=rec["e_dot"][sl], phi=rec["phi"][sl], rcond_chart=rc_c[sl], rcond_split=rc_s[sl], det_sign_chart=sg_c[sl],
+        det_sign_split=sg_s[sl], names=names, stop_reason=stop, message=message, wall_time=wall, dt=dt,
+        phase=phase_a[sl] if task is not None else None,
+    )  # fmt: skip
+    res.measured = {"engine": "mujoco", "contacts": [it.f.name for it in plant.contacts], "normal_force": normal_a[sl],
+                    "penetration": pen_a[sl], "slip": slip_a[sl],
+                    "frictional": [it.f.contact.friction is not None for it in plant.contacts]}  # fmt: skip
+    return res
+
+
+def _slip(plant, q, v, normal, slip, dt):
+    """Accumulate each contact's slip [m]: the tangential speed of its frame while it pushes."""
+    if not plant.contacts:
+        return
+    model, data = plant.model, plant.data
+    pin.forwardKinematics(model, data, q, v)
+    pin.updateFramePlacements(model, data)
+    for k, it in enumerate(plant.contacts):
+        if normal[k] <= 0.0:
+            continue
+        fid = it.f.frame_id if it.kind == "point" else it.f._position.frame_id
+        vel = pin.getFrameVelocity(model, data, fid, pin.LOCAL_WORLD_ALIGNED).linear
+        nrm = np.asarray(it.f.contact.normal, float) if it.kind == "point" else data.oMf[fid].rotation[:, 2]
+        slip[k] += np.linalg.norm(vel - (vel @ nrm) * nrm) * dt
+
+
+def _constraint_evaluator(plant):
+    from ..model.evaluator import Evaluator
+
+    return Evaluator(plant.robot, plant.functions)

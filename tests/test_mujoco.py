@@ -1,0 +1,176 @@
+"""MuJoCo as the plant (flatforce.sim.mujoco_model, mujoco_plant): the built model against
+Pinocchio and against MuJoCo's own URDF import; the shipped configs in MuJoCo against their
+references and the rigid prediction; what only a real contact shows (a pulling foot lifts off)."""
+
+import json
+import re
+import sys
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import flatforce as ff
+from flatforce.app.cli import main
+from flatforce.app.job import Job
+from conftest import ROOT
+
+if sys.version_info < (3, 11):  # mujoco 4 needs Python >= 3.11; there, a missing mujoco fails
+    pytest.skip("mujoco 4 needs Python >= 3.11", allow_module_level=True)
+import mujoco  # noqa: E402
+
+from flatforce.sim.mujoco_model import StateMap, build_spec, compile_model, pin_dynamics_of_mujoco  # noqa: E402
+from flatforce.sim.mujoco_plant import MujocoPlant  # noqa: E402
+
+CONFIGS = ROOT / "configs"
+ROBOTS = {"arm": lambda: ff.Robot.from_urdf(ROOT / "robots" / "two_link_arm.urdf"),
+          "five_bar": lambda: ff.Robot.from_urdf(ROOT / "robots" / "five_bar.urdf"),
+          "ur5": lambda: ff.Robot.from_example_robot_data("ur5"),
+          "panda": lambda: ff.Robot.from_example_robot_data("panda"),
+          "solo12": lambda: ff.Robot.from_example_robot_data("solo12"),
+          "talos": lambda: ff.Robot.from_example_robot_data("talos")}  # fmt: skip
+
+
+def states(robot, k=4, seed=0):
+    rng = np.random.default_rng(seed)
+    for _ in range(k):
+        yield pin.integrate(robot.model, pin.neutral(robot.model), rng.normal(size=robot.nv)), rng.normal(size=robot.nv)
+
+
+def pin_dynamics(robot, q, v):
+    model, data = robot.model, robot.model.createData()
+    M = pin.crba(model, data, q)
+    return np.triu(M) + np.triu(M, 1).T, pin.nonLinearEffects(model, data, q, v), pin.computeGeneralizedGravity(model, data, q)
+
+
+@pytest.mark.parametrize("name", sorted(ROBOTS))
+def test_the_built_model_equals_pinocchio(name):
+    """M, nonlinear effects and gravity to 1e-12 relative, every frame's site pose to 1e-12,
+    the state map's round trip and its power (qvel · qfrc = v · τ) at random states."""
+    robot = ROBOTS[name]()
+    m = compile_model(build_spec(robot))
+    d = mujoco.MjData(m)
+    smap = StateMap(robot, m)
+    model, data = robot.model, robot.model.createData()
+    rng = np.random.default_rng(3)
+    for q, v in states(robot):
+        M, nle, g = pin_dynamics_of_mujoco(m, d, smap, q, v)
+        Mp, nlep, gp = pin_dynamics(robot, q, v)
+        assert np.abs(M - Mp).max() <= 1e-12 * np.abs(Mp).max()
+        assert np.abs(nle - nlep).max() <= 1e-12 * max(1.0, np.abs(nlep).max())
+        assert np.abs(g - gp).max() <= 1e-12 * max(1.0, np.abs(gp).max())
+        qpos, qvel = smap.to_mj(q, v)
+        q2, v2 = smap.to_pin(qpos, qvel)
+        assert np.abs(pin.difference(model, q, q2)).max() < 1e-14 and np.abs(v2 - v).max() < 1e-13
+        tau = rng.normal(size=robot.nv)
+        qfrc = smap.force_to_mj(q, tau)
+        assert abs(qvel @ qfrc - v @ tau) < 1e-12 * max(1.0, abs(v @ tau))
+        assert np.abs(smap.force_to_pin(q, qfrc) - tau).max() < 1e-12
+        d.qpos[:], d.qvel[:] = qpos, qvel
+        mujoco.mj_forward(m, d)
+        pin.framesForwardKinematics(model, data, q)
+        for f in model.frames:
+            sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f.name)
+            if f.name == "universe" or sid < 0:
+                continue
+            X = data.oMf[model.getFrameId(f.name)]
+            assert np.abs(d.site_xpos[sid] - X.translation).max() < 1e-12, f.name
+            R_mj = d.site_xmat[sid].reshape(3, 3)
+            R_local = f.placement.rotation
+            snapped = 0.0 < np.abs(R_local - np.eye(3)).max() < 1e-10  # see below
+            if snapped:  # MuJoCo's compiler takes a site frame this close to its body's as the same
+                assert np.abs(R_mj - X.rotation @ R_local.T).max() < 1e-12, f.name
+            else:
+                assert np.abs(R_mj - X.rotation).max() < 1e-12, f.name
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda", "solo12"])
+def test_mujocos_own_urdf_import_agrees_with_the_built_model(name):
+    """A second parser: MuJoCo's URDF import (geometry stripped, inertias never from geoms; a free
+    joint added for a floating base) gives the same M, nonlinear effects and gravity."""
+    robot = ROBOTS[name]()
+    txt = re.sub(r"<(visual|collision)\b.*?</\1>", "", robot.urdf_path.read_text(), flags=re.S)
+    txt = txt.replace("</robot>", '<mujoco><compiler inertiafromgeom="false" angle="radian"/></mujoco></robot>')
+    spec = mujoco.MjSpec.from_string(txt)
+    if robot.root == "free_flyer":
+        spec.worldbody.first_body().add_freejoint(name="root_joint")
+    m_u = spec.compile()
+    m_b = compile_model(build_spec(robot))
+    s_u, s_b = StateMap(robot, m_u), StateMap(robot, m_b)
+    d_u, d_b = mujoco.MjData(m_u), mujoco.MjData(m_b)
+    for q, v in states(robot, 3, seed=5):
+        a, b = pin_dynamics_of_mujoco(m_u, d_u, s_u, q, v), pin_dynamics_of_mujoco(m_b, d_b, s_b, q, v)
+        for x, y in zip(a, b):
+            assert np.abs(x - y).max() <= 1e-12 * max(1.0, np.abs(y).max())
+
+
+def test_ur5_table_in_mujoco_tracks_the_force_within_the_contact_bound():
+    """The normal force tracks its reference after the transient within 1e-3 N (measured 1.3e-4 N
+    at the default solref time constant of 2 ms; the error stays at that floor up to 8 ms and grows
+    as about tc³ beyond: 2.1e-4 N at 16 ms, 8.0e-4 N at 32 ms, so the bound holds for a contact up
+    to 16 times softer); the table row stays within the measured penetration (r ∝ tc²: 1.2e-7 m)."""
+    job = Job.from_file(CONFIGS / "ur5_table.yaml", ["simulation.duration=3.0", "simulation.engine=mujoco"])
+    res = job.simulate()  # the rigid prediction is the law's own λ_expected, recorded beside the measured λ
+    assert res.completed and res.measured["contacts"] == ["table"]
+    s = res.summary(transient=1.5)["mujoco"]
+    after = res.t >= 1.5
+    assert np.abs(res.lambda_hat - res.lambda_hat_ref)[after].max() < 1e-3
+    assert s["force_error"]["after_transient"] < 1e-3 and s["liftoff"]["table"] == []
+    pen = res.measured["penetration"][after, 0]
+    assert 0 < pen.max() < 1e-6 and np.abs(res.phi[after, 0]).max() <= pen.max() * (1 + 1e-6) + 1e-12
+    assert np.abs(res.e[after]).max() < 1e-4  # the motion is unchanged to within the 1 ms hold's error
+
+
+def test_solo12_stands_in_mujoco_without_lifting_or_slipping():
+    job = Job.from_file(CONFIGS / "solo12_stand.yaml", ["simulation.duration=1.0", "simulation.engine=mujoco"])
+    res = job.simulate()
+    assert res.completed
+    s = res.summary(transient=0.5)["mujoco"]
+    assert all(v == [] for v in s["liftoff"].values()), s["liftoff"]
+    assert max(s["slip"].values()) < 5e-4  # measured 1.7e-4 m, most of it settling in the first 0.1 s
+    assert s["force_error"]["after_transient"] < 5e-3  # measured 4.9e-4 N (the tracked and following rows)
+    assert np.abs(res.lambda_hat - res.lambda_hat_ref)[res.t >= 0.5].max() < 5e-3
+
+
+def test_a_pulling_foot_lifts_off_in_mujoco(tmp_path):
+    """HR_FOOT.z at -3 N: the own plant (contact checks off) tracks the pull; MuJoCo's ground
+    cannot pull, the foot lifts off, and the summary says when."""
+    sets = ['reference.forces["HR_FOOT.z"]=-3.0', "simulation.duration=0.6", "simulation.stop_on_contact_violation=false"]
+    own = Job.from_file(CONFIGS / "solo12_stand.yaml", sets).simulate()
+    assert np.abs(own.lambda_hat[:, -1] + 3.0).max() < 1e-6
+    code = main(["run", str(CONFIGS / "solo12_stand.yaml"), "--engine", "mujoco", "-o", str(tmp_path), "-q", "--no-plot",
+                 *[x for s in sets for x in ("--set", s)]])  # fmt: skip
+    summary = json.loads((tmp_path / "solo12_stand.json").read_text())["summary"]
+    s = summary["mujoco"]
+    off = s["liftoff"]["HR_FOOT"]
+    assert off and off[0][0] <= 0.01  # HR lifts at once (and its diagonal FL never loads)
+    assert s["max_penetration"]["HR_FOOT"] == 0.0 and s["liftoff"]["FL_FOOT"][0][0] <= 0.01
+    # the law, blind to it, keeps pulling: the robot tips over and MuJoCo's state blows up; the run
+    # says so (exit 1) and keeps what it recorded
+    assert code == 1 and summary["stop_reason"] == "nan" and "MuJoCo: the simulation is unstable" in summary["message"]
+
+
+def test_ur5_touch_slide_lift_in_mujoco():
+    """The tool lands, presses, slides and lifts as planned: no normal force before the touchdown
+    and after the lift-off, the force tracked in between."""
+    job = Job.from_file(CONFIGS / "ur5_touch_slide_lift.yaml", ["simulation.engine=mujoco"])
+    res = job.simulate()
+    assert res.completed and (np.unique(res.phase) == [0, 1, 2]).all()
+    fn = res.measured["normal_force"][:, 0]
+    assert (fn[res.t < 1.5] == 0).all() and (fn[res.t > 6.1] == 0).all()
+    press = (res.t > 2.5) & (res.t < 5.0)  # 11.9 N and more
+    assert np.abs(res.lam[press, 0] - res.lambda_hat_ref[press, 0]).max() < 1e-3
+    assert fn[press].min() > 11.0 and abs(fn[np.searchsorted(res.t, 3.0)] - 15.0) < 1e-2
+
+
+def test_export_mujoco_and_bad_requests(tmp_path, capsys):
+    out = tmp_path / "solo.xml"
+    assert main(["export-mujoco", str(CONFIGS / "solo12_stand.yaml"), "-o", str(out)]) == 0
+    m = mujoco.MjModel.from_xml_path(str(out))
+    assert m.npair == 4 and m.nq == 19
+    assert main(["run", str(CONFIGS / "panda_wipe.yaml"), "--engine", "mujoco", "-o", str(tmp_path), "-q"]) == 2
+    assert "simulation.engine: mujoco: flat: a FrameOrientation constraint without contact has no MuJoCo equality" in capsys.readouterr().err
+    with pytest.raises(ff.FlatforceError, match="no MuJoCo equality here"):
+        robot = ROBOTS["arm"]()
+        sysm = ff.ConstrainedSystem(robot, [ff.JointCoordinate("joint1", name="j1")], [ff.FramePosition("tip", axes=[[1, 0, 0]], name="x")])
+        MujocoPlant(sysm)
