@@ -1,0 +1,124 @@
+"""The shipped configs in MuJoCo against flatforce's own (rigid) plant, and what a MuJoCo step costs.
+
+    python benchmarks/bench_mujoco.py                # writes benchmarks/mujoco.md
+    python benchmarks/bench_mujoco.py --quick
+
+Per config that MuJoCo can express, after the config's transient: the tracking error max |e| on
+both plants, the force error max |λ − λ_expected| (the law's rigid prediction) in MuJoCo, the
+deepest penetration and the largest slip.  The cost: controller plus ``mj_step`` per control
+sample against the bare Pinocchio floor of the step (the same floor as bench_step.py), measured
+in the same process, and the real-time factor.  A study: ur5_table's force error against the
+contact's ``solref`` time constant.  Measured here, never asserted in a test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+import flatforce as ff  # noqa: E402
+from flatforce.app.job import Job  # noqa: E402
+from flatforce.sim.mujoco_plant import MujocoPlant  # noqa: E402
+from bench_step import floor_fn, machine, run_suite  # noqa: E402
+
+CONFIGS = ["paper_full", "paper_under", "ur5_table", "ur5_table_passive", "five_bar", "solo12_stand", "talos_stand",
+           "arm_touch_press_lift", "ur5_touch_slide_lift"]  # fmt: skip
+
+
+def compare(name, duration=None):
+    sets = [] if duration is None else [f"simulation.duration={duration}"]
+    job = Job.from_file(ROOT / "configs" / f"{name}.yaml", sets)
+    tr = job.config.spec.output.transient
+    own = job.simulate()
+    try:
+        mj = Job.from_file(ROOT / "configs" / f"{name}.yaml", sets + ["simulation.engine=mujoco"]).simulate()
+    except ff.FlatforceError as exc:
+        return {"case": name, "skipped": str(exc)}
+    s = mj.summary(transient=tr)
+    m = s["mujoco"]
+    slips = [v for v in m["slip"].values() if v is not None]
+    return {"case": name, "transient": tr, "stop": mj.stop_reason, "e_own": own.summary(tr)["max_abs_e_after_transient"],
+            "e_mujoco": s["max_abs_e_after_transient"], "force_error": m["force_error"]["after_transient"],
+            "force_error_whole": m["force_error"]["whole_run"],
+            "penetration": max(m["max_penetration"].values(), default=0.0), "slip": max(slips, default=None),
+            "liftoffs": sum(len(v) for v in m["liftoff"].values()), "wall_per_step_us": mj.wall_time / max(1, mj.t.size) * 1e6,
+            "dt": mj.dt}  # fmt: skip
+
+
+def cost(name, rounds, target_s, window=0.2):
+    """Controller plus mj_step per control sample, and the floor, in the same rounds."""
+    job = Job.from_file(ROOT / "configs" / f"{name}.yaml")
+    sysm, q, v = job.system, job.q0, job.v0
+    floor, _ = floor_fn(sysm, q, v)
+    plant = job.mujoco_plant()
+    walls = []
+
+    def run():
+        r = ff.simulate(plant, job.controller, q, v, window, plant.params.timestep)
+        walls.append(r.wall_time / max(1, r.t.size) * 1e6)
+
+    res = run_suite([("floor", floor), ("sim", run)], rounds, target_s)
+    per = statistics.median(walls[-rounds:])
+    return {"case": name, "floor_us": res["floor"]["median"], "mujoco_us_per_step": per,
+            "ratio": per / res["floor"]["median"], "rtf": plant.params.timestep * 1e6 / per, "contacts": len(plant.contacts)}  # fmt: skip
+
+
+def solref_study(tcs=(0.002, 0.004, 0.008, 0.016, 0.032)):
+    job = Job.from_file(ROOT / "configs" / "ur5_table.yaml", ["simulation.duration=3.0"])
+    rows = []
+    for tc in tcs:
+        res = ff.simulate(MujocoPlant(job.system, solref=(tc, 1.0)), job.controller, job.q0, job.v0, 3.0, 1e-3)
+        a = res.t >= 1.5
+        rows.append((tc, float(np.abs(res.lam - res.lambda_expected)[a].max()), float(res.measured["penetration"][a].max())))
+    return rows
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "mujoco.md"))
+    args = ap.parse_args(argv)
+    rounds, target = (5, 0.002) if args.quick else (11, 0.004)
+    lines = ["# MuJoCo as the plant: `python benchmarks/bench_mujoco.py`", "", f"Machine: {machine()}", "",
+             "Each shipped config on flatforce's rigid plant and in MuJoCo (default contact settings: 1 ms, "
+             "solref (0.002, 1), solimp (0.99, 0.999, 0.001, 0.5, 2), elliptic cones, impratio 10, 3 noslip "
+             "iterations, implicitfast), after the config's transient:", "",
+             "| config | transient s | max \\|e\\| own | max \\|e\\| MuJoCo | force error N (whole run) | max penetration m "
+             "| max slip m | lift-offs | stop |", "|---|--:|--:|--:|--:|--:|--:|--:|---|"]  # fmt: skip
+    for name in CONFIGS:
+        r = compare(name)
+        if "skipped" in r:
+            lines.append(f"| {name} | | | | not expressible in MuJoCo here: {r['skipped']} | | | | |")
+            print(name, "skipped:", r["skipped"], flush=True)
+            continue
+        fmt = lambda x: "-" if x is None else f"{x:.2e}"  # noqa: E731
+        lines.append(f"| {name} | {r['transient']:g} | {fmt(r['e_own'])} | {fmt(r['e_mujoco'])} | {fmt(r['force_error'])} "
+                     f"({fmt(r['force_error_whole'])}) | {fmt(r['penetration'])} | {fmt(r['slip'])} | {r['liftoffs']} | {r['stop']} |")  # fmt: skip
+        print(lines[-1], flush=True)
+    lines += ["", "The whole-run force error is the start: the contacts begin at zero penetration and carry no force "
+              "until the robot has settled into them (a few ms).", "",
+              "Cost per control sample (the law, the state maps, `mj_step1`/`mj_step2`, the force readout) against the "
+              "bare Pinocchio floor of the step, same rounds:", "",
+              "| config | contacts | floor µs | MuJoCo run µs/step (/floor) | real-time factor |", "|---|--:|--:|--:|--:|"]  # fmt: skip
+    for name in ("ur5_table", "solo12_stand", "talos_stand"):
+        c = cost(name, rounds, target)
+        lines.append(f"| {name} | {c['contacts']} | {c['floor_us']:.1f} | {c['mujoco_us_per_step']:.0f} ({c['ratio']:.1f}) | {c['rtf']:.1f} |")
+        print(lines[-1], flush=True)
+    lines += ["", "Where the rigid law stops holding: ur5_table's force error after 1.5 s against the contact's time "
+              "constant (solref[0]; stiffness ∝ 1/tc²):", "", "| solref tc s | force error N | max penetration m |",
+              "|--:|--:|--:|"]  # fmt: skip
+    for tc, err, pen in solref_study():
+        lines.append(f"| {tc:g} | {err:.2e} | {pen:.2e} |")
+        print(lines[-1], flush=True)
+    Path(args.out).write_text("\n".join(lines) + "\n")
+
+
+if __name__ == "__main__":
+    main()
