@@ -88,7 +88,7 @@ def main(argv=None):
     rounds, target = (5, 0.002) if args.quick else (11, 0.004)
     lines = ["# MuJoCo as the plant: `python benchmarks/bench_mujoco.py`", "", f"Machine: {machine()}", "",
              "Each shipped config on flatforce's rigid plant and in MuJoCo (default contact settings: 1 ms, "
-             "solref (0.002, 1), solimp (0.99, 0.999, 0.001, 0.5, 2), elliptic cones, impratio 10, 3 noslip "
+             "solref (0.002, 1), solimp (0.9, 0.95, 0.001, 0.5, 2), elliptic cones, impratio 10, 3 noslip "
              "iterations, implicitfast), after the config's transient:", "",
              "| config | transient s | max \\|e\\| own | max \\|e\\| MuJoCo | force error N (whole run) | max penetration m "
              "| max slip m | lift-offs | stop |", "|---|--:|--:|--:|--:|--:|--:|--:|---|"]  # fmt: skip

@@ -105,10 +105,11 @@ def test_mujocos_own_urdf_import_agrees_with_the_built_model(name):
 
 
 def test_ur5_table_in_mujoco_tracks_the_force_within_the_contact_bound():
-    """The normal force tracks its reference after the transient within 1e-3 N (measured 1.3e-4 N
-    at the default solref time constant of 2 ms; the error stays at that floor up to 8 ms and grows
-    as about tc³ beyond: 2.1e-4 N at 16 ms, 8.0e-4 N at 32 ms, so the bound holds for a contact up
-    to 16 times softer); the table row stays within the measured penetration (r ∝ tc²: 1.2e-7 m)."""
+    """The normal force tracks its reference after the transient within 1e-3 N: measured 1.3e-4 N
+    at the default time constant tc = 2 ms (solref), 1.5e-4 at 4 ms, 2.4e-4 at 8 ms, 6.4e-4 at
+    16 ms, 1.7e-3 at 32 ms — the bound holds for a contact up to 8 times softer (stiffness ∝ 1/tc²)
+    than the default.  The table row stays within the measured penetration, which follows the
+    stiffness: r ∝ tc² (1.2e-6 m at 2 ms, 5.0e-6, 2.0e-5, 7.9e-5, 2.9e-4 m)."""
     job = Job.from_file(CONFIGS / "ur5_table.yaml", ["simulation.duration=3.0", "simulation.engine=mujoco"])
     res = job.simulate()  # the rigid prediction is the law's own λ_expected, recorded beside the measured λ
     assert res.completed and res.measured["contacts"] == ["table"]
@@ -117,7 +118,7 @@ def test_ur5_table_in_mujoco_tracks_the_force_within_the_contact_bound():
     assert np.abs(res.lambda_hat - res.lambda_hat_ref)[after].max() < 1e-3
     assert s["force_error"]["after_transient"] < 1e-3 and s["liftoff"]["table"] == []
     pen = res.measured["penetration"][after, 0]
-    assert 0 < pen.max() < 1e-6 and np.abs(res.phi[after, 0]).max() <= pen.max() * (1 + 1e-6) + 1e-12
+    assert 0 < pen.max() < 5e-6 and np.abs(res.phi[after, 0]).max() <= pen.max() * (1 + 1e-6) + 1e-12
     assert np.abs(res.e[after]).max() < 1e-4  # the motion is unchanged to within the 1 ms hold's error
 
 

@@ -131,7 +131,7 @@ class MujocoSpec(SpecModel):
 
     timestep: Annotated[float, Field(gt=0)] = 1e-3
     solref: Annotated[list[float], Field(min_length=2, max_length=2)] = [0.002, 1.0]
-    solimp: Annotated[list[float], Field(min_length=5, max_length=5)] = [0.99, 0.999, 0.001, 0.5, 2.0]
+    solimp: Annotated[list[float], Field(min_length=5, max_length=5)] = [0.9, 0.95, 0.001, 0.5, 2.0]
     cone: Literal["elliptic", "pyramidal"] = "elliptic"
     impratio: Annotated[float, Field(ge=1)] = 10.0
     noslip_iterations: Annotated[int, Field(ge=0)] = 3

@@ -44,8 +44,11 @@ from .result import STOP_COMPLETED, STOP_INTERRUPTED, STOP_NAN, STOP_CHART, STOP
 
 @dataclass(frozen=True)
 class MujocoParams:
-    """MuJoCo's settings for near-rigid contacts (the defaults a prototype measured: a 20 N push
-    penetrated 0.4 µm; three noslip iterations stop the static-friction creep).
+    """MuJoCo's settings for near-rigid contacts: a 2 ms time constant (solref), MuJoCo's own
+    default impedance (solimp d = 0.9 to 0.95: with 0.99 to 0.999 the paper's light arm chattered
+    on its line, 147 lift-offs and a 6 N force error in 8 s, against a steady 7e-5 N with 0.9,
+    while ur5_table's error was 1.3e-4 N either way and its penetration 1.2e-7 against 1.2e-6 m),
+    elliptic cones, impratio 10, three noslip iterations against static-friction creep.
 
     Attributes:
         timestep [s]; solref (time constant [s], damping ratio) and solimp of every contact and
@@ -60,7 +63,7 @@ class MujocoParams:
 
     timestep: float = 1e-3
     solref: tuple[float, float] = (0.002, 1.0)
-    solimp: tuple[float, float, float, float, float] = (0.99, 0.999, 0.001, 0.5, 2.0)
+    solimp: tuple[float, float, float, float, float] = (0.9, 0.95, 0.001, 0.5, 2.0)
     cone: str = "elliptic"
     impratio: float = 10.0
     noslip_iterations: int = 3
@@ -214,15 +217,22 @@ class MujocoPlant:
                 it.rail = ([f"ff_{name}_slide{k}" for k in range(len(free))], free, p0)
             self._connect(spec, name, site, f"ff_{name}_anchor")
             return it
-        if isinstance(f, FramesCoincide) and f.dim == 3:
+        if isinstance(f, FramesCoincide):
             it = _Item(f, "equality", f.rows)
             if np.any(np.abs(f.target) > 0):
                 raise FlatforceError(f"{name}: a loop closure with a target offset has no MuJoCo connect here")
+            if f.dim < 3:  # a planar loop: a connect ties the third direction too, so it must hold by itself
+                model, data = self.robot.model, self.robot.model.createData()
+                pin.framesForwardKinematics(model, data, self.robot.q_reference)
+                gap = _complement(f.axes) @ (data.oMf[f.id_a].translation - data.oMf[f.id_b].translation)
+                if np.abs(gap).max() > 1e-9:
+                    raise FlatforceError(f"{name}: a {f.dim}-axis loop closure whose frames are {np.abs(gap).max():.3g} m apart "
+                                         f"along the free direction has no MuJoCo connect (a connect ties all three)")  # fmt: skip
             frames = self.robot.model.frames
             self._connect(spec, name, frames[f.id_a].name, frames[f.id_b].name)
             return it
         raise FlatforceError(f"{name}: a {type(f).__name__} constraint without contact has no MuJoCo equality here "
-                             f"(frame_position rows, three-axis frames_coincide and contacts convert)")  # fmt: skip
+                             f"(frame_position rows, frames_coincide loop closures and contacts convert)")  # fmt: skip
 
     def _pair_spec(self, spec, g1, g2, mu):
         p = self.params
