@@ -175,3 +175,45 @@ def test_export_mujoco_and_bad_requests(tmp_path, capsys):
         robot = ROBOTS["arm"]()
         sysm = ff.ConstrainedSystem(robot, [ff.JointCoordinate("joint1", name="j1")], [ff.FramePosition("tip", axes=[[1, 0, 0]], name="x")])
         MujocoPlant(sysm)
+
+
+def test_force_feedback_closes_on_mujocos_measured_force():
+    """The paper's arm 10 % heavier in MuJoCo: the open-loop force error, and the outer loop
+    closing it on the measured force (the same figures as on the own plant: 1.33 N and 0.011 N)."""
+    errs = []
+    for extra in ([], ["force_feedback.ki=50"]):
+        res = Job.from_file(CONFIGS / "paper_full.yaml", ["plant.mass_scale=1.1", "simulation.engine=mujoco",
+                                                          "simulation.duration=6.0", *extra]).simulate()  # fmt: skip
+        assert res.completed
+        errs.append(np.abs(res.lambda_hat - res.lambda_hat_ref)[res.t >= 2.0].max())
+    assert errs[0] > 1.0 and errs[1] < 0.05 and errs[1] * 50 < errs[0], errs
+
+
+def test_a_task_switches_its_equalities(tmp_path):
+    """The arm's task with the line bilateral (no contact): a connect to a slider, active only
+    while pressing: no force on the line before and after, the tracked force in between."""
+    text = (CONFIGS / "arm_touch_press_lift.yaml").read_text().replace(", contact: {normal: [0, 0, 1]}", "")
+    cfg = tmp_path / "bilateral.yaml"
+    cfg.write_text(text.replace("../robots", str(ROOT / "robots")))
+    job = Job.from_file(cfg, ["simulation.engine=mujoco"])
+    plant = job.mujoco_plant()
+    assert [it.kind for it in plant.items] == ["equality"] and plant.m.neq == 1
+    res = job.simulate()
+    assert res.completed
+    free = (res.phase != 1)
+    assert (res.lam[free, 0] == 0).all()
+    press = (res.t > 2.5) & (res.t < 5.5)
+    assert np.abs(res.lam[press, 0] - res.lambda_hat_ref[press, 0]).max() < 1e-2
+    assert np.abs(res.phi[press, 0]).max() < 1e-5
+
+
+def test_without_mujoco_the_engine_says_how_to_install_it(monkeypatch, tmp_path, capsys):
+    monkeypatch.setitem(sys.modules, "mujoco", None)  # import mujoco now raises ImportError
+    assert main(["run", str(CONFIGS / "ur5_table.yaml"), "--engine", "mujoco", "-o", str(tmp_path), "-q"]) == 2
+    assert 'needs mujoco-core 4.0 (Python >= 3.11): pip install -e ".[mujoco]"' in capsys.readouterr().err
+
+
+def test_a_sweep_in_mujoco(tmp_path):
+    res = ff.sweep(CONFIGS / "ur5_table.yaml", grid={"simulation.mujoco.solref": [[0.002, 1.0], [0.016, 1.0]]}, workers=1,
+                   out=tmp_path / "sw", overrides=["simulation.engine=mujoco", "simulation.duration=2.0"])  # fmt: skip
+    assert len(res.rows) == 2 and all(r["stop_reason"] == "completed" for r in res.rows)

@@ -123,8 +123,6 @@ class Job:
                 raise ConfigError("simulation.engine: mujoco takes the plant's model errors, not its running effects "
                                   "(friction, saturation, noise, delay) yet")  # fmt: skip
             plant = plant.system
-        if self.config.spec.force_feedback is not None:
-            raise ConfigError("simulation.engine: mujoco: force_feedback is not supported with the MuJoCo plant yet")
         try:
             return MujocoPlant(plant, **self.config.spec.simulation.mujoco.params())
         except FlatforceError as exc:

@@ -270,24 +270,31 @@ class MujocoPlant:
         mj.mj_resetData(m, d)
         qpos, qvel = self.smap.to_mj(q, v)
         d.qpos[:], d.qvel[:] = qpos, qvel
-        model, data = self.model, self.data
-        pin.forwardKinematics(model, data, q, v)
-        pin.updateFramePlacements(model, data)
         for it in self.items:
-            if it.rail is None:
-                continue
-            qa, da, axes, p0 = it.rail
-            p = data.oMf[it.f.frame_id].translation
-            vel = pin.getFrameVelocity(model, data, it.f.frame_id, pin.LOCAL_WORLD_ALIGNED).linear
-            for k, u in enumerate(axes):
-                d.qpos[qa[k]], d.qvel[da[k]] = float(u @ (p - p0)), float(u @ vel)
+            if it.rail is not None:
+                self._place_slider(it, q, v)
         mj.mj_forward(m, d)
 
-    def set_active(self, rows) -> None:
-        """Equalities on while their rows are constraints (a task's phase)."""
+    def set_active(self, rows, q, v) -> None:
+        """Equalities on while their rows are constraints (a task's phase); a slider that comes
+        on is first put under its frame, at its velocity, at the Pinocchio state (q, v)."""
         for it in self.items:
-            if it.eq >= 0:
-                self.d.eq_active[it.eq] = int(all(r in rows for r in it.rows))
+            if it.eq < 0:
+                continue
+            on = int(all(r in rows for r in it.rows))
+            if on and not self.d.eq_active[it.eq] and it.rail is not None:
+                self._place_slider(it, q, v)
+            self.d.eq_active[it.eq] = on
+
+    def _place_slider(self, it, q, v) -> None:
+        model, data, d = self.model, self.data, self.d
+        pin.forwardKinematics(model, data, q, v)
+        pin.updateFramePlacements(model, data)
+        qa, da, axes, p0 = it.rail
+        p = data.oMf[it.f.frame_id].translation
+        vel = pin.getFrameVelocity(model, data, it.f.frame_id, pin.LOCAL_WORLD_ALIGNED).linear
+        for k, u in enumerate(axes):
+            d.qpos[qa[k]], d.qvel[da[k]] = float(u @ (p - p0)), float(u @ vel)
 
     def measure(self, q, lam, normal, pen) -> None:
         """The constraint forces of the last ``mj_step2`` on the rows (``lam``), each contact's
@@ -397,6 +404,10 @@ def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, rec
     lam, normal, pen, slip = np.zeros(R), np.zeros(K), np.zeros(K), np.zeros(K)
     ev = _constraint_evaluator(plant)
     eq_rows = [i for it in plant.items if it.kind == "equality" for i in range(plant.rows.index(it.rows[0]), plant.rows.index(it.rows[0]) + it.f.dim)]
+    fb = getattr(controller, "force_feedback", None) if task is None else None  # a force sensor: MuJoCo's force
+    if fb is not None:
+        fb.reset()
+        rhat = [rows_c.index(x) for x in tracked]
     plant.reset(q0, v0)
     bad_qacc = int(mj.mjtWarning.mjWARN_BADQACC)
     j_active = -1
@@ -414,13 +425,18 @@ def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, rec
             j = task.phase_index(t) if task is not None else 0
             if j != j_active:
                 if task is not None:
-                    plant.set_active(systems[j].constraint_rows)
+                    plant.set_active(systems[j].constraint_rows, *plant.smap.to_pin(d.qpos, d.qvel))
+                    active_eq = [i for i in eq_rows if rows_c[i] in systems[j].constraint_rows]
+                else:
+                    active_eq = eq_rows
                 j_active = j
             mj.mj_step1(m, d)
             q, v = plant.smap.to_pin(d.qpos, d.qvel)
             if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
                 stop, message = STOP_NAN, f"t = {t:.6g} s: state became non-finite"
                 break
+            if fb is not None and k:  # the sensor's last sample: the force that acted over the previous step
+                fb.update(t, controller.reference(t).lam, lam[rhat])
             out = ctrls[j](t, q, v)
             d.qfrc_applied[:] = plant.smap.force_to_mj(q, out.tau)
             mj.mj_step2(m, d)
@@ -446,8 +462,8 @@ def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, rec
                 normal_a[i], pen_a[i], phase_a[i] = normal, pen, j
                 slip_a[i] = slip
                 n += 1
-                if eq_rows and np.abs(ev.value[eq_rows]).max() > max_violation:
-                    bad = max(eq_rows, key=lambda r: abs(ev.value[r]))
+                if active_eq and np.abs(ev.value[active_eq]).max() > max_violation:
+                    bad = max(active_eq, key=lambda r: abs(ev.value[r]))
                     stop, message = "constraint_violation", f"t = {t:.6g} s: |phi[{rows_c[bad]}]| = {abs(ev.value[bad]):.3g} > {max_violation:g}"
                     break
             if k == steps:
@@ -486,6 +502,9 @@ def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, rec
         det_sign_split=sg_s[sl], names=names, stop_reason=stop, message=message, wall_time=wall, dt=dt,
         phase=phase_a[sl] if task is not None else None,
     )  # fmt: skip
+    if fb is not None and res.t.size:  # the recorded λ̂_ref was the outer loop's command
+        res.lambda_hat_cmd = res.lambda_hat_ref
+        res.lambda_hat_ref = np.ascontiguousarray(controller.reference(res.t).lam.reshape(res.t.size, -1))
     res.measured = {"engine": "mujoco", "contacts": [it.f.name for it in plant.contacts], "normal_force": normal_a[sl],
                     "penetration": pen_a[sl], "slip": slip_a[sl],
                     "frictional": [it.f.contact.friction is not None for it in plant.contacts]}  # fmt: skip
