@@ -169,6 +169,9 @@ def test_export_mujoco_and_bad_requests(tmp_path, capsys):
     assert main(["export-mujoco", str(CONFIGS / "solo12_stand.yaml"), "-o", str(out)]) == 0
     m = mujoco.MjModel.from_xml_path(str(out))
     assert m.npair == 4 and m.nq == 19
+    assert main(["export-mujoco", str(CONFIGS / "ur5_table.yaml"), "-o", str(tmp_path / "ur5.xml")]) == 0
+    m = mujoco.MjModel.from_xml_path(str(tmp_path / "ur5.xml"))  # its 8 collision meshes, the tool's sphere, the table
+    assert (m.ngeom, m.nmesh, m.npair) == (10, 7, 1) and (m.geom_contype == 0).all()
     assert main(["run", str(CONFIGS / "panda_wipe.yaml"), "--engine", "mujoco", "-o", str(tmp_path), "-q"]) == 2
     assert "simulation.engine: mujoco: flat: a FrameOrientation constraint without contact has no MuJoCo equality" in capsys.readouterr().err
     with pytest.raises(ff.FlatforceError, match="no MuJoCo equality here"):

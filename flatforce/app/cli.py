@@ -368,7 +368,7 @@ def cmd_export_mujoco(args) -> int:
     from ..files import atomic_write_text
     from .job import Job
 
-    job = Job.from_file(args.config, args.set or ())
+    job = Job.from_file(args.config, list(args.set or ()) + ["simulation.mujoco.collisions=true"])  # the meshes too
     plant = job.mujoco_plant()
     path = atomic_write_text(Path(args.output), plant.spec.to_xml())
     print(f"wrote {path}: {plant.m.nbody - 1} bodies, {plant.m.njnt} joints, {plant.m.nsite} sites, "

@@ -139,6 +139,7 @@ class MujocoSpec(SpecModel):
     radius: Annotated[float, Field(gt=0)] = 1e-4
     sole_thickness: Annotated[float, Field(gt=0)] = 0.01
     slider_mass: Annotated[float, Field(gt=0)] = 1e-3
+    collisions: bool = False
 
     def params(self) -> dict:
         d = self.model_dump()

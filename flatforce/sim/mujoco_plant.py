@@ -58,7 +58,8 @@ class MujocoParams:
         point, and its centre moves by radius × angle; 0.1 mm held solo12's feet to 0.17 mm of
         slip over 1 s against 2.7 mm with 5 mm);
         sole_thickness [m] of a sole's box; slider_mass [kg] of the bodies that carry a point on a
-        plane or a line.
+        plane or a line; collisions: attach the robot's collision geometry (Pinocchio's geometry
+        model; drawn, never colliding: only the declared contacts do).
     """
 
     timestep: float = 1e-3
@@ -71,6 +72,7 @@ class MujocoParams:
     radius: float = 1e-4
     sole_thickness: float = 0.01
     slider_mass: float = 1e-3
+    collisions: bool = False
 
 
 _INTEGRATORS = {"implicitfast": "mjINT_IMPLICITFAST", "euler": "mjINT_EULER", "implicit": "mjINT_IMPLICIT"}
@@ -130,7 +132,7 @@ class MujocoPlant:
             funcs = list(system.constraints)
         self.functions = funcs
         self.rows = [r for f in funcs for r in f.rows]
-        spec = build_spec(self.robot, p.timestep)
+        spec = build_spec(self.robot, p.timestep, collisions=p.collisions and self.robot.urdf_path is not None)
         o = spec.option
         o.integrator = getattr(mj.mjtIntegrator, _INTEGRATORS[p.integrator])
         o.cone = getattr(mj.mjtCone, _CONES[p.cone])
@@ -513,13 +515,13 @@ def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, rec
 
 def _slip(plant, q, v, normal, slip, dt):
     """Accumulate each contact's slip [m]: the tangential speed of its frame while it pushes."""
-    if not plant.contacts:
-        return
+    if not any(normal[k] > 0.0 and it.f.contact.friction is not None for k, it in enumerate(plant.contacts)):
+        return  # a frictionless contact slides by design: its slip is not measured
     model, data = plant.model, plant.data
     pin.forwardKinematics(model, data, q, v)
     pin.updateFramePlacements(model, data)
     for k, it in enumerate(plant.contacts):
-        if normal[k] <= 0.0:
+        if normal[k] <= 0.0 or it.f.contact.friction is None:
             continue
         fid = it.f.frame_id if it.kind == "point" else it.f._position.frame_id
         vel = pin.getFrameVelocity(model, data, fid, pin.LOCAL_WORLD_ALIGNED).linear
