@@ -220,3 +220,17 @@ def test_a_sweep_in_mujoco(tmp_path):
     res = ff.sweep(CONFIGS / "ur5_table.yaml", grid={"simulation.mujoco.solref": [[0.002, 1.0], [0.016, 1.0]]}, workers=1,
                    out=tmp_path / "sw", overrides=["simulation.engine=mujoco", "simulation.duration=2.0"])  # fmt: skip
     assert len(res.rows) == 2 and all(r["stop_reason"] == "completed" for r in res.rows)
+
+
+def test_the_plants_running_effects_wrap_mujoco():
+    """Saturation, joint friction, noise and delay stay flatforce's (the clamp explicit), around
+    MuJoCo: the applied effort is clipped at the limit, and the same effects on both plants give
+    the same clipped samples at the start."""
+    sets = ["simulation.duration=1.0", "plant.saturation={joint1: 5.0}", "plant.friction={all: {viscous: 0.05}}",
+            "plant.delay=1"]  # fmt: skip
+    mj = Job.from_file(CONFIGS / "paper_full.yaml", sets + ["simulation.engine=mujoco"]).simulate()
+    own = Job.from_file(CONFIGS / "paper_full.yaml", sets + ["simulation.control_period=0.001"]).simulate()
+    assert mj.completed and own.completed and mj.tau_applied is not None
+    assert np.abs(mj.tau_applied[:, 0]).max() <= 5.0 + 1e-12 and (np.abs(mj.tau_bar[:, 0]) > 5.0).any()
+    assert np.array_equal(mj.tau_applied[1], np.clip(mj.tau_bar[0], [-5, -np.inf], [5, np.inf]))  # P = I; one sample late
+    assert np.abs(mj.tau_applied[:2] - own.tau_applied[:2]).max() < 1e-9

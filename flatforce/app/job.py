@@ -115,14 +115,8 @@ class Job:
         """The MuJoCo plant of the config's system or task (``simulation.mujoco`` settings), with
         the plant's model errors when ``plant:`` gives some."""
         from ..sim.mujoco_plant import MujocoPlant
-        from ..sim.perturbation import PerturbedPlant
 
-        plant = self.plant
-        if isinstance(plant, PerturbedPlant):
-            if plant.effects is not None and plant.effects.active:
-                raise ConfigError("simulation.engine: mujoco takes the plant's model errors, not its running effects "
-                                  "(friction, saturation, noise, delay) yet")  # fmt: skip
-            plant = plant.system
+        plant = self.plant  # a PerturbedPlant: its model errors built in, its running effects kept
         try:
             return MujocoPlant(plant, **self.config.spec.simulation.mujoco.params())
         except FlatforceError as exc:

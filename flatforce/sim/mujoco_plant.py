@@ -110,19 +110,28 @@ class MujocoPlant:
     (see the module), accepted by :func:`~flatforce.simulate` in place of the system.
 
     Args:
-        system: the plant's system or task (its constraints make the environment).
+        system: the plant's system or task (its constraints make the environment), or a
+            :class:`~flatforce.PerturbedPlant` (its model errors are in the model it builds).
+        effects: the plant's running effects (:class:`~flatforce.PlantEffects`: joint friction,
+            saturation, noise, delay), applied by flatforce around MuJoCo, so the clamp stays
+            explicit (default: a PerturbedPlant's own).
         **params: :class:`MujocoParams` fields.
 
     Raises:
         FlatforceError: a constraint MuJoCo cannot express (named), or mujoco missing.
     """
 
-    def __init__(self, system, **params):
+    def __init__(self, system, effects=None, **params):
         self.mujoco = mj = mujoco_module()
         try:
             self.params = p = MujocoParams(**params)
         except TypeError as exc:
             raise DimensionError(f"mujoco: {exc}") from None
+        from .perturbation import PerturbedPlant
+
+        if isinstance(system, PerturbedPlant):  # its model errors are built in, its running effects kept
+            system, effects = system.system, system.effects if effects is None else effects
+        self.effects = effects if effects is not None and effects.active else None
         self.system = system
         self.task = system if isinstance(system, Task) else None
         self.robot = system.robot
@@ -407,9 +416,15 @@ def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, rec
     ev = _constraint_evaluator(plant)
     eq_rows = [i for it in plant.items if it.kind == "equality" for i in range(plant.rows.index(it.rows[0]), plant.rows.index(it.rows[0]) + it.f.dim)]
     fb = getattr(controller, "force_feedback", None) if task is None else None  # a force sensor: MuJoCo's force
+    rhat = [rows_c.index(x) for x in tracked]
     if fb is not None:
         fb.reset()
-        rhat = [rows_c.index(x) for x in tracked]
+    rt = None
+    if plant.effects is not None:  # friction, saturation, noise, delay: flatforce's, around MuJoCo
+        from .perturbation import EffectsRuntime
+
+        rt = EffectsRuntime(systems[0], plant.effects, [])
+    tau_applied = np.zeros((T, plant.robot.nv)) if rt is not None else None
     plant.reset(q0, v0)
     bad_qacc = int(mj.mjtWarning.mjWARN_BADQACC)
     j_active = -1
@@ -438,9 +453,15 @@ def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, rec
                 stop, message = STOP_NAN, f"t = {t:.6g} s: state became non-finite"
                 break
             if fb is not None and k:  # the sensor's last sample: the force that acted over the previous step
-                fb.update(t, controller.reference(t).lam, lam[rhat])
-            out = ctrls[j](t, q, v)
-            d.qfrc_applied[:] = plant.smap.force_to_mj(q, out.tau)
+                fb.update(t, controller.reference(t).lam, lam[rhat] if rt is None else rt.measure_force(lam[rhat]))
+            if rt is None:
+                out = ctrls[j](t, q, v)
+                applied = out.tau
+                d.qfrc_applied[:] = plant.smap.force_to_mj(q, applied)
+            else:
+                out = ctrls[j](t, *rt.measure(q, v))
+                applied = rt.delayed(rt.saturate(out.tau_bar))
+                d.qfrc_applied[:] = plant.smap.force_to_mj(q, applied + rt.friction(v))
             mj.mj_step2(m, d)
             if d.warning[bad_qacc].number:  # MuJoCo reset the state: say so and stop, keep the records
                 stop, message = STOP_NAN, f"t = {t:.6g} s: MuJoCo: the simulation is unstable (NaN, Inf or huge acceleration)"
@@ -451,6 +472,8 @@ def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, rec
                 ev.evaluate(q, v)
                 i = n
                 t_arr[i], Q[i], V[i], tau_a[i], lam_a[i] = t, q, v, out.tau, lam
+                if tau_applied is not None:
+                    tau_applied[i] = applied
                 if tbar is None:
                     tbar = np.zeros((T, out.tau_bar.size))
                 tbar[i] = out.tau_bar
@@ -504,6 +527,8 @@ def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, rec
         det_sign_split=sg_s[sl], names=names, stop_reason=stop, message=message, wall_time=wall, dt=dt,
         phase=phase_a[sl] if task is not None else None,
     )  # fmt: skip
+    if tau_applied is not None:
+        res.tau_applied = tau_applied[sl]
     if fb is not None and res.t.size:  # the recorded λ̂_ref was the outer loop's command
         res.lambda_hat_cmd = res.lambda_hat_ref
         res.lambda_hat_ref = np.ascontiguousarray(controller.reference(res.t).lam.reshape(res.t.size, -1))
