@@ -123,13 +123,17 @@ def test_ur5_table_in_mujoco_tracks_the_force_within_the_contact_bound():
 
 
 def test_solo12_stands_in_mujoco_without_lifting_or_slipping():
+    """The four feet's forces (tracked and following rows) against the rigid prediction after
+    0.5 s within 5e-3 N: measured 9.8e-4 N at the default time constant (2 ms), 5.8e-4 at 4 ms,
+    9.0e-4 at 8 ms, 3.2e-3 at 16 ms (stiffness ∝ 1/tc²): the bound holds up to a contact 8 times
+    softer.  No foot lifts off; the slip is the feet settling into their soft contacts."""
     job = Job.from_file(CONFIGS / "solo12_stand.yaml", ["simulation.duration=1.0", "simulation.engine=mujoco"])
     res = job.simulate()
     assert res.completed
     s = res.summary(transient=0.5)["mujoco"]
     assert all(v == [] for v in s["liftoff"].values()), s["liftoff"]
-    assert max(s["slip"].values()) < 5e-4  # measured 1.7e-4 m, most of it settling in the first 0.1 s
-    assert s["force_error"]["after_transient"] < 5e-3  # measured 4.9e-4 N (the tracked and following rows)
+    assert max(s["slip"].values()) < 5e-4  # measured 7.4e-5 m over the 1 s
+    assert s["force_error"]["after_transient"] < 5e-3
     assert np.abs(res.lambda_hat - res.lambda_hat_ref)[res.t >= 0.5].max() < 5e-3
 
 
