@@ -23,6 +23,7 @@ from flatforce.sim.mujoco_model import StateMap, build_spec, compile_model, pin_
 from flatforce.sim.mujoco_plant import MujocoPlant  # noqa: E402
 
 CONFIGS = ROOT / "configs"
+UR5_TOUCH = CONFIGS / "ur5_touch_slide_lift.yaml"
 ROBOTS = {"arm": lambda: ff.Robot.from_urdf(ROOT / "robots" / "two_link_arm.urdf"),
           "five_bar": lambda: ff.Robot.from_urdf(ROOT / "robots" / "five_bar.urdf"),
           "ur5": lambda: ff.Robot.from_example_robot_data("ur5"),
@@ -155,10 +156,13 @@ def test_a_pulling_foot_lifts_off_in_mujoco(tmp_path):
     assert code == 1 and summary["stop_reason"] == "nan" and "MuJoCo: the simulation is unstable" in summary["message"]
 
 
-def test_ur5_touch_slide_lift_in_mujoco():
+def test_ur5_touch_slide_lift_in_mujoco(tmp_path, capsys):
     """The tool lands, presses, slides and lifts as planned: no normal force before the touchdown
-    and after the lift-off, the force tracked in between."""
-    job = Job.from_file(CONFIGS / "ur5_touch_slide_lift.yaml", ["simulation.engine=mujoco"])
+    and after the lift-off, the force tracked in between (and the command line reports it)."""
+    assert main(["run", str(UR5_TOUCH), "--engine", "mujoco", "-o", str(tmp_path), "-q", "--no-plot"]) == 0
+    out = capsys.readouterr().out
+    assert "in MuJoCo" in out and "contact table" in out and "frictionless (slides)" in out
+    job = Job.from_file(UR5_TOUCH, ["simulation.engine=mujoco"])
     res = job.simulate()
     assert res.completed and (np.unique(res.phase) == [0, 1, 2]).all()
     fn = res.measured["normal_force"][:, 0]

@@ -52,8 +52,10 @@ def _fmt_summary(s: dict) -> str:
                      + ("no samples after the transient" if fe["after_transient"] is None else f"{fe['after_transient']:.3e} after {s['transient']:g} s"))
         for name in mj["max_penetration"]:
             off = mj["liftoff"][name]
-            lines.append(f"  contact {name}".ljust(26) + f": max penetration {mj['max_penetration'][name]:.3g} m, slip "
-                         f"{mj['slip'][name]:.3g} m" + (f", LIFTS OFF {len(off)} time(s), first at t = {off[0][0]:.4g} s" if off else ""))
+            slip = mj["slip"][name]
+            lines.append(f"  contact {name}".ljust(26) + f": max penetration {mj['max_penetration'][name]:.3g} m"
+                         + (", frictionless (slides)" if slip is None else f", slip {slip:.3g} m")
+                         + (f", LIFTS OFF {len(off)} time(s), first at t = {off[0][0]:.4g} s" if off else ""))
     for w in s.get("warnings", []):
         lines.append(f"  WARNING {w}")
     return "\n".join(lines)
