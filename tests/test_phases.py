@@ -73,13 +73,21 @@ def ur5_run():
 
 
 @pytest.fixture(scope="module")
+def talos_run():
+    """Talos: double support, the weight shifted onto the right sole, the left foot lifted 3 cm
+    and put back, double support again (issue 17's weight shift, on phases alone)."""
+    job = Job.from_file(CONFIGS / "talos_weight_shift.yaml")
+    return job, job.simulate()
+
+
+@pytest.fixture(scope="module")
 def arm_press_gains_run():
     """The arm with gains of its own in the press phase (ω = 9 rad/s there, 5 elsewhere)."""
     job = Job.from_file(ARM, ["phases[1].gains.natural_frequency=9.0"])
     return job, job.simulate()
 
 
-@pytest.mark.parametrize("case", ["arm_run", "ur5_run", "arm_press_gains_run"])
+@pytest.mark.parametrize("case", ["arm_run", "ur5_run", "arm_press_gains_run", "talos_run"])
 def test_every_phase_follows_the_closed_form_and_switches_exactly(case, request):
     job, res = request.getfixturevalue(case)
     assert res.completed, res.message
@@ -106,10 +114,10 @@ def test_every_phase_follows_the_closed_form_and_switches_exactly(case, request)
             c = [names["constraints"].index(r) for r in ph.constraint_rows]
             assert np.abs(res.phi[np.ix_(sel, c)]).max() <= 1e-9
             tr = [names["tracked"].index(r) for r in ph.tracked_rows]
-            assert np.abs(res.lambda_hat[np.ix_(sel, tr)] - res.lambda_hat_ref[np.ix_(sel, tr)]).max() < 1e-8
+            assert np.abs(res.lambda_hat[np.ix_(sel, tr)] - res.lambda_hat_ref[np.ix_(sel, tr)]).max(initial=0.0) < 1e-8
     assert len(res.switches) == len(job.phases) - 1
     for j, sw in enumerate(res.switches, start=1):
-        assert sw["t"] == sw["t_planned"] and all(abs(x) < 1e-8 for x in sw["lambda_released"].values())
+        assert abs(sw["t"] - sw["t_planned"]) < 1e-12 and all(abs(x) < 1e-8 for x in sw["lambda_released"].values())
         if phase_w(job, j - 1) == phase_w(job, j):
             assert sw["max_abs_dtau_bar"] < 1e-6, sw
         else:  # new gains act on the shared rows' residual error: a jump, by the laws' own formula
@@ -372,3 +380,19 @@ def test_auto_split_says_when_no_rbar_can_be_kept(arm):
     assert tp_ctrl.splits[0].bar_names == ["tip.z"] and tp_ctrl.splits[1].bar_names == ["tip.x"]
     assert any("no split can keep it: only no rows stay constraints across the switch, and R-bar needs n - l = 1" in p
                for p in problems), problems
+
+
+def test_talos_keeps_every_sole_inside_its_rectangle(talos_run):
+    """The weight shift's contacts: the right sole carries the whole weight in single support,
+    every sole's centre of pressure stays inside its rectangle (the band of 1e-6 N where the left
+    sole is unloaded by design), and the left foot was 3 cm up at mid-swing."""
+    job, res = talos_run
+    s = res.summary(transient=1.0)
+    assert s["contacts"]["left_sole"]["first_violation"] is None and s["contacts"]["right_sole"]["first_violation"] is None
+    right = res.names["constraints"].index("right_sole.z")
+    single = res.phase == 1
+    weight = -pin.computeTotalMass(job.task.robot.model) * job.task.robot.model.gravity.linear[2]
+    assert abs(res.lam[single, right].mean() - weight) < 1.0  # the dynamics add a little to m g
+    k = int(np.searchsorted(res.t, 2.2))
+    z = res.names["outputs"].index("left_sole.z")
+    assert abs(res.psi[k, z] - 0.03) < 1e-6

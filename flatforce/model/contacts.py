@@ -139,9 +139,14 @@ class ContactMargins:
     force: np.ndarray | None = None  # (T, 3) world force
 
     def first_violation(self, tol: float = 0.0):
-        """(condition, first time, worst value) of the first violated condition, or None."""
+        """(condition, first time, worst value) of the first violated condition, or None.  With a
+        band ``tol`` > 0 [N] (a task's releases and touchdowns), a sample whose normal force is
+        within the band is unloaded: its friction, centre of pressure and yaw are not checked."""
         first = None
+        unloaded = self.margins[NORMAL] <= tol if tol > 0 else None
         for cond, m in self.margins.items():
+            if unloaded is not None and cond != NORMAL:
+                m = np.where(unloaded, np.inf, m)
             bad = np.flatnonzero(~(m >= -tol))
             if bad.size and (first is None or self.t[bad[0]] < first[1]):
                 first = (cond, float(self.t[bad[0]]), float(np.min(np.where(np.isfinite(m), m, -np.inf))))

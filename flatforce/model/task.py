@@ -42,7 +42,8 @@ class Phase:
         constraints, outputs: items of the deck: a function's name (all of its rows) or one
             row's name (``HR_FOOT.z``).
         controlled_forces: ``"auto"`` (R̄ kept across the task's switches,
-            :meth:`Task.choose_splits`) or the constraint rows whose forces λ̂ are tracked.
+            :meth:`Task.choose_splits`) or the constraint rows whose forces λ̂ are tracked (a
+            function's name: all of its rows).
         gains: this phase's :class:`~flatforce.Gains` (None: the task's).
     """
 
@@ -163,8 +164,13 @@ class Task:
             if r < n - l:
                 raise PhaseError(f"phase {ph.name!r}: l = {l} < n - r = {n} - {r} = {n - r}: no flat output "
                                  f"(constraints {[x for f in cons for x in f.rows] or 'none'})")  # fmt: skip
+            cf = ph.controlled_forces
+            if not isinstance(cf, str):  # a function's name stands for its rows in this phase's constraints
+                crow = [x for f in cons for x in f.rows]
+                cf = [x for item in cf for x in ([r for r in crow if self._row_of.get(r, ("",))[0] == item]
+                                                 if item in self.functions else [item])]  # fmt: skip
             try:
-                system = ConstrainedSystem(robot, cons, outs, self.actuation, ph.controlled_forces)
+                system = ConstrainedSystem(robot, cons, outs, self.actuation, cf)
             except FlatforceError as exc:
                 raise PhaseError(f"phase {ph.name!r}: {exc}") from None
             self.phases.append(PhaseInfo(ph.name, t0, t1, system, ph.gains))
