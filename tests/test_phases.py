@@ -396,3 +396,56 @@ def test_talos_keeps_every_sole_inside_its_rectangle(talos_run):
     k = int(np.searchsorted(res.t, 2.2))
     z = res.names["outputs"].index("left_sole.z")
     assert abs(res.psi[k, z] - 0.03) < 1e-6
+
+
+def test_the_plastic_impact_map():
+    """v⁺ = v⁻ − M⁻¹J'ᵀ(J'M⁻¹J'ᵀ)⁻¹J'v⁻ against pinocchio.impulseDynamics (zero restitution) on
+    solo12's four feet; J'v⁺ = 0; the kinetic energy lost is ½ΔvᵀMΔv ≥ 0 and equals KE⁻ − KE⁺;
+    a point mass landing on a plane loses exactly its normal velocity."""
+    from flatforce.model.dynamics import plastic_impact
+
+    robot = ff.Robot.from_example_robot_data("solo12")
+    model, data = robot.model, robot.model.createData()
+    q = robot.q_reference
+    pin.computeJointJacobians(model, data, q)
+    pin.updateFramePlacements(model, data)
+    J = np.vstack([pin.getFrameJacobian(model, data, model.getFrameId(f), pin.LOCAL_WORLD_ALIGNED)[:3]
+                   for f in ("FL_FOOT", "FR_FOOT", "HL_FOOT", "HR_FOOT")])  # fmt: skip
+    M = pin.crba(model, data, q)
+    M = np.triu(M) + np.triu(M, 1).T
+    for seed in range(3):
+        v = np.random.default_rng(seed).normal(size=model.nv) * 0.3
+        vp, impulse, dke = plastic_impact(model, q, v, J)
+        assert np.abs(vp - pin.impulseDynamics(model, data, q, v, J, 0.0, 0.0)).max() < 1e-12
+        assert np.abs(J @ vp).max() < 1e-12 and np.abs(M @ (vp - v) - J.T @ impulse).max() < 1e-12
+        assert dke > 0 and abs(dke - (0.5 * v @ M @ v - 0.5 * vp @ M @ vp)) < 1e-12
+    pm = pin.Model()  # a 2 kg point mass on three prismatic joints
+    j = 0
+    for axis in (pin.JointModelPX(), pin.JointModelPY(), pin.JointModelPZ()):
+        j = pm.addJoint(j, axis, pin.SE3.Identity(), f"p{j}")
+    pm.appendBodyToJoint(j, pin.Inertia(2.0, np.zeros(3), np.zeros((3, 3))), pin.SE3.Identity())
+    vp, impulse, dke = plastic_impact(pm, np.zeros(3), np.array([0.3, -0.2, -1.5]), np.array([[0.0, 0.0, 1.0]]))
+    assert np.array_equal(vp, [0.3, -0.2, 0.0]) and impulse[0] == pytest.approx(3.0, abs=1e-15)
+    assert dke == pytest.approx(0.5 * 2.0 * 1.5**2, abs=1e-15)
+
+
+def test_a_touchdown_with_velocity_lands_with_a_plastic_impact(tmp_path):
+    """The arm's tip reaches the line on time but still coming down at 7.9 mm/s (a sine on the
+    approach: 0 at 2 s, rate −π/2 · 5 mm/s): without impact the plant refuses the touchdown;
+    with impact: plastic the impulse zeroes the tip's normal velocity, the run goes on, and the
+    record says how hard it landed.  The line's row is along −z and the line pushes up: a
+    consistent impulse on the row is negative."""
+    sets = ["reference.outputs.line.terms[1]={type: sine, amplitude: -0.005, frequency: 0.25}", "simulation.duration=3.0"]
+    refused = Job.from_file(ARM, sets + ["switching.continuity=off"]).simulate()
+    assert refused.stop_reason == "touchdown_velocity" and "declare impact: plastic" in refused.message
+    job = Job.from_file(ARM, sets + ["phases[1].impact=plastic"])
+    assert job.check_task()[1] == []  # with impact declared, only the value must be 0 at the touchdown
+    res = job.simulate()
+    assert res.completed, res.message
+    imp = res.switches[0]["impact"]
+    k = int(np.flatnonzero(res.phase == 1)[0])
+    st = job.task.phases[1].system.kinematics(res.q[k], res.v[k], backend="numpy")
+    assert abs(st.J_phi[0] @ res.v[k]) < 1e-12  # the tip stopped along the line's normal
+    assert imp["impulse"]["line"] < 0 and imp["kinetic_energy_lost"] > 0 and imp["max_abs_dv"] > 1e-3
+    after = res.t > 2.5
+    assert np.abs(res.lambda_hat[after] - res.lambda_hat_ref[after]).max() < 1e-8

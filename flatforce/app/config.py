@@ -242,6 +242,7 @@ class PhaseSpec(SpecModel):
     outputs: list[str] = []
     controlled_forces: Literal["auto"] | list[str] = "auto"
     gains: GainsSpec | None = None
+    impact: Literal["plastic"] | None = None
 
 
 class ToleranceSpec(SpecModel):
@@ -467,7 +468,7 @@ class Config:
                 gains = None if ph.gains is None else ph.gains.build()
             except FlatforceError as exc:
                 raise ConfigError(f"phases[{i}].gains: {exc}") from None
-            phases.append(Phase(ph.name, until, ph.constraints, ph.outputs, ph.controlled_forces, gains))
+            phases.append(Phase(ph.name, until, ph.constraints, ph.outputs, ph.controlled_forces, gains, ph.impact))
         try:
             act = s.actuation
             actuated = Actuation.from_matrix(robot, act.matrix, act.names) if act.matrix is not None else act.active

@@ -110,3 +110,25 @@ class Plant:
         ev = self._outputs
         ev.evaluate(q, v)
         return ev.value.copy(), ev.J @ v
+
+
+def plastic_impact(model, q: np.ndarray, v_minus: np.ndarray, J: np.ndarray, data=None):
+    r"""The plastic impact map over the rows J (k × nv) active after a touchdown:
+
+    .. math::
+        v^+ = v^- - M^{-1} J^\top (J M^{-1} J^\top)^{-1} J v^-,\qquad
+        \Lambda = -(J M^{-1} J^\top)^{-1} J v^-,\qquad
+        \Delta KE = \tfrac12 (v^- - v^+)^\top M (v^- - v^+) \ge 0,
+
+    so J v⁺ = 0 and M (v⁺ − v⁻) = Jᵀ Λ (the impulse Λ [N·s, N·m·s] on the rows).  M from CRBA,
+    solved by Cholesky (no M⁻¹).  Returns (v⁺, Λ, ΔKE [J])."""
+    import scipy.linalg
+
+    data = model.createData() if data is None else data
+    M = pin.crba(model, data, q)
+    M = np.triu(M) + np.triu(M, 1).T
+    c = scipy.linalg.cho_factor(M)
+    MiJt = scipy.linalg.cho_solve(c, J.T)
+    Lam = -np.linalg.solve(J @ MiJt, J @ v_minus)
+    dv = MiJt @ Lam
+    return v_minus + dv, Lam, 0.5 * float(dv @ M @ dv)

@@ -45,6 +45,9 @@ class Phase:
             :meth:`Task.choose_splits`) or the constraint rows whose forces λ̂ are tracked (a
             function's name: all of its rows).
         gains: this phase's :class:`~flatforce.Gains` (None: the task's).
+        impact: ``"plastic"``: a touchdown into this phase may come with velocity; the plant
+            applies the plastic impact map (:func:`~flatforce.model.dynamics.plastic_impact`)
+            over every row active after it.  None: a touchdown with velocity stops the run.
     """
 
     name: str
@@ -53,6 +56,7 @@ class Phase:
     outputs: Sequence[str] = ()
     controlled_forces: str | Sequence[str] = "auto"
     gains: object = None
+    impact: str | None = None
 
 
 @dataclass
@@ -154,6 +158,9 @@ class Task:
         self.actuation = actuated if isinstance(actuated, Actuation) else Actuation.from_joints(robot, actuated)
         self.specs = list(phases)
         self.phases: list[PhaseInfo] = []
+        for ph in phases:
+            if ph.impact not in (None, "plastic"):
+                raise PhaseError(f"phase {ph.name!r}: impact must be 'plastic' or none, got {ph.impact!r}")
         for ph, (t0, t1) in zip(phases, _times(phases)):
             cons, outs = self._items(ph, "constraints"), self._items(ph, "outputs")
             taken = [r for f in cons + outs for r in f.rows]

@@ -124,10 +124,13 @@ def _switch_check(controller, ref, sw, p_before: Plan, tol: SwitchTolerance):
             if bad.any():
                 probs.append(f"{head}: rows {[r for r, b in zip(tracked, bad) if b]}: lambda_hat_ref = "
                              f"{np.round(lam[bad], 9).tolist()} N at the switch (must be 0 within {tol.force:g})")  # fmt: skip
+    impact = controller.task.specs[k + 1].impact == "plastic"  # a touchdown with velocity, by design
     moved = [r for r in sw.released + sw.added if r in ref.outputs]
     if moved:
         R = _rows_ref(ref, moved, t)
-        for i, (what, lim) in enumerate((("value", tol.value), ("velocity", tol.velocity), ("acceleration", tol.acceleration))):
+        conds = (("value", tol.value),) if impact else (("value", tol.value), ("velocity", tol.velocity),
+                                                        ("acceleration", tol.acceleration))  # fmt: skip
+        for i, (what, lim) in enumerate(conds):
             bad = np.abs(R[i]) > lim
             if bad.any():
                 probs.append(f"{head}: rows {[r for r, b in zip(moved, bad) if b]} change role with reference {what} "
@@ -137,12 +140,12 @@ def _switch_check(controller, ref, sw, p_before: Plan, tol: SwitchTolerance):
     b = controller.controllers[k + 1].step(t, q, v)
     dtau = b.tau_bar - a.tau_bar
     jump = float(np.abs(dtau).max(initial=0.0))
-    if jump > tol.tau_jump:
+    if jump > tol.tau_jump and not impact:
         probs.append(f"{head}: tau_bar jumps by {jump:.4g} (max |d tau_bar| > {tol.tau_jump:g}; d tau_bar = "
                      f"{np.round(dtau, 6).tolist()})")  # fmt: skip
     rows_a = controller.task.phases[k].constraint_rows
     rec = {"t": t, "before": sw.before, "after": sw.after, "released": list(sw.released), "added": list(sw.added),
            "max_abs_dtau_bar": jump, "dtau_bar": dtau.tolist(),
            "lambda_released": {r: float(a.lambda_expected[rows_a.index(r)]) for r in sw.released},
-           "compatible": not probs}  # fmt: skip
+           "compatible": not probs, "impact": impact}  # fmt: skip
     return rec, probs

@@ -11,7 +11,10 @@ At a switch t_s, with the state (q, q̇) reached by the old phase:
    the released rows D under the old law, λ_D(t_s⁻);
 2. the plant drops D, and adds the rows A only when |φ_A(q)| ≤ ``max_violation`` and
    |J_A q̇| ≤ ``max_velocity_violation``; otherwise the run stops with ``touchdown_position``
-   or ``touchdown_velocity`` and keeps what it recorded;
+   or ``touchdown_velocity`` and keeps what it recorded — unless the new phase declares
+   ``impact: plastic``: then q̇ jumps by the plastic impact map over every row active after the
+   switch (the impulse and the kinetic energy lost are recorded; an impulse that would pull on a
+   contact stops the run with ``inconsistent_impact``);
 3. the new phase's run takes over; its first sample is the one at t_s.
 
 The result spans every row of the task: a row's columns hold NaN in the phases where the row
@@ -27,7 +30,9 @@ import numpy as np
 
 from ..errors import DimensionError, PhaseError
 from ..model.task import Task, switch_steps
-from .result import STOP_COMPLETED, STOP_TOUCHDOWN_POSITION, STOP_TOUCHDOWN_VELOCITY, SimulationResult
+from ..model.dynamics import plastic_impact
+from .result import (STOP_COMPLETED, STOP_INCONSISTENT_IMPACT, STOP_TOUCHDOWN_POSITION, STOP_TOUCHDOWN_VELOCITY,
+                     SimulationResult)
 from .stops import Stop
 
 _ROW_FIELDS = {  # result field → the names key of its columns
@@ -71,8 +76,9 @@ def simulate_task(task: Task, controller, q, v, steps, dt, hold, t0, make_run, r
             done = i + 1
             try:
                 if i:
-                    switches.append(_switch(task, phases[i], runs[i - 1], run, t0 + ka * dt, q, v, max_violation,
-                                            max_velocity_violation))  # fmt: skip
+                    rec, v = _switch(task, phases[i], runs[i - 1], run, t0 + ka * dt, q, v, max_violation,
+                                     max_velocity_violation)  # fmt: skip
+                    switches.append(rec)
                 q, v = run.advance(t0, ka, kb, q, v, i == len(bounds) - 1, bar)
             except BaseException as exc:
                 stop, message = run.stopped(exc)
@@ -108,12 +114,30 @@ def _switch(task, j, old, new, t, q, v, max_violation, max_velocity) -> dict:
                                                 f"(|phi| > max_violation = {max_violation:g}) entering phase {sw.after!r}")  # fmt: skip
         i = int(np.argmax(np.abs(vel)))
         if abs(vel[i]) > max_velocity:
-            raise Stop(STOP_TOUCHDOWN_VELOCITY, f"t = {t:.6g} s: touchdown of {sw.added[i]} at J v = {vel[i]:.3g} "
-                                                f"(|J v| > max_velocity_violation = {max_velocity:g}) entering phase {sw.after!r}")  # fmt: skip
+            if task.specs[j].impact != "plastic":
+                raise Stop(STOP_TOUCHDOWN_VELOCITY, f"t = {t:.6g} s: touchdown of {sw.added[i]} at J v = {vel[i]:.3g} "
+                                                    f"(|J v| > max_velocity_violation = {max_velocity:g}) entering phase "
+                                                    f"{sw.after!r} (declare impact: plastic to let it land)")  # fmt: skip
+            v = _impact(task, j, new, t, q, v, st.J_phi, rec)
     out_new = new.controller(t, q, v)
     rec["max_abs_dtau_bar"] = float(np.abs(out_new.tau_bar - tau_old).max(initial=0.0))
     rec["dtau_bar"] = (out_new.tau_bar - tau_old).tolist()
-    return rec
+    return rec, v
+
+
+def _impact(task, j, new, t, q, v, J, rec):
+    """The plastic impact into phase j over every row active after it: v⁺, the impulse on the
+    rows, the kinetic energy lost; a stop when the impulse would pull on a contact."""
+    v_plus, impulse, dke = plastic_impact(task.model, q, v, J, new.plant.data)
+    rows = new.system.constraint_rows
+    rec["impact"] = {"impulse": dict(zip(rows, impulse.tolist())), "kinetic_energy_lost": dke,
+                     "max_abs_dv": float(np.abs(v_plus - v).max())}  # fmt: skip
+    if new.contacts:
+        bad = new.contacts.violation(q, impulse, new.contact_tol)
+        if bad is not None:
+            raise Stop(STOP_INCONSISTENT_IMPACT, f"t = {t:.6g} s: the impact entering phase {task.phases[j].name!r} "
+                                                 f"would pull: {bad.replace(' N ', ' N s ')}")  # fmt: skip
+    return v_plus
 
 
 def _union(task: Task, controller) -> dict:

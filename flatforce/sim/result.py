@@ -16,6 +16,7 @@ STOP_CONTACT = "contact_violation"
 STOP_INTERRUPTED = "interrupted"
 STOP_TOUCHDOWN_POSITION = "touchdown_position"
 STOP_TOUCHDOWN_VELOCITY = "touchdown_velocity"
+STOP_INCONSISTENT_IMPACT = "inconsistent_impact"
 
 
 @dataclass
