@@ -272,7 +272,7 @@ def _write(tmp_path, text):
      "phase 'press': its switch time 2.0005 s is not on the step grid (dt) of 0.001 s; the nearest grid times are 2 s and 2.001 s"),
     ("until: {time: 6.0}", "until: {time: 2.0}", "phase 'press': until time = 2 s gives the interval [2, 2) s"),
     ("constraints: [line], outputs: [x]", "constraints: [line], outputs: [x, x]", "rows ['x'] are named twice"),
-    ("reference:", "plant: {mass_scale: 1.1}\nreference:", "plant: model errors and plant effects are not supported with phases"),
+    ("reference:", "plant: {noise: {q: 0.001}}\nreference:", "its running effects (friction, saturation, noise, delay) not yet"),
     ("  - {name: x, type", "  - {name: line, type", "functions: names must be unique; repeated: ['line']"),
 ])  # fmt: skip
 def test_bad_phased_configs_exit_2_with_the_reason(tmp_path, capsys, old, new, match):
@@ -449,3 +449,20 @@ def test_a_touchdown_with_velocity_lands_with_a_plastic_impact(tmp_path):
     assert imp["impulse"]["line"] < 0 and imp["kinetic_energy_lost"] > 0 and imp["max_abs_dv"] > 1e-3
     after = res.t > 2.5
     assert np.abs(res.lambda_hat[after] - res.lambda_hat_ref[after]).max() < 1e-8
+
+
+def test_a_task_under_model_errors(tmp_path):
+    """The plant's model errors reach a task (one perturbed system per phase): the real line
+    1 cm lower than the law's is 1 cm short at the planned touchdown, and the plant refuses it;
+    a 10 % heavier arm sags 4 cm under the law's gravity compensation (ω = 5 rad/s) and is
+    refused too; running effects are refused with phases, naming the keys."""
+    res = Job.from_file(ARM, ["plant.constraint_offsets={line: 0.01}", "switching.continuity=off"]).simulate()
+    assert res.stop_reason == "touchdown_position" and "touchdown of line at phi = -0.01 " in res.message
+    assert abs(res.t[-1] - 1.999) < 1e-12 and (res.phase == 0).all()
+    heavy = Job.from_file(ARM, ["plant.mass_scale=1.1", "switching.continuity=off"])
+    assert heavy.plant.system is not heavy.task and heavy.plant.system.names == heavy.task.names
+    res = heavy.simulate()
+    assert res.stop_reason == "touchdown_position" and res.switches == []
+    assert np.abs(res.e[:, res.names["outputs"].index("line")]).max() > 0.03
+    text = ARM.read_text().replace("../robots", str(ROOT / "robots")).replace("reference:", "plant: {saturation: urdf}\nreference:")
+    assert main(["check", _write(tmp_path, text)]) == 2

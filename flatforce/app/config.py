@@ -311,8 +311,11 @@ class ConfigSpec(SpecModel):
                              "give each tracked row's signal")  # fmt: skip
         if self.force_feedback is not None:
             raise ValueError("force_feedback is not supported with phases yet")
-        if self.plant != PlantSpec():
-            raise ValueError("plant: model errors and plant effects are not supported with phases yet")
+        p = self.plant
+        if (p.friction or p.saturation is not None or p.noise != NoiseSpec() or p.delay) and self.simulation.engine == "own":
+            raise ValueError("plant: with phases the plant's model errors (mass_scale, com_offset, constraint_offsets, "
+                             "constraint_tilt) are supported, its running effects (friction, saturation, noise, delay) "
+                             "not yet")  # fmt: skip
         return self
 
     @field_validator("name")

@@ -88,7 +88,10 @@ class Job:
         except FlatforceError as exc:
             raise ConfigError(str(exc)) from None
         st = _structure_at_start(first.system, q0, ctrl.splits[0])
-        return cls(cfg, task, task, reference, ctrl, q0, v0, st, {})  # 5. the plant: the task itself
+        plant = cfg.build_plant(task)                                # 5. the plant: the task, or a perturbed one
+        if plant is not task:  # the real robot starts on the real (plant's) constraints
+            q0, v0 = project_state(plant.system.phases[0].system, q0, v0)
+        return cls(cfg, task, plant, reference, ctrl, q0, v0, st, {})
 
     @property
     def name(self) -> str:

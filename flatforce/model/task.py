@@ -222,6 +222,13 @@ class Task:
                              f"{b.name!r}: {b.output_rows})")  # fmt: skip
         return SwitchInfo(k, a.t_end, a.name, b.name, D, A)
 
+    def with_robot(self, robot, functions: Sequence[HolonomicFunction] | None = None) -> Task:
+        """The same phases on another robot model, with the same deck or the given one (e.g. a
+        plant with mass errors and offset surfaces: :func:`~flatforce.perturbed_plant`)."""
+        act = self.actuation
+        actuated = Actuation.from_matrix(robot, act.P, act.names)
+        return Task(robot, list(self.functions.values()) if functions is None else functions, self.specs, actuated)
+
     # ---------------------------------------------------------------- sizes and time
     @property
     def n(self) -> int:

@@ -27,6 +27,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from ..model.task import Task
+
 from ..errors import DimensionError, FlatforceError
 
 
@@ -74,7 +76,8 @@ def perturbed_plant(
     Args:
         mass_scale: one factor for every link, or ``{joint name: factor}`` per link.
         com_offset: ``{joint name: [dx, dy, dz]}`` [m] moves that link's centre of mass.
-        constraint_offsets: ``{constraint name: δ}`` [m or rad]: f_plant = f − δ.
+        constraint_offsets: ``{constraint name: δ}`` [m or rad]: f_plant = f − δ (of a
+            :class:`~flatforce.Task`: any function of its deck, the real surface moved).
         constraint_tilt: ``{constraint name: [rx, ry, rz]}`` [rad]: its world axes turned.
         friction: ``{joint name or "all": (viscous, coulomb)}`` [N·m·s/rad, N·m].
         saturation: ``"urdf"`` or ``{actuator: limit}`` [N·m].
@@ -108,13 +111,15 @@ def perturbed_plant(
         model.inertias[i] = pin.Inertia(I.mass * sc, lever, I.inertia * sc)
     joint_names(com_offset or {}, "com_offset")
     plant_robot = robot.with_model(model)
+    task = system if isinstance(system, Task) else None
+    deck = list(task.functions.values()) if task is not None else list(system.constraints)
     cons = []
-    known = {f.name for f in system.constraints}
+    known = {f.name for f in deck}
     for what, mapping in (("constraint_offsets", constraint_offsets or {}), ("constraint_tilt", constraint_tilt or {})):
         unknown = set(mapping) - known
         if unknown:
             raise DimensionError(f"{what}: unknown constraint {sorted(unknown)}; constraints are {sorted(known)}")
-    for f in system.constraints:
+    for f in deck:
         g = f
         if constraint_offsets and f.name in constraint_offsets:
             try:
@@ -130,7 +135,7 @@ def perturbed_plant(
             except FlatforceError as exc:
                 raise type(exc)(f"constraint_tilt.{f.name}: {exc}") from None
         cons.append(g)
-    plant_system = system.with_robot(plant_robot, constraints=cons)
+    plant_system = task.with_robot(plant_robot, cons) if task is not None else system.with_robot(plant_robot, constraints=cons)
     effects = PlantEffects(dict(friction or {}), float(friction_smoothing), saturation, dict(noise or {}), int(seed), int(delay))
     joint_names(effects.friction, "friction")
     for key in effects.noise:

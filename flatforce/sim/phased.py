@@ -196,9 +196,9 @@ def _merge_contacts(per_phase: list[dict]) -> dict:
 
 def check_task_inputs(task, controller, effects):
     """What a task's run does not support yet, refused with the reason."""
-    if effects is not None:
-        raise DimensionError("plant effects and model errors (PerturbedPlant) are not supported for a task yet: "
-                             "simulate the task's own model")  # fmt: skip
+    if effects is not None and effects.active:
+        raise DimensionError("a task's plant takes model errors (mass_scale, com_offset, constraint_offsets, "
+                             "constraint_tilt), not running effects (friction, saturation, noise, delay) yet")  # fmt: skip
     if getattr(controller, "force_feedback", None) is not None:
         raise DimensionError("a force-feedback loop is not supported for a task yet")
 
