@@ -45,7 +45,8 @@ def law_fully_actuated(system, reference, w, t, q, v):
 
 
 def phase_w(job, j):
-    return (job.config.spec.phases[j].gains or job.config.spec.gains).natural_frequency
+    """ω of phase j's critically damped gains (Λ0 = ω² I)."""
+    return float(np.sqrt(job.controller.controllers[j].Lambda0[0, 0]))
 
 
 def recorded_jump_equals_the_law(job, res, j):
@@ -80,6 +81,30 @@ def talos_run():
     return job, job.simulate()
 
 
+SOLO_R2 = ["FL_FOOT.x", "FL_FOOT.y", "FL_FOOT.z", "HL_FOOT.x", "HR_FOOT.x", "HR_FOOT.y"]  # R-bar: FR, HL.y, HL.z, HR.z
+
+
+def solo12_handover_config(path, forces=None):
+    """solo12_stand as one phase whose split is handed over at 1 s (R̄ from FL FR HL to FR HL HR,
+    as a crawl needs before FL lifts); ``forces`` gives signals for the newly tracked rows (none:
+    the job fills in λ_plan at the handover)."""
+    raw = yaml.safe_load((CONFIGS / "solo12_stand.yaml").read_text())
+    raw["functions"] = raw.pop("constraints") + raw.pop("outputs")
+    first = raw.pop("controlled_forces")
+    raw["phases"] = [{"name": "stand", "constraints": ["FL_FOOT", "FR_FOOT", "HL_FOOT", "HR_FOOT"], "outputs": ["base"],
+                      "controlled_forces": first, "handover": {"at": 1.0, "controlled_forces": SOLO_R2}}]  # fmt: skip
+    raw["reference"]["forces"].update(forces or {})
+    raw["simulation"]["duration"] = 2.0
+    path.write_text(yaml.safe_dump(raw))
+    return path
+
+
+@pytest.fixture(scope="module")
+def solo12_handover_run(tmp_path_factory):
+    job = Job.from_file(solo12_handover_config(tmp_path_factory.mktemp("ho") / "ho.yaml"))
+    return job, job.simulate()
+
+
 @pytest.fixture(scope="module")
 def arm_press_gains_run():
     """The arm with gains of its own in the press phase (ω = 9 rad/s there, 5 elsewhere)."""
@@ -87,7 +112,7 @@ def arm_press_gains_run():
     return job, job.simulate()
 
 
-@pytest.mark.parametrize("case", ["arm_run", "ur5_run", "arm_press_gains_run", "talos_run"])
+@pytest.mark.parametrize("case", ["arm_run", "ur5_run", "arm_press_gains_run", "talos_run", "solo12_handover_run"])
 def test_every_phase_follows_the_closed_form_and_switches_exactly(case, request):
     job, res = request.getfixturevalue(case)
     assert res.completed, res.message
@@ -97,8 +122,7 @@ def test_every_phase_follows_the_closed_form_and_switches_exactly(case, request)
         sel = np.flatnonzero(res.phase == j)
         t = res.t[sel] - res.t[sel[0]]
         assert abs(res.t[sel[0]] - ph.t_start) < 1e-12
-        g = job.config.spec.phases[j].gains or job.config.spec.gains
-        w = g.natural_frequency
+        w = phase_w(job, j)
         cols = [names["outputs"].index(r) for r in ph.output_rows]
         inactive = [i for i in range(len(names["outputs"])) if i not in cols]
         assert np.isnan(res.e[np.ix_(sel, inactive)]).all()  # rows that are constraints here
@@ -118,14 +142,16 @@ def test_every_phase_follows_the_closed_form_and_switches_exactly(case, request)
     assert len(res.switches) == len(job.phases) - 1
     for j, sw in enumerate(res.switches, start=1):
         assert abs(sw["t"] - sw["t_planned"]) < 1e-12 and all(abs(x) < 1e-8 for x in sw["lambda_released"].values())
-        if phase_w(job, j - 1) == phase_w(job, j):
+        if job.task.specs[j].handover:  # off the plan a handover jumps by O(the tracking error): 1.7e-4 m here
+            assert sw["max_abs_dtau_bar"] < 1e-4, sw
+        elif phase_w(job, j - 1) == phase_w(job, j):
             assert sw["max_abs_dtau_bar"] < 1e-6, sw
         else:  # new gains act on the shared rows' residual error: a jump, by the laws' own formula
             jump = recorded_jump_equals_the_law(job, res, j)
             if j == 1:  # e_x(2 s) ~ 2.5e-5 m is left of the initial offset: measurably
                 assert np.abs(jump).max() > 1e-5
     tp, problems = job.check_task()
-    assert problems == [] and [s["max_abs_dtau_bar"] < 1e-9 for s in tp.switches] == [True, True]
+    assert problems == [] and all(s["max_abs_dtau_bar"] < 1e-9 for s in tp.switches) and tp.switches
 
 
 def test_the_job_api_of_a_phased_config(arm_run):
@@ -466,3 +492,21 @@ def test_a_task_under_model_errors(tmp_path):
     assert np.abs(res.e[:, res.names["outputs"].index("line")]).max() > 0.03
     text = ARM.read_text().replace("../robots", str(ROOT / "robots")).replace("reference:", "plant: {saturation: urdf}\nreference:")
     assert main(["check", _write(tmp_path, text)]) == 2
+
+
+def test_a_handover_takes_the_planned_force(tmp_path, solo12_handover_run):
+    """A handover at 1 s: the newly tracked rows take λ_plan(1 s) of the old split (filled in by
+    the job when no signal is given), so τ̄ is continuous on the plan; a signal that disagrees
+    is named by check with both numbers."""
+    job, res = solo12_handover_run
+    assert [p.name for p in job.phases] == ["stand", "stand@handover"]
+    assert job.controller.splits[1].hat_names == SOLO_R2 and job.controller.splits[0].bar_names != job.controller.splits[1].bar_names
+    tp, problems = job.check_task()
+    plan0 = tp.phases[0]
+    for r in ("FL_FOOT.z", "HR_FOOT.x"):
+        assert float(job.reference.forces[r](1.0)) == plan0.lam[-1, plan0.names["constraints"].index(r)]
+    assert problems == [] and tp.switches[0]["handover"] and tp.switches[0]["max_abs_dtau_bar"] < 1e-12
+    wrong = Job.from_file(solo12_handover_config(tmp_path / "w.yaml", {"FL_FOOT.z": 5.0}), ["switching.continuity=warn"])
+    _, problems = wrong.check_task()
+    assert any("handover: the newly tracked rows ['FL_FOOT.z'] have lambda_hat_ref [5.0] N against the planned [6.118926] N"
+               in p for p in problems), problems

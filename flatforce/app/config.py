@@ -233,6 +233,13 @@ class UntilSpec(SpecModel):
         return self
 
 
+class HandoverSpec(SpecModel):
+    """A re-split of R̄/R̂ inside a phase at task time ``at`` [s]."""
+
+    at: Annotated[float, Field(gt=0)]
+    controlled_forces: Literal["auto"] | list[str] = "auto"
+
+
 class PhaseSpec(SpecModel):
     """One phase: its constraint rows, output rows, tracked force rows and gains."""
 
@@ -243,6 +250,7 @@ class PhaseSpec(SpecModel):
     controlled_forces: Literal["auto"] | list[str] = "auto"
     gains: GainsSpec | None = None
     impact: Literal["plastic"] | None = None
+    handover: HandoverSpec | None = None
 
 
 class ToleranceSpec(SpecModel):
@@ -471,7 +479,14 @@ class Config:
                 gains = None if ph.gains is None else ph.gains.build()
             except FlatforceError as exc:
                 raise ConfigError(f"phases[{i}].gains: {exc}") from None
-            phases.append(Phase(ph.name, until, ph.constraints, ph.outputs, ph.controlled_forces, gains, ph.impact))
+            if ph.handover is None:
+                phases.append(Phase(ph.name, until, ph.constraints, ph.outputs, ph.controlled_forces, gains, ph.impact))
+                continue
+            # a handover: the phase up to `at`, then the same rows with the new split (phase NAME@handover)
+            h = ph.handover
+            phases.append(Phase(ph.name, {"time": h.at}, ph.constraints, ph.outputs, ph.controlled_forces, gains, ph.impact))
+            phases.append(Phase(f"{ph.name}@handover", until, ph.constraints, ph.outputs, h.controlled_forces, gains,
+                                None, handover=True))  # fmt: skip
         try:
             act = s.actuation
             actuated = Actuation.from_matrix(robot, act.matrix, act.names) if act.matrix is not None else act.active

@@ -78,7 +78,8 @@ class Job:
             ref0 = Reference({r: reference.outputs[r] for r in first.output_rows if r in reference.outputs}, {})
             q0, v0 = initial_state_from_config(cfg, first.system, ref0)  # 3. a start on phase 0's φ = 0
             q_starts = phase_starts(task, reference, q0)             #    (each phase's start, if a split needs it)
-            ctrl = PhasedController(task, reference, gains, q_starts=q_starts, min_margin=s.min_margin)  # 4. the law
+            ctrl = PhasedController(task, *_handover_forces(cfg, task, reference, gains, q0, q_starts),
+                                    q_starts=q_starts, min_margin=s.min_margin)  # 4. the law  # fmt: skip
             hold = 0 if s.control_period is None else int(round(s.control_period / s.dt))
             switch_steps(task, 0.0, s.dt, hold, int(round(s.duration / s.dt)))  # switches on the (control) grid
         except GainsError as exc:
@@ -91,7 +92,7 @@ class Job:
         plant = cfg.build_plant(task)                                # 5. the plant: the task, or a perturbed one
         if plant is not task:  # the real robot starts on the real (plant's) constraints
             q0, v0 = project_state(plant.system.phases[0].system, q0, v0)
-        return cls(cfg, task, plant, reference, ctrl, q0, v0, st, {})
+        return cls(cfg, task, plant, ctrl.reference, ctrl, q0, v0, st, {})  # (with the handovers' forces)
 
     @property
     def name(self) -> str:
@@ -171,6 +172,37 @@ class PhaseRows:
 
     def as_dict(self) -> dict:
         return {k: getattr(self, k) for k in ("name", "t_start", "t_end", "constraint_rows", "output_rows", "tracked_rows")}
+
+
+def _handover_forces(cfg: Config, task: Task, reference: Reference, gains, q0, q_starts):
+    """(reference, gains) of a task, with the signal of every row that a handover newly tracks
+    and that has none: the constant λ_plan(T), the force the old split's plan has there, so that
+    τ̄ is continuous on the plan (the flat parametrization of the phases before, with
+    placeholders)."""
+    from ..law.signals import Constant
+
+    splits = task.choose_splits(q_starts) if q_starts is not None else [p.system.fixed_split() for p in task.phases]
+    missing = {}
+    for k, (ph, spec) in enumerate(zip(task.phases, task.specs)):
+        if spec.handover and k:
+            new = [r for r in splits[k].hat_names if r not in splits[k - 1].hat_names and r not in reference.forces]
+            if new:
+                missing[k] = new
+    if not missing:
+        return reference, gains
+    rows = {r for new in missing.values() for r in new}
+    provisional = Reference(reference.outputs, {**reference.forces, **{r: Constant(0.0) for r in rows}})
+    ctrl = PhasedController(task, provisional, gains, splits=splits)
+    tp = plan_task(ctrl, plan_times(cfg), q_guess=q0, branch=cfg.spec.simulation.initial.branch or None)
+    forces = dict(reference.forces)
+    for k, new in missing.items():
+        if k - 1 >= len(tp.phases) or not tp.phases[k - 1].t.size:
+            raise ConfigError(f"phases: the handover into {task.phases[k].name!r} has no planned force: the plan stopped "
+                              f"before it ({tp.message})")  # fmt: skip
+        p = tp.phases[k - 1]
+        for r in new:
+            forces[r] = Constant(float(p.lam[-1, p.names["constraints"].index(r)]))
+    return Reference(reference.outputs, forces), gains
 
 
 def _structure_at_start(system, q0, split=None) -> Structure:

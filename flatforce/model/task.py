@@ -48,6 +48,10 @@ class Phase:
         impact: ``"plastic"``: a touchdown into this phase may come with velocity; the plant
             applies the plastic impact map (:func:`~flatforce.model.dynamics.plastic_impact`)
             over every row active after it.  None: a touchdown with velocity stops the run.
+        handover: this phase continues the previous one's constraints and outputs with another
+            split (a re-split of R̄/R̂ at its start, e.g. before the next release): its
+            automatic split does not keep the previous R̄, and the switch into it is checked as
+            a handover (:mod:`flatforce.planning.switching`).
     """
 
     name: str
@@ -57,6 +61,7 @@ class Phase:
     controlled_forces: str | Sequence[str] = "auto"
     gains: object = None
     impact: str | None = None
+    handover: bool = False
 
 
 @dataclass
@@ -213,6 +218,10 @@ class Task:
 
     def _switch(self, k: int) -> SwitchInfo:
         a, b = self.phases[k], self.phases[k + 1]
+        if self.specs[k + 1].handover and (sorted(a.constraint_rows) != sorted(b.constraint_rows)
+                                           or sorted(a.output_rows) != sorted(b.output_rows)):  # fmt: skip
+            raise PhaseError(f"phase {b.name!r}: a handover keeps the constraints and outputs of {a.name!r} and changes "
+                             f"only the split")  # fmt: skip
         D = [x for x in a.constraint_rows if x not in b.constraint_rows]
         A = [x for x in b.constraint_rows if x not in a.constraint_rows]
         lost = [x for x in D if x not in b.output_rows]
@@ -289,7 +298,7 @@ class Task:
             fixed = sysm.fixed_split()
             if fixed is not None:
                 split = fixed
-            elif prev is not None and all(x in rows for x in prev):
+            elif prev is not None and all(x in rows for x in prev) and not self.specs[k].handover:
                 rbar = tuple(rows.index(x) for x in prev)
                 split = ForceSplit(tuple(sorted(rbar)), tuple(i for i in range(len(rows)) if i not in rbar), tuple(rows))
             else:

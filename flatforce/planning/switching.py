@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import SingularityError
 from ..law.phased import PhasedController
 from ..margins import MIN_MARGIN
 from ..model.contacts import effort_margins
@@ -108,7 +109,8 @@ def _switch_check(controller, ref, sw, p_before: Plan, tol: SwitchTolerance):
     not_out = [r for r in sw.added if r not in before_outputs]
     if not_out:
         probs.append(f"{head}: added rows {not_out} were not outputs of {sw.before!r} (the chart changes, not only its row order)")
-    if sorted(split_a.bar_names) != sorted(split_b.bar_names):
+    handover = controller.task.specs[k + 1].handover  # a re-split: R̄ may change (checked below)
+    if not handover and sorted(split_a.bar_names) != sorted(split_b.bar_names):
         task = controller.task
         stay = [r for r in task.phases[k].constraint_rows if r in task.phases[k + 1].constraint_rows]
         nb = task.n - task.l
@@ -137,15 +139,31 @@ def _switch_check(controller, ref, sw, p_before: Plan, tol: SwitchTolerance):
                              f"{np.round(R[i][bad], 9).tolist()} (must be 0 within {lim:g})")  # fmt: skip
     q, v = p_before.q[-1], p_before.v[-1]
     a = controller.controllers[k].step(t, q, v)
-    b = controller.controllers[k + 1].step(t, q, v)
+    try:
+        b = controller.controllers[k + 1].step(t, q, v)
+    except SingularityError as exc:
+        probs.append(f"{head}: the law of {sw.after!r} is singular at the planned state: {exc}")
+        return {"t": t, "before": sw.before, "after": sw.after, "released": list(sw.released), "added": list(sw.added),
+                "max_abs_dtau_bar": float("inf"), "dtau_bar": [], "lambda_released": {}, "compatible": False,
+                "impact": False, "handover": controller.task.specs[k + 1].handover}, probs  # fmt: skip
     dtau = b.tau_bar - a.tau_bar
     jump = float(np.abs(dtau).max(initial=0.0))
     if jump > tol.tau_jump and not impact:
         probs.append(f"{head}: tau_bar jumps by {jump:.4g} (max |d tau_bar| > {tol.tau_jump:g}; d tau_bar = "
                      f"{np.round(dtau, 6).tolist()})")  # fmt: skip
     rows_a = controller.task.phases[k].constraint_rows
+    if handover:
+        new_rows = [r for r in split_b.hat_names if r not in split_a.hat_names]
+        if new_rows:
+            planned = np.array([a.lambda_expected[rows_a.index(r)] for r in new_rows])
+            given = _rows_ref(ref, new_rows, t, forces=True)[0]
+            bad = np.abs(given - planned) > tol.force
+            if bad.any():
+                probs.append(f"{head}: handover: the newly tracked rows {[r for r, b_ in zip(new_rows, bad) if b_]} have "
+                             f"lambda_hat_ref {np.round(given[bad], 6).tolist()} N against the planned "
+                             f"{np.round(planned[bad], 6).tolist()} N (must agree within {tol.force:g})")  # fmt: skip
     rec = {"t": t, "before": sw.before, "after": sw.after, "released": list(sw.released), "added": list(sw.added),
            "max_abs_dtau_bar": jump, "dtau_bar": dtau.tolist(),
            "lambda_released": {r: float(a.lambda_expected[rows_a.index(r)]) for r in sw.released},
-           "compatible": not probs, "impact": impact}  # fmt: skip
+           "compatible": not probs, "impact": impact, "handover": handover}  # fmt: skip
     return rec, probs
