@@ -510,3 +510,37 @@ def test_a_handover_takes_the_planned_force(tmp_path, solo12_handover_run):
     _, problems = wrong.check_task()
     assert any("handover: the newly tracked rows ['FL_FOOT.z'] have lambda_hat_ref [5.0] N against the planned [6.118926] N"
                in p for p in problems), problems
+
+
+EVENT = ["phases[0].until={contact: line, after: 1.5, timeout: 2.5}", "phases[1].impact=plastic",
+         "reference.outputs.line={type: polynomial, coefficients: [-0.1, 0.05]}", "simulation.duration=3.0"]
+"""The arm's approach as a touchdown event: the tip descends at 5 cm/s through the line (the
+reference keeps going past its nominal 2 s, so a late contact still has one) and lands with a
+plastic impact."""
+
+
+def test_a_touchdown_event_is_detected_when_it_happens():
+    """On the law's own model the event comes at the nominal 2 s (to the bisection's 1e-12 s);
+    with the real line 1 mm lower it comes 1 mm / 5 cm/s = 20 ms later, detected to 1e-6 s, and
+    the run goes on pressing on the real line; with the line 6 cm lower nothing touches by the
+    timeout and the run stops saying so."""
+    job = Job.from_file(ARM, EVENT)
+    assert job.task.events[0].at == pytest.approx(2.0, abs=1e-12) and job.phases[1].t_start == pytest.approx(2.0)
+    assert job.check_task()[1] == []
+    res = job.simulate()
+    assert res.completed and abs(res.switches[0]["t"] - 2.0) < 1e-9
+    late = Job.from_file(ARM, EVENT + ["plant.constraint_offsets={line: 0.001}"]).simulate()
+    sw = late.switches[0]
+    assert late.completed and sw["t_planned"] == pytest.approx(2.0, abs=1e-12) and abs(sw["t"] - 2.02) < 1e-6
+    assert sw["impact"]["kinetic_energy_lost"] > 0 and (late.phase[late.t > 2.02] == 1).all()
+    assert np.abs(late.phi[late.phase == 1]).max() < 1e-9  # on the real line (the plant's)
+    k = int(np.flatnonzero(late.phase == 1)[0])
+    assert late.t[k] == sw["t"] and abs(late.t[k + 1] - late.t[k] - 1e-3) < 1e-12  # the grid follows the event
+    never = Job.from_file(ARM, EVENT + ["plant.constraint_offsets={line: 0.06}"]).simulate()
+    assert never.stop_reason == "touchdown_timeout" and "line has not touched down by the timeout of phase 'approach'" in never.message
+
+
+def test_a_touchdown_event_needs_a_reference_that_gets_there(tmp_path, capsys):
+    text = ARM.read_text().replace("until: {time: 2.0}", "until: {contact: line, after: 0.5, timeout: 1.5}")
+    assert main(["check", _write(tmp_path, text)]) == 2
+    assert "the reference of line never reaches the surface between after = 0.5 s and timeout = 1.5 s" in capsys.readouterr().err

@@ -221,15 +221,26 @@ class PlanSpec(SpecModel):
 
 
 class UntilSpec(SpecModel):
-    """When a phase ends: ``time`` (task time [s]) or ``duration`` [s] after it starts."""
+    """When a phase ends: ``time`` (task time [s]), ``duration`` [s] after it starts, or at a
+    touchdown: ``contact`` (a contact function whose normal row reaches its surface) ``after``
+    [s] and by ``timeout`` [s], nominally ``at`` [s] (default: when its reference does)."""
 
     time: Annotated[float, Field(gt=0)] | None = None
     duration: Annotated[float, Field(gt=0)] | None = None
+    contact: str | None = None
+    after: Annotated[float, Field(ge=0)] | None = None
+    timeout: Annotated[float, Field(gt=0)] | None = None
+    at: Annotated[float, Field(gt=0)] | None = None
 
     @model_validator(mode="after")
     def _one(self):
-        if (self.time is None) == (self.duration is None):
-            raise ValueError("give exactly one of time (task time [s]) or duration [s]")
+        given = [k for k in ("time", "duration", "contact") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError("give exactly one of time (task time [s]), duration [s] or contact (a touchdown event)")
+        if self.contact is None and (self.after, self.timeout, self.at) != (None, None, None):
+            raise ValueError("after, timeout and at go with contact")
+        if self.contact is not None and self.timeout is None:
+            raise ValueError("a touchdown event needs its timeout [s]")
         return self
 
 

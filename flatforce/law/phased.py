@@ -52,6 +52,33 @@ def check_reference_rows(task: Task, reference: Reference, splits: Sequence[Forc
         raise PhaseError("reference: " + "; ".join(parts))
 
 
+def nominal_touchdowns(task: Task, reference: Reference) -> None:
+    """The nominal time of each touchdown event of ``task`` that has none: the first time in
+    [after, timeout] where the reference of its normal row reaches the surface (the height
+    sign × ψ_ref from > 0 to ≤ 0; sampled at 0.1 ms, refined by Brent's method)."""
+    todo = {k: e for k, e in task.events.items() if e.at is None}
+    if not todo:
+        return
+    from scipy.optimize import brentq
+
+    found = {}
+    for k, e in todo.items():
+        if e.row not in reference.outputs:
+            raise PhaseError(f"phase {task.phases[k].name!r}: no reference for {e.row!r}, whose touchdown ends it")
+        sig = reference.outputs[e.row]
+        h = lambda t: e.sign * float(sig.derivatives(float(t))[0])  # noqa: E731
+        ts = np.arange(e.after, e.timeout + 1e-12, 1e-4)
+        hs = np.array([h(t) for t in ts])
+        below = np.flatnonzero(hs <= 0.0)
+        if not below.size:
+            raise PhaseError(f"phase {task.phases[k].name!r}: the reference of {e.row} never reaches the surface between "
+                             f"after = {e.after:g} s and timeout = {e.timeout:g} s (keep it going past the nominal "
+                             f"touchdown, so that a late contact still has a reference)")  # fmt: skip
+        i = int(below[0])
+        found[k] = float(ts[0]) if i == 0 else brentq(h, ts[i - 1], ts[i], xtol=1e-14)
+    task.set_event_times(found)
+
+
 class PhasedController:
     r"""The flat law of a task: phase k's :class:`~flatforce.FlatController` on [t_k, t_{k+1}).
 
@@ -73,6 +100,7 @@ class PhasedController:
                  q_starts: Sequence[np.ndarray] | None = None, min_margin: float = MIN_MARGIN,
                  backend: str = "compiled"):  # fmt: skip
         self.task = self.system = task
+        nominal_touchdowns(task, reference)
         if splits is None:
             fixed = [p.system.fixed_split() for p in task.phases]
             if q_starts is None and any(f is None for f in fixed):

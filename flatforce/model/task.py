@@ -103,9 +103,25 @@ class SwitchInfo:
     added: list[str] = field(default_factory=list)
 
 
-def _times(phases: Sequence[Phase]) -> list[tuple[float, float]]:
-    """[t_start, t_end) of each phase from the ``until`` of its predecessors."""
+@dataclass(frozen=True)
+class Event:
+    """A phase that ends at a touchdown: when the normal row ``row`` of ``function`` reaches its
+    surface (its height ``sign`` × value falls from > 0 to ≤ 0) after ``after`` [s], at the latest
+    at ``timeout`` [s]; ``at`` is the nominal time (the plan's), None until it is known."""
+
+    function: str
+    row: str
+    sign: float
+    after: float
+    timeout: float
+    at: float | None = None
+
+
+def _times(phases: Sequence[Phase], nominal: Mapping[int, float] | None = None) -> list[tuple[float, float]]:
+    """[t_start, t_end) of each phase from the ``until`` of its predecessors; an event phase
+    ends at its nominal time (``nominal``, else its ``at``, else its timeout)."""
     out, t = [], 0.0
+    nominal = nominal or {}
     for k, ph in enumerate(phases):
         last = k == len(phases) - 1
         u = ph.until
@@ -114,8 +130,18 @@ def _times(phases: Sequence[Phase]) -> list[tuple[float, float]]:
                 raise PhaseError(f"phase {ph.name!r}: only the last phase may leave out 'until' ({{time: T}} or {{duration: d}})")
             out.append((t, np.inf))
             break
+        if isinstance(u, Mapping) and "contact" in u:
+            after, timeout = float(u.get("after", t)), float(u.get("timeout", np.nan))
+            if not (t <= after < timeout) or not np.isfinite(timeout):
+                raise PhaseError(f"phase {ph.name!r}: until {{contact}} needs {t:g} <= after < timeout [s], got "
+                                 f"after {after:g}, timeout {timeout:g}")  # fmt: skip
+            end = float(nominal.get(k, u.get("at") or timeout))
+            out.append((t, end))
+            t = end
+            continue
         if not isinstance(u, Mapping) or len(u) != 1 or next(iter(u)) not in ("time", "duration"):
-            raise PhaseError(f"phase {ph.name!r}: until must be {{time: T}} or {{duration: d}}, got {u!r}")
+            raise PhaseError(f"phase {ph.name!r}: until must be {{time: T}}, {{duration: d}} or {{contact: F, after: T0, "
+                             f"timeout: T1}}, got {u!r}")  # fmt: skip
         key, val = next(iter(u.items()))
         val = float(val)
         end = val if key == "time" else t + val
@@ -188,6 +214,7 @@ class Task:
             self.phases.append(PhaseInfo(ph.name, t0, t1, system, ph.gains))
         self.switches = [self._switch(k) for k in range(len(self.phases) - 1)]
         self._starts = tuple(p.t_start for p in self.phases[1:])
+        self.events = {k: self._event(k) for k, ph in enumerate(phases) if isinstance(ph.until, Mapping) and "contact" in ph.until}
 
     def _items(self, ph: Phase, section: str) -> list[HolonomicFunction]:
         """The phase's functions for ``constraints`` or ``outputs``: whole functions, or the
@@ -215,6 +242,44 @@ class Task:
             except FlatforceError as exc:
                 raise PhaseError(f"phase {ph.name!r}: {section}: {exc}") from None
         return out
+
+    def _event(self, k: int) -> Event:
+        """The touchdown event ending phase k: a contact function of the deck whose normal row is
+        an output of phase k and a constraint of phase k + 1."""
+        ph, u = self.phases[k], self.specs[k].until
+        name = u["contact"]
+        f = self.functions.get(name)
+        c = None if f is None else f.contact
+        if f is None or c is None or c.normal is None or not hasattr(f, "axes"):
+            raise PhaseError(f"phase {ph.name!r}: until contact: {name!r} must be a point or sliding contact of the deck "
+                             f"(a frame_position with contact: {{normal: ...}})")  # fmt: skip
+        n = np.asarray(c.normal, float)
+        dots = f.axes @ n
+        i = int(np.argmax(np.abs(dots)))
+        if abs(abs(dots[i]) - 1.0) > 1e-9:
+            raise PhaseError(f"phase {ph.name!r}: until contact: {name!r} has no row along its normal {list(c.normal)}")
+        row = f.rows[i]
+        if k + 1 >= len(self.phases) or row not in ph.output_rows or row not in self.phases[k + 1].constraint_rows:
+            raise PhaseError(f"phase {ph.name!r}: until contact: {row} must be an output of {ph.name!r} and a constraint "
+                             f"of the next phase")  # fmt: skip
+        return Event(name, row, float(np.sign(dots[i])), float(u.get("after", ph.t_start)), float(u["timeout"]),
+                     None if u.get("at") is None else float(u["at"]))  # fmt: skip
+
+    def set_event_times(self, nominal: Mapping[int, float]) -> None:
+        """The nominal times of the touchdown events (phase index → t [s], the plan's), and the
+        phases' intervals and switch times that follow from them."""
+        for k, t in nominal.items():
+            ev = self.events[k]
+            if not ev.after <= t <= ev.timeout:
+                raise PhaseError(f"phase {self.phases[k].name!r}: nominal touchdown at {t:g} s outside [after, timeout] = "
+                                 f"[{ev.after:g}, {ev.timeout:g}] s")  # fmt: skip
+            self.events[k] = Event(ev.function, ev.row, ev.sign, ev.after, ev.timeout, float(t))
+        times = _times(self.specs, {k: e.at for k, e in self.events.items() if e.at is not None})
+        for ph, (t0, t1) in zip(self.phases, times):
+            ph.t_start, ph.t_end = t0, t1
+        for sw in self.switches:
+            sw.t = self.phases[sw.index].t_end
+        self._starts = tuple(p.t_start for p in self.phases[1:])
 
     def _switch(self, k: int) -> SwitchInfo:
         a, b = self.phases[k], self.phases[k + 1]
@@ -328,7 +393,10 @@ def switch_steps(task: Task, t0: float, dt: float, hold: int, steps: int) -> lis
     refused with the nearest grid times, whether the run reaches it or not."""
     out = []
     period = dt * max(hold, 1)
+    first_event = min(task.events, default=len(task.phases))
     for sw in task.switches:
+        if sw.index >= first_event:  # at and after a touchdown event the switches follow the actual time
+            break
         x = (sw.t - t0) / period
         j = int(round(x))
         if abs(j - x) * period > 1e-9 * max(1.0, abs(sw.t)):

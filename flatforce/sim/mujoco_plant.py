@@ -390,6 +390,9 @@ def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, rec
         raise DimensionError(f"dt = {dt} s must be a multiple of the MuJoCo timestep {h} s")
     steps = int(round(duration / dt))
     task = plant.task
+    if task is not None and task.events:
+        raise DimensionError("touchdown events (until: {contact: ...}) are not supported in MuJoCo yet: there the "
+                             "contacts switch by themselves; give the phase a time")  # fmt: skip
     rows_c = plant.rows
     phases = task.phases if task is not None else None
     ctrls = controller.controllers if task is not None else [controller]

@@ -31,8 +31,8 @@ import numpy as np
 from ..errors import DimensionError, PhaseError
 from ..model.task import Task, switch_steps
 from ..model.dynamics import plastic_impact
-from .result import (STOP_COMPLETED, STOP_INCONSISTENT_IMPACT, STOP_TOUCHDOWN_POSITION, STOP_TOUCHDOWN_VELOCITY,
-                     SimulationResult)
+from .result import (STOP_COMPLETED, STOP_INCONSISTENT_IMPACT, STOP_TOUCHDOWN_POSITION, STOP_TOUCHDOWN_TIMEOUT,
+                     STOP_TOUCHDOWN_VELOCITY, SimulationResult)
 from .stops import Stop
 
 _ROW_FIELDS = {  # result field → the names key of its columns
@@ -53,6 +53,11 @@ def simulate_task(task: Task, controller, q, v, steps, dt, hold, t0, make_run, r
                          f"phases), got a {type(controller).__name__}")  # fmt: skip
     if [p.name for p in controller.task.phases] != task.names:
         raise PhaseError(f"the controller's phases {controller.task.names} are not the plant's {task.names}")
+    if task.events:
+        if hold:
+            raise PhaseError("a task with touchdown events needs the control at every RK4 stage (no control_period)")
+        return _simulate_events(task, controller, ctrls, q, v, steps, dt, t0, make_run, record_every, progress,
+                                max_violation, max_velocity_violation)  # fmt: skip
     j0 = task.phase_index(t0)  # the phase the run starts in, then one per switch it reaches
     ks = [k for _, k in switch_steps(task, t0, dt, hold, steps)]
     bounds = list(zip([0] + ks, ks + [steps]))
@@ -88,6 +93,104 @@ def simulate_task(task: Task, controller, q, v, steps, dt, hold, t0, make_run, r
             bar.close()
     wall = _time.perf_counter() - wall
     parts = [runs[i].result(stop if i == done - 1 else STOP_COMPLETED, "", 0.0) for i in range(done)]
+    return merge(task, parts, phases[:done], stop, message, wall, dt, switches, controller)
+
+
+def _simulate_events(task, controller, ctrls, q, v, steps, dt, t0, make_run, record_every, progress, max_violation,
+                     max_velocity):  # fmt: skip
+    """A task run whose phases may end at touchdown events: each phase from the actual time its
+    predecessor ended (an event inside a step, or the first step time at or after a time-based
+    end), every run sized for its longest possible phase before the first step."""
+    from ..model.evaluator import Evaluator
+
+    t_end = t0 + steps * dt
+    planned = controller.task  # its events carry the nominal times (a perturbed plant's task is a copy)
+    if planned is not task:
+        task.set_event_times({k: e.at for k, e in planned.events.items() if e.at is not None})
+    j0 = task.phase_index(t0)
+    earliest, latest, reach = [0.0] * len(task.phases), [0.0] * len(task.phases), []
+    for j in range(j0, len(task.phases)):
+        ph, spec = task.phases[j], task.specs[j]
+        prev = task.events.get(j - 1)
+        start_min = t0 if j == j0 else (prev.after if prev else ph.t_start)
+        if start_min >= t_end - 1e-12:
+            break
+        start_max = t0 if j == j0 else (prev.timeout if prev else ph.t_start)
+        if j in task.events:
+            end_max = task.events[j].timeout
+        elif spec.until is None:
+            end_max = t_end
+        elif "duration" in spec.until:
+            end_max = start_max + float(spec.until["duration"])
+        else:
+            end_max = float(spec.until["time"])
+        earliest[j], latest[j] = start_min, min(end_max, t_end)
+        reach.append(j)
+    runs = {}
+    for j in reach:
+        cap = int(np.ceil((latest[j] - earliest[j]) / dt)) + 3
+        runs[j] = make_run(task.phases[j].system, ctrls[j], cap, cap // record_every + 2)
+    heights = {}
+    for j, e in task.events.items():  # the plant's own function: the real surface
+        f = task.functions[e.function]
+        ev = Evaluator(task.robot, [f.select([f.rows.index(e.row)])])
+        zero = np.zeros(task.robot.nv)
+
+        def height(q_, ev=ev, s_=e.sign):
+            ev.evaluate(q_, zero)
+            return s_ * float(ev.value[0])
+
+        heights[j] = height
+    bar = None
+    if progress and sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(total=steps, unit="step", desc=f"simulate {task.robot.name}", leave=False, mininterval=0.5, delay=1.0)
+    wall = _time.perf_counter()
+    stop, message, switches, done, phases = STOP_COMPLETED, "", [], 0, []
+    t_cur = t0
+    try:
+        for i, j in enumerate(reach):
+            run = runs[j]
+            run.t_now = t_cur
+            phases.append(j)
+            done = i + 1
+            try:
+                if i:
+                    rec, v = _switch(task, j, runs[reach[i - 1]], run, t_cur, q, v, max_violation, max_velocity)
+                    rec["t_planned"] = planned.switches[j - 1].t
+                    switches.append(rec)
+                spec = task.specs[j]
+                last = i == len(reach) - 1
+                if j in task.events and t_cur < t_end:
+                    e = task.events[j]
+                    kmax = int(np.ceil((min(e.timeout, t_end) - t_cur) / dt - 1e-9))
+                    t_ev, q, v = run.advance_to_event(t_cur, kmax, q, v, heights[j], e.after, bar)
+                    if t_ev is None:
+                        if e.timeout <= t_end:
+                            raise Stop(STOP_TOUCHDOWN_TIMEOUT, f"t = {t_cur + kmax * dt:.6g} s: {e.row} has not touched "
+                                                               f"down by the timeout of phase {task.phases[j].name!r}")  # fmt: skip
+                        break
+                    t_cur = t_ev
+                    continue
+                if spec.until is None or last:
+                    end = t_end
+                elif "duration" in spec.until:
+                    end = t_cur + float(spec.until["duration"])
+                else:
+                    end = float(spec.until["time"])
+                k1 = int(np.floor((min(end, t_end) - t_cur) / dt + 1e-9)) if last else \
+                    max(1, int(np.ceil((end - t_cur) / dt - 1e-9)))  # fmt: skip
+                q, v = run.advance(t_cur, 0, k1, q, v, last, bar)
+                t_cur = t_cur + k1 * dt
+            except BaseException as exc:
+                stop, message = run.stopped(exc)
+                break
+    finally:
+        if bar is not None:
+            bar.close()
+    wall = _time.perf_counter() - wall
+    parts = [runs[j].result(stop if i == done - 1 else STOP_COMPLETED, "", 0.0) for i, j in enumerate(phases[:done])]
     return merge(task, parts, phases[:done], stop, message, wall, dt, switches, controller)
 
 

@@ -17,6 +17,7 @@ STOP_INTERRUPTED = "interrupted"
 STOP_TOUCHDOWN_POSITION = "touchdown_position"
 STOP_TOUCHDOWN_VELOCITY = "touchdown_velocity"
 STOP_INCONSISTENT_IMPACT = "inconsistent_impact"
+STOP_TOUCHDOWN_TIMEOUT = "touchdown_timeout"
 
 
 @dataclass

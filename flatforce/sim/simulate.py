@@ -327,6 +327,38 @@ class Run:
                 bar.update(200 if k else 1)
         return q, v
 
+    def advance_to_event(self, t0, kmax, q, v, height, after, bar=None):
+        """Samples k = 0, 1, … at t = t0 + k dt with their RK4 steps until ``height(q)`` falls
+        from > 0 to ≤ 0 at a time ≥ ``after`` (a touchdown), at most ``kmax`` steps.  The event
+        time is isolated inside its step by bisection on the step re-integrated from its start
+        (RK4 with the shorter step), to 1e-12 s.  Returns (t_event, q, v) at the event, or
+        (None, q, v) after ``kmax`` steps without one."""
+        dt, ps = self.dt, None
+        h_prev = height(q)
+        for k in range(kmax + 1):
+            t = self.t_now = t0 + k * dt
+            ps = self.sample(k, t, q, v, ps)
+            if k == kmax:
+                return None, q, v
+            q1, v1, finite = self.rk4.step(self.accel, t, q, v, ps.qdd, dt)
+            if not finite:
+                self.policy.non_finite(t + dt)
+            h1 = height(q1)
+            if h_prev > 0.0 >= h1 and t + dt >= after:
+                lo, hi = 0.0, dt
+                while hi - lo > 1e-12:
+                    mid = 0.5 * (lo + hi)
+                    if height(self.rk4.step(self.accel, t, q, v, ps.qdd, mid)[0]) > 0.0:
+                        lo = mid
+                    else:
+                        hi = mid
+                qe, ve, _ = self.rk4.step(self.accel, t, q, v, ps.qdd, hi)
+                return t + hi, qe, ve
+            q, v, h_prev = q1, v1, h1
+            if bar is not None and k % 200 == 0:
+                bar.update(200 if k else 1)
+        return None, q, v
+
     def stopped(self, exc) -> tuple[str, str]:
         """(stop reason, message) of the exception that ended a run early (re-raised when it
         is none of the run's stops)."""
