@@ -544,3 +544,32 @@ def test_a_touchdown_event_needs_a_reference_that_gets_there(tmp_path, capsys):
     text = ARM.read_text().replace("until: {time: 2.0}", "until: {contact: line, after: 0.5, timeout: 1.5}")
     assert main(["check", _write(tmp_path, text)]) == 2
     assert "the reference of line never reaches the surface between after = 0.5 s and timeout = 1.5 s" in capsys.readouterr().err
+
+
+def test_a_foot_that_lands_somewhere_new(arm):
+    """Re-anchored targets: the arm's tip pinned at x = 0.3 on the line, lifted and moved 20 cm,
+    pinned again at x = 0.5 (targets: {tip: [0.5, 1.2]} from that phase on).  While the tip is
+    free its rows are measured against the target it was released from, so at the second
+    touchdown the x output must read 0.2 = 0.5 − 0.3: check accepts it, and rejects a landing
+    target the reference does not reach."""
+    tip = ff.FramePosition("tip", axes=[[1, 0, 0], [0, 0, -1]], target=[0.3, 1.2], name="tip")
+    mj = ff.MinimumJerk
+    phases = [ff.Phase("approach", {"time": 1.0}, [], ["tip"]), ff.Phase("hold", {"time": 2.0}, ["tip"], []),
+              ff.Phase("move", {"time": 3.5}, [], ["tip"]), ff.Phase("hold2", None, ["tip"], [], targets={"tip": [0.5, 1.2]})]
+    task = ff.Task(arm, [tip], phases)
+    assert task.phases[3].system.constraints[0].target.tolist() == [0.5, 1.2]
+    assert task.phases[2].system.outputs[0].target.tolist() == [0.3, 1.2]  # measured from where it was released
+    ref = ff.Reference({"tip.x": mj(0.0, 0.2, 1.5, t0=2.0),
+                        "tip.z": ff.Sum([mj(-0.1, 0.0, 1.0), mj(0.0, -0.05, 0.75, t0=2.0), mj(0.0, 0.05, 0.75, t0=2.75)])},
+                       {"tip.x": 0.0, "tip.z": 0.0})  # fmt: skip
+    ctrl = ff.PhasedController(task, ref, ff.Gains.from_frequency(5.0))
+    q0 = ff.solve_configuration(task.phases[0].system, [0.0, -0.1], None, {"joint2": "positive"})
+    tp = ff.plan(task, ref, np.linspace(0, 4.5, 451), q_guess=q0, branch={"joint2": "positive"})
+    assert ff.check_task(ctrl, tp) == []
+    res = ff.simulate(task, ctrl, q0, np.zeros(2), 4.5, 1e-3)
+    assert res.completed, res.message
+    last = res.phase == 3
+    assert np.abs(res.phi[last]).max() < 1e-9 and max(s["max_abs_dtau_bar"] for s in res.switches) < 1e-6
+    far = ff.Task(arm, [tip], phases[:3] + [ff.Phase("hold2", None, ["tip"], [], targets={"tip": [0.6, 1.2]})])
+    problems = ff.check_task(ff.PhasedController(far, ref, ff.Gains.from_frequency(5.0)), tp)
+    assert any("rows ['tip.x'] change role with reference value [-0.1]" in p for p in problems), problems

@@ -262,6 +262,7 @@ class PhaseSpec(SpecModel):
     gains: GainsSpec | None = None
     impact: Literal["plastic"] | None = None
     handover: HandoverSpec | None = None
+    targets: dict[str, list[float]] | None = None
 
 
 class ToleranceSpec(SpecModel):
@@ -491,11 +492,13 @@ class Config:
             except FlatforceError as exc:
                 raise ConfigError(f"phases[{i}].gains: {exc}") from None
             if ph.handover is None:
-                phases.append(Phase(ph.name, until, ph.constraints, ph.outputs, ph.controlled_forces, gains, ph.impact))
+                phases.append(Phase(ph.name, until, ph.constraints, ph.outputs, ph.controlled_forces, gains, ph.impact,
+                                    targets=ph.targets))  # fmt: skip
                 continue
             # a handover: the phase up to `at`, then the same rows with the new split (phase NAME@handover)
             h = ph.handover
-            phases.append(Phase(ph.name, {"time": h.at}, ph.constraints, ph.outputs, ph.controlled_forces, gains, ph.impact))
+            phases.append(Phase(ph.name, {"time": h.at}, ph.constraints, ph.outputs, ph.controlled_forces, gains, ph.impact,
+                                targets=ph.targets))  # fmt: skip
             phases.append(Phase(f"{ph.name}@handover", until, ph.constraints, ph.outputs, h.controlled_forces, gains,
                                 None, handover=True))  # fmt: skip
         try:

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import bisect
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -52,6 +52,9 @@ class Phase:
             split (a re-split of R̄/R̂ at its start, e.g. before the next release): its
             automatic split does not keep the previous R̄, and the switch into it is checked as
             a handover (:mod:`flatforce.planning.switching`).
+        targets: ``{function: values}``: new targets from this phase on (a foot that lands
+            somewhere new: its constraint's target there); while a function is an output its rows
+            are measured against the target it had when it was released.
     """
 
     name: str
@@ -62,6 +65,7 @@ class Phase:
     gains: object = None
     impact: str | None = None
     handover: bool = False
+    targets: Mapping[str, Sequence[float]] | None = None
 
 
 @dataclass
@@ -189,10 +193,18 @@ class Task:
         self.actuation = actuated if isinstance(actuated, Actuation) else Actuation.from_joints(robot, actuated)
         self.specs = list(phases)
         self.phases: list[PhaseInfo] = []
+        self._current = dict(self.functions)  # each function with the target it has now
         for ph in phases:
             if ph.impact not in (None, "plastic"):
                 raise PhaseError(f"phase {ph.name!r}: impact must be 'plastic' or none, got {ph.impact!r}")
         for ph, (t0, t1) in zip(phases, _times(phases)):
+            for fname, values in (ph.targets or {}).items():
+                if fname not in self.functions:
+                    raise PhaseError(f"phase {ph.name!r}: targets: unknown function {fname!r}; functions {list(self.functions)}")
+                try:
+                    self._current[fname] = self.functions[fname].retarget(values)
+                except FlatforceError as exc:
+                    raise PhaseError(f"phase {ph.name!r}: targets: {exc}") from None
             cons, outs = self._items(ph, "constraints"), self._items(ph, "outputs")
             taken = [r for f in cons + outs for r in f.rows]
             twice = sorted({r for r in taken if taken.count(r) > 1})
@@ -238,7 +250,7 @@ class Task:
         out = []
         for fname, idx in picked.items():
             try:
-                out.append(self.functions[fname].select(sorted(idx)))
+                out.append(self._current[fname].select(sorted(idx)))
             except FlatforceError as exc:
                 raise PhaseError(f"phase {ph.name!r}: {section}: {exc}") from None
         return out
@@ -301,7 +313,12 @@ class Task:
         plant with mass errors and offset surfaces: :func:`~flatforce.perturbed_plant`)."""
         act = self.actuation
         actuated = Actuation.from_matrix(robot, act.P, act.names)
-        return Task(robot, list(self.functions.values()) if functions is None else functions, self.specs, actuated)
+        specs = self.specs
+        if functions is not None and any(sp.targets for sp in specs):
+            shift = {f.name: _target_shift(self.functions[f.name], f) for f in functions}  # an offset moves them too
+            specs = [replace(sp, targets={k: np.asarray(v, float) + shift[k] for k, v in sp.targets.items()})
+                     if sp.targets else sp for sp in specs]  # fmt: skip
+        return Task(robot, list(self.functions.values()) if functions is None else functions, specs, actuated)
 
     # ---------------------------------------------------------------- sizes and time
     @property
@@ -385,6 +402,14 @@ class Task:
     def __repr__(self) -> str:
         parts = ", ".join(f"{p.name} [{p.t_start:g}, {p.t_end:g}) s: r={p.system.r}" for p in self.phases)
         return f"Task({self.robot.name}: n={self.n}, l={self.l}; {parts})"
+
+
+def _target_shift(f, g) -> np.ndarray | float:
+    """How far g's target is from f's (a plant's offset function against the model's)."""
+    tf, tg = getattr(f, "target", None), getattr(g, "target", None)
+    if tf is None or tg is None or np.shape(tf) != np.shape(tg) or np.ndim(tf) != 1:
+        return 0.0
+    return np.asarray(tg, float) - np.asarray(tf, float)
 
 
 def switch_steps(task: Task, t0: float, dt: float, hold: int, steps: int) -> list[tuple[int, int]]:

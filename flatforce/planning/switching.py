@@ -73,6 +73,24 @@ def check_task(controller: PhasedController, tplan: TaskPlan, tol: SwitchToleran
     return problems
 
 
+def _retargeted(task, k, rows) -> np.ndarray:
+    """Per row, the new target minus the one the row had as an output of phase k (0 when the
+    target is kept): an added row's output must equal it at the touchdown."""
+    def targets(funcs):
+        out = {}
+        for f in funcs:
+            t = getattr(f, "target", None)
+            if t is None and hasattr(f, "_position"):
+                t = np.concatenate([f._position.target, np.zeros(3)])
+            if t is not None:
+                out.update(zip(f.rows, np.atleast_1d(t)))
+        return out
+
+    old = targets(task.phases[k].system.outputs)
+    new = targets(task.phases[k + 1].system.constraints)
+    return np.array([new.get(r, 0.0) - old.get(r, 0.0) if r in new and r in old else 0.0 for r in rows])
+
+
 def _phase_problems(task, k, p: Plan, min_margin, tol) -> list[str]:
     ph = task.phases[k]
     out = []
@@ -130,6 +148,7 @@ def _switch_check(controller, ref, sw, p_before: Plan, tol: SwitchTolerance):
     moved = [r for r in sw.released + sw.added if r in ref.outputs]
     if moved:
         R = _rows_ref(ref, moved, t)
+        R[0] -= _retargeted(controller.task, k, moved)  # a new target: the output must arrive at it
         conds = (("value", tol.value),) if impact else (("value", tol.value), ("velocity", tol.velocity),
                                                         ("acceleration", tol.acceleration))  # fmt: skip
         for i, (what, lim) in enumerate(conds):

@@ -163,6 +163,16 @@ class HolonomicFunction(Kind):
             f"taken apart (name the function, or use a frame_position / frames_coincide function per row)"
         )
 
+    def retarget(self, target) -> HolonomicFunction:
+        """A copy with another target (a foot that lands somewhere new: a task phase's
+        ``targets``), names and rows unchanged.
+
+        Raises:
+            FlatforceError: for a kind with no additive target (the default).
+        """
+        raise FlatforceError(f"{self.name}: a {type(self).__name__} has no target to re-anchor "
+                             f"(frame_position, frames_coincide and frame_placement positions do)")  # fmt: skip
+
     def offset(self, delta: float) -> HolonomicFunction:
         """A copy whose rows are moved by δ [m or rad]: f_plant = f − δ (a plant model error).
 
@@ -286,6 +296,12 @@ class AxisRows(HolonomicFunction):
     def offset(self, delta: float) -> HolonomicFunction:
         moved = copy.copy(self)
         moved.target = self.target + float(delta)
+        return moved
+
+    def retarget(self, target) -> HolonomicFunction:
+        """The rows a_i · (…) − c_i with new targets c_i [m] (one per row)."""
+        moved = copy.copy(self)
+        moved.target = _target_vector(target, self.dim, self.name)
         return moved
 
     def tilt(self, R: np.ndarray) -> HolonomicFunction:

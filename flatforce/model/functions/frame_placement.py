@@ -84,6 +84,14 @@ class FramePlacement(HolonomicFunction, tag="frame_placement"):
         ops[1].row = 3
         return ops
 
+    def retarget(self, target) -> HolonomicFunction:
+        """A new target position [m] (3 numbers; the orientation target is kept)."""
+        import copy
+
+        moved = copy.copy(self)
+        moved._position = self._position.retarget(target)
+        return moved
+
     def anchor(self) -> Anchor:
         return self._position.anchor()
 
