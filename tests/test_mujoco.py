@@ -242,3 +242,16 @@ def test_the_plants_running_effects_wrap_mujoco():
     assert np.abs(mj.tau_applied[:, 0]).max() <= 5.0 + 1e-12 and (np.abs(mj.tau_bar[:, 0]) > 5.0).any()
     assert np.array_equal(mj.tau_applied[1], np.clip(mj.tau_bar[0], [-5, -np.inf], [5, np.inf]))  # P = I; one sample late
     assert np.abs(mj.tau_applied[:2] - own.tau_applied[:2]).max() < 1e-9
+
+
+def test_a_touchdown_event_in_mujoco():
+    """The arm's approach as a touchdown event, the real line 1 mm lower: MuJoCo's contact comes
+    20 ms after the plan, and the law's phase follows it (to the 1 ms step), as the record says."""
+    sets = ["phases[0].until={contact: line, after: 1.5, timeout: 2.5}", "phases[1].impact=plastic",
+            "reference.outputs.line={type: polynomial, coefficients: [-0.1, 0.05]}", "simulation.duration=2.5",
+            "simulation.engine=mujoco", "plant.constraint_offsets={line: 0.001}"]  # fmt: skip
+    res = Job.from_file(CONFIGS / "arm_touch_press_lift.yaml", sets).simulate()
+    assert res.completed
+    sw = res.switches[0]
+    assert sw["t_planned"] == pytest.approx(2.0, abs=1e-12) and abs(sw["t"] - 2.02) <= 1e-3 + 1e-12
+    assert (res.measured["normal_force"][res.t < sw["t"], 0] == 0).all() and res.measured["normal_force"][:, 0].max() > 0

@@ -390,9 +390,7 @@ def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, rec
         raise DimensionError(f"dt = {dt} s must be a multiple of the MuJoCo timestep {h} s")
     steps = int(round(duration / dt))
     task = plant.task
-    if task is not None and task.events:
-        raise DimensionError("touchdown events (until: {contact: ...}) are not supported in MuJoCo yet: there the "
-                             "contacts switch by themselves; give the phase a time")  # fmt: skip
+    clock = _PhaseClock(task, controller, t0) if task is not None else None
     rows_c = plant.rows
     phases = task.phases if task is not None else None
     ctrls = controller.controllers if task is not None else [controller]
@@ -442,7 +440,7 @@ def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, rec
     try:
         for k in range(steps + 1):
             t = t0 + k * dt
-            j = task.phase_index(t) if task is not None else 0
+            j = clock.phase(t, plant.smap.to_pin(d.qpos, d.qvel)[0]) if task is not None else 0
             if j != j_active:
                 if task is not None:
                     plant.set_active(systems[j].constraint_rows, *plant.smap.to_pin(d.qpos, d.qvel))
@@ -508,6 +506,8 @@ def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, rec
 
         stop = STOP_NONORTH if isinstance(exc, NonOrthogonalityError) else STOP_CHART
         message = f"t = {t:.6g} s: {exc}"
+    except _Timeout as exc:
+        stop, message = "touchdown_timeout", str(exc)
     except KeyboardInterrupt:
         stop, message = STOP_INTERRUPTED, f"t = {t:.6g} s: interrupted"
     finally:
@@ -535,10 +535,58 @@ def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, rec
     if fb is not None and res.t.size:  # the recorded λ̂_ref was the outer loop's command
         res.lambda_hat_cmd = res.lambda_hat_ref
         res.lambda_hat_ref = np.ascontiguousarray(controller.reference(res.t).lam.reshape(res.t.size, -1))
+    if clock is not None:
+        res.switches = clock.switches
     res.measured = {"engine": "mujoco", "contacts": [it.f.name for it in plant.contacts], "normal_force": normal_a[sl],
                     "penetration": pen_a[sl], "slip": slip_a[sl],
                     "frictional": [it.f.contact.friction is not None for it in plant.contacts]}  # fmt: skip
     return res
+
+
+class _Timeout(Exception):
+    pass
+
+
+class _PhaseClock:
+    """Which phase of a task a MuJoCo run is in: time-based ends on the task clock (a duration
+    from the actual start), a touchdown event when the contact function's normal row reaches
+    its surface (the real one: MuJoCo's contact geometry lies on it) after its ``after``; one
+    record per switch (planned and actual time)."""
+
+    def __init__(self, task, controller, t0):
+        from ..model.evaluator import Evaluator
+
+        self.task, self.planned = task, controller.task
+        self.j, self.start = task.phase_index(t0), t0
+        self.switches: list[dict] = []
+        self.heights = {}
+        for k, e in task.events.items():
+            f = task.functions[e.function]
+            self.heights[k] = (Evaluator(task.robot, [f.select([f.rows.index(e.row)])]), e)
+        self.zero = np.zeros(task.robot.nv)
+
+    def phase(self, t, q) -> int:
+        task, j = self.task, self.j
+        if j >= len(task.phases) - 1:
+            return j
+        spec, switch = task.specs[j], False
+        if j in self.heights:
+            ev, e = self.heights[j]
+            ev.evaluate(q, self.zero)
+            if t >= e.after and e.sign * float(ev.value[0]) <= 0.0:
+                switch = True
+            elif t >= e.timeout:
+                raise _Timeout(f"t = {t:.6g} s: {e.row} has not touched down by the timeout of phase {task.phases[j].name!r}")
+        elif "duration" in spec.until:
+            switch = t >= self.start + float(spec.until["duration"]) - 1e-12
+        else:
+            switch = t >= float(spec.until["time"]) - 1e-12
+        if switch:
+            sw = self.planned.switches[j]
+            self.switches.append({"t_planned": sw.t, "t": t, "before": sw.before, "after": sw.after,
+                                  "released": list(sw.released), "added": list(sw.added)})  # fmt: skip
+            self.j, self.start = j + 1, t
+        return self.j
 
 
 def _slip(plant, q, v, normal, slip, dt):
