@@ -162,11 +162,13 @@ def _print_phases(job) -> None:
 
 
 def _print_switches(switches, planned: bool) -> None:
+    """One line per switch (a MuJoCo run's records hold only the times and rows)."""
     for s in switches:
-        lam = ", ".join(f"{r} {v:.3g} N" for r, v in s["lambda_released"].items())
-        when = f"t = {s['t']:g} s" if planned else f"t = {s['t']:g} s (planned {s['t_planned']:g})"
+        lam = ", ".join(f"{r} {v:.3g} N" for r, v in s.get("lambda_released", {}).items())
+        when = f"t = {s['t']:g} s" if planned else f"t = {s['t']:.6g} s (planned {s['t_planned']:g})"
+        jump = f", max |d tau_bar| {s['max_abs_dtau_bar']:.3e}" if "max_abs_dtau_bar" in s else ""
         print(f"  switch {s['before']} -> {s['after']} at {when}: released {s['released'] or '-'}, added "
-              f"{s['added'] or '-'}, max |d tau_bar| {s['max_abs_dtau_bar']:.3e}" + (f", lambda before release {lam}" if lam else ""))
+              f"{s['added'] or '-'}{jump}" + (f", lambda before release {lam}" if lam else ""))
 
 
 def _viz_after_run(args, job, result):
