@@ -573,3 +573,36 @@ def test_a_foot_that_lands_somewhere_new(arm):
     far = ff.Task(arm, [tip], phases[:3] + [ff.Phase("hold2", None, ["tip"], [], targets={"tip": [0.6, 1.2]})])
     problems = ff.check_task(ff.PhasedController(far, ref, ff.Gains.from_frequency(5.0)), tp)
     assert any("rows ['tip.x'] change role with reference value [-0.1]" in p for p in problems), problems
+
+
+def test_forces_auto_across_phases_ramps_the_released_sole(tmp_path):
+    """reference.forces: auto on the Talos weight shift: per phase and sample the contact LP with
+    a ramp bound on the left sole (its normal force ≤ m g (t_s − t)/0.3 s before the release, ≤
+    m g (t − t_s)/0.3 s after the touchdown): the left sole's six tracked rows are 0 at both
+    switches with no hand-made profile, check passes, the run completes with every contact held."""
+    job = Job.from_file(CONFIGS / "talos_weight_shift.yaml", ["reference.forces=auto"])
+    left = [f"left_sole.{a}" for a in ("x", "y", "z", "rx", "ry", "rz")]
+    for t_s in (1.6, 2.8):
+        assert max(abs(float(job.reference.forces[r](t_s))) for r in left) < 1e-6
+    fz = job.reference.forces["left_sole.z"]
+    assert float(fz(0.5)) > 100.0 and all(float(fz(t)) >= -1e-9 for t in np.linspace(0.0, 1.6, 1601))  # no overshoot
+    tp, problems = job.check_task()
+    assert problems == [] and max(s["max_abs_dtau_bar"] for s in tp.switches) < 1e-9
+    res = job.simulate()
+    assert res.completed, res.message
+    assert np.nanmax(np.abs(res.lambda_hat - res.lambda_hat_ref)) < 1e-8
+
+
+def test_a_shape_preserving_spline_compiles_like_scipy():
+    """Spline.pchip (the task distribution's signal): the compiled rows give scipy's values and
+    derivatives, and a kinked, non-negative profile stays non-negative between its samples."""
+    t = np.linspace(0.0, 1.0, 11)
+    val = np.maximum(0.0, 5.0 - 8.0 * np.clip(t - 0.4, 0, None)) * (t <= 1.0)
+    sig = ff.Spline.pchip(t, val)
+    bound = ff.Reference({"x": sig}).bind(["x"], [])
+    fine = np.linspace(0.0, 1.0, 997)
+    ref = bound(fine)
+    want = sig.derivatives(fine)
+    assert np.abs(ref.psi[:, 0] - want[0]).max() < 1e-12 and np.abs(ref.dpsi[:, 0] - want[1]).max() < 1e-10
+    assert np.abs(ref.ddpsi[:, 0] - want[2]).max() < 1e-7 * max(1.0, np.abs(want[2]).max())
+    assert ref.psi.min() >= -1e-12

@@ -78,6 +78,7 @@ class DistributionSpec(SpecModel):
 
     smooth: Annotated[float, Field(ge=0)] = 1e-3
     pyramid: Annotated[int, Field(ge=4)] = 8
+    ramp: Annotated[float, Field(gt=0)] = 0.3  # [s] of a task: the normal-force ramps before a release, after a touchdown
 
 
 class ReferenceSpec(SpecModel):
@@ -326,9 +327,6 @@ class ConfigSpec(SpecModel):
             raise ValueError("phases: give at least one phase")
         if self.controlled_forces != "auto":
             raise ValueError("with phases, controlled_forces is given per phase")
-        if self.reference.forces == "auto":
-            raise ValueError("reference.forces: auto (the force distribution) is not supported with phases yet; "
-                             "give each tracked row's signal")  # fmt: skip
         if self.force_feedback is not None:
             raise ValueError("force_feedback is not supported with phases yet")
         p = self.plant

@@ -78,6 +78,8 @@ class Job:
             ref0 = Reference({r: reference.outputs[r] for r in first.output_rows if r in reference.outputs}, {})
             q0, v0 = initial_state_from_config(cfg, first.system, ref0)  # 3. a start on phase 0's φ = 0
             q_starts = phase_starts(task, reference, q0)             #    (each phase's start, if a split needs it)
+            if cfg.spec.reference.forces == "auto":                  #    λ̂_ref from the plan, with ramps
+                reference = _distribute_task(cfg, task, reference, gains, q0, q_starts)
             ctrl = PhasedController(task, *_handover_forces(cfg, task, reference, gains, q0, q_starts),
                                     q_starts=q_starts, min_margin=s.min_margin)  # 4. the law  # fmt: skip
             hold = 0 if s.control_period is None else int(round(s.control_period / s.dt))
@@ -172,6 +174,30 @@ class PhaseRows:
 
     def as_dict(self) -> dict:
         return {k: getattr(self, k) for k in ("name", "t_start", "t_end", "constraint_rows", "output_rows", "tracked_rows")}
+
+
+def _distribute_task(cfg: Config, task: Task, reference: Reference, gains, q0, q_starts) -> Reference:
+    """``reference.forces: auto`` of a task: the per-phase LP with ramps and continuity
+    (:func:`~flatforce.planning.distribution.distribute_task_forces`), one shape-preserving
+    spline per row (a not-a-knot spline overshot the ramps' kinks by 13 N on Talos)."""
+    from ..law.signals import Constant, Spline
+    from ..planning.distribution import distribute_task_forces
+
+    splits = task.choose_splits(q_starts) if q_starts is not None else [p.system.fixed_split() for p in task.phases]
+    rows = {r for sp in splits for r in sp.hat_names}
+    provisional = Reference(reference.outputs, {r: Constant(0.0) for r in rows})
+    ctrl = PhasedController(task, provisional, gains, splits=splits)
+    d = cfg.spec.reference.distribution
+    try:
+        samples = distribute_task_forces(ctrl, plan_times(cfg), q_guess=q0, branch=cfg.spec.simulation.initial.branch or None,
+                                         ramp=d.ramp, smooth=d.smooth, pyramid=d.pyramid)  # fmt: skip
+    except FlatforceError as exc:
+        raise ConfigError(f"reference.forces: {exc}") from None
+    forces = {}
+    for r, (t, val) in samples.items():
+        keep = np.r_[True, np.diff(t) > 1e-12]  # a switch time is the end of one phase and the start of the next
+        forces[r] = Spline.pchip(t[keep], val[keep]) if keep.sum() > 1 else Constant(float(val[0]))  # no overshoot at the ramps
+    return Reference(reference.outputs, forces)
 
 
 def _handover_forces(cfg: Config, task: Task, reference: Reference, gains, q0, q_starts):

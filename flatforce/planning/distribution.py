@@ -231,3 +231,115 @@ class LinearProgram:
         soft = [i for i, nm in enumerate(self.names) if nm is not None]
         binding = self.names[min(soft, key=lambda i: slack[i])] if soft else None
         return res.x[:nh], float(res.x[nh]), binding
+
+    def cap(self, system, split, q, v, a, caps, data, pyramid):
+        """A task's LP (:func:`distribute_task_forces`): the contacts in ``caps`` hard (margins ≥ 0,
+        not maximised) with their normal force ≤ caps[name] [N]; every other contact's centre of
+        pressure and yaw rows maximised with its force margins (in N and N·m: a run must not sit on
+        those bounds, where the smallest tracking error breaks them)."""
+        c, D = _lp_maps(system, split, q, v, a, data)
+        self._c, self._D = c, D
+        nz = self.cost.size
+        rows = _contact_rows(system.contacts, q, pyramid)
+        for i, (g, name, soft) in enumerate(rows):
+            if name in caps and soft:
+                self.A_ub[i, self.nh] = 0.0  # hard: g·λ ≥ 0
+                self.names[i] = None
+            elif not soft and name not in caps:  # maximised too: a task's run must not sit on a CoP or yaw bound
+                self.A_ub[i, self.nh] = 1.0
+                self.names[i] = name
+        if not caps:
+            return
+        extra_A, extra_b, done = [], [], set()
+        for g, name, soft in rows:  # the first row of a contact is its normal force
+            if name in caps and name not in done:
+                done.add(name)
+                row = np.zeros(nz)
+                row[: self.nh] = g @ D
+                extra_A.append(row)
+                extra_b.append(caps[name] - g @ c)
+        if extra_A:
+            self.A_ub = np.vstack([self.A_ub, extra_A])
+            self.b_ub = np.concatenate([self.b_ub, extra_b])
+            self.names += [None] * len(extra_A)
+        if all(nm is None for nm in self.names):  # nothing left to maximise: keep s bounded
+            self.bounds[self.nh] = (None, 0.0)
+
+    def lam(self, x):
+        """λ (r,) of the solution λ̂ = x."""
+        return self._c + self._D @ x
+
+
+def distribute_task_forces(controller, times, q_guess=None, branch=None, ramp: float = 0.3, smooth: float = 1e-3,
+                           pyramid: int = 8) -> dict:  # fmt: skip
+    r"""``forces: auto`` across a task's phases: per phase and sample, the LP of
+    :func:`distribute_forces` on that phase's split, with
+
+    * **ramp bounds**: over the last ``ramp`` [s] before a release, the released contact's normal
+      force ≤ f_max (t_s − t)/ramp; over the first ``ramp`` [s] after a touchdown, the new
+      contact's ≤ f_max (t − t_s)/ramp (f_max: the robot's weight; the ramping contact's own
+      margins are hard, ≥ 0, not maximised), so every release and touchdown meets the
+      compatibility conditions (0 N at the switch) with no hand-made ramps;
+    * **continuity**: a row tracked on both sides of a switch keeps its value, and a row that a
+      handover newly tracks starts from λ_plan of the split before.
+
+    ``controller``: a :class:`~flatforce.law.phased.PhasedController` (its splits; its forces are
+    ignored).  Returns {row: (times, values)} on each row's tracked samples, and raises
+    :class:`InfeasibleError` naming the phase, the time and the binding contact.
+    """
+    from .parametrization import plan_task
+
+    task = controller.task
+    robot = task.robot
+    weight = float(-pin.computeTotalMass(robot.model) * robot.model.gravity.linear[2])
+    tp = plan_task(controller, times, q_guess=q_guess, branch=branch)
+    if not tp.complete:
+        raise InfeasibleError(f"forces: auto: the motion cannot be planned: {tp.message}")
+    out: dict[str, list] = {}
+    last: dict[str, float] = {}  # each row's λ at the end of the previous phase (all rows: λ = c + D λ̂)
+    for k, p in enumerate(tp.phases):
+        ph, split = task.phases[k], controller.splits[k]
+        sysm = ph.system
+        hat = split.hat_names
+        released = task.switches[k].released if k < len(task.switches) else []
+        added = task.switches[k - 1].added if k else []
+        fn_of = lambda rows: {f.name for f in sysm.constraints if f.contact is not None and set(f.rows) & set(rows)}  # noqa: E731
+        rel, add = fn_of(released), fn_of(added)
+        eff, data, prev = sysm.actuator_limits(), sysm.model.createData(), None
+        for i, t in enumerate(p.t):
+            caps = {}
+            if rel and t >= ph.t_end - ramp:
+                caps.update({c: weight * max(ph.t_end - t, 0.0) / ramp for c in rel})
+            if add and t <= ph.t_start + ramp:
+                caps.update({c: weight * max(t - ph.t_start, 0.0) / ramp for c in add})
+            lp = LinearProgram.at(sysm, split, p.q[i], p.v[i], p.a[i], prev, smooth, pyramid, eff, data)
+            lp.cap(sysm, split, p.q[i], p.v[i], p.a[i], caps, data, pyramid)
+            if i == 0 and k:  # continuity across the switch: the rows the previous phase knew
+                for j, r in enumerate(hat):
+                    if r in last:
+                        lp.bounds[j] = (last[r], last[r])
+            x, s, name = lp.solve()
+            if x is None or (s < -1e-9 and lp.nh):
+                what = "the effort limits or the ramps" if x is None else f"contact {name}"
+                raise InfeasibleError(f"forces: auto: phase {ph.name!r}: no force distribution keeps every contact at "
+                                      f"t = {t:.4g} s: {what} binds" + ("" if x is None else f" (best margin {s:.4g} N)"))  # fmt: skip
+            prev = x
+            for j, r in enumerate(hat):
+                out.setdefault(r, []).append((float(t), float(x[j])))
+            lam = lp.lam(x)
+        last = dict(zip(sysm.constraint_rows, lam))
+    return {r: (np.array([a for a, _ in v]), np.array([b for _, b in v])) for r, v in out.items()}
+
+
+def _lp_maps(system, split, q, v, a, data):
+    """(c, D): λ = c + D λ̂ at the planned state."""
+    n, l = system.n, system.l
+    nb, nh = n - l, len(split.rhat)
+    st = system.kinematics(q)
+    b = pin.rnea(system.model, data, q, v, a)
+    A = np.hstack([st.J_phi.T @ split.Rbar, system.actuation.P])
+    X0 = np.linalg.solve(A, b)
+    X1 = -np.linalg.solve(A, st.J_phi.T @ split.Rhat) if nh else np.zeros((n, 0))
+    return split.Rbar @ X0[:nb], split.Rbar @ X1[:nb] + split.Rhat
+
+

@@ -52,6 +52,16 @@ class Spline(Signal, tag="spline"):
         self.spline = CubicSpline(t, y, bc_type=bc_type)
         self.t_range = (t[0], t[-1])
 
+    @classmethod
+    def pchip(cls, times, values) -> Spline:
+        """A shape-preserving piecewise cubic through the points (scipy ``PchipInterpolator``: C¹,
+        no overshoot between samples, so a force that stays ≥ 0 at the samples stays ≥ 0)."""
+        from scipy.interpolate import PchipInterpolator
+
+        sig = cls(times, values)
+        sig.spline = PchipInterpolator(np.asarray(times, float), np.asarray(values, float))
+        return sig
+
     def derivatives(self, t):
         t = np.asarray(t, dtype=float)
         tc = np.clip(t, *self.t_range)
