@@ -3,6 +3,7 @@ planning.switching): the closed form in every phase, exact switches, the jump fo
 incompatible one, and every refusal with its message."""
 
 import json
+import sys
 
 import numpy as np
 import pinocchio as pin
@@ -106,13 +107,22 @@ def solo12_handover_run(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
+def crawl_run():
+    """solo12's crawl: each foot steps 10 cm once (HR, FR, HL, FL), forces: auto with ramps,
+    handovers in the 4-foot phases, re-anchored targets."""
+    job = Job.from_file(CONFIGS / "solo12_crawl.yaml")
+    return job, job.simulate()
+
+
+@pytest.fixture(scope="module")
 def arm_press_gains_run():
     """The arm with gains of its own in the press phase (ω = 9 rad/s there, 5 elsewhere)."""
     job = Job.from_file(ARM, ["phases[1].gains.natural_frequency=9.0"])
     return job, job.simulate()
 
 
-@pytest.mark.parametrize("case", ["arm_run", "ur5_run", "arm_press_gains_run", "talos_run", "solo12_handover_run"])
+@pytest.mark.parametrize("case", ["arm_run", "ur5_run", "arm_press_gains_run", "talos_run", "solo12_handover_run",
+                                  "crawl_run"])
 def test_every_phase_follows_the_closed_form_and_switches_exactly(case, request):
     job, res = request.getfixturevalue(case)
     assert res.completed, res.message
@@ -606,3 +616,41 @@ def test_a_shape_preserving_spline_compiles_like_scipy():
     assert np.abs(ref.psi[:, 0] - want[0]).max() < 1e-12 and np.abs(ref.dpsi[:, 0] - want[1]).max() < 1e-10
     assert np.abs(ref.ddpsi[:, 0] - want[2]).max() < 1e-7 * max(1.0, np.abs(want[2]).max())
     assert ref.psi.min() >= -1e-12
+
+
+def test_the_crawl_steps_every_foot_and_moves_the_base(crawl_run):
+    """One crawl cycle in flatforce's plant: every foot released and landed at 0 N at its new
+    target, 10 cm ahead; the base ends 10 cm forward; every contact held (check and run)."""
+    job, res = crawl_run
+    names = [p.name for p in job.phases]
+    assert names[:4] == ["shift_HR", "swing_HR", "shift_FR", "shift_FR@handover"] and names[-1] == "stand"
+    assert [s["released"][0][:2] for s in res.switches if s["released"]] == ["HR", "FR", "HL", "FL"]
+    assert abs(res.q[-1, 0] - 0.10) < 1e-4 and abs(res.q[-1, 1]) < 1e-4  # the base: 10 cm forward, centred
+    last = res.phase == len(job.phases) - 1
+    for f, x in (("FL", 0.2946), ("FR", 0.2946), ("HL", -0.0946), ("HR", -0.0946)):
+        assert job.task.phases[-1].system.constraints[[c.name for c in job.task.phases[-1].system.constraints].index(f"{f}_FOOT")].target[0] == pytest.approx(x)
+    assert np.abs(res.phi[last]).max() < 1e-9
+    s = res.summary(transient=1.0)
+    assert all(c["first_violation"] is None for c in s["contacts"].values())
+    tp, problems = job.check_task()
+    assert problems == [] and max(x["max_abs_dtau_bar"] for x in tp.switches) < 1e-6
+
+
+def test_the_crawl_in_mujoco(crawl_run):
+    """The same cycle against MuJoCo's contacts: it completes, no foot slips more than 1 mm
+    (measured 0.35 mm), every foot lands within 20 ms of its plan, the base ends within 1 cm of
+    its planned position."""
+    if sys.version_info < (3, 11):
+        pytest.skip("mujoco 4 needs Python >= 3.11")
+    job, own = crawl_run
+    res = Job.from_file(CONFIGS / "solo12_crawl.yaml", ["simulation.engine=mujoco"]).simulate()
+    assert res.completed, res.message
+    m = res.summary(transient=1.0)["mujoco"]
+    assert max(m["slip"].values()) < 1e-3
+    fn = res.measured["normal_force"]
+    for sw in res.switches:
+        for foot in {r.split(".")[0] for r in sw["added"]}:
+            k = res.measured["contacts"].index(foot)
+            landed = res.t[(res.t >= sw["t_planned"] - 1e-9) & (fn[:, k] > 0)]
+            assert landed.size and landed[0] - sw["t_planned"] <= 0.02, (foot, sw["t_planned"])
+    assert np.abs(res.q[-1, :3] - own.q[-1, :3]).max() < 0.01

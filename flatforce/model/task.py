@@ -367,7 +367,8 @@ class Task:
         phase, the previous phase's R̄ is kept when all of its rows are still constraints;
         otherwise R̄ is chosen by column-pivoted QR at ``q_starts[k]`` (the configuration at
         the phase's start) among the rows that stay constraints for as many of the
-        following phases as still leave n − l of them, so the next release can keep it too.
+        following phases as still leave n − l of them of full rank, so the next release can keep
+        it too.
         Whether each split is nonsingular along the phase is checked along a plan.
         """
         out: list[ForceSplit] = []
@@ -385,12 +386,13 @@ class Task:
                 split = ForceSplit(tuple(sorted(rbar)), tuple(i for i in range(len(rows)) if i not in rbar), tuple(rows))
             else:
                 keep = list(rows)
+                J = sysm.kinematics(q_starts[k]).J_phi
+                K = sysm.actuation.null.T @ J.T  # R̄ picks n − l independent columns of Nᵀ Jφᵀ
                 for later in self.phases[k + 1 :]:
                     nxt = [x for x in keep if x in later.constraint_rows]
-                    if len(nxt) < nb:
-                        break
+                    if len(nxt) < nb or (nb and np.linalg.matrix_rank(K[:, [rows.index(x) for x in nxt]], tol * 10) < nb):
+                        break  # too few rows stay, or they cannot carry R̄ (solo12: any two feet)
                     keep = nxt
-                J = sysm.kinematics(q_starts[k]).J_phi
                 try:
                     split = choose_split(J, sysm.actuation, rows, None, tol, allowed=[rows.index(x) for x in keep])
                 except FlatforceError as exc:

@@ -72,12 +72,23 @@ def _pyramid(normal: np.ndarray, k: int) -> np.ndarray:
     return np.cos(ang)[:, None] * u + np.sin(ang)[:, None] * w
 
 
-def _contact_rows(contacts, q, pyramid):
+def _contact_rows(contacts, q, pyramid, shrink=None):
     """Linear forms of λ (r,) whose values must be ≥ s (margins) or ≥ 0 (hard): lists of
-    (row vector, name, soft)."""
+    (row vector, name, soft).  ``shrink`` {contact: factor} scales a contact's friction
+    coefficient and its sole about the sole's centre (an inner cone and rectangle)."""
     out = []
     r = contacts.system.r
     for f, row, c in contacts.items:
+        if shrink and f.name in shrink:
+            k = shrink[f.name]
+            sole = None
+            if c.sole is not None:
+                cx, cy = 0.5 * (c.sole[0] + c.sole[1]), 0.5 * (c.sole[2] + c.sole[3])
+                hx, hy = 0.5 * (c.sole[1] - c.sole[0]) * k, 0.5 * (c.sole[3] - c.sole[2]) * k
+                sole = (cx - hx, cx + hx, cy - hy, cy + hy)
+            c = type(c)(c.normal, None if c.friction is None else c.friction * k, sole)
+        elif shrink is not None:
+            continue
         _, Fc, Tc, n = f.contact_map(q, contacts.model, contacts.data)
         A = np.zeros((3, r))  # the force in the normal's frame, A λ
         A[:, row : row + f.dim] = Fc
@@ -251,6 +262,11 @@ class LinearProgram:
         if not caps:
             return
         extra_A, extra_b, done = [], [], set()
+        for g, name, soft in _contact_rows(system.contacts, q, pyramid, shrink={c: 0.5 for c in caps}):
+            row = np.zeros(nz)  # a ramping contact inside half its cone (and sole): slack ∝ its normal force,
+            row[: self.nh] = -(g @ D)  # so the splines between samples stay inside the real one
+            extra_A.append(row)
+            extra_b.append(g @ c)
         for g, name, soft in rows:  # the first row of a contact is its normal force
             if name in caps and name not in done:
                 done.add(name)
