@@ -40,6 +40,11 @@ assert any("lambda_hat_ref = [-5.0] N" in p for p in problems_5n) and rel_5n < 1
 assert any("reference acceleration [-0.15]" in p for p in problems_sp) and rel_sp < 1e-9
 assert res_sp.completed and res_sp.switches[0]["max_abs_dtau_bar"] > 1e-3 and code_check == 1
 """,
+    "07_walking.ipynb": """
+assert res.completed and res_mj.completed and res_t.completed and problems == [] and problems_t == []
+assert abs(res.q[-1, 0] - res.q[0, 0] - 0.10) < 1e-4 and max(m["slip"].values()) < 1e-3
+assert late <= 0.02 and base_gap < 0.01
+""",
     "05_library_use.ipynb": """
 assert abs(log[-1000:, 1]).max() < 1e-3  # the hand-written loop tracks
 assert res.completed and c_us > 0  # the cost is measured and shown, never asserted

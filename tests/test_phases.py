@@ -632,6 +632,11 @@ def test_the_crawl_steps_every_foot_and_moves_the_base(crawl_run):
     assert np.abs(res.phi[last]).max() < 1e-9
     s = res.summary(transient=1.0)
     assert all(c["first_violation"] is None for c in s["contacts"].values())
+    # the ramps are continuous: the LP fades a ramping contact's margins out with its force (no regime
+    # switch at a ramp's start); measured 0.195 N per 2 ms step at most (the ramp's own slope), 0.031 N m on τ̄
+    feet_z = [res.names["constraints"].index(f"{f}_FOOT.z") for f in ("FL", "FR", "HL", "HR")]
+    steps = np.abs(np.diff(res.lam[:, feet_z], axis=0))
+    assert np.nanmax(steps) < 0.3 and np.abs(np.diff(res.tau_bar, axis=0)).max() < 0.05
     tp, problems = job.check_task()
     assert problems == [] and max(x["max_abs_dtau_bar"] for x in tp.switches) < 1e-6
 

@@ -244,27 +244,26 @@ class LinearProgram:
         return res.x[:nh], float(res.x[nh]), binding
 
     def cap(self, system, split, q, v, a, caps, data, pyramid):
-        """A task's LP (:func:`distribute_task_forces`): the contacts in ``caps`` hard (margins ≥ 0,
-        not maximised) with their normal force ≤ caps[name] [N]; every other contact's centre of
-        pressure and yaw rows maximised with its force margins (in N and N·m: a run must not sit on
-        those bounds, where the smallest tracking error breaks them)."""
+        """A task's LP (:func:`distribute_task_forces`): ``caps`` {contact: (bound [N], α)} bounds a
+        ramping contact's normal force, weights its margins by α in the maximised one (α goes 1 → 0
+        along a release ramp and 0 → 1 after a touchdown, so the LP changes continuously), and keeps
+        it inside its cone and sole shrunk towards half; every contact's centre-of-pressure and yaw
+        rows are maximised with its force margins (in N and N·m: a run must not sit on a bound)."""
         c, D = _lp_maps(system, split, q, v, a, data)
         self._c, self._D = c, D
         nz = self.cost.size
         rows = _contact_rows(system.contacts, q, pyramid)
-        for i, (g, name, soft) in enumerate(rows):
-            if name in caps and soft:
-                self.A_ub[i, self.nh] = 0.0  # hard: g·λ ≥ 0
-                self.names[i] = None
-            elif not soft and name not in caps:  # maximised too: a task's run must not sit on a CoP or yaw bound
-                self.A_ub[i, self.nh] = 1.0
-                self.names[i] = name
+        for i, (g, name, soft) in enumerate(rows):  # every margin maximised (CoP and yaw too: a task's run
+            alpha = caps[name][1] if name in caps else 1.0  # must not sit on a bound); a ramping contact's
+            self.A_ub[i, self.nh] = alpha  # weighted by α → 0: its margins fade out with its force, continuously
+            self.names[i] = name if alpha > 0 else None
         if not caps:
             return
         extra_A, extra_b, done = [], [], set()
-        for g, name, soft in _contact_rows(system.contacts, q, pyramid, shrink={c: 0.5 for c in caps}):
-            row = np.zeros(nz)  # a ramping contact inside half its cone (and sole): slack ∝ its normal force,
-            row[: self.nh] = -(g @ D)  # so the splines between samples stay inside the real one
+        shrink = {name: 1.0 - 0.5 * (1.0 - al) for name, (_, al) in caps.items()}
+        for g, name, soft in _contact_rows(system.contacts, q, pyramid, shrink=shrink):
+            row = np.zeros(nz)  # a ramping contact inside its cone shrunk towards half (and sole): slack ∝ its
+            row[: self.nh] = -(g @ D)  # normal force, so the splines between samples stay in the real one
             extra_A.append(row)
             extra_b.append(g @ c)
         for g, name, soft in rows:  # the first row of a contact is its normal force
@@ -273,7 +272,7 @@ class LinearProgram:
                 row = np.zeros(nz)
                 row[: self.nh] = g @ D
                 extra_A.append(row)
-                extra_b.append(caps[name] - g @ c)
+                extra_b.append(caps[name][0] - g @ c)
         if extra_A:
             self.A_ub = np.vstack([self.A_ub, extra_A])
             self.b_ub = np.concatenate([self.b_ub, extra_b])
@@ -294,7 +293,7 @@ def distribute_task_forces(controller, times, q_guess=None, branch=None, ramp: f
     * **ramp bounds**: over the last ``ramp`` [s] before a release, the released contact's normal
       force ≤ f_max (t_s − t)/ramp; over the first ``ramp`` [s] after a touchdown, the new
       contact's ≤ f_max (t − t_s)/ramp (f_max: the robot's weight; the ramping contact's own
-      margins are hard, ≥ 0, not maximised), so every release and touchdown meets the
+      margins weighted by α in the maximised one, fading with it), so every release and touchdown meets the
       compatibility conditions (0 N at the switch) with no hand-made ramps;
     * **continuity**: a row tracked on both sides of a switch keeps its value, and a row that a
       handover newly tracks starts from λ_plan of the split before.
@@ -325,9 +324,10 @@ def distribute_task_forces(controller, times, q_guess=None, branch=None, ramp: f
         for i, t in enumerate(p.t):
             caps = {}
             if rel and t >= ph.t_end - ramp:
-                caps.update({c: weight * max(ph.t_end - t, 0.0) / ramp for c in rel})
+                caps.update({c: min(1.0, max(ph.t_end - t, 0.0) / ramp) for c in rel})
             if add and t <= ph.t_start + ramp:
-                caps.update({c: weight * max(t - ph.t_start, 0.0) / ramp for c in add})
+                caps.update({c: min(1.0, max(t - ph.t_start, 0.0) / ramp) for c in add})
+            caps = {c: (weight * a, a) for c, a in caps.items()}  # (the normal-force bound [N], its fraction α)
             lp = LinearProgram.at(sysm, split, p.q[i], p.v[i], p.a[i], prev, smooth, pyramid, eff, data)
             lp.cap(sysm, split, p.q[i], p.v[i], p.a[i], caps, data, pyramid)
             if i == 0 and k:  # continuity across the switch: the rows the previous phase knew
