@@ -652,10 +652,45 @@ def test_the_crawl_in_mujoco(crawl_run):
     assert res.completed, res.message
     m = res.summary(transient=1.0)["mujoco"]
     assert max(m["slip"].values()) < 1e-3
-    fn = res.measured["normal_force"]
-    for sw in res.switches:
-        for foot in {r.split(".")[0] for r in sw["added"]}:
-            k = res.measured["contacts"].index(foot)
-            landed = res.t[(res.t >= sw["t_planned"] - 1e-9) & (fn[:, k] > 0)]
-            assert landed.size and landed[0] - sw["t_planned"] <= 0.02, (foot, sw["t_planned"])
+    touch = m["touchdowns"]  # the summary says when each real contact first carried load, against the plan
+    assert [td["contact"][:2] for td in touch] == ["HR", "FR", "HL", "FL"]
+    assert all(td["first_load"] is not None and 0 <= td["delay"] <= 0.02 for td in touch), touch
     assert np.abs(res.q[-1, :3] - own.q[-1, :3]).max() < 0.01
+
+
+def test_at_switch_takes_where_the_foot_lands():
+    """targets: at_switch: the crawl's HR foot, re-anchored where it is at the planned touchdown
+    (its old target plus its swing reference; the normal row kept on the ground), lands on the
+    same target the config spells out."""
+    from flatforce.app.config import load_config
+
+    text = (CONFIGS / "solo12_crawl.yaml").read_text()
+    explicit = "targets: {HR_FOOT: [-0.0946, -0.16891, 0.019103]}"
+    assert explicit in text
+    a = Job.from_file(CONFIGS / "solo12_crawl.yaml")
+    b = Job.from_config(load_config(text=text.replace(explicit, "targets: {HR_FOOT: at_switch}")))
+    k = [p.name for p in a.phases].index("shift_FR")
+    ta = [c for c in a.task.phases[k].system.constraints if c.name == "HR_FOOT"][0].target
+    tb = [c for c in b.task.phases[k].system.constraints if c.name == "HR_FOOT"][0].target
+    assert np.abs(ta - tb).max() < 1e-12
+
+
+def test_an_impact_that_would_pull_stops_the_run():
+    """The arm's tip reaching the line on time but moving away from it (the sine's rate the other
+    way): the plastic impact would need the line to pull, and the run stops saying so."""
+    sets = ["reference.outputs.line.terms[1]={type: sine, amplitude: 0.005, frequency: 0.25}", "simulation.duration=2.5",
+            "phases[1].impact=plastic", "switching.continuity=off"]  # fmt: skip
+    res = Job.from_file(ARM, sets).simulate()
+    assert res.stop_reason == "inconsistent_impact" and "would pull: line: normal force" in res.message
+
+
+def test_forces_auto_says_when_the_base_is_not_over_the_support(tmp_path, capsys):
+    """The crawl without its sideways base shifts: a support triangle can no longer hold the base
+    (measured: in FL's swing), and the LP says in which phase, when, and which contact binds."""
+    import re
+
+    text = re.sub(r"    base.y: .*\n", "    base.y: 0.0\n", (CONFIGS / "solo12_crawl.yaml").read_text())
+    assert main(["check", _write(tmp_path, text)]) == 2
+    err = capsys.readouterr().err  # measured: phase 'swing_FL' at t = 5.51 s, HR_FOOT binding (-0.005 N)
+    assert re.search(r"reference\.forces: forces: auto: phase '\w+': no force distribution keeps every contact at "
+                     r"t = [\d.]+ s: contact \w+_FOOT binds \(best margin -[\d.e-]+ N\)", err), err

@@ -56,6 +56,9 @@ def _fmt_summary(s: dict) -> str:
             lines.append(f"  contact {name}".ljust(26) + f": max penetration {mj['max_penetration'][name]:.3g} m"
                          + (", frictionless (slides)" if slip is None else f", slip {slip:.3g} m")
                          + (f", LIFTS OFF {len(off)} time(s), first at t = {off[0][0]:.4g} s" if off else ""))
+        for td in mj.get("touchdowns", []):
+            got = "never" if td["first_load"] is None else f"{td['first_load']:.4g} s ({td['delay'] * 1e3:+.1f} ms)"
+            lines.append(f"  touchdown {td['contact']}".ljust(26) + f": planned {td['planned']:.4g} s, first load {got}")
     for w in s.get("warnings", []):
         lines.append(f"  WARNING {w}")
     return "\n".join(lines)

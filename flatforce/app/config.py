@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
+import numpy as np
 import yaml
 from pydantic import Field, ValidationError, field_validator, model_validator
 
@@ -263,7 +264,7 @@ class PhaseSpec(SpecModel):
     gains: GainsSpec | None = None
     impact: Literal["plastic"] | None = None
     handover: HandoverSpec | None = None
-    targets: dict[str, list[float]] | None = None
+    targets: dict[str, list[float] | Literal["at_switch"]] | None = None
 
 
 class ToleranceSpec(SpecModel):
@@ -468,8 +469,11 @@ class Config:
     def phased(self) -> bool:
         return self.spec.phases is not None
 
-    def build_task(self, robot: Robot | None = None):
-        """The :class:`~flatforce.Task` of ``functions:`` and ``phases:``."""
+    def build_task(self, robot: Robot | None = None, reference=None):
+        """The :class:`~flatforce.Task` of ``functions:`` and ``phases:``; a phase's ``targets:
+        {F: at_switch}`` becomes where F is at the planned switch into the phase (its target when
+        it was released plus its output reference there; the normal row kept on its surface),
+        from ``reference``."""
         from ..model.task import Phase, Task
 
         robot = robot or self.build_robot()
@@ -502,6 +506,8 @@ class Config:
         try:
             act = s.actuation
             actuated = Actuation.from_matrix(robot, act.matrix, act.names) if act.matrix is not None else act.active
+            if any(v == "at_switch" for ph in phases for v in (ph.targets or {}).values()):
+                phases = _at_switch(Task(robot, funcs, [_plain(ph) for ph in phases], actuated), phases, reference)
             return Task(robot, funcs, phases, actuated)
         except FlatforceError as exc:
             raise ConfigError(f"phases: {exc}") from None
@@ -553,6 +559,48 @@ class Config:
             return self.spec.gains.build()
         except FlatforceError as exc:
             raise ConfigError(f"gains: {exc}") from None
+
+
+def _plain(ph):
+    """A phase without its at_switch targets (to find where the functions are)."""
+    from dataclasses import replace
+
+    t = {k: v for k, v in (ph.targets or {}).items() if v != "at_switch"}
+    return replace(ph, targets=t or None)
+
+
+def _at_switch(task, phases, reference):
+    """The phases with each ``at_switch`` target resolved: at the planned switch into phase k,
+    F's rows read target + ψ_ref (an output measured from the target it was released with); the
+    tangential rows take that, the normal row (along F's contact normal) keeps its target."""
+    from dataclasses import replace
+
+    if reference is None:
+        raise FlatforceError("targets: at_switch needs the reference (where the function is at the switch)")
+    out, current = [], {name: np.asarray(getattr(f, "target", np.zeros(0)), float) for name, f in task.functions.items()}
+    for k, ph in enumerate(phases):
+        targets = dict(ph.targets or {})
+        for name, val in list(targets.items()):
+            if val != "at_switch":
+                current[name] = np.asarray(val, float)
+                continue
+            f = task.functions[name]
+            if k == 0 or not hasattr(f, "axes"):
+                raise FlatforceError(f"phase {ph.name!r}: targets: {name}: at_switch needs a frame_position-like function "
+                                     f"that was an output before this phase")  # fmt: skip
+            t_s = task.phases[k].t_start
+            new = current[name].copy()
+            n = None if f.contact is None or f.contact.normal is None else np.asarray(f.contact.normal, float)
+            for i, row in enumerate(f.rows):
+                if row not in reference.outputs:
+                    raise FlatforceError(f"phase {ph.name!r}: targets: {name}: no reference for {row} to take at_switch from")
+                if n is not None and abs(abs(float(f.axes[i] @ n)) - 1.0) < 1e-9:
+                    continue  # the normal row stays on its surface
+                new[i] = current[name][i] + float(reference.outputs[row].derivatives(t_s)[0])
+            targets[name] = new.tolist()
+            current[name] = new
+        out.append(replace(ph, targets=targets or None))
+    return out
 
 
 def set_path(data: dict, dotted: str, value_text: str) -> None:

@@ -70,8 +70,9 @@ class Job:
         """The same pass for a phased config: the task (one system per phase), the reference on
         the task clock and the gains, the start on phase 0's constraints, each phase's start
         (only when an automatic split depends on q), the phased law; the plant is the task."""
-        task = cfg.build_task()                                      # 1. model: one system per phase
         reference, gains = cfg.build_reference(), cfg.build_gains()  # 2. what the law tracks, how
+        task = cfg.build_task(reference=reference)                   # 1. model: one system per phase
+        #                                                               (at_switch targets from the reference)
         s = cfg.spec.simulation
         try:
             first = task.phases[0]

@@ -147,6 +147,17 @@ class SimulationResult:
             return float(x.max()) if x.size else 0.0
 
         out["force_error"] = {"whole_run": mx(err), "after_transient": mx(err[after]) if after.any() else None}
+        touch = []  # a task's touchdowns: when the real contact first carried load, against the plan
+        for sw in self.switches:
+            for name in m["contacts"]:
+                if any(r == name or r.startswith(name + ".") for r in sw.get("added", [])):
+                    k = m["contacts"].index(name)
+                    loaded = self.t[(self.t >= sw["t_planned"] - 1e-9) & (m["normal_force"][:, k] > 0.0)]
+                    first = float(loaded[0]) if loaded.size else None
+                    touch.append({"contact": name, "planned": float(sw["t_planned"]), "first_load": first,
+                                  "delay": None if first is None else first - float(sw["t_planned"])})  # fmt: skip
+        if touch:
+            out["touchdowns"] = touch
         return out
 
     def phase_summaries(self, transient: float = 0.0) -> list[dict]:
