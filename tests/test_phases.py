@@ -694,3 +694,15 @@ def test_forces_auto_says_when_the_base_is_not_over_the_support(tmp_path, capsys
     err = capsys.readouterr().err  # measured: phase 'swing_FL' at t = 5.51 s, HR_FOOT binding (-0.005 N)
     assert re.search(r"reference\.forces: forces: auto: phase '\w+': no force distribution keeps every contact at "
                      r"t = [\d.]+ s: contact \w+_FOOT binds \(best margin -[\d.e-]+ N\)", err), err
+
+def test_a_surface_one_centimetre_lower_is_reached_20_ms_late():
+    """The issue's case: a surface 1 cm lower than the model, approached at 0.5 m/s (ψ_ref =
+    −0.1 − 0.4 t + 0.225 t², 0 at 2 s with rate 0.5 m/s): the touchdown is detected 19.8 ms late
+    at the root of ψ_ref = 0.01 (the free arm tracks its reference exactly), to 1e-6 s (measured
+    8e-13 s), and the run goes on."""
+    sets = ["phases[0].until={contact: line, after: 1.5, timeout: 2.5}", "phases[1].impact=plastic",
+            "reference.outputs.line={type: polynomial, coefficients: [-0.1, -0.4, 0.225]}", "simulation.duration=3.0",
+            "plant.constraint_offsets={line: 0.01}"]  # fmt: skip
+    res = Job.from_file(ARM, sets).simulate()
+    t_exact = (0.4 + np.sqrt(0.16 + 4 * 0.225 * 0.11)) / (2 * 0.225)
+    assert res.completed and abs(res.switches[0]["t"] - t_exact) < 1e-6 and 0.019 < t_exact - 2.0 < 0.021
