@@ -15,7 +15,7 @@ import numpy as np
 
 from ..errors import ConfigError, FlatforceError, GainsError
 from ..law.controller import FlatController
-from ..law.phased import PhasedController
+from ..law.phased import PhasedController, default_splits
 from ..model.task import Task, switch_steps
 from ..planning.switching import check_task
 from ..law.reference import Reference
@@ -184,7 +184,7 @@ def _distribute_task(cfg: Config, task: Task, reference: Reference, gains, q0, q
     from ..law.signals import Constant, Spline
     from ..planning.distribution import distribute_task_forces
 
-    splits = task.choose_splits(q_starts) if q_starts is not None else [p.system.fixed_split() for p in task.phases]
+    splits = default_splits(task, q_starts)
     rows = {r for sp in splits for r in sp.hat_names}
     provisional = Reference(reference.outputs, {r: Constant(0.0) for r in rows})
     ctrl = PhasedController(task, provisional, gains, splits=splits)
@@ -208,7 +208,7 @@ def _handover_forces(cfg: Config, task: Task, reference: Reference, gains, q0, q
     placeholders)."""
     from ..law.signals import Constant
 
-    splits = task.choose_splits(q_starts) if q_starts is not None else [p.system.fixed_split() for p in task.phases]
+    splits = default_splits(task, q_starts)
     missing = {}
     for k, (ph, spec) in enumerate(zip(task.phases, task.specs)):
         if spec.handover and k:

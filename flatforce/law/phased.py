@@ -79,6 +79,17 @@ def nominal_touchdowns(task: Task, reference: Reference) -> None:
     task.set_event_times(found)
 
 
+def default_splits(task: Task, q_starts: Sequence[np.ndarray] | None = None) -> list[ForceSplit]:
+    """Each phase's R̄/R̂: :meth:`Task.choose_splits` at ``q_starts``, or without them the splits
+    the phases fix by themselves (l = n, n − l = r, named rows)."""
+    if q_starts is not None:
+        return task.choose_splits(q_starts)
+    fixed = [p.system.fixed_split() for p in task.phases]
+    if any(f is None for f in fixed):
+        raise PhaseError("the automatic force split depends on q: give q_starts (each phase's start) or splits")
+    return fixed
+
+
 class PhasedController:
     r"""The flat law of a task: phase k's :class:`~flatforce.FlatController` on [t_k, t_{k+1}).
 
@@ -101,11 +112,7 @@ class PhasedController:
                  backend: str = "compiled"):  # fmt: skip
         self.task = self.system = task
         nominal_touchdowns(task, reference)
-        if splits is None:
-            fixed = [p.system.fixed_split() for p in task.phases]
-            if q_starts is None and any(f is None for f in fixed):
-                raise PhaseError("the automatic force split depends on q: give q_starts (each phase's start) or splits")
-            splits = fixed if q_starts is None else task.choose_splits(q_starts)
+        splits = default_splits(task, q_starts) if splits is None else splits
         if len(splits) != len(task.phases):
             raise PhaseError(f"{len(splits)} splits for {len(task.phases)} phases")
         self.splits = list(splits)
@@ -124,9 +131,6 @@ class PhasedController:
     def __call__(self, t: float, q: np.ndarray, v: np.ndarray) -> ControlOutput:
         """The law of the phase t [s] is in (phase k holds [t_k, t_{k+1}))."""
         return self.controllers[self.task.phase_index(t)](t, q, v)
-
-    def phase_controller(self, k: int) -> FlatController:
-        return self.controllers[k]
 
     def __repr__(self) -> str:
         return f"PhasedController({self.task!r})"

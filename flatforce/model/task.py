@@ -86,13 +86,6 @@ class PhaseInfo:
     def output_rows(self) -> list[str]:
         return self.system.output_rows
 
-    def as_dict(self, split: ForceSplit | None = None) -> dict:
-        d = {"name": self.name, "t_start": self.t_start, "t_end": self.t_end,
-             "constraint_rows": list(self.constraint_rows), "output_rows": list(self.output_rows)}  # fmt: skip
-        if split is not None:
-            d["tracked_rows"] = split.hat_names
-        return d
-
 
 @dataclass
 class SwitchInfo:
@@ -344,8 +337,33 @@ class Task:
         k = np.searchsorted(np.array(self._starts), np.asarray(t, dtype=float), side="right")
         return int(k) if np.ndim(k) == 0 else k
 
-    def phase(self, t: float) -> PhaseInfo:
-        return self.phases[self.phase_index(t)]
+    def deck(self, role: str) -> list[HolonomicFunction]:
+        """Every deck function with the rows that are constraints (``role="constraints"``) or
+        outputs (``"outputs"``) in some phase, restricted to them, in deck order (the plant's
+        environment, the viewer's surfaces)."""
+        rows = set(self.rows(role))
+        out = []
+        for f in self.functions.values():
+            idx = [i for i, x in enumerate(f.rows) if x in rows]
+            if idx:
+                out.append(f.select(idx))
+        return out
+
+    def event_height(self, k: int):
+        """``height(q)`` [m] of the touchdown event ending phase k: its contact's normal row,
+        signed to be > 0 above the surface (this task's function: a plant's real surface)."""
+        from .evaluator import Evaluator
+
+        e = self.events[k]
+        f = self.functions[e.function]
+        ev = Evaluator(self.robot, [f.select([f.rows.index(e.row)])])
+        zero = np.zeros(self.robot.nv)
+
+        def height(q):
+            ev.evaluate(q, zero)
+            return e.sign * float(ev.value[0])
+
+        return height
 
     def rows(self, role: str) -> list[str]:
         """Every row that is a constraint (``role="constraints"``) or an output

@@ -136,7 +136,7 @@ def _switch_check(controller, ref, sw, p_before: Plan, tol: SwitchTolerance):
                f"n - l = {nb}" if len(stay) < nb else
                "keep the following rows: released rows must be tracked before, added rows tracked after")  # fmt: skip
         probs.append(f"{head}: R-bar changes from {split_a.bar_names} to {split_b.bar_names} ({why})")
-    for rows, forces in ((sw.released, True), (sw.added, True)):
+    for rows in (sw.released, sw.added):
         tracked = [r for r in rows if r in ref.forces]
         if tracked:
             lam = _rows_ref(ref, tracked, t, forces=True)[0]

@@ -170,6 +170,8 @@ class StateMap:
         self.mj_nq, self.mj_nv = int(m.nq), int(m.nv)
         iq, iv, jq, jv = [], [], [], []
         self.free = None  # (pin idx_q, pin idx_v, mj qposadr, mj dofadr) of a free-flyer
+        self.rub: list[tuple] = []  # the same of continuous joints (Pinocchio: cos, sin)
+        self.ball: list[tuple] = []  # and of spherical joints
         for j in range(1, model.njoints):
             jm, name = model.joints[j], model.names[j]
             mj = m.joint(name)
@@ -178,10 +180,10 @@ class StateMap:
                 self.free = (jm.idx_q, jm.idx_v, qa, da)
                 continue
             if jm.shortname().startswith("JointModelRUB") or jm.shortname() == "JointModelRevoluteUnboundedUnaligned":
-                self.rub = getattr(self, "rub", []) + [(jm.idx_q, jm.idx_v, qa, da)]
+                self.rub.append((jm.idx_q, jm.idx_v, qa, da))
                 continue
             if jm.shortname() == "JointModelSpherical":
-                self.ball = getattr(self, "ball", []) + [(jm.idx_q, jm.idx_v, qa, da)]
+                self.ball.append((jm.idx_q, jm.idx_v, qa, da))
                 continue
             iq.append(jm.idx_q)
             jq.append(qa)
@@ -189,8 +191,6 @@ class StateMap:
             jv.append(da)
         self.iq, self.jq = np.array(iq, int), np.array(jq, int)
         self.iv, self.jv = np.array(iv, int), np.array(jv, int)
-        self.rub = getattr(self, "rub", [])
-        self.ball = getattr(self, "ball", [])
 
     def to_pin(self, qpos, qvel):
         q, v = np.zeros(self.nq), np.zeros(self.nv)

@@ -28,7 +28,6 @@ from the connect's force.  So λ, λ̂ and the law's prediction λ_expected land
 
 from __future__ import annotations
 
-import sys
 import time as _time
 from dataclasses import dataclass
 
@@ -39,6 +38,7 @@ from ..errors import DimensionError, FlatforceError, SingularityError
 from ..model.functions import FramePlacement, FramePosition, FramesCoincide
 from ..model.task import Task
 from .mujoco_model import StateMap, build_spec, compile_model, mujoco_module, wxyz
+from .recorder import progress_bar
 from .result import STOP_COMPLETED, STOP_INTERRUPTED, STOP_NAN, STOP_CHART, STOP_NONORTH, SimulationResult
 
 
@@ -136,7 +136,7 @@ class MujocoPlant:
         self.task = system if isinstance(system, Task) else None
         self.robot = system.robot
         if self.task is not None:
-            funcs = _task_constraints(self.task)
+            funcs = self.task.deck("constraints")
         else:
             funcs = list(system.constraints)
         self.functions = funcs
@@ -366,17 +366,6 @@ class MujocoPlant:
         return f"MujocoPlant({self.robot.name}: {len(self.contacts)} contacts, {len(self.items) - len(self.contacts)} equalities)"
 
 
-def _task_constraints(task):
-    """Every function that is a constraint in some phase of a task, restricted to those rows."""
-    rows = task.rows("constraints")
-    out = []
-    for f in task.functions.values():
-        idx = [i for i, x in enumerate(f.rows) if x in rows]
-        if idx:
-            out.append(f.select(idx))
-    return out
-
-
 def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, record_every=1, progress=False,
                max_violation=1e-3, min_margin=0.0) -> SimulationResult:  # fmt: skip
     """Drive ``plant`` with ``controller`` from (q0, v0) for ``duration`` [s], one control sample
@@ -429,27 +418,23 @@ def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, rec
     plant.reset(q0, v0)
     bad_qacc = int(mj.mjtWarning.mjWARN_BADQACC)
     j_active = -1
-    bar = None
-    if progress and sys.stderr.isatty():
-        from tqdm import tqdm
-
-        bar = tqdm(total=steps, unit="step", desc=f"mujoco {plant.robot.name}", leave=False, mininterval=0.5, delay=1.0)
+    bar = progress_bar(progress, steps, f"mujoco {plant.robot.name}")
     stop, message, n = STOP_COMPLETED, "", 0
     wall = _time.perf_counter()
     t = t0
     try:
         for k in range(steps + 1):
             t = t0 + k * dt
-            j = clock.phase(t, plant.smap.to_pin(d.qpos, d.qvel)[0]) if task is not None else 0
+            q, v = plant.smap.to_pin(d.qpos, d.qvel)  # mj_step1 moves no coordinate: the state of this sample
+            j = clock.phase(t, q) if task is not None else 0
             if j != j_active:
-                if task is not None:
-                    plant.set_active(systems[j].constraint_rows, *plant.smap.to_pin(d.qpos, d.qvel))
+                if task is not None:  # (a slider that comes on moves only its own coordinates)
+                    plant.set_active(systems[j].constraint_rows, q, v)
                     active_eq = [i for i in eq_rows if rows_c[i] in systems[j].constraint_rows]
                 else:
                     active_eq = eq_rows
                 j_active = j
             mj.mj_step1(m, d)
-            q, v = plant.smap.to_pin(d.qpos, d.qvel)
             if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
                 stop, message = STOP_NAN, f"t = {t:.6g} s: state became non-finite"
                 break
@@ -554,16 +539,10 @@ class _PhaseClock:
     record per switch (planned and actual time)."""
 
     def __init__(self, task, controller, t0):
-        from ..model.evaluator import Evaluator
-
         self.task, self.planned = task, controller.task
         self.j, self.start = task.phase_index(t0), t0
         self.switches: list[dict] = []
-        self.heights = {}
-        for k, e in task.events.items():
-            f = task.functions[e.function]
-            self.heights[k] = (Evaluator(task.robot, [f.select([f.rows.index(e.row)])]), e)
-        self.zero = np.zeros(task.robot.nv)
+        self.heights = {k: task.event_height(k) for k in task.events}
 
     def phase(self, t, q) -> int:
         task, j = self.task, self.j
@@ -571,9 +550,8 @@ class _PhaseClock:
             return j
         spec, switch = task.specs[j], False
         if j in self.heights:
-            ev, e = self.heights[j]
-            ev.evaluate(q, self.zero)
-            if t >= e.after and e.sign * float(ev.value[0]) <= 0.0:
+            e = task.events[j]
+            if t >= e.after and self.heights[j](q) <= 0.0:
                 switch = True
             elif t >= e.timeout:
                 raise _Timeout(f"t = {t:.6g} s: {e.row} has not touched down by the timeout of phase {task.phases[j].name!r}")

@@ -23,7 +23,6 @@ is not active (not a constraint, not an output, not tracked).
 
 from __future__ import annotations
 
-import sys
 import time as _time
 
 import numpy as np
@@ -33,6 +32,7 @@ from ..model.task import Task, switch_steps
 from ..model.dynamics import plastic_impact
 from .result import (STOP_COMPLETED, STOP_INCONSISTENT_IMPACT, STOP_TOUCHDOWN_POSITION, STOP_TOUCHDOWN_TIMEOUT,
                      STOP_TOUCHDOWN_VELOCITY, SimulationResult)
+from .recorder import progress_bar
 from .stops import Stop
 
 _ROW_FIELDS = {  # result field → the names key of its columns
@@ -67,11 +67,7 @@ def simulate_task(task: Task, controller, q, v, steps, dt, hold, t0, make_run, r
         last = j == phases[-1]
         samples = len(range(ka + (-ka) % record_every, kb + (1 if last else 0), record_every))
         runs.append(make_run(task.phases[j].system, ctrls[j], kb - ka, samples))
-    bar = None
-    if progress and sys.stderr.isatty():
-        from tqdm import tqdm
-
-        bar = tqdm(total=steps, unit="step", desc=f"simulate {task.robot.name}", leave=False, mininterval=0.5, delay=1.0)
+    bar = progress_bar(progress, steps, f"simulate {task.robot.name}")
     wall = _time.perf_counter()
     stop, message, switches, done = STOP_COMPLETED, "", [], 0
     try:
@@ -101,8 +97,6 @@ def _simulate_events(task, controller, ctrls, q, v, steps, dt, t0, make_run, rec
     """A task run whose phases may end at touchdown events: each phase from the actual time its
     predecessor ended (an event inside a step, or the first step time at or after a time-based
     end), every run sized for its longest possible phase before the first step."""
-    from ..model.evaluator import Evaluator
-
     t_end = t0 + steps * dt
     planned = controller.task  # its events carry the nominal times (a perturbed plant's task is a copy)
     if planned is not task:
@@ -130,22 +124,8 @@ def _simulate_events(task, controller, ctrls, q, v, steps, dt, t0, make_run, rec
     for j in reach:
         cap = int(np.ceil((latest[j] - earliest[j]) / dt)) + 3
         runs[j] = make_run(task.phases[j].system, ctrls[j], cap, cap // record_every + 2)
-    heights = {}
-    for j, e in task.events.items():  # the plant's own function: the real surface
-        f = task.functions[e.function]
-        ev = Evaluator(task.robot, [f.select([f.rows.index(e.row)])])
-        zero = np.zeros(task.robot.nv)
-
-        def height(q_, ev=ev, s_=e.sign):
-            ev.evaluate(q_, zero)
-            return s_ * float(ev.value[0])
-
-        heights[j] = height
-    bar = None
-    if progress and sys.stderr.isatty():
-        from tqdm import tqdm
-
-        bar = tqdm(total=steps, unit="step", desc=f"simulate {task.robot.name}", leave=False, mininterval=0.5, delay=1.0)
+    heights = {j: task.event_height(j) for j in task.events}  # the plant's own function: the real surface
+    bar = progress_bar(progress, steps, f"simulate {task.robot.name}")
     wall = _time.perf_counter()
     stop, message, switches, done, phases = STOP_COMPLETED, "", [], 0, []
     t_cur = t0

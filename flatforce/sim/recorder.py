@@ -2,11 +2,23 @@ r"""The recorder of a run: preallocated rows, filled per sample, split into fiel
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
 from ..kernels.step import out_layout
 from ..model.dynamics import Plant, PlantState
 from .result import SimulationResult
+
+
+def progress_bar(progress: bool, total: int, desc: str):
+    """A tqdm bar over a run's steps on stderr, only when asked for and stderr is a terminal
+    (never in a log); None otherwise."""
+    if not (progress and sys.stderr.isatty()):
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="step", desc=desc, leave=False, mininterval=0.5, delay=1.0)
 
 
 class Recorder:

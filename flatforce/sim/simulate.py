@@ -25,7 +25,6 @@ infeasible contact or Ctrl-C.  The simulator sees the controller only through th
 
 from __future__ import annotations
 
-import sys
 import time as _time
 
 import numpy as np
@@ -39,7 +38,7 @@ from ..model.task import Task
 from .integrator import RK4
 from .mujoco_plant import MujocoPlant, run_mujoco
 from .perturbation import EffectsRuntime, PerturbedPlant
-from .recorder import Recorder
+from .recorder import Recorder, progress_bar
 from .result import (
     STOP_CHART,
     STOP_COMPLETED,
@@ -289,12 +288,7 @@ class Run:
     def execute(self, t0, q, v, progress=False) -> SimulationResult:
         """Step from (t0, q, v) to the end or to a stop; the result of what was recorded."""
         self.last[:] = [t0, q, v]
-        bar = None
-        if progress and sys.stderr.isatty():  # a progress bar only on a terminal, never in a log
-            from tqdm import tqdm
-
-            bar = tqdm(total=self.steps, unit="step", desc=f"simulate {self.system.robot.name}", leave=False,
-                       mininterval=0.5, delay=1.0)  # fmt: skip
+        bar = progress_bar(progress, self.steps, f"simulate {self.system.robot.name}")
         wall = _time.perf_counter()
         self.t_now = t0
         try:

@@ -118,19 +118,10 @@ class TaskView:
         from ..model.contacts import ContactModel
 
         self.robot = task.robot
-        self.constraints = self._deck(task, task.rows("constraints"))
-        self.outputs = self._deck(task, task.rows("outputs"))
+        self.constraints = task.deck("constraints")
+        self.outputs = task.deck("outputs")
         self.r = sum(f.dim for f in self.constraints)
         self.contacts = ContactModel(self)
-
-    @staticmethod
-    def _deck(task, rows):
-        out = []
-        for f in task.functions.values():
-            idx = [i for i, x in enumerate(f.rows) if x in rows]
-            if idx:
-                out.append(f.select(idx))
-        return out
 
 
 def drawable(system):
