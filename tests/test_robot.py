@@ -118,3 +118,33 @@ def test_core_imports_without_the_heavy_parts():
             "print(heavy); ff.viz; print('meshcat' in sys.modules or 'flatforce.view.viz' in sys.modules)")  # fmt: skip
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split("\n")
     assert out[0] == "[]" and out[1] == "True"
+
+
+@pytest.mark.parametrize("body, message", [
+    ('<model name="x"><link name="a"/></model>', "root element is <model>, not <robot>"),
+    ('<robot><link name="a"/></robot>', "<robot> at line 1 has no name"),
+    ('<robot name="x"></robot>', "URDF has no links"),
+    ('<robot name="x"><link name="a"/>\n<link name="a"/></robot>', "link name 'a' appears twice \\(again at line 2\\)"),
+    ('<robot name="x"><link name="a"/><link name="b"/>\n<joint name="j" type="hinge"><parent link="a"/>'
+     '<child link="b"/></joint></robot>', "joint 'j' \\(line 2\\) has type 'hinge'"),
+    ('<robot name="x"><link name="a"/><joint name="j" type="fixed"><parent link="a"/></joint></robot>',
+     "joint 'j' \\(line 1\\) has no <child link=...>"),
+])  # fmt: skip
+def test_urdf_tree_errors_name_the_element(tmp_path, body, message):
+    """The URDF check names the element, its line and what is wrong, before Pinocchio reads it."""
+    bad = tmp_path / "bad.urdf"
+    bad.write_text(body)
+    with pytest.raises(ff.RobotLoadError, match=message):
+        ff.Robot.from_urdf(bad)
+
+
+def test_urdf_entities_are_not_expanded(tmp_path):
+    """An external entity is not read: configs and robot files are data."""
+    secret = tmp_path / "secret.txt"
+    secret.write_text("leaked")
+    bad = tmp_path / "bad.urdf"
+    bad.write_text(f'<?xml version="1.0"?>\n<!DOCTYPE robot [<!ENTITY x SYSTEM "file://{secret}">]>\n'
+                   '<robot name="&x;"><link name="a"/></robot>')  # fmt: skip
+    with pytest.raises(ff.RobotLoadError) as info:
+        ff.Robot.from_urdf(bad)
+    assert "leaked" not in str(info.value)

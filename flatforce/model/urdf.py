@@ -1,6 +1,7 @@
-"""Robot files read into Pinocchio: a URDF (checked as XML and as a URDF first, so an error
-names the file and line), an SRDF posture, the example-robot-data set's files, and the visual
-meshes (only when a viewer asks).  :class:`~flatforce.Robot` assembles the result."""
+"""Robot files read into Pinocchio: a URDF (checked as XML and as a tree of named links and
+joints first, so an error names the file, the line and the element), an SRDF posture, the
+example-robot-data set's files, and the visual meshes (only when a viewer asks).
+:class:`~flatforce.Robot` assembles the result."""
 
 from __future__ import annotations
 
@@ -85,42 +86,61 @@ def visual_model(urdf_path, package_dirs, free_flyer: bool, root_joint_name: str
     return visual
 
 
+_JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar", "spherical")
+
+
 def _validate_urdf(path: Path) -> str:
-    """Parse the URDF with yourdfpy (no meshes) and return the robot name.
+    """Check the URDF's XML and its tree of names, and return the robot name.
 
-    Raises RobotLoadError naming the file and, for XML errors, the line.
+    Strict XML (no recovery, no entities, no network), a ``<robot name=...>`` root, named and
+    distinct links and joints, a known joint type, and a parent and a child link that exist.
+    Pinocchio reads the numbers afterwards; this check is what lets an error name the file, the
+    line and the element.  Raises RobotLoadError.
     """
-    try:
-        from lxml import etree
-    except ImportError:  # pragma: no cover - lxml comes with yourdfpy
-        etree = None
-    if etree is not None:
-        try:  # strict XML first: yourdfpy silently recovers from broken XML
-            etree.parse(str(path), etree.XMLParser(recover=False, resolve_entities=False, no_network=True))
-        except etree.XMLSyntaxError as exc:
-            raise RobotLoadError(f"{path}: malformed XML at line {exc.lineno}: {exc.msg}") from None
-    try:
-        import yourdfpy
+    from lxml import etree
 
-        urdf = yourdfpy.URDF.load(
-            str(path),
-            build_scene_graph=False,
-            load_meshes=False,
-            build_collision_scene_graph=False,
-            load_collision_meshes=False,
-        )
-    except Exception as exc:
-        if etree is not None and isinstance(exc, etree.XMLSyntaxError):
-            raise RobotLoadError(f"{path}: malformed XML at line {exc.lineno}: {exc.msg}") from exc
-        raise RobotLoadError(f"{path}: not a valid URDF: {exc}") from exc
-    if urdf.robot is None or not urdf.robot.links:
+    try:
+        root = etree.parse(str(path), etree.XMLParser(recover=False, resolve_entities=False, no_network=True)).getroot()
+    except etree.XMLSyntaxError as exc:
+        raise RobotLoadError(f"{path}: malformed XML at line {exc.lineno}: {exc.msg}") from None
+    if root.tag != "robot":
+        raise RobotLoadError(f"{path}: not a valid URDF: the root element is <{root.tag}>, not <robot>")
+    name = root.get("name")
+    if not name:
+        raise RobotLoadError(f"{path}: not a valid URDF: <robot> at line {root.sourceline} has no name")
+    links = _named(path, root.findall("link"), "link")
+    if not links:
         raise RobotLoadError(f"{path}: URDF has no links")
-    links = {lk.name for lk in urdf.robot.links}
-    for j in urdf.robot.joints:
-        for role, link in (("parent", j.parent), ("child", j.child)):
+    for j in root.findall("joint"):
+        where = f"{path}: joint at line {j.sourceline}"
+        jname = j.get("name")
+        if not jname:
+            raise RobotLoadError(f"{where} has no name")
+        if j.get("type") not in _JOINT_TYPES:
+            raise RobotLoadError(f"{path}: joint {jname!r} (line {j.sourceline}) has type {j.get('type')!r}; "
+                                 f"a URDF joint is one of {', '.join(_JOINT_TYPES)}")  # fmt: skip
+        for role in ("parent", "child"):
+            el = j.find(role)
+            link = None if el is None else el.get("link")
+            if link is None:
+                raise RobotLoadError(f"{path}: joint {jname!r} (line {j.sourceline}) has no <{role} link=...>")
             if link not in links:
-                raise RobotLoadError(f"{path}: joint {j.name!r} names unknown {role} link {link!r}")
-    return urdf.robot.name
+                raise RobotLoadError(f"{path}: joint {jname!r} names unknown {role} link {link!r}")
+    _named(path, root.findall("joint"), "joint")
+    return name
+
+
+def _named(path: Path, elements, kind: str) -> set[str]:
+    """The names of URDF ``elements`` of one ``kind``; RobotLoadError at a missing or repeated one."""
+    names: set[str] = set()
+    for el in elements:
+        n = el.get("name")
+        if not n:
+            raise RobotLoadError(f"{path}: {kind} at line {el.sourceline} has no name")
+        if n in names:
+            raise RobotLoadError(f"{path}: {kind} name {n!r} appears twice (again at line {el.sourceline})")
+        names.add(n)
+    return names
 
 
 def example_robot_data_names() -> list[str]:
