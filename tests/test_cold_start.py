@@ -58,30 +58,50 @@ def test_basic_and_full_kernels_agree_on_rows_without_orientation():
         assert np.array_equal(a, b)
 
 
-def test_the_warm_up_compiles_the_signatures_the_run_uses():
-    """The warm-up builds the config's objects and calls the RK4, signal and fused-step kernels;
-    a run afterwards adds no new signature to them (it loads what the warm-up compiled)."""
-    from flatforce.app.warm import warm
-    from flatforce.kernels import rk4, signals
+def test_the_warm_up_and_the_prime_compile_the_signatures_the_run_uses():
+    """The warm-up calls the LU kernels and the fused step on the config's objects; the run's
+    prime calls the RK4 stages and the chart solve on its job.  A run afterwards adds no new
+    signature to any of them (it loads what the two compiled), and a primed job's results are
+    the unprimed job's, array for array (the prime works on scratch copies)."""
+    from flatforce.app.warm import prime, warm
+    from flatforce.kernels import lu, rk4
 
-    assert warm(ROOT / "configs/paper_full.yaml") == ["rk4", "signals", "control_split_plant"]
-    before = {k.__name__: len(k.signatures) for k in (step.control_split_plant, rk4.stage, rk4.combine, signals.eval_rows)}
+    assert warm(ROOT / "configs/paper_full.yaml") == ["lu", "control_split_plant"]
+    overrides = ["simulation.duration=0.05"]
+    job = Job.from_file(ROOT / "configs/paper_full.yaml", overrides)
+    assert prime(job, plot=True) == ["rk4", "control_chart", "matplotlib"]
+    ks = (lu.lu_solve, lu.lu_resolve, lu.det_sign, step.control_split_plant, rk4.stage, rk4.combine,
+          step.control_chart_basic)  # fmt: skip
+    before = {k.__name__: len(k.signatures) for k in ks}
     assert all(before.values()), before
-    job = Job.from_file(ROOT / "configs/paper_full.yaml", ["simulation.duration=0.01"])
-    assert job.simulate().completed
-    after = {k.__name__: len(k.signatures) for k in (step.control_split_plant, rk4.stage, rk4.combine, signals.eval_rows)}
-    assert after == before
+    primed = job.simulate()
+    assert primed.completed
+    assert {k.__name__: len(k.signatures) for k in ks} == before
+    plain = Job.from_file(ROOT / "configs/paper_full.yaml", overrides).simulate()
+    for name in ("q", "v", "tau", "lam", "e"):
+        assert np.array_equal(getattr(primed, name), getattr(plain, name)), name
 
 
 def test_the_warm_up_of_a_free_flyer_and_a_bad_config(tmp_path):
     from flatforce.app.warm import main as warm_main
-    from flatforce.app.warm import warm
+    from flatforce.app.warm import prime, warm
 
-    assert warm(ROOT / "configs/solo12_stand.yaml") == ["rk4", "signals", "control_split_plant"]
-    assert warm(ROOT / "configs/ur5_touch_slide_lift.yaml") == ["rk4", "signals", "control_split_plant"]  # phased
+    assert warm(ROOT / "configs/solo12_stand.yaml") == ["lu", "control_split_plant"]
+    assert warm(ROOT / "configs/ur5_touch_slide_lift.yaml") == ["lu", "control_split_plant"]  # phased
+    phased = Job.from_file(ROOT / "configs/ur5_touch_slide_lift.yaml")
+    assert prime(phased) == ["rk4"]  # several laws: the run compiles its chart solves as it goes
     bad = tmp_path / "bad.yaml"
     bad.write_text("robot: {urdf: nowhere.urdf}\n")
     assert warm_main([str(bad)]) == 1  # the run reports the problem; the warm-up just stops
+
+
+def test_the_run_waits_for_the_warm_up_at_most_its_timeout():
+    from flatforce.app.warm import finish
+
+    finish(None)  # no warm-up started
+    proc = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    finish(proc, timeout=0.2)
+    assert proc.wait(5) != 0  # killed, not waited for
 
 
 def test_first_run_says_why_it_is_slow(tmp_path, monkeypatch, capsys):

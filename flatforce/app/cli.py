@@ -72,20 +72,20 @@ def _print_distribution(job) -> None:
               f"margin {d.margin[k]:.4g} N at t = {d.t[k]:.4g} s ({d.binding[k]} binding)")  # fmt: skip
 
 
-def _first_run(args, warm_up: bool = False) -> None:
+def _first_run(args, warm_up: bool = False):
     """Say why a first run is slow (the kernels compile, once); with ``warm_up`` and when the
     command was started from the shell, compile the simulation's kernels in a second process
-    meanwhile (:mod:`flatforce.app.warm`)."""
+    meanwhile (:mod:`flatforce.app.warm`): returns that process, or None."""
     from ..kernels import cache_is_cold
 
     if not cache_is_cold():
-        return
+        return None
     print("compiling kernels (first run only) ...", flush=True)
     if warm_up and getattr(args, "shell", False):
-        from .warm import compile_first, start
+        from .warm import start
 
-        if start(args.config, args.set or ()) is not None:
-            compile_first()
+        return start(args.config, args.set or ())
+    return None
 
 
 def cmd_run(args) -> int:
@@ -93,9 +93,14 @@ def cmd_run(args) -> int:
     from ..files import atomic_write_text
     from .results import result_columns, save_figure, save_json, save_npz, table_csv
 
-    _first_run(args, warm_up=True)
+    warm_up = _first_run(args, warm_up=True)
     overrides = list(args.set or ()) + ([f"simulation.engine={args.engine}"] if getattr(args, "engine", None) else [])
     job = Job.from_file(args.config, overrides)
+    if warm_up is not None:  # the chart solve here while the warm-up ends, then its kernels from the cache
+        from .warm import finish, prime
+
+        prime(job, plot=not args.no_plot)
+        finish(warm_up)
     print(f"flatforce run {job.name}: {job.system}" + (" in MuJoCo" if job.config.spec.simulation.engine == "mujoco" else ""))
     print(str(job.structure0))
     _print_distribution(job)

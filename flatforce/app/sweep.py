@@ -283,10 +283,10 @@ def _write_outputs(result: SweepResult, random: dict) -> dict:
 
 
 def _plot(result: SweepResult, random: dict) -> Path:
-    from ..view.plotting import _mpl
+    from ..view.plotting import pyplot
     from .results import save_figure
 
-    plt = _mpl()
+    plt = pyplot()
     metric = "max_abs_e_after_transient"
     keys = result.keys
     fig, axes = plt.subplots(1, max(1, len(keys)), figsize=(4.5 * max(1, len(keys)), 3.6), squeeze=False)

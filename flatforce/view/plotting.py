@@ -13,7 +13,8 @@ import numpy as np
 _MAX_LINES = 12
 
 
-def _mpl():
+def pyplot():
+    """matplotlib's pyplot on the file backend Agg (unless the user chose one already)."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -65,7 +66,7 @@ def _force_panel(ax, t, lam, lam_ref, rows, tracked):
 
 def figure_result(result, title: str = ""):
     """A 2 × 2 matplotlib Figure of a :class:`~flatforce.SimulationResult`."""
-    plt = _mpl()
+    plt = pyplot()
     nm = result.names
     t = result.t
     fig, axes = plt.subplots(2, 2, figsize=(11, 7.5), sharex=True)
@@ -130,7 +131,7 @@ def shade_phases(axes, t, phase, names) -> None:
 def figure_plan(p, title: str = "", effort_limits: np.ndarray | None = None, contacts=None):
     """Flat parametrization: q, τ̄ (with effort limits) and λ along the plan, and when
     contacts are declared their smallest margin per contact (unilateral and friction, N)."""
-    plt = _mpl()
+    plt = pyplot()
     nm = p.names
     fig, axes = plt.subplots(4 if contacts else 3, 1, figsize=(9, 10 if contacts else 8), sharex=True)
     scalar = [i for i, n in enumerate(nm["q"]) if not n.startswith("root_joint.")]
@@ -209,7 +210,7 @@ def singular_map(system, joints, ranges=None, q=None, plan=None, split=None, n: 
     paper's arm on (joint1, joint2) this is the picture behind figures 6–9: the path must stay
     on φ = 0 between the two families of curves.  Returns the Figure.
     """
-    plt = _mpl()
+    plt = pyplot()
     g = singular_grids(system, joints, ranges, q, split, n)
     if ax is None:
         fig, ax = plt.subplots(figsize=(6.5, 5.5))
