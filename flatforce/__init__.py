@@ -13,81 +13,48 @@ state and input from the flat outputs; :func:`simulate` runs the constrained pla
 broken), driven by a :class:`PhasedController`.
 """
 
-# the foundation
-from .errors import (
-    ChartSingularError,
-    ConfigError,
-    ConstraintViolationError,
-    DimensionError,
-    ExpressionError,
-    FlatforceError,
-    ForceSelectionError,
-    GainsError,
-    InfeasibleError,
-    NonOrthogonalityError,
-    PhaseError,
-    ReferenceSpecError,
-    RobotLoadError,
-    SingularityError,
-    UnknownNameError,
-)
+from __future__ import annotations
 
-# the model
-from .model.actuation import Actuation
-from .model.chart import project_state, solve_configuration
-from .model.contacts import Contact
-from .model.expressions import Expression
-from .model.functions import (
-    ExpressionFunction,
-    FrameOrientation,
-    FramePlacement,
-    FramePosition,
-    FramesCoincide,
-    HolonomicFunction,
-    JointCoordinate,
-)
-from .model.robot import Robot
-from .model.urdf import example_robot_data_names
-from .model.structure import ForceSplit, Structure
-from .model.system import ChartState, ConstrainedSystem
-from .model.task import Phase, Task
-
-# the law
-from .law.controller import FlatController
-from .law.feedback import ForceFeedback
-from .law.gains import Gains
-from .law.phased import PhasedController
-from .law.protocol import ControlOutput, Controller
-from .law.reference import (
-    Constant,
-    MinimumJerk,
-    Polynomial,
-    Reference,
-    Signal,
-    Sine,
-    Spline,
-    Sum,
-)
-
-# planning
-from .planning.actuators import ActuatorChoice, advise_actuators
-from .planning.distribution import ForceDistribution, distribute_forces
-from .planning.flatsys import FlatTrajectory, to_flatsys, trajectory_reference
-from .planning.parametrization import Plan, TaskPlan, initial_state, plan, plan_task
-from .planning.switching import SwitchTolerance, check_task
-
-# simulation
-from .sim.perturbation import PerturbedPlant, PlantEffects, perturbed_plant
-from .sim.result import SimulationResult
-from .sim.simulate import simulate
-from .sim.mujoco_plant import MujocoParams, MujocoPlant
-
-# the application's library entry point
-from .app.sweep import SweepResult, sweep
+import importlib as _importlib
+from typing import TYPE_CHECKING
 
 __version__ = "0.1.0"
 
-#: ``ff.NAME`` → the module it loads on first use (heavier imports: meshcat, matplotlib, pydantic).
+#: Where each public name lives, layer by layer; ``import flatforce`` loads none of them: a name
+#: loads its module on first use (PEP 562), so the command line and the first run's warm-up start
+#: without importing the whole package (scipy, pinocchio, numba, pydantic).
+_PUBLIC = {
+    "errors": ('ChartSingularError', 'ConfigError', 'ConstraintViolationError', 'DimensionError', 'ExpressionError', 'FlatforceError', 'ForceSelectionError', 'GainsError', 'InfeasibleError', 'NonOrthogonalityError', 'PhaseError', 'ReferenceSpecError', 'RobotLoadError', 'SingularityError', 'UnknownNameError',),
+    "model.actuation": ('Actuation',),
+    "model.chart": ('project_state', 'solve_configuration',),
+    "model.contacts": ('Contact',),
+    "model.expressions": ('Expression',),
+    "model.functions": ('ExpressionFunction', 'FrameOrientation', 'FramePlacement', 'FramePosition', 'FramesCoincide', 'HolonomicFunction', 'JointCoordinate',),
+    "model.robot": ('Robot',),
+    "model.urdf": ('example_robot_data_names',),
+    "model.structure": ('ForceSplit', 'Structure',),
+    "model.system": ('ChartState', 'ConstrainedSystem',),
+    "model.task": ('Phase', 'Task',),
+    "law.controller": ('FlatController',),
+    "law.feedback": ('ForceFeedback',),
+    "law.gains": ('Gains',),
+    "law.phased": ('PhasedController',),
+    "law.protocol": ('ControlOutput', 'Controller',),
+    "law.reference": ('Constant', 'MinimumJerk', 'Polynomial', 'Reference', 'Signal', 'Sine', 'Spline', 'Sum',),
+    "planning.actuators": ('ActuatorChoice', 'advise_actuators',),
+    "planning.distribution": ('ForceDistribution', 'distribute_forces',),
+    "planning.flatsys": ('FlatTrajectory', 'to_flatsys', 'trajectory_reference',),
+    "planning.parametrization": ('Plan', 'TaskPlan', 'initial_state', 'plan', 'plan_task',),
+    "planning.switching": ('SwitchTolerance', 'check_task',),
+    "sim.perturbation": ('PerturbedPlant', 'PlantEffects', 'perturbed_plant',),
+    "sim.result": ('SimulationResult',),
+    "sim.simulate": ('simulate',),
+    "sim.mujoco_plant": ('MujocoParams', 'MujocoPlant',),
+    "app.sweep": ('SweepResult', 'sweep',),
+}
+_WHERE = {name: module for module, names in _PUBLIC.items() for name in names}
+
+#: ``ff.NAME`` → a submodule (heavier imports: meshcat, matplotlib, pydantic).
 _LAZY = {
     "viz": "view.viz",
     "plotting": "view.plotting",
@@ -97,29 +64,50 @@ _LAZY = {
     "cli": "app.cli",
 }
 
+__all__ = sorted(_WHERE)
+
 
 def __getattr__(name):
-    """Submodules with heavier imports (meshcat, matplotlib, pydantic) load on first use:
-    ``ff.viz.animate(...)``, ``ff.plotting.figure_result(...)``."""
-    if name in _LAZY:
-        import importlib
+    """A public name or one of the :data:`_LAZY` submodules, imported on first use and kept."""
+    if name in _WHERE:
+        value = getattr(_importlib.import_module(f".{_WHERE[name]}", __name__), name)
+    elif name in _LAZY:
+        value = _importlib.import_module(f".{_LAZY[name]}", __name__)
+    else:
+        raise AttributeError(f"module 'flatforce' has no attribute {name!r}")
+    globals()[name] = value
+    return value
 
-        return importlib.import_module(f".{_LAZY[name]}", __name__)
-    raise AttributeError(f"module 'flatforce' has no attribute {name!r}")
+
+def __dir__():
+    return sorted(set(globals()) | set(_WHERE) | set(_LAZY))
 
 
-__all__ = [
-    "ActuatorChoice", "Contact", "ForceDistribution", "advise_actuators", "distribute_forces",
-    "FlatTrajectory", "to_flatsys", "trajectory_reference",
-    "ForceFeedback", "PerturbedPlant", "PlantEffects", "SweepResult", "perturbed_plant", "sweep",
-    "Actuation", "ChartSingularError", "ChartState", "ConfigError", "ConstrainedSystem",
-    "Constant", "ConstraintViolationError", "ControlOutput", "Controller", "DimensionError", "Expression",
-    "ExpressionError", "ExpressionFunction", "FlatController", "FlatforceError",
-    "ForceSelectionError", "ForceSplit", "FrameOrientation", "FramePlacement", "FramePosition",
-    "FramesCoincide", "Gains", "GainsError", "HolonomicFunction", "InfeasibleError",
-    "JointCoordinate", "MinimumJerk", "NonOrthogonalityError", "Plan", "Polynomial", "Reference",
-    "ReferenceSpecError", "Robot", "RobotLoadError", "Signal", "SimulationResult", "Sine",
-    "SingularityError", "Spline", "Structure", "Sum", "UnknownNameError",
-    "example_robot_data_names", "initial_state", "plan", "project_state", "simulate", "solve_configuration",
-    "MujocoParams", "MujocoPlant", "Phase", "PhaseError", "PhasedController", "SwitchTolerance", "Task", "TaskPlan", "check_task", "plan_task",
-]  # fmt: skip
+if TYPE_CHECKING:  # the same names, for type checkers and editors
+    from .errors import ChartSingularError, ConfigError, ConstraintViolationError, DimensionError, ExpressionError, FlatforceError, ForceSelectionError, GainsError, InfeasibleError, NonOrthogonalityError, PhaseError, ReferenceSpecError, RobotLoadError, SingularityError, UnknownNameError
+    from .model.actuation import Actuation
+    from .model.chart import project_state, solve_configuration
+    from .model.contacts import Contact
+    from .model.expressions import Expression
+    from .model.functions import ExpressionFunction, FrameOrientation, FramePlacement, FramePosition, FramesCoincide, HolonomicFunction, JointCoordinate
+    from .model.robot import Robot
+    from .model.urdf import example_robot_data_names
+    from .model.structure import ForceSplit, Structure
+    from .model.system import ChartState, ConstrainedSystem
+    from .model.task import Phase, Task
+    from .law.controller import FlatController
+    from .law.feedback import ForceFeedback
+    from .law.gains import Gains
+    from .law.phased import PhasedController
+    from .law.protocol import ControlOutput, Controller
+    from .law.reference import Constant, MinimumJerk, Polynomial, Reference, Signal, Sine, Spline, Sum
+    from .planning.actuators import ActuatorChoice, advise_actuators
+    from .planning.distribution import ForceDistribution, distribute_forces
+    from .planning.flatsys import FlatTrajectory, to_flatsys, trajectory_reference
+    from .planning.parametrization import Plan, TaskPlan, initial_state, plan, plan_task
+    from .planning.switching import SwitchTolerance, check_task
+    from .sim.perturbation import PerturbedPlant, PlantEffects, perturbed_plant
+    from .sim.result import SimulationResult
+    from .sim.simulate import simulate
+    from .sim.mujoco_plant import MujocoParams, MujocoPlant
+    from .app.sweep import SweepResult, sweep
