@@ -59,14 +59,16 @@ def test_basic_and_full_kernels_agree_on_rows_without_orientation():
 
 
 def test_the_warm_up_and_the_prime_compile_the_signatures_the_run_uses():
-    """The warm-up calls the LU kernels and the fused step on the config's objects; the run's
-    prime calls the RK4 stages and the chart solve on its job.  A run afterwards adds no new
-    signature to any of them (it loads what the two compiled), and a primed job's results are
+    """The warm-up compiles the LU kernels and the fused step for the types every config calls
+    them with (it reads no config); the run's prime calls the RK4 stages and the chart solve on
+    its job.  Runs afterwards, of the paper's arm, a free-flyer and a phased task, add no new
+    signature to any of them (they load what the two compiled), and a primed job's results are
     the unprimed job's, array for array (the prime works on scratch copies)."""
+    from flatforce.app.warm import main as warm_main
     from flatforce.app.warm import prime, warm
     from flatforce.kernels import lu, rk4
 
-    assert warm(ROOT / "configs/paper_full.yaml") == ["lu", "control_split_plant"]
+    assert warm() == ["lu", "control_split_plant"] and warm_main([]) == 0
     overrides = ["simulation.duration=0.05"]
     job = Job.from_file(ROOT / "configs/paper_full.yaml", overrides)
     assert prime(job, plot=True) == ["rk4", "control_chart", "matplotlib"]
@@ -80,19 +82,18 @@ def test_the_warm_up_and_the_prime_compile_the_signatures_the_run_uses():
     plain = Job.from_file(ROOT / "configs/paper_full.yaml", overrides).simulate()
     for name in ("q", "v", "tau", "lam", "e"):
         assert np.array_equal(getattr(primed, name), getattr(plain, name)), name
+    fused = len(step.control_split_plant.signatures)
+    for config in ("solo12_stand.yaml", "ur5_touch_slide_lift.yaml"):
+        other = Job.from_file(ROOT / "configs" / config, ["simulation.duration=0.01"])
+        assert other.simulate().completed
+    assert len(step.control_split_plant.signatures) == fused
 
 
-def test_the_warm_up_of_a_free_flyer_and_a_bad_config(tmp_path):
-    from flatforce.app.warm import main as warm_main
-    from flatforce.app.warm import prime, warm
+def test_the_prime_of_a_phased_task_leaves_its_chart_solves_to_the_run():
+    from flatforce.app.warm import prime
 
-    assert warm(ROOT / "configs/solo12_stand.yaml") == ["lu", "control_split_plant"]
-    assert warm(ROOT / "configs/ur5_touch_slide_lift.yaml") == ["lu", "control_split_plant"]  # phased
     phased = Job.from_file(ROOT / "configs/ur5_touch_slide_lift.yaml")
-    assert prime(phased) == ["rk4"]  # several laws: the run compiles its chart solves as it goes
-    bad = tmp_path / "bad.yaml"
-    bad.write_text("robot: {urdf: nowhere.urdf}\n")
-    assert warm_main([str(bad)]) == 1  # the run reports the problem; the warm-up just stops
+    assert prime(phased) == ["rk4"]  # several laws: the run compiles their chart solves as it goes
 
 
 def test_the_run_waits_for_the_warm_up_at_most_its_timeout():

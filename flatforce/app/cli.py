@@ -84,7 +84,7 @@ def _first_run(args, warm_up: bool = False):
     if warm_up and getattr(args, "shell", False):
         from .warm import start
 
-        return start(args.config, args.set or ())
+        return start()
     return None
 
 

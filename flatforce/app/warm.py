@@ -2,14 +2,14 @@ r"""The first run's kernels, compiled on both cores.
 
 numba compiles a kernel on its first call, on one core, and caches it (:mod:`flatforce.kernels`).
 A first ``flatforce run`` needs about a dozen kernels.  When the cache is cold, :func:`start`
-launches ``python -m flatforce.app.warm CONFIG`` beside the run, and the two processes split
+launches ``python -m flatforce.app.warm`` beside the run, and the two processes split
 the work along the kernels' dependencies (each a few seconds to compile):
 
-- the warm-up (:func:`warm`): the LU solve first, which the law's constructor and every later
-  solve call (before it reads the config), then the law's second solve fused with the plant's
-  KKT solve, then the RK4 stages;
+- the warm-up (:func:`warm`): the LU solves first, which the law's constructor and every later
+  solve call, then the law's second solve fused with the plant's KKT solve, both at the types
+  every config calls them with (it reads no config);
 - the run: the reference signals and the rows while it assembles the job (the initial state
-  needs them), then the chart solve (:func:`prime`, which links the LU solve the warm-up has
+  needs them), then the RK4 stages and the chart solve (:func:`prime`, which links the LU solve the warm-up has
   cached by then); it then waits for the warm-up (:func:`finish`) and loads the rest from the
   cache instead of compiling it a second time.
 
@@ -27,66 +27,37 @@ import sys
 import numpy as np
 
 
-def start(config_path, overrides=()) -> subprocess.Popen | None:
-    """Launch the warm-up beside a run of ``config_path`` (``--set`` ``overrides``) when the
-    kernels are not cached yet; None when they are, or when no second process can be started.
-    The process ends by itself when its kernels are compiled."""
+def start() -> subprocess.Popen | None:
+    """Launch the warm-up beside a run when the kernels are not cached yet; None when they are,
+    or when no second process can be started.  The process ends by itself when its kernels are
+    compiled."""
     from ..kernels import cache_is_cold
 
     if not cache_is_cold() or os.environ.get("FLATFORCE_NO_WARMUP"):
         return None
-    cmd = [sys.executable, "-m", "flatforce.app.warm", str(config_path)]
-    for s in overrides:
-        cmd += ["--set", s]
     try:
-        return subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        return subprocess.Popen([sys.executable, "-m", "flatforce.app.warm"], stdin=subprocess.DEVNULL,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
     except OSError:
         return None
 
 
-def warm(config_path, overrides=()) -> list[str]:
-    """Compile the kernels of a run of the config that the run itself would reach last: the LU
-    solve (before the config is read), then the fused second solve and KKT solve.  The run
-    compiles the signals, the rows, the chart solve and the RK4 stages meanwhile.  Returns the names of
-    the kernels it called."""
+def warm() -> list[str]:
+    """Compile the kernels that a run reaches last and whose types no config changes: the LU
+    solves, then the law's second solve fused with the plant's KKT solve (compiled for its
+    signature, not called: nothing of a config is read or built).  The run compiles the
+    signals, the rows, the RK4 stages and the chart solve meanwhile.  Returns the names of the
+    kernels it compiled."""
     _compile_lu()
-    done = ["lu"]
-    import pinocchio as pin
+    from numba import types as nt
 
-    from ..law.controller import FlatController
-    from ..law.gains import Gains
-    from ..law.reference import Constant, Reference
-    from ..model.dynamics import Plant
-    from .config import load_config
+    from ..kernels.step import control_split_plant
 
-    cfg = load_config(config_path, overrides=overrides)
-    system = cfg.build_task().phases[0].system if cfg.phased else cfg.build_system()  # a task: its first phase
-    robot, n = system.robot, system.n
-    q = robot.q_reference.copy()
-    v = np.zeros(n)
-    split = system.fixed_split() or _any_split(system)
-    zero = Reference({row: Constant(0.0) for row in system.output_rows},
-                     {row: Constant(0.0) for row in split.hat_names})  # fmt: skip
-    ctrl = FlatController(system, zero, Gains.critical(1.0), split=split)
-    plant = Plant(system, cfg.spec.simulation.baumgarte)
-    ev, pev = ctrl.evaluator, plant.evaluator
-    out, res = np.zeros(ctrl._nout), np.zeros(plant.size)
-    if not (plant.evaluator.python or ev.python):  # rows in NumPy: the run takes the plain path
-        from ..kernels.step import control_split_plant
-
-        b = pin.rnea(system.model, ctrl.data, q, v, out[ctrl._qdd[0] : ctrl._qdd[1]])
-        M = pin.crba(system.model, ctrl.data, q)
-        control_split_plant(b, M, v, plant.baumgarte, ev.I, ev.F, ev.iw, out, pev.I, pev.F, pev.iw, res)
-        done.append("control_split_plant")
-    return done
-
-
-def _any_split(system):
-    """A split of the right sizes (the kernels' types do not depend on which rows it tracks)."""
-    from ..model.structure import ForceSplit
-
-    rows, nb = tuple(system.constraint_rows), system.n - system.l
-    return ForceSplit(tuple(range(nb)), tuple(range(nb, len(rows))), rows)
+    f1, f2 = nt.Array(nt.float64, 1, "C"), nt.Array(nt.float64, 2, "C")
+    i1, i4 = nt.Array(nt.int64, 1, "C"), nt.Array(nt.int32, 1, "C")
+    # (b, M, v, wb, I, F, iw, out, Ip, Fp, iwp, res) as the law's step_and_plant passes them
+    control_split_plant.compile((f1, f2, f1, nt.float64, i1, f1, i4, f1, i1, f1, i4, f1))
+    return ["lu", "control_split_plant"]
 
 
 def _compile_lu() -> None:
@@ -137,16 +108,7 @@ def finish(proc, timeout: float = 300.0) -> None:
 
 
 def main(argv=None) -> int:
-    import argparse
-
-    ap = argparse.ArgumentParser(prog="python -m flatforce.app.warm", description=__doc__.splitlines()[0])
-    ap.add_argument("config")
-    ap.add_argument("--set", action="append", default=[])
-    args = ap.parse_args(argv)
-    try:
-        warm(args.config, args.set)
-    except Exception:  # the run itself reports every problem of the config
-        return 1
+    warm()
     return 0
 
 
