@@ -138,3 +138,18 @@ def test_the_cache_stamp_follows_numba_to_its_cache_dir(tmp_path):
     stale.write_text("stale")
     subprocess.run([sys.executable, "-c", "import flatforce.kernels"], env=env, check=True)
     assert not stale.exists() and (cache / "kernels.sha256").read_text() != "a stamp of other sources"
+
+
+def test_import_flatforce_loads_no_submodule():
+    """``import flatforce`` is light (the command line and the warm-up start at once); a public
+    name loads its module on first use, and an unknown one is an AttributeError naming it."""
+    code = ("import sys, flatforce as ff; print(sorted(m for m in sys.modules if m.startswith('flatforce.')), "
+            "'numba' in sys.modules, 'pinocchio' in sys.modules); ff.FlatController; "
+            "print('flatforce.law.controller' in sys.modules, 'FlatController' in dir(ff))")  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split("\n")
+    assert out[0] == "[] False False" and out[1] == "True True"
+    import pytest
+
+    with pytest.raises(AttributeError, match="no attribute 'FlatControler'"):
+        ff.FlatControler  # noqa: B018
+    assert set(ff.__all__) <= set(dir(ff))
