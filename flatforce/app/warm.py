@@ -73,9 +73,10 @@ def _compile_lu() -> None:
 def prime(job, plot: bool = False) -> list[str]:
     """In the run, once the job is assembled and while the warm-up compiles: the RK4 stages and
     the chart solve of the first law (the first kernels of the first step, on scratch copies of
-    the law's buffers), and matplotlib when the run will ``plot``, so that the run's own work
-    fills the wait for the warm-up.  Returns what it did; the chart solve is left to the run
-    when the job's law has none compiled (rows in NumPy, several phases' laws)."""
+    the law's buffers), and matplotlib (its import and fonts) when the run will ``plot``, so
+    that the run's own work fills the wait for the warm-up.  Returns what it did; the chart
+    solve is left to the run when the job's law has none compiled (rows in NumPy, several
+    phases' laws)."""
     from ..sim.integrator import RK4
 
     n = job.v0.size
@@ -88,10 +89,14 @@ def prime(job, plot: bool = False) -> list[str]:
         ev.kernels.control_chart(0.0, job.q0.copy(), job.v0.copy(), ev.Jw, ev.X, ev.I, ev.F.copy(),
                                  ev.iw.copy(), np.zeros(ctrl._nout), 3, ref)  # fmt: skip
         done.append("control_chart")
-    if plot:  # the figure's import (0.3-0.6 s) off the run's tail
+    if plot:  # the figure's import and its first text (the fonts loaded), off the run's tail
         from ..view.plotting import pyplot
 
-        pyplot()
+        plt = pyplot()
+        fig = plt.figure(figsize=(1, 1))
+        fig.text(0.5, 0.5, "psi [m]")
+        fig.canvas.draw()
+        plt.close(fig)
         done.append("matplotlib")
     return done
 
