@@ -29,6 +29,7 @@ from ..model.robot import Robot
 from ..schema import SpecModel, Vec3, tagged_union
 from ..sim.simulate import MAX_STEPS
 from ..model.system import ConstrainedSystem
+from ..planning.switching import SwitchTolerance
 
 
 FunctionSpec = tagged_union(fn.KINDS)
@@ -268,14 +269,15 @@ class PhaseSpec(SpecModel):
 
 
 class ToleranceSpec(SpecModel):
-    """How close to 0 a switch's conditions must hold (flatforce.planning.switching)."""
+    """How close to 0 a switch's conditions must hold (:class:`~flatforce.SwitchTolerance`, whose
+    defaults these are)."""
 
-    value: NonNegative = 1e-6
-    velocity: NonNegative = 1e-6
-    acceleration: NonNegative = 1e-6
-    force: NonNegative = 1e-6
-    tau_jump: NonNegative = 1e-6
-    contact: NonNegative = 1e-6
+    value: NonNegative = SwitchTolerance.value
+    velocity: NonNegative = SwitchTolerance.velocity
+    acceleration: NonNegative = SwitchTolerance.acceleration
+    force: NonNegative = SwitchTolerance.force
+    tau_jump: NonNegative = SwitchTolerance.tau_jump
+    contact: NonNegative = SwitchTolerance.contact
 
 
 class SwitchingSpec(SpecModel):
@@ -513,8 +515,6 @@ class Config:
             raise ConfigError(f"phases: {exc}") from None
 
     def switch_tolerance(self):
-        from ..planning.switching import SwitchTolerance
-
         return SwitchTolerance(**self.spec.switching.tolerance.model_dump())
 
     def build_plant(self, system: ConstrainedSystem):

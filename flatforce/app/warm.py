@@ -82,9 +82,11 @@ def prime(job, plot: bool = False) -> list[str]:
     n = job.v0.size
     RK4(job.system.robot).step(lambda t, qs, vs: np.zeros(n), 0.0, job.q0.copy(), job.v0.copy(), np.zeros(n), 1e-3)
     done = ["rk4"]
+    from ..law.controller import FlatController
+
     ctrl = job.controller
-    ev = getattr(ctrl, "evaluator", None)
-    if ev is not None and not ev.python and hasattr(ctrl, "_nout"):
+    ev = ctrl.evaluator if isinstance(ctrl, FlatController) else None
+    if ev is not None and not ev.python:
         ref = np.zeros((3, len(ctrl.system.output_rows) + len(ctrl.split.hat_names)))
         ev.kernels.control_chart(0.0, job.q0.copy(), job.v0.copy(), ev.Jw, ev.X, ev.I, ev.F.copy(),
                                  ev.iw.copy(), np.zeros(ctrl._nout), 3, ref)  # fmt: skip

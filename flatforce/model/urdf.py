@@ -111,11 +111,9 @@ def _validate_urdf(path: Path) -> str:
     links = _named(path, root.findall("link"), "link")
     if not links:
         raise RobotLoadError(f"{path}: URDF has no links")
+    _named(path, root.findall("joint"), "joint")
     for j in root.findall("joint"):
-        where = f"{path}: joint at line {j.sourceline}"
         jname = j.get("name")
-        if not jname:
-            raise RobotLoadError(f"{where} has no name")
         if j.get("type") not in _JOINT_TYPES:
             raise RobotLoadError(f"{path}: joint {jname!r} (line {j.sourceline}) has type {j.get('type')!r}; "
                                  f"a URDF joint is one of {', '.join(_JOINT_TYPES)}")  # fmt: skip
@@ -126,7 +124,6 @@ def _validate_urdf(path: Path) -> str:
                 raise RobotLoadError(f"{path}: joint {jname!r} (line {j.sourceline}) has no <{role} link=...>")
             if link not in links:
                 raise RobotLoadError(f"{path}: joint {jname!r} names unknown {role} link {link!r}")
-    _named(path, root.findall("joint"), "joint")
     return name
 
 

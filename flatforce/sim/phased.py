@@ -87,9 +87,14 @@ def simulate_task(task: Task, controller, q, v, steps, dt, hold, t0, make_run, r
     finally:
         if bar is not None:
             bar.close()
-    wall = _time.perf_counter() - wall
-    parts = [runs[i].result(stop if i == done - 1 else STOP_COMPLETED, "", 0.0) for i in range(done)]
-    return merge(task, parts, phases[:done], stop, message, wall, dt, switches, controller)
+    return _merge_reached(task, controller, runs[:done], phases[:done], stop, message, wall, dt, switches)
+
+
+def _merge_reached(task, controller, reached, phases, stop, message, wall0, dt, switches):
+    """One result of the runs of the phases a run reached, in order (the last stopped with
+    ``stop``, the others completed), ``wall0`` the wall clock at its start."""
+    parts = [r.result(stop if i == len(reached) - 1 else STOP_COMPLETED, "", 0.0) for i, r in enumerate(reached)]
+    return merge(task, parts, phases, stop, message, _time.perf_counter() - wall0, dt, switches, controller)
 
 
 def _simulate_events(task, controller, ctrls, q, v, steps, dt, t0, make_run, record_every, progress, max_violation,
@@ -169,9 +174,8 @@ def _simulate_events(task, controller, ctrls, q, v, steps, dt, t0, make_run, rec
     finally:
         if bar is not None:
             bar.close()
-    wall = _time.perf_counter() - wall
-    parts = [runs[j].result(stop if i == done - 1 else STOP_COMPLETED, "", 0.0) for i, j in enumerate(phases[:done])]
-    return merge(task, parts, phases[:done], stop, message, wall, dt, switches, controller)
+    return _merge_reached(task, controller, [runs[j] for j in phases[:done]], phases[:done], stop, message, wall, dt,
+                          switches)  # fmt: skip
 
 
 def _switch(task, j, old, new, t, q, v, max_violation, max_velocity) -> dict:
