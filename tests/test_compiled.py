@@ -192,12 +192,13 @@ def _compiled_equals_numpy(path, job, sysm, ctrl, ref, t0):
 
 
 def schur_forward_dynamics(robot, q, v, tau, J, gamma):
-    """q̈, λ of M q̈ + h = τ + Jᵀλ, J q̈ = γ by Cholesky of M and the Schur complement."""
+    """q̈, λ of M q̈ + h = τ + Jᵀλ, J q̈ = γ by Cholesky of M and the Schur complement; h with
+    the joints' damping and Coulomb friction of a moving joint (D q̇ + F sign q̇), the armature in M."""
     model = robot.model
     data = model.createData()
     M = pin.crba(model, data, q)
     M = np.triu(M) + np.triu(M, 1).T
-    h = pin.rnea(model, data, q, v, np.zeros(robot.nv))
+    h = pin.rnea(model, data, q, v, np.zeros(robot.nv)) + model.damping * v + model.friction * np.sign(v)
     c = scipy.linalg.cho_factor(M)
     MJ = scipy.linalg.cho_solve(c, J.T)
     a0 = scipy.linalg.cho_solve(c, tau - h)

@@ -273,6 +273,8 @@ def _feasibility(job, p):
 
 def _print_feasibility(job, p) -> bool:
     """One line per contact and per actuator over limit; True when all are feasible."""
+    from ..model.contacts import EFFORT_ROUNDING
+
     contacts, efforts = _feasibility(job, p)
     ok = True
     for m in contacts:
@@ -284,7 +286,7 @@ def _print_feasibility(job, p) -> bool:
             print(f"  contact {msg}  FAILS")
             ok = False
     for name, margin in efforts.items():
-        bad = np.flatnonzero(margin < 0)
+        bad = np.flatnonzero(margin < -EFFORT_ROUNDING)
         if bad.size:
             k = int(np.argmin(margin))
             print(f"  effort {name}: |tau| exceeds the URDF limit by {-margin[k]:.4g} from t = {p.t[bad[0]]:.4g} s  FAILS")

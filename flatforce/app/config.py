@@ -25,6 +25,7 @@ from ..model.actuation import Actuation
 from ..errors import ConfigError, FlatforceError
 from ..law.gains import Gains
 from ..margins import MIN_MARGIN
+from ..model.joint_dynamics import with_joint_dynamics
 from ..model.robot import Robot
 from ..schema import SpecModel, Vec3, tagged_union
 from ..sim.simulate import MAX_STEPS
@@ -46,6 +47,14 @@ SignalSpec = signals.signal_spec()
 
 
 # ---------------------------------------------------------------- sections
+class JointDynamicsSpec(SpecModel):
+    """One joint's dynamics (flatforce.model.joint_dynamics); an omitted key keeps the URDF's."""
+
+    damping: Annotated[float, Field(ge=0)] | None = None  # [N m s/rad] (N s/m)
+    friction: Annotated[float, Field(ge=0)] | None = None  # Coulomb [N m] (N)
+    armature: Annotated[float, Field(ge=0)] | None = None  # [kg m^2] (kg)
+
+
 class RobotSpec(SpecModel):
     urdf: str | None = None
     example_robot_data: str | None = None
@@ -53,6 +62,7 @@ class RobotSpec(SpecModel):
     root: Literal["fixed", "free_flyer"] | None = None
     gravity: Vec3 | None = None
     locked_joints: dict[str, float | list[float]] = {}
+    joint_dynamics: Literal["urdf", "none"] | dict[str, JointDynamicsSpec] = "urdf"
 
     @model_validator(mode="after")
     def _source(self):
@@ -148,6 +158,14 @@ class MujocoSpec(SpecModel):
         d = self.model_dump()
         d["solref"], d["solimp"] = tuple(d["solref"]), tuple(d["solimp"])
         return d
+
+
+class CompensationSpec(SpecModel):
+    """How the law compensates the joints' dynamics (flatforce.model.joint_dynamics)."""
+
+    joint_dynamics: bool = True  # false: the law's model has none (the plant keeps them)
+    rest_speed: Annotated[float, Field(ge=0)] | None = None  # [rad/s, m/s]; default 0 (own plant), 1e-3 (MuJoCo)
+    damping_timestep: Annotated[float, Field(ge=0)] | None = None  # [s]; default 0 (own), mujoco.timestep
 
 
 class SimulationSpec(SpecModel):
@@ -310,6 +328,7 @@ class ConfigSpec(SpecModel):
     simulation: SimulationSpec
     plant: PlantSpec = PlantSpec()
     force_feedback: ForceFeedbackSpec | None = None
+    compensation: CompensationSpec = CompensationSpec()
     plan: PlanSpec = PlanSpec()
     output: OutputSpec = OutputSpec()
 
@@ -435,10 +454,27 @@ class Config:
                 if not urdf.is_absolute():
                     urdf = self.base_dir / urdf
                 pkg = [str(self.base_dir / p) for p in rs.package_dirs] if rs.package_dirs else None
-                return Robot.from_urdf(urdf, pkg, rs.root or "fixed", rs.gravity, rs.locked_joints or None)
-            return Robot.from_example_robot_data(rs.example_robot_data, rs.root, rs.gravity, rs.locked_joints or None)
+                robot = Robot.from_urdf(urdf, pkg, rs.root or "fixed", rs.gravity, rs.locked_joints or None)
+            else:
+                robot = Robot.from_example_robot_data(rs.example_robot_data, rs.root, rs.gravity, rs.locked_joints or None)
         except FlatforceError as exc:
             raise ConfigError(f"robot: {exc}") from None
+        jd = rs.joint_dynamics
+        if isinstance(jd, dict):
+            jd = {k: v.model_dump(exclude_none=True) for k, v in jd.items()}
+        try:
+            return with_joint_dynamics(robot, jd)
+        except FlatforceError as exc:
+            raise ConfigError(f"robot.{exc}") from None
+
+    def law_settings(self) -> dict:
+        """The law's joint-dynamics compensation (``compensation:``): rest_speed and
+        damping_timestep, defaulted for the engine (MuJoCo integrates damping implicitly over
+        its timestep and its velocities are never exactly 0)."""
+        c, s = self.spec.compensation, self.spec.simulation
+        mj = s.engine == "mujoco"
+        return {"rest_speed": c.rest_speed if c.rest_speed is not None else (1e-3 if mj else 0.0),
+                "damping_timestep": c.damping_timestep if c.damping_timestep is not None else (s.mujoco.timestep if mj else 0.0)}
 
     def build_system(self, robot: Robot | None = None) -> ConstrainedSystem:
         robot = robot or self.build_robot()

@@ -20,6 +20,7 @@ from ..model.task import Task, switch_steps
 from ..planning.switching import check_task
 from ..law.reference import Reference
 from ..model.chart import project_state, solve_configuration
+from ..model.joint_dynamics import JointDynamics, with_joint_dynamics
 from ..model.structure import Structure
 from ..model.system import ConstrainedSystem
 from ..planning.parametrization import Plan, TaskPlan, phase_starts, plan, plan_task
@@ -74,6 +75,8 @@ class Job:
         task = cfg.build_task(reference=reference)                   # 1. model: one system per phase
         #                                                               (at_switch targets from the reference)
         s = cfg.spec.simulation
+        if not cfg.spec.compensation.joint_dynamics:
+            raise ConfigError("compensation.joint_dynamics: false is not supported with phases yet")
         try:
             first = task.phases[0]
             ref0 = Reference({r: reference.outputs[r] for r in first.output_rows if r in reference.outputs}, {})
@@ -82,7 +85,7 @@ class Job:
             if cfg.spec.reference.forces == "auto":                  #    λ̂_ref from the plan, with ramps
                 reference = _distribute_task(cfg, task, reference, gains, q0, q_starts)
             ctrl = PhasedController(task, *_handover_forces(cfg, task, reference, gains, q0, q_starts),
-                                    q_starts=q_starts, min_margin=s.min_margin)  # 4. the law  # fmt: skip
+                                    q_starts=q_starts, min_margin=s.min_margin, **cfg.law_settings())  # 4. the law  # fmt: skip
             hold = 0 if s.control_period is None else int(round(s.control_period / s.dt))
             switch_steps(task, 0.0, s.dt, hold, int(round(s.duration / s.dt)))  # switches on the (control) grid
         except GainsError as exc:
@@ -245,9 +248,12 @@ def _structure_at_start(system, q0, split=None) -> Structure:
 def _controller(cfg: Config, system, reference, gains, q0) -> FlatController:
     """The law: R̄/R̂ fixed at the initial state, the margins of ``simulation.min_margin``, the
     force-feedback loop of ``force_feedback:``."""
+    law_system = system
+    if not cfg.spec.compensation.joint_dynamics and JointDynamics.of(system.model).active:
+        law_system = system.with_robot(with_joint_dynamics(system.robot, "none"))  # the law knows none
     try:
-        return FlatController(system, reference, gains, q_split=q0, min_margin=cfg.spec.simulation.min_margin,
-                              force_feedback=cfg.build_force_feedback())  # fmt: skip
+        return FlatController(law_system, reference, gains, q_split=q0, min_margin=cfg.spec.simulation.min_margin,
+                              force_feedback=cfg.build_force_feedback(), **cfg.law_settings())  # fmt: skip
     except GainsError as exc:
         raise ConfigError(f"gains: {exc}") from None
 

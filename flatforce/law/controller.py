@@ -4,7 +4,8 @@ Given the state (q, q̇) and the reference ζ = (ψ_ref, λ̂_ref):
 
 1. chart acceleration: with e = ψ − ψ_ref and ė = Jψ q̇ − ψ̇_ref, the wanted
    ξ̈* = (0, ψ̈_ref − Λ1 ė − Λ0 e); solve  [Jφ; Jψ] q̈* = ξ̈* − J̇ q̇  (n × n);
-2. dynamics:  b = RNEA(q, q̇, q̈*) = M q̈* + H;
+2. dynamics:  b = RNEA(q, q̇, q̈*) = M q̈* + H, plus the joints' own dynamics when the model
+   has them: b += D (q̇ + h q̈*) + F ŝ (:mod:`flatforce.model.joint_dynamics`);
 3. split:  solve  [Jφᵀ R̄  P] (λ̄, τ̄) = b − Jφᵀ R̂ λ̂_ref  (n × n).
 
 Then τ = P τ̄ and the predicted contact force is λ = R̄ λ̄ + R̂ λ̂_ref.  No M⁻¹, no
@@ -25,6 +26,7 @@ import pinocchio as pin
 
 from ..errors import ChartSingularError, DimensionError, NonOrthogonalityError
 from ..kernels import layout as L
+from ..kernels.friction import add_joint_dynamics
 from ..kernels.lu import det_sign as _nb_det_sign
 from ..kernels.lu import lu_solve as _nb_lu_solve
 from ..kernels.step import control_split, control_split_plant, out_layout
@@ -33,6 +35,7 @@ from ..margins import MIN_MARGIN
 from ..model.chart import project_state
 from ..model.dynamics import PlantState
 from ..model.evaluator import Evaluator
+from ..model.joint_dynamics import JointDynamics, rest_sign
 from ..model.structure import ForceSplit
 from .feedback import ForceFeedback
 from .gains import Gains
@@ -75,6 +78,16 @@ class FlatController:
         backend: ``"compiled"`` (default) or ``"numpy"`` (the reference implementation).
         force_feedback: a :class:`ForceFeedback` outer loop on the tracked rows (needs a
             force measurement: ``simulate`` feeds it the plant's forces).
+        rest_speed: below this joint speed [rad/s, m/s] the Coulomb friction is compensated in
+            the direction of the commanded q̈* instead of sign(q̇) (0: only at exact rest, right
+            for flatforce's own plant; a noisy or soft plant such as MuJoCo wants ~1e-3).
+        damping_timestep: h [s] of a plant that integrates joint damping implicitly (MuJoCo's
+            ``implicitfast``): the damping is compensated as D (q̇ + h q̈*), the velocity the
+            plant's step ends with (0: D q̇, an explicit plant).
+
+    The model's joint dynamics (``model.damping``, ``model.friction``; the armature is in
+    Pinocchio's RNEA already) are compensated: b = RNEA + D (q̇ + h q̈*) + F ŝ
+    (:mod:`flatforce.model.joint_dynamics`).
 
     Call ``ctrl(t, q, v)`` [s, nq, nv] → :class:`ControlOutput`.
     """
@@ -89,6 +102,8 @@ class FlatController:
         min_margin: float = MIN_MARGIN,
         backend: str = "compiled",
         force_feedback: ForceFeedback | None = None,
+        rest_speed: float = 0.0,
+        damping_timestep: float = 0.0,
     ):
         if backend not in ("compiled", "numpy"):
             raise DimensionError(f"backend must be 'compiled' or 'numpy', got {backend!r}")
@@ -100,6 +115,12 @@ class FlatController:
         self.min_margin = float(min_margin)
         self.backend = backend
         self.model = system.model
+        for what, x in (("rest_speed", rest_speed), ("damping_timestep", damping_timestep)):
+            if not np.isfinite(x) or x < 0:
+                raise DimensionError(f"{what} must be a finite number >= 0, got {x}")
+        self.rest_speed, self.damping_timestep = float(rest_speed), float(damping_timestep)
+        self.joint_dynamics = jd = JointDynamics.of(self.model)
+        self._jd = (jd.damping, jd.friction) if jd.active else None  # None: RNEA alone (no joint dynamics)
         self.split = split = initial_split(system, split, q_split)
         n, r, l = system.n, system.r, system.l
         eye = np.eye(r)
@@ -200,6 +221,8 @@ class FlatController:
         ev = self.evaluator
         a, b = self._qdd
         self.rnea = tau_dyn = pin.rnea(self.model, self.data, q, v, out[a:b])  # M q̈* + H
+        if self._jd is not None:
+            add_joint_dynamics(tau_dyn, v, out[a:b], *self._jd, self.damping_timestep, self.rest_speed)
         rs = control_split(tau_dyn, ev.I, ev.F, ev.iw, out)
         if rs < self.min_margin:
             raise self._split_error(q, rs)
@@ -213,6 +236,8 @@ class FlatController:
         a, b = self._qdd
         pev = plant.evaluator
         self.rnea = tau_dyn = pin.rnea(self.model, self.data, q, v, out[a:b])
+        if self._jd is not None:  # the plant takes H = b − M q̈*: the same joint dynamics, the law's ŝ
+            add_joint_dynamics(tau_dyn, v, out[a:b], *self._jd, self.damping_timestep, self.rest_speed)
         M = pin.crba(self.model, self.data, q)
         res = np.empty(plant.size)
         rs, rc = control_split_plant(tau_dyn, M, v, plant.baumgarte, ev.I, ev.F, ev.iw, out, pev.I, pev.F, pev.iw, res)
@@ -222,9 +247,13 @@ class FlatController:
 
     def shares_rows_with(self, plant) -> bool:
         """True when ``plant`` can reuse this step's rows (:meth:`step_and_plant`): the plant of
-        this controller's own model (the same system object), every row compiled on both sides."""
+        this controller's own model (the same system object), every row compiled on both sides.
+        With joint dynamics, only when the law compensates them as the own plant applies them
+        (``rest_speed`` and ``damping_timestep`` 0): the plant then takes the law's ŝ, which is
+        sign(q̇) while moving and, at rest, the direction of q̈* — its unique Coulomb mode."""
+        matched = self._jd is None or (self.rest_speed == 0.0 and self.damping_timestep == 0.0)
         return (plant.system is self.system and self.backend == "compiled" and not self.evaluator.python
-                and not plant.evaluator.python)  # fmt: skip
+                and not plant.evaluator.python and matched)  # fmt: skip
 
     def _first_solve(self, t, q, v, ref, factored, out) -> Evaluator:
         """Step 1 of the law: the rows φ, ψ and their J, J̇q̇ (one Pinocchio pass), the reference
@@ -271,7 +300,10 @@ class FlatController:
         qdd, rc_chart = lu_solve(st.J_chart, xi_dd - st.drift_chart)
         if rc_chart < self.min_margin:
             raise self._chart_error(st.q, rc_chart)
-        b = pin.rnea(sysm.model, self.data, st.q, st.v, qdd)
+        b = pin.rnea(sysm.model, self.data, st.q, st.v, qdd).copy()
+        if self._jd is not None:
+            D, F = self._jd
+            b += D * (st.v + self.damping_timestep * qdd) + F * rest_sign(st.v, qdd, self.rest_speed)
         A = np.hstack([st.J_phi.T @ self._Rbar, sysm.actuation.P])
         rhs = b - st.J_phi.T @ (self._Rhat @ ref.lam)
         x, rc_split = lu_solve(A, rhs)

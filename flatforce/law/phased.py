@@ -109,7 +109,7 @@ class PhasedController:
 
     def __init__(self, task: Task, reference: Reference, gains: Gains, splits: Sequence[ForceSplit] | None = None,
                  q_starts: Sequence[np.ndarray] | None = None, min_margin: float = MIN_MARGIN,
-                 backend: str = "compiled"):  # fmt: skip
+                 backend: str = "compiled", rest_speed: float = 0.0, damping_timestep: float = 0.0):  # fmt: skip
         self.task = self.system = task
         nominal_touchdowns(task, reference)
         splits = default_splits(task, q_starts) if splits is None else splits
@@ -121,7 +121,8 @@ class PhasedController:
         self.gains = gains
         self.controllers = [
             FlatController(ph.system, phase_reference(task, reference, k, self.splits[k]), ph.gains or gains,
-                           split=self.splits[k], min_margin=min_margin, backend=backend)
+                           split=self.splits[k], min_margin=min_margin, backend=backend, rest_speed=rest_speed,
+                           damping_timestep=damping_timestep)
             for k, ph in enumerate(task.phases)
         ]  # fmt: skip
         self.split = self.splits[0]

@@ -258,6 +258,12 @@ class ContactModel:
         return out
 
 
+#: [N·m or N] the rounding an effort may pass its limit by and still count as within it: the
+#: force distribution's LP puts an effort on its limit, and the plan's recomputed τ̄ lands within
+#: ~1e-13 of it on either side
+EFFORT_ROUNDING = 1e-9
+
+
 def effort_margins(system, tau_bar: np.ndarray) -> dict[str, np.ndarray]:
     """limit − |τ̄_k| [N·m or N] per actuator (T,), against the URDF effort limits
     (:meth:`~flatforce.ConstrainedSystem.actuator_limits`)."""

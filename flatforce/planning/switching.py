@@ -28,7 +28,7 @@ import numpy as np
 from ..errors import SingularityError
 from ..law.phased import PhasedController
 from ..margins import MIN_MARGIN
-from ..model.contacts import effort_margins
+from ..model.contacts import EFFORT_ROUNDING, effort_margins
 from .parametrization import Plan, TaskPlan
 
 
@@ -112,7 +112,7 @@ def _phase_problems(task, k, p: Plan, min_margin, tol) -> list[str]:
                 out.append(f"{where}: contact {msg}")
     for name, margin in effort_margins(ph.system, p.tau_bar).items():
         i = int(np.argmin(margin))
-        if margin[i] < 0:
+        if margin[i] < -EFFORT_ROUNDING:
             out.append(f"{where}: effort {name}: |tau| exceeds the URDF limit by {-margin[i]:.4g} at t = {p.t[i]:.4g} s")
     return out
 

@@ -6,7 +6,8 @@ fixed links and placed every frame.  Here
 
 * each Pinocchio joint becomes a body with that joint (same name): revolute (aligned, unaligned,
   continuous) as a hinge, prismatic as a slide, a free-flyer as a free joint, a spherical joint
-  as a ball; its inertia, and the model's damping and armature, are copied (a rotational inertia
+  as a ball; its inertia, and the model's joint dynamics (damping, armature, and the Coulomb
+  friction as ``frictionloss``) are copied (a rotational inertia
   that is not positive definite, a point mass, gets 1e-14 kg m² per kg on its diagonal: MuJoCo
   refuses it otherwise);
 * each frame becomes a site of the same name (a site per frame name);
@@ -114,6 +115,7 @@ def build_spec(robot, timestep: float = 1e-3, collisions: bool = False):
                 jt.range = [float(lo), float(hi)]
         jt.damping = [float(model.damping[iv]), 0.0, 0.0]  # 4.0: polynomial damping [a, b, c]
         jt.armature = float(model.armature[iv])
+        jt.frictionloss = float(model.friction[iv])  # Coulomb friction [N m]: MuJoCo's own (a soft constraint)
     seen = set()
     for f in model.frames:
         if f.name in seen or f.name == "universe":

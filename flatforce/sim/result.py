@@ -35,7 +35,9 @@ class SimulationResult:
         one asked for; lambda_hat_cmd (T, r − n + l) the force-feedback loop's command;
         names: coordinate and row names; contacts: per declared contact, the smallest
         margins of the plant's forces and the first violation (:mod:`flatforce.model.contacts`);
-        warnings: contact violations that did not stop the run; stop_reason, message;
+        warnings: contact violations that did not stop the run; friction_events: the own
+        plant's Coulomb events (t [s], coordinate, ``stick`` | ``slip`` | ``reversal`` |
+        ``breakaway``), each isolated inside its step; stop_reason, message;
         wall_time [s].
 
         Of a task (:class:`~flatforce.Task`): phase (T,) the phase index of each sample
@@ -77,6 +79,7 @@ class SimulationResult:
     switches: list = field(default_factory=list)
     phase_contacts: list = field(default_factory=list)
     measured: dict | None = None
+    friction_events: list = field(default_factory=list)
 
     @property
     def completed(self) -> bool:

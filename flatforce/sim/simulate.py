@@ -14,7 +14,9 @@ A run is assembled, then stepped, then closed (:class:`Run`):
    the plant effects (saturation, delay, noise, friction);
 2. per control sample (:meth:`Run.sample`): the force sensor's sample for the feedback loop,
    the control and the plant, the record, the stop policy (:mod:`.stops`), the contacts;
-3. the RK4 step to the next sample, the optional projection;
+3. the RK4 step to the next sample, the optional projection; with Coulomb joint friction on
+   a plant that decides its own modes, the step is cut at every stick, slip and reversal
+   event (:meth:`Run.integrate`: modes frozen over a piece, the event isolated by bisection);
 4. the result (:mod:`.result`), with what stopped the run.
 
 A run stops cleanly — keeping everything recorded so far and saying why — on a controller
@@ -198,7 +200,12 @@ class Run:
         self.warnings: list[str] = []
         self.tau_held = self.out = None  # the held effort and the control output it came from
         self.last = [0.0, None, None]  # the last stage state, to tell a NaN from a singularity
+        self.fused = False
         self.control_and_plant = self.coupling()
+        # Coulomb joint friction the plant decides itself (a fused law hands the plant its own ŝ,
+        # the plant's unique Coulomb mode, so no event needs isolating there)
+        self.coulomb_events = bool(self.plant.coulomb.size) and not self.fused
+        self.friction_events: list[tuple[float, str, str]] = []
 
     # ------------------------------------------------------------ step 1: the coupling
     def command(self, ts, qs, vs):
@@ -223,6 +230,7 @@ class Run:
             return through_effects
         if not self.hold and isinstance(controller, FusedController) and controller.shares_rows_with(plant):
             fused = controller.step_and_plant
+            self.fused = True
             return lambda ts, qs, vs: fused(ts, qs, vs, plant)
 
         def plain(ts, qs, vs):
@@ -312,7 +320,7 @@ class Run:
             ps = self.sample(k, t, q, v, ps)
             if k == k1:
                 break
-            q, v, finite = self.rk4.step(self.accel, t, q, v, ps.qdd, dt)
+            q, v, finite = self.integrate(t, q, v, ps.qdd, dt)
             if not finite:
                 self.policy.non_finite(t + dt)
             if self.projection:
@@ -320,6 +328,64 @@ class Run:
             if bar is not None and k % 200 == 0:
                 bar.update(200 if k else 1)
         return q, v
+
+    #: the width [s] to which a friction event is isolated, and the most events in one step
+    EVENT_TOL, MAX_EVENTS = 1e-12, 32
+
+    def integrate(self, t, q, v, qdd, dt):
+        r"""(q, v, finite) one step of ``dt`` later: the RK4 step, or — with Coulomb joint
+        friction the plant decides itself — RK4 pieces between friction events.  Over a piece the
+        plant's modes (each friction joint slipping ±, or stuck) are frozen, so its dynamics are
+        smooth there; a piece ends where a slipping joint's q̇_j reaches 0 (then set to 0
+        exactly) or a stuck joint's torque reaches F_j (breakaway), isolated by bisection on
+        the piece re-integrated from its start (to :attr:`EVENT_TOL`); the modes are then
+        decided anew at rest (stick, or slip either way: Coulomb consistency)."""
+        rk4 = self.rk4
+        if not self.coulomb_events:
+            return rk4.step(self.accel, t, q, v, qdd, dt)
+        plant, cd = self.plant, self.plant.coulomb
+        t0, remaining = t, dt
+        for _ in range(self.MAX_EVENTS):
+            modes = plant.last_modes.copy()
+            at_rest = v[cd] == 0.0  # a joint that starts the piece from rest: its start is already an event
+            plant.modes = modes
+            try:
+                q1, v1, finite = rk4.step(self.accel, t0, q, v, qdd, remaining)
+                if not finite or not self._friction_event(modes, v1):
+                    v1[cd[modes == 0]] = 0.0  # a stuck joint stays exactly at rest (not 1e-17)
+                    return q1, v1, finite
+                lo, hi = 0.0, remaining
+                while hi - lo > self.EVENT_TOL:
+                    mid = 0.5 * (lo + hi)
+                    if self._friction_event(modes, rk4.step(self.accel, t0, q, v, qdd, mid)[1]):
+                        hi = mid
+                    else:
+                        lo = mid
+                q, v, _ = rk4.step(self.accel, t0, q, v, qdd, hi)
+            finally:
+                plant.modes = None
+            v = v.copy()
+            crossing = (modes != 0) & (modes * v[cd] <= 0.0)
+            v[cd[crossing]] = 0.0  # at rest: the modes are decided anew
+            t0, remaining = t0 + hi, remaining - hi
+            qdd = self.accel(t0, q, v)
+            new, names = plant.last_modes, self.system.robot.v_names
+            for i in np.flatnonzero((crossing & ~at_rest) | (new != modes)):
+                if crossing[i]:
+                    kind = "stick" if new[i] == 0 else ("reversal" if new[i] == -modes[i] else "slip")
+                else:
+                    kind = "breakaway" if modes[i] == 0 else "slip"
+                self.friction_events.append((t0, names[cd[i]], kind))
+            if remaining <= self.EVENT_TOL:
+                return q, v, bool(np.all(np.isfinite(q)) and np.all(np.isfinite(v)))
+        return rk4.step(self.accel, t0, q, v, qdd, remaining)
+
+    def _friction_event(self, modes, v1) -> bool:
+        """A friction event inside the piece just integrated with ``modes`` frozen: a slipping
+        joint whose q̇_j reached 0, or a stuck joint whose stick torque passed F_j (at the
+        piece's last stage)."""
+        cd = self.plant.coulomb
+        return bool(np.any((modes != 0) & (modes * v1[cd] <= 0.0)) or self.plant.stick_ratio > 1.0 + 1e-12)
 
     def advance_to_event(self, t0, kmax, q, v, height, after, bar=None):
         """Samples k = 0, 1, … at t = t0 + k dt with their RK4 steps until ``height(q)`` falls
@@ -378,6 +444,7 @@ class Run:
         """Step 4: the recorded fields, the applied efforts, the feedback command, the contacts."""
         res = self.rec.result(self.names, stop, message, wall, self.dt)
         res.warnings = self.warnings
+        res.friction_events = list(self.friction_events)
         if self.tau_applied is not None:
             res.tau_applied = self.tau_applied[: res.t.size]
         if self.fb is not None and res.t.size:  # the recorded λ̂_ref was the outer loop's command
