@@ -28,8 +28,10 @@ _PUBLIC = {
     "model.actuation": ('Actuation',),
     "model.chart": ('project_state', 'solve_configuration',),
     "model.contacts": ('Contact',),
+    "model.dynamics": ('Plant',),
     "model.expressions": ('Expression',),
     "model.functions": ('ExpressionFunction', 'FrameOrientation', 'FramePlacement', 'FramePosition', 'FramesCoincide', 'HolonomicFunction', 'JointCoordinate',),
+    "model.joint_dynamics": ('JointDynamics', 'with_joint_dynamics',),
     "model.robot": ('Robot',),
     "model.urdf": ('example_robot_data_names',),
     "model.structure": ('ForceSplit', 'Structure',),
@@ -88,8 +90,10 @@ if TYPE_CHECKING:  # the same names, for type checkers and editors
     from .model.actuation import Actuation
     from .model.chart import project_state, solve_configuration
     from .model.contacts import Contact
+    from .model.dynamics import Plant
     from .model.expressions import Expression
     from .model.functions import ExpressionFunction, FrameOrientation, FramePlacement, FramePosition, FramesCoincide, HolonomicFunction, JointCoordinate
+    from .model.joint_dynamics import JointDynamics, with_joint_dynamics
     from .model.robot import Robot
     from .model.urdf import example_robot_data_names
     from .model.structure import ForceSplit, Structure

@@ -103,6 +103,7 @@ def cmd_run(args) -> int:
         finish(warm_up)
     print(f"flatforce run {job.name}: {job.system}" + (" in MuJoCo" if job.config.spec.simulation.engine == "mujoco" else ""))
     print(str(job.structure0))
+    _print_joint_dynamics(job)
     _print_distribution(job)
     problems = []
     if job.task is not None:
@@ -436,6 +437,26 @@ def _load_robot(spec: str):
     if path.suffix.lower() == ".urdf" or path.exists():
         return Robot.from_urdf(path)
     return Robot.from_example_robot_data(spec)
+
+
+def _print_joint_dynamics(job) -> None:
+    """What the law and the plant model of the joints' own dynamics (one line per joint that has
+    some), and how the law compensates them."""
+    from ..model.joint_dynamics import JointDynamics
+
+    sysm = job.system.phases[0].system if job.task is not None else job.system
+    lines = JointDynamics.of(sysm.model).describe(sysm.robot)
+    if not lines:
+        print("joint dynamics: none modelled")
+        return
+    ctrl = job.controller.controllers[0] if job.task is not None else job.controller
+    how = ("not compensated by the law (compensation.joint_dynamics: false)" if ctrl.joint_dynamics.active is False
+           else f"compensated: D (qdot + {ctrl.damping_timestep:g} s qdd*) + F s, rest speed {ctrl.rest_speed:g}")
+    print(f"joint dynamics ({len(lines)} joints, {how}):")
+    for line in lines[:8]:
+        print(f"  {line}")
+    if len(lines) > 8:
+        print(f"  ... and {len(lines) - 8} more")
 
 
 def cmd_inspect(args) -> int:

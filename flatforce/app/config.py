@@ -62,7 +62,14 @@ class RobotSpec(SpecModel):
     root: Literal["fixed", "free_flyer"] | None = None
     gravity: Vec3 | None = None
     locked_joints: dict[str, float | list[float]] = {}
-    joint_dynamics: Literal["urdf", "none"] | dict[str, JointDynamicsSpec] = "urdf"
+    joint_dynamics: dict[str, JointDynamicsSpec] | str = "urdf"  # urdf | none | {joint or all: {...}}
+
+    @field_validator("joint_dynamics")
+    @classmethod
+    def _joint_dynamics(cls, v):
+        if isinstance(v, str) and v not in ("urdf", "none"):
+            raise ValueError(f"'urdf', 'none' or {{joint: {{damping, friction, armature}}}}, got {v!r}")
+        return v
 
     @model_validator(mode="after")
     def _source(self):

@@ -172,6 +172,8 @@ class Evaluator:
         self.J = self.views[("f", L.F_J)]
         self.drift = self.views[("f", L.F_DRIFT)]
         self.Jw = self.data.J  # a view into pin.Data, filled in place by the pass
+        if self.Jw.ndim == 1:  # nv = 1: Pinocchio hands a 6 × 1 matrix over as a vector
+            self.Jw = self.Jw.reshape(6, 1)
         # the joint placements: a view of data.oMi itself when its layout allows, else a copy
         # of the parent joints' placements made at each pass
         self.X = placements_view(self.data, self.model.njoints)

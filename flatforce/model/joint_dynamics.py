@@ -103,7 +103,7 @@ def with_joint_dynamics(robot, spec="urdf"):
         joints = robot.joints
         for name, vals in spec.items():
             if name != "all" and name not in joints:
-                raise UnknownNameError(f"joint_dynamics: unknown joint {name!r}; joints are {sorted(joints)}")
+                raise UnknownNameError("joint", name, sorted(joints), where="joint_dynamics")
             unknown = set(vals) - set(FIELDS)
             if unknown:
                 raise DimensionError(f"joint_dynamics.{name}: unknown key(s) {sorted(unknown)}; give {list(FIELDS)}")

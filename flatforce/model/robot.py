@@ -304,6 +304,10 @@ class Robot:
             if j.nq == 1:
                 rng = f"  q in [{lo[j.idx_q]:.4g}, {hi[j.idx_q]:.4g}]  effort {eff[j.idx_v]:.4g}"
             lines.append(f"  joint {j.name:<28} {j.kind:<22} q[{j.idx_q}] v[{j.idx_v}]{rng}")
+        from .joint_dynamics import JointDynamics
+
+        dyn = JointDynamics.of(self.model).describe(self)
+        lines.append("  joint dynamics (URDF <dynamics>, armature): " + ("; ".join(dyn) if dyn else "none"))
         lines.append("  frames: " + ", ".join(self.frame_names))
         if self.locked_joints:
             lines.append("  locked: " + ", ".join(self.locked_joints))

@@ -206,6 +206,7 @@ class Run:
         # the plant's unique Coulomb mode, so no event needs isolating there)
         self.coulomb_events = bool(self.plant.coulomb.size) and not self.fused
         self.friction_events: list[tuple[float, str, str]] = []
+        self._modes_prev: np.ndarray | None = None  # the modes the last step ended with
 
     # ------------------------------------------------------------ step 1: the coupling
     def command(self, ts, qs, vs):
@@ -344,6 +345,18 @@ class Run:
         if not self.coulomb_events:
             return rk4.step(self.accel, t, q, v, qdd, dt)
         plant, cd = self.plant, self.plant.coulomb
+        names = self.system.robot.v_names
+        prev = self._modes_prev if self._modes_prev is not None else np.sign(v[cd])  # (a start at rest: stuck)
+        for i in np.flatnonzero((prev == 0) & (plant.last_modes != 0)):  # slipping from rest at a sample:
+            self.friction_events.append((t, names[cd[i]], "breakaway"))     # a hold's new effort, or the start
+        q1, v1, finite = self._integrate_pieces(t, q, v, qdd, dt)
+        self._modes_prev = plant.last_modes.copy()
+        return q1, v1, finite
+
+    def _integrate_pieces(self, t, q, v, qdd, dt):
+        """:meth:`integrate` with Coulomb events: the pieces and their events."""
+        rk4, plant, cd = self.rk4, self.plant, self.plant.coulomb
+        names = self.system.robot.v_names
         t0, remaining = t, dt
         for _ in range(self.MAX_EVENTS):
             modes = plant.last_modes.copy()
@@ -369,7 +382,7 @@ class Run:
             v[cd[crossing]] = 0.0  # at rest: the modes are decided anew
             t0, remaining = t0 + hi, remaining - hi
             qdd = self.accel(t0, q, v)
-            new, names = plant.last_modes, self.system.robot.v_names
+            new = plant.last_modes
             for i in np.flatnonzero((crossing & ~at_rest) | (new != modes)):
                 if crossing[i]:
                     kind = "stick" if new[i] == 0 else ("reversal" if new[i] == -modes[i] else "slip")

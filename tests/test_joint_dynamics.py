@@ -1,0 +1,182 @@
+"""Joint dynamics (damping D, Coulomb friction F, armature) in the law and the own plant, against
+independent references:
+
+* a one-joint robot whose plant equation I q̈ = τ − D q̇ − F ŝ is solved in closed form between
+  events, under the law's held torques: stick, breakaway and slip, each event's time;
+* the paper's arm with joint damping and friction: the error against the closed form of
+  ë + Λ1 ė + Λ0 e = 0 and λ = λ_ref, on the fused path and on the plant's own Coulomb decisions;
+* the config keys, and MuJoCo's implicit damping compensated at two timesteps.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from scipy.optimize import brentq
+
+import flatforce as ff
+from flatforce.app.job import Job
+from flatforce.errors import ConfigError, FlatforceError
+from flatforce.model.joint_dynamics import JointDynamics, with_joint_dynamics
+
+from conftest import ARM_URDF, ROOT, arm_systems
+from test_paper import REF_LAMBDA, REF_X, closed_form_error
+
+CONFIGS = ROOT / "configs"
+I_ROTOR, D_J, F_J = 0.5, 0.2, 1.0  # the one-joint robot: inertia [kg m²], damping, Coulomb friction
+
+
+def one_joint_robot(damping=D_J, friction=F_J) -> ff.Robot:
+    """A disc turning about the vertical z axis (gravity along it exerts no torque):
+    I q̈ = τ − D q̇ − F ŝ exactly."""
+    model = pin.Model()
+    j = model.addJoint(0, pin.JointModelRZ(), pin.SE3.Identity(), "j")
+    model.appendBodyToJoint(j, pin.Inertia(1.0, np.zeros(3), np.diag([0.1, 0.1, I_ROTOR])), pin.SE3.Identity())
+    model.damping[:], model.friction[:] = damping, friction
+    model.effortLimit[:] = 100.0
+    return ff.Robot(model, name="disc")
+
+
+def exact_piece(tau, q0, v0, s, T):
+    """State after T [s] of I q̈ = τ − D q̇ − F s from (q0, v0) (s = ±1 sliding, 0 stuck)."""
+    if s == 0:
+        return q0, 0.0
+    a = D_J / I_ROTOR
+    v_inf = (tau - F_J * s) / D_J
+    v = v_inf + (v0 - v_inf) * np.exp(-a * T)
+    return q0 + v_inf * T + (v0 - v_inf) * (1 - np.exp(-a * T)) / a, v
+
+
+def exact_hold(tau, q0, v0, T, events, t0):
+    """The Coulomb motion over a hold of constant τ from (q0, v0), its events appended as
+    (t, kind): ``breakaway`` from rest, and where the motion comes to rest ``stick`` (|τ| ≤ F)
+    or ``reversal`` (|τ| > F: it slips back at once)."""
+    t, q, v = 0.0, q0, v0
+    if v == 0.0:
+        if abs(tau) <= F_J:
+            return q, 0.0  # stuck over the whole hold (τ is constant)
+        events.append((t0, "breakaway"))
+    s = np.sign(v) if v != 0.0 else np.sign(tau)
+    while True:
+        q1, v1 = exact_piece(tau, q, v, s, T - t)
+        if v1 * s > 0:
+            return q1, v1
+        tz = brentq(lambda h: exact_piece(tau, q, v, s, h)[1], 1e-300, T - t, xtol=1e-15, rtol=1e-15)
+        q, v, t = exact_piece(tau, q, v, s, tz)[0], 0.0, t + tz
+        if abs(tau) <= F_J:
+            events.append((t0 + t, "stick"))
+            return q, 0.0
+        events.append((t0 + t, "reversal"))
+        s = np.sign(tau)
+
+
+def test_one_joint_sticks_breaks_away_and_slips_as_its_closed_form():
+    """A law that knows no friction (compensation off) holds its torque over 10 ms (ZOH) on a
+    plant with D = 0.2, F = 1: the joint sticks while |τ| ≤ F and slips otherwise.  Sample by
+    sample from the plant's own state and the law's held τ, the closed form between events gives
+    the state to 1e-9 and every breakaway and stop to 1e-9 s."""
+    robot = one_joint_robot()
+    law_robot = with_joint_dynamics(robot, "none")
+    out = [ff.JointCoordinate("j", name="theta")]
+    plant_sys, law_sys = ff.ConstrainedSystem(robot, [], out), ff.ConstrainedSystem(law_robot, [], out)
+    ref = ff.Reference({"theta": ff.Sine(0.3, 0.5)})
+    ctrl = ff.FlatController(law_sys, ref, ff.Gains.critical(4.0))
+    hold = 0.01
+    res = ff.simulate(plant_sys, ctrl, np.zeros(1), np.zeros(1), duration=3.0, dt=1e-3, control_period=hold)
+    assert res.completed, res.message
+    k = int(round(hold / 1e-3))
+    events, worst_q, worst_v = [], 0.0, 0.0
+    for i in range(0, res.t.size - k, k):
+        q1, v1 = exact_hold(float(res.tau[i, 0]), res.q[i, 0], res.v[i, 0], hold, events, res.t[i])
+        worst_q, worst_v = max(worst_q, abs(q1 - res.q[i + k, 0])), max(worst_v, abs(v1 - res.v[i + k, 0]))
+    assert worst_q < 1e-9 and worst_v < 1e-9, (worst_q, worst_v)
+    got = [(t, kind) for t, name, kind in res.friction_events]
+    kinds = {kind for _, kind in got}
+    assert {"breakaway", "stick"} <= kinds, got  # the plant both sticks and breaks away here
+    assert len(events) == len(got), (events, got)
+    for (te, ke), (tg, kg) in zip(events, got):
+        assert abs(te - tg) < 1e-9 and ke == kg, (te, ke, tg, kg)
+    stuck = np.flatnonzero(res.v[:, 0] == 0.0)
+    assert stuck.size > 20  # exactly at rest while stuck, not creeping
+
+
+@pytest.mark.parametrize("backend", ["compiled", "numpy"])
+def test_arm_with_joint_friction_follows_the_closed_form(backend):
+    """The paper's arm (n = 2, r = 1, l = 2) with damping 0.5/0.3 N m s/rad and Coulomb friction
+    1.0/0.8 N m: the law compensates them, the error follows the closed form to 1e-9 and the
+    force λ = λ_ref to 1e-8 N through the joints' reversals (the fused path, where the plant takes
+    the law's ŝ, and the plant's own Coulomb decisions with events); a law without the
+    compensation is off by more than 1 cm."""
+    arm = with_joint_dynamics(ff.Robot.from_urdf(ARM_URDF), {"joint1": {"damping": 0.5, "friction": 1.0},
+                                                               "joint2": {"damping": 0.3, "friction": 0.8}})  # fmt: skip
+    full = arm_systems(arm)[0]
+    ref = ff.Reference({"x": REF_X}, {"line": REF_LAMBDA})
+    q0, v0 = ff.initial_state(full, ref, psi_offset=[0.08], velocity="zero", branch={"joint2": "positive"})
+    duration = 10.0 if backend == "compiled" else 3.2
+    ctrl = ff.FlatController(full, ref, ff.Gains.critical(5.0), backend=backend)
+    res = ff.simulate(full, ctrl, q0, v0, duration=duration, dt=1e-3)
+    assert res.completed, res.message
+    e_cf = closed_form_error(res.t, 0.08, -REF_X.derivatives(0.0)[1], 5.0, 1.0)
+    assert np.abs(res.e[:, 0] - e_cf).max() < 1e-9
+    assert np.abs(res.lam[:, 0] - REF_LAMBDA(res.t)).max() < 1e-8
+    assert np.abs(np.diff(np.sign(res.v), axis=0)).sum() >= 4  # the joints reverse: the friction's sign flips
+    if backend == "numpy":  # the plant decided its modes itself: the reversals are its events
+        assert any(kind == "reversal" for _, _, kind in res.friction_events)
+    bare = ff.FlatController(arm_systems(ff.Robot.from_urdf(ARM_URDF))[0], ref, ff.Gains.critical(5.0))
+    off = ff.simulate(full, bare, q0, v0, duration=3.2, dt=1e-3)
+    assert np.abs(off.e[:, 0] - e_cf[: off.t.size]).max() > 1e-2
+
+
+def test_plant_at_rest_sticks_within_its_friction_and_slips_beyond():
+    """The plant's at-rest decision against the one-joint closed form: |τ| ≤ F sticks (q̈ = 0, the
+    stick torque equals τ), |τ| > F slips with q̈ = (τ − F sign τ)/I."""
+    sysm = ff.ConstrainedSystem(one_joint_robot(), [], [ff.JointCoordinate("j")])
+    plant = ff.Plant(sysm)
+    for tau in (0.3, -0.99, 1.5, -2.5):
+        ps = plant.accel(np.zeros(1), np.zeros(1), np.array([tau]))
+        expected = 0.0 if abs(tau) <= F_J else (tau - F_J * np.sign(tau)) / I_ROTOR
+        assert ps.qdd[0] == pytest.approx(expected, abs=1e-14)
+        if abs(tau) <= F_J:
+            assert plant.last_modes[0] == 0 and plant.stick_force[0] == pytest.approx(-tau, abs=1e-14)
+
+
+def test_joint_dynamics_keys_and_errors():
+    """robot.joint_dynamics: urdf keeps the URDF's (the Panda's damping), none removes them,
+    a mapping overrides a joint; unknown joints and negative values are refused by name."""
+    panda = Job.from_file(CONFIGS / "panda_wipe.yaml")
+    jd = JointDynamics.of(panda.system.model)
+    assert jd.active and jd.damping.max() == pytest.approx(0.003)  # its URDF: 0.003 N m s/rad per arm joint
+    assert panda.controller._jd is not None
+    none = Job.from_file(CONFIGS / "panda_wipe.yaml", ["robot.joint_dynamics=none"])
+    assert not JointDynamics.of(none.system.model).active and none.controller._jd is None
+    one = Job.from_file(CONFIGS / "paper_full.yaml", ["robot.joint_dynamics.joint2.friction=0.7"])
+    assert JointDynamics.of(one.system.model).friction.tolist() == [0.0, 0.7]
+    with pytest.raises(ConfigError, match="unknown joint 'elbow'"):
+        Job.from_file(CONFIGS / "paper_full.yaml", ["robot.joint_dynamics.elbow.damping=1"])
+    with pytest.raises(ConfigError, match="damping"):
+        Job.from_file(CONFIGS / "paper_full.yaml", ["robot.joint_dynamics.joint1.damping=-1"])
+    with pytest.raises(FlatforceError, match="rest_speed"):
+        ff.FlatController(one.system, one.reference, one.controller.gains, rest_speed=-1.0)
+
+
+def test_mujoco_damping_compensated_at_two_timesteps():
+    """The paper's arm in MuJoCo with 2 N m s/rad of damping on both joints: MuJoCo integrates it
+    implicitly, so the law compensates D (q̇ + h q̈*).  At h = 1 ms and 0.5 ms the force error after
+    the transient is within 10 % of the arm without damping (measured 5.5e-4 vs 5.5e-4 N at 1 ms);
+    the naive D q̇ is worse, and no compensation is off by over 0.3 N."""
+    pytest.importorskip("mujoco")
+    D = ["robot.joint_dynamics.joint1.damping=2.0", "robot.joint_dynamics.joint2.damping=2.0"]
+
+    def force_error(h, extra):
+        job = Job.from_file(CONFIGS / "paper_full.yaml", ["simulation.engine=mujoco", "simulation.duration=3.0",
+                                                          f"simulation.mujoco.timestep={h}", f"simulation.dt={h}", *extra])  # fmt: skip
+        res = job.simulate()
+        assert res.completed, res.message
+        return np.abs(res.lambda_hat - res.lambda_hat_ref)[res.t >= 2.0].max()
+
+    for h in (1e-3, 5e-4):
+        base, implicit = force_error(h, []), force_error(h, D)
+        naive = force_error(h, D + ["compensation.damping_timestep=0"])
+        assert implicit < 1.1 * base + 1e-5 and naive > implicit, (h, base, implicit, naive)
+    assert force_error(1e-3, D + ["compensation.joint_dynamics=false"]) > 0.3
