@@ -138,7 +138,7 @@ def test_plant_at_rest_sticks_within_its_friction_and_slips_beyond():
         expected = 0.0 if abs(tau) <= F_J else (tau - F_J * np.sign(tau)) / I_ROTOR
         assert ps.qdd[0] == pytest.approx(expected, abs=1e-14)
         if abs(tau) <= F_J:
-            assert plant.last_modes[0] == 0 and plant.stick_force[0] == pytest.approx(-tau, abs=1e-14)
+            assert plant.last_modes.joints[0] == 0 and plant.stick_force[0] == pytest.approx(-tau, abs=1e-14)
 
 
 def test_joint_dynamics_keys_and_errors():

@@ -1,17 +1,33 @@
-r"""The joints' own dynamics in the law's second solve (:mod:`flatforce.model.joint_dynamics`).
+r"""Friction in the law's second solve: the joints' own dynamics and Coulomb sliding contacts.
 
 :func:`add_joint_dynamics` adds, in place, to b = RNEA(q, q̇, q̈*) = M q̈* + H
 
     b_j += D_j (q̇_j + h q̈*_j) + F_j ŝ_j,   ŝ_j = sign(q̇_j) if |q̇_j| > rest_speed else sign(q̈*_j),
 
 with D the damping [N·m·s/rad], F the Coulomb friction [N·m], h the timestep of a plant that
-integrates damping implicitly (0 for an explicit plant) [s].  Then [Jφᵀ R̄  P] (λ̄, τ̄) = b −
-Jφᵀ R̂ λ̂_ref gives the torques that overcome them.
+integrates damping implicitly (0 for an explicit plant) [s].
+
+:func:`control_split_ext` is :func:`~flatforce.kernels.step.control_split` with both: the joint
+dynamics added to b (packed segment F_JDYN = (D, F, h, rest_speed)), and each sliding contact's
+normal row i replaced, in the force columns only, by its effective row (``shared/notes/friction.md``)
+
+    J_eff,i = Jφ,i − μ σ ŝᵀ J_p,     ŝ = v_t/|v_t|  (|v_t| > rest speed),
+                                     ŝ = a_t/|a_t|  (else, |a_t| > rest acceleration), else 0,
+
+where J_p is the contact frame's world-aligned linear Jacobian, σ = a_i·n the row's axis along
+the normal n, v_t = (I − nnᵀ) J_p q̇ and a_t = (I − nnᵀ)(J_p q̈* + J̇_p q̇) the commanded tangential
+acceleration.  Then [J_effᵀ R̄  P] (λ̄, τ̄) = b − J_effᵀ R̂ λ̂_ref: the friction −μ λ_n ŝ acts through
+J_p and stays linear in λ.  The chart rows are restored afterwards (the chart solve and the
+plant use Jφ).
 """
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
+
+from .layout import D_JDYN, D_L, D_M, D_NB, D_NF, D_NH, D_NROWS, D_NSL, D_NV, D_R, F_ACC, F_J, F_JDYN, F_JL, F_JSAVE, F_SLIDE, I_SLIDE, SL_COLS
+from .step import _f, _f2, _f3, _i2, control_split, plant_kkt_shared
 
 
 @njit(cache=True, error_model="numpy")
@@ -30,3 +46,102 @@ def add_joint_dynamics(b, v, qdd, D, F, h, rest_speed):
         else:
             s = 0.0
         b[j] += D[j] * (vj + h * qdd[j]) + F[j] * s
+
+
+@njit(cache=True, error_model="numpy")
+def slip_direction(JLk, acck, v, qdd, nrm, rest_speed, rest_accel, s):
+    """ŝ of one sliding contact into ``s`` (3): the tangential velocity's direction, or at rest the
+    commanded tangential acceleration's, or 0; returns |v_t| [m/s]."""
+    n = v.size
+    vp = np.zeros(3)
+    ap = np.zeros(3)
+    for d in range(3):
+        x, y = 0.0, acck[d]
+        for c in range(n):
+            x += JLk[d, c] * v[c]
+            y += JLk[d, c] * qdd[c]
+        vp[d], ap[d] = x, y
+    vn = vp[0] * nrm[0] + vp[1] * nrm[1] + vp[2] * nrm[2]
+    an = ap[0] * nrm[0] + ap[1] * nrm[1] + ap[2] * nrm[2]
+    speed, acc = 0.0, 0.0
+    for d in range(3):
+        vp[d] -= vn * nrm[d]
+        ap[d] -= an * nrm[d]
+        speed += vp[d] * vp[d]
+        acc += ap[d] * ap[d]
+    speed, acc = np.sqrt(speed), np.sqrt(acc)
+    for d in range(3):
+        if speed > rest_speed and speed > 0.0:
+            s[d] = vp[d] / speed
+        elif acc > rest_accel and acc > 0.0:
+            s[d] = ap[d] / acc
+        else:
+            s[d] = 0.0
+    return speed
+
+
+@njit(cache=True, error_model="numpy")
+def effective_rows(v, I, F, out):
+    """Each sliding contact's row of the packed J replaced by J_eff (the original kept in
+    F_JSAVE), ŝ written to F_SLIDE; q̈* read from the step's output vector."""
+    n, r, m, l, nb, nh = I[D_NV], I[D_R], I[D_M], I[D_L], I[D_NB], I[D_NH]
+    ns, nf, nrows = I[D_NSL], I[D_NF], I[D_NROWS]
+    o_qdd = n + l + r + nb + nh + 6 * m
+    qdd = out[o_qdd : o_qdd + n]
+    sl = _i2(I, I_SLIDE, ns, 2)
+    sp = _f2(I, F, F_SLIDE, ns, SL_COLS)
+    JL = _f3(I, F, F_JL, nf, 6, n)
+    ACC = _f2(I, F, F_ACC, nf, 6)
+    J = _f2(I, F, F_J, nrows, n)
+    save = _f2(I, F, F_JSAVE, ns, n)
+    for k in range(ns):
+        row, slot = sl[k, 0], sl[k, 1]
+        s = sp[k, 6:9]
+        slip_direction(JL[slot], ACC[slot], v, qdd, sp[k, 1:4], sp[k, 4], sp[k, 5], s)
+        musig = sp[k, 0]
+        for c in range(n):
+            save[k, c] = J[row, c]
+            J[row, c] -= musig * (s[0] * JL[slot, 0, c] + s[1] * JL[slot, 1, c] + s[2] * JL[slot, 2, c])
+
+
+@njit(cache=True, error_model="numpy")
+def restore_rows(I, F):
+    n, ns, nrows = I[D_NV], I[D_NSL], I[D_NROWS]
+    sl = _i2(I, I_SLIDE, ns, 2)
+    J = _f2(I, F, F_J, nrows, n)
+    save = _f2(I, F, F_JSAVE, ns, n)
+    for k in range(ns):
+        for c in range(n):
+            J[sl[k, 0], c] = save[k, c]
+
+
+@njit(cache=True, error_model="numpy")
+def _friction_terms(b, v, I, F, out):
+    n, r, m, l, nb, nh = I[D_NV], I[D_R], I[D_M], I[D_L], I[D_NB], I[D_NH]
+    if I[D_JDYN]:
+        jd = _f(I, F, F_JDYN, 2 * n + 2)
+        o_qdd = n + l + r + nb + nh + 6 * m
+        add_joint_dynamics(b, v, out[o_qdd : o_qdd + n], jd[:n], jd[n : 2 * n], jd[2 * n], jd[2 * n + 1])
+    if I[D_NSL]:
+        effective_rows(v, I, F, out)
+
+
+@njit(cache=True, error_model="numpy")
+def control_split_ext(b, v, I, F, iw, out):
+    """:func:`~flatforce.kernels.step.control_split` with the joint dynamics and the sliding
+    contacts' effective rows (see the module); returns rcond₁ of [J_effᵀ R̄  P]."""
+    _friction_terms(b, v, I, F, out)
+    rc = control_split(b, I, F, iw, out)
+    if I[D_NSL]:
+        restore_rows(I, F)
+    return rc
+
+
+@njit(cache=True, error_model="numpy")
+def control_split_plant_ext(b, M, v, wb, I, F, iw, out, Ip, Fp, iwp, res):
+    """:func:`control_split_ext` then the plant's KKT solve on the shared rows (no sliding
+    contact: the plant takes H = b − M q̈*, the law's joint dynamics with its ŝ)."""
+    _friction_terms(b, v, I, F, out)
+    rs = control_split(b, I, F, iw, out)
+    rc = plant_kkt_shared(out, M, b, v, wb, I, F, Ip, Fp, iwp, res)
+    return rs, rc

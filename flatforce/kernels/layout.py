@@ -10,15 +10,19 @@ from __future__ import annotations
 import numpy as np
 
 # sizes
-D_NV, D_R, D_M, D_L, D_NB, D_NH, D_NF, D_NOPS, D_NSIG, D_NTERMS, D_NROWS, D_PREF, D_NQ, D_NH_EXT, D_NJ = range(15)
-NDIM = 16
+(D_NV, D_R, D_M, D_L, D_NB, D_NH, D_NF, D_NOPS, D_NSIG, D_NTERMS, D_NROWS, D_PREF, D_NQ, D_NH_EXT, D_NJ,
+ D_JDYN, D_NSL) = range(17)  # fmt: skip
+NDIM = 17
 # int segments
-(I_FJOINT, I_FMASK, I_OPS, I_SROWS, I_SEXT, I_STERMS, I_RBAR, I_RHAT, I_JTREE) = range(9)
-NI = 9
+(I_FJOINT, I_FMASK, I_OPS, I_SROWS, I_SEXT, I_STERMS, I_RBAR, I_RHAT, I_JTREE, I_SLIDE) = range(10)
+NI = 10
 # float segments
 (F_FM, F_FPAR, F_P, F_R, F_JL, F_ACC, F_W, F_VAL, F_J, F_DRIFT, F_SPAR, F_REF, F_L0, F_L1,
- F_PMAT, F_W1, F_FW, F_LU2, F_RC2, F_NT, F_OV, F_DJ) = range(22)  # fmt: skip
-NF = 22
+ F_PMAT, F_W1, F_FW, F_LU2, F_RC2, F_NT, F_OV, F_DJ, F_JDYN, F_SLIDE, F_JSAVE) = range(25)  # fmt: skip
+NF = 25
+#: F_SLIDE columns per sliding contact: μσ, the normal n (3), rest speed, rest acceleration, the
+#: slip direction ŝ the last step used (3)
+SL_COLS = 9
 HDR = NDIM + NI + NF
 
 

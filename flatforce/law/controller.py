@@ -26,16 +26,17 @@ import pinocchio as pin
 
 from ..errors import ChartSingularError, DimensionError, NonOrthogonalityError
 from ..kernels import layout as L
-from ..kernels.friction import add_joint_dynamics
+from ..kernels.friction import control_split_ext, control_split_plant_ext
 from ..kernels.lu import det_sign as _nb_det_sign
 from ..kernels.lu import lu_solve as _nb_lu_solve
 from ..kernels.step import control_split, control_split_plant, out_layout
 from ..linalg import det_sign, lu_solve
 from ..margins import MIN_MARGIN
 from ..model.chart import project_state
-from ..model.dynamics import PlantState
+from ..model.dynamics import REST_SPEED, PlantState
 from ..model.evaluator import Evaluator
 from ..model.joint_dynamics import JointDynamics, rest_sign
+from ..model.sliding import REST_ACCEL, effective_jacobian, frame_motion, slip_direction, sliding_contacts
 from ..model.structure import ForceSplit
 from .feedback import ForceFeedback
 from .gains import Gains
@@ -121,6 +122,11 @@ class FlatController:
         self.rest_speed, self.damping_timestep = float(rest_speed), float(damping_timestep)
         self.joint_dynamics = jd = JointDynamics.of(self.model)
         self._jd = (jd.damping, jd.friction) if jd.active else None  # None: RNEA alone (no joint dynamics)
+        #: the sliding contacts (one-row contacts with μ): J_eff in the force columns
+        self.sliding = sliding_contacts(system.constraints)
+        self._ext = self._jd is not None or bool(self.sliding)  # the split with friction terms
+        # a contact is at rest at or below the plant's rest speed (its v_t rounds to ~1e-17 there)
+        self._slide_rest = max(self.rest_speed, REST_SPEED)
         self.split = split = initial_split(system, split, q_split)
         n, r, l = system.n, system.r, system.l
         eye = np.eye(r)
@@ -171,9 +177,21 @@ class FlatController:
             pk.floats(L.F_LU2, lu2)
             pk.floats(L.F_RC2, [rc2, sign2])
             pk.floats(L.F_NT, np.zeros(3 * n + 1))  # Newton of the plan: q̇ = 0, δq, q̇, rcond₁
+            if self._jd is not None:  # the joints' dynamics: (D, F, h, rest speed)
+                d[L.D_JDYN] = 1
+                pk.floats(L.F_JDYN, np.concatenate([*self._jd, [self.damping_timestep, self.rest_speed]]))
+            ns = len(self.sliding)
+            if ns:  # the sliding contacts: rows and frame slots (filled below), μσ, n, rest speed and acceleration
+                d[L.D_NSL] = ns
+                pk.ints(L.I_SLIDE, np.zeros((ns, 2)))
+                pk.floats(L.F_SLIDE, [[c.mu * c.sigma, *c.normal, self._slide_rest, REST_ACCEL, 0.0, 0.0, 0.0]
+                                      for c in self.sliding])  # fmt: skip
+                pk.floats(L.F_JSAVE, np.zeros((ns, n)))
 
         self.evaluator = ev = Evaluator(sysm.robot, sysm.constraints + sysm.outputs, extra=extra)
         self.data = ev.data
+        if self.sliding:
+            ev.views[("i", L.I_SLIDE)][:] = [[c.row, ev.frame_table.slot(c.frame_id)] for c in self.sliding]
         if prefactor:
             ev.iw[3 * n + 8 : 4 * n + 8] = piv2
         self._ref_view = ev.views[("f", L.F_REF)]
@@ -221,9 +239,10 @@ class FlatController:
         ev = self.evaluator
         a, b = self._qdd
         self.rnea = tau_dyn = pin.rnea(self.model, self.data, q, v, out[a:b])  # M q̈* + H
-        if self._jd is not None:
-            add_joint_dynamics(tau_dyn, v, out[a:b], *self._jd, self.damping_timestep, self.rest_speed)
-        rs = control_split(tau_dyn, ev.I, ev.F, ev.iw, out)
+        if self._ext:  # + D (q̇ + h q̈*) + F ŝ, and J_eff in the force columns
+            rs = control_split_ext(tau_dyn, v, ev.I, ev.F, ev.iw, out)
+        else:
+            rs = control_split(tau_dyn, ev.I, ev.F, ev.iw, out)
         if rs < self.min_margin:
             raise self._split_error(q, rs)
 
@@ -236,11 +255,11 @@ class FlatController:
         a, b = self._qdd
         pev = plant.evaluator
         self.rnea = tau_dyn = pin.rnea(self.model, self.data, q, v, out[a:b])
-        if self._jd is not None:  # the plant takes H = b − M q̈*: the same joint dynamics, the law's ŝ
-            add_joint_dynamics(tau_dyn, v, out[a:b], *self._jd, self.damping_timestep, self.rest_speed)
         M = pin.crba(self.model, self.data, q)
         res = np.empty(plant.size)
-        rs, rc = control_split_plant(tau_dyn, M, v, plant.baumgarte, ev.I, ev.F, ev.iw, out, pev.I, pev.F, pev.iw, res)
+        # with joint dynamics the plant takes H = b − M q̈*: the same joint dynamics, with the law's ŝ
+        kernel = control_split_plant_ext if self._ext else control_split_plant
+        rs, rc = kernel(tau_dyn, M, v, plant.baumgarte, ev.I, ev.F, ev.iw, out, pev.I, pev.F, pev.iw, res)
         if rs < self.min_margin:
             raise self._split_error(q, rs)
         return ControlOutput(out, self._lay), PlantState(res, plant.n, plant.r, rc)
@@ -251,7 +270,7 @@ class FlatController:
         With joint dynamics, only when the law compensates them as the own plant applies them
         (``rest_speed`` and ``damping_timestep`` 0): the plant then takes the law's ŝ, which is
         sign(q̇) while moving and, at rest, the direction of q̈* — its unique Coulomb mode."""
-        matched = self._jd is None or (self.rest_speed == 0.0 and self.damping_timestep == 0.0)
+        matched = not self.sliding and (self._jd is None or (self.rest_speed == 0.0 and self.damping_timestep == 0.0))
         return (plant.system is self.system and self.backend == "compiled" and not self.evaluator.python
                 and not plant.evaluator.python and matched)  # fmt: skip
 
@@ -300,12 +319,19 @@ class FlatController:
         qdd, rc_chart = lu_solve(st.J_chart, xi_dd - st.drift_chart)
         if rc_chart < self.min_margin:
             raise self._chart_error(st.q, rc_chart)
+        # the sliding contacts' J_p and J̇_p q̇ from the kinematics pass of st (q̈ = 0), before RNEA moves it
+        motions = [frame_motion(sysm.model, self.data, c.frame_id) for c in self.sliding]
         b = pin.rnea(sysm.model, self.data, st.q, st.v, qdd).copy()
         if self._jd is not None:
             D, F = self._jd
             b += D * (st.v + self.damping_timestep * qdd) + F * rest_sign(st.v, qdd, self.rest_speed)
-        A = np.hstack([st.J_phi.T @ self._Rbar, sysm.actuation.P])
-        rhs = b - st.J_phi.T @ (self._Rhat @ ref.lam)
+        J_force = st.J_phi
+        if self.sliding:  # J_eff in the force columns
+            s_list = [slip_direction(Jp, acc, c.normal, st.v, qdd, self._slide_rest)[0]
+                      for c, (Jp, acc) in zip(self.sliding, motions)]  # fmt: skip
+            J_force = effective_jacobian(self.sliding, st.J_phi, motions, s_list)
+        A = np.hstack([J_force.T @ self._Rbar, sysm.actuation.P])
+        rhs = b - J_force.T @ (self._Rhat @ ref.lam)
         x, rc_split = lu_solve(A, rhs)
         if rc_split < self.min_margin:
             raise self._split_error(st.q, rc_split)

@@ -48,8 +48,10 @@ class Contact:
     Args:
         normal: the world direction in which the environment can push the robot (normalised);
             for a sole leave it out: the normal is the sole frame's z axis.
-        friction: the Coulomb coefficient μ ≥ 0; None for a unilateral contact without friction
-            (a one-row sliding contact takes no friction).
+        friction: the Coulomb coefficient μ ≥ 0; None for a unilateral contact without friction.
+            On a three-row point or a sole the cone is a feasibility check (the contact sticks);
+            on a one-row sliding contact it is Coulomb sliding friction −μ f_n ŝ, in the law
+            and the plants (:mod:`flatforce.model.sliding`).
         sole: (x_min, x_max, y_min, y_max) [m] of a rectangular sole in the sole frame (a 6-D
             ``frame_placement`` contact).
     """
@@ -203,7 +205,8 @@ class ContactModel:
         for k, (f, row, c) in enumerate(points):
             self._G[3 * k : 3 * k + 3, row : row + f.dim] = f.axes.T
         self._N = np.array([c.normal for _, _, c in points]).reshape(-1, 3)
-        self._mu = np.array([-1.0 if c.friction is None else c.friction for _, _, c in points])
+        # a one-row (sliding) contact's friction is a force, not a cone to stay inside
+        self._mu = np.array([-1.0 if c.friction is None or f.dim == 1 else c.friction for f, _, c in points])
         self._out = np.zeros(1)
         self._soles = [(f, row, c) for f, row, c in self.items if (f, row, c) not in points]
 
@@ -239,7 +242,7 @@ class ContactModel:
         out = []
         for f, row, c in only or self.items:
             fw, fl, tl = f.contact_wrench(lam[:, row : row + f.dim], q, self.model, self.data)
-            mu = c.friction
+            mu = None if f.dim == 1 else c.friction  # sliding: Coulomb's force, no cone to check
             if fl is None:
                 n = np.asarray(c.normal)
                 fn = fw @ n

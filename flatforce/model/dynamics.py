@@ -35,6 +35,29 @@ import pinocchio as pin
 
 from .evaluator import Evaluator
 from .joint_dynamics import JointDynamics
+from .sliding import REST_ACCEL, sliding_contacts
+
+#: [m/s] a sliding contact whose tangential speed is at most this is at rest in the plant: above the
+#: rounding a stopped contact is left with (~1e-17), below any RK4 stage state near a reversal (so the
+#: law, which takes the same band, and the plant choose ŝ alike at every stage)
+REST_SPEED = 1e-12
+
+
+class FrictionModes:
+    """The Coulomb modes of a plant's friction: per Coulomb joint ±1 slipping or 0 stuck; per
+    sliding contact 1 slipping or 0 stuck, and the direction (3) it slips in from rest."""
+
+    __slots__ = ("joints", "contacts", "dirs")
+
+    def __init__(self, joints, contacts, dirs):
+        self.joints, self.contacts, self.dirs = np.asarray(joints, float), np.asarray(contacts, float), np.asarray(dirs, float)
+
+    def copy(self) -> FrictionModes:
+        return FrictionModes(self.joints.copy(), self.contacts.copy(), self.dirs.copy())
+
+    def changed(self, other: FrictionModes):
+        """(joints, contacts) masks of the modes that differ from ``other``."""
+        return self.joints != other.joints, self.contacts != other.contacts
 from ..kernels import layout as L
 from ..linalg import lu_solve
 
@@ -90,13 +113,26 @@ class Plant:
         self._D = jd.damping if jd.active else None
         self.coulomb = jd.coulomb  # velocity coordinates with Coulomb friction
         self._Fc = jd.friction[self.coulomb]
-        #: frozen Coulomb modes over :attr:`coulomb` (+1/−1 slipping, 0 stuck), or None: decided
-        #: at each evaluation from q̇ (sign while moving, the active set at rest)
-        self.modes: np.ndarray | None = None
-        #: the modes and the stick torques f [N·m] of the last evaluation, and max |f_j| / F_j
-        self.last_modes = np.sign(np.zeros(self.coulomb.size))
+        #: the sliding contacts (one-row contacts with μ): Coulomb friction −μ f_n ŝ through J_p
+        self.sliding = sliding_contacts(system.constraints)
+        self._slots = [self.evaluator.frame_table.slot(c.frame_id) for c in self.sliding]
+        self._tangent = [np.eye(3) - np.outer(c.normal, c.normal) for c in self.sliding]
+        self.friction = self._D is not None or bool(self.sliding)
+        #: frozen modes (:class:`FrictionModes`), or None: decided at each evaluation (sign of the
+        #: velocity while moving, the active set at rest)
+        self.modes: FrictionModes | None = None
+        #: the modes of the last evaluation, its stick forces (joints [N·m], contacts' tangential
+        #: [N]) and the largest ratio of a stick force to its Coulomb bound
+        self.last_modes = FrictionModes(np.zeros(self.coulomb.size), np.ones(len(self.sliding)), np.zeros((len(self.sliding), 3)))
         self.stick_force = np.zeros(self.coulomb.size)
+        self.contact_stick = np.zeros(len(self.sliding))  # |f_t| / (μ f_n) of a stuck contact
+        self.contact_stick_force = np.zeros((len(self.sliding), 3))  # its tangential force [N] (world)
         self.stick_ratio = 0.0
+
+    @property
+    def has_coulomb(self) -> bool:
+        """True when some joint or contact has Coulomb friction (modes, events)."""
+        return bool(self.coulomb.size or self.sliding)
 
     def accel(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> PlantState:
         """q̈ and λ under the generalized force τ (nv) [N·m, N] at (q, v)."""
@@ -104,101 +140,245 @@ class Plant:
         M = pin.crba(model, data, q)
         h = pin.nonLinearEffects(model, data, q, v)
         ev.pinocchio_pass(q, v)  # after CRBA/NLE, which may reuse data.J
-        if self._D is not None:
-            return self._accel_joint_dynamics(q, v, tau, M, h)
-        if ev.python:
-            return self._accel_mixed(q, v, tau, M, h)
-        out = np.empty(self._n + 2 * self._r + 1)
-        rc = ev.kernels.plant_kkt(q, v, tau, M, h, self.baumgarte, ev.Jw, ev.X, ev.I, ev.F, ev.iw, out)
-        return PlantState(out, self._n, self._r, rc)
+        if self.friction:
+            return self._accel_friction(q, v, tau, M, h)
+        return self._solve(q, v, tau, M, h)
 
-    def _accel_mixed(self, q, v, tau, M, h, stuck=None) -> PlantState:
-        """The same KKT solve when some constraint rows are evaluated in NumPy (or are
-        already, ``stuck`` not None); ``stuck`` adds a row q̈_j = 0 per velocity coordinate j
-        in it, whose multipliers (the stick torques f, M q̈ + H = τ + Jφᵀλ + Σ f_j e_j) go
-        to :attr:`stick_force_rows`."""
+    def _accel_mixed(self, q, v, tau, M, h, J_force=None, G=None, g=None) -> PlantState:
+        r"""The KKT solve in NumPy: when some constraint rows are evaluated in NumPy, or with
+        friction (the rows already evaluated).  ``J_force`` (r × nv, default Jφ) carries the
+        constraint forces (J_eff with sliding friction: the matrix is not symmetric, LU);
+        ``G`` (k × nv) adds stick rows G q̈ = ``g``, whose multipliers f (M q̈ + H = τ + J_forceᵀλ
+        + Gᵀ f) go to :attr:`stick_force_rows`:
+
+            [M  −J_forceᵀ  −Gᵀ] [q̈]   [τ − H]
+            [Jφ      0      0 ] [λ] = [γ    ]
+            [G       0      0 ] [f]   [g    ]"""
         ev = self.evaluator
-        if stuck is None:
+        if J_force is None and G is None:
             ev.evaluate(q, v)
-            stuck = ()
-        elif ev.python:
-            ev.python_rows(q, v)
         n, r, wb = self._n, self._r, self.baumgarte
-        k = len(stuck)
         J = ev.J
+        Jf = J if J_force is None else J_force
+        k = 0 if G is None else G.shape[0]
         K = np.zeros((n + r + k, n + r + k))
-        K[:n, :n], K[:n, n : n + r], K[n : n + r, :n] = M, J.T, J
-        for i, j in enumerate(stuck):
-            K[n + r + i, j] = K[j, n + r + i] = 1.0
+        K[:n, :n], K[:n, n : n + r], K[n : n + r, :n] = M, -Jf.T, J
+        if k:
+            K[:n, n + r :], K[n + r :, :n] = -G.T, G
         gamma = -ev.drift - 2 * wb * (J @ v) - wb**2 * ev.value
-        rhs = np.concatenate([tau - h, gamma, np.zeros(k)])
+        rhs = np.concatenate([tau - h, gamma, g if k else np.zeros(0)])
         x, rc = lu_solve(K, rhs)
-        if k and not rc > 1e-13:  # stuck joints redundant with the constraints: q̈ is still unique
+        if k and not rc > 1e-13:  # stick rows redundant with the constraints: q̈ is still unique
             x = np.linalg.lstsq(K, rhs, rcond=None)[0]
             rc = lu_solve(K[: n + r, : n + r], rhs[: n + r])[1]  # the margin of the constraints themselves
-        self.stick_force_rows = -x[n + r :]
+        self.stick_force_rows = x[n + r :]
         phi = ev.value
-        return PlantState(np.concatenate([x[:n], -x[n : n + r], phi, [np.abs(phi).max(initial=0.0)]]), n, r, rc)
+        return PlantState(np.concatenate([x[:n], x[n : n + r], phi, [np.abs(phi).max(initial=0.0)]]), n, r, rc)
 
-    def _accel_joint_dynamics(self, q, v, tau, M, h) -> PlantState:
-        r"""The KKT solve with the joints' damping and Coulomb friction (see the module).
+    # ------------------------------------------------------------------ friction
+    def contact_motion(self):
+        """Per sliding contact (J_p (3 × nv), J̇_p q̇ (3)) from the rows last evaluated."""
+        ev = self.evaluator
+        JL, ACC = ev.views[("f", L.F_JL)], ev.views[("f", L.F_ACC)]
+        return [(JL[k, :3], ACC[k, :3]) for k in self._slots]
+
+    def tangential_velocity(self, q, v) -> np.ndarray:
+        """v_t (k × 3) [m/s] of the sliding contacts at (q, q̇) (one rows evaluation)."""
+        ev = self.evaluator
+        ev.pinocchio_pass(q, v)
+        ev.kernels.eval_packed(q, v, ev.Jw, ev.X, ev.I, ev.F)
+        return np.array([P @ (Jp @ v) for P, (Jp, _) in zip(self._tangent, self.contact_motion())]).reshape(-1, 3)
+
+    def _accel_friction(self, q, v, tau, M, h) -> PlantState:
+        r"""The KKT solve with the joints' damping and Coulomb friction and the sliding contacts'
+        Coulomb friction (see the module).
 
         With the modes frozen (:attr:`modes`) they are used as they are.  Otherwise a moving
-        joint slips along sign(q̇_j), and the joints at rest (q̇_j = 0, F_j > 0) are decided by
-        an active set, slip first: each at rest slips the way it would accelerate without its
-        friction; then a slipping one whose q̈_j turns against its ŝ_j sticks (a row q̈_j = 0),
-        and a stuck one whose stick torque passes F_j slips against the excess
-        (ŝ_j = −sign f_j), until the modes are consistent.  Consistent modes are the KKT point
-        of the convex problem min ½q̈ᵀMq̈ − (τ − H − Dq̇)ᵀq̈ + Σ F_j|q̈_j| on Jφq̈ = γ, so q̈ is
-        the unique Coulomb solution (λ and f may not be, where stuck joints and constraints
-        are redundant: then the least-squares ones)."""
-        cdofs, Fc = self.coulomb, self._Fc
-        base = tau - self._D * v
-        frozen = self.modes is not None
-        modes = self.modes if frozen else np.sign(v[cdofs])
-        if not cdofs.size or (modes != 0).all():
-            return self._with_modes(q, v, base, M, h, modes)
-        if frozen:
-            return self._with_modes(q, v, base, M, h, modes)
-        rest = modes == 0
-        free = modes.copy()  # the joints at rest without their friction: which way would they go?
-        ps = self._with_modes(q, v, base, M, h, free, released=rest)
-        modes = np.where(rest, np.sign(ps.qdd[cdofs]), modes)
-        for _ in range(2 * int(rest.sum()) + 2):
-            ps = self._with_modes(q, v, base, M, h, modes)
-            qdd_c, f = ps.qdd[cdofs], self.stick_force
-            against = rest & (modes != 0) & (qdd_c * modes <= 0.0)
-            over = (modes == 0) & (np.abs(f) > Fc * (1.0 + 1e-12))
-            if not against.any() and not over.any():
+        joint slips along sign(q̇_j), a moving contact along v_t/|v_t|, and those at rest (a
+        joint with q̇_j = 0 and F_j > 0, a contact with |v_t| ≤ :data:`REST_SPEED`) are decided by
+        an active set, slip first: each slips the way it would accelerate without its
+        friction (a contact's direction iterated to its own tangential acceleration); then one
+        that would accelerate against its ŝ sticks (a joint: a row q̈_j = 0; a contact: rows
+        G q̈ = −(J̇_p q̇)_t on its tangent plane), and a stuck one whose stick force passes its
+        bound (F_j; μ f_n) slips against it, until the modes are consistent.  For joints alone,
+        consistent modes are the KKT point of the convex problem min ½q̈ᵀMq̈ − (τ − H − Dq̇)ᵀq̈ +
+        Σ F_j|q̈_j| on Jφq̈ = γ, so q̈ is unique (λ and f may not be, where stuck joints and
+        constraints are redundant: then the least-squares ones)."""
+        ev = self.evaluator
+        ev.kernels.eval_packed(q, v, ev.Jw, ev.X, ev.I, ev.F)
+        if ev.python:
+            ev.python_rows(q, v)
+        base = tau - self._D * v if self._D is not None else np.array(tau, dtype=float)
+        motion = self.contact_motion()
+        vt = [P @ (Jp @ v) for P, (Jp, _) in zip(self._tangent, motion)]
+        moving = np.array([np.linalg.norm(x) > REST_SPEED for x in vt], dtype=bool)
+        vdir = np.array([x / np.linalg.norm(x) if m else np.zeros(3) for x, m in zip(vt, moving)]).reshape(-1, 3)
+        if self.modes is not None:
+            return self._with_modes(q, v, base, M, h, self.modes, motion, vdir, moving)
+        modes = FrictionModes(np.sign(v[self.coulomb]), moving.astype(float), vdir.copy())
+        jrest, crest = modes.joints == 0, ~moving
+        if not jrest.any() and not crest.any():
+            return self._with_modes(q, v, base, M, h, modes, motion, vdir, moving)
+        # slip first: those at rest released (no friction), then each along its own acceleration
+        ps = self._with_modes(q, v, base, M, h, modes, motion, vdir, moving, released=(jrest, crest))
+        modes = self._rest_directions(modes, ps, motion, jrest, crest)
+        for _ in range(4 * (int(jrest.sum()) + int(crest.sum())) + 4):
+            ps = self._with_modes(q, v, base, M, h, modes, motion, vdir, moving)
+            qdd = ps.qdd
+            j_against = jrest & (modes.joints != 0) & (qdd[self.coulomb] * modes.joints <= 0.0)
+            j_over = (modes.joints == 0) & (np.abs(self.stick_force) > self._Fc * (1.0 + 1e-12))
+            c_against, c_turn, c_over = np.zeros_like(crest), np.zeros_like(crest), np.zeros_like(crest)
+            new_dirs = modes.dirs.copy()
+            for k, c in enumerate(self.sliding):
+                if not crest[k]:
+                    continue
+                if modes.contacts[k]:
+                    at = self._tangent[k] @ (motion[k][0] @ qdd + motion[k][1])
+                    na = np.linalg.norm(at)
+                    if na <= REST_ACCEL or at @ modes.dirs[k] <= 0.0:
+                        c_against[k] = True
+                    elif np.linalg.norm(at / na - modes.dirs[k]) > 1e-12:
+                        c_turn[k], new_dirs[k] = True, at / na
+                else:
+                    c_over[k] = self.contact_stick[k] > 1.0 + 1e-12
+            if not (j_against.any() or j_over.any() or c_against.any() or c_turn.any() or c_over.any()):
                 break
-            if over.any():
-                k = int(np.argmax(np.where(over, np.abs(f) / Fc, -1.0)))
-                modes = modes.copy()
-                modes[k] = -np.sign(f[k])
+            modes = modes.copy()
+            if j_over.any() or c_over.any():  # release the worst stuck one, against its stick force
+                jr = np.where(j_over, np.abs(self.stick_force) / self._Fc, -1.0)
+                cr = np.where(c_over, self.contact_stick, -1.0)
+                if jr.max(initial=-1.0) >= cr.max(initial=-1.0):
+                    i = int(np.argmax(jr))
+                    modes.joints[i] = -np.sign(self.stick_force[i])
+                else:
+                    i = int(np.argmax(cr))
+                    ft = self.contact_stick_force[i]
+                    modes.contacts[i], modes.dirs[i] = 1.0, -ft / np.linalg.norm(ft)
             else:
-                modes = np.where(against, 0.0, modes)
+                modes.joints[j_against] = 0.0
+                modes.contacts[c_against] = 0.0
+                modes.dirs[c_turn] = new_dirs[c_turn]
         return ps
 
-    def _with_modes(self, q, v, base, M, h, modes, released=None) -> PlantState:
-        """The KKT solve with the Coulomb coordinates in ``modes`` (±1 slipping: −F_j ŝ_j in
-        the force; 0 stuck: a row q̈_j = 0; ``released``: neither, frictionless), recording the
-        modes, the stick torques and their largest ratio |f_j| / F_j."""
-        cdofs, Fc = self.coulomb, self._Fc
+    def _rest_directions(self, modes, ps, motion, jrest, crest):
+        """The slip-first guess: each at rest slips along its acceleration without friction."""
+        modes = modes.copy()
+        qdd = ps.qdd
+        modes.joints[jrest] = np.sign(qdd[self.coulomb][jrest])
+        for k in np.flatnonzero(crest):
+            at = self._tangent[k] @ (motion[k][0] @ qdd + motion[k][1])
+            na = np.linalg.norm(at)
+            modes.contacts[k], modes.dirs[k] = (1.0, at / na) if na > REST_ACCEL else (0.0, np.zeros(3))
+        return modes
+
+    def _with_modes(self, q, v, base, M, h, modes, motion, vdir, moving, released=None) -> PlantState:
+        """The KKT solve with the friction in ``modes``: a slipping joint −F_j ŝ_j, a stuck one a
+        row q̈_j = 0; a slipping contact J_eff (ŝ its velocity's direction while it moves, else
+        the mode's), a stuck one its tangent rows; ``released`` (joints, contacts at rest):
+        neither, frictionless.  Records the modes, the stick forces and their largest ratio to
+        the bound."""
+        cd, Fc = self.coulomb, self._Fc
+        jr = np.zeros(cd.size, bool) if released is None else released[0]
+        cr = np.zeros(len(self.sliding), bool) if released is None else released[1]
         tau_eff = base.copy()
-        tau_eff[cdofs] -= Fc * modes
-        stuck = (modes == 0) if released is None else (modes == 0) & ~released
-        self.last_modes = modes
-        f = np.zeros(cdofs.size)
-        if not stuck.any():
+        tau_eff[cd] -= Fc * np.where(jr, 0.0, modes.joints)
+        stuck_j = (modes.joints == 0) & ~jr
+        rows, rhs, blocks = [], [], []
+        for i in np.flatnonzero(stuck_j):
+            e = np.zeros(self._n)
+            e[cd[i]] = 1.0
+            rows.append(e)
+            rhs.append(0.0)
+        ev = self.evaluator
+        J_force = ev.J
+        if self.sliding:
+            J_force = ev.J.copy()
+            for k, c in enumerate(self.sliding):
+                Jp, acc = motion[k]
+                if cr[k]:
+                    continue
+                if modes.contacts[k]:
+                    s = vdir[k] if moving[k] else modes.dirs[k]
+                    J_force[c.row] -= c.mu * c.sigma * (s @ Jp)
+                else:  # stuck: the tangential acceleration's independent rows
+                    U, sv, Vt = np.linalg.svd(self._tangent[k] @ Jp, full_matrices=False)
+                    keep = sv > 1e-9 * max(1.0, sv.max(initial=0.0))
+                    B = U[:, keep]  # world tangent directions it can move in
+                    blocks.append((k, B, len(rows)))
+                    for d in range(B.shape[1]):
+                        rows.append(B[:, d] @ Jp)
+                        rhs.append(-float(B[:, d] @ acc))
+        G = np.array(rows).reshape(-1, self._n) if rows else None
+        if G is None and not self.sliding and not ev.python:
             ps = self._solve(q, v, tau_eff, M, h)
+            f_rows = np.zeros(0)
         else:
-            ev = self.evaluator
-            ev.kernels.eval_packed(q, v, ev.Jw, ev.X, ev.I, ev.F)
-            ps = self._accel_mixed(q, v, tau_eff, M, h, stuck=list(cdofs[stuck]))
-            f[stuck] = self.stick_force_rows
+            ps = self._accel_mixed(q, v, tau_eff, M, h, J_force=J_force, G=G, g=np.array(rhs))
+            f_rows = self.stick_force_rows
+        f = np.zeros(cd.size)
+        f[stuck_j] = f_rows[: int(stuck_j.sum())]
         self.stick_force = f
-        self.stick_ratio = float(np.max(np.abs(f) / Fc, initial=0.0)) if cdofs.size else 0.0
+        self.contact_stick = np.zeros(len(self.sliding))
+        self.contact_stick_force = np.zeros((len(self.sliding), 3))
+        ratio = float(np.max(np.abs(f) / Fc, initial=0.0)) if cd.size else 0.0
+        for k, B, i0 in blocks:
+            ft = B @ f_rows[i0 : i0 + B.shape[1]]
+            c = self.sliding[k]
+            fn = c.sigma * ps.lam[c.row]
+            self.contact_stick_force[k] = ft
+            self.contact_stick[k] = np.linalg.norm(ft) / max(c.mu * fn, 1e-300) if fn > 0 else np.inf
+            ratio = max(ratio, self.contact_stick[k])
+        self.stick_ratio = ratio
+        self.last_modes = modes
         return ps
+
+    def friction_event(self, modes, q1, v1) -> bool:
+        """An event in a piece integrated with ``modes`` frozen, at its end (q1, v1): a slipping
+        joint whose q̇_j reached 0, a slipping contact whose v_t turned against the direction it
+        started the piece with, or a stuck one whose stick force passed its bound (at the
+        piece's last stage)."""
+        cd = self.coulomb
+        if np.any((modes.joints != 0) & (modes.joints * v1[cd] <= 0.0)) or self.stick_ratio > 1.0 + 1e-12:
+            return True
+        if self.sliding and modes.contacts.any():
+            vt = self.tangential_velocity(q1, v1)
+            return bool(np.any((modes.contacts != 0) & (np.einsum("kd,kd->k", vt, modes.dirs) <= 0.0)))
+        return False
+
+    def freeze(self, q, v) -> FrictionModes:
+        """The last evaluation's modes, with a moving contact's direction set to its velocity's
+        at (q, q̇): what a piece starting there is integrated with."""
+        modes = self.last_modes.copy()
+        if self.sliding:
+            vt = self.tangential_velocity(q, v)
+            for k in range(len(self.sliding)):
+                nv = np.linalg.norm(vt[k])
+                if modes.contacts[k] and nv > REST_SPEED:
+                    modes.dirs[k] = vt[k] / nv
+        return modes
+
+    def come_to_rest(self, q, v, modes):
+        """At an event (q, q̇): the joints and contacts whose slip reached 0 set exactly at rest
+        (a contact by the least change of q̇ that zeroes its v_t).  Returns (q̇, joints
+        stopped, contacts stopped)."""
+        cd = self.coulomb
+        v = np.array(v, dtype=float)
+        jstop = (modes.joints != 0) & (modes.joints * v[cd] <= 0.0)
+        v[cd[jstop]] = 0.0
+        cstop = np.zeros(len(self.sliding), bool)
+        if self.sliding:
+            vt = self.tangential_velocity(q, v)
+            cstop = (modes.contacts != 0) & (np.einsum("kd,kd->k", vt, modes.dirs) <= 0.0) | (modes.contacts == 0)
+            for k in np.flatnonzero(cstop):
+                v = self.stop_contact(k, v)
+        return v, jstop, cstop
+
+    def stop_contact(self, k, v):
+        """q̇ with contact k's tangential velocity removed (the least change in the M⁻¹-free,
+        Euclidean sense along its rows)."""
+        Jp = self.contact_motion()[k][0]
+        Jt = self._tangent[k] @ Jp
+        return v - np.linalg.pinv(Jt) @ (Jt @ v)
 
     def _solve(self, q, v, tau, M, h) -> PlantState:
         """The KKT solve under τ (compiled rows, or mixed)."""

@@ -141,6 +141,7 @@ class Evaluator:
         table, ops, fpar, python, nrows = compile_functions(self.model, self.functions)
         self.python = python
         self.nrows = nrows
+        self.frame_table = table  # frame id → slot of the packed frame tables
         self.kernels = KernelSet(bool(len(ops)) and bool((ops[:, 0] == KIND_ORIENTATION).any()))
         nv = self.model.nv
         fjoint, fM, fmask = table.tables()

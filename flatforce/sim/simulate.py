@@ -35,7 +35,7 @@ from ..errors import DimensionError, FlatforceError, NonOrthogonalityError, Sing
 from ..law.protocol import FusedController
 from ..margins import MIN_MARGIN
 from ..model.chart import project_state
-from ..model.dynamics import Plant
+from ..model.dynamics import REST_SPEED, Plant
 from ..model.task import Task
 from .integrator import RK4
 from .mujoco_plant import MujocoPlant, run_mujoco
@@ -204,9 +204,9 @@ class Run:
         self.control_and_plant = self.coupling()
         # Coulomb joint friction the plant decides itself (a fused law hands the plant its own ŝ,
         # the plant's unique Coulomb mode, so no event needs isolating there)
-        self.coulomb_events = bool(self.plant.coulomb.size) and not self.fused
+        self.coulomb_events = self.plant.has_coulomb and not self.fused
         self.friction_events: list[tuple[float, str, str]] = []
-        self._modes_prev: np.ndarray | None = None  # the modes the last step ended with
+        self._modes_prev = None  # the plant's friction modes the last step ended with
 
     # ------------------------------------------------------------ step 1: the coupling
     def command(self, ts, qs, vs):
@@ -334,71 +334,92 @@ class Run:
     EVENT_TOL, MAX_EVENTS = 1e-12, 32
 
     def integrate(self, t, q, v, qdd, dt):
-        r"""(q, v, finite) one step of ``dt`` later: the RK4 step, or — with Coulomb joint
-        friction the plant decides itself — RK4 pieces between friction events.  Over a piece the
-        plant's modes (each friction joint slipping ±, or stuck) are frozen, so its dynamics are
-        smooth there; a piece ends where a slipping joint's q̇_j reaches 0 (then set to 0
-        exactly) or a stuck joint's torque reaches F_j (breakaway), isolated by bisection on
-        the piece re-integrated from its start (to :attr:`EVENT_TOL`); the modes are then
-        decided anew at rest (stick, or slip either way: Coulomb consistency)."""
-        rk4 = self.rk4
+        r"""(q, v, finite) one step of ``dt`` later: the RK4 step, or — with Coulomb friction
+        the plant decides itself (joints, sliding contacts) — RK4 pieces between friction
+        events.  Over a piece the plant's modes (each slipping, or stuck) are frozen, so its
+        dynamics are smooth there; a piece ends where a slipping joint's q̇_j or a slipping
+        contact's v_t reaches 0 (then set to 0 exactly), or a stuck one's force reaches its
+        Coulomb bound (breakaway), isolated by bisection on the piece re-integrated from its
+        start (to :attr:`EVENT_TOL`); the modes are then decided anew at rest (stick, or slip
+        either way: Coulomb consistency)."""
         if not self.coulomb_events:
-            return rk4.step(self.accel, t, q, v, qdd, dt)
-        plant, cd = self.plant, self.plant.coulomb
-        names = self.system.robot.v_names
-        prev = self._modes_prev if self._modes_prev is not None else np.sign(v[cd])  # (a start at rest: stuck)
-        for i in np.flatnonzero((prev == 0) & (plant.last_modes != 0)):  # slipping from rest at a sample:
-            self.friction_events.append((t, names[cd[i]], "breakaway"))     # a hold's new effort, or the start
+            return self.rk4.step(self.accel, t, q, v, qdd, dt)
+        plant = self.plant
+        prev = self._modes_prev
+        if prev is None:  # a start at rest counts as stuck
+            prev = plant.freeze(q, v)
+            prev.joints[v[plant.coulomb] == 0.0] = 0.0
+            prev.contacts[:] = [float(np.linalg.norm(x) > REST_SPEED) for x in plant.tangential_velocity(q, v)]
+        now = plant.last_modes
+        for i in np.flatnonzero((prev.joints == 0) & (now.joints != 0)):  # slipping from rest at a sample:
+            self._event(t, "joint", i, "breakaway")                         # a hold's new effort, or the start
+        for k in np.flatnonzero((prev.contacts == 0) & (now.contacts != 0)):
+            self._event(t, "contact", k, "breakaway")
         q1, v1, finite = self._integrate_pieces(t, q, v, qdd, dt)
         self._modes_prev = plant.last_modes.copy()
         return q1, v1, finite
 
+    def _event(self, t, kind, i, what):
+        name = self.system.robot.v_names[self.plant.coulomb[i]] if kind == "joint" else self.plant.sliding[i].name
+        self.friction_events.append((float(t), name, what))
+
     def _integrate_pieces(self, t, q, v, qdd, dt):
         """:meth:`integrate` with Coulomb events: the pieces and their events."""
-        rk4, plant, cd = self.rk4, self.plant, self.plant.coulomb
-        names = self.system.robot.v_names
+        rk4, plant = self.rk4, self.plant
         t0, remaining = t, dt
         for _ in range(self.MAX_EVENTS):
-            modes = plant.last_modes.copy()
-            at_rest = v[cd] == 0.0  # a joint that starts the piece from rest: its start is already an event
+            modes = plant.freeze(q, v)
+            j_rest = v[plant.coulomb] == 0.0  # starting the piece from rest: its start is already an event
+            c_rest = modes.contacts == 0
             plant.modes = modes
             try:
                 q1, v1, finite = rk4.step(self.accel, t0, q, v, qdd, remaining)
-                if not finite or not self._friction_event(modes, v1):
-                    v1[cd[modes == 0]] = 0.0  # a stuck joint stays exactly at rest (not 1e-17)
-                    return q1, v1, finite
+                if not finite or not plant.friction_event(modes, q1, v1):
+                    return (*self._keep_stuck(q1, v1, modes), finite)
                 lo, hi = 0.0, remaining
                 while hi - lo > self.EVENT_TOL:
                     mid = 0.5 * (lo + hi)
-                    if self._friction_event(modes, rk4.step(self.accel, t0, q, v, qdd, mid)[1]):
+                    qm, vm, _ = rk4.step(self.accel, t0, q, v, qdd, mid)
+                    if plant.friction_event(modes, qm, vm):
                         hi = mid
                     else:
                         lo = mid
                 q, v, _ = rk4.step(self.accel, t0, q, v, qdd, hi)
             finally:
                 plant.modes = None
-            v = v.copy()
-            crossing = (modes != 0) & (modes * v[cd] <= 0.0)
-            v[cd[crossing]] = 0.0  # at rest: the modes are decided anew
+            v, jstop, cstop = plant.come_to_rest(q, v, modes)
             t0, remaining = t0 + hi, remaining - hi
-            qdd = self.accel(t0, q, v)
+            qdd = self.accel(t0, q, v)  # decides the modes at the event
             new = plant.last_modes
-            for i in np.flatnonzero((crossing & ~at_rest) | (new != modes)):
-                if crossing[i]:
-                    kind = "stick" if new[i] == 0 else ("reversal" if new[i] == -modes[i] else "slip")
+            for i in np.flatnonzero((jstop & ~j_rest) | (new.joints != modes.joints)):
+                if jstop[i]:
+                    what = "stick" if new.joints[i] == 0 else ("reversal" if new.joints[i] == -modes.joints[i] else "slip")
                 else:
-                    kind = "breakaway" if modes[i] == 0 else "slip"
-                self.friction_events.append((t0, names[cd[i]], kind))
+                    what = "breakaway" if modes.joints[i] == 0 else "slip"
+                self._event(t0, "joint", i, what)
+            for k in np.flatnonzero((cstop & ~c_rest) | (new.contacts != modes.contacts)):
+                if modes.contacts[k] == 0:
+                    what = "breakaway" if new.contacts[k] else "stick"
+                elif new.contacts[k] == 0:
+                    what = "stick"
+                else:
+                    what = "reversal" if new.dirs[k] @ modes.dirs[k] < 0.0 else "slip"
+                if what != "stick" or modes.contacts[k] != 0:
+                    self._event(t0, "contact", k, what)
             if remaining <= self.EVENT_TOL:
                 return q, v, bool(np.all(np.isfinite(q)) and np.all(np.isfinite(v)))
-        return rk4.step(self.accel, t0, q, v, qdd, remaining)
+        return self.rk4.step(self.accel, t0, q, v, qdd, remaining)
 
-    def _friction_event(self, modes, v1) -> bool:
-        """A friction event inside the piece just integrated with ``modes`` frozen: a slipping
-        joint whose q̇_j reached 0, or a stuck joint whose stick torque passed F_j (at the
-        piece's last stage)."""
-        cd = self.plant.coulomb
-        return bool(np.any((modes != 0) & (modes * v1[cd] <= 0.0)) or self.plant.stick_ratio > 1.0 + 1e-12)
+    def _keep_stuck(self, q1, v1, modes):
+        """(q, v) with the joints and contacts that were stuck over the piece exactly at rest
+        (not the 1e-17 rounding leaves)."""
+        plant = self.plant
+        v1[plant.coulomb[modes.joints == 0]] = 0.0
+        if plant.sliding and (modes.contacts == 0).any():
+            plant.tangential_velocity(q1, v1)
+            for k in np.flatnonzero(modes.contacts == 0):
+                v1 = plant.stop_contact(k, v1)
+        return q1, v1
 
     def advance_to_event(self, t0, kmax, q, v, height, after, bar=None):
         """Samples k = 0, 1, … at t = t0 + k dt with their RK4 steps until ``height(q)`` falls

@@ -24,8 +24,9 @@ class FramePosition(AxisRows, tag="frame_position"):
         target: c_i [m], one number or one per row.
         name: row name (single row) or prefix (``name.x`` ...).
         contact: a :class:`~flatforce.Contact` when the point touches the environment: three
-            axes (a point contact, friction optional) or one axis along the normal (a
-            frictionless sliding contact).
+            axes (a point contact, friction optional: the cone is checked) or one axis along
+            the normal (a sliding contact; with ``friction`` μ, Coulomb sliding friction −μ f_n ŝ
+            acts on it: :mod:`flatforce.model.sliding`).
 
     Jacobian A·J_lin (world-aligned), drift A·(classical acceleration at q̈ = 0).
     A constraint force λᵢ of this row is a force [N] along a_i at the frame origin.
@@ -98,9 +99,6 @@ class FramePosition(AxisRows, tag="frame_position"):
             if abs(abs(float(self.axes[0] @ n)) - 1.0) > 1e-9:
                 raise DimensionError(f"{self.name}: a one-row contact is a sliding contact: its axis {self.axes[0].tolist()} "
                                      f"must be along the normal {list(c.normal)}")  # fmt: skip
-            if c.friction is not None:
-                raise DimensionError(f"{self.name}: a one-row sliding contact carries no friction force; leave 'friction' out "
-                                     "(or constrain all three axes)")  # fmt: skip
         elif self.dim != 3:
             raise DimensionError(f"{self.name}: a contact needs 3 axes (a point) or 1 along the normal (sliding), got {self.dim}")
 

@@ -1,0 +1,98 @@
+r"""Sliding contacts with Coulomb friction: the effective constraint Jacobian J_eff.
+
+A one-row contact (a ``frame_position`` row along the contact normal n, ``contact: {normal,
+friction: μ}``) constrains the normal motion and leaves the tangential one free: the point
+slides.  Coulomb's law gives it the tangential force −μ f_n ŝ, with f_n = σ λ_i the normal force
+of its row i (σ = a_i·n = ±1, the row's axis along the normal) and ŝ the sliding direction.  The
+force acts through the frame's world-aligned linear Jacobian J_p, so the generalized constraint
+force stays linear in λ (``shared/notes/friction.md`` §1):
+
+.. math::
+    J_\phi^\top \lambda - \sum_k \mu_k \sigma_k \lambda_{i_k} J_{p,k}^\top \hat s_k = J_\mathrm{eff}^\top \lambda,
+    \qquad J_{\mathrm{eff}, i_k} = J_{\phi, i_k} - \mu_k \sigma_k \hat s_k^\top J_{p,k}.
+
+ŝ = v_t/|v_t| with v_t = (I − nnᵀ) J_p q̇ while the point slides faster than the rest speed; at
+rest, the direction of the tangential acceleration a_t = (I − nnᵀ)(J_p q̈ + J̇_p q̇) (for the law:
+the one it commands), or 0 when that is below the rest acceleration.  The law (2.12) keeps its
+form with J_eff in the force columns, [J_effᵀ R̄  P](λ̄, τ̄) = M q̈* + H − J_effᵀ R̂ λ̂_ref; the chart,
+q̈* and the drift do not change.  The plant's KKT system [[M, −J_effᵀ], [Jφ, 0]] is not symmetric.
+
+This module is the NumPy reference (the law's oracle, the plant); the compiled law forms J_eff
+in :mod:`flatforce.kernels.friction`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+#: [m/s²] below this commanded tangential acceleration a contact at rest is left without friction
+REST_ACCEL = 1e-6
+LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+@dataclass(frozen=True)
+class SlidingContact:
+    """One sliding contact: its row i among the constraints, its frame, μ, σ = a_i·n and n."""
+
+    name: str
+    row: int
+    frame_id: int
+    mu: float
+    sigma: float
+    normal: np.ndarray
+
+    def tangent_basis(self) -> np.ndarray:
+        """T (3 × 2): an orthonormal basis of the tangent plane (n × T₁ = T₂)."""
+        n = self.normal
+        e = np.eye(3)[int(np.argmin(np.abs(n)))]
+        t1 = np.cross(n, e)
+        t1 /= np.linalg.norm(t1)
+        return np.column_stack([t1, np.cross(n, t1)])
+
+
+def is_sliding(f) -> bool:
+    """A one-row ``frame_position`` contact with a friction coefficient."""
+    c = getattr(f, "contact", None)
+    return c is not None and c.friction is not None and c.normal is not None and c.sole is None and f.dim == 1 \
+        and hasattr(f, "frame_id") and hasattr(f, "axes")  # fmt: skip
+
+
+def sliding_contacts(constraints) -> list[SlidingContact]:
+    """The sliding contacts among bound constraint functions, with their rows."""
+    out, row = [], 0
+    for f in constraints:
+        if is_sliding(f):
+            n = np.asarray(f.contact.normal, dtype=float)
+            out.append(SlidingContact(f.name, row, int(f.frame_id), float(f.contact.friction), float(np.sign(f.axes[0] @ n)), n))
+        row += f.dim
+    return out
+
+
+def frame_motion(model, data, frame_id):
+    """(J_p (3 × nv), J̇_p q̇ (3)) of a frame after a kinematics pass with q̈ = 0."""
+    Jp = pin.getFrameJacobian(model, data, frame_id, LWA)[:3]
+    acc = pin.getFrameClassicalAcceleration(model, data, frame_id, LWA).linear
+    return Jp, np.array(acc)
+
+
+def slip_direction(Jp, acc, n, v, qdd, rest_speed=0.0, rest_accel=REST_ACCEL):
+    """(ŝ (3), |v_t|): the sliding direction (see the module) at (q̇, q̈)."""
+    P = np.eye(3) - np.outer(n, n)
+    vt = P @ (Jp @ v)
+    speed = float(np.linalg.norm(vt))
+    if speed > rest_speed and speed > 0.0:
+        return vt / speed, speed
+    at = P @ (Jp @ qdd + acc)
+    a = float(np.linalg.norm(at))
+    return (at / a if a > rest_accel and a > 0.0 else np.zeros(3)), speed
+
+
+def effective_jacobian(contacts, J_phi, motions, s_list) -> np.ndarray:
+    """J_eff (r × nv) from Jφ, each contact's (J_p, J̇_p q̇) and its ŝ."""
+    J = np.array(J_phi, dtype=float)
+    for c, (Jp, _), s in zip(contacts, motions, s_list):
+        J[c.row] -= c.mu * c.sigma * (s @ Jp)
+    return J
