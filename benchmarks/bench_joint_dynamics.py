@@ -1,9 +1,10 @@
-"""The law's step with and without joint-dynamics compensation, in the same rounds.
+"""The law's step with and without friction, in the same rounds.
 
 ``python benchmarks/bench_joint_dynamics.py``: ur5_table and panda_wipe, the step
-(:meth:`FlatController.step`) on the model as loaded and on the same model with damping 0.5 and
-Coulomb friction 1.0 N m on every joint; rounds alternate, the median of each is reported with
-their ratio (the issue's target: at most 1.05).
+(:meth:`FlatController.step`) on the frictionless model, with damping 0.5 N m s/rad and Coulomb
+friction 1.0 N m on every joint, and (ur5_table) with the table's contact sliding at μ = 0.3 on top
+(J_eff in the force columns); rounds alternate, the median of each is reported with its ratio to
+the frictionless step (the issue's target: at most 1.05).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ sys.path.insert(0, str(ROOT))
 
 from flatforce.app.job import Job  # noqa: E402
 from flatforce.law.controller import FlatController  # noqa: E402
+from flatforce.model.contacts import Contact  # noqa: E402
 from flatforce.model.joint_dynamics import with_joint_dynamics  # noqa: E402
 
 
@@ -31,21 +33,26 @@ def per_step(ctrl, q, v, n=4000) -> float:
 
 
 def main(rounds: int = 7) -> None:
-    print("| config | step, none [µs] | step, damping + friction [µs] | ratio |")
-    print("|---|--:|--:|--:|")
+    print("| config | step, no friction [µs] | with joint dynamics [µs] | ratio | and sliding μ = 0.3 [µs] | ratio |")
+    print("|---|--:|--:|--:|--:|--:|")
     for name in ("ur5_table", "panda_wipe"):
         job = Job.from_file(ROOT / "configs" / f"{name}.yaml", ["robot.joint_dynamics=none"])
         sysm = job.system
         dyn = sysm.with_robot(with_joint_dynamics(sysm.robot, {"all": {"damping": 0.5, "friction": 1.0}}))
-        a = FlatController(sysm, job.reference, job.controller.gains, split=job.controller.split)
-        b = FlatController(dyn, job.reference, job.controller.gains, split=job.controller.split)
+        ctrls = [FlatController(s, job.reference, job.controller.gains, split=job.controller.split) for s in (sysm, dyn)]
+        if name == "ur5_table":
+            table = job.system.constraints[0]
+            sliding = type(table)(table.frame, table.axes, table.target, table.name, Contact(table.contact.normal, 0.3))
+            slid = dyn.with_robot(dyn.robot, constraints=[sliding, *job.system.constraints[1:]])
+            ctrls.append(FlatController(slid, job.reference, job.controller.gains, split=job.controller.split))
         q, v = job.q0, job.v0 + 0.01
-        ta, tb = [], []
+        times = [[] for _ in ctrls]
         for _ in range(rounds):
-            ta.append(per_step(a, q, v))
-            tb.append(per_step(b, q, v))
-        ma, mb = np.median(ta) * 1e6, np.median(tb) * 1e6
-        print(f"| {name} | {ma:.2f} | {mb:.2f} | {mb / ma:.3f} |")
+            for c, t in zip(ctrls, times):
+                t.append(per_step(c, q, v))
+        med = [np.median(t) * 1e6 for t in times]
+        cells = "".join(f" {m:.2f} | {m / med[0]:.3f} |" for m in med[1:])
+        print(f"| {name} | {med[0]:.2f} |{cells}" + (" – | – |" if len(med) == 2 else ""))
 
 
 if __name__ == "__main__":

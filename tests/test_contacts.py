@@ -70,8 +70,8 @@ def test_sole_margins_against_corner_forces():
 @pytest.mark.parametrize("entry, match", [
     ("{name: c, type: frame_position, frame: FL_FOOT, axes: [[1, 0, 0], [0, 1, 0]], contact: {normal: [0, 0, 1]}}",
      r"constraints\[0\] \(c\): c: a contact needs 3 axes \(a point\) or 1 along the normal"),
-    ("{name: c, type: frame_position, frame: FL_FOOT, axes: [[0, 0, 1]], contact: {normal: [0, 0, 1], friction: 0.5}}",
-     "a one-row sliding contact carries no friction force"),
+    ("{name: c, type: frame_position, frame: FL_FOOT, axes: [[0, 0, 1]], contact: {normal: [0, 0, 1], friction: -0.5}}",
+     r"contact\.friction.*greater than or equal to 0"),
     ("{name: c, type: frame_position, frame: FL_FOOT, contact: {normal: [0, 0, 1], sole: {x: [0, 1], y: [0, 1]}}}",
      "a sole needs a frame_placement"),
     ("{name: c, type: frame_position, frame: FL_FOOT, contact: {friction: 0.5}}", "a point contact needs its normal"),

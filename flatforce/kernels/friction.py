@@ -53,30 +53,30 @@ def slip_direction(JLk, acck, v, qdd, nrm, rest_speed, rest_accel, s):
     """ŝ of one sliding contact into ``s`` (3): the tangential velocity's direction, or at rest the
     commanded tangential acceleration's, or 0; returns |v_t| [m/s]."""
     n = v.size
-    vp = np.zeros(3)
-    ap = np.zeros(3)
-    for d in range(3):
-        x, y = 0.0, acck[d]
-        for c in range(n):
-            x += JLk[d, c] * v[c]
-            y += JLk[d, c] * qdd[c]
-        vp[d], ap[d] = x, y
-    vn = vp[0] * nrm[0] + vp[1] * nrm[1] + vp[2] * nrm[2]
-    an = ap[0] * nrm[0] + ap[1] * nrm[1] + ap[2] * nrm[2]
-    speed, acc = 0.0, 0.0
-    for d in range(3):
-        vp[d] -= vn * nrm[d]
-        ap[d] -= an * nrm[d]
-        speed += vp[d] * vp[d]
-        acc += ap[d] * ap[d]
-    speed, acc = np.sqrt(speed), np.sqrt(acc)
-    for d in range(3):
-        if speed > rest_speed and speed > 0.0:
-            s[d] = vp[d] / speed
-        elif acc > rest_accel and acc > 0.0:
-            s[d] = ap[d] / acc
-        else:
-            s[d] = 0.0
+    v0 = v1 = v2 = 0.0
+    a0, a1, a2 = acck[0], acck[1], acck[2]
+    for c in range(n):
+        vc, qc = v[c], qdd[c]
+        v0 += JLk[0, c] * vc
+        v1 += JLk[1, c] * vc
+        v2 += JLk[2, c] * vc
+        a0 += JLk[0, c] * qc
+        a1 += JLk[1, c] * qc
+        a2 += JLk[2, c] * qc
+    n0, n1, n2 = nrm[0], nrm[1], nrm[2]
+    vn = v0 * n0 + v1 * n1 + v2 * n2
+    v0, v1, v2 = v0 - vn * n0, v1 - vn * n1, v2 - vn * n2
+    speed = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+    if speed > rest_speed and speed > 0.0:
+        s[0], s[1], s[2] = v0 / speed, v1 / speed, v2 / speed
+        return speed
+    an = a0 * n0 + a1 * n1 + a2 * n2
+    a0, a1, a2 = a0 - an * n0, a1 - an * n1, a2 - an * n2
+    acc = np.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    if acc > rest_accel and acc > 0.0:
+        s[0], s[1], s[2] = a0 / acc, a1 / acc, a2 / acc
+    else:
+        s[0] = s[1] = s[2] = 0.0
     return speed
 
 

@@ -297,8 +297,9 @@ class Plant:
                 Jp, acc = motion[k]
                 if cr[k]:
                     continue
-                if modes.contacts[k]:
-                    s = vdir[k] if moving[k] else modes.dirs[k]
+                if modes.contacts[k]:  # frozen, it keeps to its half-plane: past v_t = 0 it still opposes dirs
+                    frozen = self.modes is not None
+                    s = vdir[k] if moving[k] and (not frozen or vdir[k] @ modes.dirs[k] > 0.0) else modes.dirs[k]
                     J_force[c.row] -= c.mu * c.sigma * (s @ Jp)
                 else:  # stuck: the tangential acceleration's independent rows
                     U, sv, Vt = np.linalg.svd(self._tangent[k] @ Jp, full_matrices=False)

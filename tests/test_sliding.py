@@ -1,0 +1,195 @@
+"""Coulomb sliding friction at contacts (a one-row contact with ``friction``), against
+independent references:
+
+* a point mass on a table: the closed form of m ẍ = τ_x − μ f_n ŝ between events under the law's
+  held efforts, through stick, breakaway, slip and reversal, each event's time;
+* J_eff's friction rows against finite differences of the contact point (virtual work), and the
+  drift J̇_p q̇ against a central difference of J_p along q̇; the compiled law against its NumPy
+  oracle;
+* the paper's arm sliding on its line at μ = 0.3, fully and under-actuated: the error against the
+  closed form, the force against its reference (or the law's prediction), through reversals.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import flatforce as ff
+from flatforce.model.sliding import effective_jacobian, frame_motion, sliding_contacts
+
+from test_paper import REF_LAMBDA, REF_X, closed_form_error
+
+MASS, MU, G = 2.0, 0.3, 9.81
+
+
+def point_mass() -> ff.Robot:
+    """A 2 kg point on prismatic x and z joints, its frame ``p``; gravity −z."""
+    model = pin.Model()
+    jx = model.addJoint(0, pin.JointModelPX(), pin.SE3.Identity(), "x")
+    jz = model.addJoint(jx, pin.JointModelPZ(), pin.SE3.Identity(), "z")
+    model.appendBodyToJoint(jz, pin.Inertia(MASS, np.zeros(3), 1e-3 * np.eye(3)), pin.SE3.Identity())
+    model.addFrame(pin.Frame("p", jz, 0, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
+    model.effortLimit[:] = 1e3
+    return ff.Robot(model, name="point")
+
+
+def table(mu):
+    return ff.FramePosition("p", axes=[[0, 0, 1]], target=0.0, name="table", contact=ff.Contact(normal=(0, 0, 1), friction=mu))
+
+
+def exact_hold(tau_x, fn, x0, v0, T, events, t0):
+    """m ẍ = τ_x − μ f_n ŝ over a hold of constant efforts: (x, v) after T, events (t, kind)."""
+    bound = MU * fn
+    t, x, v = 0.0, x0, v0
+    if v == 0.0:
+        if abs(tau_x) <= bound:
+            return x, 0.0
+        events.append((t0, "breakaway"))
+    s = np.sign(v) if v != 0.0 else np.sign(tau_x)
+    while True:
+        a = (tau_x - bound * s) / MASS
+        x1, v1 = x + v * (T - t) + 0.5 * a * (T - t) ** 2, v + a * (T - t)
+        if v1 * s > 0:
+            return x1, v1
+        tz = -v / a
+        x, v, t = x + v * tz + 0.5 * a * tz**2, 0.0, t + tz
+        if abs(tau_x) <= bound:
+            events.append((t0 + t, "stick"))
+            return x, 0.0
+        events.append((t0 + t, "reversal"))
+        s = np.sign(tau_x)
+
+
+def test_point_mass_sticks_breaks_away_and_slips_as_its_closed_form():
+    """A law that knows no friction holds its efforts over 10 ms on a table with μ = 0.3 (f_n
+    ≈ 24 N tracked): the point sticks while |τ_x| ≤ μ f_n, slips otherwise and reverses.  From the
+    plant's own state and the law's held efforts, the closed form gives x, ẋ to 1e-9 and every
+    stick, breakaway and reversal to 1e-9 s."""
+    robot = point_mass()
+    x = ff.JointCoordinate("x", name="x")
+    plant_sys = ff.ConstrainedSystem(robot, [table(MU)], [x])
+    law_sys = ff.ConstrainedSystem(robot, [table(None)], [x])
+    ref = ff.Reference({"x": ff.Sine(0.05, 1.0)}, {"table": ff.Constant(MASS * G + 5.0)})
+    ctrl = ff.FlatController(law_sys, ref, ff.Gains.critical(6.0))
+    hold = 0.01
+    res = ff.simulate(plant_sys, ctrl, np.zeros(2), np.zeros(2), duration=2.0, dt=1e-3, control_period=hold)
+    assert res.completed, res.message
+    k = int(round(hold / 1e-3))
+    events, wq, wv = [], 0.0, 0.0
+    for i in range(0, res.t.size - k, k):
+        fn = MASS * G - res.tau[i, 1]  # z at rest on the table: m z̈ = τ_z − m g + f_n = 0
+        assert res.lam[i, 0] == pytest.approx(fn, abs=1e-9)
+        x1, v1 = exact_hold(res.tau[i, 0], fn, res.q[i, 0], res.v[i, 0], hold, events, res.t[i])
+        wq, wv = max(wq, abs(x1 - res.q[i + k, 0])), max(wv, abs(v1 - res.v[i + k, 0]))
+    assert wq < 1e-9 and wv < 1e-9, (wq, wv)
+    got = [(t, kind) for t, _, kind in res.friction_events]
+    assert {"breakaway", "stick"} <= {kind for _, kind in got}, got
+    assert len(events) == len(got), (events, got)
+    for (te, ke), (tg, kg) in zip(events, got):
+        assert abs(te - tg) < 1e-9 and ke == kg, (te, ke, tg, kg)
+    assert np.count_nonzero(res.v[:, 0] == 0.0) > 10  # exactly at rest while stuck
+
+
+def test_point_mass_at_rest_decides_stick_or_slip():
+    """The plant's decision at rest: |τ_x| ≤ μ f_n sticks with the stick force −τ_x, beyond it
+    slips with ẍ = (τ_x − μ f_n sign τ_x)/m."""
+    plant = ff.Plant(ff.ConstrainedSystem(point_mass(), [table(MU)], [ff.JointCoordinate("x")]), baumgarte=0.0)
+    fn = MASS * G
+    for tau_x in (1.0, -5.8, 6.0, -9.0):
+        ps = plant.accel(np.zeros(2), np.zeros(2), np.array([tau_x, 0.0]))
+        assert ps.lam[0] == pytest.approx(fn, abs=1e-12)
+        stuck = abs(tau_x) <= MU * fn
+        expected = 0.0 if stuck else (tau_x - MU * fn * np.sign(tau_x)) / MASS
+        assert ps.qdd[0] == pytest.approx(expected, abs=1e-12)
+        assert (plant.last_modes.contacts[0] == 0) == stuck
+        if stuck:
+            assert plant.contact_stick_force[0, 0] == pytest.approx(-tau_x, abs=1e-12)
+
+
+def test_effective_jacobian_and_drift_against_finite_differences(ur5):
+    """On ur5's tool frame: J_eff's friction row is the virtual work of −μ σ ŝ along the point's
+    finite-difference displacement, J̇_p q̇ the central difference of J_p along q̇ (1e-6 rel.)."""
+    f = ff.FramePosition("tool0", axes=[[0, 0, 1]], target=0.4, name="table", contact=ff.Contact(normal=(0, 0, 1), friction=0.4))
+    sysm = ff.ConstrainedSystem(ur5, [f], [ff.FramePosition("tool0", axes=[[1, 0, 0], [0, 1, 0]], name="xy"),
+                                           ff.FrameOrientation("tool0", name="R")])  # fmt: skip
+    c = sliding_contacts(sysm.constraints)[0]
+    model, data = ur5.model, ur5.model.createData()
+    rng = np.random.default_rng(4)
+    for _ in range(3):
+        q, v = pin.randomConfiguration(model), rng.normal(size=6)
+        st = sysm.kinematics(q, v, data, backend="numpy")
+        Jp, acc = frame_motion(model, data, c.frame_id)
+        s = np.array([0.6, -0.8, 0.0])
+        Je = effective_jacobian([c], st.J_phi, [(Jp, acc)], [s])
+        eps = 1e-7
+
+        def p(qq):
+            pin.framesForwardKinematics(model, data, qq)
+            return data.oMf[c.frame_id].translation.copy()
+
+        for dq in rng.normal(size=(3, 6)):
+            dp = (p(pin.integrate(model, q, eps * dq)) - p(pin.integrate(model, q, -eps * dq))) / (2 * eps)
+            dphi = dp[2]
+            assert Je[0] @ dq == pytest.approx(dphi - c.mu * c.sigma * (s @ dp), rel=1e-6, abs=1e-9)
+
+        def Jpf(qq):
+            pin.computeJointJacobians(model, data, qq)
+            pin.updateFramePlacements(model, data)
+            return pin.getFrameJacobian(model, data, c.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3].copy()
+
+        dJ = (Jpf(pin.integrate(model, q, eps * v)) - Jpf(pin.integrate(model, q, -eps * v))) / (2 * eps)
+        np.testing.assert_allclose(acc, dJ @ v, rtol=1e-6, atol=1e-7)
+
+
+def test_compiled_law_equals_its_numpy_oracle_with_friction(ur5):
+    """ur5 sliding its tool on a table at μ = 0.4 with joint damping and friction: the compiled
+    step (J_eff and the joint dynamics in one kernel) equals the NumPy law to 1e-10 relative, at
+    moving states and at rest (ŝ from the commanded acceleration)."""
+    robot = ff.with_joint_dynamics(ur5, {"all": {"damping": 0.5, "friction": 1.0}})
+    f = ff.FramePosition("tool0", axes=[[0, 0, 1]], target=0.3, name="table", contact=ff.Contact(normal=(0, 0, 1), friction=0.4))
+    sysm = ff.ConstrainedSystem(robot, [f], [ff.FramePosition("tool0", axes=[[1, 0, 0], [0, 1, 0]], name="xy"),
+                                             ff.FrameOrientation("tool0", name="R")])  # fmt: skip
+    rows = sysm.output_rows
+    ref = ff.Reference({r: ff.Sine(0.1, 0.5, offset=0.3) if i == 0 else ff.Constant(0.1 * i) for i, r in enumerate(rows)},
+                       {"table": ff.Constant(10.0)})  # fmt: skip
+    rng = np.random.default_rng(1)
+    a = ff.FlatController(sysm, ref, ff.Gains.critical(5.0), q_split=robot.q_reference)
+    b = ff.FlatController(sysm, ref, ff.Gains.critical(5.0), q_split=robot.q_reference, backend="numpy")
+    for k in range(4):
+        q = pin.integrate(robot.model, robot.q_reference, rng.normal(scale=0.3, size=6))
+        v = rng.normal(size=6) if k else np.zeros(6)
+        x, y = a(0.2, q, v), b(0.2, q, v)
+        assert np.abs(x.tau - y.tau).max() <= 1e-10 * max(1.0, np.abs(y.tau).max())
+        assert np.abs(x.lambda_expected - y.lambda_expected).max() <= 1e-10 * max(1.0, np.abs(y.lambda_expected).max())
+
+
+def arm_line(mu, normal_z):
+    line = ff.FramePosition("tip", axes=[[0, 0, -1]], target=1.2, name="line", contact=ff.Contact(normal=(0, 0, normal_z), friction=mu))
+    return line, ff.FramePosition("tip", axes=[[1, 0, 0]], name="x")
+
+
+@pytest.mark.parametrize("actuated", [None, ["joint1"]], ids=["full", "under"])
+def test_arm_sliding_with_friction_follows_the_closed_form(arm, actuated):
+    """The paper's arm with its tip sliding on the line at μ = 0.3 and reversing every 2 s: the law
+    with J_eff follows the closed form to 1e-9, and the plant's force equals the law's (the
+    tracked reference, fully actuated) to 1e-8 N; the plant decides each reversal itself (an event
+    per reversal).  The frictionless law is off by over 1 cm and 0.3 N."""
+    nz = -1 if actuated is None else 1  # the side of the line that pushes: λ > 0 (full), < 0 (passive elbow)
+    plant_sys = ff.ConstrainedSystem(arm, list(arm_line(0.3, nz)[:1]), [arm_line(0.3, nz)[1]], actuated=actuated)
+    law0 = ff.ConstrainedSystem(arm, list(arm_line(None, nz)[:1]), [arm_line(None, nz)[1]], actuated=actuated)
+    ref = ff.Reference({"x": REF_X}, {"line": REF_LAMBDA} if actuated is None else {})
+    q0, v0 = ff.initial_state(plant_sys, ref, psi_offset=[0.08], velocity="zero", branch={"joint2": "positive"})
+    e_cf = closed_form_error(np.arange(0, 5001) * 1e-3, 0.08, -REF_X.derivatives(0.0)[1], 5.0, 1.0)
+    res = ff.simulate(plant_sys, ff.FlatController(plant_sys, ref, ff.Gains.critical(5.0)), q0, v0, duration=5.0)
+    assert res.completed, res.message
+    assert np.abs(res.e[:, 0] - e_cf).max() < 1e-9
+    assert np.abs(res.lam - res.lambda_expected).max() < 1e-8
+    if actuated is None:
+        assert np.abs(res.lam[:, 0] - REF_LAMBDA(res.t)).max() < 1e-8
+    reversals = [t for t, _, kind in res.friction_events if kind == "reversal"]
+    assert len(reversals) == 2 and abs(reversals[1] - 3.0) < 1e-5, res.friction_events
+    off = ff.simulate(plant_sys, ff.FlatController(law0, ref, ff.Gains.critical(5.0)), q0, v0, duration=5.0)
+    assert np.abs(off.e[:, 0] - e_cf[: off.t.size]).max() > 1e-2
+    assert np.abs(off.lam - off.lambda_expected).max() > 0.3
