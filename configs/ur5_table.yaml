@@ -1,5 +1,7 @@
 # A UR5 whose tool flange slides on a table (z = 0.10 m in the base frame) along a
-# circle of 10 cm radius, pointing straight down, while it tracks a normal-force profile.
+# circle of 10 cm radius, pointing straight down, while it tracks a normal-force profile, on a
+# table with Coulomb friction mu = 0.3: the law compensates the friction -mu lambda s along the
+# sliding direction s (J_eff in its force columns; the circle never reverses, so s turns smoothly).
 # lambda_table > 0 is the table pushing up on the tool, i.e. the tool pressing down.
 # n = 6, r = 1, l = 6: flat output (tool x, y, orientation; lambda_table).
 name: ur5_table
@@ -7,7 +9,7 @@ robot:
   example_robot_data: ur5
 constraints:
   - {name: table, type: frame_position, frame: tool0, axes: [[0, 0, 1]], target: 0.10,
-     contact: {normal: [0, 0, 1]}}              # frictionless sliding: the table only pushes
+     contact: {normal: [0, 0, 1], friction: 0.3}}   # sliding with Coulomb friction; the table only pushes
 outputs:
   - {name: tool, type: frame_position, frame: tool0, axes: [[1, 0, 0], [0, 1, 0]]}   # rows tool.x, tool.y
   - {name: tool_R, type: frame_orientation, frame: tool0, target: {rpy: [3.141592653589793, 0, 0]}}

@@ -2,13 +2,16 @@
 # touches down with zero velocity at 1.5 s, presses up to 15 N while sliding the circle,
 # releases to 0 N at 6 s and lifts off. One deck of functions: the table row is the
 # constraint phi = z - 0.10 while pressing and the output psi = z - 0.10 (the height above
-# the table) otherwise. lambda_table > 0 is the table pushing up: the tool pressing down.
+# the table) otherwise. lambda_table > 0 is the table pushing up: the tool pressing down. The
+# table has Coulomb friction mu = 0.3: while pressing, the law compensates -mu lambda s along the
+# sliding direction s; at the touchdown and the release lambda = 0, so the friction is 0 too and
+# the switches stay exact.
 name: ur5_touch_slide_lift
 robot:
   example_robot_data: ur5
 functions:
   - {name: table, type: frame_position, frame: tool0, axes: [[0, 0, 1]], target: 0.10,
-     contact: {normal: [0, 0, 1]}}
+     contact: {normal: [0, 0, 1], friction: 0.3}}     # Coulomb sliding friction while pressing
   - {name: tool, type: frame_position, frame: tool0, axes: [[1, 0, 0], [0, 1, 0]]}   # rows tool.x, tool.y
   - {name: tool_R, type: frame_orientation, frame: tool0, target: {rpy: [3.141592653589793, 0, 0]}}
 phases:

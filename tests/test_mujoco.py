@@ -161,7 +161,7 @@ def test_ur5_touch_slide_lift_in_mujoco(tmp_path, capsys):
     and after the lift-off, the force tracked in between (and the command line reports it)."""
     assert main(["run", str(UR5_TOUCH), "--engine", "mujoco", "-o", str(tmp_path), "-q", "--no-plot"]) == 0
     out = capsys.readouterr().out
-    assert "in MuJoCo" in out and "contact table" in out and "frictionless (slides)" in out
+    assert "in MuJoCo" in out and "contact table" in out and "slides with Coulomb friction mu 0.3 (explicit)" in out
     job = Job.from_file(UR5_TOUCH, ["simulation.engine=mujoco"])
     res = job.simulate()
     assert res.completed and (np.unique(res.phase) == [0, 1, 2]).all()

@@ -53,12 +53,20 @@ def _fmt_summary(s: dict) -> str:
         for name in mj["max_penetration"]:
             off = mj["liftoff"][name]
             slip = mj["slip"][name]
+            sl = s.get("sliding", {}).get(name)
+            slides = ", frictionless (slides)" if sl is None else f", slides with Coulomb friction mu {sl['mu']:g} ({sl['model']})"
             lines.append(f"  contact {name}".ljust(26) + f": max penetration {mj['max_penetration'][name]:.3g} m"
-                         + (", frictionless (slides)" if slip is None else f", slip {slip:.3g} m")
+                         + (slides if slip is None else f", slip {slip:.3g} m")
                          + (f", LIFTS OFF {len(off)} time(s), first at t = {off[0][0]:.4g} s" if off else ""))
         for td in mj.get("touchdowns", []):
             got = "never" if td["first_load"] is None else f"{td['first_load']:.4g} s ({td['delay'] * 1e3:+.1f} ms)"
             lines.append(f"  touchdown {td['contact']}".ljust(26) + f": planned {td['planned']:.4g} s, first load {got}")
+    for name, sl in s.get("sliding", {}).items():
+        ratio = "" if sl.get("friction_ratio") is None else f", |f_t|/(mu f_n) {sl['friction_ratio']:.3g} while sliding"
+        lines.append(f"  sliding {name}".ljust(26) + f": mu {sl['mu']:g} ({sl['model']}), {len(sl['reversals'])} reversal(s), "
+                     f"stuck {sl['stuck_time']:.3g} s, max |d tau_bar| at a reversal {sl['max_abs_dtau_reversal']:.3g}{ratio}")
+    if s.get("friction_events"):
+        lines.append("  friction events".ljust(26) + f": {s['friction_events']} (stick, slip, reversal, breakaway; in the .json)")
     for w in s.get("warnings", []):
         lines.append(f"  WARNING {w}")
     return "\n".join(lines)
@@ -137,6 +145,8 @@ def cmd_run(args) -> int:
         plt.close(fig)
     doc = {"name": job.name, "config": job.config.raw, "structure": job.structure0.as_dict(),
            "summary": summary, "files": files}  # fmt: skip
+    if result.friction_events:  # (t [s], joint or contact, stick | slip | reversal | breakaway)
+        doc["friction_events"] = [list(e) for e in result.friction_events]
     d = job.info.get("distribution")
     if d is not None:
         doc["force_distribution"] = {"solver": d.solver, "rows": d.rows, "min_margin": float(d.margin.min()),

@@ -160,6 +160,8 @@ class MujocoSpec(SpecModel):
     sole_thickness: Annotated[float, Field(gt=0)] = 0.01
     slider_mass: Annotated[float, Field(gt=0)] = 1e-3
     collisions: bool = False
+    sliding_friction: Literal["explicit", "native"] = "explicit"  # a sliding contact's Coulomb friction
+    sliding_eps: Annotated[float, Field(gt=0)] = 1e-5  # [m/s] the explicit friction's regularization
 
     def params(self) -> dict:
         d = self.model_dump()
@@ -171,7 +173,7 @@ class CompensationSpec(SpecModel):
     """How the law compensates the joints' dynamics (flatforce.model.joint_dynamics)."""
 
     joint_dynamics: bool = True  # false: the law's model has none (the plant keeps them)
-    rest_speed: Annotated[float, Field(ge=0)] | None = None  # [rad/s, m/s]; default 0 (own plant), 1e-3 (MuJoCo)
+    rest_speed: Annotated[float, Field(ge=0)] | None = None  # [rad/s, m/s]; default 0 (own plant), 1e-5 (MuJoCo)
     damping_timestep: Annotated[float, Field(ge=0)] | None = None  # [s]; default 0 (own), mujoco.timestep
 
 
@@ -480,7 +482,7 @@ class Config:
         its timestep and its velocities are never exactly 0)."""
         c, s = self.spec.compensation, self.spec.simulation
         mj = s.engine == "mujoco"
-        return {"rest_speed": c.rest_speed if c.rest_speed is not None else (1e-3 if mj else 0.0),
+        return {"rest_speed": c.rest_speed if c.rest_speed is not None else (1e-5 if mj else 0.0),
                 "damping_timestep": c.damping_timestep if c.damping_timestep is not None else (s.mujoco.timestep if mj else 0.0)}
 
     def build_system(self, robot: Robot | None = None) -> ConstrainedSystem:

@@ -8,7 +8,13 @@ the constraints (:class:`MujocoPlant`):
   that the frame lies on the surface when the sphere touches;
 * a sole (a ``frame_placement`` contact) is a box of the declared rectangle whose bottom face is
   the sole frame's xy plane, on a plane through the target placement;
-* the friction is ``contact.friction`` (none: a frictionless contact, ``condim`` 1);
+* the friction is ``contact.friction`` (none: a frictionless contact, ``condim`` 1); a sliding
+  contact's (one row, with μ) is by default ``explicit``: a frictionless MuJoCo contact and
+  Coulomb's −μ f_n ŝ_ε applied from the loop through the frame's Jacobian (f_n the contact's
+  normal force of the previous sample, ŝ_ε = v_t/√(|v_t|² + ε²)); ``native`` gives it MuJoCo's
+  own friction (``condim`` 3), whose soft convex model inflates the normal force of a sliding
+  contact at stiff settings (``shared/notes/friction.md`` §2: the tip off the table in 91 % of
+  the steps);
 * a bilateral constraint without ``contact:`` is an equality: a point on a plane or a line is a
   site-to-site ``connect`` to a light body on slide joints in the plane or along the line
   (``diagexact``, so the constraint stays stiff), a fixed point or a loop closure a ``connect``.
@@ -39,6 +45,7 @@ from ..model.functions import FramePlacement, FramePosition, FramesCoincide
 from ..model.task import Task
 from .mujoco_model import StateMap, build_spec, compile_model, mujoco_module, wxyz
 from .recorder import progress_bar
+from .sliding_report import sliding_report
 from .result import STOP_COMPLETED, STOP_INTERRUPTED, STOP_NAN, STOP_CHART, STOP_NONORTH, SimulationResult
 
 
@@ -59,7 +66,8 @@ class MujocoParams:
         slip over 1 s against 2.7 mm with 5 mm);
         sole_thickness [m] of a sole's box; slider_mass [kg] of the bodies that carry a point on a
         plane or a line; collisions: attach the robot's collision geometry (Pinocchio's geometry
-        model; drawn, never colliding: only the declared contacts do).
+        model; drawn, never colliding: only the declared contacts do); sliding_friction
+        (``explicit`` | ``native``) and sliding_eps ε [m/s] of a sliding contact (see the module).
     """
 
     timestep: float = 1e-3
@@ -73,6 +81,8 @@ class MujocoParams:
     sole_thickness: float = 0.01
     slider_mass: float = 1e-3
     collisions: bool = False
+    sliding_friction: str = "explicit"
+    sliding_eps: float = 1e-5
 
 
 _INTEGRATORS = {"implicitfast": "mjINT_IMPLICITFAST", "euler": "mjINT_EULER", "implicit": "mjINT_IMPLICIT"}
@@ -103,6 +113,7 @@ class _Item:
         self.f, self.kind, self.rows = f, kind, rows
         self.robot_geom = self.env_geom = self.eq = self.site = -1
         self.rail = None  # (joint ids, axes, origin) of a slider body
+        self.sliding = None  # an explicit sliding contact's (μ, frame id, normal)
 
 
 class MujocoPlant:
@@ -127,6 +138,10 @@ class MujocoPlant:
             self.params = p = MujocoParams(**params)
         except TypeError as exc:
             raise DimensionError(f"mujoco: {exc}") from None
+        if p.sliding_friction not in ("explicit", "native"):
+            raise DimensionError(f"mujoco.sliding_friction: 'explicit' or 'native', got {p.sliding_friction!r}")
+        if not p.sliding_eps > 0:
+            raise DimensionError(f"mujoco.sliding_eps must be > 0 [m/s], got {p.sliding_eps}")
         from .perturbation import PerturbedPlant
 
         if isinstance(system, PerturbedPlant):  # its model errors are built in, its running effects kept
@@ -187,7 +202,10 @@ class MujocoPlant:
                                          pos=[float(x) for x in fr.placement.translation], contype=0, conaffinity=0)  # fmt: skip
             spec.worldbody.add_geom(name=f"ff_{name}_env", type=mj.mjtGeom.mjGEOM_PLANE, size=[0, 0, 1],
                                     pos=[float(x) for x in p_s - p.radius * n], quat=_z_to(n), contype=0, conaffinity=0)  # fmt: skip
-            self._pair_spec(spec, f"ff_{name}_robot", f"ff_{name}_env", c.friction)
+            mu = c.friction
+            if f.dim == 1 and mu is not None and p.sliding_friction == "explicit":  # Coulomb from the loop
+                it.sliding, mu = (float(c.friction), int(f.frame_id), n), None
+            self._pair_spec(spec, f"ff_{name}_robot", f"ff_{name}_env", mu)
             return it
         if isinstance(f, FramePlacement) and c is not None and c.sole is not None:
             it = _Item(f, "sole", f.rows)
@@ -307,9 +325,10 @@ class MujocoPlant:
         for k, u in enumerate(axes):
             d.qpos[qa[k]], d.qvel[da[k]] = float(u @ (p - p0)), float(u @ vel)
 
-    def measure(self, q, lam, normal, pen) -> None:
+    def measure(self, q, lam, normal, pen, tangential=None) -> None:
         """The constraint forces of the last ``mj_step2`` on the rows (``lam``), each contact's
-        normal force [N] (``normal``) and deepest penetration [m] (``pen``, ≥ 0)."""
+        normal force [N] (``normal``), deepest penetration [m] (``pen``, ≥ 0) and, when given,
+        the magnitude of its tangential force [N] (``tangential``)."""
         mj, m, d = self.mujoco, self.m, self.d
         K = len(self.contacts)
         force, torque = np.zeros((K, 3)), np.zeros((K, 3))
@@ -333,6 +352,10 @@ class MujocoPlant:
                 if origin is None:
                     origin = self._frame_origins(q)
                 torque[k] += np.cross(np.asarray(c.pos) - origin[k], f_w)
+        if tangential is not None:
+            for k, it in enumerate(self.contacts):
+                n = np.asarray(it.f.contact.normal, float) if it.kind == "point" else None
+                tangential[k] = np.linalg.norm(force[k] - (force[k] @ n) * n) if n is not None else 0.0
         row = 0
         kc = 0
         for it in self.items:
@@ -416,6 +439,11 @@ def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, rec
         rt = EffectsRuntime(systems[0], plant.effects, [])
     tau_applied = np.zeros((T, plant.robot.nv)) if rt is not None else None
     plant.reset(q0, v0)
+    sliding = [(k, it.sliding) for k, it in enumerate(plant.contacts) if it.sliding is not None]
+    friction_a = np.zeros((T, len(sliding)))  # the explicit Coulomb force's magnitude [N]
+    f_slide = np.zeros(len(sliding))
+    fn_hist = np.full((2, len(plant.contacts)), np.nan)  # the normal forces of the last two samples
+    tangential, tang_a = np.zeros(K), np.zeros((T, K))
     bad_qacc = int(mj.mjtWarning.mjWARN_BADQACC)
     j_active = -1
     bar = progress_bar(progress, steps, f"mujoco {plant.robot.name}")
@@ -440,19 +468,21 @@ def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, rec
                 break
             if fb is not None and k:  # the sensor's last sample: the force that acted over the previous step
                 fb.update(t, controller.reference(t).lam, lam[rhat] if rt is None else rt.measure_force(lam[rhat]))
+            extra = _sliding_force(plant, sliding, q, v, fn_hist, f_slide) if sliding else 0.0
             if rt is None:
                 out = ctrls[j](t, q, v)
                 applied = out.tau
-                d.qfrc_applied[:] = plant.smap.force_to_mj(q, applied)
+                d.qfrc_applied[:] = plant.smap.force_to_mj(q, applied + extra)
             else:
                 out = ctrls[j](t, *rt.measure(q, v))
                 applied = rt.delayed(rt.saturate(out.tau_bar))
-                d.qfrc_applied[:] = plant.smap.force_to_mj(q, applied + rt.friction(v))
+                d.qfrc_applied[:] = plant.smap.force_to_mj(q, applied + rt.friction(v) + extra)
             mj.mj_step2(m, d)
             if d.warning[bad_qacc].number:  # MuJoCo reset the state: say so and stop, keep the records
                 stop, message = STOP_NAN, f"t = {t:.6g} s: MuJoCo: the simulation is unstable (NaN, Inf or huge acceleration)"
                 break
-            plant.measure(q, lam, normal, pen)
+            plant.measure(q, lam, normal, pen, tangential)
+            fn_hist[0], fn_hist[1] = fn_hist[1], normal
             _slip(plant, q, v, normal, slip, dt)
             if k % record_every == 0:
                 ev.evaluate(q, v)
@@ -472,6 +502,8 @@ def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, rec
                 rc_c[i], rc_s[i], sg_c[i], sg_s[i] = out.rcond_chart, out.rcond_split, out.det_sign_chart, out.det_sign_split
                 normal_a[i], pen_a[i], phase_a[i] = normal, pen, j
                 slip_a[i] = slip
+                friction_a[i] = f_slide
+                tang_a[i] = tangential
                 n += 1
                 if active_eq and np.abs(ev.value[active_eq]).max() > max_violation:
                     bad = max(active_eq, key=lambda r: abs(ev.value[r]))
@@ -524,7 +556,12 @@ def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, rec
         res.switches = clock.switches
     res.measured = {"engine": "mujoco", "contacts": [it.f.name for it in plant.contacts], "normal_force": normal_a[sl],
                     "penetration": pen_a[sl], "slip": slip_a[sl],
-                    "frictional": [it.f.contact.friction is not None for it in plant.contacts]}  # fmt: skip
+                    "frictional": [_sticks(it) for it in plant.contacts],
+                    "sliding_friction": plant.params.sliding_friction,
+                    "explicit_friction": {plant.contacts[k].f.name: friction_a[sl, i] for i, (k, _) in enumerate(sliding)}}  # fmt: skip
+    ft = {it.f.name: (friction_a[sl, [i for i, (kk, _) in enumerate(sliding) if kk == k][0]] if it.sliding is not None
+                      else tang_a[sl, k], normal_a[sl, k]) for k, it in enumerate(plant.contacts)}  # fmt: skip
+    res.sliding = sliding_report(plant.system, res, plant.params.sliding_friction, ft)
     return res
 
 
@@ -567,20 +604,47 @@ class _PhaseClock:
         return self.j
 
 
+def _sliding_force(plant, sliding, q, v, fn_hist, f_slide):
+    r"""The explicit Coulomb force of the sliding contacts as a generalized force (nv):
+    Σ J_pᵀ (−μ f_n ŝ_ε), ŝ_ε = v_t/√(|v_t|² + ε²), f_n this sample's normal force extrapolated
+    from the last two MuJoCo measured (2 f_n[k−1] − f_n[k−2]: the force is solved after the
+    friction is applied; the one-sample lag cost ur5_table 3e-3 N, the extrapolation leaves
+    O(dt²)); its magnitudes into ``f_slide`` [N]."""
+    model, data, eps = plant.model, plant.data, plant.params.sliding_eps
+    pin.computeJointJacobians(model, data, q)
+    pin.updateFramePlacements(model, data)
+    tau = np.zeros(model.nv)
+    for i, (k, (mu, fid, n)) in enumerate(sliding):
+        Jp = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[:3]
+        vp = Jp @ v
+        vt = vp - (vp @ n) * n
+        a, b = fn_hist[0, k], fn_hist[1, k]
+        fn = 0.0 if np.isnan(b) else max(float(b if np.isnan(a) else 2.0 * b - a), 0.0)
+        ft = -mu * fn * vt / np.sqrt(vt @ vt + eps * eps)
+        f_slide[i] = float(np.linalg.norm(ft))
+        tau += Jp.T @ ft
+    return tau
+
+
 def _slip(plant, q, v, normal, slip, dt):
     """Accumulate each contact's slip [m]: the tangential speed of its frame while it pushes."""
-    if not any(normal[k] > 0.0 and it.f.contact.friction is not None for k, it in enumerate(plant.contacts)):
-        return  # a frictionless contact slides by design: its slip is not measured
+    if not any(normal[k] > 0.0 and _sticks(it) for k, it in enumerate(plant.contacts)):
+        return  # a frictionless or a sliding contact slides by design: its slip is not measured
     model, data = plant.model, plant.data
     pin.forwardKinematics(model, data, q, v)
     pin.updateFramePlacements(model, data)
     for k, it in enumerate(plant.contacts):
-        if normal[k] <= 0.0 or it.f.contact.friction is None:
+        if normal[k] <= 0.0 or not _sticks(it):
             continue
         fid = it.f.frame_id if it.kind == "point" else it.f._position.frame_id
         vel = pin.getFrameVelocity(model, data, fid, pin.LOCAL_WORLD_ALIGNED).linear
         nrm = np.asarray(it.f.contact.normal, float) if it.kind == "point" else data.oMf[fid].rotation[:, 2]
         slip[k] += np.linalg.norm(vel - (vel @ nrm) * nrm) * dt
+
+
+def _sticks(it) -> bool:
+    """A contact meant to stick (friction on a point or a sole, not a one-row sliding contact)."""
+    return it.f.contact.friction is not None and not (it.kind == "point" and it.f.dim == 1)
 
 
 def _constraint_evaluator(plant):

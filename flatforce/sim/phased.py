@@ -257,6 +257,13 @@ def merge(task: Task, parts: list[SimulationResult], phases: list[int], stop, me
     res = SimulationResult(**out, names=names, stop_reason=stop, message=message, wall_time=wall, dt=dt, phase=phase,
                            switches=switches)  # fmt: skip
     res.warnings = [w for p in parts for w in p.warnings]
+    res.friction_events = [e for p in parts for e in p.friction_events]
+    for p in parts:  # a contact sliding in several phases: its reversals and stuck time added up
+        for name, rep in p.sliding.items():
+            acc = res.sliding.setdefault(name, {**rep, "reversals": [], "stuck_time": 0.0, "max_abs_dtau_reversal": 0.0})
+            acc["reversals"] += rep["reversals"]
+            acc["stuck_time"] += rep["stuck_time"]
+            acc["max_abs_dtau_reversal"] = max(acc["max_abs_dtau_reversal"], rep["max_abs_dtau_reversal"])
     res.contacts = _merge_contacts([p.contacts for p in parts])
     res.phase_contacts = [{} for _ in task.phases]
     for j, p in zip(phases, parts):

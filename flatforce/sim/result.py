@@ -37,7 +37,8 @@ class SimulationResult:
         margins of the plant's forces and the first violation (:mod:`flatforce.model.contacts`);
         warnings: contact violations that did not stop the run; friction_events: the own
         plant's Coulomb events (t [s], coordinate, ``stick`` | ``slip`` | ``reversal`` |
-        ``breakaway``), each isolated inside its step; stop_reason, message;
+        ``breakaway``), each isolated inside its step; sliding: per sliding contact its reversals,
+        time stuck, τ̄ jump at reversals (:mod:`flatforce.sim.sliding_report`); stop_reason, message;
         wall_time [s].
 
         Of a task (:class:`~flatforce.Task`): phase (T,) the phase index of each sample
@@ -80,6 +81,7 @@ class SimulationResult:
     phase_contacts: list = field(default_factory=list)
     measured: dict | None = None
     friction_events: list = field(default_factory=list)
+    sliding: dict = field(default_factory=dict)
 
     @property
     def completed(self) -> bool:
@@ -118,6 +120,8 @@ class SimulationResult:
             **({"warnings": list(self.warnings)} if self.warnings else {}),
             **({"switches": list(self.switches), "phases": self.phase_summaries(transient)} if phased else {}),
             **({"mujoco": self.contact_summary(transient)} if self.measured else {}),
+            **({"sliding": self.sliding} if self.sliding else {}),
+            **({"friction_events": len(self.friction_events)} if self.friction_events else {}),
             "wall_time": self.wall_time,
         }  # fmt: skip
 

@@ -41,6 +41,7 @@ from .integrator import RK4
 from .mujoco_plant import MujocoPlant, run_mujoco
 from .perturbation import EffectsRuntime, PerturbedPlant
 from .recorder import Recorder, progress_bar
+from .sliding_report import sliding_report
 from .result import (
     STOP_CHART,
     STOP_COMPLETED,
@@ -479,6 +480,8 @@ class Run:
         res = self.rec.result(self.names, stop, message, wall, self.dt)
         res.warnings = self.warnings
         res.friction_events = list(self.friction_events)
+        if self.plant.sliding:
+            res.sliding = sliding_report(self.system, res)
         if self.tau_applied is not None:
             res.tau_applied = self.tau_applied[: res.t.size]
         if self.fb is not None and res.t.size:  # the recorded λ̂_ref was the outer loop's command

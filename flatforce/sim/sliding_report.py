@@ -1,0 +1,79 @@
+r"""What a run did at its sliding contacts (one-row contacts with Coulomb friction), for either
+plant: per contact, from the recorded states,
+
+* ``reversals``: the times [s] the tangential velocity v_t turned back (the own plant's events,
+  isolated inside their steps; in MuJoCo the samples where v_t · v_t,prev < 0);
+* ``stuck_time`` [s]: the own plant's time between each stick event and the next breakaway;
+  in MuJoCo the samples' time with |v_t| ≤ 1 µm/s;
+* ``max_abs_dtau_reversal`` [N·m, N]: the largest jump of τ̄ across a reversal's sample, the
+  price of Coulomb's discontinuity (about 2 μ λ_n |J_t| fully actuated);
+* ``friction_ratio`` (MuJoCo): the measured |f_t| / (μ f_n) while it slides faster than 5 cm/s
+  (1 for Coulomb; the explicit model applies it, the native one solves it);
+* ``model``: ``rigid`` (the own plant), ``explicit`` or ``native`` (MuJoCo).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from ..model.sliding import sliding_contacts
+
+STUCK_SPEED, SLIDING_SPEED = 1e-6, 0.05  # [m/s]
+
+
+def tangential_velocities(robot, contacts, q, v) -> np.ndarray:
+    """v_t (T × k × 3) [m/s] of the sliding contacts along a trajectory."""
+    model = robot.model
+    data = model.createData()
+    out = np.zeros((q.shape[0], len(contacts), 3))
+    for i in range(q.shape[0]):
+        pin.forwardKinematics(model, data, q[i], v[i])
+        for k, c in enumerate(contacts):
+            vel = pin.getFrameVelocity(model, data, c.frame_id, pin.LOCAL_WORLD_ALIGNED).linear
+            out[i, k] = vel - (vel @ c.normal) * c.normal
+    return out
+
+
+def sliding_report(system, res, model_name: str = "rigid", tangential_force=None) -> dict:
+    """The per-contact report of the module for a result of ``system`` (a system, or a task:
+    every phase's sliding contacts, measured while the phase runs)."""
+    phases = getattr(system, "phases", None)
+    systems = [p.system for p in phases] if phases is not None else [system]
+    out = {}
+    t = res.t
+    if not t.size:
+        return out
+    for j, sysm in enumerate(systems):
+        contacts = sliding_contacts(sysm.constraints)
+        if not contacts:
+            continue
+        mask = np.ones(t.size, bool) if res.phase is None or phases is None else res.phase == j
+        idx = np.flatnonzero(mask)
+        if not idx.size:
+            continue
+        vt = tangential_velocities(sysm.robot, contacts, res.q[idx], res.v[idx])
+        dt = np.diff(t, append=t[-1] + (t[1] - t[0] if t.size > 1 else 0.0))[idx]
+        for k, c in enumerate(contacts):
+            speed = np.linalg.norm(vt[:, k], axis=1)
+            events = [e for e in res.friction_events if e[1] == c.name and e[2] == "reversal"]
+            dots = np.einsum("ij,ij->i", vt[1:, k], vt[:-1, k])
+            turn = np.flatnonzero(dots < 0.0) + 1
+            reversals = [float(e[0]) for e in events] if model_name == "rigid" else [float(t[idx[i]]) for i in turn]
+            jumps = [float(np.abs(res.tau_bar[idx[i]] - res.tau_bar[idx[i] - 1]).max()) for i in turn if idx[i] > 0]
+            rep = out.setdefault(c.name, {"model": model_name, "mu": c.mu, "reversals": [], "stuck_time": 0.0,
+                                          "max_abs_dtau_reversal": 0.0})  # fmt: skip
+            rep["reversals"] += reversals
+            if model_name == "rigid":  # the own plant's stick events to the next breakaway of the contact
+                mine = [e for e in res.friction_events if e[1] == c.name and e[2] in ("stick", "breakaway")]
+                t_end = float(t[idx[-1]])
+                rep["stuck_time"] += sum((b[0] if b is not None else t_end) - a[0] for a, b in
+                                         zip(mine, [*mine[1:], None]) if a[2] == "stick")  # fmt: skip
+            else:
+                rep["stuck_time"] += float(dt[speed <= STUCK_SPEED].sum())
+            rep["max_abs_dtau_reversal"] = max(rep["max_abs_dtau_reversal"], max(jumps, default=0.0))
+            if tangential_force is not None and c.name in tangential_force:
+                ft, fn = tangential_force[c.name]
+                sl = (speed > SLIDING_SPEED) & (fn[idx] > 0)
+                rep["friction_ratio"] = float(np.median(ft[idx][sl] / (c.mu * fn[idx][sl]))) if sl.any() else None
+    return out
