@@ -193,3 +193,82 @@ def test_arm_sliding_with_friction_follows_the_closed_form(arm, actuated):
     off = ff.simulate(plant_sys, ff.FlatController(law0, ref, ff.Gains.critical(5.0)), q0, v0, duration=5.0)
     assert np.abs(off.e[:, 0] - e_cf[: off.t.size]).max() > 1e-2
     assert np.abs(off.lam - off.lambda_expected).max() > 0.3
+
+
+class ArmPlant:
+    """The paper's arm written out for this test (unit point masses at the elbow and the tip, 1 m
+    links, both joints about −y; tip (x, z) = (s1 + s12, −(c1 + c12))), its tip on the line
+    z = −1.2 with Coulomb sliding friction μ and joint damping D and Coulomb friction F:
+
+        M q̈ + h + D q̇ + F sign q̇ = τ + Jφᵀ λ − μ σ λ sign(ẋ) J_x,   Jφ q̈ + J̇φ q̇ = 0,
+
+    φ = c1 + c12 − 1.2 (the row's axis −z, the line pushing along n = −z: σ = 1, f_n = λ)."""
+
+    def __init__(self, mu, D, F, g=9.81):
+        self.mu, self.D, self.F, self.g = mu, np.asarray(D, float), np.asarray(F, float), g
+
+    def accel(self, q, v, tau):
+        q1, q2 = q
+        c2, s2 = np.cos(q2), np.sin(q2)
+        s1, s12, c1, c12 = np.sin(q1), np.sin(q1 + q2), np.cos(q1), np.cos(q1 + q2)
+        M = np.array([[3 + 2 * c2, 1 + c2], [1 + c2, 1.0]])
+        h = np.array([-s2 * (2 * v[0] * v[1] + v[1] ** 2), s2 * v[0] ** 2])
+        h += self.g * np.array([2 * s1 + s12, s12]) + self.D * v + self.F * np.sign(v)
+        Jphi = np.array([-s1 - s12, -s12])
+        dphi = -c1 * v[0] ** 2 - c12 * (v[0] + v[1]) ** 2
+        Jx = np.array([c1 + c12, c12])
+        xdot = Jx @ v
+        Jeff = Jphi - self.mu * np.sign(xdot) * Jx
+        K = np.block([[M, -Jeff[:, None]], [Jphi[None, :], np.zeros((1, 1))]])
+        sol = np.linalg.solve(K, np.concatenate([tau - h, [-dphi]]))
+        return sol[:2], sol[2], xdot
+
+
+def test_arm_with_joint_and_sliding_friction_in_an_independent_plant(arm):
+    """flatforce's law (compiled) drives the arm plant written above, integrated by DOP853 at 1e-12
+    with every sign change of q̇1, q̇2 and ẋ an event: with joint damping 0.5/0.3, joint friction
+    1.0/0.8 N m and μ = 0.3 on the line, the error follows the closed form to 1e-10 and λ = λ_ref
+    to 1e-10 N through the reversals (measured 6.6e-12 and 7e-15; the law's model is flatforce's,
+    the plant is not)."""
+    from scipy.integrate import solve_ivp
+
+    robot = ff.with_joint_dynamics(arm, {"joint1": {"damping": 0.5, "friction": 1.0}, "joint2": {"damping": 0.3, "friction": 0.8}})
+    sysm = ff.ConstrainedSystem(robot, [arm_line(0.3, -1)[0]], [arm_line(0.3, -1)[1]])
+    ref = ff.Reference({"x": REF_X}, {"line": REF_LAMBDA})
+    q0, v0 = ff.initial_state(sysm, ref, psi_offset=[0.08], velocity="zero", branch={"joint2": "positive"})
+    ctrl = ff.FlatController(sysm, ref, ff.Gains.critical(5.0))
+    plant = ArmPlant(0.3, [0.5, 0.3], [1.0, 0.8])
+
+    def rhs(t, y):
+        q, v = y[:2], y[2:]
+        a, _, _ = plant.accel(q, v, ctrl(t, q, v).tau)
+        return np.concatenate([v, a])
+
+    def crossing(i):
+        def ev(t, y):
+            return y[2 + i] if i < 2 else plant.accel(y[:2], y[2:], np.zeros(2))[2]
+        ev.terminal = True
+        return ev
+
+    events = [crossing(i) for i in range(3)]
+    t, y, T = 0.0, np.concatenate([q0, v0]), 4.0
+    ts, ys = [], []
+    y = y + np.array([0, 0, 1e-15, -1e-15])  # off the exact rest of the start: the signs defined
+    grid = np.linspace(0.0, T, 401)
+    while t < T - 1e-12:
+        sol = solve_ivp(rhs, (t, T), y, method="DOP853", rtol=1e-12, atol=1e-12, events=events, dense_output=True)
+        t_end = sol.t[-1]
+        inside = grid[(grid >= t) & (grid <= t_end)]
+        ts += list(inside)
+        ys += [sol.sol(s) for s in inside]
+        grid = grid[grid > t_end]
+        t, y = t_end, sol.y[:, -1].copy()
+        if sol.status == 1:  # an event: step just past it, where the sign is the new one
+            y = sol.sol(min(t + 1e-10, T))
+            t = min(t + 1e-10, T)
+    ts, ys = np.array(ts), np.array(ys)
+    e = np.array([ctrl(s, x[:2], x[2:]).e[0] for s, x in zip(ts, ys)])
+    lam = np.array([plant.accel(x[:2], x[2:], ctrl(s, x[:2], x[2:]).tau)[1] for s, x in zip(ts, ys)])
+    e_cf = closed_form_error(ts, 0.08, -REF_X.derivatives(0.0)[1], 5.0, 1.0)
+    assert np.abs(e - e_cf).max() < 1e-10
+    assert np.abs(lam - REF_LAMBDA(ts)).max() < 1e-10
