@@ -17,6 +17,7 @@ import pytest
 import scipy.linalg
 
 import flatforce as ff
+from flatforce.model.sliding import effective_jacobian, frame_motion, slip_direction, sliding_contacts
 from flatforce.model.evaluator import Evaluator
 from flatforce.model.functions import evaluate_all, kinematics_pass
 from flatforce.app.job import Job
@@ -180,8 +181,13 @@ def _compiled_equals_numpy(path, job, sysm, ctrl, ref, t0):
             assert np.abs(x - y).max(initial=0.0) < 1e-12 * max(1.0, np.abs(y).max(initial=0.0)), (path.stem, name)
         # the margins are LAPACK's estimates of rcond_1, which may pick other pivots on ties
         # (solo12's symmetric feet): both must bracket the exact value, rcond <= est <= n rcond
-        st = sysm.kinematics(q, v, backend="numpy")
-        split = np.hstack([st.J_phi.T @ ctrl._Rbar, sysm.actuation.P])
+        data = sysm.robot.model.createData()
+        st = sysm.kinematics(q, v, data, backend="numpy")
+        contacts = sliding_contacts(sysm.constraints)  # J_eff in the force columns, ŝ as the law takes it
+        motions = [frame_motion(sysm.robot.model, data, c.frame_id) for c in contacts]
+        s_list = [slip_direction(Jp, acc, c.normal, v, b.qdd, 1e-12)[0] for c, (Jp, acc) in zip(contacts, motions)]
+        J_force = effective_jacobian(contacts, st.J_phi, motions, s_list)
+        split = np.hstack([J_force.T @ ctrl._Rbar, sysm.actuation.P])
         for est_a, est_b, A in ((a.rcond_chart, b.rcond_chart, st.J_chart), (a.rcond_split, b.rcond_split, split)):
             exact = 1.0 / (np.abs(A).sum(0).max() * np.abs(np.linalg.inv(A)).sum(0).max())
             for est in (est_a, est_b):
@@ -191,16 +197,17 @@ def _compiled_equals_numpy(path, job, sysm, ctrl, ref, t0):
         assert a.det_sign_split == b.det_sign_split == np.linalg.slogdet(split)[0]
 
 
-def schur_forward_dynamics(robot, q, v, tau, J, gamma):
-    """q̈, λ of M q̈ + h = τ + Jᵀλ, J q̈ = γ by Cholesky of M and the Schur complement; h with
-    the joints' damping and Coulomb friction of a moving joint (D q̇ + F sign q̇), the armature in M."""
+def schur_forward_dynamics(robot, q, v, tau, J, gamma, J_force=None):
+    """q̈, λ of M q̈ + h = τ + J_forceᵀλ, J q̈ = γ by Cholesky of M and the Schur complement
+    (J_force = J unless given: J_eff of sliding contacts); h with the joints' damping and Coulomb
+    friction of a moving joint (D q̇ + F sign q̇), the armature in M."""
     model = robot.model
     data = model.createData()
     M = pin.crba(model, data, q)
     M = np.triu(M) + np.triu(M, 1).T
     h = pin.rnea(model, data, q, v, np.zeros(robot.nv)) + model.damping * v + model.friction * np.sign(v)
     c = scipy.linalg.cho_factor(M)
-    MJ = scipy.linalg.cho_solve(c, J.T)
+    MJ = scipy.linalg.cho_solve(c, (J if J_force is None else J_force).T)
     a0 = scipy.linalg.cho_solve(c, tau - h)
     lam = np.linalg.solve(J @ MJ, gamma - J @ a0)
     return a0 + MJ @ lam, lam
@@ -222,9 +229,15 @@ def _plant_equals_schur(job, sysm):
             q = sysm.robot.integrate(job.q0, rng.normal(scale=0.05, size=sysm.n))  # off φ = 0: Baumgarte acts
             v = rng.normal(scale=0.5, size=sysm.n)
             tau = rng.normal(scale=5.0, size=sysm.n)
-            st = sysm.kinematics(q, v, backend="numpy")
+            data = sysm.robot.model.createData()
+            st = sysm.kinematics(q, v, data, backend="numpy")
             gamma = -st.drift_phi - 2 * wb * (st.J_phi @ v) - wb**2 * st.phi
-            a, lam = schur_forward_dynamics(sysm.robot, q, v, tau, st.J_phi, gamma)
+            J_force = st.J_phi.copy()  # a sliding contact's friction -mu f_n s, s = v_t / |v_t| (it moves)
+            for c in sliding_contacts(sysm.constraints):
+                Jp = pin.getFrameJacobian(sysm.robot.model, data, c.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3]
+                vt = Jp @ v - (c.normal @ (Jp @ v)) * c.normal
+                J_force[c.row] -= c.mu * c.sigma * (vt / np.linalg.norm(vt)) @ Jp
+            a, lam = schur_forward_dynamics(sysm.robot, q, v, tau, st.J_phi, gamma, J_force)
             ps = plant.accel(q, v, tau)
             assert np.abs(ps.qdd - a).max() < 1e-9 * max(1.0, np.abs(a).max())
             assert np.abs(ps.lam - lam).max(initial=0.0) < 1e-9 * max(1.0, np.abs(lam).max(initial=0.0))

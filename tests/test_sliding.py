@@ -174,8 +174,9 @@ def arm_line(mu, normal_z):
 def test_arm_sliding_with_friction_follows_the_closed_form(arm, actuated):
     """The paper's arm with its tip sliding on the line at μ = 0.3 and reversing every 2 s: the law
     with J_eff follows the closed form to 1e-9, and the plant's force equals the law's (the
-    tracked reference, fully actuated) to 1e-8 N; the plant decides each reversal itself (an event
-    per reversal).  The frictionless law is off by over 1 cm and 0.3 N."""
+    tracked reference, fully actuated) to 1e-8 N, on the fused path (the plant takes the law's ŝ)
+    and with the NumPy law, where the plant decides each reversal itself (an event per reversal).
+    The frictionless law is off by over 1 cm and 0.3 N."""
     nz = -1 if actuated is None else 1  # the side of the line that pushes: λ > 0 (full), < 0 (passive elbow)
     plant_sys = ff.ConstrainedSystem(arm, list(arm_line(0.3, nz)[:1]), [arm_line(0.3, nz)[1]], actuated=actuated)
     law0 = ff.ConstrainedSystem(arm, list(arm_line(None, nz)[:1]), [arm_line(None, nz)[1]], actuated=actuated)
@@ -188,8 +189,11 @@ def test_arm_sliding_with_friction_follows_the_closed_form(arm, actuated):
     assert np.abs(res.lam - res.lambda_expected).max() < 1e-8
     if actuated is None:
         assert np.abs(res.lam[:, 0] - REF_LAMBDA(res.t)).max() < 1e-8
-    reversals = [t for t, _, kind in res.friction_events if kind == "reversal"]
-    assert len(reversals) == 2 and abs(reversals[1] - 3.0) < 1e-5, res.friction_events
+    assert [round(t) for t in res.sliding["line"]["reversals"]] == [1, 3] and res.sliding["line"]["stuck_time"] == 0.0
+    own = ff.simulate(plant_sys, ff.FlatController(plant_sys, ref, ff.Gains.critical(5.0), backend="numpy"), q0, v0, duration=3.2)
+    assert np.abs(own.e[:, 0] - e_cf[: own.t.size]).max() < 1e-9 and np.abs(own.lam - own.lambda_expected).max() < 1e-8
+    reversals = [t for t, _, kind in own.friction_events if kind == "reversal"]
+    assert len(reversals) == 2 and abs(reversals[1] - 3.0) < 1e-5, own.friction_events
     off = ff.simulate(plant_sys, ff.FlatController(law0, ref, ff.Gains.critical(5.0)), q0, v0, duration=5.0)
     assert np.abs(off.e[:, 0] - e_cf[: off.t.size]).max() > 1e-2
     assert np.abs(off.lam - off.lambda_expected).max() > 0.3
@@ -272,3 +276,40 @@ def test_arm_with_joint_and_sliding_friction_in_an_independent_plant(arm):
     e_cf = closed_form_error(ts, 0.08, -REF_X.derivatives(0.0)[1], 5.0, 1.0)
     assert np.abs(e - e_cf).max() < 1e-10
     assert np.abs(lam - REF_LAMBDA(ts)).max() < 1e-10
+
+
+def test_painleve_ratio_and_check(tmp_path, capsys):
+    """The Painlevé ratio along paper_full_friction's plan against the hand-written arm's
+    (Jφ M⁻¹ J_effᵀ)/(Jφ M⁻¹ Jφᵀ) (1e-12); ``check`` passes at μ = 0.3 (ratio ≥ 0.899) and fails at
+    μ = 3, naming the contact, the time and the sliding direction; ``plan`` lists each reversal
+    with τ̄'s jump and writes the sliding direction, the friction force and the ratio."""
+    from flatforce.app.cli import main
+    from flatforce.app.job import Job
+    from flatforce.planning.friction import sliding_along
+
+    from conftest import ROOT
+
+    cfg = ROOT / "configs" / "paper_full_friction.yaml"
+    job = Job.from_file(cfg)
+    p = job.plan()
+    sl = sliding_along(job.system, p)[0]
+    for k in range(0, p.t.size, 97):
+        q1, q2 = p.q[k]
+        M = np.array([[3 + 2 * np.cos(q2), 1 + np.cos(q2)], [1 + np.cos(q2), 1.0]])
+        Jphi = np.array([-np.sin(q1) - np.sin(q1 + q2), -np.sin(q1 + q2)])
+        Jx = np.array([np.cos(q1) + np.cos(q1 + q2), np.cos(q1 + q2)])
+        s = sl.direction[k, 0]
+        MiJ = np.linalg.solve(M, Jphi)
+        expected = ((Jphi - 0.3 * s * Jx) @ MiJ) / (Jphi @ MiJ)
+        assert sl.painleve[k] == pytest.approx(expected, abs=1e-12)
+    assert len(sl.reversals) == 5 and all(2.0 < d < 5.0 for _, d in sl.reversals)  # ≈ 2 μ λ |J_x|
+    assert main(["check", str(cfg)]) == 0
+    assert "min Painleve ratio 0.899" in capsys.readouterr().out
+    assert main(["check", str(cfg), "--set", "constraints[0].contact.friction=3.0"]) == 1
+    out = capsys.readouterr().out
+    assert "line: Painleve ratio -0.00684 <= 0.05 at t = 2.995 s sliding along [-1.0, 0.0, 0.0]" in out
+    assert main(["plan", str(cfg), "-o", str(tmp_path), "--no-plot"]) == 0
+    out = capsys.readouterr().out
+    assert "reversal line: t = 1 s, tau_bar jumps by" in out
+    head = (tmp_path / "paper_full_friction_plan.csv").read_text().splitlines()[0].split(",")
+    assert {"slip_dir_line.x", "friction_line", "painleve_line"} <= set(head)

@@ -246,8 +246,27 @@ def cmd_check(args) -> int:
             where = f"crosses between t = {crossing[0]:.4g} and {crossing[1]:.4g} s" if crossing else f"at t = {t:.4g} s"
             print(f"  closest approach, {key:<17}: margin {val:.3e} {where}  {flag}")
         ok &= _print_feasibility(job, p)
+        ok &= _print_sliding(job, p)
     print("check " + ("passed" if ok else f"FAILED (threshold {threshold:g} on the margins; contacts and efforts >= 0)"))
     return EXIT_OK if ok else EXIT_STOPPED
+
+
+def _print_sliding(job, p) -> bool:
+    """One line per sliding contact along the plan (reversals with τ̄'s jump, the Painlevé ratio);
+    True when none fails."""
+    from ..planning.friction import PAINLEVE_MIN, sliding_along
+
+    ok = True
+    for sl in sliding_along(job.system, p):
+        jumps = ", ".join(f"t = {t:.4g} s |d tau_bar| {d:.3g}" for t, d in sl.reversals[:4]) or "none"
+        probs = sl.problems()
+        print(f"  sliding {sl.name}: mu {sl.mu:g}, friction up to {np.abs(sl.friction).max(initial=0.0):.4g} N, "
+              f"min Painleve ratio {sl.painleve.min():.4g} (> {PAINLEVE_MIN:g}), reversals: {jumps}"
+              + ("  FAILS" if probs else ""))  # fmt: skip
+        for line in probs:
+            print(f"    {line}")
+        ok &= not probs
+    return ok
 
 
 def _check_task(job) -> int:
@@ -326,6 +345,15 @@ def cmd_plan(args) -> int:
     for name, values in efforts.items():
         header.append(f"margin_effort_{name}")
         cols.append(values)
+    from ..planning.friction import sliding_along
+
+    sliding = sliding_along(job.system, p)
+    for sl in sliding:  # the sliding direction and the friction force the law compensates
+        for d, axis in enumerate("xyz"):
+            header.append(f"slip_dir_{sl.name}.{axis}")
+            cols.append(sl.direction[:, d])
+        header += [f"friction_{sl.name}", f"painleve_{sl.name}"]
+        cols += [sl.friction, sl.painleve]
     csv = atomic_write_text(out / f"{job.name}_plan.csv", table_csv(header, cols))
     print(f"flatforce plan {job.name}: {len(p.t)} samples" + ("" if p.complete else f"; stopped: {p.message}"))
     lims = job.system.actuator_limits()
@@ -350,6 +378,12 @@ def cmd_plan(args) -> int:
         msg = m.message()
         if msg is not None:
             print(f"  WARNING contact {msg}")
+            flags += 1
+    for sl in sliding:
+        for t, d in sl.reversals:
+            print(f"  reversal {sl.name}: t = {t:.4g} s, tau_bar jumps by {d:.4g} (Coulomb friction turns with the slip)")
+        for line in sl.problems():
+            print(f"  WARNING sliding {line}")
             flags += 1
     files = [str(csv)]
     if not args.no_plot:

@@ -173,6 +173,7 @@ class CompensationSpec(SpecModel):
     """How the law compensates the joints' dynamics (flatforce.model.joint_dynamics)."""
 
     joint_dynamics: bool = True  # false: the law's model has none (the plant keeps them)
+    sliding_friction: bool = True  # false: the law takes its sliding contacts frictionless (the plant does not)
     rest_speed: Annotated[float, Field(ge=0)] | None = None  # [rad/s, m/s]; default 0 (own plant), 1e-5 (MuJoCo)
     damping_timestep: Annotated[float, Field(ge=0)] | None = None  # [s]; default 0 (own), mujoco.timestep
 

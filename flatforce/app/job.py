@@ -21,6 +21,7 @@ from ..planning.switching import check_task
 from ..law.reference import Reference
 from ..model.chart import project_state, solve_configuration
 from ..model.joint_dynamics import JointDynamics, with_joint_dynamics
+from ..model.sliding import frictionless, sliding_contacts
 from ..model.structure import Structure
 from ..model.system import ConstrainedSystem
 from ..planning.parametrization import Plan, TaskPlan, phase_starts, plan, plan_task
@@ -75,8 +76,8 @@ class Job:
         task = cfg.build_task(reference=reference)                   # 1. model: one system per phase
         #                                                               (at_switch targets from the reference)
         s = cfg.spec.simulation
-        if not cfg.spec.compensation.joint_dynamics:
-            raise ConfigError("compensation.joint_dynamics: false is not supported with phases yet")
+        if not (cfg.spec.compensation.joint_dynamics and cfg.spec.compensation.sliding_friction):
+            raise ConfigError("compensation: turning the law's friction off is not supported with phases yet")
         try:
             first = task.phases[0]
             ref0 = Reference({r: reference.outputs[r] for r in first.output_rows if r in reference.outputs}, {})
@@ -249,8 +250,11 @@ def _controller(cfg: Config, system, reference, gains, q0) -> FlatController:
     """The law: R̄/R̂ fixed at the initial state, the margins of ``simulation.min_margin``, the
     force-feedback loop of ``force_feedback:``."""
     law_system = system
-    if not cfg.spec.compensation.joint_dynamics and JointDynamics.of(system.model).active:
+    comp = cfg.spec.compensation
+    if not comp.joint_dynamics and JointDynamics.of(system.model).active:
         law_system = system.with_robot(with_joint_dynamics(system.robot, "none"))  # the law knows none
+    if not comp.sliding_friction and sliding_contacts(system.constraints):
+        law_system = law_system.with_robot(law_system.robot, constraints=[frictionless(f) for f in law_system.constraints])
     try:
         return FlatController(law_system, reference, gains, q_split=q0, min_margin=cfg.spec.simulation.min_margin,
                               force_feedback=cfg.build_force_feedback(), **cfg.law_settings())  # fmt: skip

@@ -267,10 +267,12 @@ class FlatController:
     def shares_rows_with(self, plant) -> bool:
         """True when ``plant`` can reuse this step's rows (:meth:`step_and_plant`): the plant of
         this controller's own model (the same system object), every row compiled on both sides.
-        With joint dynamics, only when the law compensates them as the own plant applies them
-        (``rest_speed`` and ``damping_timestep`` 0): the plant then takes the law's ŝ, which is
-        sign(q̇) while moving and, at rest, the direction of q̈* — its unique Coulomb mode."""
-        matched = not self.sliding and (self._jd is None or (self.rest_speed == 0.0 and self.damping_timestep == 0.0))
+        With joint dynamics or sliding contacts, only when the law compensates them as the own
+        plant applies them (``rest_speed`` and ``damping_timestep`` 0): the plant then takes the
+        law's ŝ (of each joint, and of each sliding contact in J_eff), which is the direction of
+        the velocity while moving and, at rest, of the commanded acceleration — a consistent
+        Coulomb mode of the plant (its only one for joint friction alone)."""
+        matched = (self._jd is None and not self.sliding) or (self.rest_speed == 0.0 and self.damping_timestep == 0.0)
         return (plant.system is self.system and self.backend == "compiled" and not self.evaluator.python
                 and not plant.evaluator.python and matched)  # fmt: skip
 

@@ -254,9 +254,14 @@ class Plant:
                     i = int(np.argmax(cr))
                     ft = self.contact_stick_force[i]
                     modes.contacts[i], modes.dirs[i] = 1.0, -ft / np.linalg.norm(ft)
+            elif j_against.any() or c_against.any():  # stick one at a time, the worst first: slip is kept
+                qs = qdd[self.coulomb] * modes.joints  # where it stays consistent (with a sliding contact
+                jw = np.where(j_against, qs, np.inf)  # the modes need not be unique)
+                if j_against.any() and (not c_against.any() or jw.min() <= 0.0):
+                    modes.joints[int(np.argmin(jw))] = 0.0
+                else:
+                    modes.contacts[int(np.argmax(c_against))] = 0.0
             else:
-                modes.joints[j_against] = 0.0
-                modes.contacts[c_against] = 0.0
                 modes.dirs[c_turn] = new_dirs[c_turn]
         return ps
 

@@ -71,6 +71,20 @@ def sliding_contacts(constraints) -> list[SlidingContact]:
     return out
 
 
+def frictionless(f):
+    """The function itself, or for a sliding contact a copy whose contact has no friction (a law
+    that ignores the table's friction)."""
+    if not is_sliding(f):
+        return f
+    import copy
+
+    from .contacts import Contact
+
+    g = copy.copy(f)
+    g.contact = Contact(f.contact.normal, None, f.contact.sole)
+    return g
+
+
 def frame_motion(model, data, frame_id):
     """(J_p (3 × nv), J̇_p q̇ (3)) of a frame after a kinematics pass with q̈ = 0."""
     Jp = pin.getFrameJacobian(model, data, frame_id, LWA)[:3]

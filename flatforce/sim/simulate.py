@@ -481,7 +481,7 @@ class Run:
         res.warnings = self.warnings
         res.friction_events = list(self.friction_events)
         if self.plant.sliding:
-            res.sliding = sliding_report(self.system, res)
+            res.sliding = sliding_report(self.system, res, events=self.coulomb_events)
         if self.tau_applied is not None:
             res.tau_applied = self.tau_applied[: res.t.size]
         if self.fb is not None and res.t.size:  # the recorded λ̂_ref was the outer loop's command

@@ -4,7 +4,8 @@ plant: per contact, from the recorded states,
 * ``reversals``: the times [s] the tangential velocity v_t turned back (the own plant's events,
   isolated inside their steps; in MuJoCo the samples where v_t · v_t,prev < 0);
 * ``stuck_time`` [s]: the own plant's time between each stick event and the next breakaway;
-  in MuJoCo the samples' time with |v_t| ≤ 1 µm/s;
+  otherwise (MuJoCo, or a plant that took the law's ŝ) the time of the samples that begin and end
+  with |v_t| ≤ 1 µm/s;
 * ``max_abs_dtau_reversal`` [N·m, N]: the largest jump of τ̄ across a reversal's sample, the
   price of Coulomb's discontinuity (about 2 μ λ_n |J_t| fully actuated);
 * ``friction_ratio`` (MuJoCo): the measured |f_t| / (μ f_n) while it slides faster than 5 cm/s
@@ -35,9 +36,12 @@ def tangential_velocities(robot, contacts, q, v) -> np.ndarray:
     return out
 
 
-def sliding_report(system, res, model_name: str = "rigid", tangential_force=None) -> dict:
+def sliding_report(system, res, model_name: str = "rigid", tangential_force=None, events: bool = True) -> dict:
     """The per-contact report of the module for a result of ``system`` (a system, or a task:
-    every phase's sliding contacts, measured while the phase runs)."""
+    every phase's sliding contacts, measured while the phase runs); ``events``: the plant
+    isolated its friction events (else, as with a fused law and plant, reversals come from the
+    recorded states)."""
+    use_events = events
     phases = getattr(system, "phases", None)
     systems = [p.system for p in phases] if phases is not None else [system]
     out = {}
@@ -59,18 +63,20 @@ def sliding_report(system, res, model_name: str = "rigid", tangential_force=None
             events = [e for e in res.friction_events if e[1] == c.name and e[2] == "reversal"]
             dots = np.einsum("ij,ij->i", vt[1:, k], vt[:-1, k])
             turn = np.flatnonzero(dots < 0.0) + 1
-            reversals = [float(e[0]) for e in events] if model_name == "rigid" else [float(t[idx[i]]) for i in turn]
+            from_events = model_name == "rigid" and use_events
+            reversals = [float(e[0]) for e in events] if from_events else [float(t[idx[i]]) for i in turn]
             jumps = [float(np.abs(res.tau_bar[idx[i]] - res.tau_bar[idx[i] - 1]).max()) for i in turn if idx[i] > 0]
             rep = out.setdefault(c.name, {"model": model_name, "mu": c.mu, "reversals": [], "stuck_time": 0.0,
                                           "max_abs_dtau_reversal": 0.0})  # fmt: skip
             rep["reversals"] += reversals
-            if model_name == "rigid":  # the own plant's stick events to the next breakaway of the contact
+            if from_events:  # the own plant's stick events to the next breakaway of the contact
                 mine = [e for e in res.friction_events if e[1] == c.name and e[2] in ("stick", "breakaway")]
                 t_end = float(t[idx[-1]])
                 rep["stuck_time"] += sum((b[0] if b is not None else t_end) - a[0] for a, b in
                                          zip(mine, [*mine[1:], None]) if a[2] == "stick")  # fmt: skip
-            else:
-                rep["stuck_time"] += float(dt[speed <= STUCK_SPEED].sum())
+            else:  # at rest over a whole sample (a reversal passes through rest between two samples)
+                still = (speed[:-1] <= STUCK_SPEED) & (speed[1:] <= STUCK_SPEED)
+                rep["stuck_time"] += float(dt[:-1][still].sum())
             rep["max_abs_dtau_reversal"] = max(rep["max_abs_dtau_reversal"], max(jumps, default=0.0))
             if tangential_force is not None and c.name in tangential_force:
                 ft, fn = tangential_force[c.name]
