@@ -12,7 +12,8 @@ from conftest import ROOT
 
 CONFIGS = ROOT / "configs"
 CASES = {"ur5_table": 2.0, "ur5_table_passive": 2.0, "five_bar": 3.0, "panda_wipe": 2.0, "solo12_stand": 2.0,
-         "talos_stand": 1.0, "paper_full_friction": 3.2, "paper_under_friction": 3.2, "ur5_wipe": 2.0}  # config → simulated seconds
+         "talos_stand": 1.0, "paper_full_friction": 3.2, "paper_under_friction": 3.2, "ur5_wipe": 2.0,
+         "xarm7_table": 2.0}  # config → simulated seconds
 
 
 def closed_form(t, e0, ed0, w, z):

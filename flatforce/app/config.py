@@ -162,6 +162,7 @@ class MujocoSpec(SpecModel):
     collisions: bool = False
     sliding_friction: Literal["explicit", "native"] = "explicit"  # a sliding contact's Coulomb friction
     sliding_eps: Annotated[float, Field(gt=0)] = 1e-5  # [m/s] the explicit friction's regularization
+    joint_friction: Literal["native", "explicit"] = "native"  # the joints' Coulomb friction: frictionloss, or from the loop
 
     def params(self) -> dict:
         d = self.model_dump()

@@ -75,10 +75,11 @@ def _joint_type(mujoco, jm, name):
                          f"continuous, spherical and free-flyer joints convert)")  # fmt: skip
 
 
-def build_spec(robot, timestep: float = 1e-3, collisions: bool = False):
+def build_spec(robot, timestep: float = 1e-3, collisions: bool = False, frictionloss: bool = True):
     """An ``mujoco.MjSpec`` of the robot (see the module); ``collisions`` attaches Pinocchio's
     collision geometry (contype 0 unless the caller changes it: flatforce's own contacts are
-    the ones declared on constraints)."""
+    the ones declared on constraints); ``frictionloss`` False leaves the joints' Coulomb friction
+    out (a caller that applies it itself)."""
     mujoco = mujoco_module()
     model = robot.model
     spec = mujoco.MjSpec()
@@ -115,7 +116,8 @@ def build_spec(robot, timestep: float = 1e-3, collisions: bool = False):
                 jt.range = [float(lo), float(hi)]
         jt.damping = [float(model.damping[iv]), 0.0, 0.0]  # 4.0: polynomial damping [a, b, c]
         jt.armature = float(model.armature[iv])
-        jt.frictionloss = float(model.friction[iv])  # Coulomb friction [N m]: MuJoCo's own (a soft constraint)
+        if frictionloss:  # Coulomb friction [N m]: MuJoCo's own (a soft constraint)
+            jt.frictionloss = float(model.friction[iv])
     seen = set()
     for f in model.frames:
         if f.name in seen or f.name == "universe":

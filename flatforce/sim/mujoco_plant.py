@@ -67,7 +67,9 @@ class MujocoParams:
         sole_thickness [m] of a sole's box; slider_mass [kg] of the bodies that carry a point on a
         plane or a line; collisions: attach the robot's collision geometry (Pinocchio's geometry
         model; drawn, never colliding: only the declared contacts do); sliding_friction
-        (``explicit`` | ``native``) and sliding_eps ε [m/s] of a sliding contact (see the module).
+        (``explicit`` | ``native``) and sliding_eps ε [m/s] of a sliding contact (see the module);
+        joint_friction: ``native`` (MuJoCo's ``frictionloss``, a soft constraint) or ``explicit``
+        (−F ŝ_ε from the loop, ŝ_ε = q̇/√(q̇² + ε²) with the same ε).
     """
 
     timestep: float = 1e-3
@@ -83,6 +85,7 @@ class MujocoParams:
     collisions: bool = False
     sliding_friction: str = "explicit"
     sliding_eps: float = 1e-5
+    joint_friction: str = "native"
 
 
 _INTEGRATORS = {"implicitfast": "mjINT_IMPLICITFAST", "euler": "mjINT_EULER", "implicit": "mjINT_IMPLICIT"}
@@ -138,6 +141,8 @@ class MujocoPlant:
             self.params = p = MujocoParams(**params)
         except TypeError as exc:
             raise DimensionError(f"mujoco: {exc}") from None
+        if p.joint_friction not in ("explicit", "native"):
+            raise DimensionError(f"mujoco.joint_friction: 'native' or 'explicit', got {p.joint_friction!r}")
         if p.sliding_friction not in ("explicit", "native"):
             raise DimensionError(f"mujoco.sliding_friction: 'explicit' or 'native', got {p.sliding_friction!r}")
         if not p.sliding_eps > 0:
@@ -156,7 +161,10 @@ class MujocoPlant:
             funcs = list(system.constraints)
         self.functions = funcs
         self.rows = [r for f in funcs for r in f.rows]
-        spec = build_spec(self.robot, p.timestep, collisions=p.collisions and self.robot.urdf_path is not None)
+        spec = build_spec(self.robot, p.timestep, collisions=p.collisions and self.robot.urdf_path is not None,
+                          frictionloss=p.joint_friction == "native")  # fmt: skip
+        #: the joints' Coulomb friction F [N m] the loop applies (joint_friction: explicit), or None
+        self.joint_coulomb = self.robot.model.friction.copy() if p.joint_friction == "explicit" and self.robot.model.friction.any() else None
         o = spec.option
         o.integrator = getattr(mj.mjtIntegrator, _INTEGRATORS[p.integrator])
         o.cone = getattr(mj.mjtCone, _CONES[p.cone])
@@ -469,6 +477,8 @@ def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, rec
             if fb is not None and k:  # the sensor's last sample: the force that acted over the previous step
                 fb.update(t, controller.reference(t).lam, lam[rhat] if rt is None else rt.measure_force(lam[rhat]))
             extra = _sliding_force(plant, sliding, q, v, fn_hist, f_slide) if sliding else 0.0
+            if plant.joint_coulomb is not None:  # explicit joint friction: −F ŝ_ε
+                extra = extra - plant.joint_coulomb * v / np.sqrt(v * v + plant.params.sliding_eps**2)
             if rt is None:
                 out = ctrls[j](t, q, v)
                 applied = out.tau
