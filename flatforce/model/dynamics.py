@@ -222,10 +222,12 @@ class Plant:
         # slip first: those at rest released (no friction), then each along its own acceleration
         ps = self._with_modes(q, v, base, M, h, modes, motion, vdir, moving, released=(jrest, crest))
         modes = self._rest_directions(modes, ps, motion, jrest, crest)
+        # released from a stick because its force passed the bound: it slips however slowly it starts
+        j_broke, c_broke = np.zeros_like(jrest), np.zeros_like(crest)
         for _ in range(4 * (int(jrest.sum()) + int(crest.sum())) + 4):
             ps = self._with_modes(q, v, base, M, h, modes, motion, vdir, moving)
             qdd = ps.qdd
-            j_against = jrest & (modes.joints != 0) & (qdd[self.coulomb] * modes.joints <= 0.0)
+            j_against = jrest & (modes.joints != 0) & (qdd[self.coulomb] * modes.joints <= 0.0) & ~j_broke
             j_over = (modes.joints == 0) & (np.abs(self.stick_force) > self._Fc * (1.0 + 1e-12))
             c_against, c_turn, c_over = np.zeros_like(crest), np.zeros_like(crest), np.zeros_like(crest)
             new_dirs = modes.dirs.copy()
@@ -235,7 +237,9 @@ class Plant:
                 if modes.contacts[k]:
                     at = self._tangent[k] @ (motion[k][0] @ qdd + motion[k][1])
                     na = np.linalg.norm(at)
-                    if na <= REST_ACCEL or at @ modes.dirs[k] <= 0.0:
+                    if c_broke[k]:
+                        pass
+                    elif na <= REST_ACCEL or at @ modes.dirs[k] <= 0.0:
                         c_against[k] = True
                     elif np.linalg.norm(at / na - modes.dirs[k]) > 1e-12:
                         c_turn[k], new_dirs[k] = True, at / na
@@ -249,11 +253,11 @@ class Plant:
                 cr = np.where(c_over, self.contact_stick, -1.0)
                 if jr.max(initial=-1.0) >= cr.max(initial=-1.0):
                     i = int(np.argmax(jr))
-                    modes.joints[i] = -np.sign(self.stick_force[i])
+                    modes.joints[i], j_broke[i] = -np.sign(self.stick_force[i]), True
                 else:
                     i = int(np.argmax(cr))
                     ft = self.contact_stick_force[i]
-                    modes.contacts[i], modes.dirs[i] = 1.0, -ft / np.linalg.norm(ft)
+                    modes.contacts[i], modes.dirs[i], c_broke[i] = 1.0, -ft / np.linalg.norm(ft), True
             elif j_against.any() or c_against.any():  # stick one at a time, the worst first: slip is kept
                 qs = qdd[self.coulomb] * modes.joints  # where it stays consistent (with a sliding contact
                 jw = np.where(j_against, qs, np.inf)  # the modes need not be unique)

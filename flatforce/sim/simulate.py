@@ -373,19 +373,28 @@ class Run:
             j_rest = v[plant.coulomb] == 0.0  # starting the piece from rest: its start is already an event
             c_rest = modes.contacts == 0
             plant.modes = modes
+            stuck = bool((modes.joints == 0).any() or (modes.contacts == 0).any())
+
+            def piece(h):
+                """The piece of length h and whether it holds an event; a stuck one's force is
+                taken at the piece's end state (not at its last stage's prediction)."""
+                q1, v1, finite = rk4.step(self.accel, t0, q, v, qdd, h)
+                if stuck and finite:
+                    self.accel(t0 + h, q1, v1)
+                return q1, v1, finite, finite and plant.friction_event(modes, q1, v1)
+
             try:
-                q1, v1, finite = rk4.step(self.accel, t0, q, v, qdd, remaining)
-                if not finite or not plant.friction_event(modes, q1, v1):
+                q1, v1, finite, event = piece(remaining)
+                if not event:
                     return (*self._keep_stuck(q1, v1, modes), finite)
                 lo, hi = 0.0, remaining
                 while hi - lo > self.EVENT_TOL:
                     mid = 0.5 * (lo + hi)
-                    qm, vm, _ = rk4.step(self.accel, t0, q, v, qdd, mid)
-                    if plant.friction_event(modes, qm, vm):
+                    if piece(mid)[3]:
                         hi = mid
                     else:
                         lo = mid
-                q, v, _ = rk4.step(self.accel, t0, q, v, qdd, hi)
+                q, v, _, _ = piece(hi)
             finally:
                 plant.modes = None
             v, jstop, cstop = plant.come_to_rest(q, v, modes)
