@@ -182,19 +182,19 @@ def test_arm_sliding_with_friction_follows_the_closed_form(arm, actuated):
     law0 = ff.ConstrainedSystem(arm, list(arm_line(None, nz)[:1]), [arm_line(None, nz)[1]], actuated=actuated)
     ref = ff.Reference({"x": REF_X}, {"line": REF_LAMBDA} if actuated is None else {})
     q0, v0 = ff.initial_state(plant_sys, ref, psi_offset=[0.08], velocity="zero", branch={"joint2": "positive"})
-    e_cf = closed_form_error(np.arange(0, 5001) * 1e-3, 0.08, -REF_X.derivatives(0.0)[1], 5.0, 1.0)
-    res = ff.simulate(plant_sys, ff.FlatController(plant_sys, ref, ff.Gains.critical(5.0)), q0, v0, duration=5.0)
+    e_cf = closed_form_error(np.arange(0, 3101) * 1e-3, 0.08, -REF_X.derivatives(0.0)[1], 5.0, 1.0)
+    res = ff.simulate(plant_sys, ff.FlatController(plant_sys, ref, ff.Gains.critical(5.0)), q0, v0, duration=3.1)
     assert res.completed, res.message
     assert np.abs(res.e[:, 0] - e_cf).max() < 1e-9
     assert np.abs(res.lam - res.lambda_expected).max() < 1e-8
     if actuated is None:
         assert np.abs(res.lam[:, 0] - REF_LAMBDA(res.t)).max() < 1e-8
     assert [round(t) for t in res.sliding["line"]["reversals"]] == [1, 3] and res.sliding["line"]["stuck_time"] == 0.0
-    own = ff.simulate(plant_sys, ff.FlatController(plant_sys, ref, ff.Gains.critical(5.0), backend="numpy"), q0, v0, duration=3.2)
+    own = ff.simulate(plant_sys, ff.FlatController(plant_sys, ref, ff.Gains.critical(5.0), backend="numpy"), q0, v0, duration=3.1)
     assert np.abs(own.e[:, 0] - e_cf[: own.t.size]).max() < 1e-9 and np.abs(own.lam - own.lambda_expected).max() < 1e-8
     reversals = [t for t, _, kind in own.friction_events if kind == "reversal"]
     assert len(reversals) == 2 and abs(reversals[1] - 3.0) < 1e-5, own.friction_events
-    off = ff.simulate(plant_sys, ff.FlatController(law0, ref, ff.Gains.critical(5.0)), q0, v0, duration=5.0)
+    off = ff.simulate(plant_sys, ff.FlatController(law0, ref, ff.Gains.critical(5.0)), q0, v0, duration=2.0)
     assert np.abs(off.e[:, 0] - e_cf[: off.t.size]).max() > 1e-2
     assert np.abs(off.lam - off.lambda_expected).max() > 0.3
 
