@@ -206,3 +206,32 @@ def control_split_plant_ext(b, M, v, wb, I, F, iw, out, Ip, Fp, iwp, res):
     else:
         rc = plant_kkt_shared(out, M, b, v, wb, I, F, Ip, Fp, iwp, res)
     return rs, rc
+
+
+@njit(cache=True, error_model="numpy")
+def kkt_general(M, Jk, Jf, drift, phi, v, wb, rhs, Kt, iw, fw, out):
+    r"""[[M, −J_fᵀ], [J_k, 0]] (q̈, λ) = (τ − H, −J̇q̇ − 2ω_b J_k q̇ − ω_b² φ): the KKT solve with
+    separate kinematic rows J_k and force rows J_f (J_eff), by LU of its transpose.  ``rhs`` holds
+    τ − H (n); out = (q̈, λ, φ, max |φ|); returns rcond₁."""
+    n, r = M.shape[0], Jk.shape[0]
+    N = n + r
+    for i in range(n):
+        out[i] = rhs[i]
+        for j in range(n):
+            Kt[j, i] = M[i, j]
+    for k in range(r):
+        jv = 0.0
+        for c in range(n):
+            Kt[c, n + k] = Jk[k, c]
+            Kt[n + k, c] = -Jf[k, c]
+            jv += Jk[k, c] * v[c]
+        for c in range(r):
+            Kt[n + k, n + c] = 0.0
+        out[n + k] = -drift[k] - 2.0 * wb * jv - wb * wb * phi[k]
+    rc = lu_solve(Kt, out[:N], iw, fw)
+    worst = 0.0
+    for k in range(r):
+        out[N + k] = phi[k]
+        worst = max(worst, abs(phi[k]))
+    out[N + r] = worst
+    return rc

@@ -30,10 +30,13 @@ stepping), used by the simulator (:mod:`flatforce.sim`), by the flat system's fo
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 
 from .evaluator import Evaluator
+from ..kernels.friction import kkt_general
 from .joint_dynamics import JointDynamics
 from .sliding import REST_ACCEL, sliding_contacts
 
@@ -161,6 +164,13 @@ class Plant:
         J = ev.J
         Jf = J if J_force is None else J_force
         k = 0 if G is None else G.shape[0]
+        if not k:  # compiled: the non-symmetric KKT by LU
+            out = np.empty(n + 2 * r + 1)
+            N = n + r
+            rc = kkt_general(M, J, np.ascontiguousarray(Jf), ev.drift, ev.value, v, wb, tau - h,
+                             ev.views[("f", L.F_W1)].reshape(N, N), ev.iw, ev.views[("f", L.F_FW)], out)  # fmt: skip
+            self.stick_force_rows = np.zeros(0)
+            return PlantState(out, n, r, rc)
         K = np.zeros((n + r + k, n + r + k))
         K[:n, :n], K[:n, n : n + r], K[n : n + r, :n] = M, -Jf.T, J
         if k:
@@ -210,9 +220,13 @@ class Plant:
             ev.python_rows(q, v)
         base = tau - self._D * v if self._D is not None else np.array(tau, dtype=float)
         motion = self.contact_motion()
-        vt = [P @ (Jp @ v) for P, (Jp, _) in zip(self._tangent, motion)]
-        moving = np.array([np.linalg.norm(x) > REST_SPEED for x in vt], dtype=bool)
-        vdir = np.array([x / np.linalg.norm(x) if m else np.zeros(3) for x, m in zip(vt, moving)]).reshape(-1, 3)
+        K = len(self.sliding)
+        moving, vdir = np.zeros(K, bool), np.zeros((K, 3))
+        for k in range(K):
+            x = self._tangent[k] @ (motion[k][0] @ v)
+            speed = math.sqrt(x @ x)
+            if speed > REST_SPEED:
+                moving[k], vdir[k] = True, x / speed
         if self.modes is not None:
             return self._with_modes(q, v, base, M, h, self.modes, motion, vdir, moving)
         modes = FrictionModes(np.sign(v[self.coulomb]), moving.astype(float), vdir.copy())
