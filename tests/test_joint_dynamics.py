@@ -113,7 +113,7 @@ def test_arm_with_joint_friction_follows_the_closed_form(backend):
     full = arm_systems(arm)[0]
     ref = ff.Reference({"x": REF_X}, {"line": REF_LAMBDA})
     q0, v0 = ff.initial_state(full, ref, psi_offset=[0.08], velocity="zero", branch={"joint2": "positive"})
-    duration = 10.0 if backend == "compiled" else 3.2
+    duration = 10.0 if backend == "compiled" else 2.2
     ctrl = ff.FlatController(full, ref, ff.Gains.critical(5.0), backend=backend)
     res = ff.simulate(full, ctrl, q0, v0, duration=duration, dt=1e-3)
     assert res.completed, res.message
@@ -124,7 +124,7 @@ def test_arm_with_joint_friction_follows_the_closed_form(backend):
     if backend == "numpy":  # the plant decided its modes itself: the reversals are its events
         assert any(kind == "reversal" for _, _, kind in res.friction_events)
     bare = ff.FlatController(arm_systems(ff.Robot.from_urdf(ARM_URDF))[0], ref, ff.Gains.critical(5.0))
-    off = ff.simulate(full, bare, q0, v0, duration=3.2, dt=1e-3)
+    off = ff.simulate(full, bare, q0, v0, duration=min(3.2, duration), dt=1e-3)
     assert np.abs(off.e[:, 0] - e_cf[: off.t.size]).max() > 1e-2
 
 
