@@ -143,54 +143,28 @@ def control_split_ext(b, v, I, F, iw, out):
 
 @njit(cache=True, error_model="numpy")
 def plant_kkt_eff(ctrl, M, b, v, wb, I, F, Ip, Fp, iwp, out):
-    r"""The plant's KKT solve on the rows the law just evaluated, with the sliding contacts'
-    J_eff (the law's, in the packed J; Jφ saved in F_JSAVE) in the force columns:
-
-        [M   −J_effᵀ] [q̈]   [τ − H                     ]
-        [Jφ     0   ] [λ] = [−J̇φq̇ − 2ω_b Jφq̇ − ω_b² φ ]
-
-    with H = b − M q̈* from the law's RNEA (and its joint dynamics), not symmetric: LU of its
-    transpose.  out = (q̈, λ, φ, max |φ|); returns rcond₁."""
+    r"""The plant's KKT solve (:func:`kkt_general`) on the rows the law just evaluated, with the
+    sliding contacts' J_eff (the law's, in the packed J; Jφ saved in F_JSAVE) in the force
+    columns and H = b − M q̈* from the law's RNEA (and its joint dynamics).  out = (q̈, λ, φ,
+    max |φ|); returns rcond₁."""
     n, r, m, l, nb, nh, ns = I[D_NV], I[D_R], I[D_M], I[D_L], I[D_NB], I[D_NH], I[D_NSL]
     N = n + r
     nrows = I[D_NROWS]
     J = _f2(I, F, F_J, nrows, n)
     save = _f2(I, F, F_JSAVE, ns, n)
     sl = _i2(I, I_SLIDE, ns, 2)
-    drift = _f(I, F, F_DRIFT, nrows)
-    phi = _f(I, F, F_VAL, nrows)
-    Kt = _f2(Ip, Fp, F_W1, N, N)  # Kᵀ row-major = K column-major (LAPACK's)
-    tau = ctrl[:n]
+    Jk = J[:r].copy()  # the kinematic rows: Jφ (saved where a sliding row was replaced)
+    for k in range(ns):
+        Jk[sl[k, 0]] = save[k]
     o = n + l + r + nb + nh + 6 * m
-    qdd = ctrl[o : o + n]
+    rhs = np.empty(n)
     for i in range(n):
-        s = tau[i] - b[i]
+        s = ctrl[i] - b[i]
         for j in range(n):
-            s += M[i, j] * qdd[j]
-            Kt[j, i] = M[i, j]
-        out[i] = s
-    for k in range(r):  # kinematic row k: Jφ (saved where a sliding row was replaced)
-        for c in range(n):
-            Kt[c, n + k] = J[k, c]
-    for s_ in range(ns):
-        for c in range(n):
-            Kt[c, n + sl[s_, 0]] = save[s_, c]
-    for k in range(r):  # force column k: J_eff
-        jv = 0.0
-        for c in range(n):
-            Kt[n + k, c] = J[k, c]
-            jv += Kt[c, n + k] * v[c]
-        for c in range(r):
-            Kt[n + k, n + c] = 0.0
-        out[n + k] = -drift[k] - 2.0 * wb * jv - wb * wb * phi[k]
-    rc = lu_solve(Kt, out[:N], iwp, _f(Ip, Fp, F_FW, 4 * N + 2))
-    worst = 0.0
-    for k in range(r):
-        out[n + k] = -out[n + k]
-        out[N + k] = phi[k]
-        worst = max(worst, abs(phi[k]))
-    out[N + r] = worst
-    return rc
+            s += M[i, j] * ctrl[o + j]
+        rhs[i] = s
+    return kkt_general(M, Jk, J[:r], _f(I, F, F_DRIFT, nrows), _f(I, F, F_VAL, nrows), v, wb, rhs,
+                       _f2(Ip, Fp, F_W1, N, N), iwp, _f(Ip, Fp, F_FW, 4 * N + 2), out)  # fmt: skip
 
 
 @njit(cache=True, error_model="numpy")
