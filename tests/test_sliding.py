@@ -315,3 +315,28 @@ def test_painleve_ratio_and_check(tmp_path, capsys):
     assert "reversal line: t = 1 s, tau_bar jumps by" in out
     head = (tmp_path / "paper_full_friction_plan.csv").read_text().splitlines()[0].split(",")
     assert {"slip_dir_line.x", "friction_line", "painleve_line"} <= set(head)
+
+
+def test_a_reversal_is_no_crossing_of_the_singular_set(arm):
+    """[J_effᵀ R̄ P] jumps where a sliding contact reverses: the law counts its reversals
+    (``slip_reversals``), and the stop policy takes a sign change of the determinant across one for
+    no crossing, while it still stops on a sign change anywhere else."""
+    from flatforce.sim.stops import Stop, StopPolicy
+    from flatforce.model.dynamics import PlantState
+
+    plant_sys = ff.ConstrainedSystem(arm, [arm_line(0.3, -1)[0]], [arm_line(0.3, -1)[1]])
+    ref = ff.Reference({"x": REF_X}, {"line": REF_LAMBDA})
+    q0, v0 = ff.initial_state(plant_sys, ref, psi_offset=[0.08], velocity="zero", branch={"joint2": "positive"})
+    ctrl = ff.FlatController(plant_sys, ref, ff.Gains.critical(5.0))
+    assert ctrl.slip_reversals == 0
+    res = ff.simulate(plant_sys, ctrl, q0, v0, duration=1.2)
+    assert res.completed and ctrl.slip_reversals >= 1  # x turns back at t ≈ 1 s
+    out = ctrl(0.0, q0, v0)
+    flipped = ff.ControlOutput(out._buf.copy(), out._lay)
+    flipped._buf[out._lay["det_sign_split"][0]] *= -1.0
+    ps = PlantState(np.zeros(2 + 2 + 1), 2, 1, 1.0)
+    policy = StopPolicy()
+    policy.sample(0.0, out, ps)
+    policy.sample(0.001, flipped, ps, jumped=True)  # across a reversal: no stop
+    with pytest.raises(Stop, match="changed sign"):
+        policy.sample(0.002, out, ps)  # the same change without a reversal: a crossing

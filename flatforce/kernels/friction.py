@@ -87,7 +87,8 @@ def slip_direction(JLk, acck, v, qdd, nrm, rest_speed, rest_accel, s):
 @njit(cache=True, error_model="numpy")
 def effective_rows(v, I, F, out):
     """Each sliding contact's row of the packed J replaced by J_eff (the original kept in
-    F_JSAVE), ŝ written to F_SLIDE; q̈* read from the step's output vector."""
+    F_JSAVE), ŝ written to F_SLIDE and its reversals counted there; q̈* read from the step's
+    output vector."""
     n, r, m, l, nb, nh = I[D_NV], I[D_R], I[D_M], I[D_L], I[D_NB], I[D_NH]
     ns, nf, nrows = I[D_NSL], I[D_NF], I[D_NROWS]
     o_qdd = n + l + r + nb + nh + 6 * m
@@ -101,7 +102,10 @@ def effective_rows(v, I, F, out):
     for k in range(ns):
         row, slot = sl[k, 0], sl[k, 1]
         s = sp[k, 6:9]
+        p0, p1, p2 = s[0], s[1], s[2]
         slip_direction(JL[slot], ACC[slot], v, qdd, sp[k, 1:4], sp[k, 4], sp[k, 5], s)
+        if p0 * s[0] + p1 * s[1] + p2 * s[2] < 0.0:  # it turned back: the split's determinant may jump
+            sp[k, 9] += 1.0
         musig = sp[k, 0]
         for c in range(n):
             save[k, c] = J[row, c]

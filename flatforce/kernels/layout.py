@@ -21,8 +21,8 @@ NI = 10
  F_PMAT, F_W1, F_FW, F_LU2, F_RC2, F_NT, F_OV, F_DJ, F_JDYN, F_SLIDE, F_JSAVE) = range(25)  # fmt: skip
 NF = 25
 #: F_SLIDE columns per sliding contact: μσ, the normal n (3), rest speed, rest acceleration, the
-#: slip direction ŝ the last step used (3)
-SL_COLS = 9
+#: slip direction ŝ the last step used (3), and how many times it turned back (ŝ · ŝ_prev < 0)
+SL_COLS = 10
 HDR = NDIM + NI + NF
 
 

@@ -184,7 +184,7 @@ class FlatController:
             if ns:  # the sliding contacts: rows and frame slots (filled below), μσ, n, rest speed and acceleration
                 d[L.D_NSL] = ns
                 pk.ints(L.I_SLIDE, np.zeros((ns, 2)))
-                pk.floats(L.F_SLIDE, [[c.mu * c.sigma, *c.normal, self._slide_rest, REST_ACCEL, 0.0, 0.0, 0.0]
+                pk.floats(L.F_SLIDE, [[c.mu * c.sigma, *c.normal, self._slide_rest, REST_ACCEL, 0.0, 0.0, 0.0, 0.0]
                                       for c in self.sliding])  # fmt: skip
                 pk.floats(L.F_JSAVE, np.zeros((ns, n)))
 
@@ -196,6 +196,15 @@ class FlatController:
             ev.iw[3 * n + 8 : 4 * n + 8] = piv2
         self._ref_view = ev.views[("f", L.F_REF)]
         self._ref_external = self.reference.external
+
+    @property
+    def slip_reversals(self) -> int:
+        """How many times the compiled law's sliding directions have turned back so far (every
+        evaluation counts, stages and plans included): where it changes, [J_effᵀ R̄  P] jumps, and
+        a sign change of its determinant there is no crossing of a singular set."""
+        if not self.sliding:
+            return 0
+        return int(self.evaluator.views[("f", L.F_SLIDE)][:, 9].sum())
 
     # ------------------------------------------------------------------ the step
     def __call__(self, t: float, q: np.ndarray, v: np.ndarray) -> ControlOutput:

@@ -208,6 +208,7 @@ class Run:
         self.coulomb_events = self.plant.has_coulomb and not self.fused
         self.friction_events: list[tuple[float, str, str]] = []
         self._modes_prev = None  # the plant's friction modes the last step ended with
+        self._reversals = getattr(controller, "slip_reversals", 0)
 
     # ------------------------------------------------------------ step 1: the coupling
     def command(self, ts, qs, vs):
@@ -279,7 +280,9 @@ class Run:
             if self.tau_applied is not None:
                 self.tau_applied[self.rec.k] = applied if applied is not None else rt.saturate(out.tau_bar)
             self.rec.record(t, q, v, out, ps)
-        self.policy.sample(t, out, ps)
+        reversals = getattr(self.controller, "slip_reversals", 0)  # the split jumped at a sliding reversal
+        self.policy.sample(t, out, ps, jumped=reversals != self._reversals)
+        self._reversals = reversals
         if self.contacts:
             self.check_contacts(t, q, ps)
         return ps

@@ -27,10 +27,15 @@ class StopPolicy:
         if rc < self.min_kkt:
             raise Stop(STOP_KKT, f"t = {t:.6g} s: KKT matrix singular (rcond {rc:.3g}): constraint rows dependent")
 
-    def sample(self, t: float, out, ps: PlantState) -> None:
+    def sample(self, t: float, out, ps: PlantState, jumped: bool = False) -> None:
+        """The checks at one sample; ``jumped``: the law's split matrix jumped since the last
+        sample (a sliding contact reversed, J_eff with it), so a sign change of its determinant
+        is no crossing."""
         rc_c, rc_s = out.rcond_chart, out.rcond_split
         sc, ss = out.det_sign_chart, out.det_sign_split
         last = self._last
+        if jumped and last is not None:
+            last = (last[0], last[1], ss)
         self._last = (t, sc, ss)
         if last is not None:  # a determinant that changed sign: the path crossed its singular set
             if sc != last[1]:
