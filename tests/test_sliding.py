@@ -340,3 +340,55 @@ def test_a_reversal_is_no_crossing_of_the_singular_set(arm):
     policy.sample(0.001, flipped, ps, jumped=True)  # across a reversal: no stop
     with pytest.raises(Stop, match="changed sign"):
         policy.sample(0.002, out, ps)  # the same change without a reversal: a crossing
+
+
+def sled() -> ff.Robot:
+    """A 1 m bar (1 kg, I = 1/12 kg m² about y) on prismatic x, z and a revolute joint about y, its
+    ends ``left`` and ``right`` at x = ∓0.5 m of its frame; gravity −z."""
+    model = pin.Model()
+    jx = model.addJoint(0, pin.JointModelPX(), pin.SE3.Identity(), "x")
+    jz = model.addJoint(jx, pin.JointModelPZ(), pin.SE3.Identity(), "z")
+    jt = model.addJoint(jz, pin.JointModelRY(), pin.SE3.Identity(), "theta")
+    model.appendBodyToJoint(jt, pin.Inertia(1.0, np.zeros(3), np.diag([1e-3, 1.0 / 12.0, 1e-3])), pin.SE3.Identity())
+    for name, x in (("left", -0.5), ("right", 0.5)):
+        model.addFrame(pin.Frame(name, jt, 0, pin.SE3(np.eye(3), np.array([x, 0.0, 0.0])), pin.FrameType.OP_FRAME))
+    model.effortLimit[:] = 1e3
+    return ff.Robot(model, name="sled")
+
+
+def test_two_sliding_contacts_at_once():
+    """A bar sliding on both ends (two sliding contacts, μ = 0.3 and 0.2) while it strokes back and
+    forth and tracks both normal forces (n = 3, r = 2, l = 3): the closed form to 1e-9 and both
+    forces to 1e-8 N through the reversals, on the fused path and with the plant deciding its own
+    modes (the NumPy law: one event per contact per reversal); the law's x-force carries both ends'
+    Coulomb forces, (μ_l λ_l + μ_r λ_r) sign ẋ, beyond the frictionless law's."""
+    robot = sled()
+
+    def system(mu_l, mu_r):
+        ends = [ff.FramePosition(e, axes=[[0, 0, 1]], target=0.0, name=e, contact=ff.Contact(normal=(0, 0, 1), friction=mu))
+                for e, mu in (("left", mu_l), ("right", mu_r))]  # fmt: skip
+        return ff.ConstrainedSystem(robot, ends, [ff.JointCoordinate("x", name="x")])
+
+    sysm, bare = system(0.3, 0.2), system(None, None)
+    x_ref = ff.Sine(0.2, 0.5)
+    ref = ff.Reference({"x": x_ref}, {"left": ff.Sine(2.0, 0.5, offset=8.0), "right": ff.Constant(6.0)})
+    q0, v0 = np.array([0.05, 0.0, 0.0]), np.zeros(3)
+    t = np.arange(0, 2201) * 1e-3
+    e_cf = closed_form_error(t, 0.05, -x_ref.derivatives(0.0)[1], 5.0, 1.0)
+    for backend in ("compiled", "numpy"):
+        ctrl = ff.FlatController(sysm, ref, ff.Gains.critical(5.0), backend=backend)
+        res = ff.simulate(sysm, ctrl, q0, v0, duration=2.2)
+        assert res.completed, res.message
+        assert np.abs(res.e[:, 0] - e_cf).max() < 1e-9
+        assert np.abs(res.lambda_hat - res.lambda_hat_ref).max() < 1e-8
+        assert sorted(res.sliding) == ["left", "right"]
+        assert all(len(r["reversals"]) >= 1 for r in res.sliding.values())  # x turns back at t = 0.5 and 1.5 s
+    ev = {(name, kind) for _, name, kind in res.friction_events}
+    assert {("left", "reversal"), ("right", "reversal")} <= ev, res.friction_events
+    # the friction each end takes, in closed form: τ_x = τ_x(frictionless) + (μ_l λ_l + μ_r λ_r) sign ẋ
+    aware, frictionless = ff.FlatController(sysm, ref, ff.Gains.critical(5.0)), ff.FlatController(bare, ref, ff.Gains.critical(5.0))
+    for xd in (0.3, -0.2):
+        q, v = np.array([0.1, 0.0, 0.0]), np.array([xd, 0.0, 0.0])
+        a, b = aware(0.7, q, v), frictionless(0.7, q, v)
+        lam = a.lambda_expected
+        assert a.tau[0] - b.tau[0] == pytest.approx((0.3 * lam[0] + 0.2 * lam[1]) * np.sign(xd), abs=1e-12)
