@@ -385,6 +385,16 @@ def test_two_sliding_contacts_at_once():
         assert all(len(r["reversals"]) >= 1 for r in res.sliding.values())  # x turns back at t = 0.5 and 1.5 s
     ev = {(name, kind) for _, name, kind in res.friction_events}
     assert {("left", "reversal"), ("right", "reversal")} <= ev, res.friction_events
+    # the bar level (θ = 0): the ends' friction acts along x, which no normal row moves, so
+    # Jφ M⁻¹ J_effᵀ = Jφ M⁻¹ Jφᵀ (M = diag(1, 1, 1/12)): both contacts' ratio, and of all of them, 1
+    from flatforce.planning.friction import sliding_along
+
+    p = ff.plan(sysm, ref, np.linspace(0.0, 2.0, 41), q_guess=q0)
+    along = sliding_along(sysm, p)
+    assert len(along) == 2 and all(sl.problems() == [] for sl in along)
+    for sl in along:
+        np.testing.assert_allclose(sl.painleve, 1.0, atol=1e-12)
+        np.testing.assert_allclose(sl.det_ratio, 1.0, atol=1e-12)
     # the friction each end takes, in closed form: τ_x = τ_x(frictionless) + (μ_l λ_l + μ_r λ_r) sign ẋ
     aware, frictionless = ff.FlatController(sysm, ref, ff.Gains.critical(5.0)), ff.FlatController(bare, ref, ff.Gains.critical(5.0))
     for xd in (0.3, -0.2):

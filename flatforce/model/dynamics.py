@@ -39,6 +39,8 @@ from .evaluator import Evaluator
 from ..kernels.friction import kkt_general
 from .joint_dynamics import JointDynamics
 from .sliding import REST_ACCEL, sliding_contacts
+from ..kernels import layout as L
+from ..linalg import lu_solve
 
 #: [m/s] a sliding contact whose tangential speed is at most this is at rest in the plant: above the
 #: rounding a stopped contact is left with (~1e-17), below any RK4 stage state near a reversal (so the
@@ -57,12 +59,6 @@ class FrictionModes:
 
     def copy(self) -> FrictionModes:
         return FrictionModes(self.joints.copy(), self.contacts.copy(), self.dirs.copy())
-
-    def changed(self, other: FrictionModes):
-        """(joints, contacts) masks of the modes that differ from ``other``."""
-        return self.joints != other.joints, self.contacts != other.contacts
-from ..kernels import layout as L
-from ..linalg import lu_solve
 
 
 class PlantState:

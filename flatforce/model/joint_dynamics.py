@@ -65,10 +65,6 @@ class JointDynamics:
         """The velocity coordinates with Coulomb friction (F_j > 0)."""
         return np.flatnonzero(self.friction > 0.0)
 
-    def force(self, v: np.ndarray, s: np.ndarray) -> np.ndarray:
-        """D q̇ + F ŝ [N·m, N]: the torque the joints' dynamics take (to be overcome)."""
-        return self.damping * v + self.friction * s
-
     def describe(self, robot) -> list[str]:
         """One line per joint that has damping, friction or armature (for ``inspect`` and a
         run's header); empty when none has."""

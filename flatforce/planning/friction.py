@@ -34,7 +34,8 @@ PAINLEVE_MIN = 0.05
 @dataclass
 class SlidingAlongPlan:
     """One sliding contact along a plan: t (T,), ``direction`` ŝ (T × 3), ``friction`` μ f_n (T,)
-    [N], ``painleve`` (T,), ``reversals`` [(t, |Δτ̄|)] and ``det_ratio`` (T,) of all of them."""
+    [N], ``painleve`` (T,), ``reversals`` [(t, |Δτ̄|)] and, with several sliding contacts,
+    ``det_ratio`` (T,) of all of them."""
 
     name: str
     mu: float
@@ -54,6 +55,12 @@ class SlidingAlongPlan:
             out.append(f"{self.name}: Painleve ratio {self.painleve[k]:.3g} <= {threshold:g} at t = {self.t[k]:.4g} s "
                        f"sliding along {np.round(self.direction[k], 3).tolist()} (mu {self.mu:g}: the contact force is "
                        f"not determined)")  # fmt: skip
+        if self.det_ratio is not None:  # several sliding contacts: G_eff itself must stay regular
+            bad = np.flatnonzero(~(self.det_ratio > 0.0))
+            if bad.size:
+                k = int(bad[0])
+                out.append(f"det (Jphi M^-1 J_eff^T) / det (Jphi M^-1 Jphi^T) = {self.det_ratio[k]:.3g} <= 0 at "
+                           f"t = {self.t[k]:.4g} s (the sliding contacts' forces are not determined)")  # fmt: skip
         return out
 
 
@@ -86,5 +93,6 @@ def sliding_along(system, plan) -> list[SlidingAlongPlan]:
     for k, c in enumerate(contacts):
         turns = np.flatnonzero(np.einsum("ij,ij->i", S[1:, k], S[:-1, k]) < 0.0) + 1
         revs = [(float(plan.t[j]), float(np.abs(plan.tau_bar[j] - plan.tau_bar[j - 1]).max(initial=0.0))) for j in turns]
-        out.append(SlidingAlongPlan(c.name, c.mu, plan.t, S[:, k], c.mu * c.sigma * lam[:, c.row], pain[:, k], revs, det))
+        out.append(SlidingAlongPlan(c.name, c.mu, plan.t, S[:, k], c.mu * c.sigma * lam[:, c.row], pain[:, k], revs,
+                                    det if K > 1 else None))  # (one contact: its Painlevé ratio is that ratio)
     return out
