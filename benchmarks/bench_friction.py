@@ -72,6 +72,20 @@ def main(argv=None) -> None:
             row.append(measure("paper_full", base + extra, 2.0)[2])
         lines.append(f"| {h:g} s | " + " | ".join(f"{x:.2e}" for x in row) + " |")
         print(lines[-1], flush=True)
+    lines += ["", "The joints' Coulomb friction in MuJoCo (`frictionloss`): max |e| and the force error after the transient, per "
+              "friction-row solver parameters and integrator. \"one step\": flatforce's default (impedance 0.9999, "
+              "a_ref = −q̇/h); \"MuJoCo's\": MuJoCo's defaults (solref 0.02 1, solimp 0.9 0.95). paper arm: paper_full with "
+              "0.5 N·m of friction and 2 N·m·s/rad of damping on both joints, 4 s; xarm7_table: its URDF's.", "",
+              "| case | friction rows | integrator | max \\|e\\| | force error [N] |", "|---|---|---|--:|--:|"]  # fmt: skip
+    soft = ["simulation.mujoco.frictionloss_solref=[0.02,1]", "simulation.mujoco.frictionloss_solimp=[0.9,0.95,0.001,0.5,2]"]
+    arm = ["robot.joint_dynamics.all.friction=0.5", "robot.joint_dynamics.all.damping=2.0"]
+    for case, config, extra in (("paper arm", "paper_full", arm), ("xarm7_table", "xarm7_table", [])):
+        for rows, rx in (("one step", []), ("MuJoCo's", soft)):
+            for integ in ("implicitfast", "discrete"):
+                sets = ["simulation.engine=mujoco", "simulation.duration=4.0", f"simulation.mujoco.integrator={integ}", *extra, *rx]
+                _, e, f, _ = measure(config, sets, 1.5)
+                lines.append(f"| {case} | {rows} | {integ} | {e:.2e} | {f:.2e} |")
+                print(lines[-1], flush=True)
     if args.out:
         Path(args.out).write_text("\n".join(lines) + "\n")
 

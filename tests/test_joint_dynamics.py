@@ -16,6 +16,7 @@ import pytest
 from scipy.optimize import brentq
 
 import flatforce as ff
+from flatforce.app.cli import main
 from flatforce.app.job import Job
 from flatforce.errors import ConfigError, FlatforceError
 from flatforce.model.joint_dynamics import JointDynamics, with_joint_dynamics
@@ -180,3 +181,42 @@ def test_mujoco_damping_compensated_at_two_timesteps():
         naive = force_error(h, D + ["compensation.damping_timestep=0"])
         assert implicit < 1.1 * base + 1e-5 and naive > implicit, (h, base, implicit, naive)
     assert force_error(1e-3, D + ["compensation.joint_dynamics=false"]) > 0.3
+
+
+def test_mujoco_joint_friction_sticks_in_one_step(tmp_path):
+    """MuJoCo's ``frictionloss`` with flatforce's default solver parameters is Coulomb's friction on
+    its velocity step: MuJoCo's own reference acceleration of each friction row is −q̇/h
+    (``efc_aref``, read back after a step: b = 1/h, and (1 − 1e-6)/h under ``discrete``), in the
+    plant and in the MJCF ``export-mujoco`` writes.  The
+    paper's arm with 0.5 N m of friction and 2 N m s/rad of damping on both joints, whose joints
+    reverse at 2.54 s and 3.0 s: with the law's ŝ = sign(q̇ + h q̈*) the force error after 2 s is
+    within 10 % of the arm without joint dynamics (measured 5.52e-4 against 5.51e-4 N); MuJoCo's
+    default soft friction rows are off by over 0.1 N (measured 1.3 N)."""
+    mujoco = pytest.importorskip("mujoco")
+    JD = ["robot.joint_dynamics.all.friction=0.5", "robot.joint_dynamics.all.damping=2.0"]
+    plants = {}
+    for integrator, b in (("implicitfast", 1e3), ("discrete", 1e9 / (1 + 1e6))):
+        job = Job.from_file(CONFIGS / "paper_full.yaml", JD + [f"simulation.mujoco.integrator={integrator}"])
+        plant = plants[integrator] = job.mujoco_plant()
+        plant.reset(job.q0, job.v0)
+        mujoco.mj_step(plant.m, plant.d)
+        d = plant.d
+        rows = np.flatnonzero(d.efc_type == mujoco.mjtConstraint.mjCNSTR_FRICTION_DOF)
+        assert rows.size == 2
+        np.testing.assert_allclose(d.efc_aref[rows], -b * d.efc_vel[rows], rtol=1e-12, atol=0.0)
+    out = tmp_path / "arm.xml"  # the exported MJCF carries the same friction rows
+    assert main(["export-mujoco", str(CONFIGS / "paper_full.yaml"), "-o", str(out), *(x for s in JD for x in ("--set", s))]) == 0
+    m = mujoco.MjModel.from_xml_path(str(out))
+    for name in ("dof_frictionloss", "dof_damping", "dof_solref", "dof_solimp"):
+        np.testing.assert_array_equal(getattr(m, name), getattr(plants["implicitfast"].m, name), err_msg=name)
+
+    def force_error(extra):
+        res = Job.from_file(CONFIGS / "paper_full.yaml", ["simulation.engine=mujoco", "simulation.duration=3.0", *extra]).simulate()
+        assert res.completed, res.message
+        return np.abs(res.lambda_hat - res.lambda_hat_ref)[res.t >= 2.0].max()
+
+    base, comp = force_error([]), force_error(JD)
+    assert comp < 1.1 * base + 1e-5, (base, comp)
+    soft = force_error(JD + ["simulation.mujoco.frictionloss_solref=[0.02,1]",
+                             "simulation.mujoco.frictionloss_solimp=[0.9,0.95,0.001,0.5,2]"])  # fmt: skip
+    assert soft > 0.1, soft

@@ -155,18 +155,22 @@ class MujocoSpec(SpecModel):
     cone: Literal["elliptic", "pyramidal"] = "elliptic"
     impratio: Annotated[float, Field(ge=1)] = 10.0
     noslip_iterations: Annotated[int, Field(ge=0)] = 3
-    integrator: Literal["implicitfast", "euler", "implicit"] = "implicitfast"
+    integrator: Literal["implicitfast", "euler", "implicit", "discrete"] = "implicitfast"
     radius: Annotated[float, Field(gt=0)] = 1e-4
     sole_thickness: Annotated[float, Field(gt=0)] = 0.01
     slider_mass: Annotated[float, Field(gt=0)] = 1e-3
     collisions: bool = False
     sliding_friction: Literal["explicit", "native"] = "explicit"  # a sliding contact's Coulomb friction
     sliding_eps: Annotated[float, Field(gt=0)] = 1e-5  # [m/s] the explicit friction's regularization
-    joint_friction: Literal["native", "explicit"] = "native"  # the joints' Coulomb friction: frictionloss, or from the loop
+    frictionloss_solref: Annotated[list[float], Field(min_length=2, max_length=2)] | None = None  # None: stick in one step
+    frictionloss_solimp: Annotated[list[float], Field(min_length=5, max_length=5)] = [0.9999, 0.9999, 0.001, 0.5, 2.0]
 
     def params(self) -> dict:
         d = self.model_dump()
         d["solref"], d["solimp"] = tuple(d["solref"]), tuple(d["solimp"])
+        d["frictionloss_solimp"] = tuple(d["frictionloss_solimp"])
+        if d["frictionloss_solref"] is not None:
+            d["frictionloss_solref"] = tuple(d["frictionloss_solref"])
         return d
 
 

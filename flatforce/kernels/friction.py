@@ -2,10 +2,10 @@ r"""Friction in the law's second solve: the joints' own dynamics and Coulomb sli
 
 :func:`add_joint_dynamics` adds, in place, to b = RNEA(q, q̇, q̈*) = M q̈* + H
 
-    b_j += D_j (q̇_j + h q̈*_j) + F_j ŝ_j,   ŝ_j = sign(q̇_j) if |q̇_j| > rest_speed else sign(q̈*_j),
+    b_j += D_j w_j + F_j ŝ_j,   w_j = q̇_j + h q̈*_j,   ŝ_j = sign(w_j) if |w_j| > rest_speed else sign(q̈*_j),
 
 with D the damping [N·m·s/rad], F the Coulomb friction [N·m], h the timestep of a plant that
-integrates damping implicitly (0 for an explicit plant) [s].
+takes both at the velocity its step ends with (MuJoCo; 0 for the own, continuous plant) [s].
 
 :func:`control_split_ext` is :func:`~flatforce.kernels.step.control_split` with both: the joint
 dynamics added to b (packed segment F_JDYN = (D, F, h, rest_speed)), and each sliding contact's
@@ -39,9 +39,10 @@ def add_joint_dynamics(b, v, qdd, D, F, h, rest_speed):
     """b += D (q̇ + h q̈*) + F ŝ (see the module), over the velocity coordinates."""
     for j in range(b.size):
         vj = v[j]
-        if vj > rest_speed:
+        wj = vj + h * qdd[j]
+        if wj > rest_speed:
             s = 1.0
-        elif vj < -rest_speed:
+        elif wj < -rest_speed:
             s = -1.0
         elif qdd[j] > 0.0:
             s = 1.0
@@ -49,7 +50,7 @@ def add_joint_dynamics(b, v, qdd, D, F, h, rest_speed):
             s = -1.0
         else:
             s = 0.0
-        b[j] += D[j] * (vj + h * qdd[j]) + F[j] * s
+        b[j] += D[j] * wj + F[j] * s
 
 
 @njit(cache=True, error_model="numpy")

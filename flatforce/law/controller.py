@@ -82,9 +82,9 @@ class FlatController:
         rest_speed: below this joint speed [rad/s, m/s] the Coulomb friction is compensated in
             the direction of the commanded q̈* instead of sign(q̇) (0: only at exact rest, right
             for flatforce's own plant; a noisy or soft plant such as MuJoCo wants ~1e-3).
-        damping_timestep: h [s] of a plant that integrates joint damping implicitly (MuJoCo's
-            ``implicitfast``): the damping is compensated as D (q̇ + h q̈*), the velocity the
-            plant's step ends with (0: D q̇, an explicit plant).
+        damping_timestep: h [s] of a plant that takes joint damping and friction at the
+            velocity its step ends with (MuJoCo's timestep): they are compensated as
+            D (q̇ + h q̈*) and F sign(q̇ + h q̈*) (0: D q̇ and F sign(q̇), a continuous plant).
 
     The model's joint dynamics (``model.damping``, ``model.friction``; the armature is in
     Pinocchio's RNEA already) are compensated: b = RNEA + D (q̇ + h q̈*) + F ŝ
@@ -335,7 +335,8 @@ class FlatController:
         b = pin.rnea(sysm.model, self.data, st.q, st.v, qdd).copy()
         if self._jd is not None:
             D, F = self._jd
-            b += D * (st.v + self.damping_timestep * qdd) + F * rest_sign(st.v, qdd, self.rest_speed)
+            h = self.damping_timestep
+            b += D * (st.v + h * qdd) + F * rest_sign(st.v, qdd, self.rest_speed, h)
         J_force = st.J_phi
         if self.sliding:  # J_eff in the force columns
             s_list = [slip_direction(Jp, acc, c.normal, st.v, qdd, self._slide_rest)[0]

@@ -14,14 +14,19 @@ CRBA and RNEA already include the armature, so M and H of the law and of the pla
 once ``model.armature`` is set; D and F are what this module adds.
 
 The law compensates them (:class:`~flatforce.FlatController`): b = RNEA(q, q̇, q̈*) +
-D (q̇ + h q̈*) + F ŝ, with h the plant's timestep where it integrates damping implicitly (MuJoCo's
-``implicitfast``; h = 0 for flatforce's own plant, which is explicit), and
+D (q̇ + h q̈*) + F ŝ, with h the step of a plant that takes damping and friction implicitly, at
+the velocity its step ends with (MuJoCo: h = its timestep; h = 0 for flatforce's own plant,
+which is continuous), and
 
-    ŝ_j = sign(q̇_j)  if |q̇_j| > rest_speed,  else  sign(q̈*_j)
+    ŝ_j = sign(w_j)  if |w_j| > rest_speed,  else  sign(q̈*_j),     w = q̇ + h q̈*
 
 — at rest the direction the law itself commands, which is the plant's only consistent Coulomb
 mode (``shared/notes/friction.md`` §1.4: ŝ = 0 at rest sticks at every
-reversal).  The own plant applies them with a stick mode (:mod:`flatforce.model.dynamics`).
+reversal).  With h > 0 it is the Coulomb mode of a velocity step: a plant that sticks a joint
+when its end velocity would be 0 and otherwise applies −F sign(q̇_{t+h}) (MuJoCo's
+``frictionloss`` with :class:`~flatforce.sim.mujoco_plant.MujocoParams`' default solver
+parameters) realizes q̈* exactly under it, also in the step where the joint reverses.  The own
+plant applies them with a stick mode (:mod:`flatforce.model.dynamics`).
 
 ``robot: {joint_dynamics: urdf | none | {joint: {damping, friction, armature}}}`` in a config
 (:func:`with_joint_dynamics` in Python) keeps the URDF's values, removes all three, or overrides
@@ -77,9 +82,11 @@ class JointDynamics:
         return lines
 
 
-def rest_sign(v: np.ndarray, qdd: np.ndarray, rest_speed: float) -> np.ndarray:
-    """ŝ of the law: sign(q̇) above ``rest_speed``, the sign of the commanded q̈* below it."""
-    return np.where(np.abs(v) > rest_speed, np.sign(v), np.sign(qdd))
+def rest_sign(v: np.ndarray, qdd: np.ndarray, rest_speed: float, h: float = 0.0) -> np.ndarray:
+    """ŝ of the law: the sign of w = q̇ + h q̈* (the velocity a step of h ends with; h = 0: q̇)
+    above ``rest_speed``, the sign of the commanded q̈* below it."""
+    w = v + h * qdd
+    return np.where(np.abs(w) > rest_speed, np.sign(w), np.sign(qdd))
 
 
 def with_joint_dynamics(robot, spec="urdf"):

@@ -75,11 +75,14 @@ def _joint_type(mujoco, jm, name):
                          f"continuous, spherical and free-flyer joints convert)")  # fmt: skip
 
 
-def build_spec(robot, timestep: float = 1e-3, collisions: bool = False, frictionloss: bool = True):
+def build_spec(robot, timestep: float = 1e-3, collisions: bool = False, frictionloss: bool = True,
+               friction_solref=None, friction_solimp=None):  # fmt: skip
     """An ``mujoco.MjSpec`` of the robot (see the module); ``collisions`` attaches Pinocchio's
     collision geometry (contype 0 unless the caller changes it: flatforce's own contacts are
     the ones declared on constraints); ``frictionloss`` False leaves the joints' Coulomb friction
-    out (a caller that applies it itself)."""
+    out (a caller that applies it itself); ``friction_solref`` and ``friction_solimp`` are the
+    solver parameters of a joint with Coulomb friction (MuJoCo's ``solreffriction`` and
+    ``solimpfriction``; None: MuJoCo's defaults)."""
     mujoco = mujoco_module()
     model = robot.model
     spec = mujoco.MjSpec()
@@ -116,8 +119,12 @@ def build_spec(robot, timestep: float = 1e-3, collisions: bool = False, friction
                 jt.range = [float(lo), float(hi)]
         jt.damping = [float(model.damping[iv]), 0.0, 0.0]  # 4.0: polynomial damping [a, b, c]
         jt.armature = float(model.armature[iv])
-        if frictionloss:  # Coulomb friction [N m]: MuJoCo's own (a soft constraint)
+        if frictionloss and model.friction[iv] > 0:  # Coulomb friction [N m]: MuJoCo's own constraint
             jt.frictionloss = float(model.friction[iv])
+            if friction_solref is not None:
+                jt.solref_friction = [float(x) for x in friction_solref]
+            if friction_solimp is not None:
+                jt.solimp_friction = [float(x) for x in friction_solimp]
     seen = set()
     for f in model.frames:
         if f.name in seen or f.name == "universe":

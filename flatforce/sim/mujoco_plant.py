@@ -60,7 +60,7 @@ class MujocoParams:
     Attributes:
         timestep [s]; solref (time constant [s], damping ratio) and solimp of every contact and
         equality; cone (``elliptic`` | ``pyramidal``); impratio; noslip_iterations; integrator
-        (``implicitfast`` | ``euler`` | ``implicit``); radius [m] of a point contact's sphere
+        (``implicitfast`` | ``euler`` | ``implicit`` | ``discrete``); radius [m] of a point contact's sphere
         (small: a rigid point contact holds the frame itself, a sphere rolls about its contact
         point, and its centre moves by radius × angle; 0.1 mm held solo12's feet to 0.17 mm of
         slip over 1 s against 2.7 mm with 5 mm);
@@ -68,8 +68,19 @@ class MujocoParams:
         plane or a line; collisions: attach the robot's collision geometry (Pinocchio's geometry
         model; drawn, never colliding: only the declared contacts do); sliding_friction
         (``explicit`` | ``native``) and sliding_eps ε [m/s] of a sliding contact (see the module);
-        joint_friction: ``native`` (MuJoCo's ``frictionloss``, a soft constraint) or ``explicit``
-        (−F ŝ_ε from the loop, ŝ_ε = q̇/√(q̇² + ε²) with the same ε).
+        frictionloss_solref, frictionloss_solimp: the ``solreffriction`` and ``solimpfriction``
+        of a joint with Coulomb friction (MuJoCo's ``frictionloss``).  The default (solref None)
+        is Coulomb's friction on MuJoCo's velocity step: impedance 0.9999 (MuJoCo's largest) and
+        the direct damping that makes the row's reference acceleration a_ref = −q̇/h, so that a
+        joint sticks within one step (q̇_{t+h} = 0) while the friction it needs stays within F,
+        and slips with F otherwise (``discrete`` takes a_ref = −b q̇/(1 + h b): b = 10⁶/h there).
+        The law's ŝ = sign(q̇ + h q̈*) is that step's Coulomb mode.  MuJoCo's own default,
+        (0.02, 1) and (0.9, 0.95, …), is a soft row whose force is only part of F below about
+        F/(I_eff b) (0.9 rad/s on the xArm7's wrist), so that the law's F ŝ is off at every
+        reversal: xarm7_table's force error 4.3 N, 5.7e-3 N with the default, 3.0e-4 N with the
+        default under ``discrete`` (which solves the constraints with M + hD, the damping's own
+        metric; ``benchmarks/friction.md``).
+        integrator ``discrete``: MuJoCo 4's step with the damping in the constraint metric.
     """
 
     timestep: float = 1e-3
@@ -85,10 +96,11 @@ class MujocoParams:
     collisions: bool = False
     sliding_friction: str = "explicit"
     sliding_eps: float = 1e-5
-    joint_friction: str = "native"
+    frictionloss_solref: tuple[float, float] | None = None
+    frictionloss_solimp: tuple[float, float, float, float, float] = (0.9999, 0.9999, 0.001, 0.5, 2.0)
 
 
-_INTEGRATORS = {"implicitfast": "mjINT_IMPLICITFAST", "euler": "mjINT_EULER", "implicit": "mjINT_IMPLICIT"}
+_INTEGRATORS = {"implicitfast": "mjINT_IMPLICITFAST", "euler": "mjINT_EULER", "implicit": "mjINT_IMPLICIT", "discrete": "mjINT_DISCRETE"}
 _CONES = {"elliptic": "mjCONE_ELLIPTIC", "pyramidal": "mjCONE_PYRAMIDAL"}
 
 
@@ -141,8 +153,10 @@ class MujocoPlant:
             self.params = p = MujocoParams(**params)
         except TypeError as exc:
             raise DimensionError(f"mujoco: {exc}") from None
-        if p.joint_friction not in ("explicit", "native"):
-            raise DimensionError(f"mujoco.joint_friction: 'native' or 'explicit', got {p.joint_friction!r}")
+        if p.integrator not in _INTEGRATORS:
+            raise DimensionError(f"mujoco.integrator: one of {sorted(_INTEGRATORS)}, got {p.integrator!r}")
+        if not 0 < p.frictionloss_solimp[0] < 1 or not 0 < p.frictionloss_solimp[1] < 1:
+            raise DimensionError(f"mujoco.frictionloss_solimp: its impedances must lie in (0, 1), got {list(p.frictionloss_solimp)}")
         if p.sliding_friction not in ("explicit", "native"):
             raise DimensionError(f"mujoco.sliding_friction: 'explicit' or 'native', got {p.sliding_friction!r}")
         if not p.sliding_eps > 0:
@@ -162,9 +176,8 @@ class MujocoPlant:
         self.functions = funcs
         self.rows = [r for f in funcs for r in f.rows]
         spec = build_spec(self.robot, p.timestep, collisions=p.collisions and self.robot.urdf_path is not None,
-                          frictionloss=p.joint_friction == "native")  # fmt: skip
-        #: the joints' Coulomb friction F [N m] the loop applies (joint_friction: explicit), or None
-        self.joint_coulomb = self.robot.model.friction.copy() if p.joint_friction == "explicit" and self.robot.model.friction.any() else None
+                          friction_solref=self.frictionloss_solref(),
+                          friction_solimp=p.frictionloss_solimp)  # fmt: skip
         o = spec.option
         o.integrator = getattr(mj.mjtIntegrator, _INTEGRATORS[p.integrator])
         o.cone = getattr(mj.mjtCone, _CONES[p.cone])
@@ -190,6 +203,16 @@ class MujocoPlant:
         for k, it in enumerate(self.contacts):  # the sign of the force on the robot's geom
             self._pair[(it.env_geom, it.robot_geom)] = (k, 1.0)  # the robot is geom 1
             self._pair[(it.robot_geom, it.env_geom)] = (k, -1.0)  # the robot is geom 0
+
+    def frictionloss_solref(self) -> tuple[float, float]:
+        """The joints' ``solreffriction``: the given one, or (0, −b d_w) in MuJoCo's direct format
+        (b = damping / d_w) with a_ref = −q̇/h: b = 1/h, or 10⁶/h under ``discrete`` (whose
+        a_ref is −b q̇/(1 + h b))."""
+        p = self.params
+        if p.frictionloss_solref is not None:
+            return tuple(float(x) for x in p.frictionloss_solref)
+        b = (1e6 if p.integrator == "discrete" else 1.0) / p.timestep
+        return (0.0, -b * float(p.frictionloss_solimp[1]))
 
     # ------------------------------------------------------------------ the environment
     def _environment(self, spec, f) -> _Item:
@@ -247,6 +270,7 @@ class MujocoPlant:
                 b = spec.worldbody.add_body(name=f"ff_{name}_slider", pos=[float(x) for x in p0])
                 b.explicitinertial = True
                 b.mass = p.slider_mass
+                b.ipos = [0.0, 0.0, 0.0]  # set: MjSpec.to_xml writes no <inertial> of a body whose ipos was never set
                 b.fullinertia = [1e-9, 1e-9, 1e-9, 0.0, 0.0, 0.0]
                 for k, u in enumerate(free):
                     b.add_joint(name=f"ff_{name}_slide{k}", type=mj.mjtJoint.mjJNT_SLIDE, axis=[float(x) for x in u])
@@ -477,8 +501,6 @@ def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, rec
             if fb is not None and k:  # the sensor's last sample: the force that acted over the previous step
                 fb.update(t, controller.reference(t).lam, lam[rhat] if rt is None else rt.measure_force(lam[rhat]))
             extra = _sliding_force(plant, sliding, q, v, fn_hist, f_slide) if sliding else 0.0
-            if plant.joint_coulomb is not None:  # explicit joint friction: −F ŝ_ε
-                extra = extra - plant.joint_coulomb * v / np.sqrt(v * v + plant.params.sliding_eps**2)
             if rt is None:
                 out = ctrls[j](t, q, v)
                 applied = out.tau
