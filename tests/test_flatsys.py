@@ -35,7 +35,8 @@ def test_forward_and_reverse_are_inverse(arm_flat):
 
 def test_point_to_point_plan_is_tracked(arm_flat):
     """python-control plans a rest-to-rest move of the paper's arm (x from 0.1 to 0.5 m in 2 s,
-    5 N on the line); flatforce tracks it: states and torques equal the plan's to 1e-9."""
+    5 N on the line); flatforce tracks it: states and torques equal the plan's to 1e-9 (against
+    python-control's own evaluation of its trajectory, every 10 ms)."""
     full, q0, sysf = arm_flat
     x0, u0 = sysf.reverse([np.array([0.1, 0.0, 0.0]), np.array([5.0, 0.0, 0.0])])
     xf, uf = sysf.reverse([np.array([0.5, 0.0, 0.0]), np.array([5.0, 0.0, 0.0])])
@@ -43,6 +44,6 @@ def test_point_to_point_plan_is_tracked(arm_flat):
     ref = ff.trajectory_reference(full, traj, 0.0, 2.0)
     res = ff.simulate(full, ff.FlatController(full, ref, ff.Gains.critical(5.0)), x0[:2], x0[2:], duration=2.5, dt=1e-3)
     assert res.completed and res.psi[-1, 0] == pytest.approx(0.5, abs=1e-9)
-    m = res.t <= 2.0
+    m = np.flatnonzero(res.t <= 2.0)[::10]  # every 10 ms: python-control's own evaluation is slow
     xs, us = traj.eval(res.t[m])
     assert np.abs(res.q[m] - xs[:2].T).max() < 1e-9 and np.abs(res.tau_bar[m] - us.T).max() < 1e-8

@@ -108,10 +108,34 @@ class FlatTrajectory(Signal):
 
     def __init__(self, traj, index: int, t0: float, t1: float):
         self.traj, self.index, self.t0, self.t1 = traj, int(index), float(t0), float(t1)
+        self._taylor = self._polynomial()
+
+    def _polynomial(self):
+        """A polynomial basis (``PolyFamily``): the component as its Taylor polynomial about t0,
+        p(t) = Σ_k p⁽ᵏ⁾(t0) (t − t0)^k / k!, its k-th derivative from the basis's own (exact for
+        a polynomial of degree < the number of coefficients); None for any other basis."""
+        import math
+
+        from control.flatsys import PolyFamily
+
+        b = self.traj.basis
+        if type(b) is not PolyFamily:
+            return None
+        c, n = self.traj.coeffs[self.index], b.var_ncoefs(self.index)
+        coef = [sum(c[j] * b.eval_deriv(j, k, self.t0, var=self.index) for j in range(n)) / math.factorial(k)
+                for k in range(n)]  # fmt: skip
+        p = np.polynomial.Polynomial(coef)
+        return p, p.deriv(1), p.deriv(2)
 
     def derivatives(self, t):
         t = np.asarray(t, dtype=float)
         flat = np.atleast_1d(t).ravel()
+        if self._taylor is not None:  # vectorized: one Horner pass per derivative
+            tc = np.clip(flat, self.t0, self.t1)
+            inside = tc == flat
+            out = np.stack([self._taylor[0](tc - self.t0), self._taylor[1](tc - self.t0) * inside,
+                            self._taylor[2](tc - self.t0) * inside])  # fmt: skip
+            return out.reshape((3,) + t.shape)
         out = np.zeros((3, flat.size))
         b, c = self.traj.basis, self.traj.coeffs[self.index]
         for k, tk in enumerate(flat):
