@@ -9,6 +9,7 @@
   Schur-complement solve (Cholesky of M), with Baumgarte terms.
 """
 
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +24,8 @@ from flatforce.model.functions import evaluate_all, kinematics_pass
 from flatforce.app.job import Job
 from flatforce.model.dynamics import Plant
 from test_functions import arm_functions, near_rotation
+
+pytestmark = pytest.mark.xdist_group("compiled")  # its job cache shared by both config tests, on one worker
 
 CONFIGS = sorted((Path(__file__).resolve().parents[1] / "configs").glob("*.yaml"))
 
@@ -154,10 +157,17 @@ def test_compiled_reference_equals_numpy_signals():
         assert np.abs(batch[k] - scalar).max() < 1e-13 * max(1.0, np.abs(want).max())
 
 
+@functools.cache
+def _job(path):
+    """One Job per shipped config for both tests below (the plant test uses its model and start,
+    not its controller's state)."""
+    return Job.from_file(path)
+
+
 @pytest.mark.parametrize("path", CONFIGS, ids=[p.stem for p in CONFIGS])
 def test_compiled_step_equals_numpy_on_shipped_configs(path):
     """Every shipped config; of a phased one, every phase's law (times inside the phase)."""
-    job = Job.from_file(path)
+    job = _job(path)
     if job.task is None:
         laws = [(job.system, job.controller, job.reference, 0.0)]
     else:
@@ -216,7 +226,7 @@ def schur_forward_dynamics(robot, q, v, tau, J, gamma, J_force=None):
 @pytest.mark.parametrize("path", CONFIGS, ids=[p.stem for p in CONFIGS])
 def test_plant_equals_independent_schur_solve(path):
     """Every shipped config's plant; of a phased one, every phase's constraint set."""
-    job = Job.from_file(path)
+    job = _job(path)
     for sysm in [job.system] if job.task is None else [p.system for p in job.task.phases]:
         _plant_equals_schur(job, sysm)
 

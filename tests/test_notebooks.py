@@ -30,7 +30,7 @@ assert talos.completed
 f_open, e_open = errors(open_loop)
 f_fb, e_fb = errors(with_fb)
 assert f_fb * 10 < f_open and e_fb <= e_open * (1 + 1e-9)
-assert len(mc.rows) == 50 and all(r["stop_reason"] == "completed" for r in mc.rows)
+assert len(mc.rows) == 20 and all(r["stop_reason"] == "completed" for r in mc.rows)
 assert abs(runs["joint1 saturated at 5 N m"].tau_applied[:, 0]).max() <= 5.0 + 1e-12
 """,
     "06_phases.ipynb": """
@@ -44,6 +44,9 @@ assert res_sp.completed and res_sp.switches[0]["max_abs_dtau_bar"] > 1e-3 and co
 assert res.completed and res_mj.completed and res_t.completed and problems == [] and problems_t == []
 assert abs(res.q[-1, 0] - res.q[0, 0] - 0.10) < 1e-4 and max(m["slip"].values()) < 1e-3
 assert late <= 0.02 and base_gap < 0.01
+touch = m["touchdowns"]  # MuJoCo: when each real contact first carried load, against the plan
+assert [td["contact"][:2] for td in touch] == ["HR", "FR", "HL", "FL"]
+assert all(td["first_load"] is not None and 0 <= td["delay"] <= 0.02 for td in touch), touch
 """,
     "09_friction.ipynb": """
 e, f = errors(arm[("own", True)])

@@ -3,7 +3,6 @@ planning.switching): the closed form in every phase, exact switches, the jump fo
 incompatible one, and every refusal with its message."""
 
 import json
-import sys
 
 import numpy as np
 import pinocchio as pin
@@ -15,6 +14,8 @@ from flatforce.app.cli import main
 from flatforce.app.job import Job
 from flatforce.app.results import load_npz
 from conftest import ROOT
+
+pytestmark = pytest.mark.xdist_group("phases")  # its module fixtures built once, on one worker
 
 CONFIGS = ROOT / "configs"
 ARM = CONFIGS / "arm_touch_press_lift.yaml"
@@ -641,24 +642,12 @@ def test_the_crawl_steps_every_foot_and_moves_the_base(crawl_run):
     assert problems == [] and max(x["max_abs_dtau_bar"] for x in tp.switches) < 1e-6
 
 
-def test_the_crawl_in_mujoco(crawl_run):
-    """The same cycle against MuJoCo's contacts: it completes, no foot slips more than 1 mm
-    (measured 0.35 mm), every foot lands within 20 ms of its plan, the base ends within 1 cm of
-    its planned position."""
-    if sys.version_info < (3, 11):
-        pytest.skip("mujoco 4 needs Python >= 3.11")
-    job, own = crawl_run
-    res = Job.from_file(CONFIGS / "solo12_crawl.yaml", ["simulation.engine=mujoco"]).simulate()
-    assert res.completed, res.message
-    m = res.summary(transient=1.0)["mujoco"]
-    assert max(m["slip"].values()) < 1e-3
-    touch = m["touchdowns"]  # the summary says when each real contact first carried load, against the plan
-    assert [td["contact"][:2] for td in touch] == ["HR", "FR", "HL", "FL"]
-    assert all(td["first_load"] is not None and 0 <= td["delay"] <= 0.02 for td in touch), touch
-    assert np.abs(res.q[-1, :3] - own.q[-1, :3]).max() < 0.01
+# The same crawl in MuJoCo (it completes, no foot slips more than 1 mm, every foot lands within
+# 20 ms of its plan in the planned order, the base ends within 1 cm of the own plant's) is checked
+# on notebooks/07_walking.ipynb's run of it (tests/test_notebooks.py), not run twice.
 
 
-def test_at_switch_takes_where_the_foot_lands():
+def test_at_switch_takes_where_the_foot_lands(crawl_run):
     """targets: at_switch: the crawl's HR foot, re-anchored where it is at the planned touchdown
     (its old target plus its swing reference; the normal row kept on the ground), lands on the
     same target the config spells out."""
@@ -667,7 +656,7 @@ def test_at_switch_takes_where_the_foot_lands():
     text = (CONFIGS / "solo12_crawl.yaml").read_text()
     explicit = "targets: {HR_FOOT: [-0.0946, -0.16891, 0.019103]}"
     assert explicit in text
-    a = Job.from_file(CONFIGS / "solo12_crawl.yaml")
+    a = crawl_run[0]
     b = Job.from_config(load_config(text=text.replace(explicit, "targets: {HR_FOOT: at_switch}")))
     k = [p.name for p in a.phases].index("shift_FR")
     ta = [c for c in a.task.phases[k].system.constraints if c.name == "HR_FOOT"][0].target

@@ -7,9 +7,11 @@ skipped with that reason.  Screenshots are kept under the test's temporary folde
 import os
 import re
 import shutil
-import socket
 import subprocess
 import sys
+import time
+import uuid
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -51,7 +53,7 @@ def test_html_export_renders_the_arm_and_animates(tmp_path):
     text = html.read_text()
     assert "force arrows:" in text and "line (tracked)" in text  # the legend with the scale
     early = screenshot(html, tmp_path / "t_early.png", tmp_path / "p1", 300)
-    late = screenshot(html, tmp_path / "t_late.png", tmp_path / "p2", 4500)
+    late = screenshot(html, tmp_path / "t_late.png", tmp_path / "p2", 2300)  # x at 0.48 m, then 0.12 m: half a period
     h, w, _ = early.shape
     region = (slice(h // 3, h), slice(w // 5, 4 * w // 5))  # below the base, around the arm
     n_early = robot_pixels(early)[region].sum()
@@ -88,18 +90,34 @@ def test_two_configurations_give_different_scenes(arm_full_system):
     assert a != b
 
 
-def _port_open(port):
-    with socket.socket() as s:
-        s.settimeout(0.5)
-        return s.connect_ex(("127.0.0.1", port)) == 0
+def _tagged_processes(tag: str) -> list[int]:
+    """The live processes whose environment carries ``tag`` (inherited from the run that set
+    it: the run's own children and theirs)."""
+    found = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                if tag.encode() in (d / "environ").read_bytes():
+                    found.append(int(d.name))
+            except OSError:  # gone meanwhile, or not ours to read
+                pass
+    return found
 
 
 @pytest.mark.slow
 def test_live_viewer_on_loopback_and_clean_shutdown(tmp_path):
+    """The run starts a meshcat server on 127.0.0.1, plays the result and stops the server:
+    after it, no process the run started is left (each inherits the run's tagged environment;
+    the server's port may be taken again at once by another test's server, so the port itself
+    proves nothing under parallel tests)."""
+    if not Path("/proc/self/environ").exists():
+        pytest.skip("needs /proc to find the run's processes")
+    tag = f"FLATFORCE_TEST_RUN={uuid.uuid4().hex}"
+    env = dict(os.environ, FLATFORCE_TEST_RUN=tag.split("=", 1)[1])
     r = subprocess.run(
         [sys.executable, "-m", "flatforce", "run", str(ROOT / "configs" / "paper_full.yaml"), "-o", str(tmp_path),
          "-q", "--no-plot", "--set", "simulation.duration=1", "--meshcat", "--speed", "4"],
-        capture_output=True, text=True, timeout=120,
+        capture_output=True, text=True, timeout=120, env=env,
     )  # fmt: skip
     assert r.returncode == 0, r.stderr
     m = re.search(r"meshcat viewer: http://127\.0\.0\.1:(\d+)/static/ \(server pid (\d+)\)", r.stdout)
@@ -110,7 +128,17 @@ def test_live_viewer_on_loopback_and_clean_shutdown(tmp_path):
     assert "meshcat server stopped" in r.stdout
     with pytest.raises(ProcessLookupError):
         os.kill(pid, 0)  # no stray server process
-    assert not _port_open(port)
+    assert 7000 <= port < 8000 and _tagged_processes(tag) == []  # nor any other process of the run
+    probe = subprocess.Popen(["sleep", "30"], env=env)  # the scan sees a tagged process while it lives
+    try:
+        for _ in range(100):  # (once it has exec'd: before, its environ is still the parent's)
+            if probe.pid in _tagged_processes(tag):
+                break
+            time.sleep(0.02)
+        assert probe.pid in _tagged_processes(tag)
+    finally:
+        probe.kill()
+        probe.wait()
 
 
 def test_jupyter_animation_object(arm_full_system):

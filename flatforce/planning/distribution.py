@@ -6,7 +6,7 @@ solve is affine in λ̂:
     [Jφᵀ R̄  P] (λ̄, τ̄) = b − Jφᵀ R̂ λ̂,   b = RNEA(q, q̇, q̈),
     λ = R̄ λ̄ + R̂ λ̂ = c(t) + D(t) λ̂,   τ̄ = e(t) + E(t) λ̂.
 
-So at each time the best λ̂ is a small linear program (scipy's HiGHS, ``linprog``):
+So at each time the best λ̂ is a small linear program (HiGHS, through highspy):
 
     maximise  s − w Σ|λ̂ − λ̂_prev|
     subject to, for every declared contact (:mod:`flatforce.model.contacts`) with world force f(λ):
@@ -49,7 +49,7 @@ class ForceDistribution:
     margin: np.ndarray
     binding: list
     rows: list
-    solver: str = "scipy.optimize.linprog (HiGHS)"
+    solver: str = "HiGHS (highspy)"
 
     def signals(self) -> dict:
         """One cubic spline per tracked row through the distribution (not-a-knot ends)."""
@@ -62,14 +62,24 @@ class ForceDistribution:
         return Reference(outputs, self.signals())
 
 
+_PYRAMIDS: dict = {}  # (normal's bytes, k) → its tangents: a point contact's normal is the same at every sample
+
+
 def _pyramid(normal: np.ndarray, k: int) -> np.ndarray:
-    """k unit tangent directions (k × 3) perpendicular to the normal."""
-    a = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    u = np.cross(normal, a)
-    u /= np.linalg.norm(u)
-    w = np.cross(normal, u)
-    ang = 2 * np.pi * np.arange(k) / k
-    return np.cos(ang)[:, None] * u + np.sin(ang)[:, None] * w
+    """k unit tangent directions (k × 3) perpendicular to the normal (read-only)."""
+    key = (np.asarray(normal, dtype=float).tobytes(), k)
+    out = _PYRAMIDS.get(key)
+    if out is None:
+        a = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        u = np.cross(normal, a)
+        u /= np.linalg.norm(u)
+        w = np.cross(normal, u)
+        ang = 2 * np.pi * np.arange(k) / k
+        out = np.cos(ang)[:, None] * u + np.sin(ang)[:, None] * w
+        out.flags.writeable = False
+        if len(_PYRAMIDS) < 4096:  # a sole's normal turns with the sole: bounded
+            _PYRAMIDS[key] = out
+    return out
 
 
 def _contact_rows(contacts, q, pyramid, shrink=None):
@@ -198,7 +208,8 @@ class LinearProgram:
         e, E = X0[nb:], X1[nb:]  # τ̄ = e + E λ̂
         nz = 2 * nh + 1
         A_ub, b_ub, names = [], [], []
-        for g, name, soft in _contact_rows(system.contacts, q, pyramid):  # g·λ ≥ s (soft) or ≥ 0
+        rows = _contact_rows(system.contacts, q, pyramid)
+        for g, name, soft in rows:  # g·λ ≥ s (soft) or ≥ 0
             row = np.zeros(nz)
             row[:nh] = -(g @ D)
             row[nh] = 1.0 if soft else 0.0
@@ -225,14 +236,16 @@ class LinearProgram:
         cost[nh] = -1.0
         cost[nh + 1 :] = w
         bounds = [(None, None)] * (nh + 1) + [(0, None)] * nh
-        return cls(cost, np.array(A_ub), np.array(b_ub), bounds, names, nh)
+        lp = cls(cost, np.array(A_ub), np.array(b_ub), bounds, names, nh)
+        lp._rows = rows  # (for cap, at the same q)
+        return lp
 
     def solve(self, method: str = "highs"):
-        """(λ̂, s, binding contact), or (None, −inf, None) when the hard rows are infeasible."""
-        from scipy.optimize import linprog  # on use: scipy.optimize costs 0.1 s to import
-
-        res = linprog(self.cost, A_ub=self.A_ub, b_ub=self.b_ub, bounds=self.bounds, method=method)
-        self.result = res
+        """(λ̂, s, binding contact), or (None, −inf, None) when the hard rows are infeasible.
+        ``method``: ``highs`` (HiGHS's choice, its dual simplex here) or ``highs-ipm`` (its
+        interior point); ``self.result`` keeps x, the status (scipy's numbering) and the
+        inequality rows' marginals (≤ 0: d(objective)/d(b_ub))."""
+        res = self.result = _highs(self.cost, self.A_ub, self.b_ub, self.bounds, method)
         if res.status == 3:
             raise InfeasibleError("forces: auto: the contact margins are unbounded (no contact bears the load)")
         if res.status != 0:
@@ -252,7 +265,7 @@ class LinearProgram:
         c, D = _lp_maps(system, split, q, v, a, data)
         self._c, self._D = c, D
         nz = self.cost.size
-        rows = _contact_rows(system.contacts, q, pyramid)
+        rows = self._rows  # the contact rows at this q (at)
         for i, (g, name, soft) in enumerate(rows):  # every margin maximised (CoP and yaw too: a task's run
             alpha = caps[name][1] if name in caps else 1.0  # must not sit on a bound); a ramping contact's
             self.A_ub[i, self.nh] = alpha  # weighted by α → 0: its margins fade out with its force, continuously
@@ -345,6 +358,46 @@ def distribute_task_forces(controller, times, q_guess=None, branch=None, ramp: f
             lam = lp.lam(x)
         last = dict(zip(sysm.constraint_rows, lam))
     return {r: (np.array([a for a, _ in v]), np.array([b for _, b in v])) for r, v in out.items()}
+
+
+_HIGHS_STATUS = {"kOptimal": 0, "kTimeLimit": 1, "kIterationLimit": 1, "kInfeasible": 2, "kUnbounded": 3}
+
+
+def _highs(cost, A_ub, b_ub, bounds, method="highs"):
+    """min costᵀz s.t. A_ub z ≤ b_ub, bounds, by HiGHS (highspy, the solver scipy's ``linprog``
+    wraps, without its 1.4 ms of checks and conversions per call): a namespace with ``status``
+    (0 optimal, 1 limit, 2 infeasible, 3 unbounded, 4 other: scipy's numbers), ``x`` and
+    ``ineqlin.marginals``."""
+    import highspy
+    from types import SimpleNamespace
+
+    if method not in ("highs", "highs-ipm"):
+        raise ValueError(f"LP method: 'highs' or 'highs-ipm', got {method!r}")
+    h = highspy.Highs()
+    h.setOptionValue("output_flag", False)
+    if method == "highs-ipm":
+        h.setOptionValue("solver", "ipm")
+    inf = highspy.kHighsInf
+    A = np.asarray(A_ub, dtype=float)
+    m, nz = A.shape
+    rows, cols = np.nonzero(A)  # row-major: the rows' entries in order
+    lp = highspy.HighsLp()
+    lp.num_col_, lp.num_row_ = nz, m
+    lp.col_cost_ = np.asarray(cost, dtype=float)
+    lp.col_lower_ = np.array([-inf if lo is None else lo for lo, _ in bounds], dtype=float)
+    lp.col_upper_ = np.array([inf if up is None else up for _, up in bounds], dtype=float)
+    lp.row_lower_, lp.row_upper_ = np.full(m, -inf), np.asarray(b_ub, dtype=float)
+    mat = lp.a_matrix_
+    mat.format_ = highspy.MatrixFormat.kRowwise
+    mat.num_col_, mat.num_row_ = nz, m
+    mat.start_ = np.searchsorted(rows, np.arange(m + 1)).astype(np.int32)
+    mat.index_, mat.value_ = cols.astype(np.int32), A[rows, cols]
+    h.passModel(lp)
+    h.run()
+    status = _HIGHS_STATUS.get(h.getModelStatus().name, 4)
+    sol = h.getSolution()
+    x = np.array(sol.col_value) if status == 0 else None
+    return SimpleNamespace(status=status, x=x, ineqlin=SimpleNamespace(marginals=np.array(sol.row_dual)))
 
 
 def _lp_maps(system, split, q, v, a, data):
