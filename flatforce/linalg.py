@@ -7,10 +7,13 @@ condition number in the 1-norm,
 
 as LAPACK estimates it (``dgecon`` on the LU factors).  :func:`lu_solve` is the NumPy
 path (scipy's LAPACK wrappers); the compiled kernels call the same routines
-(:mod:`flatforce.kernels.lapack`).
+(:mod:`flatforce.kernels.lapack`).  :func:`linprog` is HiGHS for the small LPs of the force
+distribution and of the plant's stick forces.
 """
 
 from __future__ import annotations
+
+from types import SimpleNamespace
 
 import numpy as np
 from scipy.linalg import lapack
@@ -38,3 +41,42 @@ def rcond(A: np.ndarray) -> float:
 def det_sign(A: np.ndarray) -> float:
     """sign det A (±1, 0 for a singular A, 1 for an empty one)."""
     return float(np.linalg.slogdet(A)[0]) if A.size else 1.0
+
+
+_HIGHS_STATUS = {"kOptimal": 0, "kTimeLimit": 1, "kIterationLimit": 1, "kInfeasible": 2, "kUnbounded": 3}
+
+
+def linprog(cost, A_ub, b_ub, bounds, method="highs"):
+    """min costᵀz s.t. A_ub z ≤ b_ub, bounds, by HiGHS (highspy, the solver scipy's ``linprog``
+    wraps, without its 1.4 ms of checks and conversions per call): a namespace with ``status``
+    (0 optimal, 1 limit, 2 infeasible, 3 unbounded, 4 other: scipy's numbers), ``x`` and
+    ``ineqlin.marginals``."""
+    import highspy  # on use
+
+    if method not in ("highs", "highs-ipm"):
+        raise ValueError(f"LP method: 'highs' or 'highs-ipm', got {method!r}")
+    h = highspy.Highs()
+    h.setOptionValue("output_flag", False)
+    if method == "highs-ipm":
+        h.setOptionValue("solver", "ipm")
+    inf = highspy.kHighsInf
+    A = np.asarray(A_ub, dtype=float)
+    m, nz = A.shape
+    rows, cols = np.nonzero(A)  # row-major: the rows' entries in order
+    lp = highspy.HighsLp()
+    lp.num_col_, lp.num_row_ = nz, m
+    lp.col_cost_ = np.asarray(cost, dtype=float)
+    lp.col_lower_ = np.array([-inf if lo is None else lo for lo, _ in bounds], dtype=float)
+    lp.col_upper_ = np.array([inf if up is None else up for _, up in bounds], dtype=float)
+    lp.row_lower_, lp.row_upper_ = np.full(m, -inf), np.asarray(b_ub, dtype=float)
+    mat = lp.a_matrix_
+    mat.format_ = highspy.MatrixFormat.kRowwise
+    mat.num_col_, mat.num_row_ = nz, m
+    mat.start_ = np.searchsorted(rows, np.arange(m + 1)).astype(np.int32)
+    mat.index_, mat.value_ = cols.astype(np.int32), A[rows, cols]
+    h.passModel(lp)
+    h.run()
+    status = _HIGHS_STATUS.get(h.getModelStatus().name, 4)
+    sol = h.getSolution()
+    x = np.array(sol.col_value) if status == 0 else None
+    return SimpleNamespace(status=status, x=x, ineqlin=SimpleNamespace(marginals=np.array(sol.row_dual)))

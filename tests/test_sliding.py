@@ -402,3 +402,46 @@ def test_two_sliding_contacts_at_once():
         a, b = aware(0.7, q, v), frictionless(0.7, q, v)
         lam = a.lambda_expected
         assert a.tau[0] - b.tau[0] == pytest.approx((0.3 * lam[0] + 0.2 * lam[1]) * np.sign(xd), abs=1e-12)
+
+
+def test_two_contacts_stuck_together_share_the_load():
+    """The bar at rest on both ends (μ 0.3 and 0.2; τ_θ = −1 N m loads the left end: λ = 5.905 and
+    3.905 N, bounds 1.77 and 0.78 N), pushed along x.  Its two stuck contacts share one rigid
+    motion, so their stick forces are indeterminate: while |τ_x| ≤ 1.77 + 0.78 N some split keeps
+    both within their bounds, and the bar stays stuck, although the even split (1 N each at τ_x =
+    2 N) would overload the right end.  Beyond it both slip: ẍ = (τ_x − Σ μ λ sign τ_x)/m.  A held
+    push of 2 N over 0.2 s: the bar does not move and no friction event happens."""
+    robot = sled()
+    ends = [ff.FramePosition(e, axes=[[0, 0, 1]], target=0.0, name=e, contact=ff.Contact(normal=(0, 0, 1), friction=mu))
+            for e, mu in (("left", 0.3), ("right", 0.2))]  # fmt: skip
+    sysm = ff.ConstrainedSystem(robot, ends, [ff.JointCoordinate("x", name="x")])
+    plant = ff.Plant(sysm, baumgarte=0.0)
+    lam_l, lam_r = (9.81 + 2.0) / 2, (9.81 - 2.0) / 2
+    bound = 0.3 * lam_l + 0.2 * lam_r
+    q0, v0 = np.zeros(3), np.zeros(3)
+    for tau_x in (0.5, 2.0, -2.5, 2.6, -4.0):
+        ps = plant.accel(q0, v0, np.array([tau_x, 0.0, -1.0]))
+        np.testing.assert_allclose(ps.lam, [lam_l, lam_r], atol=1e-12)
+        if abs(tau_x) <= bound:
+            assert np.abs(ps.qdd).max() < 1e-12 and not plant.last_modes.contacts.any()
+            ft = plant.contact_stick_force[:, 0]
+            assert ft.sum() == pytest.approx(-tau_x, abs=1e-12)
+            assert abs(ft[0]) <= 0.3 * lam_l * (1 + 1e-12) and abs(ft[1]) <= 0.2 * lam_r * (1 + 1e-12), ft
+        else:
+            assert ps.qdd[0] == pytest.approx(tau_x - bound * np.sign(tau_x), abs=1e-12)
+            assert plant.last_modes.contacts.all()
+
+    # a law that knows no friction strokes the bar (0.8 s): both ends stick and break away together,
+    # at the same instants (one rigid motion), and the bar rests exactly while stuck (the split
+    # kept feasible: the least-squares one chattered, 2269 events in 2.2 s)
+    bare = ff.ConstrainedSystem(robot, [ff.FramePosition(e, axes=[[0, 0, 1]], target=0.0, name=e, contact=ff.Contact(normal=(0, 0, 1)))
+                                        for e in ("left", "right")], [ff.JointCoordinate("x", name="x")])  # fmt: skip
+    ref = ff.Reference({"x": ff.Sine(0.2, 0.5)}, {"left": ff.Sine(2.0, 0.5, offset=8.0), "right": ff.Constant(6.0)})
+    res = ff.simulate(sysm, ff.FlatController(bare, ref, ff.Gains.critical(5.0)), np.array([0.05, 0.0, 0.0]), v0, duration=0.8)
+    assert res.completed, res.message
+    ev = res.friction_events  # measured: breakaway at 0, stick at 0.3844 s, breakaway at 0.7332 s
+    assert [k for _, name, k in ev if name == "left"] == ["breakaway", "stick", "breakaway"], ev
+    assert [(t, k) for t, name, k in ev if name == "left"] == [(t, k) for t, name, k in ev if name == "right"], ev
+    t_stick, t_go = ev[2][0], ev[4][0]
+    held = (res.t > t_stick) & (res.t < t_go)
+    assert held.sum() > 300 and np.ptp(res.q[held], axis=0).max() < 1e-12 and np.abs(res.v[held]).max() < 1e-12

@@ -40,7 +40,7 @@ from ..kernels.friction import kkt_general
 from .joint_dynamics import JointDynamics
 from .sliding import REST_ACCEL, sliding_contacts
 from ..kernels import layout as L
-from ..linalg import lu_solve
+from ..linalg import linprog, lu_solve
 
 #: [m/s] a sliding contact whose tangential speed is at most this is at rest in the plant: above the
 #: rounding a stopped contact is left with (~1e-17), below any RK4 stage state near a reversal (so the
@@ -174,9 +174,14 @@ class Plant:
         gamma = -ev.drift - 2 * wb * (J @ v) - wb**2 * ev.value
         rhs = np.concatenate([tau - h, gamma, g if k else np.zeros(0)])
         x, rc = lu_solve(K, rhs)
+        self._kkt_null = None
         if k and not rc > 1e-13:  # stick rows redundant with the constraints: q̈ is still unique
+            U, sv, Vt = np.linalg.svd(K)
             x = np.linalg.lstsq(K, rhs, rcond=None)[0]
+            rank = int(np.count_nonzero(sv > 1e-10 * sv[0]))
+            self._kkt_null = Vt[rank:].T  # the solutions x + N z: the forces' indeterminate split
             rc = lu_solve(K[: n + r, : n + r], rhs[: n + r])[1]  # the margin of the constraints themselves
+        self._kkt_x = x
         self.stick_force_rows = x[n + r :]
         phi = ev.value
         return PlantState(np.concatenate([x[:n], x[n : n + r], phi, [np.abs(phi).max(initial=0.0)]]), n, r, rc)
@@ -208,8 +213,9 @@ class Plant:
         G q̈ = −(J̇_p q̇)_t on its tangent plane), and a stuck one whose stick force passes its
         bound (F_j; μ f_n) slips against it, until the modes are consistent.  For joints alone,
         consistent modes are the KKT point of the convex problem min ½q̈ᵀMq̈ − (τ − H − Dq̇)ᵀq̈ +
-        Σ F_j|q̈_j| on Jφq̈ = γ, so q̈ is unique (λ and f may not be, where stuck joints and
-        constraints are redundant: then the least-squares ones)."""
+        Σ F_j|q̈_j| on Jφq̈ = γ, so q̈ is unique (λ and f may not be, where stuck joints,
+        stuck contacts and constraints are redundant: then the split nearest the least-squares
+        one that keeps every bound, :meth:`_feasible_split`)."""
         ev = self.evaluator
         ev.kernels.eval_packed(q, v, ev.Jw, ev.X, ev.I, ev.F)
         if ev.python:
@@ -335,6 +341,13 @@ class Plant:
         else:
             ps = self._accel_mixed(q, v, tau_eff, M, h, J_force=J_force, G=G, g=np.array(rhs))
             f_rows = self.stick_force_rows
+        null = getattr(self, "_kkt_null", None) if G is not None else None
+        if null is not None and null.shape[1]:  # an indeterminate split: one that keeps every bound, if any
+            x = self._feasible_split(ps, null, blocks, stuck_j)
+            if x is not None:
+                n, r = self._n, self._r
+                ps = PlantState(np.concatenate([x[:n], x[n : n + r], ps.phi, [np.abs(ps.phi).max(initial=0.0)]]), n, r, ps.rcond)
+                f_rows = self.stick_force_rows = x[n + r :]
         f = np.zeros(cd.size)
         f[stuck_j] = f_rows[: int(stuck_j.sum())]
         self.stick_force = f
@@ -351,6 +364,59 @@ class Plant:
         self.stick_ratio = ratio
         self.last_modes = modes
         return ps
+
+    def _feasible_split(self, ps, null, blocks, stuck_j, sides: int = 16):
+        r"""The KKT solution x + N z (N: ``null``, the directions the forces are indeterminate in)
+        nearest the least-squares one in ‖z‖₁ that keeps every stuck joint's force within ±F_j and
+        every stuck contact's within its cone, |f_t| ≤ μ f_n (inside the inscribed ``sides``-gon
+        of a two-dimensional tangent plane: cos(π/16) = 0.981 of it), and its normal force ≥ 0:
+        an LP (HiGHS).  None when the least-squares split keeps them already, or none does
+        (then a contact breaks away)."""
+        n, r = self._n, self._r
+        x0 = self._kkt_x
+        f0, Nf = x0[n + r :], null[n + r :]
+        rows_A, rows_b = [], []  # constraints a·z ≤ b
+        nj = int(stuck_j.sum())
+        Fc = self._Fc[stuck_j]
+        for i in range(nj):
+            for sg in (1.0, -1.0):  # ±f_j ≤ F_j
+                rows_A.append(sg * Nf[i])
+                rows_b.append(Fc[i] - sg * f0[i])
+        for k, B, i0 in blocks:
+            c = self.sliding[k]
+            d = B.shape[1]
+            an, bn = c.sigma * null[n + c.row], c.sigma * x0[n + c.row]  # f_n = an·z + bn
+            rows_A.append(-an)  # f_n ≥ 0
+            rows_b.append(bn)
+            dirs = np.array([[1.0], [-1.0]]) if d == 1 else np.stack([np.cos(2 * np.pi * np.arange(sides) / sides),
+                                                                         np.sin(2 * np.pi * np.arange(sides) / sides)], 1)
+            scale = 1.0 if d == 1 else np.cos(np.pi / sides)
+            for t in dirs:  # t·f_t ≤ μ cos(π/k) f_n
+                rows_A.append(t @ Nf[i0 : i0 + d] - c.mu * scale * an)
+                rows_b.append(c.mu * scale * bn - t @ f0[i0 : i0 + d])
+        A, b = np.array(rows_A), np.array(rows_b)
+        if (b >= -1e-12 * max(1.0, np.abs(b).max())).all():
+            return None  # the least-squares split keeps every bound
+        p = null.shape[1]
+        if p == 1:  # one indeterminate direction: the interval of z that keeps every row, its point nearest 0
+            a = A[:, 0]
+            tiny = 1e-14 * max(1.0, np.abs(a).max())
+            if ((np.abs(a) <= tiny) & (b < 0)).any():
+                return None
+            up, dn = a > tiny, a < -tiny
+            hi = np.min(b[up] / a[up], initial=np.inf)
+            lo = np.max(b[dn] / a[dn], initial=-np.inf)
+            if lo > hi:
+                return None
+            return x0 + null[:, 0] * min(max(0.0, lo), hi)
+        cost = np.concatenate([np.zeros(p), np.ones(p)])
+        I = np.eye(p)
+        A_ub = np.vstack([np.hstack([A, np.zeros((A.shape[0], p))]), np.hstack([I, -I]), np.hstack([-I, -I])])
+        b_ub = np.concatenate([b, np.zeros(2 * p)])
+        res = linprog(cost, A_ub, b_ub, [(None, None)] * p + [(0.0, None)] * p)
+        if res.status != 0:
+            return None
+        return x0 + null @ res.x[:p]
 
     def friction_event(self, modes, q1, v1) -> bool:
         """An event in a piece integrated with ``modes`` frozen, at its end (q1, v1): a slipping

@@ -29,6 +29,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import InfeasibleError, ReferenceSpecError
+from ..linalg import linprog
 from .parametrization import plan
 from ..law.reference import Reference, Spline
 
@@ -245,7 +246,7 @@ class LinearProgram:
         ``method``: ``highs`` (HiGHS's choice, its dual simplex here) or ``highs-ipm`` (its
         interior point); ``self.result`` keeps x, the status (scipy's numbering) and the
         inequality rows' marginals (≤ 0: d(objective)/d(b_ub))."""
-        res = self.result = _highs(self.cost, self.A_ub, self.b_ub, self.bounds, method)
+        res = self.result = linprog(self.cost, self.A_ub, self.b_ub, self.bounds, method)
         if res.status == 3:
             raise InfeasibleError("forces: auto: the contact margins are unbounded (no contact bears the load)")
         if res.status != 0:
@@ -358,46 +359,6 @@ def distribute_task_forces(controller, times, q_guess=None, branch=None, ramp: f
             lam = lp.lam(x)
         last = dict(zip(sysm.constraint_rows, lam))
     return {r: (np.array([a for a, _ in v]), np.array([b for _, b in v])) for r, v in out.items()}
-
-
-_HIGHS_STATUS = {"kOptimal": 0, "kTimeLimit": 1, "kIterationLimit": 1, "kInfeasible": 2, "kUnbounded": 3}
-
-
-def _highs(cost, A_ub, b_ub, bounds, method="highs"):
-    """min costᵀz s.t. A_ub z ≤ b_ub, bounds, by HiGHS (highspy, the solver scipy's ``linprog``
-    wraps, without its 1.4 ms of checks and conversions per call): a namespace with ``status``
-    (0 optimal, 1 limit, 2 infeasible, 3 unbounded, 4 other: scipy's numbers), ``x`` and
-    ``ineqlin.marginals``."""
-    import highspy
-    from types import SimpleNamespace
-
-    if method not in ("highs", "highs-ipm"):
-        raise ValueError(f"LP method: 'highs' or 'highs-ipm', got {method!r}")
-    h = highspy.Highs()
-    h.setOptionValue("output_flag", False)
-    if method == "highs-ipm":
-        h.setOptionValue("solver", "ipm")
-    inf = highspy.kHighsInf
-    A = np.asarray(A_ub, dtype=float)
-    m, nz = A.shape
-    rows, cols = np.nonzero(A)  # row-major: the rows' entries in order
-    lp = highspy.HighsLp()
-    lp.num_col_, lp.num_row_ = nz, m
-    lp.col_cost_ = np.asarray(cost, dtype=float)
-    lp.col_lower_ = np.array([-inf if lo is None else lo for lo, _ in bounds], dtype=float)
-    lp.col_upper_ = np.array([inf if up is None else up for _, up in bounds], dtype=float)
-    lp.row_lower_, lp.row_upper_ = np.full(m, -inf), np.asarray(b_ub, dtype=float)
-    mat = lp.a_matrix_
-    mat.format_ = highspy.MatrixFormat.kRowwise
-    mat.num_col_, mat.num_row_ = nz, m
-    mat.start_ = np.searchsorted(rows, np.arange(m + 1)).astype(np.int32)
-    mat.index_, mat.value_ = cols.astype(np.int32), A[rows, cols]
-    h.passModel(lp)
-    h.run()
-    status = _HIGHS_STATUS.get(h.getModelStatus().name, 4)
-    sol = h.getSolution()
-    x = np.array(sol.col_value) if status == 0 else None
-    return SimpleNamespace(status=status, x=x, ineqlin=SimpleNamespace(marginals=np.array(sol.row_dual)))
 
 
 def _lp_maps(system, split, q, v, a, data):
