@@ -211,3 +211,16 @@ def test_a_task_shows_a_constraint_only_while_it_is_active():
     for path in ("/meshcat/constraints/line", "/meshcat/forces/line"):
         vis = tracks[path]["visible"]
         assert list(vis.frames) == list(range(n)) and list(vis.values) == pressing, path
+
+
+def test_legend_says_a_sliding_contacts_force_lies_on_its_cone(tmp_path):
+    """A sliding contact's cone is drawn too (its force lies on the surface while it slides), and
+    the legend says so; a sticking foot's legend does not."""
+    from flatforce.app.job import Job
+    from flatforce.view import viz
+
+    for config, sliding in (("paper_full_friction", True), ("solo12_stand", False)):
+        job = Job.from_file(ROOT / "configs" / f"{config}.yaml", ["simulation.duration=0.02"])
+        text = Path(viz.export_html(job.simulate(), job.system, tmp_path / f"{config}.html")).read_text()
+        assert "cones: friction" in text
+        assert ("a sliding contact's force lies on its cone" in text) == sliding, config

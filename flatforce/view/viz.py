@@ -153,6 +153,7 @@ class Scene:
         self.arrows: list[ForceArrow] = []
         self.objects = len(visual.geometryObjects)
         self.cones = 0
+        self.sliding_cones = 0  # of one-row contacts with friction: they slide, their force on the cone's surface
         self.red_frames = 0  # animation frames with at least one infeasible contact
         self.surfaces: list[tuple[str, list[int]]] = []  # (viewer path, its force rows) per drawn constraint
 
@@ -224,6 +225,7 @@ class Scene:
         self.viewer[f"contacts/{f.name}"].set_object(cone, g.MeshPhongMaterial(color=CONE_COLOR, opacity=0.3, transparent=True))
         self.viewer[f"contacts/{f.name}"].set_transform(T)
         self.cones += 1
+        self.sliding_cones += f.dim == 1
 
     def infeasible(self, t, q, lam) -> np.ndarray:
         """(T × arrows) True where the arrow's contact is infeasible at the samples."""
@@ -403,7 +405,9 @@ def _legend_html(scene: Scene, tracked, force_scale, name) -> str:
         f"<b>{name}</b><br>force arrows: {force_scale * 100:.3g} cm per N {rows}"
         f'<div><span style="display:inline-block;width:14px;height:2px;background:#{PATH_COLOR:06x};margin-right:6px;vertical-align:middle"></span>output reference path</div>'
         + (f'<div><span style="display:inline-block;width:14px;height:3px;background:#{INFEASIBLE_COLOR:06x};margin-right:6px;vertical-align:middle"></span>'
-           f'contact infeasible (lifts off, slips or tips); cones: friction</div>' if scene.cones or any(a.contact for a in scene.arrows) else "")
+           f'contact infeasible (lifts off, slips or tips); cones: friction'
+           + ("; a sliding contact's force lies on its cone" if scene.sliding_cones else "")
+           + "</div>" if scene.cones or any(a.contact for a in scene.arrows) else "")
         + "</div>"
     )
 
