@@ -695,3 +695,37 @@ def test_a_surface_one_centimetre_lower_is_reached_20_ms_late():
     res = Job.from_file(ARM, sets).simulate()
     t_exact = (0.4 + np.sqrt(0.16 + 4 * 0.225 * 0.11)) / (2 * 0.225)
     assert res.completed and abs(res.switches[0]["t"] - t_exact) < 1e-6 and 0.019 < t_exact - 2.0 < 0.021
+
+
+def test_a_task_whose_law_ignores_the_friction_its_plant_has():
+    """arm_touch_press_lift with μ = 0.3 on its line: the law compensates the sliding friction in
+    the press phase (λ̂ = λ̂_ref to 1e-8 N), and with ``compensation.sliding_friction: false`` the law
+    models the line frictionless while the plant keeps it (the same phases): the press force is
+    then off by over 0.1 N (measured 0.44 N and 3.4 cm)."""
+    sets = ["functions[0].contact.friction=0.3"]
+    errs = []
+    for extra in ([], ["compensation.sliding_friction=false"]):
+        job = Job.from_file(ARM, sets + extra)
+        assert job.task.functions["line"].contact.friction == 0.3  # the plant's task
+        assert [c.name for c in job.controller.controllers[1].sliding] == ([] if extra else ["line"])
+        res = job.simulate()
+        assert res.completed, res.message
+        press = res.phase == 1
+        errs.append(np.abs(res.lambda_hat - res.lambda_hat_ref)[press].max())
+    assert errs[0] < 1e-8 and errs[1] > 0.1, errs
+
+
+def test_a_phased_check_tests_the_sliding_contacts_and_skips_their_reversals():
+    """check on a task: a press phase sliding at μ = 6 fails the Painlevé test (ratio −0.652 at
+    t = 3 s, where the tip reverses), named with its phase; a determinant's sign change across a
+    planned reversal is no crossing, anywhere else it is one."""
+    from flatforce.planning.friction import SlidingAlongPlan, sign_changes
+
+    job = Job.from_file(ARM, ["functions[0].contact.friction=6.0"])
+    _, problems = job.check_task()
+    assert len(problems) == 1 and problems[0].startswith("phase 'press' [2, 6] s: sliding line: Painleve ratio -0.652"), problems
+    t = np.linspace(0.0, 1.0, 11)
+    sign = np.array([1.0] * 4 + [-1.0] * 4 + [1.0] * 3)  # changes between samples 3-4 and 7-8
+    rev = SlidingAlongPlan.__new__(SlidingAlongPlan)
+    rev.reversals = [(0.35, 1.0)]  # a reversal between t = 0.3 and 0.4
+    assert sign_changes(sign, t).tolist() == [3, 7] and sign_changes(sign, t, [rev]).tolist() == [7]

@@ -208,18 +208,15 @@ def _structure_along(job, p):
     """Closest approach of the plan to each singular set: the smallest margin (rcond₁, the
     controller's own measure, recorded by the plan) and when; a sign change of a determinant
     between two samples (the controller's LU factors, as a run sees them) is a crossing."""
-    from ..planning.friction import sliding_along
+    from ..planning.friction import sign_changes, sliding_along
 
-    # where a sliding contact reverses, [J_effᵀ R̄  P] jumps: a sign change there is no crossing
-    jumps = {int(np.searchsorted(p.t, t)) - 1 for sl in sliding_along(job.system, p) for t, _ in sl.reversals}
+    along = sliding_along(job.system, p)  # where a sliding contact reverses, [J_effᵀ R̄  P] jumps
     worst = {}
     for key, margin, sign in (("chart", p.rcond_chart, p.det_sign_chart),
                               ("nonorthogonality", p.rcond_split, p.det_sign_split)):  # fmt: skip
         k = int(np.argmin(margin))
         entry = [float(margin[k]), float(p.t[k]), None]
-        flips = np.flatnonzero(sign[1:] != sign[:-1])
-        if key == "nonorthogonality":
-            flips = np.array([i for i in flips if i not in jumps], dtype=int)
+        flips = sign_changes(sign, p.t, along if key == "nonorthogonality" else ())
         if flips.size:
             i = int(flips[0])
             entry = [0.0, float(p.t[i + 1]), (float(p.t[i]), float(p.t[i + 1]))]

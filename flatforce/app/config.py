@@ -522,11 +522,13 @@ class Config:
     def phased(self) -> bool:
         return self.spec.phases is not None
 
-    def build_task(self, robot: Robot | None = None, reference=None):
+    def build_task(self, robot: Robot | None = None, reference=None, frictionless_contacts: bool = False):
         """The :class:`~flatforce.Task` of ``functions:`` and ``phases:``; a phase's ``targets:
         {F: at_switch}`` becomes where F is at the planned switch into the phase (its target when
         it was released plus its output reference there; the normal row kept on its surface),
-        from ``reference``."""
+        from ``reference``.  ``frictionless_contacts``: its sliding contacts without their
+        friction (the model of a law that ignores it)."""
+        from ..model.sliding import frictionless
         from ..model.task import Phase, Task
 
         robot = robot or self.build_robot()
@@ -535,10 +537,10 @@ class Config:
         for i, f in enumerate(s.functions):
             try:
                 func = build_function(f)
-                func.bind(robot)
+                bound = func.bind(robot)  # resolve names now, to report the key path
             except FlatforceError as exc:
                 raise ConfigError(f"functions[{i}] ({f.name}): {exc}") from None
-            funcs.append(func)
+            funcs.append(frictionless(bound) if frictionless_contacts else func)
         phases = []
         for i, ph in enumerate(s.phases):
             until = None if ph.until is None else {k: v for k, v in ph.until.model_dump().items() if v is not None}

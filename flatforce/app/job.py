@@ -76,8 +76,7 @@ class Job:
         task = cfg.build_task(reference=reference)                   # 1. model: one system per phase
         #                                                               (at_switch targets from the reference)
         s = cfg.spec.simulation
-        if not (cfg.spec.compensation.joint_dynamics and cfg.spec.compensation.sliding_friction):
-            raise ConfigError("compensation: turning the law's friction off is not supported with phases yet")
+        plant_task, task = task, _law_task(cfg, task, reference)     #    the law's own model (compensation)
         try:
             first = task.phases[0]
             ref0 = Reference({r: reference.outputs[r] for r in first.output_rows if r in reference.outputs}, {})
@@ -96,10 +95,10 @@ class Job:
         except FlatforceError as exc:
             raise ConfigError(str(exc)) from None
         st = _structure_at_start(first.system, q0, ctrl.splits[0])
-        plant = cfg.build_plant(task)                                # 5. the plant: the task, or a perturbed one
-        if plant is not task:  # the real robot starts on the real (plant's) constraints
+        plant = cfg.build_plant(plant_task)                          # 5. the plant: the task, or a perturbed one
+        if plant is not plant_task:  # the real robot starts on the real (plant's) constraints
             q0, v0 = project_state(plant.system.phases[0].system, q0, v0)
-        return cls(cfg, task, plant, ctrl.reference, ctrl, q0, v0, st, {})  # (with the handovers' forces)
+        return cls(cfg, plant_task, plant, ctrl.reference, ctrl, q0, v0, st, {})  # (with the handovers' forces)
 
     @property
     def name(self) -> str:
@@ -244,6 +243,19 @@ def _structure_at_start(system, q0, split=None) -> Structure:
     except FlatforceError as exc:
         raise ConfigError(f"simulation.initial: the initial state is singular: {exc}") from None
     return st
+
+
+def _law_task(cfg: Config, task: Task, reference) -> Task:
+    """The task the law models: ``task`` itself, or with ``compensation: {joint_dynamics: false}``
+    its robot without joint dynamics and with ``sliding_friction: false`` its sliding contacts
+    frictionless (the plant keeps both; the phases and their switches are the same)."""
+    comp = cfg.spec.compensation
+    no_jd = not comp.joint_dynamics and JointDynamics.of(task.robot.model).active
+    no_sl = not comp.sliding_friction and bool(sliding_contacts(list(task.functions.values())))
+    if not (no_jd or no_sl):
+        return task
+    robot = with_joint_dynamics(task.robot, "none") if no_jd else task.robot
+    return cfg.build_task(robot=robot, reference=reference, frictionless_contacts=no_sl)
 
 
 def _controller(cfg: Config, system, reference, gains, q0) -> FlatController:

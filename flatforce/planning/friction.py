@@ -64,6 +64,15 @@ class SlidingAlongPlan:
         return out
 
 
+def sign_changes(sign: np.ndarray, t: np.ndarray, along: list[SlidingAlongPlan] = ()) -> np.ndarray:
+    """The samples i where ``sign`` (a determinant's, along the plan times ``t``) changes
+    between i and i + 1, except across a planned reversal of a sliding contact in ``along``:
+    there [J_effᵀ R̄ P] jumps with the slip direction, which is no crossing of the singular set."""
+    jumps = {int(np.searchsorted(t, tr)) - 1 for sl in along for tr, _ in sl.reversals}
+    flips = np.flatnonzero(sign[1:] != sign[:-1])
+    return np.array([i for i in flips if i not in jumps], dtype=int)
+
+
 def sliding_along(system, plan) -> list[SlidingAlongPlan]:
     """The module's quantities for every sliding contact of ``system`` along ``plan``."""
     contacts = sliding_contacts(system.constraints)

@@ -29,6 +29,7 @@ from ..errors import SingularityError
 from ..law.phased import PhasedController
 from ..margins import MIN_MARGIN
 from ..model.contacts import EFFORT_ROUNDING, effort_margins
+from .friction import sign_changes, sliding_along
 from .parametrization import Plan, TaskPlan
 
 
@@ -97,14 +98,16 @@ def _phase_problems(task, k, p: Plan, min_margin, tol) -> list[str]:
     where = f"phase {ph.name!r} [{ph.t_start:g}, {p.t[-1] if p.t.size else ph.t_start:g}] s"
     if not p.t.size:
         return [f"{where}: no planned sample"]
-    for what, margin, sign in (("chart [Jphi; Jpsi]", p.rcond_chart, p.det_sign_chart),
-                               ("[Jphi^T Rbar P] (non-orthogonality)", p.rcond_split, p.det_sign_split)):  # fmt: skip
+    along = sliding_along(ph.system, p)  # a sliding contact's reversal: [J_effᵀ R̄ P] jumps, no crossing
+    for what, margin, sign, skip in (("chart [Jphi; Jpsi]", p.rcond_chart, p.det_sign_chart, ()),
+                                     ("[Jphi^T Rbar P] (non-orthogonality)", p.rcond_split, p.det_sign_split, along)):  # fmt: skip
         i = int(np.argmin(margin))
         if margin[i] < min_margin:
             out.append(f"{where}: {what} margin {margin[i]:.3e} < {min_margin:g} at t = {p.t[i]:.4g} s")
-        flips = np.flatnonzero(sign[1:] != sign[:-1])
+        flips = sign_changes(sign, p.t, skip)
         if flips.size:
             out.append(f"{where}: {what} crosses its singular set between t = {p.t[flips[0]]:.4g} and {p.t[flips[0] + 1]:.4g} s")
+    out += [f"{where}: sliding {msg}" for sl in along for msg in sl.problems()]  # Painlevé, several contacts
     if ph.system.contacts:
         for m in ph.system.contacts.margins(p.t, p.q, p.lam):
             msg = m.message(tol=tol.contact)
