@@ -445,3 +445,37 @@ def test_two_contacts_stuck_together_share_the_load():
     t_stick, t_go = ev[2][0], ev[4][0]
     held = (res.t > t_stick) & (res.t < t_go)
     assert held.sum() > 300 and np.ptp(res.q[held], axis=0).max() < 1e-12 and np.abs(res.v[held]).max() < 1e-12
+
+
+def test_the_automatic_split_keeps_the_sliding_directions_regular():
+    """R̄ chosen against J_eff: a 3-dof robot (x, z, θ; θ passive: n − l = 1) with a sliding row A
+    (∂φ/∂θ = 2) and a row B (∂φ/∂θ = 1).  On Jφ alone R̄ = A (the larger); but sliding along +x
+    turns A's θ-entry to 2 − μσ ŝ·∂p/∂θ = 0 (μ = 0.5, ∂p_x/∂θ = 4), where [J_effᵀ R̄ P] would be
+    singular, so with that direction R̄ = B; and a user's R̄ = A is refused, naming the direction."""
+    from flatforce.errors import ForceSelectionError
+    from flatforce.model.structure import choose_split
+
+    robot = sled()
+    act = ff.Actuation.from_joints(robot, ["x", "z"])
+    J = np.array([[0.0, 1.0, 2.0], [0.0, 0.0, 1.0]])
+    J_eff = J.copy()
+    J_eff[0] -= 0.5 * 1.0 * np.array([1.0, 0.0, 0.0]) @ np.array([[1.0, 0.0, 4.0], [0.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    assert J_eff[0, 2] == 0.0
+    rows = ["A", "B"]
+    assert choose_split(J, act, rows).bar_names == ["A"]
+    assert choose_split(J, act, rows, alternatives=[("with A sliding along [1, 0, 0]", J_eff)]).bar_names == ["B"]
+    with pytest.raises(ForceSelectionError, match=r"singular with A sliding along \[1, 0, 0\]"):
+        choose_split(J, act, rows, controlled=["B"], alternatives=[("with A sliding along [1, 0, 0]", J_eff)])
+    # the system's alternatives at q: J_eff of each sliding contact along each given direction
+    ends = [ff.FramePosition("left", axes=[[0, 0, 1]], target=0.0, name="left", contact=ff.Contact(normal=(0, 0, 1), friction=0.5)),
+            ff.FramePosition("right", axes=[[0, 0, 1]], target=0.0, name="right")]  # fmt: skip
+    sysm = ff.ConstrainedSystem(robot, ends, [ff.JointCoordinate("x", name="x")], actuated=["x", "z"])
+    q = np.array([0.1, 0.0, 0.0])
+    alts = sysm.slip_alternatives(q, sysm.kinematics(q).J_phi, {"left": [[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]]})
+    Jphi = sysm.kinematics(q).J_phi
+    # the left end at x − 0.5 on the bar: ∂p_x/∂(x, z, θ) = (1, 0, 0) at θ = 0, so J_eff moves the x column only
+    assert [a for a, _ in alts] == ["with left sliding along [1.0, 0.0, 0.0]", "with left sliding along [-1.0, 0.0, 0.0]"]
+    for (_, Ja), s in zip(alts, (1.0, -1.0)):
+        np.testing.assert_allclose(Ja - Jphi, [[-0.5 * s, 0.0, 0.0], [0.0, 0.0, 0.0]], atol=1e-15)
+    # (friction leaves the passive θ column alone here: the choice is the frictionless one)
+    assert sysm.force_split(q, slip_directions={"left": [[1.0, 0.0, 0.0]]}).bar_names == sysm.force_split(q).bar_names

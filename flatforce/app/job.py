@@ -269,9 +269,32 @@ def _controller(cfg: Config, system, reference, gains, q0) -> FlatController:
         law_system = law_system.with_robot(law_system.robot, constraints=[frictionless(f) for f in law_system.constraints])
     try:
         return FlatController(law_system, reference, gains, q_split=q0, min_margin=cfg.spec.simulation.min_margin,
-                              force_feedback=cfg.build_force_feedback(), **cfg.law_settings())  # fmt: skip
+                              force_feedback=cfg.build_force_feedback(), slip_directions=_plan_slip_directions(cfg, law_system, reference, q0),
+                              **cfg.law_settings())  # fmt: skip
     except GainsError as exc:
         raise ConfigError(f"gains: {exc}") from None
+
+
+def _plan_slip_directions(cfg: Config, system, reference, q0, samples: int = 200) -> dict | None:
+    """{sliding contact: its distinct sliding directions along the plan} for the automatic R̄
+    (None when the split cannot depend on them: no sliding contact, or a split the system fixes).
+    The motion of the plan does not depend on R̄: a provisional split plans it."""
+    if not sliding_contacts(system.constraints) or system.fixed_split() is not None:
+        return None
+    from ..planning.friction import sliding_along
+
+    s = cfg.spec.simulation
+    split = system.force_split(q0)
+    motion = Reference(reference.outputs, {r: 0.0 for r in split.hat_names})  # (the forces move nothing)
+    p = plan(system, motion, np.linspace(0.0, s.duration, samples + 1), q_guess=q0,
+             branch=s.initial.branch or None, split=split, min_margin=0.0)  # fmt: skip
+    out = {}
+    for sl in sliding_along(system, p):
+        d = np.unique(np.round(sl.direction[np.linalg.norm(sl.direction, axis=1) > 0.5], 2), axis=0)
+        if len(d) > 16:  # a curve: 16 of them, evenly around
+            d = d[np.argsort(np.arctan2(d[:, 1], d[:, 0]))][np.linspace(0, len(d) - 1, 16).round().astype(int)]
+        out[sl.name] = d
+    return out
 
 
 def plan_times(cfg: Config) -> np.ndarray:

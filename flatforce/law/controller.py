@@ -44,13 +44,15 @@ from .protocol import ControlOutput
 from .reference import BoundReference, Reference, ReferenceSample
 
 
-def initial_split(system, split: ForceSplit | None = None, q_split: np.ndarray | None = None) -> ForceSplit:
+def initial_split(system, split: ForceSplit | None = None, q_split: np.ndarray | None = None,
+                  slip_directions=None) -> ForceSplit:  # fmt: skip
     """R̄/R̂ for a controller, fixed when it is built: ``split`` when given; else the automatic
-    choice at ``q_split``; else the split the system fixes by itself
+    choice at ``q_split`` (kept regular for the sliding contacts' ``slip_directions`` too:
+    :meth:`~flatforce.ConstrainedSystem.force_split`); else the split the system fixes by itself
     (:meth:`~flatforce.ConstrainedSystem.fixed_split`); else the automatic choice at the
     robot's reference posture moved onto φ = 0."""
     if split is None and q_split is not None:
-        split = system.force_split(q_split)
+        split = system.force_split(q_split, slip_directions=slip_directions)
     if split is None:
         split = system.fixed_split()
     if split is None:
@@ -74,6 +76,8 @@ class FlatController:
             ``controlled_forces``, l = n, or n − l = r); otherwise the automatic choice at
             ``q_split``, or at the robot's reference posture moved onto φ = 0.  It is fixed
             here, when the controller is built, so the reference's force rows stay fixed.
+        slip_directions: {sliding contact: directions ŝ (k × 3)} the automatic choice keeps
+            [J_effᵀ R̄ P] regular for as well (a config's job passes the plan's).
         min_margin: smallest rcond₁ of the two solves; below it a step raises
             :class:`ChartSingularError` / :class:`NonOrthogonalityError`.
         backend: ``"compiled"`` (default) or ``"numpy"`` (the reference implementation).
@@ -105,6 +109,7 @@ class FlatController:
         force_feedback: ForceFeedback | None = None,
         rest_speed: float = 0.0,
         damping_timestep: float = 0.0,
+        slip_directions=None,
     ):
         if backend not in ("compiled", "numpy"):
             raise DimensionError(f"backend must be 'compiled' or 'numpy', got {backend!r}")
@@ -127,7 +132,7 @@ class FlatController:
         self._ext = self._jd is not None or bool(self.sliding)  # the split with friction terms
         # a contact is at rest at or below the plant's rest speed (its v_t rounds to ~1e-17 there)
         self._slide_rest = max(self.rest_speed, REST_SPEED)
-        self.split = split = initial_split(system, split, q_split)
+        self.split = split = initial_split(system, split, q_split, slip_directions)
         n, r, l = system.n, system.r, system.l
         eye = np.eye(r)
         self._Rbar, self._Rhat = eye[:, list(split.rbar)], eye[:, list(split.rhat)]

@@ -94,6 +94,7 @@ def choose_split(
     controlled: Sequence[str] | None = None,
     tol: float = SINGULAR_TOL,
     allowed: Sequence[int] | None = None,
+    alternatives: Sequence[tuple[str, np.ndarray]] = (),
 ) -> ForceSplit:
     r"""Choose R̄/R̂ at a configuration (or check the user's choice of tracked rows).
 
@@ -104,6 +105,10 @@ def choose_split(
         controlled: names of the rows to track (λ̂), or None for the automatic choice.
         allowed: for the automatic choice, the indices of the rows R̄ may use (a task keeps
             R̄ across its switches: only rows that stay constraints); default all.
+        alternatives: (label, J_force) pairs, r × n force Jacobians R̄ must keep regular as
+            well: a sliding contact's J_eff = Jφ − μσ ŝᵀJ_p for the directions ŝ it will slide
+            in (its force columns turn with ŝ).  The automatic choice then takes the rows whose
+            smallest rcond over Jφ and every alternative is the largest.
 
     Raises:
         ForceSelectionError: the named rows leave Nᵀ Jφᵀ R̄ singular.
@@ -129,6 +134,14 @@ def choose_split(
                 f"{r - m_bar} force rows can be tracked"
             )
         rbar = tuple(i for i in range(r) if i not in idx)
+        for label, Jf in alternatives if m_bar else ():
+            sa = np.linalg.svd((actuation.null.T @ Jf.T)[:, list(rbar)], compute_uv=False)
+            if _rcond(sa) < tol or sa[-1] < tol:
+                raise ForceSelectionError(
+                    f"controlled_forces {list(controlled)}: the rows left to follow {[rows[i] for i in rbar]} make "
+                    f"[J_eff^T Rbar P] singular {label} (singular values {format_vector(sa)})",
+                    rcond=_rcond(sa), singular_values=sa,
+                )  # fmt: skip
         if m_bar:
             s = np.linalg.svd(K[:, list(rbar)], compute_uv=False)
             if _rcond(s) < tol or s[-1] < tol:
@@ -152,8 +165,11 @@ def choose_split(
             f"R-bar needs n - l = {m_bar} following rows among {[rows[i] for i in cand]}, which has {len(cand)}",
             rcond=0.0, singular_values=np.zeros(0),
         )  # fmt: skip
-    _, _, piv = scipy.linalg.qr(K[:, cand], pivoting=True, mode="economic")
+    Ks = [K] + [actuation.null.T @ Jf.T for _, Jf in alternatives]
+    _, _, piv = scipy.linalg.qr(np.vstack(Ks)[:, cand], pivoting=True, mode="economic")
     rbar = tuple(sorted(cand[int(i)] for i in piv[:m_bar]))
+    if alternatives:
+        rbar = _robust_rows(Ks, cand, m_bar, rbar, tol)
     s = np.linalg.svd(K[:, list(rbar)], compute_uv=False)
     if _rcond(s) < tol or s[-1] < tol:
         raise NonOrthogonalityError(
@@ -164,6 +180,30 @@ def choose_split(
         )
     rhat = tuple(i for i in range(r) if i not in rbar)
     return ForceSplit(rbar, rhat, rows)
+
+
+def _worst_rcond(Ks, rbar) -> float:
+    """The smallest of rcond and σ_min of Nᵀ J_forceᵀ R̄ over the force Jacobians (the two
+    measures the split is checked with)."""
+    worst = np.inf
+    for Kk in Ks:
+        sv = np.linalg.svd(Kk[:, list(rbar)], compute_uv=False)
+        worst = min(worst, _rcond(sv), float(sv[-1]) if sv.size else 1.0)
+    return worst
+
+
+def _robust_rows(Ks, cand, m_bar, rbar, tol, max_subsets: int = 5000):
+    """``rbar`` when it keeps every K in ``Ks`` regular, else the subset of ``cand`` whose
+    smallest rcond over them is the largest (every subset, up to ``max_subsets`` of them)."""
+    if _worst_rcond(Ks, rbar) >= tol:
+        return rbar
+    from itertools import combinations
+    from math import comb
+
+    if comb(len(cand), m_bar) > max_subsets:
+        return rbar
+    best = max(combinations(cand, m_bar), key=lambda sub: _worst_rcond(Ks, sub))
+    return tuple(sorted(best)) if _worst_rcond(Ks, best) > _worst_rcond(Ks, rbar) else rbar
 
 
 @dataclass

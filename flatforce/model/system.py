@@ -239,11 +239,37 @@ class ConstrainedSystem:
         """φ(q) (r,)."""
         return self.kinematics(q).phi
 
-    def force_split(self, q: np.ndarray, tol: float = SINGULAR_TOL, backend: str = "compiled") -> ForceSplit:
+    def force_split(self, q: np.ndarray, tol: float = SINGULAR_TOL, backend: str = "compiled",
+                    slip_directions=None) -> ForceSplit:  # fmt: skip
         """R̄/R̂ at q: the user's ``controlled_forces`` rank-checked, or the automatic choice
-        (``backend`` of :meth:`kinematics`)."""
+        (``backend`` of :meth:`kinematics`).  ``slip_directions`` {sliding contact: directions
+        ŝ (k × 3, world)}: R̄ must also keep [J_effᵀ R̄ P] regular with each contact sliding
+        along each of them (:func:`~flatforce.model.structure.choose_split`'s alternatives)."""
         st = self.kinematics(q, backend=backend)
-        return choose_split(st.J_phi, self.actuation, self.constraint_rows, self.controlled_forces, tol)
+        alternatives = self.slip_alternatives(q, st.J_phi, slip_directions) if slip_directions else ()
+        return choose_split(st.J_phi, self.actuation, self.constraint_rows, self.controlled_forces, tol,
+                            alternatives=alternatives)  # fmt: skip
+
+    def slip_alternatives(self, q, J_phi, slip_directions) -> list:
+        """[(label, J_eff)] at q: one per sliding contact and direction ŝ in ``slip_directions``
+        {contact: (k × 3)}, that contact sliding along ŝ (J_eff,i = Jφ,i − μσ ŝᵀJ_p), the others
+        as Jφ."""
+        from .functions import kinematics_pass
+        from .sliding import effective_jacobian, frame_motion, sliding_contacts
+
+        contacts = {c.name: c for c in sliding_contacts(self.constraints)}
+        model, data = self.robot.model, self.model.createData()
+        kinematics_pass(model, data, q, np.zeros(self.n))
+        out = []
+        for name, dirs in slip_directions.items():
+            c = contacts.get(name)
+            if c is None:
+                continue
+            motion = frame_motion(model, data, c.frame_id)
+            for d in np.atleast_2d(np.asarray(dirs, dtype=float)):
+                J = effective_jacobian([c], J_phi, [motion], [d])
+                out.append((f"with {name} sliding along {np.round(d, 3).tolist()}", J))
+        return out
 
     def fixed_split(self) -> ForceSplit | None:
         """The split when it cannot depend on q: rows named in ``controlled_forces``, all rows
