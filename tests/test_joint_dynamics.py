@@ -220,3 +220,27 @@ def test_mujoco_joint_friction_sticks_in_one_step(tmp_path):
     soft = force_error(JD + ["simulation.mujoco.frictionloss_solref=[0.02,1]",
                              "simulation.mujoco.frictionloss_solimp=[0.9,0.95,0.001,0.5,2]"])  # fmt: skip
     assert soft > 0.1, soft
+
+
+def test_many_joints_at_rest_take_their_consistent_coulomb_modes():
+    """Talos standing on a plant 5 % heavier than the law's model (so the plant decides its joints'
+    Coulomb modes itself: 20 joints with friction, all at rest): the modes it returns satisfy
+    Coulomb's conditions, which characterize the unique solution of the convex problem (a stuck
+    joint's force within ±F_j, a slipping one accelerating along its slip), at every call; the
+    slip-first active set alone left a joint slipping against its own acceleration here
+    (0.18 rad/s² against), which chattered (16 events in 0.1 s)."""
+    job = Job.from_file(CONFIGS / "talos_stand.yaml", ["simulation.duration=0.1", "plant.mass_scale=1.05"])
+    plant = ff.Plant(job.plant.system, baumgarte=10.0)
+    tau = job.controller(0.0, job.q0, job.v0).tau
+    first = None
+    for _ in range(2):  # the first call and one warm-started from its modes agree
+        ps = plant.accel(job.q0, job.v0, tau)
+        m, cd = plant.last_modes.joints, plant.coulomb
+        stuck = m == 0
+        assert stuck.any() and (~stuck).any()
+        assert (np.abs(plant.stick_force[stuck]) <= plant._Fc[stuck] * (1 + 1e-12)).all()
+        assert (ps.qdd[cd][~stuck] * m[~stuck] > 0).all()
+        first = ps.qdd.copy() if first is None else first
+        np.testing.assert_allclose(ps.qdd, first, atol=1e-12)
+    res = job.simulate()
+    assert res.completed and len(res.friction_events) <= 5, res.friction_events

@@ -235,9 +235,23 @@ class Plant:
         jrest, crest = modes.joints == 0, ~moving
         if not jrest.any() and not crest.any():
             return self._with_modes(q, v, base, M, h, modes, motion, vdir, moving)
+        if K == 0:  # joints alone: the consistent modes are unique (a convex problem): from the last modes,
+            for start in (self.last_modes.joints, np.zeros_like(modes.joints)):  # then all those at rest stuck
+                warm = modes.copy()
+                if start.size == jrest.size:
+                    warm.joints[jrest] = start[jrest]
+                ps = self._consistent(q, v, base, M, h, warm, motion, vdir, moving, jrest, crest)
+                if ps is not None:
+                    return ps
         # slip first: those at rest released (no friction), then each along its own acceleration
         ps = self._with_modes(q, v, base, M, h, modes, motion, vdir, moving, released=(jrest, crest))
         modes = self._rest_directions(modes, ps, motion, jrest, crest)
+        return self._consistent(q, v, base, M, h, modes, motion, vdir, moving, jrest, crest, strict=False)
+
+    def _consistent(self, q, v, base, M, h, modes, motion, vdir, moving, jrest, crest, strict: bool = True):
+        """The active set from ``modes`` until the modes are consistent (see
+        :meth:`_accel_friction`); ``strict``: None when it does not settle (the caller starts
+        over from slip), else the last evaluation."""
         # released from a stick because its force passed the bound: it slips however slowly it starts
         j_broke, c_broke = np.zeros_like(jrest), np.zeros_like(crest)
         for _ in range(4 * (int(jrest.sum()) + int(crest.sum())) + 4):
@@ -262,7 +276,7 @@ class Plant:
                 else:
                     c_over[k] = self.contact_stick[k] > 1.0 + 1e-12
             if not (j_against.any() or j_over.any() or c_against.any() or c_turn.any() or c_over.any()):
-                break
+                return ps
             modes = modes.copy()
             if j_over.any() or c_over.any():  # release the worst stuck one, against its stick force
                 jr = np.where(j_over, np.abs(self.stick_force) / self._Fc, -1.0)
@@ -283,7 +297,7 @@ class Plant:
                     modes.contacts[int(np.argmax(c_against))] = 0.0
             else:
                 modes.dirs[c_turn] = new_dirs[c_turn]
-        return ps
+        return None if strict else ps
 
     def _rest_directions(self, modes, ps, motion, jrest, crest):
         """The slip-first guess: each at rest slips along its acceleration without friction."""
