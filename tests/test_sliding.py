@@ -479,3 +479,31 @@ def test_the_automatic_split_keeps_the_sliding_directions_regular():
         np.testing.assert_allclose(Ja - Jphi, [[-0.5 * s, 0.0, 0.0], [0.0, 0.0, 0.0]], atol=1e-15)
     # (friction leaves the passive θ column alone here: the choice is the frictionless one)
     assert sysm.force_split(q, slip_directions={"left": [[1.0, 0.0, 0.0]]}).bar_names == sysm.force_split(q).bar_names
+
+
+def test_two_contacts_stuck_together_in_a_plane_share_the_load():
+    """The bar on x, y, z and θ (about y): its ends' tangent planes are two-dimensional, so the
+    stuck ends' split has two indeterminate directions (the LP on the cones' inscribed 16-gons).
+    Pushed by (1.6, 0.8) N, 1.79 N in all, under the 2.55 N the two cones hold together while the
+    even split (0.89 N an end) would overload the right end (0.78 N): the bar stays stuck, each
+    end inside its cone, the stick forces summing to the push."""
+    model = pin.Model()
+    j = 0
+    for name, jm in (("x", pin.JointModelPX()), ("y", pin.JointModelPY()), ("z", pin.JointModelPZ()), ("theta", pin.JointModelRY())):
+        j = model.addJoint(j, jm, pin.SE3.Identity(), name)
+    model.appendBodyToJoint(j, pin.Inertia(1.0, np.zeros(3), np.diag([1e-3, 1.0 / 12.0, 1e-3])), pin.SE3.Identity())
+    for name, x in (("left", -0.5), ("right", 0.5)):
+        model.addFrame(pin.Frame(name, j, 0, pin.SE3(np.eye(3), np.array([x, 0.0, 0.0])), pin.FrameType.OP_FRAME))
+    model.effortLimit[:] = 1e3
+    robot = ff.Robot(model, name="sled3")
+    ends = [ff.FramePosition(e, axes=[[0, 0, 1]], target=0.0, name=e, contact=ff.Contact(normal=(0, 0, 1), friction=mu))
+            for e, mu in (("left", 0.3), ("right", 0.2))]  # fmt: skip
+    sysm = ff.ConstrainedSystem(robot, ends, [ff.JointCoordinate("x", name="x"), ff.JointCoordinate("y", name="y")])
+    plant = ff.Plant(sysm, baumgarte=0.0)
+    lam_l, lam_r = (9.81 + 2.0) / 2, (9.81 - 2.0) / 2
+    ps = plant.accel(np.zeros(4), np.zeros(4), np.array([1.6, 0.8, 0.0, -1.0]))
+    np.testing.assert_allclose(ps.lam, [lam_l, lam_r], atol=1e-12)
+    assert np.abs(ps.qdd).max() < 1e-12 and not plant.last_modes.contacts.any()
+    ft = plant.contact_stick_force  # world forces on the ends [N]
+    np.testing.assert_allclose(ft.sum(axis=0), [-1.6, -0.8, 0.0], atol=1e-12)
+    assert np.linalg.norm(ft[0]) <= 0.3 * lam_l and np.linalg.norm(ft[1]) <= 0.2 * lam_r, ft
