@@ -507,3 +507,24 @@ def test_two_contacts_stuck_together_in_a_plane_share_the_load():
     ft = plant.contact_stick_force  # world forces on the ends [N]
     np.testing.assert_allclose(ft.sum(axis=0), [-1.6, -0.8, 0.0], atol=1e-12)
     assert np.linalg.norm(ft[0]) <= 0.3 * lam_l and np.linalg.norm(ft[1]) <= 0.2 * lam_r, ft
+
+
+def test_the_report_counts_a_reversal_through_a_held_laws_stick():
+    """A law held over each 1 ms sample, on a 5 % heavier plant that decides its own modes: at each
+    turn the contact stops and sticks until the next sample flips the law's ŝ, then slides back
+    (stick and breakaway events, no reversal event).  The report still lists the reversal (at
+    the stick), its < 2 ms stuck, and τ̄'s jump across each (as the continuous law's, 3.6 N m)."""
+    from conftest import ROOT
+    from flatforce.app.job import Job
+
+    base = ["simulation.duration=1.5", "plant.mass_scale=1.05"]  # x turns back at t ≈ 1 s
+    held = Job.from_file(ROOT / "configs" / "paper_full_friction.yaml", base + ["simulation.control_period=0.001"]).simulate()
+    cont = Job.from_file(ROOT / "configs" / "paper_full_friction.yaml", base).simulate()
+    assert held.completed and cont.completed
+    kinds = [k for _, _, k in held.friction_events]
+    assert "reversal" not in kinds and kinds.count("stick") == 1, held.friction_events
+    h, c = held.sliding["line"], cont.sliding["line"]
+    assert len(h["reversals"]) == len(c["reversals"]) == 1
+    np.testing.assert_allclose(h["reversals"], c["reversals"], atol=1e-3)
+    assert 0 < h["stuck_time"] < 2e-3 and c["stuck_time"] == 0.0
+    assert h["max_abs_dtau_reversal"] == pytest.approx(c["max_abs_dtau_reversal"], rel=0.02)

@@ -2,12 +2,14 @@ r"""What a run did at its sliding contacts (one-row contacts with Coulomb fricti
 plant: per contact, from the recorded states,
 
 * ``reversals``: the times [s] the tangential velocity v_t turned back (the own plant's events,
-  isolated inside their steps; in MuJoCo the samples where v_t · v_t,prev < 0);
+  isolated inside their steps: a reversal, or a stick after which it slides back, as under a
+  held law; in MuJoCo the samples where v_t · v_t,prev < 0, across samples at rest);
 * ``stuck_time`` [s]: the own plant's time between each stick event and the next breakaway;
   otherwise (MuJoCo, or a plant that took the law's ŝ) the time of the samples that begin and end
   with |v_t| ≤ 1 µm/s;
-* ``max_abs_dtau_reversal`` [N·m, N]: the largest jump of τ̄ across a reversal's sample, the
-  price of Coulomb's discontinuity (about 2 μ λ_n |J_t| fully actuated);
+* ``max_abs_dtau_reversal`` [N·m, N]: the largest one-sample jump of τ̄ across a reversal (from
+  the last sample moving one way to the one after the first moving back), the price of
+  Coulomb's discontinuity (about 2 μ λ_n |J_t| fully actuated);
 * ``friction_ratio`` (MuJoCo): the measured |f_t| / (μ f_n) while it slides faster than 5 cm/s
   (1 for Coulomb; the explicit model applies it, the native one solves it);
 * ``model``: ``rigid`` (the own plant), ``explicit`` or ``native`` (MuJoCo).
@@ -61,11 +63,25 @@ def sliding_report(system, res, model_name: str = "rigid", tangential_force=None
         for k, c in enumerate(contacts):
             speed = np.linalg.norm(vt[:, k], axis=1)
             events = [e for e in res.friction_events if e[1] == c.name and e[2] == "reversal"]
-            dots = np.einsum("ij,ij->i", vt[1:, k], vt[:-1, k])
-            turn = np.flatnonzero(dots < 0.0) + 1
+            moving = np.flatnonzero(speed > STUCK_SPEED)  # a reversal may pass through rest: compare moving samples
+            dots = np.einsum("ij,ij->i", vt[moving[1:], k], vt[moving[:-1], k])
+            turn = moving[1:][dots < 0.0]
             from_events = model_name == "rigid" and use_events
-            reversals = [float(e[0]) for e in events] if from_events else [float(t[idx[i]]) for i in turn]
-            jumps = [float(np.abs(res.tau_bar[idx[i]] - res.tau_bar[idx[i] - 1]).max()) for i in turn if idx[i] > 0]
+            if from_events:  # the plant's reversal events, and a stick after which it slid back (a held law)
+                sticks = [e[0] for e in res.friction_events if e[1] == c.name and e[2] == "stick"]
+                reversals = [float(e[0]) for e in events]
+                for i0, i1 in zip(moving[:-1][dots < 0.0], turn):
+                    ta, tb = t[idx[i0]], t[idx[i1]]
+                    if not any(ta < tr <= tb for tr in reversals):
+                        reversals += [float(ts) for ts in sticks if ta <= ts <= tb][:1]
+                reversals.sort()
+            else:
+                reversals = [float(t[idx[i]]) for i in turn]
+            # τ̄'s largest one-sample jump from the last sample moving one way to the sample after the
+            # first moving back (a held law turns its ŝ there)
+            tb = res.tau_bar
+            jumps = [float(np.abs(np.diff(tb[idx[i0] : min(idx[i1] + 2, len(tb))], axis=0)).max())
+                     for i0, i1 in zip(moving[:-1][dots < 0.0], turn) if idx[i1] > idx[i0]]  # fmt: skip
             rep = out.setdefault(c.name, {"model": model_name, "mu": c.mu, "reversals": [], "stuck_time": 0.0,
                                           "max_abs_dtau_reversal": 0.0})  # fmt: skip
             rep["reversals"] += reversals
