@@ -62,6 +62,25 @@ def main(argv=None) -> None:
         a = res.t >= 2.0
         lines.append(f"| {mode} | {100 * np.mean(nf[a] > 0):.1f} % | {nf.max():.3g} | {f:.3g} |")
         print(lines[-1], flush=True)
+    lines += ["", "MuJoCo's native sliding friction on paper_full_friction (6 s), swept over the settings the issue names: "
+              "the share of samples in contact after 2 s, the largest normal force, the force error after 2 s "
+              "(the issue's bar for a native default: >= 99 % in contact and < 0.05 N).", "",
+              "| cone | impratio | noslip | solreffriction | in contact | max normal force [N] | force error [N] |",
+              "|---|--:|--:|---|--:|--:|--:|"]  # fmt: skip
+    for cone in ("elliptic", "pyramidal"):
+        for imp in (1, 10, 100):
+            for noslip in (0, 3):
+                for srf in (None, "[0.02,1]"):
+                    if cone == "pyramidal" and srf is not None:
+                        continue  # (MuJoCo takes solreffriction on elliptic cones only)
+                    sets = ["simulation.engine=mujoco", "simulation.duration=6.0", "simulation.mujoco.sliding_friction=native",
+                            f"simulation.mujoco.cone={cone}", f"simulation.mujoco.impratio={imp}",
+                            f"simulation.mujoco.noslip_iterations={noslip}"] + ([f"simulation.mujoco.solreffriction={srf}"] if srf else [])  # fmt: skip
+                    res, e, f, _ = measure("paper_full_friction", sets, 2.0)
+                    nf = res.measured["normal_force"][:, 0]
+                    a = res.t >= 2.0
+                    lines.append(f"| {cone} | {imp} | {noslip} | {srf or 'solref'} | {100 * np.mean(nf[a] > 0):.1f} % | {nf.max():.3g} | {f:.3g} |")
+                    print(lines[-1], flush=True)
     lines += ["", "The paper's arm with 2 N·m·s/rad of damping on both joints in MuJoCo (paper_full, 3 s): the force error after 2 s [N].", "",
               "| timestep | no damping | D (q̇ + h q̈*) | D q̇ | uncompensated |", "|---|--:|--:|--:|--:|"]  # fmt: skip
     D = ["robot.joint_dynamics.joint1.damping=2.0", "robot.joint_dynamics.joint2.damping=2.0"]

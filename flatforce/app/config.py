@@ -162,6 +162,7 @@ class MujocoSpec(SpecModel):
     collisions: bool = False
     sliding_friction: Literal["explicit", "native"] = "explicit"  # a sliding contact's Coulomb friction
     sliding_eps: Annotated[float, Field(gt=0)] = 1e-5  # [m/s] the explicit friction's regularization
+    solreffriction: Annotated[list[float], Field(min_length=2, max_length=2)] | None = None  # a frictional pair's
     frictionloss_solref: Annotated[list[float], Field(min_length=2, max_length=2)] | None = None  # None: stick in one step
     frictionloss_solimp: Annotated[list[float], Field(min_length=5, max_length=5)] = [0.9999, 0.9999, 0.001, 0.5, 2.0]
 
@@ -169,6 +170,8 @@ class MujocoSpec(SpecModel):
         d = self.model_dump()
         d["solref"], d["solimp"] = tuple(d["solref"]), tuple(d["solimp"])
         d["frictionloss_solimp"] = tuple(d["frictionloss_solimp"])
+        if d["solreffriction"] is not None:
+            d["solreffriction"] = tuple(d["solreffriction"])
         if d["frictionloss_solref"] is not None:
             d["frictionloss_solref"] = tuple(d["frictionloss_solref"])
         return d

@@ -68,6 +68,8 @@ class MujocoParams:
         plane or a line; collisions: attach the robot's collision geometry (Pinocchio's geometry
         model; drawn, never colliding: only the declared contacts do); sliding_friction
         (``explicit`` | ``native``) and sliding_eps ε [m/s] of a sliding contact (see the module);
+        solreffriction: a frictional contact pair's ``solreffriction`` (MuJoCo's; None: its
+        solref; elliptic cones only);
         frictionloss_solref, frictionloss_solimp: the ``solreffriction`` and ``solimpfriction``
         of a joint with Coulomb friction (MuJoCo's ``frictionloss``).  The default (solref None)
         is Coulomb's friction on MuJoCo's velocity step: impedance 0.9999 (MuJoCo's largest) and
@@ -96,6 +98,7 @@ class MujocoParams:
     collisions: bool = False
     sliding_friction: str = "explicit"
     sliding_eps: float = 1e-5
+    solreffriction: tuple[float, float] | None = None
     frictionloss_solref: tuple[float, float] | None = None
     frictionloss_solimp: tuple[float, float, float, float, float] = (0.9999, 0.9999, 0.001, 0.5, 2.0)
 
@@ -303,6 +306,8 @@ class MujocoPlant:
         pair.friction = [m, m, 0.005, 0.0001, 0.0001]
         pair.solref = [float(x) for x in p.solref]
         pair.solimp = [float(x) for x in p.solimp]
+        if mu is not None and p.solreffriction is not None:  # (elliptic cones only, in MuJoCo)
+            pair.solreffriction = [float(x) for x in p.solreffriction]
 
     def _connect(self, spec, name, site1, site2):
         mj, p = self.mujoco, self.params
