@@ -22,6 +22,7 @@ from flatforce.app.job import Job  # noqa: E402
 from flatforce.law.controller import FlatController  # noqa: E402
 from flatforce.model.contacts import Contact  # noqa: E402
 from flatforce.model.joint_dynamics import with_joint_dynamics  # noqa: E402
+from flatforce.model.sliding import frictionless  # noqa: E402
 
 
 def per_step(ctrl, q, v, n=4000) -> float:
@@ -37,13 +38,13 @@ def main(rounds: int = 7) -> None:
     print("|---|--:|--:|--:|--:|--:|")
     for name in ("ur5_table", "panda_wipe"):
         job = Job.from_file(ROOT / "configs" / f"{name}.yaml", ["robot.joint_dynamics=none"])
-        sysm = job.system
+        sysm = job.system.with_robot(job.system.robot, constraints=[frictionless(f) for f in job.system.constraints])
         dyn = sysm.with_robot(with_joint_dynamics(sysm.robot, {"all": {"damping": 0.5, "friction": 1.0}}))
         ctrls = [FlatController(s, job.reference, job.controller.gains, split=job.controller.split) for s in (sysm, dyn)]
         if name == "ur5_table":
-            table = job.system.constraints[0]
+            table = sysm.constraints[0]  # (the config's table slides already: the frictionless copy, then μ = 0.3)
             sliding = type(table)(table.frame, table.axes, table.target, table.name, Contact(table.contact.normal, 0.3))
-            slid = dyn.with_robot(dyn.robot, constraints=[sliding, *job.system.constraints[1:]])
+            slid = dyn.with_robot(dyn.robot, constraints=[sliding, *sysm.constraints[1:]])
             ctrls.append(FlatController(slid, job.reference, job.controller.gains, split=job.controller.split))
         q, v = job.q0, job.v0 + 0.01
         times = [[] for _ in ctrls]
