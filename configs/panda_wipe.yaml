@@ -2,14 +2,16 @@
 # Constraints (r = 3): the tool's normal position and its two tilt angles (the rotation error's
 # components about the world x and y axes); the rotation about the normal stays free and is an
 # output.  n = 7, l = 7: r - n + l = 3 tracked forces: the normal force and the contact moments
-# about the two tilt axes (zero here).  The table is a unilateral contact.
+# about the two tilt axes (zero here).  The table is a unilateral contact, and the pad slides on it
+# with Coulomb friction mu = 0.3: the friction acts at the tool point, which is the pad's centre of
+# pressure while the tilt moments are held at 0 (the law compensates it through J_eff).
 name: panda_wipe
 robot:
   example_robot_data: panda
   locked_joints: {panda_finger_joint1: 0.0, panda_finger_joint2: 0.0}
 constraints:
   - {name: table, type: frame_position, frame: panda_hand_tcp, axes: [[0, 0, 1]], target: 0.45,
-     contact: {normal: [0, 0, 1]}}         # the table pushes up: lambda_table > 0 (the tool presses down)
+     contact: {normal: [0, 0, 1], friction: 0.3}}   # pushes up (lambda_table > 0); mu = 0.3 along it
   - {name: flat, type: frame_orientation, frame: panda_hand_tcp, target: {rpy: [3.141592653589793, 0, 0]},
      axes: [[1, 0, 0], [0, 1, 0]]}         # rows flat.rx, flat.ry [rad]: the two tilts
 outputs:
