@@ -124,6 +124,8 @@ class Plant:
         #: [N]) and the largest ratio of a stick force to its Coulomb bound
         self.last_modes = FrictionModes(np.zeros(self.coulomb.size), np.ones(len(self.sliding)), np.zeros((len(self.sliding), 3)))
         self.stick_force = np.zeros(self.coulomb.size)
+        #: the last NumPy KKT solve's x and, where its stick rows were redundant, its null space
+        self._kkt_x, self._kkt_null = None, None
         self.contact_stick = np.zeros(len(self.sliding))  # |f_t| / (μ f_n) of a stuck contact
         self.contact_stick_force = np.zeros((len(self.sliding), 3))  # its tangential force [N] (world)
         self.stick_ratio = 0.0
@@ -176,9 +178,9 @@ class Plant:
         x, rc = lu_solve(K, rhs)
         self._kkt_null = None
         if k and not rc > 1e-13:  # stick rows redundant with the constraints: q̈ is still unique
-            U, sv, Vt = np.linalg.svd(K)
-            x = np.linalg.lstsq(K, rhs, rcond=None)[0]
+            U, sv, Vt = np.linalg.svd(K)  # one SVD: the least-squares x and the null space it leaves
             rank = int(np.count_nonzero(sv > 1e-10 * sv[0]))
+            x = Vt[:rank].T @ ((U[:, :rank].T @ rhs) / sv[:rank])
             self._kkt_null = Vt[rank:].T  # the solutions x + N z: the forces' indeterminate split
             rc = lu_solve(K[: n + r, : n + r], rhs[: n + r])[1]  # the margin of the constraints themselves
         self._kkt_x = x
@@ -355,9 +357,9 @@ class Plant:
         else:
             ps = self._accel_mixed(q, v, tau_eff, M, h, J_force=J_force, G=G, g=np.array(rhs))
             f_rows = self.stick_force_rows
-        null = getattr(self, "_kkt_null", None) if G is not None else None
+        null = self._kkt_null if G is not None else None
         if null is not None and null.shape[1]:  # an indeterminate split: one that keeps every bound, if any
-            x = self._feasible_split(ps, null, blocks, stuck_j)
+            x = self._feasible_split(null, blocks, stuck_j)
             if x is not None:
                 n, r = self._n, self._r
                 ps = PlantState(np.concatenate([x[:n], x[n : n + r], ps.phi, [np.abs(ps.phi).max(initial=0.0)]]), n, r, ps.rcond)
@@ -379,7 +381,7 @@ class Plant:
         self.last_modes = modes
         return ps
 
-    def _feasible_split(self, ps, null, blocks, stuck_j, sides: int = 16):
+    def _feasible_split(self, null, blocks, stuck_j, sides: int = 16):
         r"""The KKT solution x + N z (N: ``null``, the directions the forces are indeterminate in)
         nearest the least-squares one in ‖z‖₁ that keeps every stuck joint's force within ±F_j and
         every stuck contact's within its cone, |f_t| ≤ μ f_n (inside the inscribed ``sides``-gon
@@ -402,8 +404,8 @@ class Plant:
             an, bn = c.sigma * null[n + c.row], c.sigma * x0[n + c.row]  # f_n = an·z + bn
             rows_A.append(-an)  # f_n ≥ 0
             rows_b.append(bn)
-            dirs = np.array([[1.0], [-1.0]]) if d == 1 else np.stack([np.cos(2 * np.pi * np.arange(sides) / sides),
-                                                                         np.sin(2 * np.pi * np.arange(sides) / sides)], 1)
+            ang = 2 * np.pi * np.arange(sides) / sides
+            dirs = np.array([[1.0], [-1.0]]) if d == 1 else np.column_stack([np.cos(ang), np.sin(ang)])
             scale = 1.0 if d == 1 else np.cos(np.pi / sides)
             for t in dirs:  # t·f_t ≤ μ cos(π/k) f_n
                 rows_A.append(t @ Nf[i0 : i0 + d] - c.mu * scale * an)
