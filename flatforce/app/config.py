@@ -27,7 +27,7 @@ from ..law.gains import Gains
 from ..margins import MIN_MARGIN
 from ..model.joint_dynamics import with_joint_dynamics
 from ..model.robot import Robot
-from ..schema import SpecModel, Vec3, tagged_union
+from ..schema import RotationSpec, SpecModel, Vec3, tagged_union
 from ..sim.simulate import MAX_STEPS
 from ..model.system import ConstrainedSystem
 from ..planning.switching import SwitchTolerance
@@ -55,6 +55,14 @@ class JointDynamicsSpec(SpecModel):
     armature: Annotated[float, Field(ge=0)] | None = None  # [kg m^2] (kg)
 
 
+class FrameSpec(SpecModel):
+    """An operational frame added to the robot: its parent frame and its placement in it."""
+
+    parent: str
+    position: Vec3 = [0.0, 0.0, 0.0]  # [m] in the parent frame
+    rotation: RotationSpec | None = None  # of the new frame in the parent frame
+
+
 class RobotSpec(SpecModel):
     urdf: str | None = None
     example_robot_data: str | None = None
@@ -63,6 +71,7 @@ class RobotSpec(SpecModel):
     gravity: Vec3 | None = None
     locked_joints: dict[str, float | list[float]] = {}
     joint_dynamics: dict[str, JointDynamicsSpec] | str = "urdf"  # urdf | none | {joint or all: {...}}
+    frames: dict[str, FrameSpec] = {}  # operational frames added: name -> {parent, position, rotation}
 
     @field_validator("joint_dynamics")
     @classmethod
@@ -475,6 +484,9 @@ class Config:
                 robot = Robot.from_urdf(urdf, pkg, rs.root or "fixed", rs.gravity, rs.locked_joints or None)
             else:
                 robot = Robot.from_example_robot_data(rs.example_robot_data, rs.root, rs.gravity, rs.locked_joints or None)
+            if rs.frames:
+                robot = robot.with_frames({name: (fs.parent, fs.position, fs.rotation.value() if fs.rotation else None)
+                                           for name, fs in rs.frames.items()})  # fmt: skip
         except FlatforceError as exc:
             raise ConfigError(f"robot: {exc}") from None
         jd = rs.joint_dynamics

@@ -224,6 +224,38 @@ class Robot:
         robot._lock_q = q_lock
         return robot
 
+    def with_frames(self, frames: Mapping[str, tuple]) -> Robot:
+        """The robot with operational frames added (a tool point, a pad's face): name →
+        (parent frame, position [m] in it, rotation in it: a 3×3 matrix, rpy [rad] or a
+        quaternion (x, y, z, w), or None), or name → (parent frame, ``pin.SE3``).  Each rides on
+        its parent's joint.
+
+        Raises:
+            RobotLoadError: a name that is already a frame of the robot.
+            UnknownNameError: an unknown parent frame.
+        """
+        if not frames:
+            return self
+        model = self.model.copy()
+        from .functions.frame_orientation import _rotation
+
+        for name, (parent, *where) in frames.items():
+            if len(where) == 1 and isinstance(where[0], pin.SE3):
+                placement = where[0]
+            else:
+                p = np.asarray(where[0], dtype=float).ravel()
+                if p.size != 3 or not np.all(np.isfinite(p)):
+                    raise RobotLoadError(f"frames.{name}.position: 3 finite numbers [m], got {p.tolist()}")
+                placement = pin.SE3(_rotation(where[1] if len(where) > 1 else None, f"frames.{name}.rotation"), p)
+            if model.existFrame(name):
+                raise RobotLoadError(f"frames.{name}: the robot has a frame of that name already; choose another name")
+            if not model.existFrame(parent):
+                raise UnknownNameError("frame", parent, [f.name for f in model.frames], f"frames.{name}.parent")
+            pid = model.getFrameId(parent)
+            pf = model.frames[pid]
+            model.addFrame(pin.Frame(name, pf.parentJoint, pid, pf.placement * placement, pin.FrameType.OP_FRAME))
+        return self.with_model(model)
+
     # ------------------------------------------------------------------ queries
     @property
     def nq(self) -> int:
