@@ -66,6 +66,9 @@ def test_evaluator_orientations_on_solo12(solo12, angle):
     fns = [ff.FramePosition(f, name=f) for f in ("FL_FOOT", "FR_FOOT", "HL_FOOT", "HR_FOOT")]
     fns += [ff.FramePlacement("base_link", name="base", rotation=near_rotation(solo12, q, "base_link", angle=angle)),
             ff.FrameOrientation("FL_FOOT", target=near_rotation(solo12, q, "FL_FOOT", angle=angle, seed=4), name="o"),
+            ff.FramePlacement("FR_FOOT", name="pad", rows=["z", "rx", "ry"], position=[0.1, 0.0, 0.2],
+                              rotation=near_rotation(solo12, q, "FR_FOOT", angle=angle, seed=5)),
+            ff.FramePlacement("HL_FOOT", name="part", rows=["x", "y", "rz"], rotation=near_rotation(solo12, q, "HL_FOOT", angle=angle, seed=6)),
             ff.FramesCoincide("FL_FOOT", "HR_FOOT", axes=[[1, 0, 0], [0, 1, 1]], target=[0.1, 0.2], name="c"),
             ff.JointCoordinate("FL_KFE", target=0.2)]  # fmt: skip
     assert assert_evaluator_matches(solo12, fns, q, v).compiled

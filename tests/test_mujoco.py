@@ -9,6 +9,7 @@ import sys
 import numpy as np
 import pinocchio as pin
 import pytest
+import yaml
 
 import flatforce as ff
 from flatforce.app.cli import main
@@ -180,7 +181,13 @@ def test_export_mujoco_and_bad_requests(tmp_path, capsys):
     assert main(["export-mujoco", str(CONFIGS / "ur5_table.yaml"), "-o", str(tmp_path / "ur5.xml")]) == 0
     m = mujoco.MjModel.from_xml_path(str(tmp_path / "ur5.xml"))  # its 8 collision meshes, the tool's sphere, the table
     assert (m.ngeom, m.nmesh, m.npair) == (10, 7, 1) and (m.geom_contype == 0).all()
-    assert main(["run", str(CONFIGS / "panda_wipe.yaml"), "--engine", "mujoco", "-o", str(tmp_path), "-q"]) == 2
+    cfg = yaml.safe_load((CONFIGS / "panda_wipe.yaml").read_text())  # the pad without its contact: two equalities
+    cfg["constraints"] = [{"name": "table", "type": "frame_position", "frame": "pad", "axes": [[0, 0, 1]], "target": 0.45},
+                          {"name": "flat", "type": "frame_orientation", "frame": "pad", "axes": [[1, 0, 0], [0, 1, 0]]}]
+    cfg["controlled_forces"] = ["table", "flat.rx", "flat.ry"]
+    cfg["reference"]["forces"] = {"table": 5.0, "flat.rx": 0.0, "flat.ry": 0.0}
+    (tmp_path / "flat.yaml").write_text(yaml.safe_dump(cfg))
+    assert main(["run", str(tmp_path / "flat.yaml"), "--engine", "mujoco", "-o", str(tmp_path), "-q"]) == 2
     assert "simulation.engine: mujoco: flat: a FrameOrientation constraint without contact has no MuJoCo equality" in capsys.readouterr().err
     with pytest.raises(ff.FlatforceError, match="no MuJoCo equality here"):
         robot = ROBOTS["arm"]()

@@ -242,7 +242,8 @@ class ContactModel:
         out = []
         for f, row, c in only or self.items:
             fw, fl, tl = f.contact_wrench(lam[:, row : row + f.dim], q, self.model, self.data)
-            mu = None if f.dim == 1 else c.friction  # sliding: Coulomb's force, no cone to check
+            sliding = f.dim == 1 or getattr(f, "is_pad", False)  # (flatforce.model.sliding.is_sliding)
+            mu = None if sliding else c.friction  # sliding: Coulomb's force, no cone to check
             if fl is None:
                 n = np.asarray(c.normal)
                 fn = fw @ n

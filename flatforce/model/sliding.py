@@ -54,19 +54,30 @@ class SlidingContact:
 
 
 def is_sliding(f) -> bool:
-    """A one-row ``frame_position`` contact with a friction coefficient."""
+    """A contact with a friction coefficient that slides: a one-row ``frame_position`` along its
+    normal, or a pad (a ``frame_placement`` on rows z, rx, ry with a sole)."""
     c = getattr(f, "contact", None)
-    return c is not None and c.friction is not None and c.normal is not None and c.sole is None and f.dim == 1 \
-        and hasattr(f, "frame_id") and hasattr(f, "axes")  # fmt: skip
+    if c is None or c.friction is None:
+        return False
+    if getattr(f, "is_pad", False):
+        return c.sole is not None
+    return c.normal is not None and c.sole is None and f.dim == 1 and hasattr(f, "frame_id") and hasattr(f, "axes")
 
 
 def sliding_contacts(constraints) -> list[SlidingContact]:
-    """The sliding contacts among bound constraint functions, with their rows."""
+    """The sliding contacts among bound constraint functions, with their rows.  A pad's is its
+    normal row (z, its first): its friction −μ f_n ŝ acts at the frame origin, which is the
+    pad's centre of pressure while its tilt moments (rows rx, ry) are zero."""
     out, row = [], 0
     for f in constraints:
         if is_sliding(f):
-            n = np.asarray(f.contact.normal, dtype=float)
-            out.append(SlidingContact(f.name, row, int(f.frame_id), float(f.contact.friction), float(np.sign(f.axes[0] @ n)), n))
+            if getattr(f, "is_pad", False):
+                n = np.asarray(f.rotation_target[:, 2], dtype=float)
+                sigma = float(np.sign(n[2]))  # the z row's axis is world z
+            else:
+                n = np.asarray(f.contact.normal, dtype=float)
+                sigma = float(np.sign(f.axes[0] @ n))
+            out.append(SlidingContact(f.name, row, int(f.frame_id), float(f.contact.friction), sigma, n))
         row += f.dim
     return out
 

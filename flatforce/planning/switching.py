@@ -81,8 +81,8 @@ def _retargeted(task, k, rows) -> np.ndarray:
         out = {}
         for f in funcs:
             t = getattr(f, "target", None)
-            if t is None and hasattr(f, "_position"):
-                t = np.concatenate([f._position.target, np.zeros(3)])
+            if t is None and hasattr(f, "position_target"):  # a frame_placement: its position rows', 0 for its log3 ones
+                t = np.concatenate([f.position_target, np.zeros(3)])[list(f.selection)]
             if t is not None:
                 out.update(zip(f.rows, np.atleast_1d(t)))
         return out

@@ -7,7 +7,9 @@ the constraints (:class:`MujocoPlant`):
   at the frame, touching a plane through the constraint's surface, moved by ρ along the normal so
   that the frame lies on the surface when the sphere touches;
 * a sole (a ``frame_placement`` contact) is a box of the declared rectangle whose bottom face is
-  the sole frame's xy plane, on a plane through the target placement;
+  the sole frame's xy plane, on a plane through the target placement; a pad (a sole on rows z,
+  rx, ry with μ) is the same box, sliding: by default frictionless, with Coulomb's force from
+  the loop at its centre of pressure r = n × τ / f_n (of the previous sample's contacts);
 * the friction is ``contact.friction`` (none: a frictionless contact, ``condim`` 1); a sliding
   contact's (one row, with μ) is by default ``explicit``: a frictionless MuJoCo contact and
   Coulomb's −μ f_n ŝ_ε applied from the loop through the frame's Jacobian (f_n the contact's
@@ -42,6 +44,7 @@ import pinocchio as pin
 
 from ..errors import DimensionError, FlatforceError, SingularityError
 from ..model.functions import FramePlacement, FramePosition, FramesCoincide
+from ..model.sliding import is_sliding
 from ..model.task import Task
 from .mujoco_model import StateMap, build_spec, compile_model, mujoco_module, wxyz
 from .recorder import progress_bar
@@ -202,6 +205,7 @@ class MujocoPlant:
         self.model = self.robot.model
         self.data = self.model.createData()
         self.contacts = [it for it in self.items if it.kind in ("point", "sole")]
+        self.cop = np.zeros((len(self.contacts), 3))  # a pad's centre of pressure from its frame [m], world
         self._pair = {}
         for k, it in enumerate(self.contacts):  # the sign of the force on the robot's geom
             self._pair[(it.env_geom, it.robot_geom)] = (k, 1.0)  # the robot is geom 1
@@ -241,9 +245,9 @@ class MujocoPlant:
                 it.sliding, mu = (float(c.friction), int(f.frame_id), n), None
             self._pair_spec(spec, f"ff_{name}_robot", f"ff_{name}_env", mu)
             return it
-        if isinstance(f, FramePlacement) and c is not None and c.sole is not None:
+        if isinstance(f, FramePlacement) and c is not None and c.sole is not None:  # a sole, or a pad
             it = _Item(f, "sole", f.rows)
-            fid = f._position.frame_id
+            fid = f.frame_id
             fr = self.robot.model.frames[fid]
             xmin, xmax, ymin, ymax = c.sole
             h = p.sole_thickness / 2
@@ -252,10 +256,13 @@ class MujocoPlant:
             body_of(fid).add_geom(name=f"ff_{name}_robot", type=mj.mjtGeom.mjGEOM_BOX,
                                   size=[(xmax - xmin) / 2, (ymax - ymin) / 2, h], pos=[float(x) for x in P.translation],
                                   quat=wxyz(P.rotation), contype=0, conaffinity=0)  # fmt: skip
-            R_t = f._orientation.target
+            R_t = f.rotation_target
             spec.worldbody.add_geom(name=f"ff_{name}_env", type=mj.mjtGeom.mjGEOM_PLANE, size=[0, 0, 1],
-                                    pos=[float(x) for x in f._position.target], quat=wxyz(R_t), contype=0, conaffinity=0)  # fmt: skip
-            self._pair_spec(spec, f"ff_{name}_robot", f"ff_{name}_env", c.friction)
+                                    pos=[float(x) for x in f.position_target], quat=wxyz(R_t), contype=0, conaffinity=0)  # fmt: skip
+            mu = c.friction
+            if is_sliding(f) and p.sliding_friction == "explicit":  # a pad: Coulomb from the loop, at its centre of pressure
+                it.sliding, mu = (float(c.friction), int(fid), np.asarray(R_t[:, 2], float)), None
+            self._pair_spec(spec, f"ff_{name}_robot", f"ff_{name}_env", mu)
             return it
         if c is not None:
             raise FlatforceError(f"{name}: its contact has no MuJoCo counterpart here (point contacts on frame_position "
@@ -391,8 +398,8 @@ class MujocoPlant:
                 torque[k] += np.cross(np.asarray(c.pos) - origin[k], f_w)
         if tangential is not None:
             for k, it in enumerate(self.contacts):
-                n = np.asarray(it.f.contact.normal, float) if it.kind == "point" else None
-                tangential[k] = np.linalg.norm(force[k] - (force[k] @ n) * n) if n is not None else 0.0
+                n = np.asarray(it.f.contact.normal if it.kind == "point" else it.f.rotation_target[:, 2], float)  # a sole: its plane's
+                tangential[k] = np.linalg.norm(force[k] - (force[k] @ n) * n)
         row = 0
         kc = 0
         for it in self.items:
@@ -402,8 +409,14 @@ class MujocoPlant:
                 kc += 1
             elif it.kind == "sole":
                 _, Fc, Tc, _ = it.f.contact_map(q, self.model, self.data)
-                R = self.data.oMf[it.f._position.frame_id].rotation
-                lam[row : row + dim] = np.linalg.solve(np.vstack([Fc, Tc]), np.concatenate([R.T @ force[kc], R.T @ torque[kc]]))
+                R = self.data.oMf[it.f.frame_id].rotation
+                w = np.concatenate([R.T @ force[kc], R.T @ torque[kc]])
+                A = np.vstack([Fc, Tc])
+                lam[row : row + dim] = np.linalg.solve(A, w) if dim == 6 else np.linalg.lstsq(A, w, rcond=None)[0]
+                if it.sliding is not None:  # a pad's centre of pressure r_t = n × τ / f_n (its contacts push along n)
+                    n = R[:, 2]
+                    fn = float(force[kc] @ n)
+                    self.cop[kc] = np.cross(n, torque[kc]) / fn if fn > 0.0 else 0.0
                 kc += 1
             else:
                 lam[row : row + dim] = self._equality_force(it)
@@ -411,7 +424,7 @@ class MujocoPlant:
 
     def _frame_origins(self, q):
         pin.framesForwardKinematics(self.model, self.data, q)
-        return [self.data.oMf[it.f._position.frame_id].translation.copy() if it.kind == "sole" else None
+        return [self.data.oMf[it.f.frame_id].translation.copy() if it.kind == "sole" else None
                 for it in self.contacts]  # fmt: skip
 
     def _equality_force(self, it):
@@ -652,14 +665,15 @@ def _sliding_force(plant, sliding, q, v, fn_hist, f_slide):
     pin.updateFramePlacements(model, data)
     tau = np.zeros(model.nv)
     for i, (k, (mu, fid, n)) in enumerate(sliding):
-        Jp = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[:3]
+        J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+        Jp = J[:3]
         vp = Jp @ v
         vt = vp - (vp @ n) * n
         a, b = fn_hist[0, k], fn_hist[1, k]
         fn = 0.0 if np.isnan(b) else max(float(b if np.isnan(a) else 2.0 * b - a), 0.0)
         ft = -mu * fn * vt / np.sqrt(vt @ vt + eps * eps)
         f_slide[i] = float(np.linalg.norm(ft))
-        tau += Jp.T @ ft
+        tau += Jp.T @ ft + J[3:].T @ np.cross(plant.cop[k], ft)  # a pad's acts at its centre of pressure (0 for a point)
     return tau
 
 
@@ -673,15 +687,16 @@ def _slip(plant, q, v, normal, slip, dt):
     for k, it in enumerate(plant.contacts):
         if normal[k] <= 0.0 or not _sticks(it):
             continue
-        fid = it.f.frame_id if it.kind == "point" else it.f._position.frame_id
+        fid = it.f.frame_id if it.kind == "point" else it.f.frame_id
         vel = pin.getFrameVelocity(model, data, fid, pin.LOCAL_WORLD_ALIGNED).linear
         nrm = np.asarray(it.f.contact.normal, float) if it.kind == "point" else data.oMf[fid].rotation[:, 2]
         slip[k] += np.linalg.norm(vel - (vel @ nrm) * nrm) * dt
 
 
 def _sticks(it) -> bool:
-    """A contact meant to stick (friction on a point or a sole, not a one-row sliding contact)."""
-    return it.f.contact.friction is not None and not (it.kind == "point" and it.f.dim == 1)
+    """A contact meant to stick (friction on a point or a sole, not a sliding one: a one-row
+    point or a pad)."""
+    return it.f.contact.friction is not None and not is_sliding(it.f)
 
 
 def _constraint_evaluator(plant):

@@ -1,0 +1,129 @@
+"""A sliding pad: an operational frame added to the robot (``robot.frames``), a frame_placement
+on rows z, rx, ry (its height and two tilts) as a contact that slides with Coulomb friction,
+and panda_wipe, which uses both, in MuJoCo (a box on the table's plane).
+
+References: the added frame against the parent frame's placement composed by hand; the
+explicit friction MuJoCo gets against the force applied at a frame placed at the centre of
+pressure (Pinocchio's own Jacobian of that point); the measured forces against the law's."""
+
+import sys
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import flatforce as ff
+from flatforce.app.job import Job
+from flatforce.errors import DimensionError, RobotLoadError, UnknownNameError
+from flatforce.model.sliding import is_sliding, sliding_contacts
+from conftest import ROOT
+
+CONFIGS = ROOT / "configs"
+PAD_RPY = [0.1, -0.2, 0.3]
+
+
+def test_added_frame_rides_on_its_parent(ur5):
+    robot = ur5.with_frames({"pad": ("tool0", [0.01, -0.02, 0.03], PAD_RPY)})
+    assert robot.nv == ur5.nv and "pad" in robot.frame_names and "pad" not in ur5.frame_names
+    local = pin.SE3(pin.rpy.rpyToMatrix(np.array(PAD_RPY)), np.array([0.01, -0.02, 0.03]))
+    data = robot.model.createData()
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        q = rng.uniform(-np.pi, np.pi, 6)
+        pin.framesForwardKinematics(robot.model, data, q)
+        want = data.oMf[robot.frame_id("tool0")] * local
+        got = data.oMf[robot.frame_id("pad")]
+        assert np.abs(got.homogeneous - want.homogeneous).max() < 1e-14
+    with pytest.raises(RobotLoadError, match="frames.tool0: the robot has a frame of that name already"):
+        ur5.with_frames({"tool0": ("wrist_3_link", [0, 0, 0], None)})
+    with pytest.raises(UnknownNameError, match="frames.pad.parent"):
+        ur5.with_frames({"pad": ("tool9", [0, 0, 0], None)})
+    with pytest.raises(RobotLoadError, match=r"frames.pad.position: 3 finite numbers"):
+        ur5.with_frames({"pad": ("tool0", [0, 0], None)})
+
+
+def test_a_config_adds_frames_and_names_a_bad_one(tmp_path):
+    job = Job.from_file(CONFIGS / "panda_wipe.yaml", ["simulation.duration=0.01"])
+    robot = job.system.robot
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, robot.q_reference)
+    tcp, pad = data.oMf[robot.frame_id("panda_hand_tcp")], data.oMf[robot.frame_id("pad")]
+    assert np.abs(pad.translation - tcp.translation).max() < 1e-15
+    assert np.abs(pad.rotation[:, 2] + tcp.rotation[:, 2]).max() < 1e-12  # z out of the pad's face: the tool's turned
+    with pytest.raises(ff.ConfigError, match="frames.pad.parent"):
+        Job.from_file(CONFIGS / "panda_wipe.yaml", ["robot.frames.pad.parent=panda_hand_tc"])
+
+
+def test_placement_rows_and_the_pad_contact_rules(ur5):
+    pad = ff.FramePlacement("tool0", name="pad", position=[0.4, 0.1, 0.3], rows=["ry", "z", "rx"],
+                            contact=ff.Contact(friction=0.3, sole=(-0.02, 0.02, -0.03, 0.03))).bind(ur5)
+    assert pad.rows == ["pad.z", "pad.rx", "pad.ry"] and pad.is_pad and is_sliding(pad)
+    (c,) = sliding_contacts([ff.FramePosition("tool0", axes=[[1, 0, 0]], name="x").bind(ur5), pad])
+    assert (c.row, c.sigma, c.mu) == (1, 1.0, 0.3) and np.allclose(c.normal, [0, 0, 1])
+    down = ff.FramePlacement("tool0", name="down", rotation=[np.pi, 0, 0], rows=["z", "rx", "ry"],
+                             contact=ff.Contact(friction=0.3, sole=(-0.02, 0.02, -0.03, 0.03))).bind(ur5)
+    (c,) = sliding_contacts([down])
+    assert c.sigma == -1.0 and np.allclose(c.normal, [0, 0, -1])  # a sole's normal is its frame's z axis
+    sole = ff.Contact(friction=0.3, sole=(-0.02, 0.02, -0.03, 0.03))
+    with pytest.raises(DimensionError, match=r"keeps all six rows \(a sole\) or \[z, rx, ry\].*got rows \['z', 'rx'\]"):
+        ff.FramePlacement("tool0", name="p", rows=["z", "rx"], contact=sole).bind(ur5)
+    with pytest.raises(DimensionError, match=r"needs its target's z axis along world z.*\[0.0, -1.0, 0.0\]"):
+        ff.FramePlacement("tool0", name="p", rotation=[np.pi / 2, 0, 0], rows=["z", "rx", "ry"], contact=sole).bind(ur5)
+    with pytest.raises(DimensionError, match="needs its 'sole' rectangle"):
+        ff.FramePlacement("tool0", name="p", rows=["z", "rx", "ry"], contact=ff.Contact(friction=0.3)).bind(ur5)
+    with pytest.raises(DimensionError, match="rows must be distinct names among"):
+        ff.FramePlacement("tool0", name="p", rows=["z", "z"])
+    # the six-row sole stays a sole: it sticks, no sliding contact
+    assert not is_sliding(ff.FramePlacement("tool0", name="s", contact=sole).bind(ur5))
+
+
+if sys.version_info >= (3, 11):
+
+    def test_mujoco_pad_friction_acts_at_the_centre_of_pressure():
+        """The explicit Coulomb force on the pad, applied at a centre of pressure r off its
+        frame: Jᵀ of that point (a frame placed there, Pinocchio's Jacobian), not the frame's."""
+        from flatforce.sim.mujoco_plant import _sliding_force
+
+        job = Job.from_file(CONFIGS / "panda_wipe.yaml")
+        plant = job.mujoco_plant()
+        (k, it) = next((k, it) for k, it in enumerate(plant.contacts) if it.sliding is not None)
+        assert it.kind == "sole" and it.sliding[0] == 0.3
+        robot, model = job.system.robot, job.system.robot.model
+        rng = np.random.default_rng(3)
+        q, v = job.q0, rng.normal(size=robot.nv)
+        data = model.createData()
+        pin.framesForwardKinematics(model, data, q)
+        R = data.oMf[robot.frame_id("pad")].rotation
+        r = R @ np.array([0.012, -0.007, 0.0])  # in the pad's plane
+        plant.cop[k] = r
+        fn = 7.0
+        f_slide = np.zeros(1)
+        tau = _sliding_force(plant, [(k, it.sliding)], q, v, np.array([[fn], [fn]]), f_slide)
+        off = robot.with_frames({"cop": ("pad", R.T @ r, None)})
+        d2 = off.model.createData()
+        pin.computeJointJacobians(off.model, d2, q)
+        pin.updateFramePlacements(off.model, d2)
+        J_o = pin.getFrameJacobian(off.model, d2, off.frame_id("pad"), pin.LOCAL_WORLD_ALIGNED)[:3]
+        J_c = pin.getFrameJacobian(off.model, d2, off.frame_id("cop"), pin.LOCAL_WORLD_ALIGNED)[:3]
+        n = np.array([0.0, 0.0, 1.0])
+        vt = J_o @ v - (J_o @ v @ n) * n  # the pad's slip velocity (at its frame)
+        ft = -0.3 * fn * vt / np.sqrt(vt @ vt + plant.params.sliding_eps**2)
+        assert np.abs(tau - J_c.T @ ft).max() < 1e-12 * max(1.0, np.abs(tau).max())
+        assert np.abs(J_c.T @ ft - J_o.T @ ft).max() > 1e-3  # the lever matters here
+        assert abs(f_slide[0] - np.linalg.norm(ft)) < 1e-12
+
+    def test_panda_wipe_slides_in_mujoco_as_planned():
+        """The pad on MuJoCo's table (a box on a plane, frictionless, Coulomb from the loop):
+        it never lifts off after the start, and its tracked force and moments follow the law's
+        (measured: 8.4e-5 N after the 1.5 s transient, |f_t| = μ f_n while it slides)."""
+        job = Job.from_file(CONFIGS / "panda_wipe.yaml", ["simulation.duration=2.5", "simulation.engine=mujoco"])
+        res = job.simulate()
+        assert res.completed, res.message
+        late = res.t > 1.5
+        assert np.abs(res.lambda_hat[late] - res.lambda_hat_ref[late]).max() < 1e-3
+        assert np.abs(res.e[late]).max() < 1e-4
+        fn = res.measured["normal_force"][:, 0]
+        assert fn[res.t > 0.05].min() > 1.5  # pressed on from 2 N: no lift-off
+        ft = res.measured["explicit_friction"]["pad"]
+        sl = late & (fn > 0)
+        assert np.abs(ft[sl] - 0.3 * fn[sl]).max() < 0.3 * 0.05 * fn[sl].max()  # μ f_n (of the last samples' f_n)
