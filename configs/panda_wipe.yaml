@@ -1,25 +1,27 @@
-# A Panda (fingers locked) presses a flat tool on a table while wiping a circle of 5 cm radius.
-# Constraints (r = 3): the tool's normal position and its two tilt angles (the rotation error's
-# components about the world x and y axes); the rotation about the normal stays free and is an
-# output.  n = 7, l = 7: r - n + l = 3 tracked forces: the normal force and the contact moments
-# about the two tilt axes (zero here).  The table is a unilateral contact, and the pad slides on it
-# with Coulomb friction mu = 0.3: the friction acts at the tool point, which is the pad's centre of
-# pressure while the tilt moments are held at 0 (the law compensates it through J_eff).
+# A Panda (fingers locked) presses a flat wiping pad on a table while wiping a circle of 5 cm radius.
+# The pad is a frame of its own (robot.frames: the hand's tool point turned so that its z axis points
+# out of the pad's face, away from the table) and a contact of three rows (r = 3): its height and its
+# two tilts (frame_placement rows z, rx, ry).  It slides in x and y and turns about its normal: those
+# stay free, and the rotation about the normal is an output.  n = 7, l = 7: r - n + l = 3 tracked
+# forces: the normal force and the pad's moments about its two tilt axes (zero here: the centre of
+# pressure at the pad's centre).  The pad slides with Coulomb friction mu = 0.3; the friction acts at
+# the pad's centre, its centre of pressure while the tilt moments are 0 (the law compensates it
+# through J_eff).  In MuJoCo the pad is a box on the table's plane.
 name: panda_wipe
 robot:
   example_robot_data: panda
   locked_joints: {panda_finger_joint1: 0.0, panda_finger_joint2: 0.0}
+  frames:
+    pad: {parent: panda_hand_tcp, rotation: {rpy: [3.141592653589793, 0, 0]}}   # z out of the pad's face
 constraints:
-  - {name: table, type: frame_position, frame: panda_hand_tcp, axes: [[0, 0, 1]], target: 0.45,
-     contact: {normal: [0, 0, 1], friction: 0.3}}   # pushes up (lambda_table > 0); mu = 0.3 along it
-  - {name: flat, type: frame_orientation, frame: panda_hand_tcp, target: {rpy: [3.141592653589793, 0, 0]},
-     axes: [[1, 0, 0], [0, 1, 0]]}         # rows flat.rx, flat.ry [rad]: the two tilts
+  - {name: pad, type: frame_placement, frame: pad, position: [0, 0, 0.45], rows: [z, rx, ry],
+     contact: {friction: 0.3, sole: {x: [-0.03, 0.03], y: [-0.03, 0.03]}}}
+     # rows pad.z [m], pad.rx, pad.ry [rad]; the table pushes up (lambda_pad.z > 0); mu = 0.3 along it
 outputs:
-  - {name: tcp, type: frame_position, frame: panda_hand_tcp, axes: [[1, 0, 0], [0, 1, 0]]}
-  - {name: yaw, type: frame_orientation, frame: panda_hand_tcp, target: {rpy: [3.141592653589793, 0, 0]},
-     axes: [[0, 0, 1]]}                    # the rotation about the normal
+  - {name: tcp, type: frame_position, frame: pad, axes: [[1, 0, 0], [0, 1, 0]]}
+  - {name: yaw, type: frame_orientation, frame: pad, axes: [[0, 0, 1]]}   # the rotation about the normal
   - {name: elbow, type: joint, joint: panda_joint3}
-controlled_forces: [table, flat.rx, flat.ry]
+controlled_forces: [pad.z, pad.rx, pad.ry]
 reference:
   outputs:
     tcp.x: {type: sine, amplitude: 0.05, frequency: 0.25, offset: 0.35, phase: 1.5707963267948966}
@@ -27,9 +29,9 @@ reference:
     yaw: 0.0
     elbow: 0.0
   forces:
-    table: {type: minimum_jerk, start: 2.0, end: 10.0, duration: 1.5}     # N: press on smoothly
-    flat.rx: 0.0
-    flat.ry: 0.0
+    pad.z: {type: minimum_jerk, start: 2.0, end: 10.0, duration: 1.5}     # N: press on smoothly
+    pad.rx: 0.0   # N m: the centre of pressure at the pad's centre
+    pad.ry: 0.0
 gains: {natural_frequency: 8.0, damping_ratio: 1.0}
 simulation:
   duration: 4.0
