@@ -2,9 +2,10 @@
 
 ``python benchmarks/bench_joint_dynamics.py``: ur5_table and panda_wipe, the step
 (:meth:`FlatController.step`) on the frictionless model, with damping 0.5 N m s/rad and Coulomb
-friction 1.0 N m on every joint, and (ur5_table) with the table's contact sliding at μ = 0.3 on top
-(J_eff in the force columns); rounds alternate, the median of each is reported with its ratio to
-the frictionless step (the issue's target: at most 1.05).
+friction 1.0 N m on every joint, and with the config's sliding contact (ur5_table's tool point,
+panda_wipe's pad) at μ = 0.3 on top (J_eff in the force columns); rounds alternate, their order
+turning each round, and the median of each is reported with its ratio to the frictionless step
+(the issue's target: at most 1.05).
 """
 
 from __future__ import annotations
@@ -33,7 +34,19 @@ def per_step(ctrl, q, v, n=4000) -> float:
     return (time.perf_counter() - t) / n
 
 
-def main(rounds: int = 7) -> None:
+def with_mu(f, mu):
+    """A copy of a sliding contact with friction μ (others unchanged)."""
+    import copy
+
+    c = f.contact
+    if c is None or not (getattr(f, "is_pad", False) or (c.normal is not None and f.dim == 1)):
+        return f
+    g = copy.copy(f)
+    g.contact = Contact(c.normal, mu, c.sole)
+    return g
+
+
+def main(rounds: int = 9) -> None:
     print("| config | step, no friction [µs] | with joint dynamics [µs] | ratio | and sliding μ = 0.3 [µs] | ratio |")
     print("|---|--:|--:|--:|--:|--:|")
     for name in ("ur5_table", "panda_wipe"):
@@ -41,19 +54,18 @@ def main(rounds: int = 7) -> None:
         sysm = job.system.with_robot(job.system.robot, constraints=[frictionless(f) for f in job.system.constraints])
         dyn = sysm.with_robot(with_joint_dynamics(sysm.robot, {"all": {"damping": 0.5, "friction": 1.0}}))
         ctrls = [FlatController(s, job.reference, job.controller.gains, split=job.controller.split) for s in (sysm, dyn)]
-        if name == "ur5_table":
-            table = sysm.constraints[0]  # (the config's table slides already: the frictionless copy, then μ = 0.3)
-            sliding = type(table)(table.frame, table.axes, table.target, table.name, Contact(table.contact.normal, 0.3))
-            slid = dyn.with_robot(dyn.robot, constraints=[sliding, *sysm.constraints[1:]])
-            ctrls.append(FlatController(slid, job.reference, job.controller.gains, split=job.controller.split))
+        # the config's sliding contact (ur5_table's tool, panda_wipe's pad) at μ = 0.3 on top of the joint dynamics
+        slid = dyn.with_robot(dyn.robot, constraints=[with_mu(f, 0.3) for f in job.system.constraints])
+        ctrls.append(FlatController(slid, job.reference, job.controller.gains, split=job.controller.split))
         q, v = job.q0, job.v0 + 0.01
         times = [[] for _ in ctrls]
-        for _ in range(rounds):
-            for c, t in zip(ctrls, times):
-                t.append(per_step(c, q, v))
+        for k in range(rounds):  # the order turns each round: no variant always runs first
+            order = np.roll(np.arange(len(ctrls)), k)
+            for i in order:
+                times[i].append(per_step(ctrls[i], q, v))
         med = [np.median(t) * 1e6 for t in times]
         cells = "".join(f" {m:.2f} | {m / med[0]:.3f} |" for m in med[1:])
-        print(f"| {name} | {med[0]:.2f} |{cells}" + (" – | – |" if len(med) == 2 else ""))
+        print(f"| {name} | {med[0]:.2f} |{cells}")
 
 
 if __name__ == "__main__":
