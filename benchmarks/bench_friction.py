@@ -24,7 +24,7 @@ sys.path.insert(0, str(ROOT))
 from flatforce.app.job import Job  # noqa: E402
 
 CASES = [("paper_full_friction", 6.0), ("paper_under_friction", 6.0), ("ur5_table", 4.0), ("ur5_wipe", 4.0),
-         ("xarm7_table", 4.0)]  # fmt: skip
+         ("xarm7_table", 4.0), ("panda_wipe", 4.0)]  # fmt: skip
 OFF = ["compensation.joint_dynamics=false", "compensation.sliding_friction=false"]
 
 
