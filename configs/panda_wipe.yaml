@@ -4,9 +4,9 @@
 # two tilts (frame_placement rows z, rx, ry).  It slides in x and y and turns about its normal: those
 # stay free, and the rotation about the normal is an output.  n = 7, l = 7: r - n + l = 3 tracked
 # forces: the normal force and the pad's moments about its two tilt axes (zero here: the centre of
-# pressure at the pad's centre).  The pad slides with Coulomb friction mu = 0.3; the friction acts at
-# the pad's centre, its centre of pressure while the tilt moments are 0 (the law compensates it
-# through J_eff).  In MuJoCo the pad is a box on the table's plane.
+# pressure at the pad's centre).  The pad slides with Coulomb friction mu = 0.3, acting at its centre
+# of pressure (the law compensates it through J_eff, its tilt rows included).  In MuJoCo the pad is a
+# box on the table's plane.
 name: panda_wipe
 robot:
   example_robot_data: panda

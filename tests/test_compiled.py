@@ -198,7 +198,7 @@ def _compiled_equals_numpy(path, job, sysm, ctrl, ref, t0):
         st = sysm.kinematics(q, v, data, backend="numpy")
         contacts = sliding_contacts(sysm.constraints)  # J_eff in the force columns, ŝ as the law takes it
         motions = [frame_motion(sysm.robot.model, data, c.frame_id) for c in contacts]
-        s_list = [slip_direction(Jp, acc, c.normal, v, b.qdd, 1e-12)[0] for c, (Jp, acc) in zip(contacts, motions)]
+        s_list = [slip_direction(m[0], m[1], c.normal, v, b.qdd, 1e-12)[0] for c, m in zip(contacts, motions)]
         J_force = effective_jacobian(contacts, st.J_phi, motions, s_list)
         split = np.hstack([J_force.T @ ctrl._Rbar, sysm.actuation.P])
         for est_a, est_b, A in ((a.rcond_chart, b.rcond_chart, st.J_chart), (a.rcond_split, b.rcond_split, split)):
@@ -246,10 +246,17 @@ def _plant_equals_schur(job, sysm):
             st = sysm.kinematics(q, v, data, backend="numpy")
             gamma = -st.drift_phi - 2 * wb * (st.J_phi @ v) - wb**2 * st.phi
             J_force = st.J_phi.copy()  # a sliding contact's friction -mu f_n s, s = v_t / |v_t| (it moves)
+            pads = {f.name: f for f in sysm.constraints if getattr(f, "is_pad", False)}
             for c in sliding_contacts(sysm.constraints):
-                Jp = pin.getFrameJacobian(sysm.robot.model, data, c.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3]
+                J6 = pin.getFrameJacobian(sysm.robot.model, data, c.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+                Jp = J6[:3]
                 vt = Jp @ v - (c.normal @ (Jp @ v)) * c.normal
-                J_force[c.row] -= c.mu * c.sigma * (vt / np.linalg.norm(vt)) @ Jp
+                s = vt / np.linalg.norm(vt)
+                J_force[c.row] -= c.mu * c.sigma * s @ Jp
+                if c.name in pads:  # a pad: at its centre of pressure r, r x (-mu f_n s) = mu (tau . s) n, tau = sum_j lam_j R_t e_j
+                    R_t = pads[c.name].rotation_target
+                    for j, axis in ((c.row + 1, R_t[:, 0]), (c.row + 2, R_t[:, 1])):
+                        J_force[j] += c.mu * (axis @ s) * (R_t[:, 2] @ J6[3:])
             a, lam = schur_forward_dynamics(sysm.robot, q, v, tau, st.J_phi, gamma, J_force)
             ps = plant.accel(q, v, tau)
             assert np.abs(ps.qdd - a).max() < 1e-9 * max(1.0, np.abs(a).max())

@@ -127,3 +127,72 @@ if sys.version_info >= (3, 11):
         ft = res.measured["explicit_friction"]["pad"]
         sl = late & (fn > 0)
         assert np.abs(ft[sl] - 0.3 * fn[sl]).max() < 0.3 * 0.05 * fn[sl].max()  # μ f_n (of the last samples' f_n)
+
+
+OFF_CENTRE = ['reference.forces["pad.rx"]=0.03', 'reference.forces["pad.ry"]=-0.025']  # N m: the centre of pressure off the pad's centre
+
+
+def test_the_pads_friction_acts_at_its_centre_of_pressure():
+    """J_effᵀλ − Jφᵀλ of the pad sliding along ŝ is Coulomb's −μ f_n ŝ applied at the centre of
+    pressure r = n × τ / f_n (τ the tilt rows' torque by their exact contact map, Jlog3
+    included), through Pinocchio's Jacobian of a frame placed at r: not at the pad's frame."""
+    from flatforce.model.functions import kinematics_pass
+    from flatforce.model.sliding import effective_jacobian, frame_motion
+
+    job = Job.from_file(CONFIGS / "panda_wipe.yaml")
+    sysm, robot = job.system, job.system.robot
+    model, data = robot.model, robot.model.createData()
+    q = job.q0
+    (c,) = sliding_contacts(sysm.constraints)
+    assert c.tilt_rows == (1, 2)
+    st = sysm.kinematics(q, np.zeros(robot.nv), data, backend="numpy")
+    kinematics_pass(model, data, q, np.zeros(robot.nv))
+    s = np.array([0.6, -0.8, 0.0])
+    lam = np.array([8.0, 0.05, -0.03])  # N, N m, N m
+    Jeff = effective_jacobian([c], st.J_phi, [frame_motion(model, data, c.frame_id)], [s])
+    pad = sysm.constraints[0]
+    Fw, Fc, Tc, _ = pad.contact_map(q, model, data)
+    R = data.oMf[robot.frame_id("pad")].rotation
+    tau_w, fn = R @ (Tc @ lam), float((R @ (Fc @ lam))[2])
+    r = np.cross(R[:, 2], tau_w) / fn
+    assert 1e-3 < np.linalg.norm(r) < 0.03  # inside the pad, off its centre
+    off = robot.with_frames({"cop": ("pad", R.T @ r, None)})
+    d2 = off.model.createData()
+    pin.computeJointJacobians(off.model, d2, q)
+    pin.updateFramePlacements(off.model, d2)
+    J_cop = pin.getFrameJacobian(off.model, d2, off.frame_id("cop"), pin.LOCAL_WORLD_ALIGNED)[:3]
+    want = J_cop.T @ (-0.3 * fn * s)
+    got = (Jeff - st.J_phi).T @ lam
+    assert np.abs(got - want).max() < 1e-9 * np.abs(want).max()
+    J_o = pin.getFrameJacobian(off.model, d2, off.frame_id("pad"), pin.LOCAL_WORLD_ALIGNED)[:3]
+    assert np.abs(J_o.T @ (-0.3 * fn * s) - want).max() > 1e-3  # (at the frame it would differ)
+
+
+def test_compiled_pad_law_equals_its_numpy_oracle():
+    job = Job.from_file(CONFIGS / "panda_wipe.yaml", OFF_CENTRE)
+    sysm, ref, g = job.system, job.reference, job.controller.gains
+    a = ff.FlatController(sysm, ref, g, split=job.controller.split)
+    b = ff.FlatController(sysm, ref, g, split=job.controller.split, backend="numpy")
+    rng = np.random.default_rng(4)
+    for k in range(4):
+        q = sysm.robot.integrate(job.q0, rng.normal(scale=0.05, size=7))
+        v = rng.normal(scale=0.3, size=7) if k else np.zeros(7)
+        x, y = a(0.7, q, v), b(0.7, q, v)
+        assert np.abs(x.tau - y.tau).max() <= 1e-10 * max(1.0, np.abs(y.tau).max())
+        assert np.abs(x.lambda_expected - y.lambda_expected).max() <= 1e-10 * max(1.0, np.abs(y.lambda_expected).max())
+
+
+def test_an_off_centre_pad_follows_the_closed_form_in_a_plant_that_decides_its_modes():
+    """panda_wipe with its centre of pressure off the pad's centre (tilt moments 0.03 and
+    −0.025 N m): the NumPy law and the own plant, which forms J_eff itself (its tilt rows too),
+    follow ë + 2ω ė + ω² e = 0 and track the moments (the compiled, fused path is test_cases')."""
+    job = Job.from_file(CONFIGS / "panda_wipe.yaml", OFF_CENTRE)
+    ctrl = ff.FlatController(job.system, job.reference, job.controller.gains, split=job.controller.split, backend="numpy")
+    res = ff.simulate(job.system, ctrl, job.q0, job.v0, duration=0.4, dt=1e-3)
+    assert res.completed, res.message
+    w = 8.0
+    for i in range(res.e.shape[1]):
+        e0, ed0, t = res.e[0, i], res.e_dot[0, i], res.t - res.t[0]
+        assert np.abs(res.e[:, i] - (e0 + (ed0 + w * e0) * t) * np.exp(-w * t)).max() < 1e-9
+    assert np.abs(res.lambda_hat - res.lambda_hat_ref).max() < 1e-8
+    assert abs(res.lambda_hat[-1, 1] - 0.03) < 1e-8

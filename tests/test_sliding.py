@@ -120,9 +120,9 @@ def test_effective_jacobian_and_drift_against_finite_differences(ur5):
     for _ in range(3):
         q, v = pin.randomConfiguration(model), rng.normal(size=6)
         st = sysm.kinematics(q, v, data, backend="numpy")
-        Jp, acc = frame_motion(model, data, c.frame_id)
+        Jp, acc, Jw = frame_motion(model, data, c.frame_id)
         s = np.array([0.6, -0.8, 0.0])
-        Je = effective_jacobian([c], st.J_phi, [(Jp, acc)], [s])
+        Je = effective_jacobian([c], st.J_phi, [(Jp, acc, Jw)], [s])
         eps = 1e-7
 
         def p(qq):
@@ -479,6 +479,34 @@ def test_the_automatic_split_keeps_the_sliding_directions_regular():
         np.testing.assert_allclose(Ja - Jphi, [[-0.5 * s, 0.0, 0.0], [0.0, 0.0, 0.0]], atol=1e-15)
     # (friction leaves the passive θ column alone here: the choice is the frictionless one)
     assert sysm.force_split(q, slip_directions={"left": [[1.0, 0.0, 0.0]]}).bar_names == sysm.force_split(q).bar_names
+
+
+def test_a_tasks_automatic_split_keeps_every_sliding_direction_regular():
+    """A phase's R̄ against J_eff (Task.choose_splits): the sled (θ passive: n − l = 1) standing on
+    a leg ``a`` at (−0.5, 0, −1) m that slides at μ = 0.5 and a frictionless point ``b`` at (0.3,
+    0, 0).  On Jφ alone R̄ = a (|∂φ_a/∂θ| = 0.5 > 0.3); sliding along −x turns a's θ-entry to
+    −x_a − μ ŝ_x z_a = 0.5 − 0.5 = 0, where [J_effᵀ R̄ P] is singular.  The phase does not know
+    its slip directions before its plan, so it keeps R̄ regular for all of them: R̄ = b."""
+    from flatforce.model.structure import choose_split
+
+    model = sled().model.copy()
+    jt = model.getJointId("theta")
+    for name, p in (("a", [-0.5, 0.0, -1.0]), ("b", [0.3, 0.0, 0.0])):
+        model.addFrame(pin.Frame(name, jt, 0, pin.SE3(np.eye(3), np.array(p)), pin.FrameType.OP_FRAME))
+    robot = ff.Robot(model, name="legged sled")
+    fa = ff.FramePosition("a", axes=[[0, 0, 1]], target=-1.0, name="a", contact=ff.Contact(normal=(0, 0, 1), friction=0.5))
+    fb = ff.FramePosition("b", axes=[[0, 0, 1]], target=0.0, name="b", contact=ff.Contact(normal=(0, 0, 1)))
+    task = ff.Task(robot, [fa, fb, ff.JointCoordinate("x", name="x")], [ff.Phase("slide", None, ["a", "b"], ["x"])],
+                   actuated=["x", "z"])  # fmt: skip
+    q = np.zeros(3)
+    sysm = task.phases[0].system
+    J = sysm.kinematics(q).J_phi
+    np.testing.assert_allclose(J, [[0.0, 1.0, 0.5], [0.0, 1.0, -0.3]], atol=1e-15)
+    assert choose_split(J, sysm.actuation, sysm.constraint_rows).bar_names == ["a"]  # (on Jφ alone)
+    (split,) = task.choose_splits([q])
+    assert split.bar_names == ["b"] and split.hat_names == ["a"]
+    ((_, J_minus), (_, J_plus)) = sysm.slip_alternatives(q, J, {"a": [[-1.0, 0.0, 0.0], [1.0, 0.0, 0.0]]})
+    assert abs(J_minus[0, 2]) < 1e-15 and abs(J_plus[0, 2] - 1.0) < 1e-15  # a sliding along −x: its θ-entry vanishes
 
 
 def test_two_contacts_stuck_together_in_a_plane_share_the_load():

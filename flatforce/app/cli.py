@@ -268,11 +268,6 @@ def _print_sliding(job, p) -> bool:
               + ("  FAILS" if probs else ""))  # fmt: skip
         for line in probs:
             print(f"    {line}")
-        if sl.unmodelled_yaw is not None and sl.unmodelled_yaw.max(initial=0.0) > 1e-9:
-            k = int(np.argmax(sl.unmodelled_yaw))
-            print(f"    {sl.name}: the pad's centre of pressure leaves its frame: friction there would add "
-                  f"{sl.unmodelled_yaw[k]:.3g} N m about the normal at t = {sl.t[k]:.4g} s, which the law and the "
-                  f"own plant leave out (they put the friction at the frame)")  # fmt: skip
         ok &= not probs
     return ok
 

@@ -14,8 +14,9 @@ normal row i replaced, in the force columns only, by its effective row (``shared
     J_eff,i = Jφ,i − μ σ ŝᵀ J_p,     ŝ = v_t/|v_t|  (|v_t| > rest speed),
                                      ŝ = a_t/|a_t|  (else, |a_t| > rest acceleration), else 0,
 
-where J_p is the contact frame's world-aligned linear Jacobian, σ = a_i·n the row's axis along
-the normal n, v_t = (I − nnᵀ) J_p q̇ and a_t = (I − nnᵀ)(J_p q̈* + J̇_p q̇) the commanded tangential
+and a pad's tilt rows j by J_φ,j + μ (τ_j·ŝ) nᵀJ_ω (J_ω the frame's angular Jacobian, τ_j the
+row's torque axis), where J_p is the contact frame's world-aligned linear Jacobian, σ = a_i·n the
+row's axis along the normal n, v_t = (I − nnᵀ) J_p q̇ and a_t = (I − nnᵀ)(J_p q̈* + J̇_p q̇) the commanded tangential
 acceleration.  Then [J_effᵀ R̄  P] (λ̄, τ̄) = b − J_effᵀ R̂ λ̂_ref: the friction −μ λ_n ŝ acts through
 J_p and stays linear in λ.  The chart rows are restored afterwards (the chart solve and the
 plant use Jφ).
@@ -28,7 +29,7 @@ from numba import njit
 
 from .layout import (
     D_JDYN, D_L, D_M, D_NB, D_NF, D_NH, D_NROWS, D_NSL, D_NV, D_R, F_ACC, F_DRIFT, F_FW, F_J, F_JDYN, F_JL, F_JSAVE,
-    F_SLIDE, F_VAL, F_W1, I_SLIDE, SL_COLS,
+    F_SLIDE, F_VAL, F_W1, I_SLIDE, SI_COLS, SL_COLS, SL_ROWS,
 )  # fmt: skip
 from .lu import lu_solve
 from .step import _f, _f2, _f3, _i2, control_split, plant_kkt_shared
@@ -94,12 +95,12 @@ def effective_rows(v, I, F, out):
     ns, nf, nrows = I[D_NSL], I[D_NF], I[D_NROWS]
     o_qdd = n + l + r + nb + nh + 6 * m
     qdd = out[o_qdd : o_qdd + n]
-    sl = _i2(I, I_SLIDE, ns, 2)
+    sl = _i2(I, I_SLIDE, ns, SI_COLS)
     sp = _f2(I, F, F_SLIDE, ns, SL_COLS)
     JL = _f3(I, F, F_JL, nf, 6, n)
     ACC = _f2(I, F, F_ACC, nf, 6)
     J = _f2(I, F, F_J, nrows, n)
-    save = _f2(I, F, F_JSAVE, ns, n)
+    save = _f2(I, F, F_JSAVE, SL_ROWS * ns, n)
     for k in range(ns):
         row, slot = sl[k, 0], sl[k, 1]
         s = sp[k, 6:9]
@@ -109,19 +110,29 @@ def effective_rows(v, I, F, out):
             sp[k, 9] += 1.0
         musig = sp[k, 0]
         for c in range(n):
-            save[k, c] = J[row, c]
+            save[SL_ROWS * k, c] = J[row, c]
             J[row, c] -= musig * (s[0] * JL[slot, 0, c] + s[1] * JL[slot, 1, c] + s[2] * JL[slot, 2, c])
+        n0, n1, n2 = sp[k, 1], sp[k, 2], sp[k, 3]
+        for j in range(sl[k, 2]):  # a pad's tilt rows: + μ (τ_j·ŝ) nᵀJ_ω
+            tr = sl[k, 3 + j]
+            g = sp[k, 10 + 3 * j] * s[0] + sp[k, 11 + 3 * j] * s[1] + sp[k, 12 + 3 * j] * s[2]
+            for c in range(n):
+                save[SL_ROWS * k + 1 + j, c] = J[tr, c]
+                J[tr, c] += g * (n0 * JL[slot, 3, c] + n1 * JL[slot, 4, c] + n2 * JL[slot, 5, c])
 
 
 @njit(cache=True, error_model="numpy")
 def restore_rows(I, F):
     n, ns, nrows = I[D_NV], I[D_NSL], I[D_NROWS]
-    sl = _i2(I, I_SLIDE, ns, 2)
+    sl = _i2(I, I_SLIDE, ns, SI_COLS)
     J = _f2(I, F, F_J, nrows, n)
-    save = _f2(I, F, F_JSAVE, ns, n)
+    save = _f2(I, F, F_JSAVE, SL_ROWS * ns, n)
     for k in range(ns):
         for c in range(n):
-            J[sl[k, 0], c] = save[k, c]
+            J[sl[k, 0], c] = save[SL_ROWS * k, c]
+        for j in range(sl[k, 2]):
+            for c in range(n):
+                J[sl[k, 3 + j], c] = save[SL_ROWS * k + 1 + j, c]
 
 
 @njit(cache=True, error_model="numpy")
@@ -156,11 +167,13 @@ def plant_kkt_eff(ctrl, M, b, v, wb, I, F, Ip, Fp, iwp, out):
     N = n + r
     nrows = I[D_NROWS]
     J = _f2(I, F, F_J, nrows, n)
-    save = _f2(I, F, F_JSAVE, ns, n)
-    sl = _i2(I, I_SLIDE, ns, 2)
+    save = _f2(I, F, F_JSAVE, SL_ROWS * ns, n)
+    sl = _i2(I, I_SLIDE, ns, SI_COLS)
     Jk = J[:r].copy()  # the kinematic rows: Jφ (saved where a sliding row was replaced)
     for k in range(ns):
-        Jk[sl[k, 0]] = save[k]
+        Jk[sl[k, 0]] = save[SL_ROWS * k]
+        for j in range(sl[k, 2]):
+            Jk[sl[k, 3 + j]] = save[SL_ROWS * k + 1 + j]
     o = n + l + r + nb + nh + 6 * m
     rhs = np.empty(n)
     for i in range(n):

@@ -21,8 +21,13 @@ NI = 10
  F_PMAT, F_W1, F_FW, F_LU2, F_RC2, F_NT, F_OV, F_DJ, F_JDYN, F_SLIDE, F_JSAVE) = range(25)  # fmt: skip
 NF = 25
 #: F_SLIDE columns per sliding contact: μσ, the normal n (3), rest speed, rest acceleration, the
-#: slip direction ŝ the last step used (3), and how many times it turned back (ŝ · ŝ_prev < 0)
-SL_COLS = 10
+#: slip direction ŝ the last step used (3), how many times it turned back (ŝ · ŝ_prev < 0), and a
+#: pad's μ τ_j of its two tilt rows (2 × 3; zeros for a point)
+SL_COLS = 16
+#: I_SLIDE columns per sliding contact: its normal row, its frame slot, how many tilt rows (0 or 2)
+#: and those rows; F_JSAVE keeps SL_ROWS saved rows of J per contact (the normal row, then the tilts)
+SI_COLS = 5
+SL_ROWS = 3
 HDR = NDIM + NI + NF
 
 

@@ -188,15 +188,16 @@ class FlatController:
             ns = len(self.sliding)
             if ns:  # the sliding contacts: rows and frame slots (filled below), μσ, n, rest speed and acceleration
                 d[L.D_NSL] = ns
-                pk.ints(L.I_SLIDE, np.zeros((ns, 2)))
-                pk.floats(L.F_SLIDE, [[c.mu * c.sigma, *c.normal, self._slide_rest, REST_ACCEL, 0.0, 0.0, 0.0, 0.0]
-                                      for c in self.sliding])  # fmt: skip
-                pk.floats(L.F_JSAVE, np.zeros((ns, n)))
+                pk.ints(L.I_SLIDE, np.zeros((ns, L.SI_COLS)))
+                pk.floats(L.F_SLIDE, [[c.mu * c.sigma, *c.normal, self._slide_rest, REST_ACCEL, 0.0, 0.0, 0.0, 0.0,
+                                       *_tilt_columns(c)] for c in self.sliding])  # fmt: skip
+                pk.floats(L.F_JSAVE, np.zeros((L.SL_ROWS * ns, n)))
 
         self.evaluator = ev = Evaluator(sysm.robot, sysm.constraints + sysm.outputs, extra=extra)
         self.data = ev.data
         if self.sliding:
-            ev.views[("i", L.I_SLIDE)][:] = [[c.row, ev.frame_table.slot(c.frame_id)] for c in self.sliding]
+            ev.views[("i", L.I_SLIDE)][:] = [[c.row, ev.frame_table.slot(c.frame_id), len(c.tilt_rows),
+                                              *(list(c.tilt_rows) + [0, 0])[:2]] for c in self.sliding]  # fmt: skip
         if prefactor:
             ev.iw[3 * n + 8 : 4 * n + 8] = piv2
         self._ref_view = ev.views[("f", L.F_REF)]
@@ -344,8 +345,8 @@ class FlatController:
             b += D * (st.v + h * qdd) + F * rest_sign(st.v, qdd, self.rest_speed, h)
         J_force = st.J_phi
         if self.sliding:  # J_eff in the force columns
-            s_list = [slip_direction(Jp, acc, c.normal, st.v, qdd, self._slide_rest)[0]
-                      for c, (Jp, acc) in zip(self.sliding, motions)]  # fmt: skip
+            s_list = [slip_direction(m[0], m[1], c.normal, st.v, qdd, self._slide_rest)[0]
+                      for c, m in zip(self.sliding, motions)]  # fmt: skip
             J_force = effective_jacobian(self.sliding, st.J_phi, motions, s_list)
         A = np.hstack([J_force.T @ self._Rbar, sysm.actuation.P])
         rhs = b - J_force.T @ (self._Rhat @ ref.lam)
@@ -362,3 +363,11 @@ class FlatController:
             qdd=qdd, phi=st.phi, rcond_chart=rc_chart, rcond_split=rc_split,
             det_sign_chart=det_sign(st.J_chart), det_sign_split=det_sign(A),
         )  # fmt: skip
+
+
+def _tilt_columns(c) -> list[float]:
+    """A sliding contact's μ τ_j of its tilt rows (2 × 3, zeros for a point) for F_SLIDE."""
+    out = np.zeros((2, 3))
+    if c.tilt_rows:
+        out[: len(c.tilt_rows)] = c.mu * np.asarray(c.tilt_axes, float)
+    return out.ravel().tolist()

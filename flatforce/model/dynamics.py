@@ -38,7 +38,7 @@ import pinocchio as pin
 from .evaluator import Evaluator
 from ..kernels.friction import kkt_general
 from .joint_dynamics import JointDynamics
-from .sliding import REST_ACCEL, sliding_contacts
+from .sliding import REST_ACCEL, slide_rows, sliding_contacts
 from ..kernels import layout as L
 from ..linalg import linprog, lu_solve
 
@@ -190,17 +190,18 @@ class Plant:
 
     # ------------------------------------------------------------------ friction
     def contact_motion(self):
-        """Per sliding contact (J_p (3 × nv), J̇_p q̇ (3)) from the rows last evaluated."""
+        """Per sliding contact (J_p (3 × nv), J̇_p q̇ (3), J_ω (3 × nv)), world-aligned, from the
+        rows last evaluated."""
         ev = self.evaluator
         JL, ACC = ev.views[("f", L.F_JL)], ev.views[("f", L.F_ACC)]
-        return [(JL[k, :3], ACC[k, :3]) for k in self._slots]
+        return [(JL[k, :3], ACC[k, :3], JL[k, 3:]) for k in self._slots]
 
     def tangential_velocity(self, q, v) -> np.ndarray:
         """v_t (k × 3) [m/s] of the sliding contacts at (q, q̇) (one rows evaluation)."""
         ev = self.evaluator
         ev.pinocchio_pass(q, v)
         ev.kernels.eval_packed(q, v, ev.Jw, ev.X, ev.I, ev.F)
-        return np.array([P @ (Jp @ v) for P, (Jp, _) in zip(self._tangent, self.contact_motion())]).reshape(-1, 3)
+        return np.array([P @ (m[0] @ v) for P, m in zip(self._tangent, self.contact_motion())]).reshape(-1, 3)
 
     def _accel_friction(self, q, v, tau, M, h) -> PlantState:
         r"""The KKT solve with the joints' damping and Coulomb friction and the sliding contacts'
@@ -335,13 +336,13 @@ class Plant:
         if self.sliding:
             J_force = ev.J.copy()
             for k, c in enumerate(self.sliding):
-                Jp, acc = motion[k]
+                Jp, acc, Jw = motion[k]
                 if cr[k]:
                     continue
                 if modes.contacts[k]:  # frozen, it keeps to its half-plane: past v_t = 0 it still opposes dirs
                     frozen = self.modes is not None
                     s = vdir[k] if moving[k] and (not frozen or vdir[k] @ modes.dirs[k] > 0.0) else modes.dirs[k]
-                    J_force[c.row] -= c.mu * c.sigma * (s @ Jp)
+                    slide_rows(J_force, c, Jp, Jw, s)
                 else:  # stuck: the tangential acceleration's independent rows
                     U, sv, Vt = np.linalg.svd(self._tangent[k] @ Jp, full_matrices=False)
                     keep = sv > 1e-9 * max(1.0, sv.max(initial=0.0))

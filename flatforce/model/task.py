@@ -386,7 +386,9 @@ class Task:
         otherwise R̄ is chosen by column-pivoted QR at ``q_starts[k]`` (the configuration at
         the phase's start) among the rows that stay constraints for as many of the
         following phases as still leave n − l of them of full rank, so the next release can keep
-        it too.
+        it too.  With sliding contacts it is kept regular against their J_eff too, for sliding in
+        eight directions around each one's tangent plane (a phase's slip directions are not
+        known before its plan; reversals included).
         Whether each split is nonsingular along the phase is checked along a plan.
         """
         out: list[ForceSplit] = []
@@ -411,8 +413,10 @@ class Task:
                     if len(nxt) < nb or (nb and np.linalg.matrix_rank(K[:, [rows.index(x) for x in nxt]], tol * 10) < nb):
                         break  # too few rows stay, or they cannot carry R̄ (solo12: any two feet)
                     keep = nxt
+                alts = sysm.slip_alternatives(q_starts[k], J, _all_directions(sysm)) if nb else []
                 try:
-                    split = choose_split(J, sysm.actuation, rows, None, tol, allowed=[rows.index(x) for x in keep])
+                    split = choose_split(J, sysm.actuation, rows, None, tol, allowed=[rows.index(x) for x in keep],
+                                         alternatives=alts)  # fmt: skip
                 except FlatforceError as exc:
                     raise PhaseError(f"phase {ph.name!r}: controlled_forces auto: {exc}") from None
             prev = split.bar_names
@@ -452,4 +456,16 @@ def switch_steps(task: Task, t0: float, dt: float, hold: int, steps: int) -> lis
         k = j * max(hold, 1)
         if 0 < k < steps:
             out.append((sw.index, k))
+    return out
+
+
+def _all_directions(system, count: int = 8) -> dict:
+    """{sliding contact: ``count`` unit directions evenly around its tangent plane} of a system."""
+    from .sliding import sliding_contacts
+
+    ang = 2 * np.pi * np.arange(count) / count
+    out = {}
+    for c in sliding_contacts(system.constraints):
+        T = c.tangent_basis()
+        out[c.name] = np.cos(ang)[:, None] * T[:, 0] + np.sin(ang)[:, None] * T[:, 1]
     return out

@@ -8,9 +8,6 @@ Along the flat parametrization (q, q̇, q̈)(t) of a plan:
 * the reversals: the samples where ŝ turns back (ŝ_k · ŝ_{k−1} < 0), each with the jump of τ̄
   across it, |Δτ̄| [N·m, N] (about 2 μ f_n |J_t| when fully actuated): "the model lacks
   smoothness" means this jump, the trajectory stays smooth;
-* a pad's friction acts at its frame origin in the law and the own plant: its centre of
-  pressure while the tilt moments τ_t vanish; otherwise ``unmodelled_yaw`` μ |τ_t·ŝ| [N·m] is the
-  moment about the normal that friction at the true centre of pressure adds (``check`` names it);
 * the Painlevé ratio of each sliding row, (Jφ M⁻¹ J_effᵀ)_ii / (Jφ M⁻¹ Jφᵀ)_ii: the plant's
   contact force is unique only while G_eff = Jφ M⁻¹ J_effᵀ is nonsingular, and for one sliding
   contact that is this ratio staying > 0 (μ beyond G_nn / ŝᵀG_tn is Painlevé's paradox); with
@@ -48,7 +45,6 @@ class SlidingAlongPlan:
     painleve: np.ndarray
     reversals: list = field(default_factory=list)
     det_ratio: np.ndarray | None = None
-    unmodelled_yaw: np.ndarray | None = None  # a pad's: μ |τ_t·ŝ| [N·m], its friction's moment about the frame
 
     def problems(self, threshold: float = PAINLEVE_MIN) -> list[str]:
         """One line per failed condition, naming the time and the direction."""
@@ -86,14 +82,12 @@ def sliding_along(system, plan) -> list[SlidingAlongPlan]:
     data = model.createData()
     T, K = plan.t.size, len(contacts)
     S, pain, det = np.zeros((T, K, 3)), np.zeros((T, K)), np.zeros(T)
-    funcs = {f.name: (f, row) for f, row in zip(system.constraints, np.cumsum([0] + [f.dim for f in system.constraints]))}
-    pads = [np.zeros((T, 3)) if getattr(funcs[c.name][0], "is_pad", False) else None for c in contacts]
     for i in range(T):
         q, v, a = plan.q[i], plan.v[i], plan.a[i]
         st = system.kinematics(q, v, data, backend="numpy")
         motions = [frame_motion(model, data, c.frame_id) for c in contacts]
-        for k, (c, (Jp, acc)) in enumerate(zip(contacts, motions)):
-            S[i, k] = slip_direction(Jp, acc, c.normal, v, a, 1e-12)[0]
+        for k, (c, m) in enumerate(zip(contacts, motions)):
+            S[i, k] = slip_direction(m[0], m[1], c.normal, v, a, 1e-12)[0]
         Jeff = effective_jacobian(contacts, st.J_phi, motions, S[i])
         M = pin.crba(model, data, q)
         M = np.triu(M) + np.triu(M, 1).T
@@ -102,19 +96,12 @@ def sliding_along(system, plan) -> list[SlidingAlongPlan]:
         G_eff = Jeff @ MiJ  # = (Jφ M⁻¹ J_effᵀ)ᵀ: the same diagonal and determinant
         for k, c in enumerate(contacts):
             pain[i, k] = G_eff[c.row, c.row] / G[c.row, c.row]
-            if pads[k] is not None:  # its tilt moments, world: τ = R T_c λ
-                f, row = funcs[c.name]
-                _, _, Tc, _ = f.contact_map(q, model, data)
-                pads[k][i] = data.oMf[f.frame_id].rotation @ (Tc @ plan.lam[i, row : row + f.dim])
         det[i] = np.linalg.det(G_eff) / np.linalg.det(G) if G.size else 1.0
     out = []
     lam = plan.lam
     for k, c in enumerate(contacts):
         turns = np.flatnonzero(np.einsum("ij,ij->i", S[1:, k], S[:-1, k]) < 0.0) + 1
         revs = [(float(plan.t[j]), float(np.abs(plan.tau_bar[j] - plan.tau_bar[j - 1]).max(initial=0.0))) for j in turns]
-        yaw = None
-        if pads[k] is not None:  # the friction acts at the centre of pressure r: its moment μ (τ_t·ŝ) about the frame
-            yaw = c.mu * np.abs(np.einsum("ij,ij->i", pads[k], S[:, k]))
         out.append(SlidingAlongPlan(c.name, c.mu, plan.t, S[:, k], c.mu * c.sigma * lam[:, c.row], pain[:, k], revs,
-                                    det if K > 1 else None, yaw))  # (one contact: its Painlevé ratio is that ratio)
+                                    det if K > 1 else None))  # (one contact: its Painlevé ratio is that ratio)
     return out

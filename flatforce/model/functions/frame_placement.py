@@ -36,7 +36,7 @@ class FramePlacement(HolonomicFunction, tag="frame_placement"):
         contact: a :class:`~flatforce.Contact` when the frame is a sole on the ground (its
             normal is the frame's z axis; give ``sole`` for the centre-of-pressure check).  On
             ``rows: [z, rx, ry]`` (the target's z axis along a world axis) with ``friction`` it
-            is a sliding pad: Coulomb friction −μ f_n ŝ acts at the frame origin
+            is a sliding pad: Coulomb friction −μ f_n ŝ acts at its centre of pressure
             (:mod:`flatforce.model.sliding`).
         rows: the rows kept (names among x, y, z, rx, ry, rz; default all six).
     """
