@@ -4,8 +4,9 @@
 (:meth:`FlatController.step`) on the frictionless model, with damping 0.5 N m s/rad and Coulomb
 friction 1.0 N m on every joint, and with the config's sliding contact (ur5_table's tool point,
 panda_wipe's pad) at μ = 0.3 on top (J_eff in the force columns); rounds alternate, their order
-turning each round, and the median of each is reported with its ratio to the frictionless step
-(the issue's target: at most 1.05).
+turning each round; the median time of each is reported with the median over the rounds of its
+ratio to the frictionless step in the same round (paired: the machine's load drifts between
+rounds; the issue's target: at most 1.05).
 """
 
 from __future__ import annotations
@@ -46,7 +47,7 @@ def with_mu(f, mu):
     return g
 
 
-def main(rounds: int = 9) -> None:
+def main(rounds: int = 61, n: int = 1000) -> None:
     print("| config | step, no friction [µs] | with joint dynamics [µs] | ratio | and sliding μ = 0.3 [µs] | ratio |")
     print("|---|--:|--:|--:|--:|--:|")
     for name in ("ur5_table", "panda_wipe"):
@@ -62,9 +63,11 @@ def main(rounds: int = 9) -> None:
         for k in range(rounds):  # the order turns each round: no variant always runs first
             order = np.roll(np.arange(len(ctrls)), k)
             for i in order:
-                times[i].append(per_step(ctrls[i], q, v))
-        med = [np.median(t) * 1e6 for t in times]
-        cells = "".join(f" {m:.2f} | {m / med[0]:.3f} |" for m in med[1:])
+                times[i].append(per_step(ctrls[i], q, v, n))
+        T = np.array(times)
+        med = np.median(T, axis=1) * 1e6
+        ratio = np.median(T[1:] / T[0], axis=1)  # paired within a round: the machine's load drifts between rounds
+        cells = "".join(f" {m:.2f} | {x:.3f} |" for m, x in zip(med[1:], ratio))
         print(f"| {name} | {med[0]:.2f} |{cells}")
 
 

@@ -28,11 +28,11 @@ import numpy as np
 from numba import njit
 
 from .layout import (
-    D_JDYN, D_L, D_M, D_NB, D_NF, D_NH, D_NROWS, D_NSL, D_NV, D_R, F_ACC, F_DRIFT, F_FW, F_J, F_JDYN, F_JL, F_JSAVE,
-    F_SLIDE, F_VAL, F_W1, I_SLIDE, SI_COLS, SL_COLS, SL_ROWS,
+    D_JDYN, D_L, D_M, D_NB, D_NH, D_NROWS, D_NSL, D_NV, D_R, F_ACC, F_DRIFT, F_FW, F_J, F_JDYN, F_JL, F_JSAVE,
+    F_SLIDE, F_VAL, F_W1, I_SLIDE, NDIM, NI, SI_COLS, SL_COLS, SL_ROWS,
 )  # fmt: skip
 from .lu import lu_solve
-from .step import _f, _f2, _f3, _i2, control_split, plant_kkt_shared
+from .step import _f, _f2, _i2, control_split, plant_kkt_shared
 
 
 @njit(cache=True, error_model="numpy")
@@ -55,84 +55,78 @@ def add_joint_dynamics(b, v, qdd, D, F, h, rest_speed):
 
 
 @njit(cache=True, error_model="numpy")
-def slip_direction(JLk, acck, v, qdd, nrm, rest_speed, rest_accel, s):
-    """ŝ of one sliding contact into ``s`` (3): the tangential velocity's direction, or at rest the
-    commanded tangential acceleration's, or 0; returns |v_t| [m/s]."""
-    n = v.size
-    v0 = v1 = v2 = 0.0
-    a0, a1, a2 = acck[0], acck[1], acck[2]
-    for c in range(n):
-        vc, qc = v[c], qdd[c]
-        v0 += JLk[0, c] * vc
-        v1 += JLk[1, c] * vc
-        v2 += JLk[2, c] * vc
-        a0 += JLk[0, c] * qc
-        a1 += JLk[1, c] * qc
-        a2 += JLk[2, c] * qc
-    n0, n1, n2 = nrm[0], nrm[1], nrm[2]
-    vn = v0 * n0 + v1 * n1 + v2 * n2
-    v0, v1, v2 = v0 - vn * n0, v1 - vn * n1, v2 - vn * n2
-    speed = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
-    if speed > rest_speed and speed > 0.0:
-        s[0], s[1], s[2] = v0 / speed, v1 / speed, v2 / speed
-        return speed
-    an = a0 * n0 + a1 * n1 + a2 * n2
-    a0, a1, a2 = a0 - an * n0, a1 - an * n1, a2 - an * n2
-    acc = np.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
-    if acc > rest_accel and acc > 0.0:
-        s[0], s[1], s[2] = a0 / acc, a1 / acc, a2 / acc
-    else:
-        s[0] = s[1] = s[2] = 0.0
-    return speed
-
-
-@njit(cache=True, error_model="numpy")
 def effective_rows(v, I, F, out):
     """Each sliding contact's row of the packed J replaced by J_eff (the original kept in
     F_JSAVE), ŝ written to F_SLIDE and its reversals counted there; q̈* read from the step's
-    output vector."""
+    output vector.  (Flat offsets into I and F: no array views are built in this hot loop.)"""
     n, r, m, l, nb, nh = I[D_NV], I[D_R], I[D_M], I[D_L], I[D_NB], I[D_NH]
-    ns, nf, nrows = I[D_NSL], I[D_NF], I[D_NROWS]
+    ns = I[D_NSL]
     o_qdd = n + l + r + nb + nh + 6 * m
-    qdd = out[o_qdd : o_qdd + n]
-    sl = _i2(I, I_SLIDE, ns, SI_COLS)
-    sp = _f2(I, F, F_SLIDE, ns, SL_COLS)
-    JL = _f3(I, F, F_JL, nf, 6, n)
-    ACC = _f2(I, F, F_ACC, nf, 6)
-    J = _f2(I, F, F_J, nrows, n)
-    save = _f2(I, F, F_JSAVE, SL_ROWS * ns, n)
+    oS, oP, oJL = I[NDIM + NI + F_JSAVE], I[NDIM + NI + F_SLIDE], I[NDIM + NI + F_JL]
+    oA, oJ, oI = I[NDIM + NI + F_ACC], I[NDIM + NI + F_J], I[NDIM + I_SLIDE]
     for k in range(ns):
-        row, slot = sl[k, 0], sl[k, 1]
-        s = sp[k, 6:9]
-        p0, p1, p2 = s[0], s[1], s[2]
-        slip_direction(JL[slot], ACC[slot], v, qdd, sp[k, 1:4], sp[k, 4], sp[k, 5], s)
-        if p0 * s[0] + p1 * s[1] + p2 * s[2] < 0.0:  # it turned back: the split's determinant may jump
-            sp[k, 9] += 1.0
-        musig = sp[k, 0]
+        ik, pk = oI + SI_COLS * k, oP + SL_COLS * k
+        row, slot = I[ik], I[ik + 1]
+        jl, ja = oJL + 6 * n * slot, oA + 6 * slot
+        n0, n1, n2 = F[pk + 1], F[pk + 2], F[pk + 3]
+        v0 = v1 = v2 = 0.0  # v_t and a_t of the frame (slip_direction, inlined on the flat rows)
+        a0, a1, a2 = F[ja], F[ja + 1], F[ja + 2]
         for c in range(n):
-            save[SL_ROWS * k, c] = J[row, c]
-            J[row, c] -= musig * (s[0] * JL[slot, 0, c] + s[1] * JL[slot, 1, c] + s[2] * JL[slot, 2, c])
-        n0, n1, n2 = sp[k, 1], sp[k, 2], sp[k, 3]
-        for j in range(sl[k, 2]):  # a pad's tilt rows: + μ (τ_j·ŝ) nᵀJ_ω
-            tr = sl[k, 3 + j]
-            g = sp[k, 10 + 3 * j] * s[0] + sp[k, 11 + 3 * j] * s[1] + sp[k, 12 + 3 * j] * s[2]
+            vc, qc = v[c], out[o_qdd + c]
+            j0, j1, j2 = F[jl + c], F[jl + n + c], F[jl + 2 * n + c]
+            v0 += j0 * vc
+            v1 += j1 * vc
+            v2 += j2 * vc
+            a0 += j0 * qc
+            a1 += j1 * qc
+            a2 += j2 * qc
+        vn = v0 * n0 + v1 * n1 + v2 * n2
+        v0, v1, v2 = v0 - vn * n0, v1 - vn * n1, v2 - vn * n2
+        speed = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+        p0, p1, p2 = F[pk + 6], F[pk + 7], F[pk + 8]
+        if speed > F[pk + 4] and speed > 0.0:
+            s0, s1, s2 = v0 / speed, v1 / speed, v2 / speed
+        else:
+            an = a0 * n0 + a1 * n1 + a2 * n2
+            a0, a1, a2 = a0 - an * n0, a1 - an * n1, a2 - an * n2
+            acc = np.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+            if acc > F[pk + 5] and acc > 0.0:
+                s0, s1, s2 = a0 / acc, a1 / acc, a2 / acc
+            else:
+                s0 = s1 = s2 = 0.0
+        F[pk + 6], F[pk + 7], F[pk + 8] = s0, s1, s2
+        if p0 * s0 + p1 * s1 + p2 * s2 < 0.0:  # it turned back: the split's determinant may jump
+            F[pk + 9] += 1.0
+        musig = F[pk]
+        jr, sv = oJ + n * row, oS + SL_ROWS * n * k
+        for c in range(n):
+            x = F[jr + c]
+            F[sv + c] = x
+            F[jr + c] = x - musig * (s0 * F[jl + c] + s1 * F[jl + n + c] + s2 * F[jl + 2 * n + c])
+        if I[ik + 2]:  # a pad's two tilt rows: + μ (τ_j·ŝ) nᵀJ_ω
+            ja_, jb_ = oJ + n * I[ik + 3], oJ + n * I[ik + 4]
+            ga = F[pk + 10] * s0 + F[pk + 11] * s1 + F[pk + 12] * s2
+            gb = F[pk + 13] * s0 + F[pk + 14] * s1 + F[pk + 15] * s2
             for c in range(n):
-                save[SL_ROWS * k + 1 + j, c] = J[tr, c]
-                J[tr, c] += g * (n0 * JL[slot, 3, c] + n1 * JL[slot, 4, c] + n2 * JL[slot, 5, c])
+                w = n0 * F[jl + 3 * n + c] + n1 * F[jl + 4 * n + c] + n2 * F[jl + 5 * n + c]
+                xa, xb = F[ja_ + c], F[jb_ + c]
+                F[sv + n + c], F[sv + 2 * n + c] = xa, xb
+                F[ja_ + c], F[jb_ + c] = xa + ga * w, xb + gb * w
 
 
 @njit(cache=True, error_model="numpy")
 def restore_rows(I, F):
-    n, ns, nrows = I[D_NV], I[D_NSL], I[D_NROWS]
-    sl = _i2(I, I_SLIDE, ns, SI_COLS)
-    J = _f2(I, F, F_J, nrows, n)
-    save = _f2(I, F, F_JSAVE, SL_ROWS * ns, n)
+    n, ns = I[D_NV], I[D_NSL]
+    oS, oJ, oI = I[NDIM + NI + F_JSAVE], I[NDIM + NI + F_J], I[NDIM + I_SLIDE]
     for k in range(ns):
+        ik, sv = oI + SI_COLS * k, oS + SL_ROWS * n * k
+        jr = oJ + n * I[ik]
         for c in range(n):
-            J[sl[k, 0], c] = save[SL_ROWS * k, c]
-        for j in range(sl[k, 2]):
+            F[jr + c] = F[sv + c]
+        if I[ik + 2]:  # a pad's tilt rows
+            ja_, jb_ = oJ + n * I[ik + 3], oJ + n * I[ik + 4]
             for c in range(n):
-                J[sl[k, 3 + j], c] = save[SL_ROWS * k + 1 + j, c]
+                F[ja_ + c], F[jb_ + c] = F[sv + n + c], F[sv + 2 * n + c]
 
 
 @njit(cache=True, error_model="numpy")
