@@ -53,6 +53,10 @@ e, f = errors(arm[("own", True)])
 assert arm[("own", True)].completed and f < 1e-8 and errors(arm[("own", False)])[0] > 1e-2
 assert errors(wipe[("own", True)])[1] < 1e-8 and errors(wipe[("mujoco", True)])[1] * 100 < errors(wipe[("mujoco", False)])[1]
 assert sl.painleve.min() > 0.5 and len(sl.reversals) == 5
+assert all(r.completed for rs in (under, ur5, touch) for r in rs.values())
+for rs in (under, ur5, touch):  # compensated: the own plant's force is the law's; ignored: off in both plants
+    assert errors(rs[("own", True)])[1] < 1e-8 and min(errors(rs[(e, False)])[1] for e in ("own", "mujoco")) > 0.5
+assert errors(ur5[("mujoco", True)])[1] < 1e-3
 assert errors(pad[("own", True)])[1] < 1e-8 and errors(pad[("mujoco", True)])[1] < 1e-3
 assert not pad[("own", False)].completed and errors(pad[("mujoco", False)])[1] > 100 * errors(pad[("mujoco", True)])[1]
 assert len(sweep_rows) == 2 and all(r[3] < r[1] for r in sweep_rows)  # feedback lowers the RMS force error of a wrong mu
