@@ -196,3 +196,33 @@ def test_an_off_centre_pad_follows_the_closed_form_in_a_plant_that_decides_its_m
         assert np.abs(res.e[:, i] - (e0 + (ed0 + w * e0) * t) * np.exp(-w * t)).max() < 1e-9
     assert np.abs(res.lambda_hat - res.lambda_hat_ref).max() < 1e-8
     assert abs(res.lambda_hat[-1, 1] - 0.03) < 1e-8
+
+
+if sys.version_info >= (3, 11):
+
+    def test_the_export_says_its_sliding_pad_is_frictionless(tmp_path, capsys):
+        """export-mujoco writes the pad as a box and a plane; under ``explicit`` sliding friction
+        their pair is frictionless (flatforce's loop applies Coulomb's force), which the command and
+        the file say (a valid XML comment); under ``native`` the pair carries μ."""
+        import xml.etree.ElementTree as ET
+
+        import mujoco
+
+        from flatforce.app.cli import main
+
+        out = tmp_path / "pad.xml"
+        assert main(["export-mujoco", str(CONFIGS / "panda_wipe.yaml"), "-o", str(out)]) == 0
+        assert "sliding contacts ['pad'] are frictionless pairs here" in capsys.readouterr().out
+        text = out.read_text()
+        ET.fromstring(text)  # well-formed: no "--" inside the comment
+        assert "<!-- flatforce: sliding contacts ['pad'] are frictionless" in text
+        m = mujoco.MjModel.from_xml_path(str(out))
+        g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "ff_pad_robot")
+        assert m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX and np.allclose(m.geom_size[g], [0.03, 0.03, 0.005])
+        assert m.npair == 1 and m.pair_dim[0] == 1
+        native = tmp_path / "native.xml"
+        assert main(["export-mujoco", str(CONFIGS / "panda_wipe.yaml"), "-o", str(native),
+                     "--set", "simulation.mujoco.sliding_friction=native"]) == 0
+        assert "frictionless pairs" not in capsys.readouterr().out
+        m = mujoco.MjModel.from_xml_path(str(native))
+        assert m.pair_dim[0] == 3 and m.pair_friction[0, 0] == 0.3

@@ -432,9 +432,19 @@ def cmd_export_mujoco(args) -> int:
 
     job = Job.from_file(args.config, list(args.set or ()) + ["simulation.mujoco.collisions=true"])  # the meshes too
     plant = job.mujoco_plant()
-    path = atomic_write_text(Path(args.output), plant.spec.to_xml())
+    xml = plant.spec.to_xml()
+    explicit = [it.f.name for it in plant.contacts if it.sliding is not None]
+    note = (f"sliding contacts {explicit} are frictionless pairs here: flatforce applies their Coulomb force "
+            f"from its loop (simulation.mujoco.sliding_friction: explicit); export with --set "
+            f"simulation.mujoco.sliding_friction=native for MuJoCo's own friction on them") if explicit else ""  # fmt: skip
+    if note:  # said in the file too, where a MuJoCo user reads it
+        i = xml.index(">", xml.index("<mujoco")) + 1
+        xml = xml[:i] + f"\n  <!-- flatforce: {note.replace('--set ', '')} -->" + xml[i:]  # ("--" may not be in a comment)
+    path = atomic_write_text(Path(args.output), xml)
     print(f"wrote {path}: {plant.m.nbody - 1} bodies, {plant.m.njnt} joints, {plant.m.nsite} sites, "
           f"{len(plant.contacts)} contact pairs, {plant.m.neq} equalities")  # fmt: skip
+    if note:
+        print(f"  {note}")
     return EXIT_OK
 
 
