@@ -54,6 +54,8 @@ class Kind:
     registry: ClassVar[Registry]
     tag: ClassVar[str | None] = None
     Spec: ClassVar[type | None] = None
+    #: spec keys that are no constructor arguments (applied after construction, if at all)
+    spec_only: ClassVar[frozenset] = frozenset({"type"})
 
     def __init_subclass__(cls, tag: str | None = None, **kwargs):
         super().__init_subclass__(**kwargs)
@@ -69,4 +71,4 @@ class Kind:
         def value(x):
             return x.build() if hasattr(x, "build") and callable(x.build) else x
 
-        return cls(**{k: value(getattr(spec, k)) for k in type(spec).model_fields if k != "type"})
+        return cls(**{k: value(getattr(spec, k)) for k in type(spec).model_fields if k not in cls.spec_only})

@@ -23,6 +23,13 @@ class SpecModel(BaseModel):
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 
 
+class FunctionSpecModel(SpecModel):
+    """Base of the holonomic functions' specs: ``period`` [m or rad] of an output whose value
+    wraps (an angle: 2π), one for every row or one per row (null: that row does not wrap)."""
+
+    period: Annotated[float, Field(gt=0)] | list[Annotated[float, Field(gt=0)] | None] | None = None
+
+
 class RotationSpec(SpecModel):
     """A rotation: exactly one of rpy [rad], rpy_deg [deg], quaternion (x, y, z, w) or a 3×3
     matrix.  An rpy angle above 2π in magnitude is refused (degrees given as radians)."""

@@ -38,8 +38,9 @@ FunctionSpec = tagged_union(fn.KINDS)
 
 
 def build_function(spec) -> fn.HolonomicFunction:
-    """The holonomic function a spec describes (not yet bound to a robot)."""
-    return fn.KINDS.from_spec(spec)
+    """The holonomic function a spec describes (not yet bound to a robot), with its ``period``."""
+    f = fn.KINDS.from_spec(spec)
+    return f if getattr(spec, "period", None) is None else f.periodic(spec.period)
 
 
 build_signal = signals.from_spec
@@ -513,6 +514,9 @@ class Config:
         for section in ("constraints", "outputs"):
             built = []
             for i, f in enumerate(getattr(s, section)):
+                if section == "constraints" and f.period is not None:
+                    raise ConfigError(f"constraints[{i}] ({f.name}).period: a period goes on an output (a row whose "
+                                      f"error wraps); a constraint row is held at 0")  # fmt: skip
                 try:
                     func = build_function(f)
                     func.bind(robot)  # resolve names now, to report the key path

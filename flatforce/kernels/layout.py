@@ -18,8 +18,9 @@ NDIM = 17
 NI = 10
 # float segments
 (F_FM, F_FPAR, F_P, F_R, F_JL, F_ACC, F_W, F_VAL, F_J, F_DRIFT, F_SPAR, F_REF, F_L0, F_L1,
- F_PMAT, F_W1, F_FW, F_LU2, F_RC2, F_NT, F_OV, F_DJ, F_JDYN, F_SLIDE, F_JSAVE) = range(25)  # fmt: skip
-NF = 25
+ F_PMAT, F_W1, F_FW, F_LU2, F_RC2, F_NT, F_OV, F_DJ, F_JDYN, F_SLIDE, F_JSAVE, F_PER) = range(26)  # fmt: skip
+NF = 26
+#: F_PER: the output rows' periods (m), 0 where a row does not wrap (its error is taken modulo P)
 #: F_SLIDE columns per sliding contact: μσ, the normal n (3), rest speed, rest acceleration, the
 #: slip direction ŝ the last step used (3), how many times it turned back (ŝ · ŝ_prev < 0), and a
 #: pad's μ τ_j of its two tilt rows (2 × 3; zeros for a point)

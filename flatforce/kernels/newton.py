@@ -12,7 +12,7 @@ import numpy as np
 from numba import njit
 
 from .lu import lu_solve
-from .layout import D_NV, D_R, F_FW, F_J, F_NT, F_VAL, F_W1
+from .layout import D_NV, D_R, F_FW, F_J, F_NT, F_PER, F_VAL, F_W1
 from .step import _f, _f2, control_chart, control_chart_basic, eval_packed, eval_packed_basic
 from .variant import variant
 
@@ -35,9 +35,12 @@ def newton_point(q, Jw, X, I, F, iw, S, tol, euclidean, q_next, t, out):
     val = _f(I, F, F_VAL, n)
     J = _f2(I, F, F_J, n, n)
     At = _f2(I, F, F_W1, n, n)
+    per = _f(I, F, F_PER, n - r)
     s = 0.0
     for k in range(n):
         e = val[k] - (S[0, k - r] if k >= r else 0.0)
+        if k >= r and per[k - r] > 0.0:  # a wrapping output: the residual modulo its period
+            e -= per[k - r] * np.floor(e / per[k - r] + 0.5)
         s += e * e
         dq[k] = -e
         v[k] = S[1, k - r] if k >= r else 0.0

@@ -21,7 +21,7 @@ from numba import njit
 from .lu import det_sign, lu_resolve, lu_solve
 from .layout import (
     D_L, D_M, D_NB, D_NF, D_NH, D_NJ, D_NOPS, D_NROWS, D_NSIG, D_NTERMS, D_NV, D_PREF, D_R, F_DJ, F_OV, I_JTREE,
-    F_ACC, F_DRIFT, F_FM, F_FPAR, F_FW, F_J, F_JL, F_L0, F_L1, F_LU2, F_NT, F_P, F_PMAT, F_R, F_RC2,
+    F_ACC, F_DRIFT, F_FM, F_FPAR, F_FW, F_J, F_JL, F_L0, F_L1, F_LU2, F_NT, F_P, F_PER, F_PMAT, F_R, F_RC2,
     F_SPAR, F_VAL, F_W, F_W1, I_FJOINT, I_FMASK, I_OPS, I_RBAR, I_RHAT,
     I_SEXT, I_SROWS, I_STERMS, NDIM, NI,
 )  # fmt: skip
@@ -143,8 +143,11 @@ def control_chart(t, q, v, Jw, X, I, F, iw, out, flags, ref):
     o_qdd = o_e + 2 * m
     for i in range(nh):
         out[n + l + r + nb + i] = ref[0, m + i]
+    per = _f(I, F, F_PER, m)
     for i in range(m):
         e = val[r + i] - ref[0, i]
+        if per[i] > 0.0:  # a wrapping output: e modulo its period, in [−P/2, P/2)
+            e -= per[i] * np.floor(e / per[i] + 0.5)
         jv = 0.0
         for c in range(n):
             jv += J[r + i, c] * v[c]

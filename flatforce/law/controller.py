@@ -32,7 +32,7 @@ from ..kernels.lu import lu_solve as _nb_lu_solve
 from ..kernels.step import control_split, control_split_plant, out_layout
 from ..linalg import det_sign, lu_solve
 from ..margins import MIN_MARGIN
-from ..model.chart import project_state
+from ..model.chart import project_state, wrap
 from ..model.dynamics import REST_SPEED, PlantState
 from ..model.evaluator import Evaluator
 from ..model.joint_dynamics import JointDynamics, rest_sign
@@ -182,6 +182,7 @@ class FlatController:
             pk.floats(L.F_LU2, lu2)
             pk.floats(L.F_RC2, [rc2, sign2])
             pk.floats(L.F_NT, np.zeros(3 * n + 1))  # Newton of the plan: q̇ = 0, δq, q̇, rcond₁
+            pk.floats(L.F_PER, np.asarray(sysm.output_periods, dtype=float).reshape(m))  # wrapping outputs' periods
             if self._jd is not None:  # the joints' dynamics: (D, F, h, rest speed)
                 d[L.D_JDYN] = 1
                 pk.floats(L.F_JDYN, np.concatenate([*self._jd, [self.damping_timestep, self.rest_speed]]))
@@ -330,7 +331,7 @@ class FlatController:
         r"""(2.12) in NumPy at a :class:`~flatforce.model.system.ChartState` and a reference sample:
         the compiled step's oracle."""
         sysm = self.system
-        e = st.psi - ref.psi
+        e = wrap(st.psi - ref.psi, sysm.output_periods)  # a wrapping output's error modulo its period
         ed = st.J_psi @ st.v - ref.dpsi
         xi_dd = np.concatenate([np.zeros(sysm.r), ref.ddpsi - self.Lambda1 @ ed - self.Lambda0 @ e])
         qdd, rc_chart = lu_solve(st.J_chart, xi_dd - st.drift_chart)

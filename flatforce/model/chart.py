@@ -53,6 +53,15 @@ def _check_branch(robot, branch):
             raise DimensionError(f"branch.{name} must be 'positive' or 'negative', got {sign!r}")
 
 
+def wrap(e: np.ndarray, periods: np.ndarray) -> np.ndarray:
+    """e taken modulo each row's period P into [−P/2, P/2) where P > 0 (a wrapping output's
+    error: ``ConstrainedSystem.output_periods``); the other rows unchanged."""
+    if not np.any(periods > 0):
+        return e
+    P = np.where(periods > 0, periods, 1.0)
+    return np.where(periods > 0, e - P * np.floor(e / P + 0.5), e)
+
+
 def newton_chart(system, psi_target, q0, tol=1e-12, max_iter=60, data=None):
     r"""Newton on the manifold for ξ(q) = (0, ψ*):  q ← q ⊕ (−[Jφ; Jψ]⁺ (ξ(q) − ξ*)).
 
@@ -61,9 +70,10 @@ def newton_chart(system, psi_target, q0, tol=1e-12, max_iter=60, data=None):
     """
     robot = system.robot
     target = np.concatenate([np.zeros(system.r), np.asarray(psi_target, dtype=float)])
+    per = np.concatenate([np.zeros(system.r), system.output_periods])  # a wrapping output's residual modulo its period
     q = np.array(q0, dtype=float)
     st = system.kinematics(q, None, data)
-    err = np.concatenate([st.phi, st.psi]) - target
+    err = wrap(np.concatenate([st.phi, st.psi]) - target, per)
     nrm = np.linalg.norm(err)
     for it in range(max_iter):
         if nrm < tol:
@@ -73,7 +83,7 @@ def newton_chart(system, psi_target, q0, tol=1e-12, max_iter=60, data=None):
         while step > 1e-4:
             q_new = robot.integrate(q, step * dq)
             st_new = system.kinematics(q_new, None, data)
-            err_new = np.concatenate([st_new.phi, st_new.psi]) - target
+            err_new = wrap(np.concatenate([st_new.phi, st_new.psi]) - target, per)
             if np.linalg.norm(err_new) < nrm:
                 break
             step *= 0.5

@@ -93,6 +93,8 @@ class ConstrainedSystem:
         self.outputs = [f.bind(robot) for f in _as_functions(outputs, "outputs")]
         self.constraint_rows = stack_rows(self.constraints)
         self.output_rows = stack_rows(self.outputs)
+        #: the output rows' periods (n − r), 0 where a row does not wrap (HolonomicFunction.periodic)
+        self.output_periods = np.concatenate([f.periods for f in self.outputs]) if self.outputs else np.zeros(0)
         allrows = self.constraint_rows + self.output_rows
         dup = sorted({x for x in allrows if allrows.count(x) > 1})
         if dup:

@@ -7,6 +7,7 @@ import sys
 import numpy as np
 
 from ..kernels.step import out_layout
+from ..model.chart import wrap
 from ..model.dynamics import Plant, PlantState
 from .result import SimulationResult
 
@@ -35,6 +36,7 @@ class Recorder:
         self.rhat = list(controller.split.rhat)
         self.layout, size = out_layout(csys.n, csys.r, csys.l)
         self.n, self.r = sysm.n, sysm.r
+        self.periods = np.asarray(csys.output_periods, dtype=float)
         self.k = 0
         self.t, self.q, self.v = np.zeros(T), np.zeros((T, sysm.robot.nq)), np.zeros((T, sysm.n))
         self.ctrl = np.zeros((T, size))
@@ -64,6 +66,6 @@ class Recorder:
             res[key] = cols[key][:, 0]
         res["lam"], res["phi"] = self.plant_buf[:k, n : n + r], self.plant_buf[:k, n + r : n + 2 * r]
         res["lambda_hat"] = res["lam"][:, self.rhat]
-        res["e"] = res["psi"] - res["psi_ref"]
+        res["e"] = wrap(res["psi"] - res["psi_ref"], self.periods)  # a wrapping output's error modulo its period
         res = {key: np.ascontiguousarray(val) for key, val in res.items()}
         return SimulationResult(**res, names=names, stop_reason=stop, message=message, wall_time=wall, dt=dt)

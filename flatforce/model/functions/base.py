@@ -108,6 +108,8 @@ class HolonomicFunction(Kind):
     name: str = ""
     registry = KINDS
     contact = None  # a flatforce.Contact when the constraint is a contact
+    period = None  # per-row periods (dim,) of an output that wraps, 0 where a row does not (see periodic)
+    spec_only = frozenset({"type", "period"})
     _bound: bool = False
 
     @property
@@ -118,6 +120,27 @@ class HolonomicFunction(Kind):
     @property
     def dim(self) -> int:
         return len(self.rows)
+
+    def periodic(self, period) -> HolonomicFunction:
+        """A copy whose rows wrap as outputs: ``period`` [m or rad] (an angle: 2π), one number for
+        every row or one per row (None: that row does not wrap).  The law takes such a row's error
+        e = ψ − ψ_ref modulo its period, into [−P/2, P/2), and so do the chart's Newton solves:
+        its reference may run past ±π (a full revolution)."""
+        p = np.atleast_1d(np.asarray([0.0 if x is None else x for x in np.atleast_1d(np.asarray(period, dtype=object))],
+                                     dtype=float))  # fmt: skip
+        if p.size == 1:
+            p = np.full(self.dim, float(p[0]))
+        if p.size != self.dim or not np.all(np.isfinite(p)) or np.any(p < 0):
+            raise DimensionError(f"{self.name}: period must be one number > 0 or one per row ({self.dim}: "
+                                 f"{self.rows}, null for a row that does not wrap), got {np.ravel(period).tolist()}")  # fmt: skip
+        out = copy.copy(self)
+        out.period = p if np.any(p > 0) else None
+        return out
+
+    @property
+    def periods(self) -> np.ndarray:
+        """The rows' periods (dim,), 0 for a row that does not wrap."""
+        return np.zeros(self.dim) if self.period is None else np.asarray(self.period, dtype=float)
 
     def bind(self, robot) -> HolonomicFunction:
         """A copy with its names resolved on ``robot`` (a :class:`flatforce.Robot`)."""

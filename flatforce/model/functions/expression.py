@@ -28,9 +28,9 @@ class ExpressionFunction(HolonomicFunction, tag="expression"):
 
     @lazy_spec
     def Spec():
-        from ...schema import SpecModel
+        from ...schema import FunctionSpecModel
 
-        class Spec(SpecModel):
+        class Spec(FunctionSpecModel):
             """A scalar expression in joint names and named parameters (safe whitelist)."""
 
             type: Literal["expression"]

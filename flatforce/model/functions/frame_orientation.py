@@ -88,9 +88,9 @@ class FrameOrientation(HolonomicFunction, tag="frame_orientation"):
 
     @lazy_spec
     def Spec():
-        from ...schema import RotationSpec, SpecModel, Vec3
+        from ...schema import RotationSpec, FunctionSpecModel, Vec3
 
-        class Spec(SpecModel):
+        class Spec(FunctionSpecModel):
             """Frame orientation vs a target rotation, log3 coordinates [rad]."""
 
             type: Literal["frame_orientation"]

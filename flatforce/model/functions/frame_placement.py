@@ -43,12 +43,12 @@ class FramePlacement(HolonomicFunction, tag="frame_placement"):
 
     @lazy_spec
     def Spec():
-        from ...schema import RotationSpec, SpecModel, Vec3
+        from ...schema import RotationSpec, FunctionSpecModel, Vec3
         from ..contacts import Contact
 
         ContactSpec = Contact.Spec
 
-        class Spec(SpecModel):
+        class Spec(FunctionSpecModel):
             """Frame position (3 world axes) and orientation (log3): 6 rows."""
 
             type: Literal["frame_placement"]

@@ -34,12 +34,12 @@ class FramePosition(AxisRows, tag="frame_position"):
 
     @lazy_spec
     def Spec():
-        from ...schema import SpecModel, Vec3
+        from ...schema import FunctionSpecModel, Vec3
         from ..contacts import Contact
 
         ContactSpec = Contact.Spec
 
-        class Spec(SpecModel):
+        class Spec(FunctionSpecModel):
             """Frame origin along world axes: f = a·p − target [m]."""
 
             type: Literal["frame_position"]

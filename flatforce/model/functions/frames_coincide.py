@@ -26,9 +26,9 @@ class FramesCoincide(AxisRows, tag="frames_coincide"):
 
     @lazy_spec
     def Spec():
-        from ...schema import SpecModel, Vec3
+        from ...schema import FunctionSpecModel, Vec3
 
-        class Spec(SpecModel):
+        class Spec(FunctionSpecModel):
             """Two frame origins coinciding (loop closure): f = A (p_a − p_b) − target [m]."""
 
             type: Literal["frames_coincide"]

@@ -35,9 +35,9 @@ class JointCoordinate(HolonomicFunction, tag="joint"):
 
     @lazy_spec
     def Spec():
-        from ...schema import SpecModel
+        from ...schema import FunctionSpecModel
 
-        class Spec(SpecModel):
+        class Spec(FunctionSpecModel):
             """A 1-dof joint coordinate: f = θ − target [rad or m]."""
 
             type: Literal["joint"]
