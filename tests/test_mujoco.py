@@ -152,8 +152,13 @@ def test_a_pulling_foot_lifts_off_in_mujoco(tmp_path):
     off = s["liftoff"]["HR_FOOT"]
     assert off and off[0][0] <= 0.01  # HR lifts at once (and its diagonal FL never loads)
     assert s["max_penetration"]["HR_FOOT"] == 0.0 and s["liftoff"]["FL_FOOT"][0][0] <= 0.01
-    # the law, blind to it, keeps pulling: the robot tips over and MuJoCo's state blows up; the run
-    # says so (exit 1) and keeps what it recorded
+    # the law, blind to it, keeps pulling: the robot tips over, its base leaves the reference (the run
+    # stops diverged, 30 m off at 68 ms, the sample before MuJoCo's state blows up); it says so (exit 1)
+    # and keeps what it recorded
+    assert code == 1 and summary["stop_reason"] == "diverged" and "|e[base." in summary["message"], summary["message"]
+    code = main(["run", str(CONFIGS / "solo12_stand.yaml"), "--engine", "mujoco", "-o", str(tmp_path), "-q", "--no-plot",
+                 *[x for s in sets + ["simulation.max_error=null"] for x in ("--set", s)]])  # fmt: skip
+    summary = json.loads((tmp_path / "solo12_stand.json").read_text())["summary"]
     assert code == 1 and summary["stop_reason"] == "nan" and "MuJoCo: the simulation is unstable" in summary["message"]
 
 

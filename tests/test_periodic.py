@@ -1,7 +1,9 @@
 """Outputs that wrap (``period:``): the paper's arm with its tip on a ring, its output the polar
 angle atan2, through a full revolution.  The reference runs past π; the law takes the error
-modulo 2π, so e follows the closed form of ë + 2ω ė + ω² e = 0 through the ±π cut, where
-without the period it jumps by 2π (and the torque with it)."""
+modulo 2π, so e follows the closed form of ë + 2ω ė + ω² e = 0 through the ±π cut; without the
+period ψ would jump by 2π there, and the run stops (``output_jump``) instead of going on with a
+wrong error.  And a run whose error passes its bound stops ``diverged`` instead of ending
+``completed``."""
 
 import numpy as np
 import pytest
@@ -32,8 +34,8 @@ def test_wrap_takes_each_row_modulo_its_period():
 def test_an_angle_output_wraps_through_a_full_revolution(arm):
     """A revolution −π/2 → 3π/2 (minimum jerk, 4 s from t = 0.25 s) while tracking λ = 5 + 2 sin(πt):
     the cut at α = π comes at t ≈ 2.9 s.  With period 2π the error follows its closed form to 1e-9
-    and the force its reference to 1e-8 N (measured: 1.3e-11 and 3.2e-9 over 4.5 s); without it,
-    e jumps by about 2π at the cut."""
+    and the force its reference to 1e-8 N (measured: 1.3e-11 and 3.2e-9 over 4.5 s); without it, ψ
+    (and e) would jump by −2π at the cut: the run stops there (``output_jump``) and says why."""
     ref = ff.Reference({"angle": ff.MinimumJerk(-np.pi / 2, 1.5 * np.pi, 4.0, t0=0.25)}, {"ring": ff.Sine(2.0, 0.5, offset=5.0)})
     runs = {}
     for period in (2 * np.pi, None):
@@ -48,9 +50,10 @@ def test_an_angle_output_wraps_through_a_full_revolution(arm):
     assert abs(e0 - 0.05) < 1e-12
     assert np.abs(res.e[:, 0] - (e0 + (ed0 + 5.0 * e0) * t) * np.exp(-5.0 * t)).max() < 1e-9
     assert np.abs(res.lambda_hat - res.lambda_hat_ref).max() < 1e-8
-    bare = runs[None]
-    cut = np.flatnonzero(np.abs(np.diff(bare.e[:, 0])) > np.pi)
-    assert cut.size and abs(bare.e[cut[0] + 1, 0] - bare.e[cut[0], 0] + 2 * np.pi) < 0.1  # the jump of −2π
+    bare = runs[None]  # without the period the run stops at the cut, naming the row and the fix
+    assert bare.stop_reason == "output_jump", bare.message
+    assert "output angle jumped by -6.2" in bare.message and "give the output period: 6.283185307179586" in bare.message
+    assert abs(bare.t[-1] - res.t[np.argmax(res.psi_ref[:, 0] > np.pi)]) < 0.01  # where the reference passes π
 
 
 def test_the_compiled_law_wraps_as_its_numpy_oracle(arm):
@@ -93,3 +96,58 @@ def test_a_config_gives_an_output_its_period_and_refuses_one_on_a_constraint(tmp
         Job.from_file(path)
     with pytest.raises(ff.DimensionError, match=r"period must be one number > 0 or one per row"):
         ff.FramePosition("tip", name="p").periodic([1.0, 2.0])
+
+
+def test_a_run_past_its_error_bound_stops_diverged(arm_full_system):
+    """``max_error``: a number, a mapping per row, or the default (10 × the larger of the
+    reference's span, the initial |e| and 0.1): the run that passes it stops ``diverged``, naming
+    the row and the bound; None leaves it unbounded."""
+    ref = ff.Reference({"x": ff.Sine(0.2, 0.5, offset=0.3)}, {"line": ff.Constant(5.0)})
+    sysm = arm_full_system
+    q0, v0 = ff.initial_state(sysm, ref, psi_offset=[0.05], velocity="zero", branch={"joint2": "positive"})
+    ctrl = ff.FlatController(sysm, ref, ff.Gains.critical(5.0))
+    res = ff.simulate(sysm, ctrl, q0, v0, duration=0.5)
+    assert res.completed  # the default bound: 10 x max(span 0.4, 0.05, 0.1) = 4 m
+    for bound in (0.04, {"x": 0.04}):
+        res = ff.simulate(sysm, ff.FlatController(sysm, ref, ff.Gains.critical(5.0)), q0, v0, duration=0.5, max_error=bound)
+        assert res.stop_reason == "diverged" and res.t.size == 1, res.message
+        assert "|e[x]| = 0.05 > 0.04: the run left its reference" in res.message
+    res = ff.simulate(sysm, ff.FlatController(sysm, ref, ff.Gains.critical(5.0)), q0, v0, duration=0.2, max_error={"y": 1e-9})
+    assert res.completed  # (a bound on another row)
+    res = ff.simulate(sysm, ff.FlatController(sysm, ref, ff.Gains.critical(5.0)), q0, v0, duration=0.2, max_error=None)
+    assert res.completed
+
+
+def test_the_config_sets_the_error_bound():
+    from conftest import ROOT
+
+    job = Job.from_file(ROOT / "configs" / "paper_full.yaml", ["simulation.max_error={x: 1.0e-6}", "simulation.duration=0.1"])
+    res = job.simulate()
+    assert res.stop_reason == "diverged" and "|e[x]| = 0.1 > 1e-06" in res.message
+    assert Job.from_file(ROOT / "configs" / "paper_full.yaml", ["simulation.max_error=null", "simulation.duration=0.1"]).simulate().completed
+    with pytest.raises(ff.ConfigError, match="max_error"):
+        Job.from_file(ROOT / "configs" / "paper_full.yaml", ["simulation.max_error=-1"])
+
+
+def test_check_refuses_an_angle_reference_past_its_cut_without_a_period(tmp_path, capsys):
+    from flatforce.app.cli import main
+
+    cfg = {"robot": {"urdf": str(ARM_URDF)},
+           "constraints": [{"name": "ring", "type": "expression", "expr": f"sqrt({X}**2 + {Z}**2) - 0.4"}],
+           "outputs": [{"name": "angle", "type": "expression", "expr": f"atan2({Z}, {X})"}],
+           "reference": {"outputs": {"angle": {"type": "minimum_jerk", "start": -1.5707963267948966, "end": 4.71238898038469,
+                                                "duration": 4.0}},
+                         "forces": {"ring": 5.0}},
+           "gains": {"natural_frequency": 5.0},
+           "simulation": {"duration": 4.0, "dt": 0.002, "initial": {"q_guess": [0.3, 1.2]}},
+           "plan": {"dt": 0.02}}  # fmt: skip
+    path = tmp_path / "ring.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    assert main(["check", str(path)]) == 1
+    out = capsys.readouterr().out
+    assert "output angle: its reference 3.1" in out and "leaves the row's range (-3.14159, 3.14159]" in out
+    assert "give the output period: 6.283185307179586" in out and "check FAILED" in out
+    cfg["outputs"][0]["period"] = 6.283185307179586
+    path.write_text(yaml.safe_dump(cfg))
+    assert main(["check", str(path)]) == 0
+    assert "leaves the row's range" not in capsys.readouterr().out

@@ -236,8 +236,9 @@ def cmd_check(args) -> int:
     print(str(job.structure0))
     _print_distribution(job)
     threshold = job.config.spec.simulation.min_margin
+    wraps = _print_wrapping(job)
     p = job.plan()
-    ok = p.complete
+    ok = p.complete and wraps
     print(f"along the planned reference ({len(p.t)} samples over {p.t[-1] if len(p.t) else 0:.4g} s):")
     if not p.complete:
         print(f"  plan stopped: {p.message}")
@@ -252,6 +253,31 @@ def cmd_check(args) -> int:
         ok &= _print_sliding(job, p)
     print("check " + ("passed" if ok else f"FAILED (threshold {threshold:g} on the margins; contacts and efforts >= 0)"))
     return EXIT_OK if ok else EXIT_STOPPED
+
+
+def _print_wrapping(job) -> bool:
+    """An angle output without a ``period`` (an atan2 expression, a log3 row) whose reference
+    leaves its range (−P/2, P/2]: one failing line naming the row, the time and the period to give
+    it; True when there is none."""
+    sysm = job.system
+    rng = np.concatenate([f.value_range for f in sysm.outputs]) if sysm.outputs else np.zeros(0)
+    idx = [i for i in range(rng.size) if rng[i] > 0 and not sysm.output_periods[i] > 0]
+    if not idx:
+        return True
+    from ..law.reference import Reference
+
+    t = job.plan_times()
+    psi = np.atleast_2d(Reference(job.reference.outputs, {}).bind(sysm.output_rows, [])(t).psi).reshape(t.size, -1)
+    ok = True
+    for i in idx:
+        out = np.flatnonzero(np.abs(psi[:, i]) > rng[i] / 2 + 1e-12)
+        if out.size:
+            k = int(out[0])
+            print(f"  output {sysm.output_rows[i]}: its reference {psi[k, i]:.6g} at t = {t[k]:.4g} s leaves the row's range "
+                  f"(-{rng[i] / 2:.6g}, {rng[i] / 2:.6g}]: give the output period: {float(rng[i])!r} (its error is then taken "
+                  f"modulo the period)  FAILS")  # fmt: skip
+            ok = False
+    return ok
 
 
 def _print_sliding(job, p) -> bool:

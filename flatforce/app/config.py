@@ -207,6 +207,9 @@ class SimulationSpec(SpecModel):
     min_margin: Annotated[float, Field(ge=0)] = MIN_MARGIN
     record_every: Annotated[int, Field(ge=1)] = 1
     stop_on_contact_violation: bool = True
+    #: stop with ``diverged`` past it [m or rad]: auto (10 x the larger of the reference's span, the initial
+    #: error and 0.1), a number, {output row: number}, or null (no bound)
+    max_error: Literal["auto"] | Annotated[float, Field(gt=0)] | dict[str, Annotated[float, Field(gt=0)]] | None = "auto"
     engine: Literal["own", "mujoco"] = "own"
     mujoco: MujocoSpec = MujocoSpec()
     initial: InitialSpec = InitialSpec()

@@ -29,7 +29,7 @@ from ..law.phased import PhasedController, phase_reference
 from ..law.reference import Reference
 from ..linalg import lu_solve
 from ..margins import MIN_MARGIN
-from ..model.chart import solve_configuration
+from ..model.chart import solve_configuration, wrap
 from ..model.task import Task
 
 
@@ -145,6 +145,7 @@ def plan(
     complete, message = True, ""
     v = a = np.zeros(n)
     target, rate = np.zeros(n), np.zeros(n)
+    periods = np.concatenate([np.zeros(r), system.output_periods])  # a wrapping output's residual modulo its period
     newton = _Newton(robot, ev, tol) if not ev.python else None  # a NumPy row: the Python Newton
     euclidean, d = robot.is_euclidean, np.zeros(n)
     qa, qb = lay["qdd"]
@@ -159,7 +160,7 @@ def plan(
             q, v, res, rc = newton.solve(q, S, t, out_all[k])
         else:
             target[r:], rate[r:] = S[0, :m], S[1, :m]
-            q, res = _newton_evaluator(robot, ev, q, target, tol, np.zeros(n))
+            q, res = _newton_evaluator(robot, ev, q, target, tol, np.zeros(n), periods=periods)
             v, rc = lu_solve(ev.J, rate.copy())
         if res > 1e3 * tol:
             complete, message = False, f"t = {t:.6g} s: Newton did not converge (residual {res:.3g})"
@@ -374,10 +375,12 @@ class _Newton:
         return q, v, nrm, rc
 
 
-def _newton_evaluator(robot, ev, q, target, tol, zero, max_iter=30):
-    """Newton on ξ(q) = target with the compiled evaluator; (q, residual norm)."""
+def _newton_evaluator(robot, ev, q, target, tol, zero, max_iter=30, periods=None):
+    """Newton on ξ(q) = target with the compiled evaluator; (q, residual norm).  ``periods`` (one
+    per row of ξ, 0 where a row does not wrap): a wrapping output's residual modulo its period."""
+    per = np.zeros(target.size) if periods is None else periods
     ev.evaluate(q, zero)
-    err = ev.value - target
+    err = wrap(ev.value - target, per)
     nrm = np.linalg.norm(err)
     for _ in range(max_iter):
         if nrm < tol:
@@ -389,7 +392,7 @@ def _newton_evaluator(robot, ev, q, target, tol, zero, max_iter=30):
         while step > 1e-4:
             q_new = robot.integrate(q, step * dq)
             ev.evaluate(q_new, zero)
-            err_new = ev.value - target
+            err_new = wrap(ev.value - target, per)
             nrm_new = np.linalg.norm(err_new)
             if nrm_new < nrm:
                 break

@@ -49,6 +49,7 @@ from ..model.task import Task
 from .mujoco_model import StateMap, build_spec, compile_model, mujoco_module, wxyz
 from .recorder import progress_bar
 from .sliding_report import sliding_report
+from .stops import Stop, StopPolicy
 from .result import STOP_COMPLETED, STOP_INTERRUPTED, STOP_NAN, STOP_CHART, STOP_NONORTH, SimulationResult
 
 
@@ -440,7 +441,7 @@ class MujocoPlant:
 
 
 def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, record_every=1, progress=False,
-               max_violation=1e-3, min_margin=0.0) -> SimulationResult:  # fmt: skip
+               max_violation=1e-3, min_margin=0.0, max_error="auto") -> SimulationResult:  # fmt: skip
     """Drive ``plant`` with ``controller`` from (q0, v0) for ``duration`` [s], one control sample
     every ``dt`` [s] (a multiple of the plant's timestep; see the module).  Stops early, keeping
     its records, on a singular law, a non-finite state, or an equality row's |φ| above
@@ -496,6 +497,10 @@ def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, rec
     tangential, tang_a = np.zeros(K), np.zeros((T, K))
     bad_qacc = int(mj.mjtWarning.mjWARN_BADQACC)
     j_active = -1
+    watch = [StopPolicy(max_error=max_error) for _ in ctrls]  # an angle through its cut, an error past its bound
+    for w, c in zip(watch, ctrls):
+        w.watch_outputs(c.system)
+        w.watch_error(c, duration)
     bar = progress_bar(progress, steps, f"mujoco {plant.robot.name}")
     stop, message, n = STOP_COMPLETED, "", 0
     wall = _time.perf_counter()
@@ -527,6 +532,8 @@ def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, rec
                 out = ctrls[j](t, *rt.measure(q, v))
                 applied = rt.delayed(rt.saturate(out.tau_bar))
                 d.qfrc_applied[:] = plant.smap.force_to_mj(q, applied + rt.friction(v) + extra)
+            watch[j].check_jumps(t, out.psi)
+            watch[j].check_error(t, out.e)
             mj.mj_step2(m, d)
             if d.warning[bad_qacc].number:  # MuJoCo reset the state: say so and stop, keep the records
                 stop, message = STOP_NAN, f"t = {t:.6g} s: MuJoCo: the simulation is unstable (NaN, Inf or huge acceleration)"
@@ -575,6 +582,8 @@ def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, rec
         message = f"t = {t:.6g} s: {exc}"
     except _Timeout as exc:
         stop, message = "touchdown_timeout", str(exc)
+    except Stop as exc:
+        stop, message = exc.reason, exc.message
     except KeyboardInterrupt:
         stop, message = STOP_INTERRUPTED, f"t = {t:.6g} s: interrupted"
     finally:

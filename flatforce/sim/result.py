@@ -18,6 +18,8 @@ STOP_TOUCHDOWN_POSITION = "touchdown_position"
 STOP_TOUCHDOWN_VELOCITY = "touchdown_velocity"
 STOP_INCONSISTENT_IMPACT = "inconsistent_impact"
 STOP_TOUCHDOWN_TIMEOUT = "touchdown_timeout"
+STOP_OUTPUT_JUMP = "output_jump"  # an angle output through its cut, without a period
+STOP_DIVERGED = "diverged"  # an output's error past its bound (simulation.max_error)
 
 
 @dataclass

@@ -75,6 +75,7 @@ def simulate(
     stop_on_contact_violation: bool = True,
     max_velocity_violation: float = 1e-3,
     contact_tol: float = 1e-6,
+    max_error="auto",
 ) -> SimulationResult:
     r"""Simulate the constrained plant ``system`` under ``controller`` from (q0, v0) for
     ``duration`` [s] with step ``dt`` [s].
@@ -98,6 +99,10 @@ def simulate(
             slip or tip (:mod:`flatforce.model.contacts`); False records the first one as a warning.
         max_velocity_violation: of a task, the largest |J_A q̇| [m/s or rad/s] at which the
             plant adds the rows A at a touchdown (:mod:`.phased`).
+        max_error: stop with ``diverged`` when an output's |e| passes it [m or rad]: a number, a
+            mapping {row: number}, ``"auto"`` (10 × the larger of the reference's span over the
+            run, the row's initial |e| and 0.1: :meth:`~flatforce.sim.stops.StopPolicy.watch_error`)
+            or None (no bound).
         contact_tol: of a task, the band [N] a contact margin may fall below 0 by (its
             releases and touchdowns, where the normal force is 0 by design).
 
@@ -108,24 +113,25 @@ def simulate(
     if isinstance(system, MujocoPlant):  # MuJoCo: soft, unilateral contacts (.mujoco_plant)
         q, v = _check_inputs(system.task.phases[0].system if system.task else system.system, controller, q0, v0, duration, dt)
         return run_mujoco(system, controller, q, v, duration, dt, t0=t0, record_every=max(1, int(record_every)),
-                          progress=progress, max_violation=max_violation)  # fmt: skip
+                          progress=progress, max_violation=max_violation, max_error=max_error)  # fmt: skip
     effects = None
     if isinstance(system, PerturbedPlant):
         system, effects = system.system, system.effects
     if isinstance(system, Task):
         return _simulate_task(system, controller, effects, q0, v0, duration, dt, control_period, baumgarte, projection,
                               max_violation, min_margin, record_every, t0, progress, stop_on_contact_violation,
-                              max_velocity_violation, contact_tol)  # fmt: skip
+                              max_velocity_violation, contact_tol, max_error)  # fmt: skip
     q, v = _check_inputs(system, controller, q0, v0, duration, dt)
     steps, hold = _grid(duration, dt, control_period)
     run = Run(system, controller, effects, steps, dt, hold, baumgarte, projection,
-              StopPolicy(min_margin, max_violation), max(1, int(record_every)), stop_on_contact_violation)  # fmt: skip
+              StopPolicy(min_margin, max_violation, max_error=max_error), max(1, int(record_every)),
+              stop_on_contact_violation)  # fmt: skip
     return run.execute(t0, q, v, progress)
 
 
 def _simulate_task(task, controller, effects, q0, v0, duration, dt, control_period, baumgarte, projection,
                    max_violation, min_margin, record_every, t0, progress, stop_on_contact, max_velocity,
-                   contact_tol) -> SimulationResult:  # fmt: skip
+                   contact_tol, max_error="auto") -> SimulationResult:  # fmt: skip
     """A task's run (:func:`~flatforce.sim.phased.simulate_task`): one :class:`Run` per phase."""
     from .phased import check_task_inputs, simulate_task
 
@@ -135,8 +141,9 @@ def _simulate_task(task, controller, effects, q0, v0, duration, dt, control_peri
     every = max(1, int(record_every))
 
     def make_run(system, ctrl, k, samples):
-        return Run(system, ctrl, None, k, dt, hold, baumgarte, projection, StopPolicy(min_margin, max_violation),
-                   every, stop_on_contact, samples=samples, contact_tol=contact_tol)  # fmt: skip
+        return Run(system, ctrl, None, k, dt, hold, baumgarte, projection,
+                   StopPolicy(min_margin, max_violation, max_error=max_error), every, stop_on_contact, samples=samples,
+                   contact_tol=contact_tol)  # fmt: skip
 
     return simulate_task(task, controller, q, v, steps, dt, hold, t0, make_run, every, progress, max_violation,
                          max_velocity)  # fmt: skip
@@ -183,6 +190,8 @@ class Run:
         self.contact_tol = float(contact_tol)
         self.steps, self.dt, self.hold, self.projection = steps, dt, hold, projection
         self.policy, self.record_every, self.stop_on_contact = policy, record_every, stop_on_contact_violation
+        policy.watch_outputs(getattr(controller, "system", None))  # an angle output through its cut stops the run
+        policy.watch_error(controller, steps * dt)  # and so does an error past its bound (diverged)
         rt = EffectsRuntime(system, effects, controller.split.rhat) if effects is not None and effects.active else None
         if rt is not None and effects.delay and not hold:
             raise DimensionError(f"a delay of {effects.delay} control samples needs a control_period (the zero-order hold)")

@@ -4,7 +4,13 @@ from __future__ import annotations
 
 from ..margins import MIN_MARGIN
 from ..model.dynamics import PlantState
-from .result import STOP_CHART, STOP_KKT, STOP_NAN, STOP_NONORTH, STOP_VIOLATION
+import numpy as np
+
+from .result import STOP_CHART, STOP_DIVERGED, STOP_KKT, STOP_NAN, STOP_NONORTH, STOP_OUTPUT_JUMP, STOP_VIOLATION
+
+#: the default bound on |e| of an output row: this many times the larger of the reference's span over
+#: the run, the row's initial error and ERROR_FLOOR [m or rad]
+ERROR_SCALE, ERROR_FLOOR = 10.0, 0.1
 
 
 class Stop(Exception):
@@ -19,9 +25,24 @@ class StopPolicy:
     """When a run stops early, and why: a margin of the law below ``min_margin``, a singular
     KKT matrix, max |φ| above ``max_violation`` [m or rad], a non-finite state."""
 
-    def __init__(self, min_margin: float = MIN_MARGIN, max_violation: float = 1e-3, min_kkt: float = 1e-14):
+    def __init__(self, min_margin: float = MIN_MARGIN, max_violation: float = 1e-3, min_kkt: float = 1e-14,
+                 max_error="auto"):  # fmt: skip
         self.min_margin, self.max_violation, self.min_kkt = float(min_margin), float(max_violation), min_kkt
+        self.max_error = max_error  # "auto", a number [m or rad], {row: number}, or None (no bound)
+        self._errors = None  # (reference, duration, rows) until the first sample, then (bounds (m,), rows)
         self._last = None  # (t, sign det chart, sign det split) of the previous sample
+        self._watch = None  # (output indices, their half ranges, their names) of bounded rows without a period
+        self._psi = None  # (t, ψ) of the previous sample
+
+    def watch_outputs(self, system) -> None:
+        """Stop when a bounded output row without a period (an atan2 angle, a log3 row) jumps by
+        more than half its range between two samples: it went through its cut, and its error
+        with it (:func:`jump_message`)."""
+        if not hasattr(system, "outputs") or not hasattr(system, "output_periods"):
+            return  # (a controller of another kind: nothing to watch)
+        rng = np.concatenate([f.value_range for f in system.outputs]) if system.outputs else np.zeros(0)
+        idx = np.flatnonzero((rng > 0) & ~(system.output_periods > 0))
+        self._watch = (idx, rng[idx] / 2, [system.output_rows[i] for i in idx]) if idx.size else None
 
     def kkt(self, t: float, rc: float) -> None:
         if rc < self.min_kkt:
@@ -48,9 +69,78 @@ class StopPolicy:
             raise Stop(STOP_CHART, f"t = {t:.6g} s: chart [Jphi; Jpsi] margin {rc_c:.3g} < {self.min_margin:g}")
         if rc_s < self.min_margin:
             raise Stop(STOP_NONORTH, f"t = {t:.6g} s: [Jphi^T Rbar P] margin {rc_s:.3g} < {self.min_margin:g} (non-orthogonality)")
+        if self._watch is not None:
+            self.check_jumps(t, out.psi)
+        if self._errors is not None:
+            self.check_error(t, out.e)
         worst = ps.violation
         if worst > self.max_violation:
             raise Stop(STOP_VIOLATION, f"t = {t:.6g} s: max |phi| = {worst:.3g} > {self.max_violation:g}")
 
+    def check_jumps(self, t, psi) -> None:
+        """The output jump check (:meth:`watch_outputs`) at one sample (t, ψ)."""
+        if self._watch is None:
+            return
+        idx, half, names = self._watch
+        x = np.asarray(psi)[idx]
+        prev, self._psi = self._psi, (t, x.copy())
+        if prev is None:
+            return
+        d = np.abs(x - prev[1])
+        bad = np.flatnonzero(d > half)
+        if bad.size:
+            k = int(bad[0])
+            raise Stop(STOP_OUTPUT_JUMP, jump_message(names[k], float(x[k] - prev[1][k]), 2 * float(half[k]), prev[0], t))
+
+    def watch_error(self, controller, duration: float) -> None:
+        """Stop with ``diverged`` when an output's |e| passes its bound: ``max_error`` per row, or
+        by default (``"auto"``) ERROR_SCALE × max(the reference's span over the run, the row's
+        initial |e|, ERROR_FLOOR) [m or rad].  A run that has left its task says so instead of
+        ending ``completed``."""
+        sysm, ref = getattr(controller, "system", None), getattr(controller, "reference", None)
+        if self.max_error is None or sysm is None or not hasattr(sysm, "output_rows") or not sysm.output_rows:
+            return
+        self._errors = (ref, float(duration), list(sysm.output_rows))
+
+    def _bounds(self, t0, e) -> None:
+        ref, duration, rows = self._errors
+        me, m = self.max_error, len(rows)
+        if isinstance(me, dict):
+            bounds = np.array([float(me.get(r, np.inf)) for r in rows])
+        elif me != "auto":
+            bounds = np.full(m, float(me))
+        else:
+            span = np.zeros(m)
+            if callable(ref):
+                try:
+                    psi = np.atleast_2d(ref(t0 + np.linspace(0.0, duration, 201)).psi).reshape(201, m)
+                    span = np.nanmax(psi, axis=0) - np.nanmin(psi, axis=0)
+                except Exception:  # a reference that cannot be sampled ahead: the floor and the start
+                    pass
+            bounds = ERROR_SCALE * np.maximum.reduce([span, np.abs(e), np.full(m, ERROR_FLOOR)])
+        self._errors = (bounds, rows)
+
+    def check_error(self, t, e) -> None:
+        """The ``diverged`` check (:meth:`watch_error`) at one sample (t, e)."""
+        if self._errors is None:
+            return
+        e = np.asarray(e)
+        if len(self._errors) == 3:
+            self._bounds(t, e)
+        bounds, rows = self._errors
+        bad = np.flatnonzero(np.abs(e) > bounds)
+        if bad.size:
+            k = int(bad[0])
+            raise Stop(STOP_DIVERGED, f"t = {t:.6g} s: |e[{rows[k]}]| = {abs(float(e[k])):.4g} > {bounds[k]:.4g}: the run "
+                                      f"left its reference (simulation.max_error; the default is {ERROR_SCALE:g} x the "
+                                      f"larger of the reference's span, the initial error and {ERROR_FLOOR:g})")  # fmt: skip
+
     def non_finite(self, t: float) -> None:
         raise Stop(STOP_NAN, f"t = {t:.6g} s: state became non-finite")
+
+
+def jump_message(row: str, jump: float, width: float, t0: float, t1: float) -> str:
+    """Why a run stopped at an output row's jump (an angle through its cut)."""
+    return (f"output {row} jumped by {jump:.4g} between t = {t0:.6g} and {t1:.6g} s, more than half its range "
+            f"{width:.6g}: an angle through its cut, whose error jumps with it; give the output period: {width!r} "
+            f"(its error is then taken modulo the period)")

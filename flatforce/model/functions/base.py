@@ -138,6 +138,13 @@ class HolonomicFunction(Kind):
         return out
 
     @property
+    def value_range(self) -> np.ndarray:
+        """The width of each row's range of values (dim,) where it is bounded by construction (an
+        angle in (−π, π]: 2π), else 0.  A row without a period whose value jumps by more than
+        half of it between two samples went through its cut: the run stops, naming it."""
+        return np.zeros(self.dim)
+
+    @property
     def periods(self) -> np.ndarray:
         """The rows' periods (dim,), 0 for a row that does not wrap."""
         return np.zeros(self.dim) if self.period is None else np.asarray(self.period, dtype=float)

@@ -49,6 +49,18 @@ class ExpressionFunction(HolonomicFunction, tag="expression"):
     def rows(self) -> list[str]:
         return [self.name]
 
+    @property
+    def value_range(self) -> np.ndarray:
+        """2π for an expression that is an ``atan2(…)`` (its value in (−π, π]), else 0."""
+        import ast
+
+        try:
+            node = ast.parse(self.expr.strip(), mode="eval").body
+        except SyntaxError:
+            return np.zeros(1)
+        angle = isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "atan2"
+        return np.array([2 * np.pi if angle else 0.0])
+
     def _bind(self, robot):
         scalar = [n for n, j in robot.joints.items() if j.nv == 1]
         self._expression = Expression(self.expr, scalar, self.parameters)

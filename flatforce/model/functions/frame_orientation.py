@@ -128,6 +128,11 @@ class FrameOrientation(HolonomicFunction, tag="frame_orientation"):
     def _bind(self, robot):
         self.frame_id = robot.frame_id(self.frame, where=self.name)
 
+    @property
+    def value_range(self) -> np.ndarray:
+        """2π per row: the components of log3 lie in [−π, π]."""
+        return np.full(self.dim, 2 * np.pi)
+
     def _evaluate(self, model, data, q, v):
         R_err = self.target.T @ data.oMf[self.frame_id].rotation
         e = pin.log3(R_err)

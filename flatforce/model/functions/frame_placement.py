@@ -102,6 +102,11 @@ class FramePlacement(HolonomicFunction, tag="frame_placement"):
                 self._orientation._suffix = ["." + ROWS[3 + i] for i in io]
 
     @property
+    def value_range(self) -> np.ndarray:
+        """0 for the position rows, 2π for the log3 rows."""
+        return np.concatenate([x.value_range for x in self._parts])
+
+    @property
     def _parts(self):
         return [x for x in (self._position, self._orientation) if x is not None]
 
