@@ -48,6 +48,11 @@ touch = m["touchdowns"]  # MuJoCo: when each real contact first carried load, ag
 assert [td["contact"][:2] for td in touch] == ["HR", "FR", "HL", "FL"]
 assert all(td["first_load"] is not None and 0 <= td["delay"] <= 0.02 for td in touch), touch
 """,
+    "08_charts.ipynb": """
+assert res.completed and np.abs(res.e[:, 0] - e_cf).max() < 1e-9 and np.abs(res.lambda_hat - res.lambda_hat_ref).max() < 1e-8
+assert res.psi_ref[:, 0].max() > 4.7 and bare.stop_reason == "output_jump" and "period: 6.283185307179586" in bare.message
+assert margins.min() < 1e-2 and abs(plan.psi_ref[k, 0]) < 0.05  # chart x turns singular where the tangent is vertical
+""",
     "09_friction.ipynb": """
 e, f = errors(arm[("own", True)])
 assert arm[("own", True)].completed and f < 1e-8 and errors(arm[("own", False)])[0] > 1e-2
