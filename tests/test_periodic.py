@@ -31,17 +31,19 @@ def test_wrap_takes_each_row_modulo_its_period():
     assert wrap(np.array([np.pi]), np.array([2 * np.pi]))[0] == -np.pi  # [−P/2, P/2)
 
 
-def test_an_angle_output_wraps_through_a_full_revolution(arm):
-    """A revolution −π/2 → 3π/2 (minimum jerk, 4 s from t = 0.25 s) while tracking λ = 5 + 2 sin(πt):
-    the cut at α = π comes at t ≈ 2.9 s.  With period 2π the error follows its closed form to 1e-9
-    and the force its reference to 1e-8 N (measured: 1.3e-11 and 3.2e-9 over 4.5 s); without it, ψ
-    (and e) would jump by −2π at the cut: the run stops there (``output_jump``) and says why."""
-    ref = ff.Reference({"angle": ff.MinimumJerk(-np.pi / 2, 1.5 * np.pi, 4.0, t0=0.25)}, {"ring": ff.Sine(2.0, 0.5, offset=5.0)})
+def test_an_angle_output_wraps_through_its_cut(arm):
+    """The revolution −π/2 → 3π/2 (minimum jerk over 4 s) from its middle (t0 = −2 s: the tip at
+    the top of the ring, at full speed) while tracking λ = 5 + 2 sin(πt): the cut at α = π comes at
+    t ≈ 0.6 s.  With period 2π the error follows its closed form to 1e-9 and the force its
+    reference to 1e-8 N (measured: 2.2e-11 and 3.5e-9 over 1.2 s; the whole revolution, 1.3e-11
+    and 3.2e-9: ``paper_ring``, notebook 08); without it, ψ (and e) would jump by −2π at the cut:
+    the run stops there (``output_jump``) and says why."""
+    ref = ff.Reference({"angle": ff.MinimumJerk(-np.pi / 2, 1.5 * np.pi, 4.0, t0=-2.0)}, {"ring": ff.Sine(2.0, 0.5, offset=5.0)})
     runs = {}
     for period in (2 * np.pi, None):
         sysm = ring_system(arm, period)
         q0, v0 = ff.initial_state(sysm, ref, psi_offset=[0.05], velocity="zero", q_guess=[0.3, 1.2])
-        runs[period] = ff.simulate(sysm, ff.FlatController(sysm, ref, ff.Gains.critical(5.0)), q0, v0, duration=3.2, dt=1e-3)
+        runs[period] = ff.simulate(sysm, ff.FlatController(sysm, ref, ff.Gains.critical(5.0)), q0, v0, duration=1.2, dt=1e-3)
     res = runs[2 * np.pi]
     assert res.completed, res.message
     assert res.psi_ref[:, 0].max() > np.pi + 0.3 and np.abs(res.psi).max() <= np.pi  # the reference past π, ψ = atan2
@@ -53,7 +55,7 @@ def test_an_angle_output_wraps_through_a_full_revolution(arm):
     bare = runs[None]  # without the period the run stops at the cut, naming the row and the fix
     assert bare.stop_reason == "output_jump", bare.message
     assert "output angle jumped by -6.2" in bare.message and "give the output period: 6.283185307179586" in bare.message
-    assert abs(bare.t[-1] - res.t[np.argmax(res.psi_ref[:, 0] > np.pi)]) < 0.01  # where the reference passes π
+    assert bare.psi[-2, 0] > 3.1 and bare.psi[-1, 0] < -3.1  # it stopped at the sample where ψ passed π
 
 
 def test_the_compiled_law_wraps_as_its_numpy_oracle(arm):
