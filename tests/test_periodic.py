@@ -153,3 +153,27 @@ def test_check_refuses_an_angle_reference_past_its_cut_without_a_period(tmp_path
     path.write_text(yaml.safe_dump(cfg))
     assert main(["check", str(path)]) == 0
     assert "leaves the row's range" not in capsys.readouterr().out
+
+
+def test_check_refuses_it_in_a_phase_too(tmp_path, capsys):
+    from flatforce.app.cli import main
+
+    cfg = {"robot": {"urdf": str(ARM_URDF)},
+           "functions": [{"name": "ring", "type": "expression", "expr": f"sqrt({X}**2 + {Z}**2) - 0.4"},
+                         {"name": "angle", "type": "expression", "expr": f"atan2({Z}, {X})"}],
+           "phases": [{"name": "round", "constraints": ["ring"], "outputs": ["angle"], "controlled_forces": ["ring"]}],
+           "reference": {"outputs": {"angle": {"type": "minimum_jerk", "start": -1.5707963267948966, "end": 4.71238898038469,
+                                                "duration": 4.0}},
+                         "forces": {"ring": 5.0}},
+           "gains": {"natural_frequency": 5.0},
+           "simulation": {"duration": 4.0, "dt": 0.002, "initial": {"q_guess": [0.3, 1.2]}},
+           "plan": {"dt": 0.02}}  # fmt: skip
+    path = tmp_path / "ring_task.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    assert main(["check", str(path)]) == 1
+    out = capsys.readouterr().out
+    assert "FAILS phase 'round': output angle: its reference 3.1" in out and "period: 6.283185307179586" in out
+    cfg["functions"][1]["period"] = 6.283185307179586
+    path.write_text(yaml.safe_dump(cfg))
+    main(["check", str(path)])
+    assert "leaves the row's range" not in capsys.readouterr().out

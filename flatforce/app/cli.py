@@ -255,29 +255,36 @@ def cmd_check(args) -> int:
     return EXIT_OK if ok else EXIT_STOPPED
 
 
-def _print_wrapping(job) -> bool:
-    """An angle output without a ``period`` (an atan2 expression, a log3 row) whose reference
-    leaves its range (−P/2, P/2]: one failing line naming the row, the time and the period to give
-    it; True when there is none."""
-    sysm = job.system
-    rng = np.concatenate([f.value_range for f in sysm.outputs]) if sysm.outputs else np.zeros(0)
-    idx = [i for i in range(rng.size) if rng[i] > 0 and not sysm.output_periods[i] > 0]
-    if not idx:
-        return True
+def _wrap_problems(system, outputs, t) -> list[str]:
+    """Per angle output of ``system`` without a ``period`` (an atan2 expression, a log3 row) whose
+    reference (``outputs``: row → signal, sampled at the times ``t``) leaves its range (−P/2, P/2]:
+    one line naming the row, the time and the period to give it."""
     from ..law.reference import Reference
 
-    t = job.plan_times()
-    psi = np.atleast_2d(Reference(job.reference.outputs, {}).bind(sysm.output_rows, [])(t).psi).reshape(t.size, -1)
-    ok = True
+    rng = np.concatenate([f.value_range for f in system.outputs]) if system.outputs else np.zeros(0)
+    idx = [i for i in range(rng.size) if rng[i] > 0 and not system.output_periods[i] > 0]
+    if not idx or not len(t):
+        return []
+    rows = system.output_rows
+    psi = np.atleast_2d(Reference({r: outputs[r] for r in rows if r in outputs}, {}).bind(rows, [])(t).psi).reshape(len(t), -1)
+    out = []
     for i in idx:
-        out = np.flatnonzero(np.abs(psi[:, i]) > rng[i] / 2 + 1e-12)
-        if out.size:
-            k = int(out[0])
-            print(f"  output {sysm.output_rows[i]}: its reference {psi[k, i]:.6g} at t = {t[k]:.4g} s leaves the row's range "
-                  f"(-{rng[i] / 2:.6g}, {rng[i] / 2:.6g}]: give the output period: {float(rng[i])!r} (its error is then taken "
-                  f"modulo the period)  FAILS")  # fmt: skip
-            ok = False
-    return ok
+        bad = np.flatnonzero(np.abs(psi[:, i]) > rng[i] / 2 + 1e-12)
+        if bad.size:
+            k = int(bad[0])
+            out.append(f"output {rows[i]}: its reference {psi[k, i]:.6g} at t = {t[k]:.4g} s leaves the row's range "
+                       f"(-{rng[i] / 2:.6g}, {rng[i] / 2:.6g}]: give the output period: {float(rng[i])!r} (its error is "
+                       f"then taken modulo the period)")  # fmt: skip
+    return out
+
+
+def _print_wrapping(job) -> bool:
+    """:func:`_wrap_problems` of an unphased config along its plan's times, one failing line each;
+    True when there is none."""
+    lines = _wrap_problems(job.system, job.reference.outputs, job.plan_times())
+    for line in lines:
+        print(f"  {line}  FAILS")
+    return not lines
 
 
 def _print_sliding(job, p) -> bool:
@@ -305,6 +312,10 @@ def _check_task(job) -> int:
     print(str(job.structure0))
     _print_phases(job)
     tp, problems = job.check_task()
+    t_all = job.plan_times()
+    for k, ph in enumerate(job.task.phases):  # an angle output past its cut without a period, phase by phase
+        t = t_all[(t_all >= ph.t_start - 1e-12) & (t_all <= ph.t_end + 1e-12)]
+        problems = problems + [f"phase {ph.name!r}: {line}" for line in _wrap_problems(ph.system, job.reference.outputs, t)]
     n = sum(p.t.size for p in tp.phases)
     print(f"along the planned reference ({n} samples over {len(tp.phases)} phases):")
     for k, p in enumerate(tp.phases):
