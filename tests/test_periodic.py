@@ -24,6 +24,25 @@ def ring_system(arm, period):
     return ff.ConstrainedSystem(arm, [ring], [angle if period is None else angle.periodic(period)])
 
 
+def ring_config(period=None, phased=False, duration=4.0) -> dict:
+    """The ring as a config (a one-phase task with ``phased``): the revolution −π/2 → 3π/2 in 4 s."""
+    ring = {"name": "ring", "type": "expression", "expr": f"sqrt({X}**2 + {Z}**2) - 0.4"}
+    angle = {"name": "angle", "type": "expression", "expr": f"atan2({Z}, {X})", **({"period": period} if period else {})}
+    cfg = {"robot": {"urdf": str(ARM_URDF)},
+           "reference": {"outputs": {"angle": {"type": "minimum_jerk", "start": -1.5707963267948966, "end": 4.71238898038469,
+                                                "duration": 4.0}},
+                         "forces": {"ring": 5.0}},
+           "gains": {"natural_frequency": 5.0},
+           "simulation": {"duration": duration, "dt": 0.002, "initial": {"q_guess": [0.3, 1.2]}},
+           "plan": {"dt": 0.02}}  # fmt: skip
+    if phased:
+        cfg["functions"] = [ring, angle]
+        cfg["phases"] = [{"name": "round", "constraints": ["ring"], "outputs": ["angle"], "controlled_forces": ["ring"]}]
+    else:
+        cfg["constraints"], cfg["outputs"] = [ring], [angle]
+    return cfg
+
+
 def test_wrap_takes_each_row_modulo_its_period():
     e = np.array([3.5, -3.5, 0.2, 7.0, 3.5])
     P = np.array([2 * np.pi, 2 * np.pi, 2 * np.pi, 0.0, 0.0])
@@ -75,14 +94,7 @@ def test_the_compiled_law_wraps_as_its_numpy_oracle(arm):
 
 
 def test_a_config_gives_an_output_its_period_and_refuses_one_on_a_constraint(tmp_path):
-    cfg = {"robot": {"urdf": str(ARM_URDF)},
-           "constraints": [{"name": "ring", "type": "expression", "expr": f"sqrt({X}**2 + {Z}**2) - 0.4"}],
-           "outputs": [{"name": "angle", "type": "expression", "expr": f"atan2({Z}, {X})", "period": 6.283185307179586}],
-           "reference": {"outputs": {"angle": {"type": "minimum_jerk", "start": -1.5707963267948966, "end": 4.71238898038469,
-                                                "duration": 4.0}},
-                         "forces": {"ring": 5.0}},
-           "gains": {"natural_frequency": 5.0},
-           "simulation": {"duration": 0.01, "dt": 0.001, "initial": {"q_guess": [0.3, 1.2]}}}  # fmt: skip
+    cfg = ring_config(period=6.283185307179586, duration=0.01)
     path = tmp_path / "ring.yaml"
     path.write_text(yaml.safe_dump(cfg))
     job = Job.from_file(path)
@@ -134,15 +146,7 @@ def test_the_config_sets_the_error_bound():
 def test_check_refuses_an_angle_reference_past_its_cut_without_a_period(tmp_path, capsys):
     from flatforce.app.cli import main
 
-    cfg = {"robot": {"urdf": str(ARM_URDF)},
-           "constraints": [{"name": "ring", "type": "expression", "expr": f"sqrt({X}**2 + {Z}**2) - 0.4"}],
-           "outputs": [{"name": "angle", "type": "expression", "expr": f"atan2({Z}, {X})"}],
-           "reference": {"outputs": {"angle": {"type": "minimum_jerk", "start": -1.5707963267948966, "end": 4.71238898038469,
-                                                "duration": 4.0}},
-                         "forces": {"ring": 5.0}},
-           "gains": {"natural_frequency": 5.0},
-           "simulation": {"duration": 4.0, "dt": 0.002, "initial": {"q_guess": [0.3, 1.2]}},
-           "plan": {"dt": 0.02}}  # fmt: skip
+    cfg = ring_config()
     path = tmp_path / "ring.yaml"
     path.write_text(yaml.safe_dump(cfg))
     assert main(["check", str(path)]) == 1
@@ -158,16 +162,7 @@ def test_check_refuses_an_angle_reference_past_its_cut_without_a_period(tmp_path
 def test_check_refuses_it_in_a_phase_too(tmp_path, capsys):
     from flatforce.app.cli import main
 
-    cfg = {"robot": {"urdf": str(ARM_URDF)},
-           "functions": [{"name": "ring", "type": "expression", "expr": f"sqrt({X}**2 + {Z}**2) - 0.4"},
-                         {"name": "angle", "type": "expression", "expr": f"atan2({Z}, {X})"}],
-           "phases": [{"name": "round", "constraints": ["ring"], "outputs": ["angle"], "controlled_forces": ["ring"]}],
-           "reference": {"outputs": {"angle": {"type": "minimum_jerk", "start": -1.5707963267948966, "end": 4.71238898038469,
-                                                "duration": 4.0}},
-                         "forces": {"ring": 5.0}},
-           "gains": {"natural_frequency": 5.0},
-           "simulation": {"duration": 4.0, "dt": 0.002, "initial": {"q_guess": [0.3, 1.2]}},
-           "plan": {"dt": 0.02}}  # fmt: skip
+    cfg = ring_config(phased=True)
     path = tmp_path / "ring_task.yaml"
     path.write_text(yaml.safe_dump(cfg))
     assert main(["check", str(path)]) == 1
