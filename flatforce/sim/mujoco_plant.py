@@ -303,7 +303,8 @@ class MujocoPlant:
             frames = self.robot.model.frames
             self._connect(spec, name, frames[f.id_a].name, frames[f.id_b].name)
             return it
-        raise FlatforceError(f"{name}: a {type(f).__name__} constraint without contact has no MuJoCo equality here "
+        kind = type(f).__name__
+        raise FlatforceError(f"{name}: {'an' if kind[0] in 'AEIOU' else 'a'} {kind} constraint without contact has no MuJoCo equality here "
                              f"(frame_position rows, frames_coincide loop closures and contacts convert)")  # fmt: skip
 
     def _pair_spec(self, spec, g1, g2, mu):
