@@ -29,7 +29,8 @@ class StopPolicy:
                  max_error="auto"):  # fmt: skip
         self.min_margin, self.max_violation, self.min_kkt = float(min_margin), float(max_violation), min_kkt
         self.max_error = max_error  # "auto", a number [m or rad], {row: number}, or None (no bound)
-        self._errors = None  # (reference, duration, rows) until the first sample, then (bounds (m,), rows)
+        self._pending = None  # (reference, duration, rows) of watch_error, until the first sample fixes the bounds
+        self._errors = None  # (bounds (a list per row), rows)
         self._last = None  # (t, sign det chart, sign det split) of the previous sample
         self._watch = None  # (output indices, their half ranges, their names) of bounded rows without a period
         self._psi = None  # (t, ψ) of the previous sample
@@ -42,7 +43,7 @@ class StopPolicy:
             return  # (a controller of another kind: nothing to watch)
         rng = np.concatenate([f.value_range for f in system.outputs]) if system.outputs else np.zeros(0)
         idx = np.flatnonzero((rng > 0) & ~(system.output_periods > 0))
-        self._watch = (idx, rng[idx] / 2, [system.output_rows[i] for i in idx]) if idx.size else None
+        self._watch = (idx.tolist(), (rng[idx] / 2).tolist(), [system.output_rows[i] for i in idx]) if idx.size else None
 
     def kkt(self, t: float, rc: float) -> None:
         if rc < self.min_kkt:
@@ -71,7 +72,7 @@ class StopPolicy:
             raise Stop(STOP_NONORTH, f"t = {t:.6g} s: [Jphi^T Rbar P] margin {rc_s:.3g} < {self.min_margin:g} (non-orthogonality)")
         if self._watch is not None:
             self.check_jumps(t, out.psi)
-        if self._errors is not None:
+        if self._errors is not None or self._pending is not None:
             self.check_error(t, out.e)
         worst = ps.violation
         if worst > self.max_violation:
@@ -82,28 +83,28 @@ class StopPolicy:
         if self._watch is None:
             return
         idx, half, names = self._watch
-        x = np.asarray(psi)[idx]
-        prev, self._psi = self._psi, (t, x.copy())
+        x = psi.tolist()
+        prev, self._psi = self._psi, (t, x)
         if prev is None:
             return
-        d = np.abs(x - prev[1])
-        bad = np.flatnonzero(d > half)
-        if bad.size:
-            k = int(bad[0])
-            raise Stop(STOP_OUTPUT_JUMP, jump_message(names[k], float(x[k] - prev[1][k]), 2 * float(half[k]), prev[0], t))
+        last = prev[1]
+        for k, i in enumerate(idx):  # (floats: a few rows, at every sample)
+            d = x[i] - last[i]
+            if d > half[k] or d < -half[k]:  # (NaN passes: a non-finite state has its own stop)
+                raise Stop(STOP_OUTPUT_JUMP, jump_message(names[k], d, 2 * half[k], prev[0], t))
 
     def watch_error(self, controller, duration: float) -> None:
         """Stop with ``diverged`` when an output's |e| passes its bound: ``max_error`` per row, or
         by default (``"auto"``) ERROR_SCALE × max(the reference's span over the run, the row's
-        initial |e|, ERROR_FLOOR) [m or rad].  A run that has left its task says so instead of
-        ending ``completed``."""
+        initial |e|, ERROR_FLOOR) [m or rad], fixed at the first sample.  A run that has left its
+        task says so instead of ending ``completed``."""
         sysm, ref = getattr(controller, "system", None), getattr(controller, "reference", None)
-        if self.max_error is None or sysm is None or not hasattr(sysm, "output_rows") or not sysm.output_rows:
+        if self.max_error is None or sysm is None or not getattr(sysm, "output_rows", None):
             return
-        self._errors = (ref, float(duration), list(sysm.output_rows))
+        self._pending = (ref, float(duration), list(sysm.output_rows))
 
     def _bounds(self, t0, e) -> None:
-        ref, duration, rows = self._errors
+        ref, duration, rows = self._pending
         me, m = self.max_error, len(rows)
         if isinstance(me, dict):
             bounds = np.array([float(me.get(r, np.inf)) for r in rows])
@@ -118,22 +119,20 @@ class StopPolicy:
                 except Exception:  # a reference that cannot be sampled ahead: the floor and the start
                     pass
             bounds = ERROR_SCALE * np.maximum.reduce([span, np.abs(e), np.full(m, ERROR_FLOOR)])
-        self._errors = (bounds, rows)
+        self._pending, self._errors = None, (bounds.tolist(), rows)
 
     def check_error(self, t, e) -> None:
         """The ``diverged`` check (:meth:`watch_error`) at one sample (t, e)."""
+        if self._pending is not None:
+            self._bounds(t, np.asarray(e))
         if self._errors is None:
             return
-        e = np.asarray(e)
-        if len(self._errors) == 3:
-            self._bounds(t, e)
         bounds, rows = self._errors
-        bad = np.flatnonzero(np.abs(e) > bounds)
-        if bad.size:
-            k = int(bad[0])
-            raise Stop(STOP_DIVERGED, f"t = {t:.6g} s: |e[{rows[k]}]| = {abs(float(e[k])):.4g} > {bounds[k]:.4g}: the run "
-                                      f"left its reference (simulation.max_error; the default is {ERROR_SCALE:g} x the "
-                                      f"larger of the reference's span, the initial error and {ERROR_FLOOR:g})")  # fmt: skip
+        for k, (x, b) in enumerate(zip(e.tolist(), bounds)):  # (floats: a few rows, at every sample)
+            if x > b or x < -b:  # (NaN passes: a non-finite state has its own stop)
+                raise Stop(STOP_DIVERGED, f"t = {t:.6g} s: |e[{rows[k]}]| = {abs(x):.4g} > {b:.4g}: the run left its "
+                                          f"reference (simulation.max_error; the default is {ERROR_SCALE:g} x the larger "
+                                          f"of the reference's span, the initial error and {ERROR_FLOOR:g})")  # fmt: skip
 
     def non_finite(self, t: float) -> None:
         raise Stop(STOP_NAN, f"t = {t:.6g} s: state became non-finite")
