@@ -261,9 +261,9 @@ def _wrap_problems(system, outputs, t) -> list[str]:
     one line naming the row, the time and the period to give it."""
     from ..law.reference import Reference
 
-    rng = np.concatenate([f.value_range for f in system.outputs]) if system.outputs else np.zeros(0)
-    idx = [i for i in range(rng.size) if rng[i] > 0 and not system.output_periods[i] > 0]
-    if not idx or not len(t):
+    rng = system.output_ranges
+    idx = np.flatnonzero((rng > 0) & ~(system.output_periods > 0))
+    if not idx.size or not len(t):
         return []
     rows = system.output_rows
     psi = np.atleast_2d(Reference({r: outputs[r] for r in rows if r in outputs}, {}).bind(rows, [])(t).psi).reshape(len(t), -1)

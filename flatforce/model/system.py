@@ -95,6 +95,8 @@ class ConstrainedSystem:
         self.output_rows = stack_rows(self.outputs)
         #: the output rows' periods (n − r), 0 where a row does not wrap (HolonomicFunction.periodic)
         self.output_periods = np.concatenate([f.periods for f in self.outputs]) if self.outputs else np.zeros(0)
+        #: the output rows' ranges (n − r), 2π for an angle (HolonomicFunction.value_range), else 0
+        self.output_ranges = np.concatenate([f.value_range for f in self.outputs]) if self.outputs else np.zeros(0)
         allrows = self.constraint_rows + self.output_rows
         dup = sorted({x for x in allrows if allrows.count(x) > 1})
         if dup:

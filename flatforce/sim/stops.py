@@ -2,10 +2,10 @@ r"""The stop policy of a run: when it ends early, with which reason and message.
 
 from __future__ import annotations
 
-from ..margins import MIN_MARGIN
-from ..model.dynamics import PlantState
 import numpy as np
 
+from ..margins import MIN_MARGIN
+from ..model.dynamics import PlantState
 from .result import STOP_CHART, STOP_DIVERGED, STOP_KKT, STOP_NAN, STOP_NONORTH, STOP_OUTPUT_JUMP, STOP_VIOLATION
 
 #: the default bound on |e| of an output row: this many times the larger of the reference's span over
@@ -23,7 +23,9 @@ class Stop(Exception):
 
 class StopPolicy:
     """When a run stops early, and why: a margin of the law below ``min_margin``, a singular
-    KKT matrix, max |φ| above ``max_violation`` [m or rad], a non-finite state."""
+    KKT matrix, max |φ| above ``max_violation`` [m or rad], a non-finite state; and, once told
+    what to watch, an angle output through its cut (:meth:`watch_outputs`) or an output's error
+    past ``max_error`` (:meth:`watch_error`)."""
 
     def __init__(self, min_margin: float = MIN_MARGIN, max_violation: float = 1e-3, min_kkt: float = 1e-14,
                  max_error="auto"):  # fmt: skip
@@ -39,9 +41,9 @@ class StopPolicy:
         """Stop when a bounded output row without a period (an atan2 angle, a log3 row) jumps by
         more than half its range between two samples: it went through its cut, and its error
         with it (:func:`jump_message`)."""
-        if not hasattr(system, "outputs") or not hasattr(system, "output_periods"):
+        if not hasattr(system, "output_ranges"):
             return  # (a controller of another kind: nothing to watch)
-        rng = np.concatenate([f.value_range for f in system.outputs]) if system.outputs else np.zeros(0)
+        rng = system.output_ranges
         idx = np.flatnonzero((rng > 0) & ~(system.output_periods > 0))
         self._watch = (idx.tolist(), (rng[idx] / 2).tolist(), [system.output_rows[i] for i in idx]) if idx.size else None
 

@@ -126,8 +126,8 @@ class HolonomicFunction(Kind):
         every row or one per row (None: that row does not wrap).  The law takes such a row's error
         e = ψ − ψ_ref modulo its period, into [−P/2, P/2), and so do the chart's Newton solves:
         its reference may run past ±π (a full revolution)."""
-        p = np.atleast_1d(np.asarray([0.0 if x is None else x for x in np.atleast_1d(np.asarray(period, dtype=object))],
-                                     dtype=float))  # fmt: skip
+        given = list(period) if isinstance(period, (list, tuple, np.ndarray)) else [period]
+        p = np.array([0.0 if x is None else float(x) for x in given])
         if p.size == 1:
             p = np.full(self.dim, float(p[0]))
         if p.size != self.dim or not np.all(np.isfinite(p)) or np.any(p < 0):

@@ -11,7 +11,7 @@ import pinocchio as pin
 from ...errors import DimensionError
 from ...registry import lazy_spec
 from .base import Anchor, HolonomicFunction, Sketch
-from .frame_orientation import FrameOrientation
+from .frame_orientation import FrameOrientation, _rotation
 from .frame_position import FramePosition
 
 
@@ -84,7 +84,7 @@ class FramePlacement(HolonomicFunction, tag="frame_placement"):
         if pos.size != 3 or not np.all(np.isfinite(pos)):
             raise DimensionError(f"{self.name}: position must be 3 finite numbers [m], got {pos.tolist()}")
         self.position_target = pos
-        self.rotation_target = FrameOrientation(frame, rotation, self.name).target
+        self.rotation_target = _rotation(rotation, self.name)
         self._split()
 
     def _split(self) -> None:
@@ -159,15 +159,9 @@ class FramePlacement(HolonomicFunction, tag="frame_placement"):
 
     @property
     def is_pad(self) -> bool:
-        """Rows z, rx, ry about a target whose z axis is a world axis: a pad on a plane (it may
-        slide along it and turn about the normal)."""
-        return self.selection == PAD and self._normal_row_axis() is not None
-
-    def _normal_row_axis(self):
-        """The world axis ±e_k along the target's z axis, or None."""
-        nz = self.rotation_target[:, 2]
-        k = int(np.argmax(np.abs(nz)))
-        return k if abs(abs(nz[k]) - 1.0) < 1e-9 else None
+        """Rows z, rx, ry about a target whose z axis is ±world z (its normal row is the z row): a
+        pad on a plane, which may slide along it and turn about its normal."""
+        return self.selection == PAD and abs(abs(self.rotation_target[2, 2]) - 1.0) < 1e-9
 
     def check_contact(self) -> None:
         if self.contact.normal is not None:
@@ -178,7 +172,7 @@ class FramePlacement(HolonomicFunction, tag="frame_placement"):
             raise DimensionError(f"{self.name}: a contact on a frame_placement keeps all six rows (a sole) or "
                                  f"[z, rx, ry] (a pad on a plane), got rows {[ROWS[i] for i in self.selection]}")  # fmt: skip
         nz = self.rotation_target[:, 2]
-        if self._normal_row_axis() != 2:
+        if not self.is_pad:
             raise DimensionError(f"{self.name}: a pad (rows [z, rx, ry]) needs its target's z axis along world z "
                                  f"(its normal row is the z row), got z axis {np.round(nz, 9).tolist()}")  # fmt: skip
         if self.contact.sole is None:
