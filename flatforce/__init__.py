@@ -37,12 +37,14 @@ _PUBLIC = {
     "model.structure": ('ForceSplit', 'Structure',),
     "model.system": ('ChartState', 'ConstrainedSystem',),
     "model.task": ('Phase', 'Task',),
+    "model.assembly": ('Handover', 'assemble_task',),
+    "model.atlas": ('Atlas', 'Select',),
     "law.controller": ('FlatController',),
     "law.feedback": ('ForceFeedback',),
     "law.gains": ('Gains',),
     "law.phased": ('PhasedController',),
     "law.protocol": ('ControlOutput', 'Controller',),
-    "law.reference": ('Constant', 'MinimumJerk', 'Polynomial', 'Reference', 'Signal', 'Sine', 'Spline', 'Sum',),
+    "law.reference": ('Constant', 'Hermite', 'MinimumJerk', 'Polynomial', 'Reference', 'Signal', 'Sine', 'Spline', 'Sum',),
     "planning.actuators": ('ActuatorChoice', 'advise_actuators',),
     "planning.distribution": ('ForceDistribution', 'distribute_forces',),
     "planning.flatsys": ('FlatTrajectory', 'to_flatsys', 'trajectory_reference',),
@@ -99,12 +101,14 @@ if TYPE_CHECKING:  # the same names, for type checkers and editors
     from .model.structure import ForceSplit, Structure
     from .model.system import ChartState, ConstrainedSystem
     from .model.task import Phase, Task
+    from .model.assembly import Handover, assemble_task
+    from .model.atlas import Atlas, Select
     from .law.controller import FlatController
     from .law.feedback import ForceFeedback
     from .law.gains import Gains
     from .law.phased import PhasedController
     from .law.protocol import ControlOutput, Controller
-    from .law.reference import Constant, MinimumJerk, Polynomial, Reference, Signal, Sine, Spline, Sum
+    from .law.reference import Constant, Hermite, MinimumJerk, Polynomial, Reference, Signal, Sine, Spline, Sum
     from .planning.actuators import ActuatorChoice, advise_actuators
     from .planning.distribution import ForceDistribution, distribute_forces
     from .planning.flatsys import FlatTrajectory, to_flatsys, trajectory_reference

@@ -148,7 +148,8 @@ class Ramp(ff.Signal):
 def test_compiled_reference_equals_numpy_signals():
     sigs = [ff.Constant(1.5), ff.Sine(0.4, 0.25, offset=0.3, phase=0.2), ff.Polynomial([1.0, -2.0, 0.5, 0.25]),
             ff.MinimumJerk(0.1, 0.9, duration=2.0, t0=0.5), ff.Spline([0, 1, 2.5, 4], [0, 1, -1, 0.5]),
-            ff.MinimumJerk(2.0, 15.0, 2.0) + ff.Sine(3.0, 0.5), Ramp(), Ramp() + ff.Constant(1.0)]  # fmt: skip
+            ff.MinimumJerk(2.0, 15.0, 2.0) + ff.Sine(3.0, 0.5), Ramp(), Ramp() + ff.Constant(1.0),
+            ff.Hermite([0, 1, 2.5, 4], [0, 1, -1, 0.5], [0.5, 0, 2, -1], [0, 3, -2, 1])]  # fmt: skip
     ref = ff.Reference({f"s{i}": s for i, s in enumerate(sigs)}).bind([f"s{i}" for i in range(len(sigs))], [])
     assert ref.external == [6, 7]
     times = np.concatenate([np.linspace(-1, 5, 301), [0.0, 0.5, 1.0, 2.5, 4.0]])  # knots and ends exactly

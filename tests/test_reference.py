@@ -12,6 +12,7 @@ SIGNALS = [
     ff.MinimumJerk(0.1, 0.6, duration=2.0, t0=0.5),
     ff.Spline([0, 1, 2.5, 4], [0.0, 0.3, -0.2, 0.1]),
     ff.Sine(0.1, 1.0) + ff.MinimumJerk(0, 1, 3.0) + 0.5,
+    ff.Hermite([0, 1, 2.5, 5], [0.0, 0.3, -0.2, 0.1], [0.1, -0.4, 0.2, 0.0], [0.0, 1.0, -2.0, 0.5]),
 ]
 
 
@@ -41,6 +42,18 @@ def test_spline_passes_through_waypoints_and_holds():
     sp = ff.Spline([0, 1, 2], [0.0, 1.0, 0.5])
     assert np.allclose(sp([0, 1, 2]), [0, 1, 0.5])
     assert sp(5.0) == pytest.approx(0.5) and sp.derivatives(5.0)[1] == 0
+
+
+def test_hermite_is_exact_at_its_samples_and_fifth_order_between():
+    """Value, rate and acceleration at every sample to rounding; sin(3t) sampled every 0.1 s is
+    matched between the samples within the quintic's error bound h⁶ max|f⁽⁶⁾| / 46080 (h 0.1 s)."""
+    t = np.linspace(0.0, 2.0, 21)
+    exact = lambda s: np.stack([np.sin(3 * s), 3 * np.cos(3 * s), -9 * np.sin(3 * s)])  # noqa: E731
+    h = ff.Hermite(t, *exact(t))
+    assert np.abs(h.derivatives(t) - exact(t)).max() < 1e-12  # |r̈| up to 9: the power-basis conversion
+    mid = t[:-1] + 0.05
+    assert np.abs(h(mid) - np.sin(3 * mid)).max() < 0.1**6 * 3**6 / 46080 * 1.01
+    assert h.derivatives(3.0)[0] == pytest.approx(np.sin(6.0)) and h.derivatives(3.0)[1] == 0
 
 
 def test_reference_binding_errors():

@@ -14,7 +14,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-import numpy as np
 import yaml
 from pydantic import Field, ValidationError, field_validator, model_validator
 
@@ -110,8 +109,16 @@ class DistributionSpec(SpecModel):
     ramp: Annotated[float, Field(gt=0)] = 0.3  # [s] of a task: the normal-force ramps before a release, after a touchdown
 
 
+NonNegative = Annotated[float, Field(ge=0)]
+
+
 class ReferenceSpec(SpecModel):
+    """What the law tracks: ``outputs`` {row: signal}, ``forces`` {row: signal} or ``auto``;
+    ``chart``: the output rows an atlas phase's reference is given in (they must be regular along
+    its path; default the atlas's first chart)."""
+
     outputs: dict[str, float | SignalSpec]
+    chart: Annotated[list[str], Field(min_length=1)] | None = None
     forces: Literal["auto"] | dict[str, float | SignalSpec] = {}
     distribution: DistributionSpec = DistributionSpec()
 
@@ -224,7 +231,6 @@ class SimulationSpec(SpecModel):
         return self
 
 
-NonNegative = Annotated[float, Field(ge=0)]
 Positive = Annotated[float, Field(gt=0)]
 
 
@@ -303,13 +309,31 @@ class HandoverSpec(SpecModel):
     controlled_forces: Literal["auto"] | list[str] = "auto"
 
 
+class SelectSpec(SpecModel):
+    """How an atlas picks its chart (:class:`~flatforce.model.atlas.Select`)."""
+
+    margin: Literal["tangent"] = "tangent"
+    hysteresis: NonNegative = 0.25
+    min_dwell: NonNegative = 0.0
+    floor: NonNegative = 0.05
+    schedule: Literal["plan"] = "plan"
+
+
+class AtlasSpec(SpecModel):
+    """A phase's alternative output sets: ``atlas: [[rows of chart 1], [rows of chart 2], …]``,
+    each n − r rows of the deck, chosen along the plan by their margins (``select``)."""
+
+    atlas: Annotated[list[Annotated[list[str], Field(min_length=1)]], Field(min_length=1)]
+    select: SelectSpec = SelectSpec()
+
+
 class PhaseSpec(SpecModel):
     """One phase: its constraint rows, output rows, tracked force rows and gains."""
 
     name: str
     until: UntilSpec | None = None
     constraints: list[str] = []
-    outputs: list[str] = []
+    outputs: list[str] | AtlasSpec = []
     controlled_forces: Literal["auto"] | list[str] = "auto"
     gains: GainsSpec | None = None
     impact: Literal["plastic"] | None = None
@@ -544,14 +568,16 @@ class Config:
     def phased(self) -> bool:
         return self.spec.phases is not None
 
-    def build_task(self, robot: Robot | None = None, reference=None, frictionless_contacts: bool = False):
-        """The :class:`~flatforce.Task` of ``functions:`` and ``phases:``; a phase's ``targets:
-        {F: at_switch}`` becomes where F is at the planned switch into the phase (its target when
-        it was released plus its output reference there; the normal row kept on its surface),
-        from ``reference``.  ``frictionless_contacts``: its sliding contacts without their
-        friction (the model of a law that ignores it)."""
+    def build_task(self, robot: Robot | None = None, reference=None, frictionless_contacts: bool = False,
+                   schedules: dict | None = None):  # fmt: skip
+        """The :class:`~flatforce.Task` of ``functions:`` and ``phases:``, read from YAML into the
+        model's phases and assembled in one pass (:func:`~flatforce.assemble_task`: handovers,
+        atlases, ``at_switch`` targets from ``reference``).  ``frictionless_contacts``: its sliding
+        contacts without their friction (the model of a law that ignores it).  ``schedules``:
+        {phase name: [(chart, t_end), …]}, an atlas phase's fixed chart segments (None: the phase
+        runs in its reference chart, as it is planned)."""
+        from ..model.assembly import assemble_task
         from ..model.sliding import frictionless
-        from ..model.task import Phase, Task
 
         robot = robot or self.build_robot()
         s = self.spec
@@ -563,31 +589,42 @@ class Config:
             except FlatforceError as exc:
                 raise ConfigError(f"functions[{i}] ({f.name}): {exc}") from None
             funcs.append(frictionless(bound) if frictionless_contacts else func)
-        phases = []
-        for i, ph in enumerate(s.phases):
-            until = None if ph.until is None else {k: v for k, v in ph.until.model_dump().items() if v is not None}
-            try:
-                gains = None if ph.gains is None else ph.gains.build()
-            except FlatforceError as exc:
-                raise ConfigError(f"phases[{i}].gains: {exc}") from None
-            if ph.handover is None:
-                phases.append(Phase(ph.name, until, ph.constraints, ph.outputs, ph.controlled_forces, gains, ph.impact,
-                                    targets=ph.targets))  # fmt: skip
-                continue
-            # a handover: the phase up to `at`, then the same rows with the new split (phase NAME@handover)
-            h = ph.handover
-            phases.append(Phase(ph.name, {"time": h.at}, ph.constraints, ph.outputs, ph.controlled_forces, gains, ph.impact,
-                                targets=ph.targets))  # fmt: skip
-            phases.append(Phase(f"{ph.name}@handover", until, ph.constraints, ph.outputs, h.controlled_forces, gains,
-                                None, handover=True))  # fmt: skip
+        phases = [self._phase(i, ph, (schedules or {}).get(ph.name)) for i, ph in enumerate(s.phases)]
+        values = None if reference is None else _values_of(reference)
         try:
             act = s.actuation
             actuated = Actuation.from_matrix(robot, act.matrix, act.names) if act.matrix is not None else act.active
-            if any(v == "at_switch" for ph in phases for v in (ph.targets or {}).values()):
-                phases = _at_switch(Task(robot, funcs, [_plain(ph) for ph in phases], actuated), phases, reference)
-            return Task(robot, funcs, phases, actuated)
+            return assemble_task(robot, funcs, phases, actuated, values=values)
         except FlatforceError as exc:
             raise ConfigError(f"phases: {exc}") from None
+
+    def _phase(self, i: int, ph, schedule=None):
+        """``phases[i]`` as a model :class:`~flatforce.Phase` (its handover and atlas as data)."""
+        from ..model.assembly import Handover
+        from ..model.atlas import Atlas, Select
+        from ..model.task import Phase
+
+        until = None if ph.until is None else {k: v for k, v in ph.until.model_dump().items() if v is not None}
+        try:
+            gains = None if ph.gains is None else ph.gains.build()
+        except FlatforceError as exc:
+            raise ConfigError(f"phases[{i}].gains: {exc}") from None
+        outputs = ph.outputs
+        if isinstance(outputs, AtlasSpec):
+            ref = self.spec.reference.chart
+            try:
+                outputs = Atlas(outputs.atlas, None if ref is None else tuple(ref), Select(**outputs.select.model_dump()))
+            except FlatforceError as exc:
+                raise ConfigError(f"phases[{i}].outputs: {exc}") from None
+            if schedule is not None:
+                outputs = outputs.scheduled(schedule)
+        handover = False if ph.handover is None else Handover(ph.handover.at, ph.handover.controlled_forces)
+        return Phase(ph.name, until, ph.constraints, outputs, ph.controlled_forces, gains, ph.impact, handover=handover,
+                     targets=ph.targets)  # fmt: skip
+
+    def atlas_phases(self) -> list[str]:
+        """The names of the phases whose outputs are an atlas."""
+        return [ph.name for ph in self.spec.phases or () if isinstance(ph.outputs, AtlasSpec)]
 
     def switch_tolerance(self):
         return SwitchTolerance(**self.spec.switching.tolerance.model_dump())
@@ -636,46 +673,14 @@ class Config:
             raise ConfigError(f"gains: {exc}") from None
 
 
-def _plain(ph):
-    """A phase without its at_switch targets (to find where the functions are)."""
-    from dataclasses import replace
+def _values_of(reference):
+    """``values(row, t)``: the reference's value of an output row at task time t [s] (a KeyError
+    for a row it has no signal for)."""
 
-    t = {k: v for k, v in (ph.targets or {}).items() if v != "at_switch"}
-    return replace(ph, targets=t or None)
+    def values(row: str, t: float) -> float:
+        return float(reference.outputs[row].derivatives(t)[0])
 
-
-def _at_switch(task, phases, reference):
-    """The phases with each ``at_switch`` target resolved: at the planned switch into phase k,
-    F's rows read target + ψ_ref (an output measured from the target it was released with); the
-    tangential rows take that, the normal row (along F's contact normal) keeps its target."""
-    from dataclasses import replace
-
-    if reference is None:
-        raise FlatforceError("targets: at_switch needs the reference (where the function is at the switch)")
-    out, current = [], {name: np.asarray(getattr(f, "target", np.zeros(0)), float) for name, f in task.functions.items()}
-    for k, ph in enumerate(phases):
-        targets = dict(ph.targets or {})
-        for name, val in list(targets.items()):
-            if val != "at_switch":
-                current[name] = np.asarray(val, float)
-                continue
-            f = task.functions[name]
-            if k == 0 or not hasattr(f, "axes"):
-                raise FlatforceError(f"phase {ph.name!r}: targets: {name}: at_switch needs a frame_position-like function "
-                                     f"that was an output before this phase")  # fmt: skip
-            t_s = task.phases[k].t_start
-            new = current[name].copy()
-            n = None if f.contact is None or f.contact.normal is None else np.asarray(f.contact.normal, float)
-            for i, row in enumerate(f.rows):
-                if row not in reference.outputs:
-                    raise FlatforceError(f"phase {ph.name!r}: targets: {name}: no reference for {row} to take at_switch from")
-                if n is not None and abs(abs(float(f.axes[i] @ n)) - 1.0) < 1e-9:
-                    continue  # the normal row stays on its surface
-                new[i] = current[name][i] + float(reference.outputs[row].derivatives(t_s)[0])
-            targets[name] = new.tolist()
-            current[name] = new
-        out.append(replace(ph, targets=targets or None))
-    return out
+    return values
 
 
 def set_path(data: dict, dotted: str, value_text: str) -> None:

@@ -8,6 +8,8 @@ A row is a sum of terms; a term is ``(kind, offset)`` into the float parameters:
 * minimum jerk (start, end, duration T, t0): start + (end − start)(10s³ − 15s⁴ + 6s⁵)
 * piecewise cubic (N, x_0 … x_N, c (4 × N)): scipy ``PPoly`` layout, end values held
   outside [x_0, x_N] (derivatives 0 there)
+* piecewise polynomial of degree k (N, k, x_0 … x_N, c ((k + 1) × N)): the same for any degree
+  (the quintic Hermite of a chart's carried-over reference)
 
 Rows flagged ``external`` are filled by Python (a user's own :class:`~flatforce.Signal`).
 """
@@ -23,6 +25,7 @@ SIG_SINE = 1
 SIG_POLYNOMIAL = 2
 SIG_MINIMUM_JERK = 3
 SIG_PPOLY = 4
+SIG_PPOLYK = 5
 
 
 @njit(cache=True, error_model="numpy")
@@ -51,6 +54,8 @@ def _term(kind, p, off, t):
         if tau > 0.0 and tau < T:
             return f, d * (30 * s**2 - 60 * s**3 + 30 * s**4) / T, d * (60 * s - 180 * s**2 + 120 * s**3) / T**2
         return f, 0.0, 0.0
+    if kind == SIG_PPOLYK:
+        return _ppoly_k(p, off, t)
     # SIG_PPOLY
     nseg = int(p[off])
     x = off + 1
@@ -70,6 +75,32 @@ def _term(kind, p, off, t):
     if not inside:
         return f, 0.0, 0.0
     return f, (3 * c0 * h + 2 * c1) * h + c2, 6 * c0 * h + 2 * c1
+
+
+@njit(cache=True, error_model="numpy")
+def _ppoly_k(p, off, t):
+    """(f, f', f'') of a degree-k ``PPoly`` at t; end values held outside [x_0, x_N]."""
+    nseg, k = int(p[off]), int(p[off + 1])
+    x = off + 2
+    cf = x + nseg + 1
+    inside = t >= p[x] and t <= p[x + nseg]
+    tc = min(max(t, p[x]), p[x + nseg])
+    lo, hi = 0, nseg - 1
+    while lo < hi:
+        mid = (lo + hi + 1) // 2
+        if p[x + mid] <= tc:
+            lo = mid
+        else:
+            hi = mid - 1
+    h = tc - p[x + lo]
+    f = d1 = d2 = 0.0
+    for j in range(k + 1):  # Horner for f, f', f'' (c[j, i] multiplies h^(k − j))
+        d2 = d2 * h + 2.0 * d1
+        d1 = d1 * h + f
+        f = f * h + p[cf + j * nseg + lo]
+    if not inside:
+        return f, 0.0, 0.0
+    return f, d1, d2
 
 
 @njit(cache=True, error_model="numpy")

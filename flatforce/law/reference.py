@@ -17,6 +17,7 @@ from ..errors import ReferenceSpecError
 from ..kernels.signals import eval_rows, eval_rows_times
 from .signals import (  # noqa: F401 (re-exported: flatforce.law.reference.Sine ...)
     Constant,
+    Hermite,
     MinimumJerk,
     Polynomial,
     Signal,

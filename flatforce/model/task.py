@@ -40,7 +40,8 @@ class Phase:
         until: when it ends: ``{"time": T}`` (task time [s]) or ``{"duration": d}`` [s]; None
             for the last phase (it ends with the run).
         constraints, outputs: items of the deck: a function's name (all of its rows) or one
-            row's name (``HR_FOOT.z``).
+            row's name (``HR_FOOT.z``); ``outputs`` may be an :class:`~flatforce.model.atlas.Atlas`
+            (alternative output sets, expanded by :func:`~flatforce.assemble_task`).
         controlled_forces: ``"auto"`` (R̄ kept across the task's switches,
             :meth:`Task.choose_splits`) or the constraint rows whose forces λ̂ are tracked (a
             function's name: all of its rows).
@@ -51,7 +52,9 @@ class Phase:
         handover: this phase continues the previous one's constraints and outputs with another
             split (a re-split of R̄/R̂ at its start, e.g. before the next release): its
             automatic split does not keep the previous R̄, and the switch into it is checked as
-            a handover (:mod:`flatforce.planning.switching`).
+            a handover (:mod:`flatforce.planning.switching`).  A
+            :class:`~flatforce.model.assembly.Handover` (a re-split at a time inside this phase)
+            is expanded into this phase and ``NAME@handover`` by :func:`~flatforce.assemble_task`.
         targets: ``{function: values}``: new targets from this phase on (a foot that lands
             somewhere new: its constraint's target there); while a function is an output its rows
             are measured against the target it had when it was released.
@@ -64,7 +67,7 @@ class Phase:
     controlled_forces: str | Sequence[str] = "auto"
     gains: object = None
     impact: str | None = None
-    handover: bool = False
+    handover: object = False
     targets: Mapping[str, Sequence[float]] | None = None
 
 
@@ -185,9 +188,14 @@ class Task:
             raise PhaseError(f"phases: names must be unique; repeated: {dup}")
         self.actuation = actuated if isinstance(actuated, Actuation) else Actuation.from_joints(robot, actuated)
         self.specs = list(phases)
+        self.origin: list[str] = [p.name for p in phases]  # the phase as given each one came from (assemble_task)
+        self.charts: list[str | None] = [None] * len(phases)  # each phase's atlas chart, if any
         self.phases: list[PhaseInfo] = []
         self._current = dict(self.functions)  # each function with the target it has now
         for ph in phases:
+            if not isinstance(ph.handover, bool) or not isinstance(ph.outputs, (list, tuple)):
+                raise PhaseError(f"phase {ph.name!r}: a handover at a time or an atlas of outputs is expanded by "
+                                 f"flatforce.assemble_task, not by Task")  # fmt: skip
             if ph.impact not in (None, "plastic"):
                 raise PhaseError(f"phase {ph.name!r}: impact must be 'plastic' or none, got {ph.impact!r}")
         for ph, (t0, t1) in zip(phases, _times(phases)):
@@ -311,7 +319,9 @@ class Task:
             shift = {f.name: _target_shift(self.functions[f.name], f) for f in functions}  # an offset moves them too
             specs = [replace(sp, targets={k: np.asarray(v, float) + shift[k] for k, v in sp.targets.items()})
                      if sp.targets else sp for sp in specs]  # fmt: skip
-        return Task(robot, list(self.functions.values()) if functions is None else functions, specs, actuated)
+        task = Task(robot, list(self.functions.values()) if functions is None else functions, specs, actuated)
+        task.origin, task.charts = list(self.origin), list(self.charts)
+        return task
 
     # ---------------------------------------------------------------- sizes and time
     @property

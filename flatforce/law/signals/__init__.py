@@ -6,6 +6,7 @@ One module per kind; each class declares its YAML tag and spec and its compiled 
 
 from .base import SIGNALS, Signal, as_signal, finite, from_spec
 from .constant import Constant
+from .hermite import Hermite
 from .minimum_jerk import MinimumJerk
 from .polynomial import Polynomial
 from .sine import Sine
@@ -29,6 +30,6 @@ _SIGNAL_SPEC = None
 
 
 __all__ = [
-    "SIGNALS", "Constant", "MinimumJerk", "Polynomial", "Signal", "signal_spec", "Sine", "Spline",
+    "SIGNALS", "Constant", "Hermite", "MinimumJerk", "Polynomial", "Signal", "signal_spec", "Sine", "Spline",
     "Sum", "as_signal", "finite", "from_spec",
 ]  # fmt: skip

@@ -1,0 +1,137 @@
+r"""A task assembled in one pass: the deck, the phases as given, and the reference's values at the switches.
+
+:func:`assemble_task` turns the phases a user writes into the phases a :class:`~flatforce.Task`
+runs, and builds the task once:
+
+1. the deck of holonomic functions is bound to the robot once;
+2. a phase with a :class:`Handover` becomes two: ``NAME`` until ``at`` and ``NAME@handover`` (the same
+   rows with the new split);
+3. a phase whose outputs are an :class:`~flatforce.model.atlas.Atlas` runs in its reference chart
+   until the atlas is scheduled (that is how it is planned, :mod:`flatforce.planning.atlas`); once
+   scheduled, it becomes one phase per chart segment, ``NAME@CHART`` (``NAME@CHART#2`` for a chart's
+   second segment), with the same constraints, gains and split rule, so that R̄ is kept across the
+   chart switches;
+4. a target ``"at_switch"`` (a foot set down where it is) is resolved from ``values(row, t)``, the
+   reference's value of an output row at the switch into the phase: the function's target when it
+   was released plus its output there, the normal row kept on its surface;
+5. the :class:`~flatforce.Task` is built, one system per phase; ``task.origin[k]`` names the phase
+   as given that phase k came from and ``task.charts[k]`` its chart (None outside an atlas).
+
+The application only reads YAML into these objects; the reference is the law's, so it is passed in
+as a function of (row, t).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..errors import FlatforceError, PhaseError
+from .actuation import Actuation
+from .atlas import Atlas
+from .functions import HolonomicFunction
+from .task import Phase, Task, _times
+
+
+@dataclass(frozen=True)
+class Handover:
+    """A re-split of R̄/R̂ inside a phase at task time ``at`` [s]: from then on the phase's rows
+    track the forces ``controlled_forces`` (``"auto"``: chosen at the handover's start)."""
+
+    at: float
+    controlled_forces: str | Sequence[str] = "auto"
+
+
+def assemble_task(robot, functions: Sequence[HolonomicFunction], phases: Sequence[Phase],
+                  actuated: Sequence[str] | Actuation | None = None, *,
+                  values: Callable[[str, float], float] | None = None) -> Task:  # fmt: skip
+    """The complete :class:`~flatforce.Task` of ``phases`` over the deck ``functions`` (module
+    docstring).  A phase's ``handover`` may be a :class:`Handover` and its ``outputs`` an
+    :class:`~flatforce.model.atlas.Atlas`; ``values(row, t)`` gives the reference's output values
+    that ``targets: {F: "at_switch"}`` needs.
+
+    Raises:
+        PhaseError: what :class:`~flatforce.Task` refuses, an atlas with a handover in one phase,
+            an ``at_switch`` target without ``values`` or on a function that was no output.
+    """
+    funcs = [functions] if isinstance(functions, HolonomicFunction) else list(functions)
+    bound = []
+    for f in funcs:
+        bound.append(f.bind(robot))
+    built, origin, charts = [], [], []
+    for ph in phases:
+        atlas = ph.outputs if isinstance(ph.outputs, Atlas) else None
+        if atlas is not None and isinstance(ph.handover, Handover):
+            raise PhaseError(f"phase {ph.name!r}: an atlas and a handover in one phase are not supported; split the phase")
+        if isinstance(ph.handover, Handover):
+            h = ph.handover
+            built += [replace(ph, until={"time": float(h.at)}, handover=False),
+                      Phase(f"{ph.name}@handover", ph.until, ph.constraints, ph.outputs, h.controlled_forces, ph.gains,
+                            None, handover=True)]  # fmt: skip
+            origin += [ph.name, ph.name]
+            charts += [None, None]
+        elif atlas is not None and atlas.segments is None:
+            built.append(replace(ph, outputs=list(atlas.reference_rows)))
+            origin.append(ph.name)
+            charts.append(None)
+        elif atlas is not None:
+            seen: dict[int, int] = {}
+            for j, (c, t_end) in enumerate(atlas.segments):
+                seen[c] = seen.get(c, 0) + 1
+                name = f"{ph.name}@{atlas.label(c)}" + (f"#{seen[c]}" if seen[c] > 1 else "")
+                last = j == len(atlas.segments) - 1
+                first = j == 0
+                built.append(replace(ph, name=name, until=ph.until if last else {"time": float(t_end)},
+                                     outputs=list(atlas.charts[c]), impact=ph.impact if first else None,
+                                     targets=ph.targets if first else None))  # fmt: skip
+                origin.append(ph.name)
+                charts.append(atlas.label(c))
+        else:
+            built.append(ph)
+            origin.append(ph.name)
+            charts.append(None)
+    if any(v == "at_switch" for ph in built for v in (ph.targets or {}).values()):
+        built = _at_switch(robot, {f.name: f for f in bound}, built, values)
+    task = Task(robot, bound, built, actuated)
+    task.origin, task.charts = origin, charts
+    return task
+
+
+def _at_switch(robot, deck: dict, phases: list[Phase], values) -> list[Phase]:
+    """The phases with each ``at_switch`` target resolved: at the switch into phase k, F's rows
+    read target + ψ_ref (an output measured from the target it was released with); the tangential
+    rows take that, the normal row (along F's contact normal) keeps its target."""
+    if values is None:
+        raise PhaseError("targets: at_switch needs the reference (where the function is at the switch)")
+    starts = [t0 for t0, _ in _times(phases)]
+    out, current = [], {name: np.asarray(getattr(f, "target", np.zeros(0)), float) for name, f in deck.items()}
+    for k, ph in enumerate(phases):
+        targets = dict(ph.targets or {})
+        for name, val in list(targets.items()):
+            if name not in deck:
+                raise PhaseError(f"phase {ph.name!r}: targets: unknown function {name!r}; functions {list(deck)}")
+            if val != "at_switch":
+                current[name] = np.asarray(val, float)
+                continue
+            f = deck[name]
+            if k == 0 or not hasattr(f, "axes"):
+                raise PhaseError(f"phase {ph.name!r}: targets: {name}: at_switch needs a frame_position-like function "
+                                 f"that was an output before this phase")  # fmt: skip
+            new = current[name].copy()
+            n = None if f.contact is None or f.contact.normal is None else np.asarray(f.contact.normal, float)
+            for i, row in enumerate(f.rows):
+                if n is not None and abs(abs(float(f.axes[i] @ n)) - 1.0) < 1e-9:
+                    continue  # the normal row stays on its surface
+                try:
+                    new[i] = current[name][i] + float(values(row, starts[k]))
+                except KeyError:
+                    raise PhaseError(f"phase {ph.name!r}: targets: {name}: no reference for {row} to take at_switch "
+                                     f"from") from None  # fmt: skip
+                except FlatforceError as exc:
+                    raise PhaseError(f"phase {ph.name!r}: targets: {name}: {exc}") from None
+            targets[name] = new.tolist()
+            current[name] = new
+        out.append(replace(ph, targets=targets or None))
+    return out
