@@ -622,6 +622,11 @@ class Config:
         return Phase(ph.name, until, ph.constraints, outputs, ph.controlled_forces, gains, ph.impact, handover=handover,
                      targets=ph.targets)  # fmt: skip
 
+    def atlas_of(self, name: str):
+        """The :class:`~flatforce.model.atlas.Atlas` of phase ``name`` (unscheduled)."""
+        i = [ph.name for ph in self.spec.phases].index(name)
+        return self._phase(i, self.spec.phases[i]).outputs
+
     def atlas_phases(self) -> list[str]:
         """The names of the phases whose outputs are an atlas."""
         return [ph.name for ph in self.spec.phases or () if isinstance(ph.outputs, AtlasSpec)]

@@ -69,36 +69,27 @@ class Job:
 
     @classmethod
     def _from_phased(cls, cfg: Config) -> Job:
-        """The same pass for a phased config: the task (one system per phase), the reference on
-        the task clock and the gains, the start on phase 0's constraints, each phase's start
-        (only when an automatic split depends on q), the phased law; the plant is the task."""
+        """The same pass for a phased config: the task (one system per phase; an atlas phase
+        first planned in its reference chart and scheduled, :func:`_schedule_atlases`), the
+        reference on the task clock and the gains, the start on phase 0's constraints, each
+        phase's start (only when an automatic split depends on q), the phased law; the plant is
+        the task."""
         reference, gains = cfg.build_reference(), cfg.build_gains()  # 2. what the law tracks, how
         task = cfg.build_task(reference=reference)                   # 1. model: one system per phase
-        #                                                               (at_switch targets from the reference)
-        s = cfg.spec.simulation
-        plant_task, task = task, _law_task(cfg, task, reference)     #    the law's own model (compensation)
-        try:
-            first = task.phases[0]
-            ref0 = Reference({r: reference.outputs[r] for r in first.output_rows if r in reference.outputs}, {})
-            q0, v0 = initial_state_from_config(cfg, first.system, ref0)  # 3. a start on phase 0's φ = 0
-            q_starts = phase_starts(task, reference, q0)             #    (each phase's start, if a split needs it)
-            if cfg.spec.reference.forces == "auto":                  #    λ̂_ref from the plan, with ramps
-                reference = _distribute_task(cfg, task, reference, gains, q0, q_starts)
-            ctrl = PhasedController(task, *_handover_forces(cfg, task, reference, gains, q0, q_starts),
-                                    q_starts=q_starts, min_margin=s.min_margin, **cfg.law_settings())  # 4. the law  # fmt: skip
-            hold = 0 if s.control_period is None else int(round(s.control_period / s.dt))
-            switch_steps(task, 0.0, s.dt, hold, int(round(s.duration / s.dt)))  # switches on the (control) grid
-        except GainsError as exc:
-            raise ConfigError(f"gains: {exc}") from None
-        except ConfigError:
-            raise
-        except FlatforceError as exc:
-            raise ConfigError(str(exc)) from None
-        st = _structure_at_start(first.system, q0, ctrl.splits[0])
+        info, schedules = {}, None                                   #    (at_switch targets from the reference)
+        if cfg.atlas_phases():                                       #    an atlas: its charts fixed on the plan
+            reference, schedules, info["atlas"], info["path_start"] = _schedule_atlases(cfg, task, reference, gains)
+            task = cfg.build_task(reference=reference, schedules=schedules)
+            used = set(task.rows("outputs"))  # the reference chart's own rows stay in the schedule's report
+            reference = Reference({r: sg for r, sg in reference.outputs.items() if r in used}, reference.forces)
+        plant_task, task = task, _law_task(cfg, task, reference, schedules)  # the law's own model (compensation)
+        guess = None if schedules is None else info.pop("path_start")  # the path's branch at t = 0
+        ctrl, q0, v0 = _phased_law(cfg, task, reference, gains, guess=guess)  # 3.-4. the start, the law
+        st = _structure_at_start(task.phases[0].system, q0, ctrl.splits[0])
         plant = cfg.build_plant(plant_task)                          # 5. the plant: the task, or a perturbed one
         if plant is not plant_task:  # the real robot starts on the real (plant's) constraints
             q0, v0 = project_state(plant.system.phases[0].system, q0, v0)
-        return cls(cfg, plant_task, plant, ctrl.reference, ctrl, q0, v0, st, {})  # (with the handovers' forces)
+        return cls(cfg, plant_task, plant, ctrl.reference, ctrl, q0, v0, st, info)  # (with the handovers' forces)
 
     @property
     def name(self) -> str:
@@ -246,7 +237,87 @@ def _structure_at_start(system, q0, split=None) -> Structure:
     return st
 
 
-def _law_task(cfg: Config, task: Task, reference) -> Task:
+def _phased_law(cfg: Config, task: Task, reference: Reference, gains, at_reference: bool = False, guess=None):
+    """(the phased law, q0, v0) of a task: the start on phase 0's constraints, each phase's start
+    (if a split needs it), ``reference.forces: auto``, the handovers' forces, the switches on the
+    (control) grid."""
+    s = cfg.spec.simulation
+    try:
+        first = task.phases[0]
+        ref0 = Reference({r: reference.outputs[r] for r in first.output_rows if r in reference.outputs}, {})
+        q0, v0 = initial_state_from_config(cfg, first.system, ref0, at_reference, guess)  # a start on phase 0's φ = 0
+        q_starts = phase_starts(task, reference, q0)                 # (each phase's start, if a split needs it)
+        if cfg.spec.reference.forces == "auto":                      # λ̂_ref from the plan, with ramps
+            reference = _distribute_task(cfg, task, reference, gains, q0, q_starts)
+        ctrl = PhasedController(task, *_handover_forces(cfg, task, reference, gains, q0, q_starts),
+                                q_starts=q_starts, min_margin=s.min_margin, **cfg.law_settings())  # fmt: skip
+        hold = 0 if s.control_period is None else int(round(s.control_period / s.dt))
+        switch_steps(task, 0.0, s.dt, hold, int(round(s.duration / s.dt)))  # switches on the (control) grid
+    except GainsError as exc:
+        raise ConfigError(f"gains: {exc}") from None
+    except ConfigError:
+        raise
+    except FlatforceError as exc:
+        raise ConfigError(str(exc)) from None
+    return ctrl, q0, v0
+
+
+def _schedule_atlases(cfg: Config, task: Task, reference: Reference, gains):
+    """(reference, schedules, report, q_path0) of a task whose ``task`` runs each atlas phase in
+    its reference chart: the law's plan on the plan grid (``plan.dt`` rounded to a multiple of the
+    control period, so that every switch is on the control grid) and at every tenth interval's
+    midpoint, each atlas phase scheduled on it (:func:`~flatforce.planning.atlas.schedule_atlas`),
+    every chart's reference carried over into ``reference``; ``schedules`` {phase: [(chart,
+    t_end)]} for :meth:`Config.build_task`; ``report`` {phase: AtlasSchedule}; ``q_path0`` the
+    path's configuration at t = 0."""
+    from ..planning.atlas import schedule_atlas
+
+    s = cfg.spec.simulation
+    period = s.control_period or s.dt
+    law_task = _law_task(cfg, task, reference)
+    ctrl, q0, _ = _phased_law(cfg, law_task, reference, gains, at_reference=True)
+    step = period * max(1, int(round(plan_times(cfg)[1] / period)))
+    n = int(round(s.duration / step))
+    grid = np.linspace(0.0, n * step, n + 1)
+    times = np.sort(np.concatenate([grid, 0.5 * (grid[1:] + grid[:-1])[::10]]))
+    tp = plan_task(ctrl, times, q_guess=q0, branch=s.initial.branch or None)
+    L0 = gains.Lambda0
+    omega = float(np.sqrt(np.linalg.eigvalsh(L0).min() if L0.ndim == 2 else np.min(L0)))  # the slowest ω [rad/s]
+    outputs, schedules, report = dict(reference.outputs), {}, {}
+    for name in cfg.atlas_phases():
+        k = law_task.origin.index(name)
+        atlas = cfg.atlas_of(name)
+        ref_rows = list(atlas.reference_rows)
+        if k >= len(tp.phases) or (not tp.complete and k == len(tp.phases) - 1):
+            raise ConfigError(f"reference.chart {ref_rows}: the plan of phase {name!r} in its reference chart stopped "
+                              f"({tp.message}): give the reference in a chart that is regular along the path")  # fmt: skip
+        p = tp.phases[k]
+        on_grid = np.abs(p.t / step - np.round(p.t / step)) < 1e-6
+        sub = lambda mask: _Samples(p.t[mask], p.q[mask], p.v[mask], p.a[mask])  # noqa: E731
+        try:
+            sched = schedule_atlas(law_task, k, sub(on_grid), atlas, mid=sub(~on_grid), omega=omega)
+        except FlatforceError as exc:
+            raise ConfigError(f"phases: {exc}") from None
+        for row, sig in sched.signals.items():
+            if row in reference.outputs:
+                raise ConfigError(f"reference.outputs: {row} is a row of an atlas chart of phase {name!r}, whose reference "
+                                  f"is carried over from reference.chart {ref_rows}: leave its signal out")  # fmt: skip
+            outputs[row] = sig
+        schedules[name], report[name] = sched.segments, sched
+    return Reference(outputs, reference.forces), schedules, report, tp.phases[0].q[0]
+
+
+@dataclass(frozen=True)
+class _Samples:
+    """Plan samples (t, q, v, a) of one phase."""
+
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+
+
+def _law_task(cfg: Config, task: Task, reference, schedules=None) -> Task:
     """The task the law models: ``task`` itself, or with ``compensation: {joint_dynamics: false}``
     its robot without joint dynamics and with ``sliding_friction: false`` its sliding contacts
     frictionless (the plant keeps both; the phases and their switches are the same)."""
@@ -256,7 +327,7 @@ def _law_task(cfg: Config, task: Task, reference) -> Task:
     if not (no_jd or no_sl):
         return task
     robot = with_joint_dynamics(task.robot, "none") if no_jd else task.robot
-    return cfg.build_task(robot=robot, reference=reference, frictionless_contacts=no_sl)
+    return cfg.build_task(robot=robot, reference=reference, frictionless_contacts=no_sl, schedules=schedules)
 
 
 def _controller(cfg: Config, system, reference, gains, q0) -> FlatController:
@@ -321,8 +392,13 @@ def _distribute(cfg: Config, system, reference, q0, st):
         raise ConfigError(f"reference.forces: {exc}") from None
 
 
-def initial_state_from_config(cfg: Config, system: ConstrainedSystem, reference: Reference):
-    """(q0, v0) on φ = 0 from ``simulation.initial``."""
+def initial_state_from_config(cfg: Config, system: ConstrainedSystem, reference: Reference, at_reference: bool = False,
+                              guess=None):  # fmt: skip
+    """(q0, v0) on φ = 0 from ``simulation.initial``; ``at_reference``: at ψ_ref(0) instead, from
+    its q or q_guess (the start of a plan in an atlas's reference chart, whose rows the initial
+    offset need not name); ``guess``: Newton's start instead of ``q_guess`` (an atlas's first
+    chart from the reference chart's start: the branch of the path, where a chart such as x on a
+    circle has two)."""
     ini = cfg.spec.simulation.initial
     robot = system.robot
     ref0 = Reference(reference.outputs, {})
@@ -331,11 +407,16 @@ def initial_state_from_config(cfg: Config, system: ConstrainedSystem, reference:
     except FlatforceError as exc:
         raise ConfigError(f"reference.outputs: {exc}") from None
     r0 = bound(0.0)
-    guess = None
-    if ini.q_guess is not None:
+    if guess is not None:
+        guess = np.asarray(guess, dtype=float)
+    elif ini.q_guess is not None:
         guess = np.asarray(ini.q_guess, dtype=float)
         if guess.shape != (robot.nq,):
             raise ConfigError(f"simulation.initial.q_guess: {guess.size} numbers for nq = {robot.nq} ({', '.join(robot.q_names)})")
+    if at_reference and ini.q is not None:
+        guess, ini = np.asarray(ini.q, dtype=float), ini.model_copy(update={"q": None, "outputs": None, "offset": {}})
+    elif at_reference:
+        ini = ini.model_copy(update={"outputs": None, "offset": {}})
     try:
         if ini.q is not None:
             q = np.asarray(ini.q, dtype=float)

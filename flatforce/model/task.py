@@ -192,6 +192,7 @@ class Task:
         self.charts: list[str | None] = [None] * len(phases)  # each phase's atlas chart, if any
         self.phases: list[PhaseInfo] = []
         self._current = dict(self.functions)  # each function with the target it has now
+        self._deck_at: list[dict] = []  # … and in each phase
         for ph in phases:
             if not isinstance(ph.handover, bool) or not isinstance(ph.outputs, (list, tuple)):
                 raise PhaseError(f"phase {ph.name!r}: a handover at a time or an atlas of outputs is expanded by "
@@ -225,6 +226,7 @@ class Task:
             except FlatforceError as exc:
                 raise PhaseError(f"phase {ph.name!r}: {exc}") from None
             self.phases.append(PhaseInfo(ph.name, t0, t1, system, ph.gains))
+            self._deck_at.append(dict(self._current))
         self.switches = [self._switch(k) for k in range(len(self.phases) - 1)]
         self._starts = tuple(p.t_start for p in self.phases[1:])
         self.events = {k: self._event(k) for k, ph in enumerate(phases) if isinstance(ph.until, Mapping) and "contact" in ph.until}
@@ -255,6 +257,15 @@ class Task:
             except FlatforceError as exc:
                 raise PhaseError(f"phase {ph.name!r}: {section}: {exc}") from None
         return out
+
+    def functions_at(self, k: int, rows: Sequence[str]) -> list[HolonomicFunction]:
+        """The deck's functions restricted to ``rows`` (functions or rows), as they are in phase
+        k (with the targets they have there): an atlas chart's outputs."""
+        current, self._current = self._current, self._deck_at[k]
+        try:
+            return self._items(Phase(self.phases[k].name, outputs=list(rows)), "outputs")
+        finally:
+            self._current = current
 
     def _event(self, k: int) -> Event:
         """The touchdown event ending phase k: a contact function of the deck whose normal row is

@@ -187,7 +187,8 @@ def _switch(task, j, old, new, t, q, v, max_violation, max_velocity) -> dict:
     rows_old = old.system.constraint_rows
     lam_d = {r: float(ps.lam[rows_old.index(r)]) for r in sw.released}
     rec = {"t_planned": sw.t, "t": t, "before": sw.before, "after": sw.after, "released": list(sw.released),
-           "added": list(sw.added), "lambda_released": lam_d}  # fmt: skip
+           "added": list(sw.added), "lambda_released": lam_d,
+           "e_before": out_old.e.tolist(), "e_dot_before": out_old.e_dot.tolist()}  # the old law's error there  # fmt: skip
     if sw.added:
         st = new.system.kinematics(q, v)
         rows_new = new.system.constraint_rows

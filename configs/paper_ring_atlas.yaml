@@ -1,0 +1,37 @@
+# The paper's two-link arm with its tip on a ring, as paper_ring.yaml, with an atlas of outputs
+# instead of the wrapped angle (issue 23: the paper's remark after (2.12), "switch the
+# corresponding control law according the operation point"). The reference is given in the
+# ring's polar angle (reference.chart: regular all the way round); the law runs in the tip's x
+# or z, whichever is farther from its singular points (x where the tangent is vertical, z where
+# it is horizontal), switching by margin with hysteresis. Every chart's reference is carried over
+# from the plan in the angle chart, so each switch is exact at zero error (|d tau_bar| ~ 1e-12).
+# Off the plan a switch kicks the error (docs: an isometric or wrapped output, paper_ring.yaml,
+# beats an atlas wherever one exists; an atlas is needed where none does, a sphere).
+name: paper_ring_atlas
+robot:
+  urdf: ../robots/two_link_arm.urdf
+functions:
+  - {name: ring, type: expression,             # phi = |p_tip - c| - 0.4, c = (0, -1.2) m
+     expr: "sqrt((sin(joint1) + sin(joint1 + joint2))**2 + (1.2 - cos(joint1) - cos(joint1 + joint2))**2) - 0.4"}
+  - {name: angle, type: expression, period: 6.283185307179586,   # the tip's polar angle about c [rad]
+     expr: "atan2(1.2 - cos(joint1) - cos(joint1 + joint2), sin(joint1) + sin(joint1 + joint2))"}
+  - {name: x, type: frame_position, frame: tip, axes: [[1, 0, 0]]}   # m
+  - {name: z, type: frame_position, frame: tip, axes: [[0, 0, 1]]}   # m
+actuation: {active: [joint1, joint2]}
+phases:
+  - name: around
+    constraints: [ring]
+    outputs:
+      atlas: [[x], [z]]
+      select: {hysteresis: 0.25, min_dwell: 0.1, floor: 0.05}
+reference:
+  chart: [angle]
+  outputs: {angle: {type: minimum_jerk, start: -1.5707963267948966, end: 4.71238898038469, duration: 4.0, t0: 0.25}}
+  forces:  {ring: {type: sine, offset: 5.0, amplitude: 2.0, frequency: 0.5}}   # N, outward
+gains: {natural_frequency: 5.0, damping_ratio: 1.0}
+simulation:
+  duration: 4.5
+  dt: 0.001
+  initial: {offset: {x: 0.02}, q_guess: [0.3, 1.2], v: zero}
+plan: {dt: 0.01}
+output: {dir: results, transient: 1.5}
