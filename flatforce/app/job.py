@@ -273,6 +273,12 @@ def _schedule_atlases(cfg: Config, task: Task, reference: Reference, gains):
     from ..planning.atlas import schedule_atlas
 
     s = cfg.spec.simulation
+    for name in cfg.atlas_phases():
+        atlas = cfg.atlas_of(name)
+        given = [r for c in atlas.charts for r in c if r in reference.outputs and r not in atlas.reference_rows]
+        if given:
+            raise ConfigError(f"reference.outputs: {given[0]} is a row of an atlas chart of phase {name!r}, whose reference "
+                              f"is carried over from reference.chart {list(atlas.reference_rows)}: leave its signal out")  # fmt: skip
     period = s.control_period or s.dt
     law_task = _law_task(cfg, task, reference)
     ctrl, q0, _ = _phased_law(cfg, law_task, reference, gains, at_reference=True)
@@ -298,11 +304,7 @@ def _schedule_atlases(cfg: Config, task: Task, reference: Reference, gains):
             sched = schedule_atlas(law_task, k, sub(on_grid), atlas, mid=sub(~on_grid), omega=omega)
         except FlatforceError as exc:
             raise ConfigError(f"phases: {exc}") from None
-        for row, sig in sched.signals.items():
-            if row in reference.outputs:
-                raise ConfigError(f"reference.outputs: {row} is a row of an atlas chart of phase {name!r}, whose reference "
-                                  f"is carried over from reference.chart {ref_rows}: leave its signal out")  # fmt: skip
-            outputs[row] = sig
+        outputs.update(sched.signals)
         schedules[name], report[name] = sched.segments, sched
     return Reference(outputs, reference.forces), schedules, report, tp.phases[0].q[0]
 

@@ -28,7 +28,7 @@ import numpy as np
 
 from ..errors import FlatforceError, PhaseError
 from ..law.signals import Hermite
-from ..model.atlas import Atlas, select_charts, tangent_basis
+from ..model.atlas import Atlas, select_charts, tangent_basis, tangent_margin
 from ..model.chart import solve_configuration
 from ..model.system import ChartState, ConstrainedSystem
 
@@ -136,6 +136,7 @@ def schedule_atlas(task, k: int, plan, atlas: Atlas, mid=None, omega: float | No
         T_i = tangent_basis(kin.J_phi, union.n)
         for c in range(C):
             margins[i, c] = np.linalg.svd(kin.J_psi[idx[c]] @ T_i, compute_uv=False)[-1]
+    _check_reference_chart(task, k, plan, atlas)
     segments = select_charts(t, margins, atlas.select, labels=labels)
     sched = AtlasSchedule(name, labels, list(atlas.reference_rows), t, margins, segments)
     periods = union.output_periods
@@ -173,6 +174,20 @@ def schedule_atlas(task, k: int, plan, atlas: Atlas, mid=None, omega: float | No
                                   f"between switches (kick gain {kick:.3g} 1/s)")  # fmt: skip
         t_prev = float(t_s)
     return sched
+
+
+def _check_reference_chart(task, k: int, plan, atlas: Atlas) -> None:
+    """The reference chart must be regular along the path: its tangent margin ≥ the floor at every
+    sample, else the error names the first sample that is not."""
+    ref = task.phases[k].system  # the phase as planned: its outputs are the reference chart
+    floor = atlas.select.floor
+    for i in range(plan.t.size):
+        kin = ref.kinematics(plan.q[i])
+        m = tangent_margin(kin.J_phi, kin.J_psi)
+        if not m >= floor:
+            raise PhaseError(f"reference.chart {list(atlas.reference_rows)} of phase {task.origin[k]!r} is singular along the "
+                             f"path at t = {plan.t[i]:.6g} s (margin {m:.3g} < floor {floor:g}): give the reference in a "
+                             f"chart that is regular along the whole path")  # fmt: skip
 
 
 def _kick_gain(old: ConstrainedSystem, new: ConstrainedSystem, q, v, rate_old, ref_new, eps: float = 1e-6) -> float:

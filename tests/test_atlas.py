@@ -1,0 +1,145 @@
+"""An atlas of output charts (issue 23): the paper's arm around a ring with the law in the tip's x
+or z, chosen along the plan by margin, every chart's reference carried over from the plan in the
+ring's polar angle (``configs/paper_ring_atlas.yaml``).
+
+The references: the closed-form ratio of the two charts' margins on a circle; the plan in the
+reference chart, which every chart segment must reproduce (the flat parametrization does not
+depend on the chart); each segment's error against the closed form of ë + Λ1 ė + Λ0 e = 0 from its
+own start; a switch at an error against the first-order jump D_e e + D_ė ė, D by central
+differences of the two laws at the planned state."""
+
+import functools
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import flatforce as ff
+from flatforce.app.config import load_config
+from flatforce.app.job import Job
+from flatforce.model.atlas import Select, select_charts, tangent_margin
+from flatforce.planning.atlas import segment_closed_form, switch_report
+
+pytestmark = pytest.mark.xdist_group("atlas")  # the jobs built once, on one worker
+CONFIG = Path(__file__).parents[1] / "configs" / "paper_ring_atlas.yaml"
+FAST = ["simulation.dt=0.002"]  # the control grid 2 ms; the plan grid 10 ms (plan.dt)
+
+
+@functools.cache
+def _job(offset: float = 0.0):
+    job = Job.from_config(load_config(CONFIG, overrides=FAST + [f"simulation.initial.offset.x={offset}"]))
+    return job, job.simulate()
+
+
+def test_select_keeps_a_chart_until_another_is_better_by_the_hysteresis():
+    t = np.linspace(0.0, 1.0, 101)
+    a, b = 1.0 - t, t  # chart 0 falls, chart 1 rises; equal at t = 0.5
+    sel = select_charts(t, np.c_[a, b], Select(hysteresis=0.25, floor=0.01))
+    # the switch: the first sample where t >= 1.25 (1 - t), t = 5/9
+    assert sel == [(0, pytest.approx(0.56)), (1, 1.0)]
+    assert select_charts(t, np.c_[a, b], Select(hysteresis=0.0, floor=0.01))[0][1] == pytest.approx(0.51)
+    # a minimum dwell holds a chart past its hysteresis point, a floor cuts it short
+    bump = np.c_[a, b + 1.0 * (t > 0.1) * (t < 0.2)]  # chart 1 better by > 25 % on (0.12, 0.2) only
+    free = select_charts(t, bump, Select(hysteresis=0.25, floor=0.01))
+    assert [(c, round(x, 9)) for c, x in free] == [(0, 0.12), (1, 0.2), (0, 0.56), (1, 1.0)]
+    held = select_charts(t, bump, Select(hysteresis=0.25, min_dwell=0.3, floor=0.01))
+    assert [(c, round(x, 9)) for c, x in held] == [(0, 0.56), (1, 1.0)]  # the bump is inside the dwell
+    forced = select_charts(t, np.c_[a, b], Select(hysteresis=5.0, floor=0.295))
+    assert forced[0] == (0, pytest.approx(0.71))  # 1 - t < 0.295 from t = 0.71: the floor, not the hysteresis
+    with pytest.raises(ff.PhaseError, match=r"no chart covers t = 0\.5 s \(margins \[x\] 0\.02, \[z\] 0\.02"):
+        select_charts(t, np.c_[0.02 + 0 * t, 0.02 + 0 * t] + np.c_[np.abs(t - 0.5), np.abs(t - 0.5)],
+                      Select(floor=0.025), labels=["x", "z"])  # fmt: skip
+
+
+def test_tangent_margins_on_a_circle_are_in_the_ratio_of_the_normal():
+    """On a circle, coordinate chart k has σ_min ∝ |n_k| (the arm's Jacobian a common factor), so
+    m_x / m_z = |sin α| / |cos α| at the polar angle α."""
+    job, _ = _job()
+    sx, sz = job.task.phases[0].system, job.task.phases[1].system
+    for alpha in np.linspace(-1.4, 1.4, 8):
+        q = ff.solve_configuration(ff.ConstrainedSystem(sx.robot, sx.constraints, [_angle(job)], sx.actuation),
+                                   np.array([alpha]), np.array([0.3, 1.2]))  # fmt: skip
+        kx, kz = sx.kinematics(q), sz.kinematics(q)
+        ratio = tangent_margin(kx.J_phi, kx.J_psi) / tangent_margin(kz.J_phi, kz.J_psi)
+        assert ratio == pytest.approx(abs(np.sin(alpha)) / abs(np.cos(alpha)), rel=1e-9)
+
+
+def _angle(job):
+    return job.task.functions["angle"]
+
+
+def test_the_ring_atlas_switches_exactly_on_the_plan_and_in_the_run():
+    job, res = _job()
+    sched = job.info["atlas"]["around"]
+    assert [job.task.charts[k] for k in range(len(job.task.phases))] == ["x", "z", "x", "z", "x"]
+    assert [p.name for p in job.task.phases] == ["around@x", "around@z", "around@x#2", "around@z#2", "around@x#3"]
+    tp, problems = job.check_task()
+    assert problems == []
+    assert len(tp.switches) == 4 and max(s["max_abs_dtau_bar"] for s in tp.switches) < 1e-9  # measured 1.9e-10
+    # R-bar kept: one split (the ring's force) in every segment
+    assert all(sp.hat_names == ["ring"] for sp in job.controller.splits)
+    # every chart segment's plan is the reference chart's plan: the path does not depend on the chart
+    assert isinstance(job.controller.reference.outputs["x"], ff.Hermite)  # carried over: exact at the samples
+    sx = job.task.phases[0].system
+    polar = ff.ConstrainedSystem(sx.robot, sx.constraints, [_angle(job)], sx.actuation)
+    angle_ref = job.config.build_reference().outputs["angle"]
+    for p in tp.phases:
+        assert p.complete
+        got = np.array([polar.kinematics(q).psi[0] for q in p.q])
+        d = (got - angle_ref(p.t) + np.pi) % (2 * np.pi) - np.pi
+        assert np.abs(d).max() < 1e-9, p.t[np.argmax(np.abs(d))]  # measured in the note
+    for row, (val, rate, acc) in sched.transfer_residual.items():  # measured 3.7e-13, 1.3e-10, 4.8e-9
+        assert val < 1e-11 and rate < 1e-8 and acc < 1e-6, (row, val, rate, acc)
+    # the run: every switch continuous, each segment on its closed form, the force tracked
+    assert res.completed
+    # RK4's state error at dt = 2 ms (~1e-10) times dΔτ̄/de (~200 N·m/m): measured 2.3e-8 here, 1.4e-9 at dt = 1 ms
+    assert len(res.switches) == 4 and max(s["max_abs_dtau_bar"] for s in res.switches) < 5e-8
+    for seg in segment_closed_form(res, job.task, job.controller.gains):
+        assert seg["max_abs_e_minus_closed_form"] < 1e-9, seg
+    lam = res.lambda_hat - res.lambda_hat_ref  # RK4's error again: 7.0e-8 N at dt = 2 ms, 4.3e-9 N at 1 ms (dt⁴)
+    assert np.nanmax(np.abs(lam)) < 2e-7
+
+
+def test_a_switch_at_an_error_jumps_as_its_first_order_formula():
+    """From e_x(0) = 2 cm: the four switches happen at errors of 1.5e-4 m down to 3e-6 m; each
+    jump Δτ̄ matches D_e e + D_ė ė (measured within 4e-4 of it), and after every kick each
+    chart's error still follows its own closed form."""
+    job, res = _job(0.02)
+    tp, _ = job.check_task()
+    sched = job.info["atlas"]["around"]
+    switch_report(job.controller, sched, tp)
+    assert len(res.switches) == len(sched.switches) == 4
+    for sw, run in zip(sched.switches, res.switches):
+        assert run["t"] == pytest.approx(sw["t"], abs=1e-12)
+        pred = np.array(sw["dtau_de_matrix"]) @ run["e_before"] + np.array(sw["dtau_dedot_matrix"]) @ run["e_dot_before"]
+        meas = np.array(run["dtau_bar"])
+        assert np.linalg.norm(meas) > 1e-5  # a real jump, not rounding
+        assert np.linalg.norm(meas - pred) < 5e-3 * np.linalg.norm(meas), (sw["t"], meas, pred)
+        assert 0 < sw["kick_gain"] < 20 and sw["margin_after"] >= 1.25 * sw["margin_before"] - 1e-12
+    for seg in segment_closed_form(res, job.task, job.controller.gains):
+        assert seg["max_abs_e_minus_closed_form"] < 1e-9, seg
+
+
+def test_atlas_config_errors_name_the_field(tmp_path):
+    def load(*sets):
+        return Job.from_config(load_config(CONFIG, overrides=FAST + list(sets)))
+
+    with pytest.raises(ff.ConfigError, match=r"no chart covers t = .* s \(margins \[x\] .*floor 0\.9"):
+        load("phases[0].outputs.select.floor=0.9")
+    with pytest.raises(ff.ConfigError, match=r"reference.outputs: x is a row of an atlas chart of phase 'around'"):
+        load("reference.outputs.x=0.1")
+    with pytest.raises(ff.ConfigError, match=r"atlas chart \[x,z\].*n - r = 2 - 1 = 1"):
+        load("phases[0].outputs.atlas=[[x, z], [z]]")
+    with pytest.raises(ff.ConfigError, match=r"reference.chart \['x'\] of phase 'around' is singular along the path at "
+                                             r"t = 0\.9\d* s \(margin"):  # x is singular where the ring's tangent is vertical
+        load("reference.chart=[x]", "reference.outputs={x: {type: sine, amplitude: 0.4, frequency: 0.25}}")
+
+
+def test_a_task_refuses_an_atlas_it_has_not_had_assembled(arm):
+    tip = ff.FramePosition("tip", axes=[[1, 0, 0], [0, 0, 1]], name="tip")
+    with pytest.raises(ff.PhaseError, match="expanded by flatforce.assemble_task"):
+        ff.Task(arm, [tip], [ff.Phase("p", None, [], ff.Atlas([["tip.x", "tip.z"]]))])
+    task = ff.assemble_task(arm, [tip], [ff.Phase("p", None, [], ff.Atlas([["tip.x", "tip.z"]]))])
+    assert task.phases[0].output_rows == ["tip.x", "tip.z"] and task.charts == [None]
+    two = ff.assemble_task(arm, [tip], [ff.Phase("p", None, [], ff.Atlas([["tip.x", "tip.z"]]).scheduled([(0, 1.0), (0, 2.0)]))])
+    assert [p.name for p in two.phases] == ["p@tip.x,tip.z", "p@tip.x,tip.z#2"] and two.switches[0].t == 1.0
