@@ -151,12 +151,25 @@ def cmd_run(args) -> int:
     if d is not None:
         doc["force_distribution"] = {"solver": d.solver, "rows": d.rows, "min_margin": float(d.margin.min()),
                                      "t_min_margin": float(d.t[int(np.argmin(d.margin))])}  # fmt: skip
+    if job.info.get("atlas"):  # the charts: their schedule, each switch as run, each segment's closed form
+        from ..planning.atlas import segment_closed_form
+
+        doc["atlas"] = job.atlas_report()
+        doc["chart_switches"] = [{**sw, "chart_before": job.task.charts[job.task.names.index(sw["before"])],
+                                  "chart_after": job.task.charts[job.task.names.index(sw["after"])]}
+                                 for sw in result.switches
+                                 if job.task.charts[job.task.names.index(sw["after"])] is not None]  # fmt: skip
+        doc["chart_segments"] = segment_closed_form(result, job.task, job.controller.gains)
     files["json"] = str(out / f"{job.name}.json")
     save_json(out / f"{job.name}.json", doc)
     print("summary:")
     print(_fmt_summary(summary))
     if result.phase is not None:
         _print_switches(result.switches, planned=False)
+        if "atlas" in doc:
+            for seg in doc["chart_segments"]:
+                print(f"  chart [{seg['chart']}] of {seg['phase']:<14} max |e - closed form| {seg['max_abs_e_minus_closed_form']:.3e}, "
+                      f"max |e| {seg['max_abs_e']:.3e}")  # fmt: skip
         for ph in summary["phases"]:
             e = ph["max_abs_e_after_transient"]
             print(f"  phase {ph['name']:<12} max |e| after {summary['transient']:g} s "
@@ -178,6 +191,27 @@ def _print_phases(job) -> None:
     late = job.task.unreached(job.config.spec.simulation.duration)
     if late:
         print(f"  not reached: {', '.join(late)} (simulation.duration = {job.config.spec.simulation.duration:g} s ends before)")
+
+
+def _print_atlas(report: dict) -> None:
+    """Per atlas phase: its chart segments and switches, the transfer residuals, dwell warnings."""
+    for name, a in report.items():
+        print(f"atlas of phase {name!r}: charts {', '.join('[' + c + ']' for c in a['charts'])}; reference in "
+              f"[{', '.join(a['reference_chart'])}]")  # fmt: skip
+        for seg in a["segments"]:
+            best = "-" if seg["best_alternative"] is None else f"{seg['best_alternative']:.3g}"
+            print(f"  chart [{seg['chart']}] [{seg['t_start']:.6g}, {seg['t_end']:.6g}] s: least margin "
+                  f"{seg['min_margin']:.3g} at {seg['at']:.6g} s (best alternative there {best})")  # fmt: skip
+        for sw in a["switches"]:
+            sens = (f", max |d tau_bar| {sw['max_abs_dtau_bar']:.3e}, d(d tau_bar)/de {sw['dtau_de']:.3g}, "
+                    f"/d(e_dot) {sw['dtau_dedot']:.3g}") if "dtau_de" in sw else ""  # fmt: skip
+            print(f"  switch [{sw['before']}] -> [{sw['after']}] at t = {sw['t']:.6g} s: margins {sw['margin_before']:.3g} -> "
+                  f"{sw['margin_after']:.3g}, kick gain {sw['kick_gain']:.3g} 1/s, after a dwell of {sw['dwell']:.4g} s{sens}")  # fmt: skip
+        res = ", ".join(f"{r} {v[0]:.2e}/{v[1]:.2e}/{v[2]:.2e}" for r, v in a["transfer_residual"].items())
+        if res:
+            print(f"  carried-over references, largest error between samples (value/rate/acceleration): {res}")
+        for w in a["warnings"]:
+            print(f"  WARNING {w}")
 
 
 def _print_switches(switches, planned: bool) -> None:
@@ -323,6 +357,7 @@ def _check_task(job) -> int:
             print(f"  phase {job.task.phases[k].name:<12} margins chart {p.rcond_chart.min():.3e}, split "
                   f"{p.rcond_split.min():.3e}")  # fmt: skip
     _print_switches(tp.switches, planned=True)
+    _print_atlas(job.atlas_report(tp))
     for line in problems:
         print(f"  FAILS {line}")
     tol = job.config.switch_tolerance()
@@ -450,6 +485,7 @@ def _plan_task(args, job, tp) -> int:
     csv = atomic_write_text(out / f"{job.name}_plan.csv", table_csv(header, cols))
     print(f"flatforce plan {job.name}: {len(p.t)} samples over {len(tp.phases)} phases" + ("" if tp.complete else f"; stopped: {tp.message}"))
     _print_switches(tp.switches, planned=True)
+    _print_atlas(job.atlas_report(tp))
     for line in problems:
         print(f"  WARNING {line}")
     files = [str(csv)]

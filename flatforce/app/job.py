@@ -141,6 +141,20 @@ class Job:
     def plan_times(self) -> np.ndarray:
         return plan_times(self.config)
 
+    def atlas_report(self, tplan: TaskPlan | None = None) -> dict:
+        """{atlas phase: its schedule as a dict}: the chart segments (the active margin, the best
+        alternative), the switches (margins, kick gain, dwell, and with ``tplan`` the jump at the
+        planned state and its sensitivity to error), the transfer residuals, the dwell warnings
+        (:mod:`flatforce.planning.atlas`)."""
+        from ..planning.atlas import switch_report
+
+        out = {}
+        for name, sched in self.info.get("atlas", {}).items():
+            if tplan is not None:
+                switch_report(self.controller, sched, tplan)
+            out[name] = sched.as_dict()
+        return out
+
     def check_task(self) -> tuple[TaskPlan, list[str]]:
         """A phased config's plan and its problems, one line each (:func:`~flatforce.planning.switching.check_task`)."""
         tp = self.plan()

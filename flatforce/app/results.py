@@ -36,6 +36,11 @@ def result_columns(result) -> tuple[list[str], list[np.ndarray]]:
     if result.phase is not None:  # a task: the phase index of each sample (names["phases"])
         header.append("phase")
         cols.append(result.phase)
+    charts = nm.get("charts")
+    if charts and any(c is not None for c in charts):  # an atlas: each sample's chart, its index in names["chart_names"]
+        labels = nm["chart_names"]
+        header.append("chart")
+        cols.append(np.array([-1 if charts[k] is None else labels.index(charts[k]) for k in result.phase.astype(int)], float))
 
     def add(prefix, names, arr):
         for i, n in enumerate(names):

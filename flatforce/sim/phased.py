@@ -255,6 +255,9 @@ def merge(task: Task, parts: list[SimulationResult], phases: list[int], stop, me
         out[f] = arr
     phase = np.concatenate([np.full(p.t.size, j, dtype=np.int64) for j, p in zip(phases, parts)]) if parts else np.zeros(0, np.int64)
     names = {**parts[0].names, **rows, "phases": task.names} if parts else {"phases": task.names, **rows}
+    charts = list(getattr(task, "charts", [None] * len(task.names)))
+    if any(c is not None for c in charts):  # an atlas: each phase's chart and the charts' names
+        names["charts"], names["chart_names"] = charts, list(dict.fromkeys(c for c in charts if c is not None))
     res = SimulationResult(**out, names=names, stop_reason=stop, message=message, wall_time=wall, dt=dt, phase=phase,
                            switches=switches)  # fmt: skip
     res.warnings = [w for p in parts for w in p.warnings]
