@@ -52,6 +52,10 @@ assert all(td["first_load"] is not None and 0 <= td["delay"] <= 0.02 for td in t
 assert res.completed and np.abs(res.e[:, 0] - e_cf).max() < 1e-9 and np.abs(res.lambda_hat - res.lambda_hat_ref).max() < 1e-8
 assert res.psi_ref[:, 0].max() > 4.7 and bare.stop_reason == "output_jump" and "period: 6.283185307179586" in bare.message
 assert margins.min() < 1e-2 and abs(plan.psi_ref[k, 0]) < 0.05  # chart x turns singular where the tangent is vertical
+assert atlas.completed and problems == [] and len(atlas.switches) == 4
+assert max(sw["max_abs_dtau_bar"] for sw in report["switches"]) < 1e-9  # exact on the plan
+assert max(s["max_abs_e_minus_closed_form"] for s in segments) < 1e-9  # each chart on its own closed form
+assert late(atlas.t, arc_atlas) > 10 * late(res.t, arc_wrapped)  # the kicks: the atlas lags the wrapped angle
 """,
     "09_friction.ipynb": """
 e, f = errors(arm[("own", True)])
