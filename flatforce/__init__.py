@@ -30,7 +30,7 @@ _PUBLIC = {
     "model.contacts": ('Contact',),
     "model.dynamics": ('Plant',),
     "model.expressions": ('Expression',),
-    "model.functions": ('ExpressionFunction', 'FrameOrientation', 'FramePlacement', 'FramePosition', 'FramesCoincide', 'HolonomicFunction', 'JointCoordinate',),
+    "model.functions": ('ExpressionFunction', 'FrameOrientation', 'FramePlacement', 'FramePosition', 'FrameSphere', 'FramesCoincide', 'HolonomicFunction', 'JointCoordinate',),
     "model.joint_dynamics": ('JointDynamics', 'with_joint_dynamics',),
     "model.robot": ('Robot',),
     "model.urdf": ('example_robot_data_names',),
@@ -94,7 +94,7 @@ if TYPE_CHECKING:  # the same names, for type checkers and editors
     from .model.contacts import Contact
     from .model.dynamics import Plant
     from .model.expressions import Expression
-    from .model.functions import ExpressionFunction, FrameOrientation, FramePlacement, FramePosition, FramesCoincide, HolonomicFunction, JointCoordinate
+    from .model.functions import ExpressionFunction, FrameOrientation, FramePlacement, FramePosition, FrameSphere, FramesCoincide, HolonomicFunction, JointCoordinate
     from .model.joint_dynamics import JointDynamics, with_joint_dynamics
     from .model.robot import Robot
     from .model.urdf import example_robot_data_names

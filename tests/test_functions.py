@@ -111,6 +111,9 @@ def ur5_functions(robot, q):
         ff.FramePlacement("tool0", position=[0.3, 0.1, 0.4], rotation=near_rotation(robot, q, "tool0", seed=4),
                           rows=["rz", "x"], name="some"),
         ff.FramesCoincide("tool0", "wrist_1_link", name="loop"),
+        ff.FrameSphere("tool0", centre=[0.1, -0.2, 0.3], radius=0.25, name="ball"),
+        ff.FrameSphere("tool0", centre=[0.0, 0.1, -0.1], axes=[[0, 0, 1], [1, 0, 0], [0, 1, 0]], rows=["azimuth", "elevation"],
+                       name="ball_chart"),  # the polar axis along world y
         ff.JointCoordinate("shoulder_lift_joint", target=-0.5),
         ff.ExpressionFunction("sin(shoulder_pan_joint) * cos(elbow_joint) + wrist_2_joint**2 / 3", name="ex"),
     ]

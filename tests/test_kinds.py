@@ -22,8 +22,9 @@ def _documented_types():
 
 def test_every_registered_kind_is_documented_and_in_the_schema():
     documented = _documented_types()
-    assert set(KINDS) == {"frame_position", "frame_orientation", "frame_placement", "frames_coincide", "joint", "expression"}
-    assert set(SIGNALS) == {"constant", "sine", "polynomial", "minimum_jerk", "spline", "sum"}
+    assert set(KINDS) == {"frame_position", "frame_orientation", "frame_placement", "frames_coincide", "frame_sphere", "joint",
+                          "expression"}  # fmt: skip
+    assert set(SIGNALS) == {"constant", "sine", "polynomial", "minimum_jerk", "spline", "hermite", "sum"}
     missing = (set(KINDS) | set(SIGNALS)) - documented
     assert not missing, f"kinds without a row in docs/config.md: {sorted(missing)}"
     for tag, cls in {**KINDS, **SIGNALS}.items():
@@ -35,6 +36,7 @@ SPECS = {
     "frame_orientation": {"frame": "tip", "target": {"rpy": [0.1, 0, 0]}},
     "frame_placement": {"frame": "tip", "position": [1, 0, -1]},
     "frames_coincide": {"frame_a": "tip", "frame_b": "universe", "axes": [[1, 0, 0], [0, 0, 1]]},
+    "frame_sphere": {"frame": "tip", "centre": [0, 0, -1.2], "radius": 0.4, "rows": ["radius", "azimuth"]},
     "joint": {"joint": "joint2", "target": 0.4},
     "expression": {"expr": "cos(joint1) - L", "parameters": {"L": 0.5}},
 }
@@ -50,6 +52,7 @@ def test_each_function_kind_builds_from_its_spec_as_from_python(tag, arm):
         "frame_orientation": lambda: ff.FrameOrientation("tip", [0.1, 0, 0], "f"),
         "frame_placement": lambda: ff.FramePlacement("tip", None, "f", [1, 0, -1]),
         "frames_coincide": lambda: ff.FramesCoincide("tip", "universe", [[1, 0, 0], [0, 0, 1]], name="f"),
+        "frame_sphere": lambda: ff.FrameSphere("tip", [0, 0, -1.2], 0.4, rows=["radius", "azimuth"], name="f"),
         "joint": lambda: ff.JointCoordinate("joint2", 0.4, "f"),
         "expression": lambda: ff.ExpressionFunction("cos(joint1) - L", {"L": 0.5}, "f"),
     }[tag]().bind(arm)

@@ -18,11 +18,12 @@ from .expression import ExpressionFunction
 from .frame_orientation import FrameOrientation, jlog3_rate
 from .frame_placement import FramePlacement
 from .frame_position import FramePosition
+from .frame_sphere import FrameSphere
 from .frames_coincide import FramesCoincide
 from .joint_coordinate import JointCoordinate, joint_angle
 
 __all__ = [
     "KINDS", "Anchor", "ExpressionFunction", "FrameOrientation", "FramePlacement", "FramePosition",
-    "FramesCoincide", "HolonomicFunction", "JointCoordinate", "Sketch", "evaluate_all", "jlog3_rate",
+    "FrameSphere", "FramesCoincide", "HolonomicFunction", "JointCoordinate", "Sketch", "evaluate_all", "jlog3_rate",
     "joint_angle", "kinematics_pass", "stack_rows",
 ]  # fmt: skip
