@@ -143,3 +143,25 @@ def test_a_task_refuses_an_atlas_it_has_not_had_assembled(arm):
     assert task.phases[0].output_rows == ["tip.x", "tip.z"] and task.charts == [None]
     two = ff.assemble_task(arm, [tip], [ff.Phase("p", None, [], ff.Atlas([["tip.x", "tip.z"]]).scheduled([(0, 1.0), (0, 2.0)]))])
     assert [p.name for p in two.phases] == ["p@tip.x,tip.z", "p@tip.x,tip.z#2"] and two.switches[0].t == 1.0
+
+
+def test_a_ur5_tool_over_a_ball_needs_two_coordinate_charts():
+    """ur5_sphere: the tool point slides over the top of a ball and down across its equator, where
+    (x, y) and (y, z) each turn singular once and (z, x) all along: the atlas takes (y, z), then
+    (x, y) over the top, then (y, z) again, with the reference in the ball's own spherical chart.
+    Both switches are exact on the plan and in the run (measured 3.2e-11 and 2.6e-12 N·m on the
+    plan, 2.9e-11 and 7.2e-10 N·m in a 1 ms run), each segment on its closed form."""
+    job = Job.from_config(load_config(CONFIG.parent / "ur5_sphere.yaml", overrides=["simulation.duration=2.2"]))
+    charts = job.info["atlas"]["over"]
+    assert [charts.labels[c] for c, _ in charts.segments] == ["tool.y,tool.z,tool_R", "tool.x,tool.y,tool_R",
+                                                                "tool.y,tool.z,tool_R"]  # fmt: skip
+    # no single chart covers the path: each one's margin falls below the floor somewhere
+    assert (charts.margins.min(axis=0) < 0.02).all() and charts.margins.max(axis=1).min() > 0.1  # the atlas does
+    assert charts.margins[:, 2].max() < 1e-6  # (z, x): the path stays in y = 0, n_y = 0
+    tp, problems = job.check_task()
+    assert problems == [] and max(s["max_abs_dtau_bar"] for s in tp.switches) < 1e-9
+    res = job.simulate()
+    assert res.completed and len(res.switches) == 2 and max(s["max_abs_dtau_bar"] for s in res.switches) < 1e-8
+    for seg in segment_closed_form(res, job.task, job.controller.gains):
+        assert seg["max_abs_e_minus_closed_form"] < 1e-9, seg
+    assert np.nanmax(np.abs(res.lambda_hat - res.lambda_hat_ref)) < 1e-8
