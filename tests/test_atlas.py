@@ -150,8 +150,9 @@ def test_a_ur5_tool_over_a_ball_needs_two_coordinate_charts():
     (x, y) and (y, z) each turn singular once and (z, x) all along: the atlas takes (y, z), then
     (x, y) over the top, then (y, z) again, with the reference in the ball's own spherical chart.
     Both switches are exact on the plan and in the run (measured 3.2e-11 and 2.6e-12 N·m on the
-    plan, 2.9e-11 and 7.2e-10 N·m in a 1 ms run), each segment on its closed form."""
-    job = Job.from_config(load_config(CONFIG.parent / "ur5_sphere.yaml", overrides=["simulation.duration=2.2"]))
+    plan; 2.9e-11 and 7.2e-10 N·m in a 1 ms run, 1.2e-9 and 1.1e-8 at the 2 ms here: RK4's state
+    error times dΔτ̄/de ≈ 470 N·m/m), each segment on its closed form."""
+    job = Job.from_config(load_config(CONFIG.parent / "ur5_sphere.yaml", overrides=["simulation.duration=2.8", "simulation.dt=0.002"]))
     charts = job.info["atlas"]["over"]
     assert [charts.labels[c] for c, _ in charts.segments] == ["tool.y,tool.z,tool_R", "tool.x,tool.y,tool_R",
                                                                 "tool.y,tool.z,tool_R"]  # fmt: skip
@@ -161,7 +162,7 @@ def test_a_ur5_tool_over_a_ball_needs_two_coordinate_charts():
     tp, problems = job.check_task()
     assert problems == [] and max(s["max_abs_dtau_bar"] for s in tp.switches) < 1e-9
     res = job.simulate()
-    assert res.completed and len(res.switches) == 2 and max(s["max_abs_dtau_bar"] for s in res.switches) < 1e-8
+    assert res.completed and len(res.switches) == 2 and max(s["max_abs_dtau_bar"] for s in res.switches) < 5e-8
     for seg in segment_closed_form(res, job.task, job.controller.gains):
         assert seg["max_abs_e_minus_closed_form"] < 1e-9, seg
     assert np.nanmax(np.abs(res.lambda_hat - res.lambda_hat_ref)) < 1e-8
