@@ -166,3 +166,59 @@ def test_a_ur5_tool_over_a_ball_needs_two_coordinate_charts():
     for seg in segment_closed_form(res, job.task, job.controller.gains):
         assert seg["max_abs_e_minus_closed_form"] < 1e-9, seg
     assert np.nanmax(np.abs(res.lambda_hat - res.lambda_hat_ref)) < 1e-8
+
+
+CRANK = CONFIG.parent / "crank_3r.yaml"
+
+
+def test_the_crank_hands_its_split_over_by_margin_and_keeps_one_closed_form():
+    """crank_3r: a 3R arm, tip pinned, joint 3 passive, joint 1 once round. R-bar = {pin.x} and
+    {pin.z} each cross their singular set twice a revolution; the handovers by margin alternate them
+    four times. On the plan each handover is exact (measured ≤ 3.6e-15 N·m); from a 0.01 rad start
+    the handovers leave q̈* alone, so e follows one closed form across all four (measured 1.3e-12
+    rad), and each jump is its first-order formula (within 4.3e-4)."""
+    job = Job.from_config(load_config(CRANK, overrides=["simulation.initial.offset.crank=0.01", "simulation.dt=0.002"]))
+    sched = job.info["handover"]["round"]
+    assert [sp.hat_names for sp in job.controller.splits] == [["pin.z"], ["pin.x"], ["pin.z"], ["pin.x"], ["pin.z"]]
+    assert (sched.margins.min(axis=0) < 0.01).all()  # either split alone goes through its singular set
+    assert min(seg["min_margin"] for seg in sched.segment_table()) > 0.5  # measured 0.62
+    tp, problems = job.check_task()
+    assert problems == [] and len(tp.switches) == 4 and max(s["max_abs_dtau_bar"] for s in tp.switches) < 1e-12
+    for p in tp.phases:  # the plan reads its reference (the crank past pi is not wrapped away)
+        assert np.abs(p.psi_ref[:, 0] - np.array([job.task.phases[0].system.kinematics(q).psi[0] for q in p.q])).max() < 1e-10
+    # each newly tracked row holds the force the plan had there
+    for k in job.task.margin_handovers:
+        row = job.controller.splits[k].hat_names[0]
+        planned = tp.phases[k - 1].lam[-1, tp.phases[k - 1].names["constraints"].index(row)]
+        assert job.controller.phase_refs[k].forces[row](tp.phases[k].t[0]) == pytest.approx(planned, abs=1e-12)
+    res = job.simulate()
+    assert res.completed and len(res.switches) == 4
+    w, t = 4.0, res.t
+    e0, ed0 = res.e[0, 0], res.e_dot[0, 0]
+    assert np.abs(res.e[:, 0] - (e0 + (ed0 + w * e0) * t) * np.exp(-w * t)).max() < 1e-9
+    switch_report(job.controller, sched, tp)
+    for sw, run in zip(sched.switches, res.switches):
+        pred = np.array(sw["dtau_de_matrix"]) @ run["e_before"] + np.array(sw["dtau_dedot_matrix"]) @ run["e_dot_before"]
+        meas = np.array(run["dtau_bar"])
+        assert np.linalg.norm(meas) > 1e-6 and np.linalg.norm(meas - pred) < 5e-3 * np.linalg.norm(meas), (sw["t"], meas, pred)
+
+
+def test_solve_configuration_keeps_a_joint_output_past_pi():
+    """A regression: the chart solve used to wrap every revolute angle into (−π, π] after Newton,
+    even the crank's own output, returning ψ − 2π."""
+    job = Job.from_config(load_config(CRANK))
+    sysm = job.task.phases[0].system
+    q = ff.solve_configuration(sysm, np.array([4.5]), job.q0)
+    assert sysm.kinematics(q).psi[0] == pytest.approx(4.5, abs=1e-10) and np.abs(sysm.kinematics(q).phi).max() < 1e-10
+
+
+def test_handover_by_margin_config_errors():
+    def load(*sets):
+        return Job.from_config(load_config(CRANK, overrides=list(sets)))
+
+    with pytest.raises(ff.ConfigError, match="when: margin chooses the times and the splits"):
+        load("phases[0].handover.at=1.0")
+    with pytest.raises(ff.ConfigError, match=r"handover.candidates \['pin.y'\]: an R-bar is n - l = 1 of the constraint rows"):
+        load("phases[0].handover.candidates=[[pin.y]]")
+    with pytest.raises(ff.ConfigError, match=r"handover by margin: no split covers t = .* \(margins \[R-bar pin.x\]"):
+        load("phases[0].handover.candidates=[[pin.x]]")

@@ -151,22 +151,25 @@ def cmd_run(args) -> int:
     if d is not None:
         doc["force_distribution"] = {"solver": d.solver, "rows": d.rows, "min_margin": float(d.margin.min()),
                                      "t_min_margin": float(d.t[int(np.argmin(d.margin))])}  # fmt: skip
-    if job.info.get("atlas"):  # the charts: their schedule, each switch as run, each segment's closed form
+    if job.info.get("atlas") or job.info.get("handover"):  # the schedule, each switch as run, each chart's closed form
         from ..planning.atlas import segment_closed_form
 
-        doc["atlas"] = job.atlas_report()
-        doc["chart_switches"] = [{**sw, "chart_before": job.task.charts[job.task.names.index(sw["before"])],
-                                  "chart_after": job.task.charts[job.task.names.index(sw["after"])]}
-                                 for sw in result.switches
-                                 if job.task.charts[job.task.names.index(sw["after"])] is not None]  # fmt: skip
-        doc["chart_segments"] = segment_closed_form(result, job.task, job.controller.gains)
+        task = job.task
+        doc["schedules"] = job.atlas_report()  # {phase: {kind: atlas | handover, segments, switches, ...}}
+        if job.info.get("atlas"):
+            doc["chart_switches"] = [{**sw, "chart_before": task.charts[task.names.index(sw["before"])],
+                                      "chart_after": task.charts[task.names.index(sw["after"])]}
+                                     for sw in result.switches if task.charts[task.names.index(sw["after"])] is not None]  # fmt: skip
+            doc["chart_segments"] = segment_closed_form(result, task, job.controller.gains)
+        if job.info.get("handover"):
+            doc["handover_switches"] = [sw for sw in result.switches if task.names.index(sw["after"]) in task.margin_handovers]
     files["json"] = str(out / f"{job.name}.json")
     save_json(out / f"{job.name}.json", doc)
     print("summary:")
     print(_fmt_summary(summary))
     if result.phase is not None:
         _print_switches(result.switches, planned=False)
-        if "atlas" in doc:
+        if "chart_segments" in doc:
             for seg in doc["chart_segments"]:
                 print(f"  chart [{seg['chart']}] of {seg['phase']:<14} max |e - closed form| {seg['max_abs_e_minus_closed_form']:.3e}, "
                       f"max |e| {seg['max_abs_e']:.3e}")  # fmt: skip
@@ -196,8 +199,11 @@ def _print_phases(job) -> None:
 def _print_atlas(report: dict) -> None:
     """Per atlas phase: its chart segments and switches, the transfer residuals, dwell warnings."""
     for name, a in report.items():
-        print(f"atlas of phase {name!r}: charts {', '.join('[' + c + ']' for c in a['charts'])}; reference in "
-              f"[{', '.join(a['reference_chart'])}]")  # fmt: skip
+        if a["kind"] == "atlas":
+            print(f"atlas of phase {name!r}: charts {', '.join('[' + c + ']' for c in a['charts'])}; reference in "
+                  f"[{', '.join(a['reference_chart'])}]")  # fmt: skip
+        else:
+            print(f"handover by margin in phase {name!r}: splits {', '.join('[' + c + ']' for c in a['charts'])}")
         for seg in a["segments"]:
             best = "-" if seg["best_alternative"] is None else f"{seg['best_alternative']:.3g}"
             print(f"  chart [{seg['chart']}] [{seg['t_start']:.6g}, {seg['t_end']:.6g}] s: least margin "
@@ -205,8 +211,9 @@ def _print_atlas(report: dict) -> None:
         for sw in a["switches"]:
             sens = (f", max |d tau_bar| {sw['max_abs_dtau_bar']:.3e}, d(d tau_bar)/de {sw['dtau_de']:.3g}, "
                     f"/d(e_dot) {sw['dtau_dedot']:.3g}") if "dtau_de" in sw else ""  # fmt: skip
+            kick = f", kick gain {sw['kick_gain']:.3g} 1/s" if "kick_gain" in sw else ""
             print(f"  switch [{sw['before']}] -> [{sw['after']}] at t = {sw['t']:.6g} s: margins {sw['margin_before']:.3g} -> "
-                  f"{sw['margin_after']:.3g}, kick gain {sw['kick_gain']:.3g} 1/s, after a dwell of {sw['dwell']:.4g} s{sens}")  # fmt: skip
+                  f"{sw['margin_after']:.3g}{kick}, after a dwell of {sw['dwell']:.4g} s{sens}")  # fmt: skip
         res = ", ".join(f"{r} {v[0]:.2e}/{v[1]:.2e}/{v[2]:.2e}" for r, v in a["transfer_residual"].items())
         if res:
             print(f"  carried-over references, largest error between samples (value/rate/acceleration): {res}")

@@ -303,10 +303,24 @@ class UntilSpec(SpecModel):
 
 
 class HandoverSpec(SpecModel):
-    """A re-split of R̄/R̂ inside a phase at task time ``at`` [s]."""
+    """A re-split of R̄/R̂ inside a phase: at task time ``at`` [s] (``when: time``), or wherever the
+    active split nears its singular set (``when: margin``; :class:`~flatforce.Handover`)."""
 
-    at: Annotated[float, Field(gt=0)]
+    at: Annotated[float, Field(gt=0)] | None = None
     controlled_forces: Literal["auto"] | list[str] = "auto"
+    when: Literal["time", "margin"] = "time"
+    hysteresis: NonNegative = 0.25
+    min_dwell: NonNegative = 0.0
+    floor: NonNegative = 0.02
+    candidates: list[list[str]] | None = None
+
+    @model_validator(mode="after")
+    def _when(self):
+        if self.when == "time" and self.at is None:
+            raise ValueError("a handover at a time needs 'at' [s] (or when: margin)")
+        if self.when == "margin" and (self.at is not None or self.controlled_forces != "auto"):
+            raise ValueError("when: margin chooses the times and the splits: leave 'at' and 'controlled_forces' out")
+        return self
 
 
 class SelectSpec(SpecModel):
@@ -618,7 +632,11 @@ class Config:
                 raise ConfigError(f"phases[{i}].outputs: {exc}") from None
             if schedule is not None:
                 outputs = outputs.scheduled(schedule)
-        handover = False if ph.handover is None else Handover(ph.handover.at, ph.handover.controlled_forces)
+        h = ph.handover
+        handover = False if h is None else Handover(h.at, h.controlled_forces, h.when, h.hysteresis, h.min_dwell, h.floor,
+                                                    None if h.candidates is None else tuple(map(tuple, h.candidates)))  # fmt: skip
+        if h is not None and h.when == "margin" and schedule is not None:
+            handover = handover.scheduled(schedule)
         return Phase(ph.name, until, ph.constraints, outputs, ph.controlled_forces, gains, ph.impact, handover=handover,
                      targets=ph.targets)  # fmt: skip
 
@@ -626,6 +644,15 @@ class Config:
         """The :class:`~flatforce.model.atlas.Atlas` of phase ``name`` (unscheduled)."""
         i = [ph.name for ph in self.spec.phases].index(name)
         return self._phase(i, self.spec.phases[i]).outputs
+
+    def handover_of(self, name: str):
+        """The :class:`~flatforce.Handover` of phase ``name`` (unscheduled)."""
+        i = [ph.name for ph in self.spec.phases].index(name)
+        return self._phase(i, self.spec.phases[i]).handover
+
+    def margin_handover_phases(self) -> list[str]:
+        """The names of the phases whose split is handed over by margin."""
+        return [ph.name for ph in self.spec.phases or () if ph.handover is not None and ph.handover.when == "margin"]
 
     def atlas_phases(self) -> list[str]:
         """The names of the phases whose outputs are an atlas."""

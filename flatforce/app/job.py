@@ -80,10 +80,16 @@ class Job:
         if cfg.atlas_phases():                                       #    an atlas: its charts fixed on the plan
             reference, schedules, info["atlas"], info["path_start"] = _schedule_atlases(cfg, task, reference, gains)
             task = cfg.build_task(reference=reference, schedules=schedules)
+        if cfg.margin_handover_phases():                             #    a handover by margin: its times on the plan
+            hand, info["handover"], path0 = _schedule_handovers(cfg, task, reference, gains, schedules)
+            info.setdefault("path_start", path0)
+            schedules = {**(schedules or {}), **hand}
+            task = cfg.build_task(reference=reference, schedules=schedules)
+        if cfg.atlas_phases():
             used = set(task.rows("outputs"))  # the reference chart's own rows stay in the schedule's report
             reference = Reference({r: sg for r, sg in reference.outputs.items() if r in used}, reference.forces)
         plant_task, task = task, _law_task(cfg, task, reference, schedules)  # the law's own model (compensation)
-        guess = None if schedules is None else info.pop("path_start")  # the path's branch at t = 0
+        guess = info.pop("path_start", None)  # an atlas: the path's branch at t = 0
         ctrl, q0, v0 = _phased_law(cfg, task, reference, gains, guess=guess)  # 3.-4. the start, the law
         st = _structure_at_start(task.phases[0].system, q0, ctrl.splits[0])
         plant = cfg.build_plant(plant_task)                          # 5. the plant: the task, or a perturbed one
@@ -142,17 +148,18 @@ class Job:
         return plan_times(self.config)
 
     def atlas_report(self, tplan: TaskPlan | None = None) -> dict:
-        """{atlas phase: its schedule as a dict}: the chart segments (the active margin, the best
-        alternative), the switches (margins, kick gain, dwell, and with ``tplan`` the jump at the
-        planned state and its sensitivity to error), the transfer residuals, the dwell warnings
-        (:mod:`flatforce.planning.atlas`)."""
+        """{atlas or margin-handover phase: its schedule as a dict}: the chart (or split) segments
+        (the active margin, the best alternative), the switches (margins, an atlas's kick gain,
+        dwell, and with ``tplan`` the jump at the planned state and its sensitivity to error),
+        an atlas's transfer residuals and dwell warnings (:mod:`flatforce.planning.atlas`)."""
         from ..planning.atlas import switch_report
 
         out = {}
-        for name, sched in self.info.get("atlas", {}).items():
-            if tplan is not None:
-                switch_report(self.controller, sched, tplan)
-            out[name] = sched.as_dict()
+        for kind in ("atlas", "handover"):  # a handover by margin: its candidate splits as the charts
+            for name, sched in self.info.get(kind, {}).items():
+                if tplan is not None:
+                    switch_report(self.controller, sched, tplan)
+                out[name] = {"kind": kind, **sched.as_dict()}
         return out
 
     def check_task(self) -> tuple[TaskPlan, list[str]]:
@@ -211,34 +218,48 @@ def _distribute_task(cfg: Config, task: Task, reference: Reference, gains, q0, q
 
 
 def _handover_forces(cfg: Config, task: Task, reference: Reference, gains, q0, q_starts):
-    """(reference, gains) of a task, with the signal of every row that a handover newly tracks
-    and that has none: the constant λ_plan(T), the force the old split's plan has there, so that
-    τ̄ is continuous on the plan (the flat parametrization of the phases before, with
-    placeholders)."""
+    """(reference, gains, phase_forces) of a task, with the signal of every row that a handover
+    newly tracks and that has none: the constant λ_plan(T), the force the old split's plan has
+    there, so that τ̄ is continuous on the plan (the flat parametrization of the phases before,
+    with placeholders).  A handover by margin's newly tracked rows always take it, in their
+    phase only (``phase_forces`` {phase: {row: Constant}}, in time order: each from the plan with
+    the ones before)."""
     from ..law.signals import Constant
 
     splits = default_splits(task, q_starts)
-    missing = {}
+    missing, by_margin = {}, {}
     for k, (ph, spec) in enumerate(zip(task.phases, task.specs)):
         if spec.handover and k:
-            new = [r for r in splits[k].hat_names if r not in splits[k - 1].hat_names and r not in reference.forces]
-            if new:
-                missing[k] = new
-    if not missing:
-        return reference, gains
+            new = [r for r in splits[k].hat_names if r not in splits[k - 1].hat_names]
+            if k in task.margin_handovers:
+                by_margin[k] = new
+            elif [r for r in new if r not in reference.forces]:
+                missing[k] = [r for r in new if r not in reference.forces]
+    if not missing and not by_margin:
+        return reference, gains, {}
     rows = {r for new in missing.values() for r in new}
-    provisional = Reference(reference.outputs, {**reference.forces, **{r: Constant(0.0) for r in rows}})
-    ctrl = PhasedController(task, provisional, gains, splits=splits)
-    tp = plan_task(ctrl, plan_times(cfg), q_guess=q0, branch=cfg.spec.simulation.initial.branch or None)
-    forces = dict(reference.forces)
-    for k, new in missing.items():
+    provisional = Reference(reference.outputs, {**reference.forces, **{r: Constant(0.0) for r in rows if r not in reference.forces}})
+    branch = cfg.spec.simulation.initial.branch or None
+
+    def plan_before(k, phase_forces):
+        ctrl = PhasedController(task, provisional, gains, splits=splits, phase_forces=phase_forces)
+        tp = plan_task(ctrl, plan_times(cfg), q_guess=q0, branch=branch)
         if k - 1 >= len(tp.phases) or not tp.phases[k - 1].t.size:
             raise ConfigError(f"phases: the handover into {task.phases[k].name!r} has no planned force: the plan stopped "
                               f"before it ({tp.message})")  # fmt: skip
         p = tp.phases[k - 1]
-        for r in new:
-            forces[r] = Constant(float(p.lam[-1, p.names["constraints"].index(r)]))
-    return Reference(reference.outputs, forces), gains
+        return lambda r: Constant(float(p.lam[-1, p.names["constraints"].index(r)]))
+
+    phase_forces: dict[int, dict] = {}
+    for k, new in sorted(by_margin.items()):
+        force = plan_before(k, phase_forces)
+        phase_forces[k] = {r: force(r) for r in new}
+    forces = dict(reference.forces)
+    if missing:
+        for k, new in missing.items():
+            force = plan_before(k, phase_forces)
+            forces.update({r: force(r) for r in new})
+    return Reference(reference.outputs, forces), gains, phase_forces
 
 
 def _structure_at_start(system, q0, split=None) -> Structure:
@@ -254,17 +275,22 @@ def _structure_at_start(system, q0, split=None) -> Structure:
 def _phased_law(cfg: Config, task: Task, reference: Reference, gains, at_reference: bool = False, guess=None):
     """(the phased law, q0, v0) of a task: the start on phase 0's constraints, each phase's start
     (if a split needs it), ``reference.forces: auto``, the handovers' forces, the switches on the
-    (control) grid."""
+    (control) grid.  ``at_reference``: the provisional law a schedule plans with (the start at the
+    reference, the force signals of rows it does not track left out)."""
     s = cfg.spec.simulation
     try:
         first = task.phases[0]
         ref0 = Reference({r: reference.outputs[r] for r in first.output_rows if r in reference.outputs}, {})
         q0, v0 = initial_state_from_config(cfg, first.system, ref0, at_reference, guess)  # a start on phase 0's φ = 0
         q_starts = phase_starts(task, reference, q0)                 # (each phase's start, if a split needs it)
+        if at_reference:  # a provisional law (a schedule's plan): a handover by margin's other rows unused yet
+            tracked = {r for sp in default_splits(task, q_starts) for r in sp.hat_names}
+            reference = Reference(reference.outputs, {r: f for r, f in reference.forces.items() if r in tracked})
         if cfg.spec.reference.forces == "auto":                      # λ̂_ref from the plan, with ramps
             reference = _distribute_task(cfg, task, reference, gains, q0, q_starts)
-        ctrl = PhasedController(task, *_handover_forces(cfg, task, reference, gains, q0, q_starts),
-                                q_starts=q_starts, min_margin=s.min_margin, **cfg.law_settings())  # fmt: skip
+        reference, gains, phase_forces = _handover_forces(cfg, task, reference, gains, q0, q_starts)
+        ctrl = PhasedController(task, reference, gains, q_starts=q_starts, min_margin=s.min_margin, phase_forces=phase_forces,
+                                **cfg.law_settings())  # fmt: skip
         hold = 0 if s.control_period is None else int(round(s.control_period / s.dt))
         switch_steps(task, 0.0, s.dt, hold, int(round(s.duration / s.dt)))  # switches on the (control) grid
     except GainsError as exc:
@@ -276,23 +302,11 @@ def _phased_law(cfg: Config, task: Task, reference: Reference, gains, at_referen
     return ctrl, q0, v0
 
 
-def _schedule_atlases(cfg: Config, task: Task, reference: Reference, gains):
-    """(reference, schedules, report, q_path0) of a task whose ``task`` runs each atlas phase in
-    its reference chart: the law's plan on the plan grid (``plan.dt`` rounded to a multiple of the
-    control period, so that every switch is on the control grid) and at every tenth interval's
-    midpoint, each atlas phase scheduled on it (:func:`~flatforce.planning.atlas.schedule_atlas`),
-    every chart's reference carried over into ``reference``; ``schedules`` {phase: [(chart,
-    t_end)]} for :meth:`Config.build_task`; ``report`` {phase: AtlasSchedule}; ``q_path0`` the
-    path's configuration at t = 0."""
-    from ..planning.atlas import schedule_atlas
-
+def _grid_plan(cfg: Config, task: Task, reference: Reference, gains):
+    """(the law's plan of ``task`` on the plan grid rounded to a multiple of the control period and
+    at every tenth interval's midpoint, that step [s], the law's task): what a schedule on the plan
+    reads."""
     s = cfg.spec.simulation
-    for name in cfg.atlas_phases():
-        atlas = cfg.atlas_of(name)
-        given = [r for c in atlas.charts for r in c if r in reference.outputs and r not in atlas.reference_rows]
-        if given:
-            raise ConfigError(f"reference.outputs: {given[0]} is a row of an atlas chart of phase {name!r}, whose reference "
-                              f"is carried over from reference.chart {list(atlas.reference_rows)}: leave its signal out")  # fmt: skip
     period = s.control_period or s.dt
     law_task = _law_task(cfg, task, reference)
     ctrl, q0, _ = _phased_law(cfg, law_task, reference, gains, at_reference=True)
@@ -300,7 +314,50 @@ def _schedule_atlases(cfg: Config, task: Task, reference: Reference, gains):
     n = int(round(s.duration / step))
     grid = np.linspace(0.0, n * step, n + 1)
     times = np.sort(np.concatenate([grid, 0.5 * (grid[1:] + grid[:-1])[::10]]))
-    tp = plan_task(ctrl, times, q_guess=q0, branch=s.initial.branch or None)
+    return plan_task(ctrl, times, q_guess=q0, branch=s.initial.branch or None), step, law_task
+
+
+def _on_grid(p, step: float, on: bool = True):
+    """The samples of plan phase ``p`` on the grid of ``step`` [s] (or off it: the midpoints)."""
+    mask = np.abs(p.t / step - np.round(p.t / step)) < 1e-6
+    mask = mask if on else ~mask
+    return _Samples(p.t[mask], p.q[mask], p.v[mask], p.a[mask])
+
+
+def _schedule_handovers(cfg: Config, task: Task, reference: Reference, gains, schedules):
+    """({phase: [(tracked rows, t_end)]}, {phase: schedule}, q_path0) of the handovers by margin:
+    each such phase's split margins along the law's plan of ``task`` (each margin phase in its
+    first split: its path is all that counts; :func:`~flatforce.planning.atlas.schedule_handover`)."""
+    from ..planning.atlas import schedule_handover
+
+    tp, step, law_task = _grid_plan(cfg, task, reference, gains)
+    out, report = {}, {}
+    for name in cfg.margin_handover_phases():
+        k = law_task.origin.index(name)
+        if k >= len(tp.phases) or not tp.phases[k].t.size:
+            raise ConfigError(f"phases: {name!r}: handover by margin: the plan stopped before it ({tp.message})")
+        try:
+            report[name], out[name] = schedule_handover(law_task, k, _on_grid(tp.phases[k], step), cfg.handover_of(name))
+        except FlatforceError as exc:
+            raise ConfigError(f"phases: {exc}") from None
+    return out, report, tp.phases[0].q[0]
+
+
+def _schedule_atlases(cfg: Config, task: Task, reference: Reference, gains):
+    """(reference, schedules, report, q_path0) of a task whose ``task`` runs each atlas phase in
+    its reference chart: the law's plan (:func:`_grid_plan`), each atlas phase scheduled on it
+    (:func:`~flatforce.planning.atlas.schedule_atlas`), every chart's reference carried over into
+    ``reference``; ``schedules`` {phase: [(chart, t_end)]} for :meth:`Config.build_task`;
+    ``report`` {phase: AtlasSchedule}; ``q_path0`` the path's configuration at t = 0."""
+    from ..planning.atlas import schedule_atlas
+
+    for name in cfg.atlas_phases():
+        atlas = cfg.atlas_of(name)
+        given = [r for c in atlas.charts for r in c if r in reference.outputs and r not in atlas.reference_rows]
+        if given:
+            raise ConfigError(f"reference.outputs: {given[0]} is a row of an atlas chart of phase {name!r}, whose reference "
+                              f"is carried over from reference.chart {list(atlas.reference_rows)}: leave its signal out")  # fmt: skip
+    tp, step, law_task = _grid_plan(cfg, task, reference, gains)
     L0 = gains.Lambda0
     omega = float(np.sqrt(np.linalg.eigvalsh(L0).min() if L0.ndim == 2 else np.min(L0)))  # the slowest ω [rad/s]
     outputs, schedules, report = dict(reference.outputs), {}, {}
@@ -312,10 +369,8 @@ def _schedule_atlases(cfg: Config, task: Task, reference: Reference, gains):
             raise ConfigError(f"reference.chart {ref_rows}: the plan of phase {name!r} in its reference chart stopped "
                               f"({tp.message}): give the reference in a chart that is regular along the path")  # fmt: skip
         p = tp.phases[k]
-        on_grid = np.abs(p.t / step - np.round(p.t / step)) < 1e-6
-        sub = lambda mask: _Samples(p.t[mask], p.q[mask], p.v[mask], p.a[mask])  # noqa: E731
         try:
-            sched = schedule_atlas(law_task, k, sub(on_grid), atlas, mid=sub(~on_grid), omega=omega)
+            sched = schedule_atlas(law_task, k, _on_grid(p, step), atlas, mid=_on_grid(p, step, on=False), omega=omega)
         except FlatforceError as exc:
             raise ConfigError(f"phases: {exc}") from None
         outputs.update(sched.signals)

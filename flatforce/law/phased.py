@@ -27,9 +27,13 @@ from .protocol import ControlOutput
 from .reference import Reference
 
 
-def phase_reference(task: Task, reference: Reference, k: int, split: ForceSplit) -> Reference:
-    """The part of the task's ``reference`` phase k uses: its output rows and tracked rows."""
+def phase_reference(task: Task, reference: Reference, k: int, split: ForceSplit, forces=None) -> Reference:
+    """The part of the task's ``reference`` phase k uses: its output rows and tracked rows;
+    ``forces`` {row: signal} overrides the task's force signals in this phase (a handover by
+    margin's newly tracked rows)."""
     ph = task.phases[k]
+    if forces:
+        reference = Reference(reference.outputs, {**reference.forces, **forces})
     missing = [r for r in ph.output_rows if r not in reference.outputs]
     missing_f = [r for r in split.hat_names if r not in reference.forces]
     if missing or missing_f:
@@ -102,6 +106,8 @@ class PhasedController:
         q_starts: the configuration at each phase's start (for the automatic splits; not
             needed when every split is fixed: l = n, or n − l = r, or named rows).
         min_margin, backend: as for :class:`~flatforce.FlatController`.
+        phase_forces: {phase index: {row: signal}}: force signals of one phase that override
+            the task's (the planned force a handover by margin's newly tracked rows hold).
 
     Implements the :class:`~flatforce.law.protocol.Controller` protocol: ``system`` is the
     task, ``split`` the first phase's, ``ctrl(t, q, v)`` the law of the phase t is in.
@@ -109,7 +115,8 @@ class PhasedController:
 
     def __init__(self, task: Task, reference: Reference, gains: Gains, splits: Sequence[ForceSplit] | None = None,
                  q_starts: Sequence[np.ndarray] | None = None, min_margin: float = MIN_MARGIN,
-                 backend: str = "compiled", rest_speed: float = 0.0, damping_timestep: float = 0.0):  # fmt: skip
+                 backend: str = "compiled", rest_speed: float = 0.0, damping_timestep: float = 0.0,
+                 phase_forces=None):  # fmt: skip
         self.task = self.system = task
         nominal_touchdowns(task, reference)
         splits = default_splits(task, q_starts) if splits is None else splits
@@ -119,8 +126,12 @@ class PhasedController:
         check_reference_rows(task, reference, self.splits)
         self.reference = reference
         self.gains = gains
+        self.phase_forces = dict(phase_forces or {})
+        #: each phase's own reference (its rows; with its overrides)
+        self.phase_refs = [phase_reference(task, reference, k, self.splits[k], self.phase_forces.get(k))
+                           for k in range(len(task.phases))]  # fmt: skip
         self.controllers = [
-            FlatController(ph.system, phase_reference(task, reference, k, self.splits[k]), ph.gains or gains,
+            FlatController(ph.system, self.phase_refs[k], ph.gains or gains,
                            split=self.splits[k], min_margin=min_margin, backend=backend, rest_speed=rest_speed,
                            damping_timestep=damping_timestep)
             for k, ph in enumerate(task.phases)

@@ -37,11 +37,37 @@ from .task import Phase, Task, _times
 
 @dataclass(frozen=True)
 class Handover:
-    """A re-split of R̄/R̂ inside a phase at task time ``at`` [s]: from then on the phase's rows
-    track the forces ``controlled_forces`` (``"auto"``: chosen at the handover's start)."""
+    """A re-split of R̄/R̂ inside a phase.
 
-    at: float
+    ``when="time"``: at task time ``at`` [s]; from then on the phase's rows track the forces
+    ``controlled_forces`` (``"auto"``: chosen at the handover's start).
+
+    ``when="margin"``: wherever the active R̄ nears its singular set: along the plan the split
+    margin m = σ_min(Nᵀ Jφᵀ R̄) / σ_max(Nᵀ Jφᵀ) of every candidate R̄ (``candidates``: lists of
+    n − l constraint rows; default every such set) is compared as an atlas's charts are
+    (``hysteresis``, ``min_dwell`` [s], ``floor``: :func:`~flatforce.model.atlas.select_charts`);
+    each newly tracked row takes its planned force at the handover (:mod:`flatforce.planning.atlas`).
+    ``segments``, once scheduled: ``((tracked rows), t_end), …``."""
+
+    at: float | None = None
     controlled_forces: str | Sequence[str] = "auto"
+    when: str = "time"
+    hysteresis: float = 0.25
+    min_dwell: float = 0.0
+    floor: float = 0.02
+    candidates: tuple | None = None
+    segments: tuple | None = None
+
+    def __post_init__(self):
+        if self.when not in ("time", "margin"):
+            raise PhaseError(f"handover.when must be 'time' or 'margin', got {self.when!r}")
+        if self.when == "time" and self.at is None:
+            raise PhaseError("handover: when: time needs its time 'at' [s]")
+        if self.when == "margin" and self.at is not None:
+            raise PhaseError("handover: when: margin chooses its times; leave 'at' out")
+
+    def scheduled(self, segments) -> Handover:
+        return replace(self, segments=tuple((tuple(rows), float(t)) for rows, t in segments))
 
 
 def assemble_task(robot, functions: Sequence[HolonomicFunction], phases: Sequence[Phase],
@@ -60,12 +86,29 @@ def assemble_task(robot, functions: Sequence[HolonomicFunction], phases: Sequenc
     bound = []
     for f in funcs:
         bound.append(f.bind(robot))
-    built, origin, charts = [], [], []
+    built, origin, charts, margin_handovers = [], [], [], []
     for ph in phases:
         atlas = ph.outputs if isinstance(ph.outputs, Atlas) else None
         if atlas is not None and isinstance(ph.handover, Handover):
             raise PhaseError(f"phase {ph.name!r}: an atlas and a handover in one phase are not supported; split the phase")
-        if isinstance(ph.handover, Handover):
+        if isinstance(ph.handover, Handover) and ph.handover.when == "margin":
+            segs = ph.handover.segments
+            if segs is None:  # not scheduled yet: the phase as it starts (its path is all the schedule needs)
+                built.append(replace(ph, handover=False))
+                origin.append(ph.name)
+                charts.append(None)
+                continue
+            for j, (hat, t_end) in enumerate(segs):
+                last = j == len(segs) - 1
+                name = ph.name if j == 0 else f"{ph.name}@handover" + (f"#{j}" if j > 1 else "")
+                built.append(replace(ph, name=name, until=ph.until if last else {"time": float(t_end)},
+                                     controlled_forces=list(hat), handover=j > 0,
+                                     impact=ph.impact if j == 0 else None, targets=ph.targets if j == 0 else None))  # fmt: skip
+                origin.append(ph.name)
+                charts.append(None)
+                if j > 0:
+                    margin_handovers.append(len(built) - 1)
+        elif isinstance(ph.handover, Handover):
             h = ph.handover
             built += [replace(ph, until={"time": float(h.at)}, handover=False),
                       Phase(f"{ph.name}@handover", ph.until, ph.constraints, ph.outputs, h.controlled_forces, ph.gains,
@@ -96,6 +139,7 @@ def assemble_task(robot, functions: Sequence[HolonomicFunction], phases: Sequenc
         built = _at_switch(robot, {f.name: f for f in bound}, built, values)
     task = Task(robot, bound, built, actuated)
     task.origin, task.charts = origin, charts
+    task.margin_handovers = margin_handovers  # phases a handover by margin starts: their new rows take the plan's force
     return task
 
 

@@ -116,7 +116,7 @@ def tangent_margin(J_phi: np.ndarray, J_psi: np.ndarray) -> float:
 
 
 def select_charts(t: np.ndarray, margins: np.ndarray, select: Select, start: int | None = None,
-                  labels: Sequence[str] | None = None) -> list[tuple[int, float]]:  # fmt: skip
+                  labels: Sequence[str] | None = None, what: str = "atlas: no chart") -> list[tuple[int, float]]:  # fmt: skip
     """The schedule ``[(chart, t_end), …]`` on the grid t (T,) from the margins (T, C): the best
     chart at t[0] (or ``start``), then switches by hysteresis, dwell and floor (module docstring);
     each switch is at a grid time, the last segment ends at t[-1].
@@ -130,8 +130,8 @@ def select_charts(t: np.ndarray, margins: np.ndarray, select: Select, start: int
     if bad.size:
         i = int(bad[0])
         ms = ", ".join(f"[{lab}] {x:.3g}" for lab, x in zip(labels, m[i]))
-        raise PhaseError(f"atlas: no chart covers t = {t[i]:.6g} s (margins {ms}; floor {select.floor:g}): add a chart "
-                         f"that is regular there")  # fmt: skip
+        raise PhaseError(f"{what} covers t = {t[i]:.6g} s (margins {ms}; floor {select.floor:g}): add one that is "
+                         f"regular there")  # fmt: skip
     active = int(np.argmax(m[0])) if start is None else int(start)
     since, out = t[0], []
     h = 1.0 + select.hysteresis

@@ -34,6 +34,18 @@ def wrap_angles(robot, q: np.ndarray) -> np.ndarray:
     return q
 
 
+def _wrapped_if_same(system, psi, q: np.ndarray, tol: float) -> np.ndarray:
+    """q with its revolute angles in (−π, π] (:func:`wrap_angles`) when that is the same point of
+    the chart: still φ = 0 and ψ = psi.  An output that reads a joint's own angle past π (a crank
+    turning round) keeps it: wrapped, ψ would be off by 2π."""
+    w = wrap_angles(system.robot, q)
+    if np.array_equal(w, q):
+        return q
+    st = system.kinematics(w)
+    err = wrap(st.psi - psi, system.output_periods)
+    return w if max(np.abs(st.phi).max(initial=0.0), np.abs(err).max(initial=0.0)) < tol else q
+
+
 def _branch_ok(robot, q, branch: Mapping[str, str] | None) -> bool:
     if not branch:
         return True
@@ -160,7 +172,7 @@ def solve_configuration(
         else:
             start = robot.integrate(q0, rng.normal(scale=0.3 + 0.05 * k, size=robot.nv))
         q, res, _ = newton_chart(system, psi, start, tol=tol * 1e-2)
-        q = wrap_angles(robot, q)
+        q = _wrapped_if_same(system, psi, q, tol)
         if res < tol and _branch_ok(robot, q, branch):
             return q
         if res < best[0]:

@@ -190,6 +190,7 @@ class Task:
         self.specs = list(phases)
         self.origin: list[str] = [p.name for p in phases]  # the phase as given each one came from (assemble_task)
         self.charts: list[str | None] = [None] * len(phases)  # each phase's atlas chart, if any
+        self.margin_handovers: list[int] = []  # the phases a handover by margin starts (assemble_task)
         self.phases: list[PhaseInfo] = []
         self._current = dict(self.functions)  # each function with the target it has now
         self._deck_at: list[dict] = []  # … and in each phase
@@ -332,6 +333,7 @@ class Task:
                      if sp.targets else sp for sp in specs]  # fmt: skip
         task = Task(robot, list(self.functions.values()) if functions is None else functions, specs, actuated)
         task.origin, task.charts = list(self.origin), list(self.charts)
+        task.margin_handovers = list(self.margin_handovers)
         return task
 
     # ---------------------------------------------------------------- sizes and time

@@ -286,3 +286,56 @@ def segment_closed_form(result, task, gains) -> list[dict]:
                     "t_end": float(result.t[sel[-1]]), "max_abs_e_minus_closed_form": worst,
                     "max_abs_e": float(np.abs(result.e[sel][:, idx]).max())})  # fmt: skip
     return out
+
+
+def split_margins(system, q: np.ndarray, candidates) -> np.ndarray:
+    """m(R̄) = σ_min(Nᵀ Jφᵀ R̄) / σ_max(Nᵀ Jφᵀ) (N the left null basis of P) of each candidate R̄
+    (a list of constraint-row indices) at q: 0 on the split's singular set det[Jφᵀ R̄ P] = 0, 1 at
+    best; it does not depend on how the rows are scaled together, only on the rows chosen."""
+    K = system.actuation.null.T @ system.kinematics(q).J_phi.T  # (n − l) × r
+    top = np.linalg.svd(K, compute_uv=False)[0]
+    return np.array([np.linalg.svd(K[:, list(c)], compute_uv=False)[-1] / top for c in candidates])
+
+
+def schedule_handover(task, k: int, plan, handover) -> tuple[AtlasSchedule, list[tuple[list[str], float]]]:
+    """The handovers by margin of phase k of ``task`` along its plan (its samples on the control
+    grid): (the schedule as an :class:`AtlasSchedule` whose charts are the candidate R̄ sets, the
+    segments as [(tracked rows, t_end)]).
+
+    Raises:
+        PhaseError: a candidate that is not n − l of the phase's constraint rows, more than 64
+            candidates (name them), a sample where no candidate reaches the floor."""
+    from itertools import combinations
+
+    from ..model.atlas import Select
+
+    system = task.phases[k].system
+    rows, nb, name = system.constraint_rows, task.n - task.l, task.origin[k]
+    if handover.candidates is None:
+        cands = list(combinations(range(len(rows)), nb))
+        if len(cands) > 64:
+            raise PhaseError(f"phase {name!r}: handover by margin: {len(cands)} candidate splits of {nb} rows among {rows}; "
+                             f"name at most 64 under handover.candidates")  # fmt: skip
+    else:
+        cands = []
+        for c in handover.candidates:
+            bad = [r for r in c if r not in rows]
+            if bad or len(c) != nb:
+                raise PhaseError(f"phase {name!r}: handover.candidates {list(c)}: an R-bar is n - l = {nb} of the "
+                                 f"constraint rows {rows}" + (f"; unknown {bad}" if bad else ""))  # fmt: skip
+            cands.append(tuple(rows.index(r) for r in c))
+    labels = ["R-bar " + ",".join(rows[i] for i in c) for c in cands]
+    margins = np.array([split_margins(system, q, cands) for q in plan.q])
+    sel = Select(hysteresis=handover.hysteresis, min_dwell=handover.min_dwell, floor=handover.floor)
+    segments = select_charts(plan.t, margins, sel, labels=labels, what=f"phase {name!r}: handover by margin: no split")
+    sched = AtlasSchedule(name, labels, [], plan.t, margins, segments)
+    t_prev = float(plan.t[0])
+    for j, (c, t_s) in enumerate(segments[:-1]):
+        i = int(np.argmin(np.abs(plan.t - t_s)))
+        nxt = segments[j + 1][0]
+        sched.switches.append({"t": float(t_s), "phase": name, "before": labels[c], "after": labels[nxt],
+                               "margin_before": float(margins[i, c]), "margin_after": float(margins[i, nxt]),
+                               "best_alternative": float(np.delete(margins[i], c).max()), "dwell": float(t_s - t_prev)})  # fmt: skip
+        t_prev = float(t_s)
+    hat = [([r for i, r in enumerate(rows) if i not in cands[c]], t_end) for c, t_end in segments]
+    return sched, hat

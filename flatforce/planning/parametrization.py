@@ -25,7 +25,7 @@ from ..kernels import layout as L
 from ..kernels.newton import predict
 from ..law.controller import FlatController
 from ..law.gains import Gains
-from ..law.phased import PhasedController, phase_reference
+from ..law.phased import PhasedController
 from ..law.reference import Reference
 from ..linalg import lu_solve
 from ..margins import MIN_MARGIN
@@ -276,7 +276,7 @@ def plan_task(controller: PhasedController, times, q_guess=None, branch=None, mi
             break
         inner = times[(times > lo + 1e-12) & (times < hi - 1e-12)]
         tk = np.concatenate([[lo], inner, [hi] if hi > lo else []])
-        ref = phase_reference(task, controller.reference, k, controller.splits[k])
+        ref = controller.phase_refs[k]
         p = plan(ph.system, ref, tk, q_guess=q, branch=branch if k == 0 else None, split=controller.splits[k],
                  min_margin=min_margin)  # fmt: skip
         plans.append(p)

@@ -178,7 +178,7 @@ def _switch_check(controller, ref, sw, p_before: Plan, tol: SwitchTolerance):
         new_rows = [r for r in split_b.hat_names if r not in split_a.hat_names]
         if new_rows:
             planned = np.array([a.lambda_expected[rows_a.index(r)] for r in new_rows])
-            given = _rows_ref(ref, new_rows, t, forces=True)[0]
+            given = _rows_ref(controller.phase_refs[k + 1], new_rows, t, forces=True)[0]
             bad = np.abs(given - planned) > tol.force
             if bad.any():
                 probs.append(f"{head}: handover: the newly tracked rows {[r for r, b_ in zip(new_rows, bad) if b_]} have "
