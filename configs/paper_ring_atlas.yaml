@@ -6,13 +6,14 @@
 # it is horizontal), switching by margin with hysteresis. Every chart's reference is carried over
 # from the plan in the angle chart, so each switch is exact at zero error (|d tau_bar| ~ 1e-12).
 # Off the plan a switch kicks the error (docs: an isometric or wrapped output, paper_ring.yaml,
-# beats an atlas wherever one exists; an atlas is needed where none does, a sphere).
+# beats an atlas wherever one exists; an atlas is needed where none does, a sphere). The ring is the
+# tip's distance from c (a frame_sphere radius: in the arm's plane, a circle), so MuJoCo holds it
+# too, as a tendon of fixed length (--engine mujoco).
 name: paper_ring_atlas
 robot:
   urdf: ../robots/two_link_arm.urdf
 functions:
-  - {name: ring, type: expression,             # phi = |p_tip - c| - 0.4, c = (0, -1.2) m
-     expr: "sqrt((sin(joint1) + sin(joint1 + joint2))**2 + (1.2 - cos(joint1) - cos(joint1 + joint2))**2) - 0.4"}
+  - {name: ring, type: frame_sphere, frame: tip, centre: [0, 0, -1.2], radius: 0.4, rows: [radius]}  # phi = |p_tip - c| - 0.4 m
   - {name: angle, type: expression, period: 6.283185307179586,   # the tip's polar angle about c [rad]
      expr: "atan2(1.2 - cos(joint1) - cos(joint1 + joint2), sin(joint1) + sin(joint1 + joint2))"}
   - {name: x, type: frame_position, frame: tip, axes: [[1, 0, 0]]}   # m
@@ -27,7 +28,7 @@ phases:
 reference:
   chart: [angle]
   outputs: {angle: {type: minimum_jerk, start: -1.5707963267948966, end: 4.71238898038469, duration: 4.0, t0: 0.25}}
-  forces:  {ring: {type: sine, offset: 5.0, amplitude: 2.0, frequency: 0.5}}   # N, outward
+  forces:  {ring.radius: {type: sine, offset: 5.0, amplitude: 2.0, frequency: 0.5}}   # N, outward
 gains: {natural_frequency: 5.0, damping_ratio: 1.0}
 simulation:
   duration: 4.5

@@ -9,6 +9,7 @@ own start; a switch at an error against the first-order jump D_e e + D_ė ė, D 
 differences of the two laws at the planned state."""
 
 import functools
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -77,7 +78,7 @@ def test_the_ring_atlas_switches_exactly_on_the_plan_and_in_the_run():
     assert problems == []
     assert len(tp.switches) == 4 and max(s["max_abs_dtau_bar"] for s in tp.switches) < 1e-9  # measured 1.9e-10
     # R-bar kept: one split (the ring's force) in every segment
-    assert all(sp.hat_names == ["ring"] for sp in job.controller.splits)
+    assert all(sp.hat_names == ["ring.radius"] for sp in job.controller.splits)
     # every chart segment's plan is the reference chart's plan: the path does not depend on the chart
     assert isinstance(job.controller.reference.outputs["x"], ff.Hermite)  # carried over: exact at the samples
     sx = job.task.phases[0].system
@@ -222,3 +223,22 @@ def test_handover_by_margin_config_errors():
         load("phases[0].handover.candidates=[[pin.y]]")
     with pytest.raises(ff.ConfigError, match=r"handover by margin: no split covers t = .* \(margins \[R-bar pin.x\]"):
         load("phases[0].handover.candidates=[[pin.x]]")
+
+
+@pytest.mark.parametrize("name, duration, switches", [("paper_ring_atlas", 2.2, 2), ("ur5_sphere", 2.0, 2), ("crank_3r", 2.0, 2)])
+def test_the_chart_cases_run_in_mujoco(name, duration, switches):
+    """Each case in MuJoCo too: the ring and the ball are tendons of fixed length there, the pin a
+    connect. The law switches at the planned times; MuJoCo's soft constraints hold |φ| to 1e-4 m
+    (measured 1.0e-5, 7.1e-7 and 1.5e-5 m over the whole runs)."""
+    if sys.version_info < (3, 11):  # mujoco 4 needs Python >= 3.11 (tests/test_mujoco.py); there a missing one fails
+        pytest.skip("mujoco 4 needs Python >= 3.11")
+    sets = [f"simulation.duration={duration}", "simulation.engine=mujoco"]
+    if name == "paper_ring_atlas":
+        sets.append("simulation.initial.offset.x=0.0")
+    job = Job.from_config(load_config(CONFIG.parent / f"{name}.yaml", overrides=sets))
+    res = job.simulate()
+    assert res.completed, res.message
+    assert [round(s["t"], 9) for s in res.switches] == [round(s.t, 9) for s in job.task.switches][:switches]
+    assert np.nanmax(np.abs(res.phi)) < 1e-4
+    after = res.t > 0.5  # past the start, where MuJoCo's constraint force rises from 0 (issue 24)
+    assert np.nanmax(np.abs(res.lambda_hat - res.lambda_hat_ref)[after]) < 0.5

@@ -43,7 +43,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import DimensionError, FlatforceError, SingularityError
-from ..model.functions import FramePlacement, FramePosition, FramesCoincide
+from ..model.functions import FramePlacement, FramePosition, FrameSphere, FramesCoincide
 from ..model.sliding import is_sliding
 from ..model.task import Task
 from .mujoco_model import StateMap, build_spec, compile_model, mujoco_module, wxyz
@@ -203,6 +203,7 @@ class MujocoPlant:
         self.d = mj.MjData(self.m)
         self.smap = StateMap(self.robot, self.m)
         self._ids()
+        self._tendon_lengths()
         self.model = self.robot.model
         self.data = self.model.createData()
         self.contacts = [it for it in self.items if it.kind in ("point", "sole")]
@@ -303,9 +304,21 @@ class MujocoPlant:
             frames = self.robot.model.frames
             self._connect(spec, name, frames[f.id_a].name, frames[f.id_b].name)
             return it
+        if isinstance(f, FrameSphere) and f.kinds == ["radius"]:  # a point on a ball: a spatial tendon of fixed length
+            it = _Item(f, "tendon", f.rows)
+            spec.worldbody.add_site(name=f"ff_{name}_centre", pos=[float(x) for x in f.centre])
+            ten = spec.add_tendon(name=f"ff_{name}_tendon")
+            ten.wrap_site(f"ff_{name}_centre")
+            ten.wrap_site(self.robot.model.frames[f.frame_id].name)
+            eq = spec.add_equality(name=f"ff_{name}_eq", type=mj.mjtEq.mjEQ_TENDON, objtype=mj.mjtObj.mjOBJ_TENDON,
+                                   name1=f"ff_{name}_tendon")  # fmt: skip
+            eq.solref = [float(x) for x in p.solref]
+            eq.solimp = [float(x) for x in p.solimp]
+            return it  # its length, rho, is set once the model knows the tendon's length at qpos0 (_tendon_lengths)
         kind = type(f).__name__
         raise FlatforceError(f"{name}: {'an' if kind[0] in 'AEIOU' else 'a'} {kind} constraint without contact has no MuJoCo equality here "
-                             f"(frame_position rows, frames_coincide loop closures and contacts convert)")  # fmt: skip
+                             f"(frame_position rows, frames_coincide loop closures, a frame_sphere's radius and contacts "
+                             f"convert)")  # fmt: skip
 
     def _pair_spec(self, spec, g1, g2, mu):
         p = self.params
@@ -337,6 +350,21 @@ class MujocoPlant:
             if it.rail is not None:
                 names, axes, p0 = it.rail
                 it.rail = ([int(m.joint(x).qposadr[0]) for x in names], [int(m.joint(x).dofadr[0]) for x in names], axes, p0)
+
+    def _tendon_lengths(self) -> None:
+        """A ball's tendon held at ρ: MuJoCo's tendon equality reads L = L(qpos0) + a₀, so
+        a₀ = ρ − L(qpos0), in the compiled model and in its spec (an export writes the same)."""
+        mj, m = self.mujoco, self.m
+        for it in self.items:
+            if it.kind != "tendon":
+                continue
+            tid = mj.mj_name2id(m, mj.mjtObj.mjOBJ_TENDON, f"ff_{it.f.name}_tendon")
+            a0 = it.f.radius - float(m.tendon_length0[tid])
+            m.eq_data[it.eq, 0] = a0
+            eq = self.spec.equality(f"ff_{it.f.name}_eq")
+            data = list(eq.data)
+            data[0] = a0
+            eq.data = data
 
     # ------------------------------------------------------------------ state and forces
     def reset(self, q, v) -> None:
@@ -434,6 +462,8 @@ class MujocoPlant:
         if not d.eq_active[it.eq]:
             return np.zeros(it.f.dim)
         sel = np.flatnonzero((d.efc_type == mj.mjtConstraint.mjCNSTR_EQUALITY) & (d.efc_id == it.eq))
+        if it.kind == "tendon":  # its row's Jacobian is the tendon's, ∂L/∂q: λ is the tendon force itself
+            return d.efc_force[sel[:1]].copy()
         f = d.efc_force[sel[:3]]  # a connect: the world force on site 1's body (the robot)
         return it.f.axes @ f
 
