@@ -19,7 +19,7 @@ import flatforce as ff
 from flatforce.app.config import load_config
 from flatforce.app.job import Job
 from flatforce.model.atlas import Select, select_charts, tangent_margin
-from flatforce.planning.atlas import segment_closed_form, switch_report
+from flatforce.planning.atlas import chart_errors, segment_closed_form, switch_report
 
 pytestmark = pytest.mark.xdist_group("atlas")  # the jobs built once, on one worker
 CONFIG = Path(__file__).parents[1] / "configs" / "paper_ring_atlas.yaml"
@@ -119,6 +119,11 @@ def test_a_switch_at_an_error_jumps_as_its_first_order_formula():
         assert 0 < sw["kick_gain"] < 20 and sw["margin_after"] >= 1.25 * sw["margin_before"] - 1e-12
     for seg in segment_closed_form(res, job.task, job.controller.gains):
         assert seg["max_abs_e_minus_closed_form"] < 1e-9, seg
+    # every chart's error over the whole phase (the CSV's chart_e_ROW): where a chart is active, the law's own e
+    errs = chart_errors(res, job.task, job.controller.reference, {"around": job.config.atlas_of("around")})
+    for j, row in enumerate(res.names["outputs"]):
+        active = ~np.isnan(res.e[:, j])
+        assert np.abs(errs[row][active] - res.e[active, j]).max() < 1e-12 and not np.isnan(errs[row]).any()
 
 
 def test_atlas_config_errors_name_the_field(tmp_path):

@@ -132,6 +132,13 @@ def cmd_run(args) -> int:
     summary = result.summary(transient=job.config.spec.output.transient)
     files = {}
     header, cols = result_columns(result)
+    if job.info.get("atlas"):  # every atlas row's error over its phase, whichever chart is active (chart_e_ROW)
+        from ..planning.atlas import chart_errors
+
+        for row, e in chart_errors(result, job.task, job.controller.reference,
+                                   {n: job.config.atlas_of(n) for n in job.info["atlas"]}).items():  # fmt: skip
+            header.append(f"chart_e_{row}")
+            cols.append(e)
     files["csv"] = str(atomic_write_text(out / f"{job.name}.csv", table_csv(header, cols)))
     files["npz"] = str(save_npz(out / f"{job.name}.npz", result, {"config": job.config.raw, "name": job.name,
                                                                  "config_path": str(job.config.path)}))  # fmt: skip

@@ -339,3 +339,26 @@ def schedule_handover(task, k: int, plan, handover) -> tuple[AtlasSchedule, list
         t_prev = float(t_s)
     hat = [([r for i, r in enumerate(rows) if i not in cands[c]], t_end) for c, t_end in segments]
     return sched, hat
+
+
+def chart_errors(result, task, reference, atlases: dict) -> dict[str, np.ndarray]:
+    """{row: e (T,)}: the error of every atlas row over its whole atlas phase, active chart or not
+    (ψ_c(q) − ψ_c,ref(t), wrapped where periodic; NaN outside the phase): how each chart would
+    have seen the run.  ``atlases`` {phase as given: :class:`~flatforce.model.atlas.Atlas`}."""
+    out = {}
+    for name, atlas in atlases.items():
+        ks = [k for k, o in enumerate(task.origin) if o == name]
+        sel = np.flatnonzero(np.isin(result.phase, ks))
+        if not sel.size:
+            continue
+        union, _, _ = chart_systems(task, ks[0], atlas)
+        e = np.full((result.t.size, len(union.output_rows)), np.nan)
+        for i in sel:
+            e[i] = union.kinematics(result.q[i], result.v[i]).psi
+        for j, row in enumerate(union.output_rows):
+            ref = reference.outputs[row](result.t[sel])
+            d = e[sel, j] - ref
+            per = union.output_periods[j]
+            e[sel, j] = (d + per / 2) % per - per / 2 if per > 0 else d
+            out[row] = e[:, j]
+    return out
