@@ -137,12 +137,22 @@ class PhasedController:
             for k, ph in enumerate(task.phases)
         ]  # fmt: skip
         self.split = self.splits[0]
+        self._span, self._law = (np.inf, -np.inf, None), self.controllers[0]  # the last call's phase [t_k, t_{k+1})
         self.force_feedback = None
         self.min_margin = float(min_margin)
 
     def __call__(self, t: float, q: np.ndarray, v: np.ndarray) -> ControlOutput:
-        """The law of the phase t [s] is in (phase k holds [t_k, t_{k+1}))."""
-        return self.controllers[self.task.phase_index(t)](t, q, v)
+        """The law of the phase t [s] is in (phase k holds [t_k, t_{k+1})); the last phase's
+        interval is kept, so that a call inside it looks nothing up (the task's phase starts are
+        read again when they change: a touchdown's actual time)."""
+        lo, hi, starts = self._span
+        if lo <= t < hi and starts is self.task._starts:
+            return self._law(t, q, v)
+        k = self.task.phase_index(t)
+        starts = self.task._starts
+        self._span = (starts[k - 1] if k else -np.inf, starts[k] if k < len(starts) else np.inf, starts)
+        self._law = self.controllers[k]
+        return self._law(t, q, v)
 
     def __repr__(self) -> str:
         return f"PhasedController({self.task!r})"
