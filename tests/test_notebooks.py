@@ -56,6 +56,8 @@ assert atlas.completed and problems == [] and len(atlas.switches) == 4
 assert max(sw["max_abs_dtau_bar"] for sw in report["switches"]) < 1e-9  # exact on the plan
 assert max(s["max_abs_e_minus_closed_form"] for s in segments) < 1e-9  # each chart on its own closed form
 assert late(atlas.t, arc_atlas) > 10 * late(res.t, arc_wrapped)  # the kicks: the atlas lags the wrapped angle
+assert sp_problems == [] and [s["chart"] for s in sp["segments"]] == ["tool.y,tool.z,tool_R", "tool.x,tool.y,tool_R", "tool.y,tool.z,tool_R"]
+assert cr.completed and len(cr.switches) == 4 and np.abs(cr.e[:, 0] - e_cr).max() < 1e-9
 """,
     "09_friction.ipynb": """
 e, f = errors(arm[("own", True)])
