@@ -57,30 +57,12 @@ def check_reference_rows(task: Task, reference: Reference, splits: Sequence[Forc
 
 
 def nominal_touchdowns(task: Task, reference: Reference) -> None:
-    """The nominal time of each touchdown event of ``task`` that has none: the first time in
-    [after, timeout] where the reference of its normal row reaches the surface (the height
-    sign × ψ_ref from > 0 to ≤ 0; sampled at 0.1 ms, refined by Brent's method)."""
-    todo = {k: e for k, e in task.events.items() if e.at is None}
-    if not todo:
-        return
-    from scipy.optimize import brentq
+    """The nominal time of each touchdown event of ``task`` that has none, from the reference of
+    its normal row (:func:`flatforce.model.assembly.nominal_touchdowns`; a task assembled from a
+    config has them already)."""
+    from ..model.assembly import nominal_touchdowns as from_values
 
-    found = {}
-    for k, e in todo.items():
-        if e.row not in reference.outputs:
-            raise PhaseError(f"phase {task.phases[k].name!r}: no reference for {e.row!r}, whose touchdown ends it")
-        sig = reference.outputs[e.row]
-        h = lambda t: e.sign * float(sig.derivatives(float(t))[0])  # noqa: E731
-        ts = np.arange(e.after, e.timeout + 1e-12, 1e-4)
-        hs = np.array([h(t) for t in ts])
-        below = np.flatnonzero(hs <= 0.0)
-        if not below.size:
-            raise PhaseError(f"phase {task.phases[k].name!r}: the reference of {e.row} never reaches the surface between "
-                             f"after = {e.after:g} s and timeout = {e.timeout:g} s (keep it going past the nominal "
-                             f"touchdown, so that a late contact still has a reference)")  # fmt: skip
-        i = int(below[0])
-        found[k] = float(ts[0]) if i == 0 else brentq(h, ts[i - 1], ts[i], xtol=1e-14)
-    task.set_event_times(found)
+    from_values(task, lambda row, t: float(reference.outputs[row].derivatives(float(t))[0]))
 
 
 def default_splits(task: Task, q_starts: Sequence[np.ndarray] | None = None) -> list[ForceSplit]:

@@ -11,11 +11,16 @@ runs, and builds the task once:
    scheduled, it becomes one phase per chart segment, ``NAME@CHART`` (``NAME@CHART#2`` for a chart's
    second segment), with the same constraints, gains and split rule, so that R̄ is kept across the
    chart switches;
-4. a target ``"at_switch"`` (a foot set down where it is) is resolved from ``values(row, t)``, the
-   reference's value of an output row at the switch into the phase: the function's target when it
-   was released plus its output there, the normal row kept on its surface;
-5. the :class:`~flatforce.Task` is built, one system per phase; ``task.origin[k]`` names the phase
-   as given that phase k came from and ``task.charts[k]`` its chart (None outside an atlas).
+4. a touchdown event's nominal time (a phase ``until: {contact}`` without ``at``) is where the
+   reference of its normal row, ``values(row, t)``, reaches the surface;
+5. a target ``"at_switch"`` (a foot set down where it is) is resolved from ``values(row, t)``, the
+   reference's value of an output row at the switch into the phase (at those nominal times): the
+   function's target when it was released plus its output there, the normal row kept on its
+   surface;
+6. the :class:`~flatforce.Task` is built, one system per phase (twice with an ``at_switch``
+   target: the targets depend on the switch times); ``task.origin[k]`` names the phase as given
+   that phase k came from, ``task.charts[k]`` its chart (None outside an atlas) and
+   ``task.margin_handovers`` the phases a handover by margin starts.
 
 The application only reads YAML into these objects; the reference is the law's, so it is passed in
 as a function of (row, t).
@@ -32,7 +37,7 @@ from ..errors import FlatforceError, PhaseError
 from .actuation import Actuation
 from .atlas import Atlas
 from .functions import HolonomicFunction
-from .task import Phase, Task, _times
+from .task import Phase, Task
 
 
 @dataclass(frozen=True)
@@ -135,21 +140,59 @@ def assemble_task(robot, functions: Sequence[HolonomicFunction], phases: Sequenc
             built.append(ph)
             origin.append(ph.name)
             charts.append(None)
-    if any(v == "at_switch" for ph in built for v in (ph.targets or {}).values()):
-        built = _at_switch(robot, {f.name: f for f in bound}, built, values)
-    task = Task(robot, bound, built, actuated)
+    at_switch = any(v == "at_switch" for ph in built for v in (ph.targets or {}).values())
+    plain = [replace(ph, targets={k: v for k, v in ph.targets.items() if v != "at_switch"} or None) if ph.targets else ph
+             for ph in built]  # fmt: skip
+    task = Task(robot, bound, plain, actuated)
+    if values is not None and task.events:
+        nominal_touchdowns(task, values)
+    if at_switch:  # the targets where the functions are at the (nominal) switches, then the task with them
+        nominal = {k: e.at for k, e in task.events.items()}
+        built = _at_switch({f.name: f for f in bound}, built, values, [p.t_start for p in task.phases])
+        task = Task(robot, bound, built, actuated)
+        if nominal:
+            task.set_event_times(nominal)
     task.origin, task.charts = origin, charts
     task.margin_handovers = margin_handovers  # phases a handover by margin starts: their new rows take the plan's force
     return task
 
 
-def _at_switch(robot, deck: dict, phases: list[Phase], values) -> list[Phase]:
-    """The phases with each ``at_switch`` target resolved: at the switch into phase k, F's rows
-    read target + ψ_ref (an output measured from the target it was released with); the tangential
-    rows take that, the normal row (along F's contact normal) keeps its target."""
+def nominal_touchdowns(task: Task, values: Callable[[str, float], float]) -> None:
+    """The nominal time of each touchdown event of ``task`` that has none: the first time in
+    [after, timeout] where ``values(row, t)`` of its normal row reaches the surface (the height
+    sign × ψ_ref from > 0 to ≤ 0; sampled at 0.1 ms, refined by Brent's method)."""
+    todo = {k: e for k, e in task.events.items() if e.at is None}
+    if not todo:
+        return
+    from scipy.optimize import brentq
+
+    found = {}
+    for k, e in todo.items():
+        def h(t, e=e):
+            return e.sign * float(values(e.row, float(t)))
+
+        ts = np.arange(e.after, e.timeout + 1e-12, 1e-4)
+        try:
+            hs = np.array([h(t) for t in ts])
+        except KeyError:
+            raise PhaseError(f"phase {task.phases[k].name!r}: no reference for {e.row!r}, whose touchdown ends it") from None
+        below = np.flatnonzero(hs <= 0.0)
+        if not below.size:
+            raise PhaseError(f"phase {task.phases[k].name!r}: the reference of {e.row} never reaches the surface between "
+                             f"after = {e.after:g} s and timeout = {e.timeout:g} s (keep it going past the nominal "
+                             f"touchdown, so that a late contact still has a reference)")  # fmt: skip
+        i = int(below[0])
+        found[k] = float(ts[0]) if i == 0 else brentq(h, ts[i - 1], ts[i], xtol=1e-14)
+    task.set_event_times(found)
+
+
+def _at_switch(deck: dict, phases: list[Phase], values, starts: list[float]) -> list[Phase]:
+    """The phases with each ``at_switch`` target resolved: at the switch into phase k (its start,
+    ``starts[k]`` [s]), F's rows read target + ψ_ref (an output measured from the target it was
+    released with); the tangential rows take that, the normal row (along F's contact normal) keeps
+    its target."""
     if values is None:
         raise PhaseError("targets: at_switch needs the reference (where the function is at the switch)")
-    starts = [t0 for t0, _ in _times(phases)]
     out, current = [], {name: np.asarray(getattr(f, "target", np.zeros(0)), float) for name, f in deck.items()}
     for k, ph in enumerate(phases):
         targets = dict(ph.targets or {})
