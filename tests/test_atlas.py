@@ -21,14 +21,17 @@ from flatforce.app.job import Job
 from flatforce.model.atlas import Select, select_charts, tangent_margin
 from flatforce.planning.atlas import chart_errors, segment_closed_form, switch_report
 
-pytestmark = pytest.mark.xdist_group("atlas")  # the jobs built once, on one worker
 CONFIG = Path(__file__).parents[1] / "configs" / "paper_ring_atlas.yaml"
 FAST = ["simulation.dt=0.002"]  # the control grid 2 ms; the plan grid 10 ms (plan.dt)
 
 
 @functools.cache
+def _built(offset: float = 0.0):
+    return Job.from_config(load_config(CONFIG, overrides=FAST + [f"simulation.initial.offset.x={offset}"]))
+
+
 def _job(offset: float = 0.0):
-    job = Job.from_config(load_config(CONFIG, overrides=FAST + [f"simulation.initial.offset.x={offset}"]))
+    job = _built(offset)
     return job, job.simulate()
 
 
@@ -55,7 +58,7 @@ def test_select_keeps_a_chart_until_another_is_better_by_the_hysteresis():
 def test_tangent_margins_on_a_circle_are_in_the_ratio_of_the_normal():
     """On a circle, coordinate chart k has σ_min ∝ |n_k| (the arm's Jacobian a common factor), so
     m_x / m_z = |sin α| / |cos α| at the polar angle α."""
-    job, _ = _job()
+    job = _built()
     sx, sz = job.task.phases[0].system, job.task.phases[1].system
     for alpha in np.linspace(-1.4, 1.4, 8):
         q = ff.solve_configuration(ff.ConstrainedSystem(sx.robot, sx.constraints, [_angle(job)], sx.actuation),

@@ -211,9 +211,10 @@ def _print_atlas(report: dict) -> None:
                   f"[{', '.join(a['reference_chart'])}]")  # fmt: skip
         else:
             print(f"handover by margin in phase {name!r}: splits {', '.join('[' + c + ']' for c in a['charts'])}")
+        word = "chart" if a["kind"] == "atlas" else "split"
         for seg in a["segments"]:
             best = "-" if seg["best_alternative"] is None else f"{seg['best_alternative']:.3g}"
-            print(f"  chart [{seg['chart']}] [{seg['t_start']:.6g}, {seg['t_end']:.6g}] s: least margin "
+            print(f"  {word} [{seg['chart']}] [{seg['t_start']:.6g}, {seg['t_end']:.6g}] s: least margin "
                   f"{seg['min_margin']:.3g} at {seg['at']:.6g} s (best alternative there {best})")  # fmt: skip
         for sw in a["switches"]:
             sens = (f", max |d tau_bar| {sw['max_abs_dtau_bar']:.3e}, d(d tau_bar)/de {sw['dtau_de']:.3g}, "
