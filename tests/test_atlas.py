@@ -250,3 +250,16 @@ def test_the_chart_cases_run_in_mujoco(name, duration, switches):
     assert np.nanmax(np.abs(res.phi)) < 1e-4
     after = res.t > 0.5  # past the start, where MuJoCo's constraint force rises from 0 (issue 24)
     assert np.nanmax(np.abs(res.lambda_hat - res.lambda_hat_ref)[after]) < 0.5
+
+
+def test_an_atlas_in_a_later_phase_takes_over_from_the_phase_before():
+    """An atlas phase after a plain one (the angle for 0.5 s, then {x, z}): the atlas is planned from
+    where the phase before ends, and the switch into it is a chart switch like the others, exact on
+    the plan (measured 6.4e-13 N·m)."""
+    sets = ["phases=[{name: first, until: {time: 0.5}, constraints: [ring], outputs: [angle]}, {name: around, "
+            "constraints: [ring], outputs: {atlas: [[x], [z]], select: {hysteresis: 0.25, min_dwell: 0.1}}}]",
+            "simulation.initial.offset={}"]  # fmt: skip
+    job = Job.from_config(load_config(CONFIG, overrides=FAST + sets))
+    assert [p.name for p in job.task.phases][:2] == ["first", "around@x"] and job.task.phases[1].t_start == 0.5
+    tp, problems = job.check_task()
+    assert problems == [] and len(tp.switches) == 5 and max(s["max_abs_dtau_bar"] for s in tp.switches) < 1e-9
