@@ -34,5 +34,7 @@ simulation:
   duration: 4.5
   dt: 0.001
   initial: {offset: {x: 0.02}, q_guess: [0.3, 1.2], v: zero}
+  mujoco: {integrator: implicit}   # --engine mujoco: implicitfast spikes the ring's force to 23 N for 3 ms at the top,
+                                   # where the light arm is fastest (implicit 0.07 N, euler 0.2 N; the own plant 4e-9 N)
 plan: {dt: 0.01}
 output: {dir: results, transient: 1.5}
