@@ -62,19 +62,26 @@ def _term(kind, p, off, t):
     cf = x + nseg + 1
     inside = t >= p[x] and t <= p[x + nseg]
     tc = min(max(t, p[x]), p[x + nseg])
-    lo, hi = 0, nseg - 1  # the segment i with x_i <= tc < x_{i+1} (the last one closed)
-    while lo < hi:
-        mid = (lo + hi + 1) // 2
-        if p[x + mid] <= tc:
-            lo = mid
-        else:
-            hi = mid - 1
+    lo = _segment(p, x, nseg, tc)
     h = tc - p[x + lo]
     c0, c1, c2, c3 = p[cf + lo], p[cf + nseg + lo], p[cf + 2 * nseg + lo], p[cf + 3 * nseg + lo]
     f = ((c0 * h + c1) * h + c2) * h + c3
     if not inside:
         return f, 0.0, 0.0
     return f, (3 * c0 * h + 2 * c1) * h + c2, 6 * c0 * h + 2 * c1
+
+
+@njit(cache=True, error_model="numpy")
+def _segment(p, x, nseg, tc):
+    """The segment i with x_i <= tc < x_{i+1} (the last one closed) of the breakpoints p[x:x+nseg+1]."""
+    lo, hi = 0, nseg - 1
+    while lo < hi:
+        mid = (lo + hi + 1) // 2
+        if p[x + mid] <= tc:
+            lo = mid
+        else:
+            hi = mid - 1
+    return lo
 
 
 @njit(cache=True, error_model="numpy")
@@ -85,13 +92,7 @@ def _ppoly_k(p, off, t):
     cf = x + nseg + 1
     inside = t >= p[x] and t <= p[x + nseg]
     tc = min(max(t, p[x]), p[x + nseg])
-    lo, hi = 0, nseg - 1
-    while lo < hi:
-        mid = (lo + hi + 1) // 2
-        if p[x + mid] <= tc:
-            lo = mid
-        else:
-            hi = mid - 1
+    lo = _segment(p, x, nseg, tc)
     h = tc - p[x + lo]
     f = d1 = d2 = 0.0
     for j in range(k + 1):  # Horner for f, f', f'' (c[j, i] multiplies h^(k − j))
