@@ -16,7 +16,7 @@ broken), driven by a :class:`PhasedController`.
 from __future__ import annotations
 
 import importlib as _importlib
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING as _TYPE_CHECKING
 
 __version__ = "0.1.0"
 
@@ -55,6 +55,8 @@ _PUBLIC = {
     "sim.simulate": ('simulate',),
     "sim.mujoco_plant": ('MujocoParams', 'MujocoPlant',),
     "app.sweep": ('SweepResult', 'sweep',),
+    "app.job": ('Job',),
+    "app.config": ('Config', 'load_config',),
 }
 _WHERE = {name: module for module, names in _PUBLIC.items() for name in names}
 
@@ -84,10 +86,12 @@ def __getattr__(name):
 
 
 def __dir__():
-    return sorted(set(globals()) | set(_WHERE) | set(_LAZY))
+    """The public names and submodules (not the module's own imports and flags)."""
+    return sorted({n for n in globals() if not n.startswith("_") and n != "annotations"} | set(_WHERE) | set(_LAZY)
+                  | {"__version__", "__all__"})
 
 
-if TYPE_CHECKING:  # the same names, for type checkers and editors
+if _TYPE_CHECKING:  # the same names, for type checkers and editors
     from .errors import ChartSingularError, ConfigError, ConstraintViolationError, DimensionError, ExpressionError, FlatforceError, ForceSelectionError, GainsError, InfeasibleError, NonOrthogonalityError, PhaseError, ReferenceSpecError, RobotLoadError, SingularityError, UnknownNameError
     from .model.actuation import Actuation
     from .model.chart import project_state, solve_configuration
@@ -109,6 +113,8 @@ if TYPE_CHECKING:  # the same names, for type checkers and editors
     from .law.phased import PhasedController
     from .law.protocol import ControlOutput, Controller
     from .law.reference import Constant, Hermite, MinimumJerk, Polynomial, Reference, Signal, Sine, Spline, Sum
+    from .app.config import Config, load_config
+    from .app.job import Job
     from .planning.actuators import ActuatorChoice, advise_actuators
     from .planning.distribution import ForceDistribution, distribute_forces
     from .planning.flatsys import FlatTrajectory, to_flatsys, trajectory_reference

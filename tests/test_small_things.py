@@ -7,6 +7,8 @@ import re
 import numpy as np
 import pytest
 
+import flatforce as ff
+
 from flatforce.app.cli import main
 from conftest import ROOT
 
@@ -74,3 +76,27 @@ def test_set_reaches_keys_with_dots(capsys):
     assert data["reference"]["forces"] == {"HR_FOOT.z": -3, "a.b": 1}
     assert main(["check", str(CONFIGS / "solo12_stand.yaml"), "--set", 'reference.forces["HR_FOOT.z"]=-3']) == 1
     assert "HR_FOOT: normal force -3 N < 0 from t = 0 s (unilateral)" in capsys.readouterr().out
+
+
+def test_a_frame_name_a_link_and_a_joint_share_means_the_link():
+    """Unitree's Z1 names a link and its joint gripperStator: the name means the link's body frame
+    (it ended in Pinocchio's 'Several frames match the filter'); two frames of one name, neither a
+    body: an error that lists them and names the key."""
+    import pinocchio as pin
+
+    from flatforce.model.robot import frame_index
+
+    z1 = ff.Robot.from_example_robot_data("z1")
+    fid = ff.FramePosition("gripperStator", name="g").bind(z1).frame_id
+    assert z1.model.frames[fid].name == "gripperStator" and z1.model.frames[fid].type == pin.FrameType.BODY
+    m = pin.Model()
+    for kind in (pin.FrameType.OP_FRAME, pin.FrameType.SENSOR):  # (Pinocchio keeps one frame per name and type)
+        m.addFrame(pin.Frame("tool", 0, 0, pin.SE3.Identity(), kind))
+    with pytest.raises(ff.RobotLoadError, match=r"outputs\[0\]: 2 frames are named 'tool' and none is a link's body frame: "
+                                                r"OP_FRAME \(index 1"):
+        frame_index(m, "tool", "outputs[0]")
+
+
+def test_the_package_exports_job_and_lists_only_its_own_names():
+    assert ff.Job.from_file and ff.load_config and "Job" in dir(ff) and "Job" in ff.__all__
+    assert not {"TYPE_CHECKING", "annotations"} & set(dir(ff))

@@ -249,9 +249,7 @@ class Robot:
                 placement = pin.SE3(_rotation(where[1] if len(where) > 1 else None, f"frames.{name}.rotation"), p)
             if model.existFrame(name):
                 raise RobotLoadError(f"frames.{name}: the robot has a frame of that name already; choose another name")
-            if not model.existFrame(parent):
-                raise UnknownNameError("frame", parent, [f.name for f in model.frames], f"frames.{name}.parent")
-            pid = model.getFrameId(parent)
+            pid = frame_index(model, parent, f"frames.{name}.parent")  # (a link's body frame, where a joint shares its name)
             pf = model.frames[pid]
             model.addFrame(pin.Frame(name, pf.parentJoint, pid, pf.placement * placement, pin.FrameType.OP_FRAME))
         return self.with_model(model)
@@ -295,10 +293,12 @@ class Robot:
             raise UnknownNameError("joint", name, self.joint_names, where) from None
 
     def frame_id(self, name: str, where: str = "") -> int:
-        """Pinocchio frame index by name, or an :class:`UnknownNameError` listing the frames."""
-        if not self.model.existFrame(name):
-            raise UnknownNameError("frame", name, self.frame_names, where)
-        return self.model.getFrameId(name)
+        """Pinocchio frame index by name, or an :class:`UnknownNameError` listing the frames.
+
+        A URDF may give a link and a joint one name (Unitree's Z1: ``gripperStator``); the name
+        then means the link, its body frame, as a user means it.  Several frames of the name and
+        none of them a body: an error listing them, naming ``where``."""
+        return frame_index(self.model, name, where)
 
     @property
     def gravity(self) -> np.ndarray:
@@ -374,3 +374,22 @@ class Robot:
             raise RobotLoadError(f"robot {self.name!r} was not loaded from a URDF: no geometry")
         return urdf.visual_model(self.urdf_path, self.package_dirs, self.root == ROOT_FREE_FLYER, ROOT_JOINT_NAME,
                                  list(self.locked_joints), self._lock_q)  # fmt: skip
+
+
+def frame_index(model: pin.Model, name: str, where: str = "") -> int:
+    """The index of the frame ``name`` in ``model``: the only one of that name, else the link's
+    body frame among them (a URDF may name a link and a joint alike: Unitree's Z1
+    ``gripperStator``); none or several non-body ones: an error naming ``where``."""
+    same = [i for i, f in enumerate(model.frames) if f.name == name]
+    if not same:
+        raise UnknownNameError("frame", name, [f.name for f in model.frames], where)
+    if len(same) == 1:
+        return same[0]
+    bodies = [i for i in same if model.frames[i].type == pin.FrameType.BODY]
+    if len(bodies) == 1:
+        return bodies[0]
+    kinds = ", ".join(f"{model.frames[i].type.name} (index {i}, on joint {model.names[model.frames[i].parentJoint]})"
+                      for i in same)  # fmt: skip
+    raise RobotLoadError(f"{where + ': ' if where else ''}{len(same)} frames are named {name!r} and none is a link's body "
+                         f"frame: {kinds}; add a frame of your own under robot.frames (parent, position, rotation) "
+                         f"and name that")  # fmt: skip
