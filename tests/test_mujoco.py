@@ -20,6 +20,7 @@ if sys.version_info < (3, 11):  # mujoco 4 needs Python >= 3.11; there, a missin
     pytest.skip("mujoco 4 needs Python >= 3.11", allow_module_level=True)
 import mujoco  # noqa: E402
 
+from flatforce.sim.mujoco_export import exact_xml  # noqa: E402
 from flatforce.sim.mujoco_model import StateMap, build_spec, compile_model, pin_dynamics_of_mujoco  # noqa: E402
 from flatforce.sim.mujoco_plant import MujocoPlant  # noqa: E402
 
@@ -183,6 +184,8 @@ def test_export_mujoco_and_bad_requests(tmp_path, capsys):
     assert main(["export-mujoco", str(CONFIGS / "solo12_stand.yaml"), "-o", str(out)]) == 0
     m = mujoco.MjModel.from_xml_path(str(out))
     assert m.npair == 4 and m.nq == 19
+    built = Job.from_file(CONFIGS / "solo12_stand.yaml", ["simulation.mujoco.collisions=true"]).mujoco_plant().m
+    assert np.array_equal(m.body_mass, built.body_mass) and np.array_equal(m.jnt_range, built.jnt_range)  # full precision
     assert main(["export-mujoco", str(CONFIGS / "ur5_table.yaml"), "-o", str(tmp_path / "ur5.xml")]) == 0
     m = mujoco.MjModel.from_xml_path(str(tmp_path / "ur5.xml"))  # its 8 collision meshes, the tool's sphere, the table
     assert (m.ngeom, m.nmesh, m.npair) == (10, 7, 1) and (m.geom_contype == 0).all()
@@ -267,3 +270,40 @@ def test_a_touchdown_event_in_mujoco():
     sw = res.switches[0]
     assert sw["t_planned"] == pytest.approx(2.0, abs=1e-12) and abs(sw["t"] - 2.02) <= 1e-3 + 1e-12
     assert (res.measured["normal_force"][res.t < sw["t"], 0] == 0).all() and res.measured["normal_force"][:, 0].max() > 0
+
+
+ALL_CONFIGS = sorted(CONFIGS.glob("*.yaml"))
+NO_MUJOCO = {"paper_ring"}  # an expression constraint has no MuJoCo equality (paper_ring_atlas: a frame_sphere does)
+
+
+@pytest.mark.parametrize("path", ALL_CONFIGS, ids=[p.stem for p in ALL_CONFIGS])
+def test_export_reloads_to_the_model_it_built(path, tmp_path):
+    """export-mujoco writes every number at full precision: the reloaded file is the in-memory
+    model. Masses, principal inertias and their frames, body and site poses, joint ranges, the
+    mass matrix M and the bias forces at random states to 1e-12 relative (MuJoCo's own writer,
+    6 digits: 1.8e-6 on solo12's M, 5.7e-7 on Talos's masses)."""
+    if path.stem in NO_MUJOCO:
+        with pytest.raises(ff.ConfigError, match="has no MuJoCo equality"):
+            Job.from_file(path, ["simulation.mujoco.collisions=true"]).mujoco_plant()
+        return
+    plant = Job.from_file(path, ["simulation.mujoco.collisions=true"]).mujoco_plant()  # what export-mujoco writes
+    m, r = plant.m, mujoco.MjModel.from_xml_string(exact_xml(plant.spec, plant.m))
+    for field in ("body_mass", "body_inertia", "body_ipos", "body_iquat", "body_pos", "body_quat", "site_pos", "site_quat",
+                  "jnt_range", "dof_armature", "dof_damping", "dof_frictionloss", "geom_size", "geom_pos", "eq_data"):  # fmt: skip
+        a, b = getattr(m, field), getattr(r, field)
+        assert a.shape == b.shape and np.abs(a - b).max(initial=0.0) <= 1e-12 * max(1.0, np.abs(a).max(initial=0.0)), field
+    rng = np.random.default_rng(0)
+    da, db = mujoco.MjData(m), mujoco.MjData(r)
+    for _ in range(3):
+        q = m.qpos0 + rng.normal(scale=0.2, size=m.nq)
+        for j in np.flatnonzero(m.jnt_type == mujoco.mjtJoint.mjJNT_FREE):  # a free joint's quaternion stays a unit one
+            a = m.jnt_qposadr[j] + 3
+            q[a : a + 4] /= np.linalg.norm(q[a : a + 4])
+        v = rng.normal(size=m.nv)
+        Ma, Mb = np.zeros((m.nv, m.nv)), np.zeros((m.nv, m.nv))
+        for mm, d, M in ((m, da, Ma), (r, db, Mb)):
+            d.qpos[:], d.qvel[:] = q, v
+            mujoco.mj_forward(mm, d)
+            mujoco.mj_fullM(mm, d, M)
+        assert np.abs(Ma - Mb).max() <= 1e-12 * np.abs(Ma).max()
+        assert np.abs(da.qfrc_bias - db.qfrc_bias).max() <= 1e-12 * max(1.0, np.abs(da.qfrc_bias).max())

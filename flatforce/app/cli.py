@@ -516,11 +516,12 @@ def _plan_task(args, job, tp) -> int:
 def cmd_export_mujoco(args) -> int:
     """``flatforce export-mujoco CONFIG -o model.xml``: the MuJoCo plant's model as MJCF."""
     from ..files import atomic_write_text
+    from ..sim.mujoco_export import exact_xml
     from .job import Job
 
     job = Job.from_file(args.config, list(args.set or ()) + ["simulation.mujoco.collisions=true"])  # the meshes too
     plant = job.mujoco_plant()
-    xml = plant.spec.to_xml()
+    xml = exact_xml(plant.spec, plant.m)  # MuJoCo's writer, its numbers again at full precision
     explicit = [it.f.name for it in plant.contacts if it.sliding is not None]
     note = (f"sliding contacts {explicit} are frictionless pairs here: flatforce applies their Coulomb force "
             f"from its loop (simulation.mujoco.sliding_friction: explicit); export with --set "
