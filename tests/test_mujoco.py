@@ -307,3 +307,21 @@ def test_export_reloads_to_the_model_it_built(path, tmp_path):
             mujoco.mj_fullM(mm, d, M)
         assert np.abs(Ma - Mb).max() <= 1e-12 * np.abs(Ma).max()
         assert np.abs(da.qfrc_bias - db.qfrc_bias).max() <= 1e-12 * max(1.0, np.abs(da.qfrc_bias).max())
+
+
+@pytest.mark.parametrize("name, first, whole", [("paper_full", 1e-3, 2e-3), ("five_bar", 1e-4, 1e-3), ("crank_3r", 1e-9, 1e-6),
+                                                ("solo12_stand", 5e-2, 5e-2)])  # fmt: skip
+def test_a_settled_start_loads_the_constraints_from_the_first_sample(name, first, whole):
+    """simulation.mujoco.settled_start: each equality's anchor (or a ball's tendon length) and each
+    contact pair's margin set so that MuJoCo's soft rows carry the rigid law's λ at t = 0
+    (R f = a_ref at rest). The first sample's |λ − λ_expected| (measured: 5.5e-4, 1.7e-5, 2.1e-11,
+    1.1e-2 N) against 0.50, 8.3e-3, 0.28 and 6.1 N unsettled; solo12's feet keep the tangential
+    part, which MuJoCo's friction rows carry only when they slip."""
+    sets = ["simulation.engine=mujoco", "simulation.duration=0.3"]
+    err = {}
+    for settled in (False, True):
+        res = Job.from_file(CONFIGS / f"{name}.yaml", sets + [f"simulation.mujoco.settled_start={str(settled).lower()}"]).simulate()
+        assert res.completed
+        d = np.abs(res.lam - res.lambda_expected)
+        err[settled] = (np.nanmax(d[0]), np.nanmax(d))
+    assert err[True][0] < first and err[True][1] < whole and err[True][0] * 20 < err[False][0], err

@@ -182,6 +182,7 @@ class MujocoSpec(SpecModel):
     solreffriction: Annotated[list[float], Field(min_length=2, max_length=2)] | None = None  # a frictional pair's
     frictionloss_solref: Annotated[list[float], Field(min_length=2, max_length=2)] | None = None  # None: stick in one step
     frictionloss_solimp: Annotated[list[float], Field(min_length=5, max_length=5)] = [0.9999, 0.9999, 0.001, 0.5, 2.0]
+    settled_start: bool = False  # the constraints loaded with the rigid law's λ at t = 0 (MujocoPlant.settle)
 
     def params(self) -> dict:
         d = self.model_dump()

@@ -283,7 +283,8 @@ def _phased_law(cfg: Config, task: Task, reference: Reference, gains, at_referen
         ref0 = Reference({r: reference.outputs[r] for r in first.output_rows if r in reference.outputs}, {})
         q0, v0 = initial_state_from_config(cfg, first.system, ref0, at_reference, guess)  # a start on phase 0's φ = 0
         q_starts = phase_starts(task, reference, q0)                 # (each phase's start, if a split needs it)
-        if at_reference:  # a provisional law (a schedule's plan): a handover by margin's other rows unused yet
+        if at_reference or cfg.margin_handover_phases():  # a provisional law (a schedule's plan), or a handover by
+            #   margin: the rows that might have been tracked first, or later, need no phase that tracks them
             tracked = {r for sp in default_splits(task, q_starts) for r in sp.hat_names}
             reference = Reference(reference.outputs, {r: f for r, f in reference.forces.items() if r in tracked})
         if cfg.spec.reference.forces == "auto":                      # λ̂_ref from the plan, with ramps

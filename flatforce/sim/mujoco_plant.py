@@ -87,6 +87,8 @@ class MujocoParams:
         default under ``discrete`` (which solves the constraints with M + hD, the damping's own
         metric; ``benchmarks/friction.md``).
         integrator ``discrete``: MuJoCo 4's step with the damping in the constraint metric.
+        settled_start: start every constraint loaded with the rigid law's λ at t = 0
+            (:meth:`MujocoPlant.settle`), not unloaded at zero penetration.
     """
 
     timestep: float = 1e-3
@@ -105,6 +107,7 @@ class MujocoParams:
     solreffriction: tuple[float, float] | None = None
     frictionloss_solref: tuple[float, float] | None = None
     frictionloss_solimp: tuple[float, float, float, float, float] = (0.9999, 0.9999, 0.001, 0.5, 2.0)
+    settled_start: bool = False
 
 
 _INTEGRATORS = {"implicitfast": "mjINT_IMPLICITFAST", "euler": "mjINT_EULER", "implicit": "mjINT_IMPLICIT", "discrete": "mjINT_DISCRETE"}
@@ -366,6 +369,95 @@ class MujocoPlant:
             data[0] = a0
             eq.data = data
 
+    # ------------------------------------------------------------------ a settled start
+    def settle(self, q, v, tau, lam, iterations: int = 4) -> float:
+        r"""Preload every constraint with the rigid force ``lam`` (the law's λ on the rows, at the
+        state (q, v) under the generalized force ``tau``), so that MuJoCo's soft constraints carry
+        it from the first sample instead of sinking into it.
+
+        MuJoCo's soft row i has (A + R) f = a_ref − a₀ with a_ref = −B v − K I (pos − margin)
+        (its ``efc_R``, ``efc_KBIP``); the rigid solution is the static one, A f = −a₀, so it holds
+        when R f = a_ref: at rest, pos − margin = −R f / (K I).  That offset goes into the model,
+        never the state: a contact pair's ``margin`` (its points share the pair's normal force),
+        an equality's anchor site moved by the violation it needs (a connect), a tendon's length
+        offset (a ball).  I depends on the offset (``solimp``), hence a few passes.  Friction rows
+        have no position term (a_ref = −B v): they are left to ``noslip_iterations``.
+
+        Returns the largest |λ_MuJoCo − lam| [N] at the start afterwards."""
+        mj, m, d = self.mujoco, self.m, self.d
+        lam = np.asarray(lam, dtype=float)
+        tau_mj = self.smap.force_to_mj(q, tau)
+        meas, normal, pen = np.zeros(len(self.rows)), np.zeros(len(self.contacts)), np.zeros(len(self.contacts))
+        pairs = {}
+        for p in range(m.npair):
+            pairs[(int(m.pair_geom1[p]), int(m.pair_geom2[p]))] = p
+            pairs[(int(m.pair_geom2[p]), int(m.pair_geom1[p]))] = p
+        for _ in range(iterations):
+            self.reset(q, v)
+            d.qfrc_applied[:] = tau_mj
+            mj.mj_forward(m, d)
+            row = 0
+            for it in self.items:
+                target = lam[row : row + it.f.dim]
+                row += it.f.dim
+                if it.kind in ("point", "sole"):
+                    self._settle_contact(it, target, q, pairs)
+                elif it.eq >= 0 and d.eq_active[it.eq]:
+                    self._settle_equality(it, target)
+        self.reset(q, v)
+        d.qfrc_applied[:] = tau_mj
+        mj.mj_forward(m, d)
+        self.measure(q, meas, normal, pen)
+        self.reset(q, v)
+        active = np.array([any(r in it.rows for it in self.items if it.kind in ("point", "sole") or
+                               (it.eq >= 0 and d.eq_active[it.eq])) for r in self.rows])  # fmt: skip
+        return float(np.abs(meas - lam)[active].max(initial=0.0))
+
+    def _settle_contact(self, it, target, q, pairs) -> None:
+        """A contact pair's margin for its rigid normal force (see :meth:`settle`; elliptic cones,
+        whose first row of a contact is its normal)."""
+        m, d = self.m, self.d
+        if self.params.cone != "elliptic":
+            return
+        if it.kind == "point":
+            n = np.asarray(it.f.contact.normal, float)
+            fn = float(n @ (it.f.axes.T @ target))
+        else:
+            Fw, _, _, n = it.f.contact_map(q, self.model, self.data)
+            pin.framesForwardKinematics(self.model, self.data, q)
+            fn = float((self.data.oMf[it.f.frame_id].rotation @ n) @ (Fw @ target)) if Fw.shape[0] == 3 else 0.0
+        p = pairs.get((it.env_geom, it.robot_geom))
+        if p is None or fn <= 0.0:
+            return
+        rows = [int(d.contact[i].efc_address) for i in range(d.ncon)
+                if {int(d.contact[i].geom[0]), int(d.contact[i].geom[1])} == {it.env_geom, it.robot_geom}
+                and d.contact[i].efc_address >= 0]  # fmt: skip
+        if not rows:  # touching exactly, not yet a contact: a first margin to make one
+            m.pair_margin[p] = 1e-5
+            return
+        f = fn / len(rows)  # the pair's points share its normal force
+        margins = [d.efc_pos[a] + d.efc_R[a] * f / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2]) for a in rows]
+        m.pair_margin[p] = max(0.0, float(np.mean(margins)))
+
+    def _settle_equality(self, it, target) -> None:
+        """An equality's anchor (a connect) or length offset (a tendon) for its rigid force."""
+        mj, m, d = self.mujoco, self.m, self.d
+        sel = np.flatnonzero((d.efc_type == mj.mjtConstraint.mjCNSTR_EQUALITY) & (d.efc_id == it.eq))
+        if it.kind == "tendon":
+            a = sel[0]
+            want = -d.efc_R[a] * target[0] / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2])
+            m.eq_data[it.eq, 0] += d.efc_pos[a] - want
+            return
+        f = it.f.axes.T @ target  # the world force on the robot's site (a connect's rows)
+        a = sel[:3]
+        want = -d.efc_R[a] * f / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2])
+        shift = d.efc_pos[a] - want  # the anchor (site 2) moves by it: pos = p₁ − p₂
+        if it.rail is not None:  # a slider's anchor: only across its plane or line (it slides along them)
+            shift = it.f.axes.T @ (it.f.axes @ shift)
+        sid = int(m.eq_obj2id[it.eq])
+        m.site_pos[sid] += d.site_xmat[sid].reshape(3, 3).T @ shift
+        m.site_sameframe[sid] = 0  # (a site the compiler found on its body's frame is placed from the body alone)
+
     # ------------------------------------------------------------------ state and forces
     def reset(self, q, v) -> None:
         """MuJoCo's state at the Pinocchio state (q, v); sliders placed under their frames."""
@@ -521,6 +613,14 @@ def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, rec
         rt = EffectsRuntime(systems[0], plant.effects, [])
     tau_applied = np.zeros((T, plant.robot.nv)) if rt is not None else None
     plant.reset(q0, v0)
+    if plant.params.settled_start:  # every constraint loaded with the rigid law's λ at t0 (MujocoPlant.settle)
+        j0 = clock.phase(t0, q0) if task is not None else 0
+        if task is not None:
+            plant.set_active(systems[j0].constraint_rows, q0, v0)
+        out0 = ctrls[j0](t0, q0, v0)
+        lam0 = np.zeros(R)
+        lam0[maps[j0][0]] = out0.lambda_expected
+        plant.settle(q0, v0, out0.tau, lam0)
     sliding = [(k, it.sliding) for k, it in enumerate(plant.contacts) if it.sliding is not None]
     friction_a = np.zeros((T, len(sliding)))  # the explicit Coulomb force's magnitude [N]
     f_slide = np.zeros(len(sliding))
