@@ -812,8 +812,11 @@ def _sliding_force(plant, sliding, q, v, fn_hist, f_slide):
         a, b = fn_hist[0, k], fn_hist[1, k]
         fn = 0.0 if np.isnan(b) else max(float(b if np.isnan(a) else 2.0 * b - a), 0.0)
         ft = -mu * fn * vt / np.sqrt(vt @ vt + eps * eps)
-        f_slide[i] = float(np.linalg.norm(ft))
-        tau += Jp.T @ ft + J[3:].T @ np.cross(plant.cop[k], ft)  # a pad's acts at its centre of pressure (0 for a point)
+        f_slide[i] = float(np.sqrt(ft @ ft))
+        tau += Jp.T @ ft
+        r = plant.cop[k]  # a pad's acts at its centre of pressure (a point's at the point: r = 0)
+        if r[0] or r[1] or r[2]:
+            tau += J[3:].T @ np.array([r[1] * ft[2] - r[2] * ft[1], r[2] * ft[0] - r[0] * ft[2], r[0] * ft[1] - r[1] * ft[0]])
     return tau
 
 
