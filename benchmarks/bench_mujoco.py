@@ -44,7 +44,13 @@ def compare(name, duration=None):
     s = mj.summary(transient=tr)
     m = s["mujoco"]
     slips = [v for v in m["slip"].values() if v is not None]
+    settled = Job.from_file(ROOT / "configs" / f"{name}.yaml", sets + ["simulation.engine=mujoco",
+                                                                      "simulation.mujoco.settled_start=true"]).simulate()  # fmt: skip
+    st = settled.summary(transient=tr)["mujoco"]["force_error"]
+    first = lambda r: float(np.nanmax(np.abs(r.lam[0] - r.lambda_expected[0]), initial=0.0))  # noqa: E731
     return {"case": name, "transient": tr, "stop": mj.stop_reason, "e_own": own.summary(tr)["max_abs_e_after_transient"],
+            "first": first(mj), "first_settled": first(settled), "settled_whole": st["whole_run"],
+            "settled_after": st["after_transient"], "settled_stop": settled.stop_reason,
             "e_mujoco": s["max_abs_e_after_transient"], "force_error": m["force_error"]["after_transient"],
             "force_error_whole": m["force_error"]["whole_run"],
             "penetration": max(m["max_penetration"].values(), default=0.0), "slip": max(slips, default=None),
@@ -92,6 +98,7 @@ def main(argv=None):
              "iterations, implicitfast), after the config's transient:", "",
              "| config | transient s | max \\|e\\| own | max \\|e\\| MuJoCo | force error N (whole run) | max penetration m "
              "| max slip m | lift-offs | stop |", "|---|--:|--:|--:|--:|--:|--:|--:|---|"]  # fmt: skip
+    settled_rows = []
     for name in CONFIGS:
         r = compare(name)
         if "skipped" in r:
@@ -102,8 +109,14 @@ def main(argv=None):
         lines.append(f"| {name} | {r['transient']:g} | {fmt(r['e_own'])} | {fmt(r['e_mujoco'])} | {fmt(r['force_error'])} "
                      f"({fmt(r['force_error_whole'])}) | {fmt(r['penetration'])} | {fmt(r['slip'])} | {r['liftoffs']} | {r['stop']} |")  # fmt: skip
         print(lines[-1], flush=True)
+        settled_rows.append(f"| {name} | {fmt(r['first'])} | {fmt(r['first_settled'])} | {fmt(r['settled_after'])} "
+                            f"({fmt(r['settled_whole'])}) | {r['settled_stop']} |")  # fmt: skip
     lines += ["", "The whole-run force error is the start: the contacts begin at zero penetration and carry no force "
-              "until the robot has settled into them (a few ms).", "",
+              "until the robot has settled into them (a few ms). With `simulation.mujoco.settled_start: true` each "
+              "constraint is preloaded with the rigid law's λ at t = 0 (an equality's anchor, a tendon's length, a "
+              "contact pair's margin); the first sample's force error and the run's:", "",
+              "| config | first sample N | settled: first sample N | settled: after the transient N (whole run) | stop |",
+              "|---|--:|--:|--:|---|", *settled_rows, "",
               "Cost per control sample (the law, the state maps, `mj_step1`/`mj_step2`, the force readout) against the "
               "bare Pinocchio floor of the step, same rounds:", "",
               "| config | contacts | floor µs | MuJoCo run µs/step (/floor) | real-time factor |", "|---|--:|--:|--:|--:|"]  # fmt: skip
