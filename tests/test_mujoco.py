@@ -325,3 +325,20 @@ def test_a_settled_start_loads_the_constraints_from_the_first_sample(name, first
         d = np.abs(res.lam - res.lambda_expected)
         err[settled] = (np.nanmax(d[0]), np.nanmax(d))
     assert err[True][0] < first and err[True][1] < whole and err[True][0] * 20 < err[False][0], err
+
+
+def test_a_lost_contact_stops_the_mujoco_run_or_is_recorded():
+    """solo12 asked to pull its HR foot (HR_FOOT.z = -3 N): in MuJoCo HR and FL lift off at once.
+    Before, the law went on commanding four rigid feet (|tau_bar| to 1.2e6 N·m, NaN at 68 ms); now
+    the run stops ``contact_lost`` at 6 ms naming both, or with ``on_contact_loss: continue``
+    records each loss and goes on. The standing robot loses none."""
+    sets = ['reference.forces["HR_FOOT.z"]=-3.0', "simulation.engine=mujoco", "simulation.duration=0.2"]
+    res = Job.from_file(CONFIGS / "solo12_stand.yaml", sets).simulate()
+    assert res.stop_reason == "contact_lost" and res.t[-1] <= 0.01
+    assert "contact FL_FOOT lost" in res.message and "contact HR_FOOT lost" in res.message
+    assert np.abs(res.tau_bar).max() < 10.0  # stopped before the law's torques grew
+    on = Job.from_file(CONFIGS / "solo12_stand.yaml", sets + ["simulation.on_contact_loss=continue"]).simulate()
+    lost = {name for _, name, what, _ in on.contact_events if what == "lost"}
+    assert {"FL_FOOT", "HR_FOOT"} <= lost and on.t[-1] > res.t[-1] and any("contact HR_FOOT lost" in w for w in on.warnings)
+    stand = Job.from_file(CONFIGS / "solo12_stand.yaml", ["simulation.engine=mujoco", "simulation.duration=0.5"]).simulate()
+    assert stand.completed and stand.contact_events == []

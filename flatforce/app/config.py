@@ -183,6 +183,7 @@ class MujocoSpec(SpecModel):
     frictionloss_solref: Annotated[list[float], Field(min_length=2, max_length=2)] | None = None  # None: stick in one step
     frictionloss_solimp: Annotated[list[float], Field(min_length=5, max_length=5)] = [0.9999, 0.9999, 0.001, 0.5, 2.0]
     settled_start: bool = False  # the constraints loaded with the rigid law's λ at t = 0 (MujocoPlant.settle)
+    lift_band: Annotated[float, Field(gt=0)] = 1e-3  # [m] a contact with no force this far off its surface is lost
 
     def params(self) -> dict:
         d = self.model_dump()
@@ -215,6 +216,10 @@ class SimulationSpec(SpecModel):
     min_margin: Annotated[float, Field(ge=0)] = MIN_MARGIN
     record_every: Annotated[int, Field(ge=1)] = 1
     stop_on_contact_violation: bool = True
+    #: a lost contact (own plant: a declared contact's force outside its cone or sole; MuJoCo: no force on a
+    #: contact the law holds, its frame above its surface): stop the run, or record it and go on (default:
+    #: stop_on_contact_violation's)
+    on_contact_loss: Literal["stop", "continue"] | None = None
     #: stop with ``diverged`` past it [m or rad]: auto (10 x the larger of the reference's span, the initial
     #: error and 0.1), a number, {output row: number}, or null (no bound)
     max_error: Literal["auto"] | Annotated[float, Field(gt=0)] | dict[str, Annotated[float, Field(gt=0)]] | None = "auto"

@@ -50,7 +50,8 @@ from .mujoco_model import StateMap, build_spec, compile_model, mujoco_module, wx
 from .recorder import progress_bar
 from .sliding_report import sliding_report
 from .stops import Stop, StopPolicy
-from .result import STOP_COMPLETED, STOP_INTERRUPTED, STOP_NAN, STOP_CHART, STOP_NONORTH, SimulationResult
+from .result import (STOP_CHART, STOP_COMPLETED, STOP_CONTACT_LOST, STOP_INTERRUPTED, STOP_NAN, STOP_NONORTH,
+                     SimulationResult)
 
 
 @dataclass(frozen=True)
@@ -89,6 +90,10 @@ class MujocoParams:
         integrator ``discrete``: MuJoCo 4's step with the damping in the constraint metric.
         settled_start: start every constraint loaded with the rigid law's λ at t = 0
             (:meth:`MujocoPlant.settle`), not unloaded at zero penetration.
+        lift_band [m]: a contact the law holds as a constraint is lost when MuJoCo gives it no
+            force and its frame is more than this above its surface (``on_contact_loss``; 1e-4
+            stopped the arm's bounce 0.1 mm high after a touchdown with velocity; 1e-3 stops
+            solo12's pulled feet at 6 ms, before the law's torques grow).
     """
 
     timestep: float = 1e-3
@@ -108,6 +113,7 @@ class MujocoParams:
     frictionloss_solref: tuple[float, float] | None = None
     frictionloss_solimp: tuple[float, float, float, float, float] = (0.9999, 0.9999, 0.001, 0.5, 2.0)
     settled_start: bool = False
+    lift_band: float = 1e-3
 
 
 _INTEGRATORS = {"implicitfast": "mjINT_IMPLICITFAST", "euler": "mjINT_EULER", "implicit": "mjINT_IMPLICIT", "discrete": "mjINT_DISCRETE"}
@@ -369,6 +375,24 @@ class MujocoPlant:
             data[0] = a0
             eq.data = data
 
+    def gap_rows(self) -> list[tuple[int, list[int], np.ndarray]]:
+        """Per contact k: (k, its rows' indices in ``rows``, weights w): its frame's height above its
+        surface along the normal is w · φ of those rows [m] (a point: n · A⁺φ; a sole or pad: the
+        normal's components on its position rows)."""
+        out = []
+        for k, it in enumerate(self.contacts):
+            first = self.rows.index(it.rows[0])
+            idx = list(range(first, first + it.f.dim))
+            if it.kind == "point":
+                n = np.asarray(it.f.contact.normal, float)
+                w = n @ np.linalg.pinv(it.f.axes)
+            else:
+                n = np.asarray(it.f.rotation_target[:, 2], float)
+                axis = {"x": 0, "y": 1, "z": 2}
+                w = np.array([n[axis[r.rsplit(".", 1)[1]]] if r.rsplit(".", 1)[1] in axis else 0.0 for r in it.rows])
+            out.append((k, idx, np.asarray(w, float)))
+        return out
+
     # ------------------------------------------------------------------ a settled start
     def settle(self, q, v, tau, lam, iterations: int = 4) -> float:
         r"""Preload every constraint with the rigid force ``lam`` (the law's λ on the rows, at the
@@ -564,11 +588,15 @@ class MujocoPlant:
 
 
 def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, record_every=1, progress=False,
-               max_violation=1e-3, min_margin=0.0, max_error="auto") -> SimulationResult:  # fmt: skip
+               max_violation=1e-3, min_margin=0.0, max_error="auto", on_contact_loss="stop") -> SimulationResult:  # fmt: skip
     """Drive ``plant`` with ``controller`` from (q0, v0) for ``duration`` [s], one control sample
     every ``dt`` [s] (a multiple of the plant's timestep; see the module).  Stops early, keeping
-    its records, on a singular law, a non-finite state, or an equality row's |φ| above
-    ``max_violation`` (a contact's φ is what the contact does: no stop)."""
+    its records, on a singular law, a non-finite state, an equality row's |φ| above
+    ``max_violation``, or (``on_contact_loss="stop"``) a lost contact: one the law holds as a
+    constraint that carries no force with its frame more than ``lift_band`` above its surface
+    (``"continue"``: recorded in ``contact_events`` and the warnings, the run goes on)."""
+    if on_contact_loss not in ("stop", "continue"):
+        raise DimensionError(f"on_contact_loss: 'stop' or 'continue', got {on_contact_loss!r}")
     mj, m, d = plant.mujoco, plant.m, plant.d
     h = plant.params.timestep
     sub = int(round(dt / h))
@@ -627,6 +655,10 @@ def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, rec
     fn_hist = np.full((2, len(plant.contacts)), np.nan)  # the normal forces of the last two samples
     tangential, tang_a = np.zeros(K), np.zeros((T, K))
     bad_qacc = int(mj.mjtWarning.mjWARN_BADQACC)
+    gaps = plant.gap_rows()  # a lost contact: no force, its frame above its surface
+    band = plant.params.lift_band
+    lost_now: set = set()
+    events, warnings = [], []
     j_active = -1
     watch = [StopPolicy(max_error=max_error) for _ in ctrls]  # an angle through its cut, an error past its bound
     for w, c in zip(watch, ctrls):
@@ -670,6 +702,9 @@ def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, rec
                 stop, message = STOP_NAN, f"t = {t:.6g} s: MuJoCo: the simulation is unstable (NaN, Inf or huge acceleration)"
                 break
             plant.measure(q, lam, normal, pen, tangential)
+            if gaps and (normal <= 0.0).any():  # a contact the law holds may have left its surface
+                _contact_loss(plant, gaps, band, normal, ev, q, v, systems[j].constraint_rows, t, lost_now, events,
+                              warnings, on_contact_loss)  # fmt: skip
             fn_hist[0], fn_hist[1] = fn_hist[1], normal
             _slip(plant, q, v, normal, slip, dt)
             if k % record_every == 0:
@@ -744,6 +779,7 @@ def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, rec
         res.lambda_hat_ref = np.ascontiguousarray(controller.reference(res.t).lam.reshape(res.t.size, -1))
     if clock is not None:
         res.switches = clock.switches
+    res.contact_events, res.warnings = events, warnings + res.warnings
     res.measured = {"engine": "mujoco", "contacts": [it.f.name for it in plant.contacts], "normal_force": normal_a[sl],
                     "penetration": pen_a[sl], "slip": slip_a[sl],
                     "frictional": [_sticks(it) for it in plant.contacts],
@@ -757,6 +793,32 @@ def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, rec
 
 class _Timeout(Exception):
     pass
+
+
+def _contact_loss(plant, gaps, band, normal, ev, q, v, active_rows, t, lost_now, events, warnings, mode) -> None:
+    """The contacts the active law holds as constraints that have no force and their frames more
+    than ``band`` above their surfaces are lost: a stop naming them all (``mode="stop"``), else an
+    event and a warning each (once, until the contact carries force again)."""
+    ev.evaluate(q, v)
+    lost = []
+    for k, idx, w in gaps:
+        it = plant.contacts[k]
+        if normal[k] > 0.0 or not all(r in active_rows for r in it.rows):
+            lost_now.discard(k)
+            continue
+        gap = float(w @ ev.value[idx])
+        if gap > band and k not in lost_now:
+            lost.append((k, it.f.name, gap))
+    if not lost:
+        return
+    what = (f"t = {t:.6g} s: {', '.join(f'contact {name} lost ({gap:.3g} m above its surface)' for _, name, gap in lost)}: "
+            f"no force and more than lift_band = {band:g} m off, while the law holds it as a constraint")  # fmt: skip
+    if mode == "stop":
+        raise Stop(STOP_CONTACT_LOST, what + " (simulation.on_contact_loss: stop)")
+    for k, name, gap in lost:
+        lost_now.add(k)
+        events.append((float(t), name, "lost", gap))
+    warnings.append(what + " (the run went on: simulation.on_contact_loss: continue)")
 
 
 class _PhaseClock:

@@ -20,6 +20,7 @@ STOP_INCONSISTENT_IMPACT = "inconsistent_impact"
 STOP_TOUCHDOWN_TIMEOUT = "touchdown_timeout"
 STOP_OUTPUT_JUMP = "output_jump"  # an angle output through its cut, without a period
 STOP_DIVERGED = "diverged"  # an output's error past its bound (simulation.max_error)
+STOP_CONTACT_LOST = "contact_lost"  # MuJoCo: a contact the law holds carries no force, its frame off its surface
 
 
 @dataclass
@@ -40,7 +41,9 @@ class SimulationResult:
         warnings: contact violations that did not stop the run; friction_events: the own
         plant's Coulomb events (t [s], coordinate, ``stick`` | ``slip`` | ``reversal`` |
         ``breakaway``), each isolated inside its step; sliding: per sliding contact its reversals,
-        time stuck, τ̄ jump at reversals (:mod:`flatforce.sim.sliding_report`); stop_reason, message;
+        time stuck, τ̄ jump at reversals (:mod:`flatforce.sim.sliding_report`); contact_events:
+        MuJoCo's lost contacts, (t [s], contact, ``lost``, its gap [m]) (``simulation.on_contact_loss``);
+        stop_reason, message;
         wall_time [s].
 
         Of a task (:class:`~flatforce.Task`): phase (T,) the phase index of each sample
@@ -84,6 +87,7 @@ class SimulationResult:
     measured: dict | None = None
     friction_events: list = field(default_factory=list)
     sliding: dict = field(default_factory=dict)
+    contact_events: list = field(default_factory=list)
 
     @property
     def completed(self) -> bool:
@@ -124,6 +128,7 @@ class SimulationResult:
             **({"mujoco": self.contact_summary(transient)} if self.measured else {}),
             **({"sliding": self.sliding} if self.sliding else {}),
             **({"friction_events": len(self.friction_events)} if self.friction_events else {}),
+            **({"contact_events": [list(e) for e in self.contact_events]} if self.contact_events else {}),
             "wall_time": self.wall_time,
         }  # fmt: skip
 

@@ -97,6 +97,8 @@ def simulate(
         progress: show a progress bar on stderr (only when it is a terminal).
         stop_on_contact_violation: stop when a declared contact of the plant would lift off,
             slip or tip (:mod:`flatforce.model.contacts`); False records the first one as a warning.
+            In MuJoCo: stop when a contact the law holds is lost (no force, its frame off its
+            surface: ``contact_lost``); False records each loss in ``contact_events``.
         max_velocity_violation: of a task, the largest |J_A q̇| [m/s or rad/s] at which the
             plant adds the rows A at a touchdown (:mod:`.phased`).
         max_error: stop with ``diverged`` when an output's |e| passes it [m or rad]: a number, a
@@ -113,7 +115,8 @@ def simulate(
     if isinstance(system, MujocoPlant):  # MuJoCo: soft, unilateral contacts (.mujoco_plant)
         q, v = _check_inputs(system.task.phases[0].system if system.task else system.system, controller, q0, v0, duration, dt)
         return run_mujoco(system, controller, q, v, duration, dt, t0=t0, record_every=max(1, int(record_every)),
-                          progress=progress, max_violation=max_violation, max_error=max_error)  # fmt: skip
+                          progress=progress, max_violation=max_violation, max_error=max_error,
+                          on_contact_loss="stop" if stop_on_contact_violation else "continue")  # fmt: skip
     effects = None
     if isinstance(system, PerturbedPlant):
         system, effects = system.system, system.effects
