@@ -331,7 +331,8 @@ def test_a_lost_contact_stops_the_mujoco_run_or_is_recorded():
     """solo12 asked to pull its HR foot (HR_FOOT.z = -3 N): in MuJoCo HR and FL lift off at once.
     Before, the law went on commanding four rigid feet (|tau_bar| to 1.2e6 N·m, NaN at 68 ms); now
     the run stops ``contact_lost`` at 6 ms naming both, or with ``on_contact_loss: continue``
-    records each loss and goes on. The standing robot loses none."""
+    records each loss and goes on with the same law, bounded by the effort limits. The standing
+    robot loses none."""
     sets = ['reference.forces["HR_FOOT.z"]=-3.0', "simulation.engine=mujoco", "simulation.duration=0.2"]
     res = Job.from_file(CONFIGS / "solo12_stand.yaml", sets).simulate()
     assert res.stop_reason == "contact_lost" and res.t[-1] <= 0.01
@@ -340,5 +341,7 @@ def test_a_lost_contact_stops_the_mujoco_run_or_is_recorded():
     on = Job.from_file(CONFIGS / "solo12_stand.yaml", sets + ["simulation.on_contact_loss=continue"]).simulate()
     lost = {name for _, name, what, _ in on.contact_events if what == "lost"}
     assert {"FL_FOOT", "HR_FOOT"} <= lost and on.t[-1] > res.t[-1] and any("contact HR_FOOT lost" in w for w in on.warnings)
+    limit = 1000.0  # solo12's URDF effort limit [N·m]: the same law, its torques bounded once a contact is lost
+    assert np.abs(on.tau_bar).max() > limit and np.abs(on.tau_applied).max() <= limit + 1e-9
     stand = Job.from_file(CONFIGS / "solo12_stand.yaml", ["simulation.engine=mujoco", "simulation.duration=0.5"]).simulate()
     assert stand.completed and stand.contact_events == []

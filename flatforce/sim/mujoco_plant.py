@@ -639,7 +639,9 @@ def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, rec
         from .perturbation import EffectsRuntime
 
         rt = EffectsRuntime(systems[0], plant.effects, [])
-    tau_applied = np.zeros((T, plant.robot.nv)) if rt is not None else None
+    keep_on = on_contact_loss == "continue"  # after a lost contact: the same law, bounded by the effort limits
+    tau_applied = np.zeros((T, plant.robot.nv)) if rt is not None or keep_on else None
+    limits = [sysm.actuator_limits() for sysm in systems] if keep_on else None
     plant.reset(q0, v0)
     if plant.params.settled_start:  # every constraint loaded with the rigid law's λ at t0 (MujocoPlant.settle)
         j0 = clock.phase(t0, q0) if task is not None else 0
@@ -690,6 +692,8 @@ def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, rec
             if rt is None:
                 out = ctrls[j](t, q, v)
                 applied = out.tau
+                if events:  # a contact was lost (on_contact_loss: continue): τ̄ held within the effort limits
+                    applied = systems[j].actuation.P @ np.clip(out.tau_bar, -limits[j], limits[j])
                 d.qfrc_applied[:] = plant.smap.force_to_mj(q, applied + extra)
             else:
                 out = ctrls[j](t, *rt.measure(q, v))
