@@ -221,6 +221,14 @@ class MujocoPlant:
         for k, it in enumerate(self.contacts):  # the sign of the force on the robot's geom
             self._pair[(it.env_geom, it.robot_geom)] = (k, 1.0)  # the robot is geom 1
             self._pair[(it.robot_geom, it.env_geom)] = (k, -1.0)  # the robot is geom 0
+        # what the per-sample readout needs, once: each item's rows, each contact's normal (a point's, world)
+        self._dims = [it.f.dim for it in self.items]
+        self._is_sole = [it.kind == "sole" for it in self.contacts]
+        self._normals = [np.asarray(it.f.contact.normal if it.kind == "point" else it.f.rotation_target[:, 2], float)
+                         for it in self.contacts]  # fmt: skip
+        self._sites = [mj.mj_name2id(self.m, mj.mjtObj.mjOBJ_SITE, self.robot.model.frames[it.f.frame_id].name)
+                       for it in self.contacts]  # fmt: skip
+        self._force, self._torque, self._f6 = np.zeros((len(self.contacts), 3)), np.zeros((len(self.contacts), 3)), np.zeros(6)
 
     def frictionloss_solref(self) -> tuple[float, float]:
         """The joints' ``solreffriction``: the given one, or (0, −b d_w) in MuJoCo's direct format
@@ -520,36 +528,37 @@ class MujocoPlant:
         normal force [N] (``normal``), deepest penetration [m] (``pen``, ≥ 0) and, when given,
         the magnitude of its tangential force [N] (``tangential``)."""
         mj, m, d = self.mujoco, self.m, self.d
-        K = len(self.contacts)
-        force, torque = np.zeros((K, 3)), np.zeros((K, 3))
+        force, torque, f6 = self._force, self._torque, self._f6
+        force[:] = 0.0
+        torque[:] = 0.0
         normal[:] = 0.0
         pen[:] = 0.0
-        f6 = np.zeros(6)
         origin = None
+        con = d.contact  # its fields as arrays over the contacts (one wrapper, not one per contact)
+        geoms, adr, frames, dist, cpos = con.geom, con.efc_address, con.frame, con.dist, con.pos
         for i in range(d.ncon):
-            c = d.contact[i]
-            key = self._pair.get((int(c.geom[0]), int(c.geom[1])))
-            if key is None or c.efc_address < 0:
+            key = self._pair.get((int(geoms[i, 0]), int(geoms[i, 1])))
+            if key is None or adr[i] < 0:
                 continue
             k, sign = key
             mj.mj_contactForce(m, d, i, f6)
-            Rc = c.frame.reshape(3, 3)
+            Rc = frames[i].reshape(3, 3)
             f_w = sign * (Rc.T @ f6[:3])  # Rcᵀ f is the force by geom 0 on geom 1: signed onto the robot
             force[k] += f_w
             normal[k] += f6[0]
-            pen[k] = max(pen[k], -float(c.dist))
-            if self.contacts[k].kind == "sole":
+            pen[k] = max(pen[k], -float(dist[i]))
+            if self._is_sole[k]:
                 if origin is None:
                     origin = self._frame_origins(q)
-                torque[k] += np.cross(np.asarray(c.pos) - origin[k], f_w)
+                r = cpos[i] - origin[k]
+                torque[k] += (r[1] * f_w[2] - r[2] * f_w[1], r[2] * f_w[0] - r[0] * f_w[2], r[0] * f_w[1] - r[1] * f_w[0])
         if tangential is not None:
-            for k, it in enumerate(self.contacts):
-                n = np.asarray(it.f.contact.normal if it.kind == "point" else it.f.rotation_target[:, 2], float)  # a sole: its plane's
-                tangential[k] = np.linalg.norm(force[k] - (force[k] @ n) * n)
+            for k, n in enumerate(self._normals):  # (a sole: its plane's normal)
+                ft = force[k] - (force[k] @ n) * n
+                tangential[k] = np.sqrt(ft @ ft)
         row = 0
         kc = 0
-        for it in self.items:
-            dim = it.f.dim
+        for it, dim in zip(self.items, self._dims):
             if it.kind == "point":
                 lam[row : row + dim] = it.f.axes @ force[kc]
                 kc += 1
@@ -887,19 +896,19 @@ def _sliding_force(plant, sliding, q, v, fn_hist, f_slide):
 
 
 def _slip(plant, q, v, normal, slip, dt):
-    """Accumulate each contact's slip [m]: the tangential speed of its frame while it pushes."""
+    """Accumulate each contact's slip [m]: the tangential speed of its frame while it pushes (the
+    frame's site velocity from MuJoCo's own kinematics at this sample's state)."""
     if not any(normal[k] > 0.0 and _sticks(it) for k, it in enumerate(plant.contacts)):
         return  # a frictionless or a sliding contact slides by design: its slip is not measured
-    model, data = plant.model, plant.data
-    pin.forwardKinematics(model, data, q, v)
-    pin.updateFramePlacements(model, data)
+    mj, m, d, vel6 = plant.mujoco, plant.m, plant.d, plant._f6
     for k, it in enumerate(plant.contacts):
         if normal[k] <= 0.0 or not _sticks(it):
             continue
-        fid = it.f.frame_id if it.kind == "point" else it.f.frame_id
-        vel = pin.getFrameVelocity(model, data, fid, pin.LOCAL_WORLD_ALIGNED).linear
-        nrm = np.asarray(it.f.contact.normal, float) if it.kind == "point" else data.oMf[fid].rotation[:, 2]
-        slip[k] += np.linalg.norm(vel - (vel @ nrm) * nrm) * dt
+        mj.mj_objectVelocity(m, d, mj.mjtObj.mjOBJ_SITE, plant._sites[k], vel6, 0)  # [angular; linear], world axes
+        vel = vel6[3:]
+        nrm = plant._normals[k] if it.kind == "point" else d.site_xmat[plant._sites[k]].reshape(3, 3)[:, 2]
+        vt = vel - (vel @ nrm) * nrm
+        slip[k] += np.sqrt(vt @ vt) * dt
 
 
 def _sticks(it) -> bool:
