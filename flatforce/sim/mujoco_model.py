@@ -257,8 +257,20 @@ class StateMap:
         return T
 
     def force_to_mj(self, q, tau) -> np.ndarray:
-        """qfrc with the same power as τ: qfrc · qvel = τ · v, i.e. qfrc = T⁻ᵀ τ."""
-        return np.linalg.solve(self.T(q).T, tau) if self.free is not None else self.T(q) @ tau
+        """qfrc with the same power as τ: qfrc · qvel = τ · v, i.e. qfrc = T⁻ᵀ τ; T is a gather but
+        for a free-flyer's linear block, the rotation R (R⁻ᵀ = R), so no solve is needed."""
+        qfrc = np.zeros(self.mj_nv)
+        qfrc[self.jv] = tau[self.iv]
+        for _, pv, _, mv in self.rub:
+            qfrc[mv] = tau[pv]
+        for _, pv, _, mv in self.ball:
+            qfrc[mv : mv + 3] = tau[pv : pv + 3]
+        if self.free is not None:
+            pq, pv, mq, mv = self.free
+            x, y, z, w = q[pq + 3 : pq + 7]
+            qfrc[mv : mv + 3] = pin.Quaternion(w, x, y, z).toRotationMatrix() @ tau[pv : pv + 3]
+            qfrc[mv + 3 : mv + 6] = tau[pv + 3 : pv + 6]
+        return qfrc
 
     def force_to_pin(self, q, qfrc) -> np.ndarray:
         """τ = Tᵀ qfrc."""
