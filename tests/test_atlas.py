@@ -79,7 +79,7 @@ def test_the_ring_atlas_switches_exactly_on_the_plan_and_in_the_run():
     assert [p.name for p in job.task.phases] == ["around@x", "around@z", "around@x#2", "around@z#2", "around@x#3"]
     tp, problems = job.check_task()
     assert problems == []
-    assert len(tp.switches) == 4 and max(s["max_abs_dtau_bar"] for s in tp.switches) < 1e-9  # measured 1.9e-10
+    assert len(tp.switches) == 4 and max(s["max_abs_dtau_bar"] for s in tp.switches) < 1e-9  # measured 2.6e-10 (1 ms; 2 ms here)
     # R-bar kept: one split (the ring's force) in every segment
     assert all(sp.hat_names == ["ring.radius"] for sp in job.controller.splits)
     # every chart segment's plan is the reference chart's plan: the path does not depend on the chart
