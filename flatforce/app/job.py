@@ -81,7 +81,7 @@ class Job:
             reference, schedules, info["atlas"], info["path_start"] = _schedule_atlases(cfg, task, reference, gains)
             task = cfg.build_task(reference=reference, schedules=schedules)
         if cfg.margin_handover_phases():                             #    a handover by margin: its times on the plan
-            hand, info["handover"], path0 = _schedule_handovers(cfg, task, reference, gains, schedules)
+            hand, info["handover"], path0 = _schedule_handovers(cfg, task, reference, gains)
             info.setdefault("path_start", path0)
             schedules = {**(schedules or {}), **hand}
             task = cfg.build_task(reference=reference, schedules=schedules)
@@ -326,7 +326,7 @@ def _on_grid(p, step: float, on: bool = True):
     return _Samples(p.t[mask], p.q[mask], p.v[mask], p.a[mask])
 
 
-def _schedule_handovers(cfg: Config, task: Task, reference: Reference, gains, schedules):
+def _schedule_handovers(cfg: Config, task: Task, reference: Reference, gains):
     """({phase: [(tracked rows, t_end)]}, {phase: schedule}, q_path0) of the handovers by margin:
     each such phase's split margins along the law's plan of ``task`` (each margin phase in its
     first split: its path is all that counts; :func:`~flatforce.planning.atlas.schedule_handover`)."""

@@ -232,9 +232,11 @@ class Task:
         self._starts = tuple(p.t_start for p in self.phases[1:])
         self.events = {k: self._event(k) for k, ph in enumerate(phases) if isinstance(ph.until, Mapping) and "contact" in ph.until}
 
-    def _items(self, ph: Phase, section: str) -> list[HolonomicFunction]:
+    def _items(self, ph: Phase, section: str, current: Mapping | None = None) -> list[HolonomicFunction]:
         """The phase's functions for ``constraints`` or ``outputs``: whole functions, or the
-        named rows of one (rows of one function named apart are merged, in row order)."""
+        named rows of one (rows of one function named apart are merged, in row order), with the
+        targets of ``current`` (default: those the deck has now, while the phases are built)."""
+        current = self._current if current is None else current
         picked: dict[str, list[int]] = {}
         for item in getattr(ph, section) or ():
             if item in self.functions:
@@ -254,7 +256,7 @@ class Task:
         out = []
         for fname, idx in picked.items():
             try:
-                out.append(self._current[fname].select(sorted(idx)))
+                out.append(current[fname].select(sorted(idx)))
             except FlatforceError as exc:
                 raise PhaseError(f"phase {ph.name!r}: {section}: {exc}") from None
         return out
@@ -262,11 +264,7 @@ class Task:
     def functions_at(self, k: int, rows: Sequence[str]) -> list[HolonomicFunction]:
         """The deck's functions restricted to ``rows`` (functions or rows), as they are in phase
         k (with the targets they have there): an atlas chart's outputs."""
-        current, self._current = self._current, self._deck_at[k]
-        try:
-            return self._items(Phase(self.phases[k].name, outputs=list(rows)), "outputs")
-        finally:
-            self._current = current
+        return self._items(Phase(self.phases[k].name, outputs=list(rows)), "outputs", self._deck_at[k])
 
     def _event(self, k: int) -> Event:
         """The touchdown event ending phase k: a contact function of the deck whose normal row is
