@@ -216,10 +216,11 @@ class SimulationSpec(SpecModel):
     min_margin: Annotated[float, Field(ge=0)] = MIN_MARGIN
     record_every: Annotated[int, Field(ge=1)] = 1
     stop_on_contact_violation: bool = True
-    #: a lost contact (own plant: a declared contact's force outside its cone or sole; MuJoCo: no force on a
-    #: contact the law holds, its frame above its surface): stop the run, or record it and go on (default:
-    #: stop_on_contact_violation's)
-    on_contact_loss: Literal["stop", "continue"] | None = None
+    #: a lost contact (own plant: a declared contact that would pull, released by its unilateral plant; MuJoCo:
+    #: no force on a contact the law holds, its frame above its surface): stop the run (default:
+    #: stop_on_contact_violation's: the own plant bilateral), record it and go on with the same law, or adapt
+    #: the law to the contacts that remain (flatforce.sim.unilateral, flatforce.law.adapt)
+    on_contact_loss: Literal["stop", "continue", "adapt"] | None = None
     #: stop with ``diverged`` past it [m or rad]: auto (10 x the larger of the reference's span, the initial
     #: error and 0.1), a number, {output row: number}, or null (no bound)
     max_error: Literal["auto"] | Annotated[float, Field(gt=0)] | dict[str, Annotated[float, Field(gt=0)]] | None = "auto"

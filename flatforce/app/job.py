@@ -63,7 +63,7 @@ class Job:
             reference, info["distribution"] = _distribute(cfg, system, reference, q0, st)
         ctrl = _controller(cfg, system, reference, gains, q0)        # 5. the law
         plant = cfg.build_plant(system)                              # 6. the plant, and its start
-        if plant is not system:  # the real robot starts on the real (plant's) constraint
+        if plant is not system and _starts_on(cfg, plant.system, q0):  # the real robot starts on the real constraint
             q0, v0 = project_state(plant.system, q0, v0)
         return cls(cfg, system, plant, reference, ctrl, q0, v0, st, info)
 
@@ -135,14 +135,16 @@ class Job:
         if s.engine == "mujoco":
             return simulate(self.mujoco_plant(), self.controller, self.q0, self.v0, s.duration, s.control_period or s.dt,
                             max_violation=s.max_violation, record_every=s.record_every, progress=progress,
-                            max_error=s.max_error, stop_on_contact_violation=stop_on_loss)  # fmt: skip
+                            max_error=s.max_error, stop_on_contact_violation=stop_on_loss,
+                            on_contact_loss=s.on_contact_loss)  # fmt: skip
         extra = {"max_velocity_violation": s.max_velocity_violation,
                  "contact_tol": self.config.spec.switching.tolerance.contact} if self.task is not None else {}  # fmt: skip
         return simulate(
             self.plant, self.controller, self.q0, self.v0, s.duration, s.dt,
             control_period=s.control_period, baumgarte=s.baumgarte, projection=s.projection,
             max_violation=s.max_violation, min_margin=s.min_margin, record_every=s.record_every,
-            progress=progress, stop_on_contact_violation=stop_on_loss, max_error=s.max_error, **extra,
+            progress=progress, stop_on_contact_violation=stop_on_loss, max_error=s.max_error,
+            on_contact_loss=s.on_contact_loss, **extra,
         )  # fmt: skip
 
     def plan_times(self) -> np.ndarray:
@@ -261,6 +263,26 @@ def _handover_forces(cfg: Config, task: Task, reference: Reference, gains, q0, q
             force = plan_before(k, phase_forces)
             forces.update({r: force(r) for r in new})
     return Reference(reference.outputs, forces), gains, phase_forces
+
+
+def _starts_on(cfg: Config, plant_system, q0) -> bool:
+    """Whether the start is projected onto the plant's constraints (its model errors moved them):
+    always with the bilateral plant; with a unilateral one (``on_contact_loss: continue | adapt``)
+    unless every row off its constraint is a declared contact whose real surface lies below the
+    robot (it starts apart: a table lower than the config says)."""
+    if cfg.spec.simulation.on_contact_loss not in ("continue", "adapt"):
+        return True
+    from ..model.contacts import gap_weights
+
+    phi, row = plant_system.constraint_value(q0), 0
+    for f in plant_system.constraints:
+        val = phi[row : row + f.dim]
+        row += f.dim
+        if np.abs(val).max(initial=0.0) <= 1e-12:
+            continue
+        if getattr(f, "contact", None) is None or float(gap_weights(f) @ val) <= 0.0:
+            return True
+    return False
 
 
 def _structure_at_start(system, q0, split=None) -> Structure:

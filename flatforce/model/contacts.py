@@ -262,6 +262,17 @@ class ContactModel:
         return out
 
 
+def gap_weights(f) -> np.ndarray:
+    """Weights w (f.dim) so that w · φ_f(q) is the height [m] of the contact's frame above its
+    surface along the normal (> 0: apart): a point or sliding contact n · A⁺ φ (A its axes); a
+    sole or pad the normal's components (its target's z axis) on its position rows."""
+    if f.contact.sole is None and hasattr(f, "axes") and f.contact.normal is not None:
+        return np.asarray(np.asarray(f.contact.normal, float) @ np.linalg.pinv(f.axes), float)
+    n = np.asarray(f.rotation_target[:, 2], float)
+    axis = {"x": 0, "y": 1, "z": 2}
+    return np.array([n[axis[r.rsplit(".", 1)[1]]] if r.rsplit(".", 1)[1] in axis else 0.0 for r in f.rows])
+
+
 #: [N·m or N] the rounding an effort may pass its limit by and still count as within it: the
 #: force distribution's LP puts an effort on its limit, and the plan's recomputed τ̄ lands within
 #: ~1e-13 of it on either side

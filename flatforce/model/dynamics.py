@@ -129,6 +129,22 @@ class Plant:
         self.contact_stick = np.zeros(len(self.sliding))  # |f_t| / (μ f_n) of a stuck contact
         self.contact_stick_force = np.zeros((len(self.sliding), 3))  # its tangential force [N] (world)
         self.stick_ratio = 0.0
+        #: the constraint rows in the KKT solve (None: all); a released contact's rows are out of it, its
+        #: λ = 0 and its φ (the gap) still evaluated (:meth:`set_active`, :mod:`flatforce.sim.unilateral`)
+        self.active: np.ndarray | None = None
+        self.released_sliding = np.zeros(len(self.sliding), bool)  # a released sliding contact: no friction
+
+    def set_active(self, active) -> None:
+        """Solve with the constraint rows ``active`` only (indices into the system's rows; None:
+        all): the unilateral plant's released contacts carry no force (λ = 0 there) and are not
+        held (no row of the KKT system), their φ still reported; ``violation`` is the largest
+        |φ| of the active rows."""
+        if active is None or len(active) == self._r:
+            self.active = None
+            self.released_sliding[:] = False
+            return
+        self.active = np.asarray(sorted(int(i) for i in active), dtype=np.int64)
+        self.released_sliding[:] = [c.row not in self.active for c in self.sliding]
 
     @property
     def has_coulomb(self) -> bool:
@@ -162,6 +178,9 @@ class Plant:
         J = ev.J
         Jf = J if J_force is None else J_force
         k = 0 if G is None else G.shape[0]
+        act = self.active
+        if act is not None:
+            return self._accel_active(act, q, v, tau, M, h, J, Jf, G, g, k)
         if not k:  # compiled: the non-symmetric KKT by LU
             out = np.empty(n + 2 * r + 1)
             N = n + r
@@ -187,6 +206,41 @@ class Plant:
         self.stick_force_rows = x[n + r :]
         phi = ev.value
         return PlantState(np.concatenate([x[:n], x[n : n + r], phi, [np.abs(phi).max(initial=0.0)]]), n, r, rc)
+
+    def _accel_active(self, act, q, v, tau, M, h, J, Jf, G, g, k) -> PlantState:
+        """:meth:`_accel_mixed` on the active rows only (:meth:`set_active`): the KKT system of
+        those rows; λ = 0 on the released ones; x (and the null space of redundant stick rows)
+        laid out over all r rows, as :meth:`_feasible_split` reads them."""
+        n, r, wb, ev = self._n, self._r, self.baumgarte, self.evaluator
+        ra = act.size
+        Ja, Jfa = J[act], Jf[act]
+        K = np.zeros((n + ra + k, n + ra + k))
+        K[:n, :n], K[:n, n : n + ra], K[n : n + ra, :n] = M, -Jfa.T, Ja
+        if k:
+            K[:n, n + ra :], K[n + ra :, :n] = -G.T, G
+        gamma = -ev.drift[act] - 2 * wb * (Ja @ v) - wb**2 * ev.value[act]
+        rhs = np.concatenate([tau - h, gamma, g if k else np.zeros(0)])
+        xa, rc = lu_solve(K, rhs)
+        null = None
+        if k and not rc > 1e-13:  # stick rows redundant with the constraints (see _accel_mixed)
+            U, sv, Vt = np.linalg.svd(K)
+            rank = int(np.count_nonzero(sv > 1e-10 * sv[0]))
+            xa = Vt[:rank].T @ ((U[:, :rank].T @ rhs) / sv[:rank])
+            null = Vt[rank:].T
+            rc = lu_solve(K[: n + ra, : n + ra], rhs[: n + ra])[1]
+        keep = np.concatenate([np.arange(n), n + act, np.arange(n + r, n + r + k)])
+        x = np.zeros(n + r + k)
+        x[keep] = xa
+        if null is not None:
+            self._kkt_null = np.zeros((n + r + k, null.shape[1]))
+            self._kkt_null[keep] = null
+        else:
+            self._kkt_null = None
+        self._kkt_x = x
+        self.stick_force_rows = x[n + r :]
+        phi = ev.value
+        worst = np.abs(phi[act]).max(initial=0.0)
+        return PlantState(np.concatenate([x[:n], x[n : n + r], phi, [worst]]), n, r, rc)
 
     # ------------------------------------------------------------------ friction
     def contact_motion(self):
@@ -235,7 +289,7 @@ class Plant:
         if self.modes is not None:
             return self._with_modes(q, v, base, M, h, self.modes, motion, vdir, moving)
         modes = FrictionModes(np.sign(v[self.coulomb]), moving.astype(float), vdir.copy())
-        jrest, crest = modes.joints == 0, ~moving
+        jrest, crest = modes.joints == 0, ~moving & ~self.released_sliding
         if not jrest.any() and not crest.any():
             return self._with_modes(q, v, base, M, h, modes, motion, vdir, moving)
         if K == 0:  # joints alone: the consistent modes are unique (a convex problem): from the last modes,
@@ -337,7 +391,7 @@ class Plant:
             J_force = ev.J.copy()
             for k, c in enumerate(self.sliding):
                 Jp, acc, Jw = motion[k]
-                if cr[k]:
+                if cr[k] or self.released_sliding[k]:
                     continue
                 if modes.contacts[k]:  # frozen, it keeps to its half-plane: past v_t = 0 it still opposes dirs
                     frozen = self.modes is not None
@@ -363,7 +417,7 @@ class Plant:
             x = self._feasible_split(null, blocks, stuck_j)
             if x is not None:
                 n, r = self._n, self._r
-                ps = PlantState(np.concatenate([x[:n], x[n : n + r], ps.phi, [np.abs(ps.phi).max(initial=0.0)]]), n, r, ps.rcond)
+                ps = PlantState(np.concatenate([x[:n], x[n : n + r], ps.phi, [ps.violation]]), n, r, ps.rcond)
                 f_rows = self.stick_force_rows = x[n + r :]
         f = np.zeros(cd.size)
         f[stuck_j] = f_rows[: int(stuck_j.sum())]
@@ -445,7 +499,7 @@ class Plant:
             return True
         if self.sliding and modes.contacts.any():
             vt = self.tangential_velocity(q1, v1)
-            return bool(np.any((modes.contacts != 0) & (np.einsum("kd,kd->k", vt, modes.dirs) <= 0.0)))
+            return bool(np.any((modes.contacts != 0) & ~self.released_sliding & (np.einsum("kd,kd->k", vt, modes.dirs) <= 0.0)))
         return False
 
     def freeze(self, q, v) -> FrictionModes:
@@ -471,7 +525,7 @@ class Plant:
         cstop = np.zeros(len(self.sliding), bool)
         if self.sliding:
             vt = self.tangential_velocity(q, v)
-            cstop = (modes.contacts != 0) & (np.einsum("kd,kd->k", vt, modes.dirs) <= 0.0) | (modes.contacts == 0)
+            cstop = ((modes.contacts != 0) & (np.einsum("kd,kd->k", vt, modes.dirs) <= 0.0) | (modes.contacts == 0)) & ~self.released_sliding
             for k in np.flatnonzero(cstop):
                 v = self.stop_contact(k, v)
         return v, jstop, cstop
@@ -486,7 +540,7 @@ class Plant:
     def _solve(self, q, v, tau, M, h) -> PlantState:
         """The KKT solve under τ (compiled rows, or mixed)."""
         ev = self.evaluator
-        if ev.python:
+        if ev.python or self.active is not None:
             return self._accel_mixed(q, v, tau, M, h)
         out = np.empty(self._n + 2 * self._r + 1)
         rc = ev.kernels.plant_kkt(q, v, tau, M, h, self.baumgarte, ev.Jw, ev.X, ev.I, ev.F, ev.iw, out)

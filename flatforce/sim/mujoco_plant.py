@@ -44,13 +44,14 @@ import pinocchio as pin
 
 from ..errors import DimensionError, FlatforceError, SingularityError
 from ..model.functions import FramePlacement, FramePosition, FrameSphere, FramesCoincide
+from ..model.contacts import gap_weights
 from ..model.sliding import is_sliding
 from ..model.task import Task
 from .mujoco_model import StateMap, build_spec, compile_model, mujoco_module, wxyz
 from .recorder import progress_bar
 from .sliding_report import sliding_report
 from .stops import Stop, StopPolicy
-from .result import (STOP_CHART, STOP_COMPLETED, STOP_CONTACT_LOST, STOP_INTERRUPTED, STOP_NAN, STOP_NONORTH,
+from .result import (STOP_CHART, STOP_COMPLETED, STOP_CONTACT_LOST, STOP_INTERRUPTED, STOP_NAN, STOP_NONORTH, STOP_NO_LAW,
                      SimulationResult)
 
 
@@ -391,14 +392,7 @@ class MujocoPlant:
         for k, it in enumerate(self.contacts):
             first = self.rows.index(it.rows[0])
             idx = list(range(first, first + it.f.dim))
-            if it.kind == "point":
-                n = np.asarray(it.f.contact.normal, float)
-                w = n @ np.linalg.pinv(it.f.axes)
-            else:
-                n = np.asarray(it.f.rotation_target[:, 2], float)
-                axis = {"x": 0, "y": 1, "z": 2}
-                w = np.array([n[axis[r.rsplit(".", 1)[1]]] if r.rsplit(".", 1)[1] in axis else 0.0 for r in it.rows])
-            out.append((k, idx, np.asarray(w, float)))
+            out.append((k, idx, gap_weights(it.f)))
         return out
 
     # ------------------------------------------------------------------ a settled start
@@ -604,8 +598,11 @@ def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, rec
     ``max_violation``, or (``on_contact_loss="stop"``) a lost contact: one the law holds as a
     constraint that carries no force with its frame more than ``lift_band`` above its surface
     (``"continue"``: recorded in ``contact_events`` and the warnings, the run goes on)."""
-    if on_contact_loss not in ("stop", "continue"):
-        raise DimensionError(f"on_contact_loss: 'stop' or 'continue', got {on_contact_loss!r}")
+    if on_contact_loss not in ("stop", "continue", "adapt"):
+        raise DimensionError(f"on_contact_loss: 'stop', 'continue' or 'adapt', got {on_contact_loss!r}")
+    adapt = _Adapt(plant, controller, t0 + duration) if on_contact_loss == "adapt" else None
+    if adapt is not None:
+        controller = adapt.law
     mj, m, d = plant.mujoco, plant.m, plant.d
     h = plant.params.timestep
     sub = int(round(dt / h))
@@ -700,8 +697,10 @@ def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, rec
             extra = _sliding_force(plant, sliding, q, v, fn_hist, f_slide) if sliding else 0.0
             if rt is None:
                 out = ctrls[j](t, q, v)
+                if adapt is not None:  # the law re-formed on the contacts that remain, when one is lost
+                    out = adapt.check(t, q, v, out, events, warnings)
                 applied = out.tau
-                if events:  # a contact was lost (on_contact_loss: continue): τ̄ held within the effort limits
+                if events and keep_on:  # a contact was lost (on_contact_loss: continue): τ̄ within the effort limits
                     applied = systems[j].actuation.P @ np.clip(out.tau_bar, -limits[j], limits[j])
                 d.qfrc_applied[:] = plant.smap.force_to_mj(q, applied + extra)
             else:
@@ -716,8 +715,11 @@ def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, rec
                 break
             plant.measure(q, lam, normal, pen, tangential)
             if gaps and (normal <= 0.0).any():  # a contact the law holds may have left its surface
-                _contact_loss(plant, gaps, band, normal, ev, q, v, systems[j].constraint_rows, t, lost_now, events,
-                              warnings, on_contact_loss)  # fmt: skip
+                held_rows = systems[j].constraint_rows if adapt is None else adapt.held_rows()
+                lost = _contact_loss(plant, gaps, band, normal, ev, q, v, held_rows, t, lost_now, events, warnings,
+                                     on_contact_loss)  # fmt: skip
+                if lost and adapt is not None:
+                    adapt.pending += lost  # re-formed before the next sample's effort
             fn_hist[0], fn_hist[1] = fn_hist[1], normal
             _slip(plant, q, v, normal, slip, dt)
             if k % record_every == 0:
@@ -793,6 +795,8 @@ def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, rec
     if clock is not None:
         res.switches = clock.switches
     res.contact_events, res.warnings = events, warnings + res.warnings
+    if adapt is not None:
+        res.adaptations = list(adapt.law.reforms)
     res.measured = {"engine": "mujoco", "contacts": [it.f.name for it in plant.contacts], "normal_force": normal_a[sl],
                     "penetration": pen_a[sl], "slip": slip_a[sl],
                     "frictional": [_sticks(it) for it in plant.contacts],
@@ -806,6 +810,55 @@ def run_mujoco(plant: MujocoPlant, controller, q0, v0, duration, dt, t0=0.0, rec
 
 class _Timeout(Exception):
     pass
+
+
+class _Adapt:
+    """``on_contact_loss: adapt`` in MuJoCo: the law (:class:`~flatforce.law.adapt.AdaptiveLaw`)
+    re-formed without a contact, at the sample where it is found lost — MuJoCo's measure (no force,
+    its frame past ``lift_band``: :func:`_contact_loss`), or the law's own expectation that the
+    contact would pull (f_n of λ_expected below −tol: a soft contact cannot pull, it would lift)."""
+
+    def __init__(self, plant, controller, t_end):
+        from ..law.adapt import AdaptiveLaw
+        from ..law.controller import FlatController
+        from .unilateral import RELEASE_TOL, UnilateralContacts
+
+        if plant.task is not None or not isinstance(controller, FlatController):
+            raise DimensionError("on_contact_loss: adapt in MuJoCo re-forms a FlatController of an unphased config")
+        self.law, self.t_end, self.tol = AdaptiveLaw(controller), float(t_end), RELEASE_TOL
+        self.contacts = UnilateralContacts(controller.system, None)
+        self.fn = np.zeros(len(self.contacts.names))
+        self.pending: list[str] = []  # lost by MuJoCo's measure at the last sample
+
+    def held_rows(self) -> list[str]:
+        return self.contacts.held_rows()
+
+    def check(self, t, q, v, out, events, warnings):
+        """The law's output at (t, q, v), re-formed first when a contact is found lost (see the
+        class): MuJoCo's losses of the last sample together, then the contact the law expects to
+        pull most, one at a time (as the own plant releases them) until none pulls."""
+        uni, lost = self.contacts, self.pending
+        self.pending = []
+        for _ in range(len(uni.names) + 1):
+            if not lost:
+                fn = uni.normal_forces(q, out.lambda_expected, self.fn)  # (a lost contact's λ is 0 there)
+                pull = uni.held & (fn < -self.tol)
+                if not pull.any():
+                    return out
+                k = int(np.argmin(np.where(pull, fn, np.inf)))
+                lost = [uni.names[k]]
+                events.append((float(t), uni.names[k], "released", float(fn[k])))
+                warnings.append(f"t = {t:.6g} s: contact {uni.names[k]} released: the law expects it to pull "
+                                f"(f_n = {fn[k]:.4g} N) (simulation.on_contact_loss: adapt)")  # fmt: skip
+            for name in lost:
+                uni.set_held(uni.names.index(name), False)
+            lost = []
+            try:
+                self.law.adapt(t, q, v, uni.lost, self.t_end)
+            except FlatforceError as exc:
+                raise Stop(STOP_NO_LAW, str(exc)) from None
+            out = self.law(t, q, v)
+        return out
 
 
 def _contact_loss(plant, gaps, band, normal, ev, q, v, active_rows, t, lost_now, events, warnings, mode) -> None:
@@ -823,7 +876,7 @@ def _contact_loss(plant, gaps, band, normal, ev, q, v, active_rows, t, lost_now,
         if gap > band and k not in lost_now:
             lost.append((k, it.f.name, gap))
     if not lost:
-        return
+        return []
     what = (f"t = {t:.6g} s: {', '.join(f'contact {name} lost ({gap:.3g} m above its surface)' for _, name, gap in lost)}: "
             f"no force and more than lift_band = {band:g} m off, while the law holds it as a constraint")  # fmt: skip
     if mode == "stop":
@@ -831,7 +884,8 @@ def _contact_loss(plant, gaps, band, normal, ev, q, v, active_rows, t, lost_now,
     for k, name, gap in lost:
         lost_now.add(k)
         events.append((float(t), name, "lost", gap))
-    warnings.append(what + " (the run went on: simulation.on_contact_loss: continue)")
+    warnings.append(what + f" (the run went on: simulation.on_contact_loss: {mode})")
+    return [name for _, name, _ in lost]
 
 
 class _PhaseClock:

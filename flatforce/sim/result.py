@@ -21,6 +21,7 @@ STOP_TOUCHDOWN_TIMEOUT = "touchdown_timeout"
 STOP_OUTPUT_JUMP = "output_jump"  # an angle output through its cut, without a period
 STOP_DIVERGED = "diverged"  # an output's error past its bound (simulation.max_error)
 STOP_CONTACT_LOST = "contact_lost"  # MuJoCo: a contact the law holds carries no force, its frame off its surface
+STOP_NO_LAW = "no_valid_law"  # on_contact_loss: adapt found no law on the contacts that remain
 
 
 @dataclass
@@ -88,6 +89,8 @@ class SimulationResult:
     friction_events: list = field(default_factory=list)
     sliding: dict = field(default_factory=dict)
     contact_events: list = field(default_factory=list)
+    adaptations: list = field(default_factory=list)
+    impacts: list = field(default_factory=list)
 
     @property
     def completed(self) -> bool:
@@ -103,7 +106,7 @@ class SimulationResult:
 
         def mx(x, mask=None):
             x = x if mask is None else x[mask]
-            x = x[~np.isnan(x)] if phased else x  # a task's rows hold NaN where they are inactive
+            x = x[~np.isnan(x)] if phased or self.adaptations else x  # a task's rows hold NaN where they are inactive
             return float(np.abs(x).max()) if x.size else 0.0
 
         rows_e = self.names.get("outputs", [])
@@ -129,6 +132,7 @@ class SimulationResult:
             **({"sliding": self.sliding} if self.sliding else {}),
             **({"friction_events": len(self.friction_events)} if self.friction_events else {}),
             **({"contact_events": [list(e) for e in self.contact_events]} if self.contact_events else {}),
+            **({"adaptations": list(self.adaptations)} if self.adaptations else {}),
             "wall_time": self.wall_time,
         }  # fmt: skip
 

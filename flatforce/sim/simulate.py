@@ -35,12 +35,13 @@ from ..errors import DimensionError, FlatforceError, NonOrthogonalityError, Sing
 from ..law.protocol import FusedController
 from ..margins import MIN_MARGIN
 from ..model.chart import project_state
-from ..model.dynamics import REST_SPEED, Plant
+from ..model.dynamics import REST_SPEED, Plant, plastic_impact
 from ..model.task import Task
 from .integrator import RK4
 from .mujoco_plant import MujocoPlant, run_mujoco
 from .perturbation import EffectsRuntime, PerturbedPlant
 from .recorder import Recorder, progress_bar
+from .unilateral import EVENT_TOL, UnilateralContacts, event_warnings
 from .sliding_report import sliding_report
 from .result import (
     STOP_CHART,
@@ -49,6 +50,7 @@ from .result import (
     STOP_INTERRUPTED,
     STOP_NAN,
     STOP_NONORTH,
+    STOP_NO_LAW,
     SimulationResult,
 )
 from .stops import Stop, StopPolicy
@@ -76,6 +78,7 @@ def simulate(
     max_velocity_violation: float = 1e-3,
     contact_tol: float = 1e-6,
     max_error="auto",
+    on_contact_loss: str | None = None,
 ) -> SimulationResult:
     r"""Simulate the constrained plant ``system`` under ``controller`` from (q0, v0) for
     ``duration`` [s] with step ``dt`` [s].
@@ -107,20 +110,32 @@ def simulate(
             or None (no bound).
         contact_tol: of a task, the band [N] a contact margin may fall below 0 by (its
             releases and touchdowns, where the normal force is 0 by design).
+        on_contact_loss: None (``stop_on_contact_violation`` decides), ``"stop"``, ``"continue"``
+            or ``"adapt"``.  The own plant: ``stop`` is the bilateral plant that stops at a violation;
+            ``continue`` and ``adapt`` make its declared contacts unilateral
+            (:mod:`.unilateral`: released where they would pull, touching down again), ``continue``
+            keeping the law (its τ̄ clipped to the URDF effort limits once a contact is lost),
+            ``adapt`` re-forming it on the contacts that remain (:mod:`flatforce.law.adapt`).
 
     ``system`` may be a :class:`~flatforce.Task` with a
     :class:`~flatforce.law.phased.PhasedController`: its plant switches constraint sets with
     the phases (:mod:`.phased`).
     """
+    if on_contact_loss not in (None, "stop", "continue", "adapt"):
+        raise DimensionError(f"on_contact_loss: 'stop', 'continue' or 'adapt', got {on_contact_loss!r}")
     if isinstance(system, MujocoPlant):  # MuJoCo: soft, unilateral contacts (.mujoco_plant)
         q, v = _check_inputs(system.task.phases[0].system if system.task else system.system, controller, q0, v0, duration, dt)
+        mode = on_contact_loss or ("stop" if stop_on_contact_violation else "continue")
         return run_mujoco(system, controller, q, v, duration, dt, t0=t0, record_every=max(1, int(record_every)),
                           progress=progress, max_violation=max_violation, max_error=max_error,
-                          on_contact_loss="stop" if stop_on_contact_violation else "continue")  # fmt: skip
+                          on_contact_loss=mode)  # fmt: skip
     effects = None
     if isinstance(system, PerturbedPlant):
         system, effects = system.system, system.effects
     if isinstance(system, Task):
+        if on_contact_loss in ("continue", "adapt"):
+            raise DimensionError(f"on_contact_loss: {on_contact_loss} (a unilateral plant) is not supported for a "
+                                 f"phased task's own plant yet; its contacts switch by phase (use the MuJoCo plant)")  # fmt: skip
         return _simulate_task(system, controller, effects, q0, v0, duration, dt, control_period, baumgarte, projection,
                               max_violation, min_margin, record_every, t0, progress, stop_on_contact_violation,
                               max_velocity_violation, contact_tol, max_error)  # fmt: skip
@@ -128,7 +143,7 @@ def simulate(
     steps, hold = _grid(duration, dt, control_period)
     run = Run(system, controller, effects, steps, dt, hold, baumgarte, projection,
               StopPolicy(min_margin, max_violation, max_error=max_error), max(1, int(record_every)),
-              stop_on_contact_violation)  # fmt: skip
+              stop_on_contact_violation, on_contact_loss=on_contact_loss)  # fmt: skip
     return run.execute(t0, q, v, progress)
 
 
@@ -188,7 +203,10 @@ class Run:
     recorder and the coupling of controller and plant; :meth:`execute` steps it."""
 
     def __init__(self, system, controller, effects, steps, dt, hold, baumgarte, projection, policy,
-                 record_every, stop_on_contact_violation, samples=None, contact_tol=0.0):  # fmt: skip
+                 record_every, stop_on_contact_violation, samples=None, contact_tol=0.0, on_contact_loss=None):  # fmt: skip
+        self.mode = on_contact_loss if on_contact_loss in ("continue", "adapt") else None
+        if self.mode == "adapt":
+            controller = _adaptive(controller)
         self.system, self.controller = system, controller
         self.contact_tol = float(contact_tol)
         self.steps, self.dt, self.hold, self.projection = steps, dt, hold, projection
@@ -204,10 +222,20 @@ class Run:
             self.fb.reset()
         self.rhat = list(controller.split.rhat)
         self.plant = Plant(system, baumgarte)
+        #: the unilateral plant's contacts (on_contact_loss: continue | adapt), else None
+        self.uni = UnilateralContacts(system, self.plant) if self.mode else None
+        if self.uni is not None and not self.uni:
+            self.uni = None
+        if self.uni is not None:
+            self.stop_on_contact = False  # a lost contact is survived: a violation is recorded, not a stop
+        self.clip = None  # the effort limits τ̄ is clipped to once a contact is lost (continue)
+        self._cache = None  # (q, output, plant state) of the end of the last step (unilateral)
+        self._started = False
+        self.t_end = np.inf
         self.rk4 = RK4(system.robot)
         samples = steps // record_every + 1 if samples is None else samples
         self.rec = Recorder(self.plant, controller, samples, held=bool(hold) or rt is not None)
-        self.tau_applied = np.zeros((samples, system.n)) if rt is not None else None
+        self.tau_applied = np.zeros((samples, system.n)) if rt is not None or self.mode else None
         self.names = {**system.names(), "tracked": [system.constraint_rows[i] for i in controller.split.rhat]}
         self.contacts = system.contacts
         self.warnings: list[str] = []
@@ -228,6 +256,8 @@ class Run:
         rt, controller = self.rt, self.controller
         if rt is None:
             out = controller(ts, qs, vs)
+            if self.clip is not None:  # a contact was lost (on_contact_loss: continue): τ̄ within the limits
+                return out, self.system.actuation.P @ np.clip(out.tau_bar, -self.clip, self.clip)
             return out, out.tau
         out = controller(ts, *rt.measure(qs, vs))
         return out, rt.saturate(out.tau_bar)
@@ -237,6 +267,12 @@ class Run:
         one state, without a hold: through the plant effects; fused in one kernel for a
         controller that shares the plant's rows; or the plain call then the plant."""
         rt, plant, controller = self.rt, self.plant, self.controller
+        if self.uni is not None:
+            def unilateral(ts, qs, vs):
+                out, tau = self.command(ts, qs, vs)
+                return out, plant.accel(qs, vs, tau if rt is None else tau + rt.friction(vs))
+
+            return unilateral
         if rt is not None:
             def through_effects(ts, qs, vs):
                 out, tau = self.command(ts, qs, vs)
@@ -277,7 +313,8 @@ class Run:
             meas = ps_prev.lam[self.rhat] if rt is None else rt.measure_force(ps_prev.lam[self.rhat])
             fb.update(t, self.controller.reference(t).lam, meas)  # the sensor's last sample
         if hold == 0:
-            out, ps = self.control_and_plant(t, q, v)
+            c, self._cache = self._cache, None
+            out, ps = (c[1], c[2]) if c is not None and c[0] is q else self.control_and_plant(t, q, v)
             applied = out.tau if rt is None else None
         else:
             if k % hold == 0:
@@ -287,10 +324,14 @@ class Run:
             out = self.out
             applied = self.tau_held
             ps = self.held_accel(q, v)
+        if self.uni is not None:
+            out, ps = self.unilateral_sample(t, q, v, out, ps)
+            if hold == 0 and rt is None:
+                applied = None
         self.policy.kkt(t, ps.rcond)
         if k % self.record_every == 0:
             if self.tau_applied is not None:
-                self.tau_applied[self.rec.k] = applied if applied is not None else rt.saturate(out.tau_bar)
+                self.tau_applied[self.rec.k] = applied if applied is not None else self.command_effort(out)
             self.rec.record(t, q, v, out, ps)
         reversals = getattr(self.controller, "slip_reversals", 0)  # the split jumped at a sliding reversal
         self.policy.sample(t, out, ps, jumped=reversals != self._reversals)
@@ -298,6 +339,144 @@ class Run:
         if self.contacts:
             self.check_contacts(t, q, ps)
         return ps
+
+    def command_effort(self, out):
+        """The generalized effort the plant applies for the output ``out`` (saturated with plant
+        effects; τ̄ clipped to the effort limits once a contact is lost under ``continue``)."""
+        if self.rt is not None:
+            return self.rt.saturate(out.tau_bar)
+        if self.clip is not None:
+            return self.system.actuation.P @ np.clip(out.tau_bar, -self.clip, self.clip)
+        return out.tau
+
+    # ------------------------------------------------------------ the unilateral plant's events
+    def unilateral_sample(self, t, q, v, out, ps):
+        """At a sample: the contacts apart from their surfaces at the start begin released
+        (``no_contact``); a held contact that pulls (f_n < −tol: at the start, or where a held
+        effort changed) is released now, the most negative first, until none pulls.  Returns the
+        control output and the plant state after them."""
+        uni = self.uni
+        uni.measure(q, ps.lam, ps.phi)
+        if not self._started:
+            self._started = True
+            apart = np.flatnonzero(uni.held & (uni.gap > uni.band))
+            for k in apart:
+                uni.events.append((float(t), uni.names[k], "no_contact", float(uni.gap[k])))
+                uni.set_held(k, False)
+            if apart.size:
+                out, ps = self.after_events(t, q, v)
+                uni.measure(q, ps.lam, ps.phi)
+        for _ in range(len(uni.names)):
+            rel, _ = uni.pending()
+            if not rel.any():
+                break
+            k = int(np.argmin(np.where(rel, uni.fn, np.inf)))
+            uni.events.append((float(t), uni.names[k], "released", float(uni.fn[k])))
+            uni.set_held(k, False)
+            out, ps = self.after_events(t, q, v)
+            uni.measure(q, ps.lam, ps.phi)
+        uni.arm()
+        return out, ps
+
+    def after_events(self, t, q, v):
+        """After a release or touchdown at (t, q, v): ``continue`` clips τ̄ to the effort limits
+        from now on, ``adapt`` re-forms the law on the contacts that hold (a stop
+        ``no_valid_law`` naming why when none exists); the control and the plant evaluated anew
+        (a held effort commanded anew)."""
+        if self.mode == "continue":
+            self.clip = self.system.actuator_limits()
+        else:
+            try:
+                self.controller.adapt(t, q, v, self.uni.lost, self.t_end)
+            except FlatforceError as exc:
+                raise Stop(STOP_NO_LAW, str(exc)) from None
+            self.policy._last = None  # the law's determinants start anew with it
+        if self.hold:
+            self.out, self.tau_held = self.command(t, q, v)
+            return self.out, self.held_accel(q, v)
+        return self.control_and_plant(t, q, v)
+
+    def _evaluate(self, t, q, v):
+        """The control and the plant at a state inside a step (the held effort with a hold)."""
+        if self.hold:
+            return self.out, self.held_accel(q, v)
+        return self.control_and_plant(t, q, v)
+
+    def _snapshot(self):
+        return self._modes_prev, len(self.friction_events), self.plant.last_modes
+
+    def _restore(self, snap) -> None:
+        self._modes_prev, n, self.plant.last_modes = snap
+        del self.friction_events[n:]
+
+    def integrate_unilateral(self, t, q, v, qdd, dt):
+        """:meth:`integrate` with the unilateral plant's events: a step cut at each release or
+        touchdown, the event isolated by bisection on the piece re-integrated from its start (to
+        :data:`~.unilateral.EVENT_TOL`), applied (:meth:`apply_events`), the rest of the step
+        integrated with the new contact set.  The evaluation at the step's end is the next
+        sample's (kept in ``_cache``)."""
+        uni, t0, rem = self.uni, t, dt
+        for _ in range(self.MAX_EVENTS):
+            snap = self._snapshot()
+            q1, v1, finite = self.integrate(t0, q, v, qdd, rem)
+            if not finite:
+                return q1, v1, finite
+            out1, ps1 = self._evaluate(t0 + rem, q1, v1)
+            uni.measure(q1, ps1.lam, ps1.phi)
+            if not uni.event():
+                uni.arm()
+                self._cache = (q1, out1, ps1)
+                return q1, v1, True
+            lo, hi = 0.0, rem
+            while hi - lo > EVENT_TOL:
+                mid = 0.5 * (lo + hi)
+                self._restore(snap)
+                qm, vm, ok = self.integrate(t0, q, v, qdd, mid)
+                uni.measure(qm, *self._lam_phi(t0 + mid, qm, vm))
+                if ok and uni.event():
+                    hi = mid
+                else:
+                    lo = mid
+            self._restore(snap)
+            q, v, _ = self.integrate(t0, q, v, qdd, hi)
+            t0, rem = t0 + hi, rem - hi
+            uni.measure(q, *self._lam_phi(t0, q, v))
+            v = self.apply_events(t0, q, v)
+            out, ps = self.after_events(t0, q, v)
+            out, ps = self.unilateral_sample(t0, q, v, out, ps)  # a release the event brought about
+            qdd = ps.qdd
+            if rem <= EVENT_TOL:
+                return q, v, bool(np.all(np.isfinite(q)) and np.all(np.isfinite(v)))
+        return self.integrate(t0, q, v, qdd, rem)
+
+    def _lam_phi(self, t, q, v):
+        ps = self._evaluate(t, q, v)[1]
+        return ps.lam, ps.phi
+
+    def apply_events(self, t, q, v):
+        """The events at the last measure (t, q, v): each pulling contact released, each one back
+        at its surface held again, q̇ through the plastic impact map over every held row when
+        one arrives moving; each recorded.  Returns q̇ after them."""
+        uni = self.uni
+        rel, td = uni.pending()
+        for k in np.flatnonzero(rel):
+            uni.events.append((float(t), uni.names[k], "released", float(uni.fn[k])))
+            uni.set_held(k, False)
+        down = np.flatnonzero(td)
+        if not down.size:
+            return v
+        st = self.system.kinematics(q, v)
+        for k in down:
+            speed = float(uni._wg[k] @ (st.J_phi[uni.rows[k]] @ v))
+            uni.events.append((float(t), uni.names[k], "touchdown", speed))
+            uni.set_held(k, True)
+        act = self.plant.active if self.plant.active is not None else np.arange(self.system.r)
+        J = st.J_phi[act]
+        if np.abs(J @ v).max(initial=0.0) > 1e-12:
+            v, impulse, dke = plastic_impact(self.system.model, q, v, J, self.plant.data)
+            uni.impacts.append({"t": float(t), "contacts": [uni.names[k] for k in down],
+                                "kinetic_energy_lost": float(dke), "max_abs_impulse": float(np.abs(impulse).max())})  # fmt: skip
+        return v
 
     def check_contacts(self, t, q, ps):
         """The declared contacts under the plant's forces: a stop, or the first warning."""
@@ -315,7 +494,7 @@ class Run:
         self.last[:] = [t0, q, v]
         bar = progress_bar(progress, self.steps, f"simulate {self.system.robot.name}")
         wall = _time.perf_counter()
-        self.t_now = t0
+        self.t_now, self.t_end = t0, t0 + self.steps * self.dt
         try:
             self.advance(t0, 0, self.steps, q, v, True, bar)
             stop, message = STOP_COMPLETED, ""
@@ -337,7 +516,7 @@ class Run:
             ps = self.sample(k, t, q, v, ps)
             if k == k1:
                 break
-            q, v, finite = self.integrate(t, q, v, ps.qdd, dt)
+            q, v, finite = self.step(t, q, v, ps.qdd, dt)
             if not finite:
                 self.policy.non_finite(t + dt)
             if self.projection:
@@ -348,6 +527,13 @@ class Run:
 
     #: the width [s] to which a friction event is isolated, and the most events in one step
     EVENT_TOL, MAX_EVENTS = 1e-12, 32
+
+    def step(self, t, q, v, qdd, dt):
+        """One step of ``dt`` from a sample: :meth:`integrate`, or with the unilateral plant
+        :meth:`integrate_unilateral`."""
+        if self.uni is not None:
+            return self.integrate_unilateral(t, q, v, qdd, dt)
+        return self.integrate(t, q, v, qdd, dt)
 
     def integrate(self, t, q, v, qdd, dt):
         r"""(q, v, finite) one step of ``dt`` later: the RK4 step, or — with Coulomb friction
@@ -513,4 +699,20 @@ class Run:
             res.lambda_hat_ref = np.ascontiguousarray(self.controller.reference(res.t).lam.reshape(res.t.size, -1))
         if self.contacts and res.t.size:
             res.contacts = {m.name: m.summary(self.contact_tol) for m in self.contacts.margins(res.t, res.q, res.lam)}
+        if self.uni is not None:
+            res.contact_events = list(self.uni.events)
+            res.warnings = event_warnings(self.uni.events) + res.warnings
+            res.impacts = list(self.uni.impacts)
+            if self.mode == "adapt":
+                res.adaptations = list(self.controller.reforms)
         return res
+
+
+def _adaptive(controller):
+    """The law wrapped to be re-formed on the contacts that remain (``on_contact_loss: adapt``)."""
+    from ..law.adapt import AdaptiveLaw
+    from ..law.controller import FlatController
+
+    if not isinstance(controller, FlatController):
+        raise DimensionError(f"on_contact_loss: adapt re-forms a FlatController, got a {type(controller).__name__}")
+    return AdaptiveLaw(controller)
