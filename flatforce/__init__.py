@@ -43,9 +43,10 @@ _PUBLIC = {
     "law.feedback": ('ForceFeedback',),
     "law.gains": ('Gains',),
     "law.phased": ('PhasedController',),
-    "law.protocol": ('ControlOutput', 'Controller',),
+    "law.protocol": ('AdaptiveController', 'ControlOutput', 'Controller',),
     "law.reference": ('Constant', 'Hermite', 'MinimumJerk', 'Polynomial', 'Reference', 'Signal', 'Sine', 'Spline', 'Sum',),
     "planning.actuators": ('ActuatorChoice', 'advise_actuators',),
+    "planning.adapt": ('AdaptiveLaw',),
     "planning.distribution": ('ForceDistribution', 'distribute_forces',),
     "planning.flatsys": ('FlatTrajectory', 'to_flatsys', 'trajectory_reference',),
     "planning.parametrization": ('Plan', 'TaskPlan', 'initial_state', 'plan', 'plan_task',),
@@ -111,11 +112,12 @@ if _TYPE_CHECKING:  # the same names, for type checkers and editors
     from .law.feedback import ForceFeedback
     from .law.gains import Gains
     from .law.phased import PhasedController
-    from .law.protocol import ControlOutput, Controller
+    from .law.protocol import AdaptiveController, ControlOutput, Controller
     from .law.reference import Constant, Hermite, MinimumJerk, Polynomial, Reference, Signal, Sine, Spline, Sum
     from .app.config import Config, load_config
     from .app.job import Job
     from .planning.actuators import ActuatorChoice, advise_actuators
+    from .planning.adapt import AdaptiveLaw
     from .planning.distribution import ForceDistribution, distribute_forces
     from .planning.flatsys import FlatTrajectory, to_flatsys, trajectory_reference
     from .planning.parametrization import Plan, TaskPlan, initial_state, plan, plan_task

@@ -131,16 +131,21 @@ class Job:
 
     def simulate(self, progress: bool = False) -> SimulationResult:
         s = self.config.spec.simulation
+        controller = self.controller
+        if s.on_contact_loss == "adapt" and self.task is None:  # a fresh law that re-forms itself on a loss
+            from ..planning.adapt import AdaptiveLaw
+
+            controller = AdaptiveLaw(controller)
         stop_on_loss = s.stop_on_contact_violation if s.on_contact_loss is None else s.on_contact_loss == "stop"
         if s.engine == "mujoco":
-            return simulate(self.mujoco_plant(), self.controller, self.q0, self.v0, s.duration, s.control_period or s.dt,
+            return simulate(self.mujoco_plant(), controller, self.q0, self.v0, s.duration, s.control_period or s.dt,
                             max_violation=s.max_violation, record_every=s.record_every, progress=progress,
                             max_error=s.max_error, stop_on_contact_violation=stop_on_loss,
                             on_contact_loss=s.on_contact_loss)  # fmt: skip
         extra = {"max_velocity_violation": s.max_velocity_violation,
                  "contact_tol": self.config.spec.switching.tolerance.contact} if self.task is not None else {}  # fmt: skip
         return simulate(
-            self.plant, self.controller, self.q0, self.v0, s.duration, s.dt,
+            self.plant, controller, self.q0, self.v0, s.duration, s.dt,
             control_period=s.control_period, baumgarte=s.baumgarte, projection=s.projection,
             max_violation=s.max_violation, min_margin=s.min_margin, record_every=s.record_every,
             progress=progress, stop_on_contact_violation=stop_on_loss, max_error=s.max_error,

@@ -93,3 +93,16 @@ class FusedController(Controller, Protocol):
     def shares_rows_with(self, plant) -> bool: ...
 
     def step_and_plant(self, t: float, q: np.ndarray, v: np.ndarray, plant) -> tuple[ControlOutput, PlantState]: ...
+
+
+@runtime_checkable
+class AdaptiveController(Controller, Protocol):
+    """A :class:`Controller` that re-forms itself when the plant loses contacts
+    (``on_contact_loss: adapt``, :class:`~flatforce.AdaptiveLaw`): ``adapt(t, q, v, lost, t_end)``
+    makes the law in force one without the contacts ``lost`` (their function names; empty: the
+    nominal law), planned to ``t_end`` [s]; a :class:`~flatforce.FlatforceError` when none exists.
+    ``reforms`` lists one record per re-formation."""
+
+    reforms: list
+
+    def adapt(self, t: float, q: np.ndarray, v: np.ndarray, lost: list, t_end: float) -> dict: ...

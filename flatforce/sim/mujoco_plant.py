@@ -819,13 +819,12 @@ class _Adapt:
     contact would pull (f_n of λ_expected below −tol: a soft contact cannot pull, it would lift)."""
 
     def __init__(self, plant, controller, t_end):
-        from ..law.adapt import AdaptiveLaw
-        from ..law.controller import FlatController
         from .unilateral import RELEASE_TOL, UnilateralContacts
 
-        if plant.task is not None or not isinstance(controller, FlatController):
-            raise DimensionError("on_contact_loss: adapt in MuJoCo re-forms a FlatController of an unphased config")
-        self.law, self.t_end, self.tol = AdaptiveLaw(controller), float(t_end), RELEASE_TOL
+        if plant.task is not None or not callable(getattr(controller, "adapt", None)):
+            raise DimensionError(f"on_contact_loss: adapt in MuJoCo needs the law of an unphased config that re-forms "
+                                 f"itself (ff.AdaptiveLaw(law)), got a {type(controller).__name__}")  # fmt: skip
+        self.law, self.t_end, self.tol = controller, float(t_end), RELEASE_TOL
         self.contacts = UnilateralContacts(controller.system, None)
         self.fn = np.zeros(len(self.contacts.names))
         self.pending: list[str] = []  # lost by MuJoCo's measure at the last sample

@@ -709,10 +709,9 @@ class Run:
 
 
 def _adaptive(controller):
-    """The law wrapped to be re-formed on the contacts that remain (``on_contact_loss: adapt``)."""
-    from ..law.adapt import AdaptiveLaw
-    from ..law.controller import FlatController
-
-    if not isinstance(controller, FlatController):
-        raise DimensionError(f"on_contact_loss: adapt re-forms a FlatController, got a {type(controller).__name__}")
-    return AdaptiveLaw(controller)
+    """The law of ``on_contact_loss: adapt``: one that re-forms itself on the contacts that remain
+    (:class:`~flatforce.law.protocol.AdaptiveController`, e.g. :class:`~flatforce.AdaptiveLaw`)."""
+    if not callable(getattr(controller, "adapt", None)):
+        raise DimensionError(f"on_contact_loss: adapt needs a law that re-forms itself on the contacts that remain "
+                             f"(ff.AdaptiveLaw(law)), got a {type(controller).__name__}")  # fmt: skip
+    return controller

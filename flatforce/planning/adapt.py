@@ -22,6 +22,10 @@ chart or split, no distribution that keeps the remaining contacts — :meth:`Ada
 raises :class:`~flatforce.errors.FlatforceError` naming why; the run stops with
 ``no_valid_law``.
 
+A run asks for it with ``on_contact_loss: adapt`` (the config wraps its law; from Python,
+``ff.simulate(system, ff.AdaptiveLaw(law), …, on_contact_loss="adapt")``): the simulators see only
+its ``adapt`` method (:class:`~flatforce.law.protocol.AdaptiveController`).
+
 The adaptive law keeps the nominal law's interface (``system``, ``split``, ``reference``, its
 output layout): a lost row's λ is 0, its φ the value of the output that holds it, a tracked row
 that is tracked no more has λ̂_ref NaN.  So a run records the same columns before and after.
@@ -32,8 +36,11 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import FlatforceError
-from .protocol import ControlOutput
-from .reference import Constant, Reference
+from ..law.controller import FlatController
+from ..law.protocol import ControlOutput
+from ..law.reference import Constant, Reference
+from ..model.system import ConstrainedSystem
+from .distribution import distribute_forces
 
 
 class AdaptiveLaw:
@@ -42,6 +49,8 @@ class AdaptiveLaw:
     law in force, in the nominal law's output layout."""
 
     def __init__(self, law, distribution_dt: float = 0.02):
+        if not isinstance(law, FlatController):
+            raise FlatforceError(f"AdaptiveLaw re-forms a FlatController, got a {type(law).__name__}")
         self.nominal = law
         self.system, self.split, self.reference = law.system, law.split, law.reference
         self.force_feedback = None
@@ -63,9 +72,6 @@ class AdaptiveLaw:
         """Re-form the law at (t, q, v) without the contacts ``lost`` (names of the nominal
         law's constraint functions; empty: the nominal law again), its λ̂_ref planned to
         ``t_end`` [s]; returns the record of the re-formation."""
-        from ..model.system import ConstrainedSystem
-        from .controller import FlatController
-
         law, sysm = self.nominal, self.nominal.system
         names = {f.name for f in sysm.constraints}
         unknown = [x for x in lost if x not in names]
@@ -114,8 +120,6 @@ class AdaptiveLaw:
         if not new.contacts:
             raise FlatforceError(f"the rows {split.hat_names} are left to track and no declared contact to "
                                  f"distribute them on")  # fmt: skip
-        from ..planning.distribution import distribute_forces
-
         h = self.distribution_dt
         steps = max(3, int(np.ceil((t_end - t) / h)))
         times = t + np.arange(steps + 1) * ((t_end - t) / steps if t_end > t else h)

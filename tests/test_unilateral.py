@@ -1,0 +1,154 @@
+"""Contacts that only push (flatforce.sim.unilateral) and a law re-formed on what remains
+(flatforce.law.adapt), against closed forms: a point mass pulled off a table, a point mass
+dropped onto it, solo12 on three feet, a tool over a table lower than its config says."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import flatforce as ff
+from flatforce import Job
+from flatforce.sim.unilateral import EVENT_TOL, RELEASE_TOL
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIGS = ROOT / "configs"
+G = 9.81
+
+
+def _point_mass(force):
+    """A 1 kg point mass on the table z = 0 (a unilateral contact, normal +z), its x held at 0,
+    the table's force tracked to ``force`` [N] (a signal or a number)."""
+    robot = ff.Robot.from_urdf(ROOT / "robots" / "point_mass.urdf")
+    table = ff.FramePosition("mass", axes=[[0, 0, 1]], target=0.0, name="table", contact=ff.Contact(normal=(0, 0, 1)))
+    sysm = ff.ConstrainedSystem(robot, [table], [ff.FramePosition("mass", axes=[[1, 0, 0]], name="x")])
+    ctrl = ff.FlatController(sysm, ff.Reference({"x": 0.0}, {"table": force}), ff.Gains.critical(5.0), q_split=np.zeros(2))
+    return sysm, ctrl
+
+
+def test_a_point_mass_pulled_up_is_released_when_its_normal_force_crosses_zero():
+    """λ_ref(t) = m g − a t: the law lifts with τ_z = a t, so the table's force is λ = m g − a t
+    and the plant releases the mass where λ crosses −tol, t = (m g + tol)/a (closed form), to
+    the event's isolation.  While it holds, λ is the KKT plant's exact force; after, λ = 0 and
+    the mass rises as z = a (t − m g/a)³ / 6m (continue: the same law)."""
+    a = 20.0
+    sysm, ctrl = _point_mass(ff.Polynomial([G, -a]))
+    res = ff.simulate(sysm, ctrl, np.zeros(2), np.zeros(2), duration=0.8, dt=1e-3, on_contact_loss="continue")
+    assert res.completed, res.message
+    (t_r, name, kind, fn), = res.contact_events
+    assert name == "table" and kind == "released"
+    assert abs(t_r - (G + RELEASE_TOL) / a) < 5 * EVENT_TOL and abs(fn + RELEASE_TOL) < 1e-10
+    held = res.t < t_r
+    assert np.abs(res.lam[held, 0] - (G - a * res.t[held])).max() < 1e-9
+    assert np.all(res.lam[~held, 0] == 0.0)
+    z = np.where(held, 0.0, a * (res.t - G / a) ** 3 / 6.0)  # z̈ = a (t − g/a) once free (to O(tol³))
+    assert np.abs(res.q[:, 1] - z).max() < 1e-14
+    assert res.tau_applied.shape == res.tau.shape and any("table released" in w for w in res.warnings)
+
+
+def test_a_point_mass_dropped_1_cm_touches_down_at_the_ballistic_time():
+    """Dropped from 1 cm with τ_z = 0 (λ_ref = m g): it begins released (no surface under it),
+    falls freely and touches down at √(2h/g) at √(2gh) (closed forms); the plastic impact takes
+    its kinetic energy m g h, and it then rests on the table with λ = m g."""
+    sysm, ctrl = _point_mass(G)
+    res = ff.simulate(sysm, ctrl, np.array([0.0, 0.01]), np.zeros(2), duration=0.1, dt=1e-3, on_contact_loss="continue")
+    assert res.completed, res.message
+    (t0, n0, k0, gap0), (t1, n1, k1, speed) = res.contact_events
+    assert (t0, n0, k0) == (0.0, "table", "no_contact") and abs(gap0 - 0.01) < 1e-15
+    assert k1 == "touchdown" and abs(t1 - np.sqrt(2 * 0.01 / G)) < 5 * EVENT_TOL
+    assert abs(speed + np.sqrt(2 * G * 0.01)) < 1e-10
+    (imp,) = res.impacts
+    assert abs(imp["kinetic_energy_lost"] - G * 0.01) < 1e-10 and abs(imp["max_abs_impulse"] - np.sqrt(2 * G * 0.01)) < 1e-10
+    before, after = res.t < t1, res.t > t1
+    assert np.all(res.lam[before, 0] == 0.0) and np.abs(res.lam[after, 0] - G).max() < 1e-9
+    assert np.abs(res.q[before, 1] - (0.01 - 0.5 * G * res.t[before] ** 2)).max() < 1e-14
+    assert np.abs(res.q[after, 1]).max() < 1e-12 and np.abs(res.v[after, 1]).max() < 1e-11
+
+
+def test_the_own_plant_releases_a_pulled_foot_as_mujoco_does():
+    """solo12 asked to pull its HR foot (−3 N): the own unilateral plant releases HR and, under the
+    same four-foot law, FL at t = 0 (MuJoCo lifts both within 2 ms: test_mujoco); with continue the
+    law goes on, τ̄ clipped to the URDF limits."""
+    sets = ['reference.forces["HR_FOOT.z"]=-3.0', "simulation.duration=0.01", "simulation.on_contact_loss=continue"]
+    res = Job.from_file(CONFIGS / "solo12_stand.yaml", sets).simulate()
+    first = [(t, name, kind) for t, name, kind, _ in res.contact_events[:2]]
+    assert first == [(0.0, "HR_FOOT", "released"), (0.0, "FL_FOOT", "released")], res.contact_events
+    assert abs(res.contact_events[0][3] + 3.0) < 1e-9  # the pull the law asked for
+    assert np.abs(res.tau_applied).max() <= 1000.0 + 1e-9
+
+
+def _three_feet_checks(res, duration):
+    assert res.completed and res.t[-1] == pytest.approx(duration), res.message
+    assert [(t, n, k) for t, n, k, _ in res.contact_events][0] == (0.0, "HR_FOOT", "released")
+    (rec,) = res.adaptations
+    assert rec["lost"] == ["HR_FOOT"] and len(rec["tracked"]) == 3 and set(rec["holds"]) == {"HR_FOOT.x", "HR_FOOT.y", "HR_FOOT.z"}
+    base = [i for i, x in enumerate(res.names["outputs"]) if x.startswith("base.")]
+    e = res.e[:, base]
+    assert np.abs(e[:, :3]).max() < 0.01 and np.degrees(np.abs(e[:, 3:]).max()) < 2.0
+    assert np.abs(res.tau_bar).max() < 3.0  # solo12's real motors
+    return e
+
+
+def test_solo12_stands_on_three_feet_when_a_foot_is_pulled_own_plant():
+    """configs/solo12_three_feet.yaml (on_contact_loss: adapt): HR released at t = 0, the law
+    re-formed on FL, FR, HL; 3 s standing, the base on its reference (the exact plant: to rounding),
+    τ̄ within ±3 N·m, HR's foot held where it left, every foot left pushing."""
+    res = Job.from_file(CONFIGS / "solo12_three_feet.yaml").simulate()
+    e = _three_feet_checks(res, 3.0)
+    assert np.abs(e).max() < 1e-9
+    hr = [i for i, x in enumerate(res.names["constraints"]) if x.startswith("HR_FOOT.")]
+    assert np.abs(res.phi[:, hr]).max() < 1e-9 and np.all(res.lam[:, hr] == 0.0)
+    fz = res.lam[:, [res.names["constraints"].index(f"{x}_FOOT.z") for x in ("FL", "FR", "HL")]]
+    assert fz.min() > 1.0
+
+
+@pytest.mark.xdist_group("mujoco")
+def test_solo12_stands_on_three_feet_when_a_foot_is_pulled_mujoco():
+    """The same in MuJoCo: the law expects HR to pull at t = 0, so it is released there and the law
+    re-formed on the three feet before the first effort; 1 s standing within 1 cm and 2°."""
+    pytest.importorskip("mujoco")
+    res = Job.from_file(CONFIGS / "solo12_three_feet.yaml", ["simulation.engine=mujoco", "simulation.duration=1.0"]).simulate()
+    e = _three_feet_checks(res, 1.0)
+    assert np.abs(e[:, :3]).max() < 1e-3  # (measured 2.2e-5 m over 3 s)
+
+
+@pytest.mark.parametrize("engine", ["own", pytest.param("mujoco", marks=pytest.mark.xdist_group("mujoco"))])
+def test_a_tool_over_a_lower_table_stops_pressing_and_holds_its_height(engine):
+    """ur5_table's table is 5 mm lower than its config says.  With adapt the tool finds no surface
+    at the start, the law drops the table (nothing left to track) and holds the tool's height:
+    5 mm above the real table, no force.  With continue (the own plant) it presses into air, falls
+    and touches down."""
+    if engine == "mujoco":
+        pytest.importorskip("mujoco")
+    sets = ["plant.constraint_offsets.table=-0.005", "simulation.duration=0.4", f"simulation.engine={engine}"]
+    res = Job.from_file(CONFIGS / "ur5_table.yaml", sets + ["simulation.on_contact_loss=adapt"]).simulate()
+    assert res.completed, res.message
+    t, name, kind, gap = res.contact_events[0]
+    assert name == "table" and kind == ("no_contact" if engine == "own" else "lost") and abs(gap - 0.005) < 1e-12
+    (rec,) = res.adaptations
+    assert rec["lost"] == ["table"] and rec["tracked"] == []
+    assert any("table" in w for w in res.warnings)
+    height = res.phi[:, 0]  # the plant's own table: the gap
+    tol = 1e-12 if engine == "own" else 1e-4
+    assert np.abs(height - 0.005).max() < tol and np.all(res.lam[:, 0] == 0.0)
+    if engine == "own":
+        on = Job.from_file(CONFIGS / "ur5_table.yaml", sets + ["simulation.on_contact_loss=continue"]).simulate()
+        kinds = [k for _, _, k, _ in on.contact_events]
+        assert on.completed and kinds[:2] == ["no_contact", "touchdown"] and on.lam[-1, 0] > 1.0
+
+
+def test_no_valid_law_on_what_remains_is_named():
+    """solo12_stand's base sways across the FR-HL diagonal: on three feet the distribution finds
+    no force that keeps FL pushing at t = 1 s, so adapt stops at the loss and says why."""
+    sets = ['reference.forces["HR_FOOT.z"]=-3.0', "simulation.on_contact_loss=adapt"]
+    res = Job.from_file(CONFIGS / "solo12_stand.yaml", sets).simulate()
+    assert res.stop_reason == "no_valid_law"
+    assert "without HR_FOOT" in res.message and "FL_FOOT binds" in res.message and "t = 1 s" in res.message
+
+
+def test_unilateral_modes_refused_where_not_built():
+    job = Job.from_file(CONFIGS / "arm_touch_press_lift.yaml", ["simulation.duration=0.1"])
+    with pytest.raises(ff.FlatforceError, match="not supported for a phased task"):
+        ff.simulate(job.plant, job.controller, job.q0, job.v0, 0.1, on_contact_loss="adapt")
+    with pytest.raises(ff.FlatforceError, match="on_contact_loss"):
+        ff.simulate(job.plant, job.controller, job.q0, job.v0, 0.1, on_contact_loss="pause")
