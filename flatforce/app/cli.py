@@ -67,6 +67,11 @@ def _fmt_summary(s: dict) -> str:
                      f"stuck {sl['stuck_time']:.3g} s, max |d tau_bar| at a reversal {sl['max_abs_dtau_reversal']:.3g}{ratio}")
     if s.get("friction_events"):
         lines.append("  friction events".ljust(26) + f": {s['friction_events']} (stick, slip, reversal, breakaway; in the .json)")
+    for a in s.get("adaptations", []):
+        holds = ", ".join(f"{row} = {val:.4g}" for row, val in a["holds"].items())
+        what = f"without {', '.join(a['lost'])}" if a["lost"] else "on every contact again"
+        lines.append(f"  law re-formed t = {a['t']:.4g} s".ljust(26) + f": {what}; tracked {', '.join(a['tracked']) or 'none'}"
+                     + (f"; holds {holds}" if holds else ""))  # fmt: skip
     for w in s.get("warnings", []):
         lines.append(f"  WARNING {w}")
     return "\n".join(lines)
