@@ -228,6 +228,9 @@ class Run:
             self.uni = None
         if self.uni is not None:
             self.stop_on_contact = False  # a lost contact is survived: a violation is recorded, not a stop
+            if projection:
+                raise DimensionError(f"projection puts q back on every constraint, a released contact's too: not with "
+                                     f"on_contact_loss: {self.mode}")  # fmt: skip
         self.clip = None  # the effort limits τ̄ is clipped to once a contact is lost (continue)
         self._cache = None  # (q, output, plant state) of the end of the last step (unilateral)
         self._started = False
@@ -326,8 +329,7 @@ class Run:
             ps = self.held_accel(q, v)
         if self.uni is not None:
             out, ps = self.unilateral_sample(t, q, v, out, ps)
-            if hold == 0 and rt is None:
-                applied = None
+            applied = self.tau_held if hold else None  # (an event commands anew)
         self.policy.kkt(t, ps.rcond)
         if k % self.record_every == 0:
             if self.tau_applied is not None:
