@@ -1,5 +1,5 @@
 """Contacts that only push (flatforce.sim.unilateral) and a law re-formed on what remains
-(flatforce.law.adapt), against closed forms: a point mass pulled off a table, a point mass
+(flatforce.planning.adapt), against closed forms: a point mass pulled off a table, a point mass
 dropped onto it, solo12 on three feet, a tool over a table lower than its config says."""
 
 from pathlib import Path

@@ -219,7 +219,7 @@ class SimulationSpec(SpecModel):
     #: a lost contact (own plant: a declared contact that would pull, released by its unilateral plant; MuJoCo:
     #: no force on a contact the law holds, its frame above its surface): stop the run (default:
     #: stop_on_contact_violation's: the own plant bilateral), record it and go on with the same law, or adapt
-    #: the law to the contacts that remain (flatforce.sim.unilateral, flatforce.law.adapt)
+    #: the law to the contacts that remain (flatforce.sim.unilateral, flatforce.planning.adapt)
     on_contact_loss: Literal["stop", "continue", "adapt"] | None = None
     #: stop with ``diverged`` past it [m or rad]: auto (10 x the larger of the reference's span, the initial
     #: error and 0.1), a number, {output row: number}, or null (no bound)

@@ -89,13 +89,10 @@ class AdaptiveLaw:
             new = ConstrainedSystem(sysm.robot, keep, list(sysm.outputs) + held, sysm.actuation)
         except FlatforceError as exc:
             raise FlatforceError(f"{why}: {exc}") from None
-        ev = _values(new, held, q)
         outputs = dict(zip(sysm.output_rows, law.reference.psi))
-        holds = {}
-        for f, val in zip(held, ev):
-            for row, x in zip(f.rows, val):
-                outputs[row] = Constant(float(x))
-                holds[row] = float(x)
+        m = sysm.n - sysm.r  # the new outputs: the nominal ones, then the lost contacts' rows
+        holds = dict(zip(new.output_rows[m:], new.kinematics(q, v).psi[m:].tolist()))
+        outputs.update({row: Constant(x) for row, x in holds.items()})
         try:
             st = new.structure(q)
             if st.split is None:
@@ -160,15 +157,3 @@ class AdaptiveLaw:
                 self._buf[i] = np.nan  # a row tracked no more
         self._map = (np.array(dst, dtype=np.int64), np.array(src, dtype=np.int64))
         self._out = ControlOutput(self._buf, ln)
-
-
-def _values(system, functions, q) -> list[np.ndarray]:
-    """φ(q) of each function (its rows) at q."""
-    from ..model.evaluator import Evaluator
-
-    out = []
-    for f in functions:
-        ev = Evaluator(system.robot, [f])
-        ev.evaluate(q, np.zeros(system.robot.nv))
-        out.append(ev.value.copy())
-    return out

@@ -813,7 +813,7 @@ class _Timeout(Exception):
 
 
 class _Adapt:
-    """``on_contact_loss: adapt`` in MuJoCo: the law (:class:`~flatforce.law.adapt.AdaptiveLaw`)
+    """``on_contact_loss: adapt`` in MuJoCo: the law (:class:`~flatforce.AdaptiveLaw`)
     re-formed without a contact, at the sample where it is found lost — MuJoCo's measure (no force,
     its frame past ``lift_band``: :func:`_contact_loss`), or the law's own expectation that the
     contact would pull (f_n of λ_expected below −tol: a soft contact cannot pull, it would lift)."""

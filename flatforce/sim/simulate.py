@@ -115,7 +115,7 @@ def simulate(
             ``continue`` and ``adapt`` make its declared contacts unilateral
             (:mod:`.unilateral`: released where they would pull, touching down again), ``continue``
             keeping the law (its τ̄ clipped to the URDF effort limits once a contact is lost),
-            ``adapt`` re-forming it on the contacts that remain (:mod:`flatforce.law.adapt`).
+            ``adapt`` re-forming it on the contacts that remain (:mod:`flatforce.planning.adapt`).
 
     ``system`` may be a :class:`~flatforce.Task` with a
     :class:`~flatforce.law.phased.PhasedController`: its plant switches constraint sets with
@@ -363,8 +363,7 @@ class Run:
             self._started = True
             apart = np.flatnonzero(uni.held & (uni.gap > uni.band))
             for k in apart:
-                uni.events.append((float(t), uni.names[k], "no_contact", float(uni.gap[k])))
-                uni.set_held(k, False)
+                uni.release(t, k, "no_contact")
             if apart.size:
                 out, ps = self.after_events(t, q, v)
                 uni.measure(q, ps.lam, ps.phi)
@@ -372,9 +371,7 @@ class Run:
             rel, _ = uni.pending()
             if not rel.any():
                 break
-            k = int(np.argmin(np.where(rel, uni.fn, np.inf)))
-            uni.events.append((float(t), uni.names[k], "released", float(uni.fn[k])))
-            uni.set_held(k, False)
+            uni.release(t, int(np.argmin(np.where(rel, uni.fn, np.inf))))
             out, ps = self.after_events(t, q, v)
             uni.measure(q, ps.lam, ps.phi)
         uni.arm()
@@ -392,7 +389,7 @@ class Run:
                 self.controller.adapt(t, q, v, self.uni.lost, self.t_end)
             except FlatforceError as exc:
                 raise Stop(STOP_NO_LAW, str(exc)) from None
-            self.policy._last = None  # the law's determinants start anew with it
+            self.policy.restart()  # the law's determinants start anew with it
         if self.hold:
             self.out, self.tau_held = self.command(t, q, v)
             return self.out, self.held_accel(q, v)
@@ -462,16 +459,13 @@ class Run:
         uni = self.uni
         rel, td = uni.pending()
         for k in np.flatnonzero(rel):
-            uni.events.append((float(t), uni.names[k], "released", float(uni.fn[k])))
-            uni.set_held(k, False)
+            uni.release(t, k)
         down = np.flatnonzero(td)
         if not down.size:
             return v
         st = self.system.kinematics(q, v)
         for k in down:
-            speed = float(uni._wg[k] @ (st.J_phi[uni.rows[k]] @ v))
-            uni.events.append((float(t), uni.names[k], "touchdown", speed))
-            uni.set_held(k, True)
+            uni.touch(t, k, st.J_phi, v)
         act = self.plant.active if self.plant.active is not None else np.arange(self.system.r)
         J = st.J_phi[act]
         if np.abs(J @ v).max(initial=0.0) > 1e-12:

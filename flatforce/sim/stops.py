@@ -47,6 +47,11 @@ class StopPolicy:
         idx = np.flatnonzero((rng > 0) & ~(system.output_periods > 0))
         self._watch = (idx.tolist(), (rng[idx] / 2).tolist(), [system.output_rows[i] for i in idx]) if idx.size else None
 
+    def restart(self) -> None:
+        """Forget the last sample's determinant signs: the law was re-formed (its chart and split
+        are new, so a sign change from the old ones is no crossing)."""
+        self._last = None
+
     def kkt(self, t: float, rc: float) -> None:
         if rc < self.min_kkt:
             raise Stop(STOP_KKT, f"t = {t:.6g} s: KKT matrix singular (rcond {rc:.3g}): constraint rows dependent")

@@ -105,6 +105,16 @@ class UnilateralContacts:
         if self.plant is not None:
             self.plant.set_active(np.concatenate([self.rows[i] for i in np.flatnonzero(self.held)] or [np.zeros(0, int)]))
 
+    def release(self, t: float, k: int, kind: str = "released") -> None:
+        """Contact k released at t [s] and recorded: ``released`` (its f_n) or ``no_contact`` (its gap)."""
+        self.events.append((float(t), self.names[k], kind, float(self.gap[k] if kind == "no_contact" else self.fn[k])))
+        self.set_held(k, False)
+
+    def touch(self, t: float, k: int, J_phi, v) -> None:
+        """Contact k touching down at t [s] (Jφ (r × nv) and q̇ there), recorded with its normal speed."""
+        self.events.append((float(t), self.names[k], "touchdown", float(self._wg[k] @ (J_phi[self.rows[k]] @ v))))
+        self.set_held(k, True)
+
     def held_rows(self) -> list[str]:
         """The constraint rows of the contacts that hold and of the constraints that are no contact."""
         out = set(self.system.constraint_rows)
