@@ -58,6 +58,28 @@ def test_derivatives_against_finite_differences(text):
         assert np.abs(jet.h - H).max() < 1e-4 * max(1, np.abs(H).max())
 
 
+@pytest.mark.parametrize("text", EXPRS)
+def test_the_compiled_tape_is_the_jet_arithmetic(text):
+    """The tape (flatforce.kernels.expression) against the Jet tree it replaces in the hot loop,
+    the same rules in the same order: value, gradient and Hessian to rounding."""
+    ex = Expression(text, VARS, {"L": 1.2})
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        x = rng.uniform(0.2, 1.5, len(ex.used))
+        a, b = ex.jet_at(x), ex.jet_tree(dict(zip(ex.used, x)))
+        scale = max(1.0, abs(b.f), np.abs(b.g).max(initial=0.0), np.abs(b.h).max(initial=0.0))
+        assert abs(a.f - b.f) <= 1e-14 * scale
+        assert np.abs(a.g - b.g).max(initial=0.0) <= 1e-14 * scale and np.abs(a.h - b.h).max(initial=0.0) <= 1e-14 * scale
+
+
+def test_the_tape_hands_a_point_outside_a_domain_to_the_tree():
+    """sqrt' at 0, a division by zero, atan2(0, 0): the tree's own error naming the point."""
+    for text in ("sqrt(a - 1)", "b / (a - 1)", "atan2(a - 1, a - 1)"):
+        ex = Expression(text, VARS)
+        with pytest.raises(ff.ExpressionError, match="undefined at .*a = 1"):
+            ex.jet_at(np.array([{"a": 1.0, "b": 0.3}[n] for n in ex.used]))
+
+
 def test_value_matches_python_math():
     ex = Expression("cos(a) + cos(a + b) - L", VARS, {"L": 1.2})
     assert ex({"a": 0.3, "b": 0.4}) == pytest.approx(math.cos(0.3) + math.cos(0.7) - 1.2, abs=1e-15)

@@ -140,6 +140,8 @@ class Evaluator:
         self.functions = list(functions)
         table, ops, fpar, python, nrows = compile_functions(self.model, self.functions)
         self.python = python
+        #: whether a Python row reads Pinocchio's data (frames): else no kinematics pass for them
+        self._python_kinematics = any(getattr(f, "uses_kinematics", True) for f, _ in python)
         self.nrows = nrows
         self.frame_table = table  # frame id → slot of the packed frame tables
         self.kernels = KernelSet(bool(len(ops)) and bool((ops[:, 0] == KIND_ORIENTATION).any()))
@@ -204,7 +206,8 @@ class Evaluator:
         """Rows of the functions that do not compile, by their NumPy evaluate."""
         if not self.python:
             return
-        kinematics_pass(self.model, self.data, q, v)
+        if self._python_kinematics:
+            kinematics_pass(self.model, self.data, q, v)
         for f, row in self.python:
             val, J, drift = f.evaluate(self.model, self.data, q, v)
             self.value[row : row + f.dim] = val

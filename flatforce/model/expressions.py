@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ExpressionError
+from ..kernels.expression import tape_jet
 
 
 @dataclass
@@ -196,6 +197,36 @@ class Expression:
         self._variables = list(variables)
         self.used: list[str] = []
         self._code = self._compile(tree.body)
+        rows, consts = [], []
+        self._tape(tree.body, rows, consts)  # the same tree as a compiled tape (flatforce.kernels.expression)
+        k, N = len(self.used), len(rows)
+        self._ops, self._consts = np.array(rows, dtype=np.int64).reshape(N, 3), np.array(consts)
+        self._F, self._G, self._H = np.zeros(N), np.zeros((N, k)), np.zeros((N, k, k))
+
+    def _tape(self, node: ast.AST, rows: list, consts: list) -> int:
+        """Append the (already checked) tree in post-order; returns the node's index."""
+        from ..kernels import expression as X
+
+        def emit(op, a=0, b=0, c=0.0):
+            rows.append((op, a, b))
+            consts.append(c)
+            return len(rows) - 1
+
+        if isinstance(node, ast.Constant):
+            return emit(X.CONST, c=float(node.value))
+        if isinstance(node, ast.Name):
+            if node.id in self.used:
+                return emit(X.VAR, self.used.index(node.id))
+            return emit(X.CONST, c=self.parameters.get(node.id, CONSTANTS.get(node.id)))
+        if isinstance(node, ast.BinOp):
+            a, b = self._tape(node.left, rows, consts), self._tape(node.right, rows, consts)
+            op = {ast.Add: X.ADD, ast.Sub: X.SUB, ast.Mult: X.MUL, ast.Div: X.DIV, ast.Pow: X.POW}[type(node.op)]
+            return emit(op, a, b)
+        if isinstance(node, ast.UnaryOp):
+            a = self._tape(node.operand, rows, consts)
+            return emit(X.NEG, a) if isinstance(node.op, ast.USub) else a
+        args = [self._tape(x, rows, consts) for x in node.args]  # a call (checked by _compile)
+        return emit(X.CALLS[node.func.id], *args)
 
     # -- compile the AST into closures once; evaluation never touches the AST again
     def _fail(self, node: ast.AST, what: str) -> ExpressionError:
@@ -260,6 +291,18 @@ class Expression:
 
     def jet(self, values: Mapping[str, float]) -> Jet:
         """Value, gradient and Hessian w.r.t. :attr:`used`, at the given variable values."""
+        return self.jet_at(np.array([float(values[n]) for n in self.used]))
+
+    def jet_at(self, x: np.ndarray) -> Jet:
+        """:meth:`jet` at the values x (k,) of :attr:`used`, in their order: the compiled tape
+        (:mod:`flatforce.kernels.expression`); at a point outside a node's domain, the
+        :class:`Jet` tree, which raises the error naming it."""
+        if tape_jet(self._ops, self._consts, x, self._F, self._G, self._H) == 0:
+            return Jet(float(self._F[-1]), self._G[-1].copy(), self._H[-1].copy())
+        return self.jet_tree(dict(zip(self.used, x.tolist())))
+
+    def jet_tree(self, values: Mapping[str, float]) -> Jet:
+        """:meth:`jet` by the :class:`Jet` arithmetic over the tree (the tape's reference)."""
         k = len(self.used)
         zg, zh = np.zeros(k), np.zeros((k, k))
         env: dict = {"__const__": lambda c: Jet(c, zg, zh)}

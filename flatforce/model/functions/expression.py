@@ -40,6 +40,8 @@ class ExpressionFunction(HolonomicFunction, tag="expression"):
 
         return Spec
 
+    uses_kinematics = False  # a function of joint coordinates: no Pinocchio pass for its rows
+
     def __init__(self, expr: str, parameters: Mapping[str, float] | None = None, name: str | None = None):
         self.expr = str(expr)
         self.parameters = dict(parameters or {})
@@ -66,10 +68,12 @@ class ExpressionFunction(HolonomicFunction, tag="expression"):
         self._expression = Expression(self.expr, scalar, self.parameters)
         self._joints = [robot.joint(n) for n in self._expression.used]
         self._iv = np.array([j.idx_v for j in self._joints], dtype=int)
+        #: every joint a plain coordinate (nq = 1): θ read in one gather
+        self._iq = np.array([j.idx_q for j in self._joints], dtype=int) if all(j.nq == 1 for j in self._joints) else None
 
     def _evaluate(self, model, data, q, v):
-        values = {j.name: joint_angle(j, q) for j in self._joints}
-        jet = self._expression.jet(values)
+        x = q[self._iq] if self._iq is not None else np.array([joint_angle(j, q) for j in self._joints])
+        jet = self._expression.jet_at(x)
         J = np.zeros((1, self.nv))
         J[0, self._iv] = jet.g
         dth = v[self._iv]
