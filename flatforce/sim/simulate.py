@@ -38,7 +38,8 @@ from ..model.chart import project_state
 from ..model.dynamics import REST_SPEED, Plant, plastic_impact
 from ..model.task import Task
 from .integrator import RK4
-from .mujoco_plant import MujocoPlant, run_mujoco
+from .mujoco_plant import MujocoPlant
+from .mujoco_run import run_mujoco
 from .perturbation import EffectsRuntime, PerturbedPlant
 from .recorder import Recorder, progress_bar
 from .unilateral import EVENT_TOL, UnilateralContacts, event_warnings

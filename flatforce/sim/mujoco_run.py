@@ -1,0 +1,493 @@
+r"""The MuJoCo loop: one run of a :class:`~flatforce.sim.mujoco_plant.MujocoPlant` under a law.
+
+Per control sample at t = t0 + k dt (:class:`MujocoRun`, assembled once, then stepped):
+
+1. the state map (:meth:`MujocoRun.state`): q, q̇ from MuJoCo's qpos, qvel (a precomputed
+   gather, :class:`~flatforce.sim.mujoco_model.StateMap`), the task's phase and its active set;
+2. ``mj_step1``: positions, velocities, collisions at this state;
+3. the law's call (:meth:`MujocoRun.effort`): the force sensor's sample, the explicit sliding
+   friction, the law (re-formed first when a contact was lost, ``on_contact_loss: adapt``), the
+   effort limits (``continue``) or the plant effects, τ into ``qfrc_applied``; its output checks;
+4. ``mj_step2``: the constraint forces at this state, then the step;
+5. the force readout (:meth:`MujocoRun.readout`): the measured forces on the constraint rows,
+   a lost contact, the slip;
+6. the records (:meth:`MujocoRun.record`), into arrays sized for the run, and the equality rows'
+   |φ| check; then ``mj_step`` under the held τ for the rest of the sample.
+
+A stop keeps what was recorded and says why (:meth:`MujocoRun.run`).
+"""
+
+from __future__ import annotations
+
+import time as _time
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import DimensionError, FlatforceError, NonOrthogonalityError, SingularityError
+from ..model.sliding import is_sliding
+from .recorder import progress_bar
+from .result import (STOP_CHART, STOP_COMPLETED, STOP_CONTACT_LOST, STOP_INTERRUPTED, STOP_NAN, STOP_NO_LAW,
+                     STOP_NONORTH, STOP_VIOLATION, SimulationResult)  # fmt: skip
+from .sliding_report import sliding_report
+from .stops import Stop, StopPolicy
+
+_UNSTABLE = "MuJoCo: the simulation is unstable (NaN, Inf or huge acceleration)"
+
+
+def run_mujoco(plant, controller, q0, v0, duration, dt, t0=0.0, record_every=1, progress=False,
+               max_violation=1e-3, min_margin=0.0, max_error="auto", on_contact_loss="stop") -> SimulationResult:  # fmt: skip
+    """Drive ``plant`` with ``controller`` from (q0, v0) for ``duration`` [s], one control sample
+    every ``dt`` [s] (a multiple of the plant's timestep; see the module).  Stops early, keeping
+    its records, on a singular law, a non-finite state, an equality row's |φ| above
+    ``max_violation``, or (``on_contact_loss="stop"``) a lost contact: one the law holds as a
+    constraint that carries no force with its frame more than ``lift_band`` above its surface
+    (``"continue"``: recorded in ``contact_events`` and the warnings, the run goes on; ``"adapt"``:
+    the law re-formed on the contacts that remain)."""
+    return MujocoRun(plant, controller, q0, v0, duration, dt, t0, record_every, progress, max_violation, max_error,
+                     on_contact_loss).run()  # fmt: skip
+
+
+class _Records:
+    """The run's records, preallocated for its T samples, in the union of the phases' rows
+    (NaN where a row is not active)."""
+
+    def __init__(self, T, nq, nv, R, Mo, H, K, S):
+        nan = np.nan
+        self.row = {k: np.full((T, w), nan) for k, w in (("lambda_expected", R), ("phi", R), ("psi", Mo), ("psi_ref", Mo),
+                                                         ("e", Mo), ("e_dot", Mo), ("lambda_hat_ref", H))}  # fmt: skip
+        self.T = T
+        self.t, self.q, self.v, self.tau, self.lam = np.zeros(T), np.zeros((T, nq)), np.zeros((T, nv)), np.zeros((T, nv)), np.zeros((T, R))
+        self.tau_bar = None
+        self.rc_c, self.rc_s, self.sg_c, self.sg_s = np.zeros(T), np.zeros(T), np.zeros(T), np.zeros(T)
+        self.normal, self.pen, self.slip, self.tang = np.zeros((T, K)), np.zeros((T, K)), np.zeros((T, K)), np.zeros((T, K))
+        self.friction = np.zeros((T, S))  # the explicit Coulomb force's magnitude [N]
+        self.phase = np.zeros(T, np.int64)
+        self.n = 0
+
+    def add(self, t, q, v, out, lam, maps, phi, j, normal, pen, slip, f_slide, tangential) -> int:
+        """Sample i = n: the state, the law's output on its phase's rows (``maps``), the plant's
+        forces and contacts; returns i."""
+        i = self.n
+        self.t[i], self.q[i], self.v[i], self.tau[i], self.lam[i] = t, q, v, out.tau, lam
+        if self.tau_bar is None:
+            self.tau_bar = np.zeros((self.T, out.tau_bar.size))
+        self.tau_bar[i] = out.tau_bar
+        ci, oi, hi = maps
+        rec = self.row
+        rec["lambda_expected"][i, ci] = out.lambda_expected
+        rec["phi"][i, ci] = phi[ci]
+        rec["psi"][i, oi], rec["psi_ref"][i, oi] = out.psi, out.psi_ref
+        rec["e"][i, oi], rec["e_dot"][i, oi] = out.e, out.e_dot
+        rec["lambda_hat_ref"][i, hi] = out.lambda_hat_ref
+        self.rc_c[i], self.rc_s[i], self.sg_c[i], self.sg_s[i] = out.rcond_chart, out.rcond_split, out.det_sign_chart, out.det_sign_split
+        self.normal[i], self.pen[i], self.phase[i] = normal, pen, j
+        self.slip[i] = slip
+        self.friction[i] = f_slide
+        self.tang[i] = tangential
+        self.n += 1
+        return i
+
+
+class MujocoRun:
+    """One MuJoCo run, assembled once (the phases' row maps, the records, the plant effects, the
+    stop checks, the settled start); :meth:`run` steps it (see the module)."""
+
+    def __init__(self, plant, controller, q0, v0, duration, dt, t0=0.0, record_every=1, progress=False,
+                 max_violation=1e-3, max_error="auto", on_contact_loss="stop"):  # fmt: skip
+        if on_contact_loss not in ("stop", "continue", "adapt"):
+            raise DimensionError(f"on_contact_loss: 'stop', 'continue' or 'adapt', got {on_contact_loss!r}")
+        self.adapt = _Adapt(plant, controller, t0 + duration) if on_contact_loss == "adapt" else None
+        if self.adapt is not None:
+            controller = self.adapt.law
+        self.plant, self.controller, self.mode = plant, controller, on_contact_loss
+        h = plant.params.timestep
+        self.sub = int(round(dt / h))
+        if self.sub < 1 or abs(self.sub * h - dt) > 1e-9 * dt:
+            raise DimensionError(f"dt = {dt} s must be a multiple of the MuJoCo timestep {h} s")
+        self.t0, self.dt, self.record_every, self.progress = t0, dt, record_every, progress
+        self.max_violation = max_violation
+        self.steps = int(round(duration / dt))
+        task = self.task = plant.task
+        self.clock = _PhaseClock(task, controller, t0) if task is not None else None
+        rows_c = self.rows = plant.rows
+        self.ctrls = controller.controllers if task is not None else [controller]
+        self.systems = [ph.system for ph in task.phases] if task is not None else [controller.system]
+        self.outputs = task.rows("outputs") if task is not None else list(controller.system.output_rows)
+        self.tracked = [x for x in rows_c if any(x in c.split.hat_names for c in self.ctrls)] if task is not None else \
+            controller.split.hat_names  # fmt: skip
+        self.maps = [([rows_c.index(r) for r in sysm.constraint_rows], [self.outputs.index(r) for r in sysm.output_rows],
+                      [self.tracked.index(r) for r in c.split.hat_names]) for sysm, c in zip(self.systems, self.ctrls)]  # fmt: skip
+        R, K = len(rows_c), len(plant.contacts)
+        self.sliding = [(k, it.sliding) for k, it in enumerate(plant.contacts) if it.sliding is not None]
+        self.recs = _Records(self.steps // record_every + 1, plant.robot.nq, plant.robot.nv, R, len(self.outputs),
+                             len(self.tracked), K, len(self.sliding))  # fmt: skip
+        self.lam, self.normal, self.pen, self.slip, self.tangential = np.zeros(R), np.zeros(K), np.zeros(K), np.zeros(K), np.zeros(K)
+        self.f_slide = np.zeros(len(self.sliding))
+        self.fn_hist = np.full((2, K), np.nan)  # the normal forces of the last two samples
+        self.ev = _constraint_evaluator(plant)
+        self.eq_rows = [i for it in plant.items if it.kind == "equality"
+                        for i in range(rows_c.index(it.rows[0]), rows_c.index(it.rows[0]) + it.f.dim)]  # fmt: skip
+        self.fb = getattr(controller, "force_feedback", None) if task is None else None  # a sensor: MuJoCo's force
+        self.rhat = [rows_c.index(x) for x in self.tracked]
+        if self.fb is not None:
+            self.fb.reset()
+        self.rt = None
+        if plant.effects is not None:  # friction, saturation, noise, delay: flatforce's, around MuJoCo
+            from .perturbation import EffectsRuntime
+
+            self.rt = EffectsRuntime(self.systems[0], plant.effects, [])
+        self.keep_on = on_contact_loss == "continue"  # after a lost contact: the same law, within the effort limits
+        T = self.recs.T
+        self.tau_applied = np.zeros((T, plant.robot.nv)) if self.rt is not None or self.keep_on else None
+        self.limits = [sysm.actuator_limits() for sysm in self.systems] if self.keep_on else None
+        self.gaps = plant.gap_rows()  # a lost contact: no force, its frame above its surface
+        self.lost_now: set = set()
+        self.events, self.warnings = [], []
+        self.j_active, self.active_eq = -1, []
+        self.watch = [StopPolicy(max_error=max_error) for _ in self.ctrls]  # an angle through its cut, an error past its bound
+        for w, c in zip(self.watch, self.ctrls):
+            w.watch_outputs(c.system)
+            w.watch_error(c, duration)
+        self.bad_qacc = int(plant.mujoco.mjtWarning.mjWARN_BADQACC)
+        plant.reset(q0, v0)
+        if plant.params.settled_start:
+            self.settle(q0, v0)
+
+    def settle(self, q0, v0) -> None:
+        """Every constraint loaded with the rigid law's λ at t0 (:meth:`MujocoPlant.settle`)."""
+        plant, task, t0 = self.plant, self.task, self.t0
+        j0 = self.clock.phase(t0, q0) if task is not None else 0
+        if task is not None:
+            plant.set_active(self.systems[j0].constraint_rows, q0, v0)
+        out0 = self.ctrls[j0](t0, q0, v0)
+        lam0 = np.zeros(len(self.rows))
+        lam0[self.maps[j0][0]] = out0.lambda_expected
+        plant.settle(q0, v0, out0.tau, lam0)
+
+    # ------------------------------------------------------------ 1. the state map
+    def state(self, t):
+        """(q, q̇, phase) of the sample at t: mj_step1 moves no coordinate, so MuJoCo's state now is
+        this sample's; a new phase's active constraints set (a slider that comes on moves only its
+        own coordinates)."""
+        plant = self.plant
+        q, v = plant.smap.to_pin(plant.d.qpos, plant.d.qvel)
+        j = self.clock.phase(t, q) if self.task is not None else 0
+        if j != self.j_active:
+            if self.task is not None:
+                active = self.systems[j].constraint_rows
+                plant.set_active(active, q, v)
+                self.active_eq = [i for i in self.eq_rows if self.rows[i] in active]
+            else:
+                self.active_eq = self.eq_rows
+            self.j_active = j
+        return q, v, j
+
+    # ------------------------------------------------------------ 3. the law's call
+    def effort(self, k, t, q, v, j):
+        """The law's output at the sample and the effort applied (into ``qfrc_applied``)."""
+        plant, rt, fb, lam = self.plant, self.rt, self.fb, self.lam
+        if fb is not None and k:  # the sensor's last sample: the force that acted over the previous step
+            meas = lam[self.rhat] if rt is None else rt.measure_force(lam[self.rhat])
+            fb.update(t, self.controller.reference(t).lam, meas)
+        extra = _sliding_force(plant, self.sliding, q, v, self.fn_hist, self.f_slide) if self.sliding else 0.0
+        if rt is None:
+            out = self.ctrls[j](t, q, v)
+            if self.adapt is not None:  # the law re-formed on the contacts that remain, when one is lost
+                out = self.adapt.check(t, q, v, out, self.events, self.warnings)
+            applied = out.tau
+            if self.events and self.keep_on:  # a contact was lost (continue): τ̄ within the effort limits
+                lim = self.limits[j]
+                applied = self.systems[j].actuation.P @ np.clip(out.tau_bar, -lim, lim)
+            plant.d.qfrc_applied[:] = plant.smap.force_to_mj(q, applied + extra)
+        else:
+            out = self.ctrls[j](t, *rt.measure(q, v))
+            applied = rt.delayed(rt.saturate(out.tau_bar))
+            plant.d.qfrc_applied[:] = plant.smap.force_to_mj(q, applied + rt.friction(v) + extra)
+        self.watch[j].check_jumps(t, out.psi)
+        self.watch[j].check_error(t, out.e)
+        return out, applied
+
+    # ------------------------------------------------------------ 5. the force readout
+    def readout(self, t, q, v, j) -> None:
+        """The measured forces on the rows, the contacts' normal forces, penetrations and
+        tangential forces; a lost contact (stop, recorded, or pending re-formation); the slip."""
+        plant, normal = self.plant, self.normal
+        plant.measure(q, self.lam, normal, self.pen, self.tangential)
+        if self.gaps and (normal <= 0.0).any():  # a contact the law holds may have left its surface
+            adapt = self.adapt
+            held_rows = self.systems[j].constraint_rows if adapt is None else adapt.held_rows()
+            lost = _contact_loss(plant, self.gaps, plant.params.lift_band, normal, self.ev, q, v, held_rows, t,
+                                 self.lost_now, self.events, self.warnings, self.mode)  # fmt: skip
+            if lost and adapt is not None:
+                adapt.pending += lost  # re-formed before the next sample's effort
+        self.fn_hist[0], self.fn_hist[1] = self.fn_hist[1], normal
+        _slip(plant, q, v, normal, self.slip, self.dt)
+
+    # ------------------------------------------------------------ 6. the records
+    def record(self, t, q, v, j, out, applied) -> None:
+        """The sample's record; a stop when an active equality's |φ| passes ``max_violation``."""
+        ev = self.ev
+        ev.evaluate(q, v)
+        i = self.recs.add(t, q, v, out, self.lam, self.maps[j], ev.value, j, self.normal, self.pen, self.slip,
+                          self.f_slide, self.tangential)  # fmt: skip
+        if self.tau_applied is not None:
+            self.tau_applied[i] = applied
+        eq = self.active_eq
+        if eq and np.abs(ev.value[eq]).max() > self.max_violation:
+            bad = max(eq, key=lambda r: abs(ev.value[r]))
+            raise Stop(STOP_VIOLATION, f"t = {t:.6g} s: |phi[{self.rows[bad]}]| = {abs(ev.value[bad]):.3g} > "
+                                       f"{self.max_violation:g}")  # fmt: skip
+
+    # ------------------------------------------------------------ the loop
+    def run(self) -> SimulationResult:
+        mj, m, d = self.plant.mujoco, self.plant.m, self.plant.d
+        steps, t0, dt, sub, every, bad = self.steps, self.t0, self.dt, self.sub, self.record_every, self.bad_qacc
+        bar = progress_bar(self.progress, steps, f"mujoco {self.plant.robot.name}")
+        stop, message = STOP_COMPLETED, ""
+        wall = _time.perf_counter()
+        t = t0
+        try:
+            for k in range(steps + 1):
+                t = t0 + k * dt
+                q, v, j = self.state(t)
+                mj.mj_step1(m, d)
+                if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+                    raise Stop(STOP_NAN, f"t = {t:.6g} s: state became non-finite")
+                out, applied = self.effort(k, t, q, v, j)
+                mj.mj_step2(m, d)
+                if d.warning[bad].number:  # MuJoCo reset the state: say so and stop, keep the records
+                    raise Stop(STOP_NAN, f"t = {t:.6g} s: {_UNSTABLE}")
+                self.readout(t, q, v, j)
+                if k % every == 0:
+                    self.record(t, q, v, j, out, applied)
+                if k == steps:
+                    break
+                for _ in range(sub - 1):
+                    mj.mj_step(m, d)
+                if d.warning[bad].number:
+                    raise Stop(STOP_NAN, f"t = {t:.6g} s: {_UNSTABLE}")
+                if bar is not None and k % 200 == 0:
+                    bar.update(200 if k else 1)
+        except SingularityError as exc:
+            stop = STOP_NONORTH if isinstance(exc, NonOrthogonalityError) else STOP_CHART
+            message = f"t = {t:.6g} s: {exc}"
+        except _Timeout as exc:
+            stop, message = "touchdown_timeout", str(exc)
+        except Stop as exc:
+            stop, message = exc.reason, exc.message
+        except KeyboardInterrupt:
+            stop, message = STOP_INTERRUPTED, f"t = {t:.6g} s: interrupted"
+        finally:
+            if bar is not None:
+                bar.close()
+        return self.result(stop, message, _time.perf_counter() - wall)
+
+    def result(self, stop, message, wall) -> SimulationResult:
+        """What was recorded, with the measured contacts, the switches, the events."""
+        plant, task, recs, rows_c, tracked = self.plant, self.task, self.recs, self.rows, self.tracked
+        sl, rec = slice(0, recs.n), recs.row
+        names = {"q": plant.robot.q_names, "v": plant.robot.v_names, "actuators": list(self.ctrls[0].system.actuation.names),
+                 "constraints": list(rows_c), "outputs": list(self.outputs), "tracked": list(tracked)}  # fmt: skip
+        if task is not None:
+            names["phases"] = task.names
+        lam_hat = recs.lam[:, [rows_c.index(x) for x in tracked]].copy()
+        if task is not None:  # measured on a tracked row only while it is tracked
+            lam_hat[np.isnan(rec["lambda_hat_ref"])] = np.nan
+        tbar = recs.tau_bar if recs.tau_bar is not None else np.zeros((recs.T, 0))
+        res = SimulationResult(
+            t=recs.t[sl], q=recs.q[sl], v=recs.v[sl], tau=recs.tau[sl], tau_bar=tbar[sl], lam=recs.lam[sl],
+            lambda_expected=rec["lambda_expected"][sl], lambda_hat=lam_hat[sl], lambda_hat_ref=rec["lambda_hat_ref"][sl],
+            psi=rec["psi"][sl], psi_ref=rec["psi_ref"][sl], e=rec["e"][sl], e_dot=rec["e_dot"][sl], phi=rec["phi"][sl],
+            rcond_chart=recs.rc_c[sl], rcond_split=recs.rc_s[sl], det_sign_chart=recs.sg_c[sl], det_sign_split=recs.sg_s[sl],
+            names=names, stop_reason=stop, message=message, wall_time=wall, dt=self.dt,
+            phase=recs.phase[sl] if task is not None else None,
+        )  # fmt: skip
+        if self.tau_applied is not None:
+            res.tau_applied = self.tau_applied[sl]
+        if self.fb is not None and res.t.size:  # the recorded λ̂_ref was the outer loop's command
+            res.lambda_hat_cmd = res.lambda_hat_ref
+            res.lambda_hat_ref = np.ascontiguousarray(self.controller.reference(res.t).lam.reshape(res.t.size, -1))
+        if self.clock is not None:
+            res.switches = self.clock.switches
+        res.contact_events, res.warnings = self.events, self.warnings + res.warnings
+        if self.adapt is not None:
+            res.adaptations = list(self.adapt.law.reforms)
+        sliding = self.sliding
+        res.measured = {"engine": "mujoco", "contacts": [it.f.name for it in plant.contacts], "normal_force": recs.normal[sl],
+                        "penetration": recs.pen[sl], "slip": recs.slip[sl],
+                        "frictional": [_sticks(it) for it in plant.contacts],
+                        "sliding_friction": plant.params.sliding_friction,
+                        "explicit_friction": {plant.contacts[k].f.name: recs.friction[sl, i] for i, (k, _) in enumerate(sliding)}}  # fmt: skip
+        ft = {it.f.name: (recs.friction[sl, [i for i, (kk, _) in enumerate(sliding) if kk == k][0]] if it.sliding is not None
+                          else recs.tang[sl, k], recs.normal[sl, k]) for k, it in enumerate(plant.contacts)}  # fmt: skip
+        res.sliding = sliding_report(plant.system, res, plant.params.sliding_friction, ft)
+        return res
+
+
+class _Timeout(Exception):
+    pass
+
+
+class _Adapt:
+    """``on_contact_loss: adapt`` in MuJoCo: the law (:class:`~flatforce.AdaptiveLaw`)
+    re-formed without a contact, at the sample where it is found lost — MuJoCo's measure (no force,
+    its frame past ``lift_band``: :func:`_contact_loss`), or the law's own expectation that the
+    contact would pull (f_n of λ_expected below −tol: a soft contact cannot pull, it would lift)."""
+
+    def __init__(self, plant, controller, t_end):
+        from .unilateral import RELEASE_TOL, UnilateralContacts
+
+        if plant.task is not None or not callable(getattr(controller, "adapt", None)):
+            raise DimensionError(f"on_contact_loss: adapt in MuJoCo needs the law of an unphased config that re-forms "
+                                 f"itself (ff.AdaptiveLaw(law)), got a {type(controller).__name__}")  # fmt: skip
+        self.law, self.t_end, self.tol = controller, float(t_end), RELEASE_TOL
+        self.contacts = UnilateralContacts(controller.system, None)
+        self.fn = np.zeros(len(self.contacts.names))
+        self.pending: list[str] = []  # lost by MuJoCo's measure at the last sample
+
+    def held_rows(self) -> list[str]:
+        return self.contacts.held_rows()
+
+    def check(self, t, q, v, out, events, warnings):
+        """The law's output at (t, q, v), re-formed first when a contact is found lost (see the
+        class): MuJoCo's losses of the last sample together, then the contact the law expects to
+        pull most, one at a time (as the own plant releases them) until none pulls."""
+        uni, lost = self.contacts, self.pending
+        self.pending = []
+        for _ in range(len(uni.names) + 1):
+            if not lost:
+                fn = uni.normal_forces(q, out.lambda_expected, self.fn)  # (a lost contact's λ is 0 there)
+                pull = uni.held & (fn < -self.tol)
+                if not pull.any():
+                    return out
+                k = int(np.argmin(np.where(pull, fn, np.inf)))
+                lost = [uni.names[k]]
+                events.append((float(t), uni.names[k], "released", float(fn[k])))
+                warnings.append(f"t = {t:.6g} s: contact {uni.names[k]} released: the law expects it to pull "
+                                f"(f_n = {fn[k]:.4g} N) (simulation.on_contact_loss: adapt)")  # fmt: skip
+            for name in lost:
+                uni.set_held(uni.names.index(name), False)
+            lost = []
+            try:
+                self.law.adapt(t, q, v, uni.lost, self.t_end)
+            except FlatforceError as exc:
+                raise Stop(STOP_NO_LAW, str(exc)) from None
+            out = self.law(t, q, v)
+        return out
+
+
+def _contact_loss(plant, gaps, band, normal, ev, q, v, active_rows, t, lost_now, events, warnings, mode) -> None:
+    """The contacts the active law holds as constraints that have no force and their frames more
+    than ``band`` above their surfaces are lost: a stop naming them all (``mode="stop"``), else an
+    event and a warning each (once, until the contact carries force again)."""
+    ev.evaluate(q, v)
+    lost = []
+    for k, idx, w in gaps:
+        it = plant.contacts[k]
+        if normal[k] > 0.0 or not all(r in active_rows for r in it.rows):
+            lost_now.discard(k)
+            continue
+        gap = float(w @ ev.value[idx])
+        if gap > band and k not in lost_now:
+            lost.append((k, it.f.name, gap))
+    if not lost:
+        return []
+    what = (f"t = {t:.6g} s: {', '.join(f'contact {name} lost ({gap:.3g} m above its surface)' for _, name, gap in lost)}: "
+            f"no force and more than lift_band = {band:g} m off, while the law holds it as a constraint")  # fmt: skip
+    if mode == "stop":
+        raise Stop(STOP_CONTACT_LOST, what + " (simulation.on_contact_loss: stop)")
+    for k, name, gap in lost:
+        lost_now.add(k)
+        events.append((float(t), name, "lost", gap))
+    warnings.append(what + f" (the run went on: simulation.on_contact_loss: {mode})")
+    return [name for _, name, _ in lost]
+
+
+class _PhaseClock:
+    """Which phase of a task a MuJoCo run is in: time-based ends on the task clock (a duration
+    from the actual start), a touchdown event when the contact function's normal row reaches
+    its surface (the real one: MuJoCo's contact geometry lies on it) after its ``after``; one
+    record per switch (planned and actual time)."""
+
+    def __init__(self, task, controller, t0):
+        self.task, self.planned = task, controller.task
+        self.j, self.start = task.phase_index(t0), t0
+        self.switches: list[dict] = []
+        self.heights = {k: task.event_height(k) for k in task.events}
+
+    def phase(self, t, q) -> int:
+        task, j = self.task, self.j
+        if j >= len(task.phases) - 1:
+            return j
+        spec, switch = task.specs[j], False
+        if j in self.heights:
+            e = task.events[j]
+            if t >= e.after and self.heights[j](q) <= 0.0:
+                switch = True
+            elif t >= e.timeout:
+                raise _Timeout(f"t = {t:.6g} s: {e.row} has not touched down by the timeout of phase {task.phases[j].name!r}")
+        elif "duration" in spec.until:
+            switch = t >= self.start + float(spec.until["duration"]) - 1e-12
+        else:
+            switch = t >= float(spec.until["time"]) - 1e-12
+        if switch:
+            sw = self.planned.switches[j]
+            self.switches.append({"t_planned": sw.t, "t": t, "before": sw.before, "after": sw.after,
+                                  "released": list(sw.released), "added": list(sw.added)})  # fmt: skip
+            self.j, self.start = j + 1, t
+        return self.j
+
+
+def _sliding_force(plant, sliding, q, v, fn_hist, f_slide):
+    r"""The explicit Coulomb force of the sliding contacts as a generalized force (nv):
+    Σ J_pᵀ (−μ f_n ŝ_ε), ŝ_ε = v_t/√(|v_t|² + ε²), f_n this sample's normal force extrapolated
+    from the last two MuJoCo measured (2 f_n[k−1] − f_n[k−2]: the force is solved after the
+    friction is applied; the one-sample lag cost ur5_table 3e-3 N, the extrapolation leaves
+    O(dt²)); its magnitudes into ``f_slide`` [N]."""
+    model, data, eps = plant.model, plant.data, plant.params.sliding_eps
+    pin.computeJointJacobians(model, data, q)
+    pin.updateFramePlacements(model, data)
+    tau = np.zeros(model.nv)
+    for i, (k, (mu, fid, n)) in enumerate(sliding):
+        J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+        Jp = J[:3]
+        vp = Jp @ v
+        vt = vp - (vp @ n) * n
+        a, b = fn_hist[0, k], fn_hist[1, k]
+        fn = 0.0 if np.isnan(b) else max(float(b if np.isnan(a) else 2.0 * b - a), 0.0)
+        ft = -mu * fn * vt / np.sqrt(vt @ vt + eps * eps)
+        f_slide[i] = float(np.sqrt(ft @ ft))
+        tau += Jp.T @ ft
+        r = plant.cop[k]  # a pad's acts at its centre of pressure (a point's at the point: r = 0)
+        if r[0] or r[1] or r[2]:
+            tau += J[3:].T @ np.array([r[1] * ft[2] - r[2] * ft[1], r[2] * ft[0] - r[0] * ft[2], r[0] * ft[1] - r[1] * ft[0]])
+    return tau
+
+
+def _slip(plant, q, v, normal, slip, dt):
+    """Accumulate each contact's slip [m]: the tangential speed of its frame while it pushes (the
+    frame's site velocity from MuJoCo's own kinematics at this sample's state)."""
+    if not any(normal[k] > 0.0 and _sticks(it) for k, it in enumerate(plant.contacts)):
+        return  # a frictionless or a sliding contact slides by design: its slip is not measured
+    mj, m, d, vel6 = plant.mujoco, plant.m, plant.d, plant._f6
+    for k, it in enumerate(plant.contacts):
+        if normal[k] <= 0.0 or not _sticks(it):
+            continue
+        mj.mj_objectVelocity(m, d, mj.mjtObj.mjOBJ_SITE, plant._sites[k], vel6, 0)  # [angular; linear], world axes
+        vel = vel6[3:]
+        nrm = plant._normals[k] if it.kind == "point" else d.site_xmat[plant._sites[k]].reshape(3, 3)[:, 2]
+        vt = vel - (vel @ nrm) * nrm
+        slip[k] += np.sqrt(vt @ vt) * dt
+
+
+def _sticks(it) -> bool:
+    """A contact meant to stick (friction on a point or a sole, not a sliding one: a one-row
+    point or a pad)."""
+    return it.f.contact.friction is not None and not is_sliding(it.f)
+
+
+def _constraint_evaluator(plant):
+    from ..model.evaluator import Evaluator
+
+    return Evaluator(plant.robot, plant.functions)
