@@ -141,6 +141,7 @@ class MujocoRun:
         T = self.recs.T
         self.tau_applied = np.zeros((T, plant.robot.nv)) if self.rt is not None or self.keep_on else None
         self.limits = [sysm.actuator_limits() for sysm in self.systems] if self.keep_on else None
+        self.sticks = np.array([_sticks(it) for it in plant.contacts], dtype=bool)
         self.gaps = plant.gap_rows()  # a lost contact: no force, its frame above its surface
         self.lost_now: set = set()
         self.events, self.warnings = [], []
@@ -222,7 +223,7 @@ class MujocoRun:
             if lost and adapt is not None:
                 adapt.pending += lost  # re-formed before the next sample's effort
         self.fn_hist[0], self.fn_hist[1] = self.fn_hist[1], normal
-        _slip(plant, q, v, normal, self.slip, self.dt)
+        _slip(plant, q, v, normal, self.slip, self.dt, self.sticks)
 
     # ------------------------------------------------------------ 6. the records
     def record(self, t, q, v, j, out, applied) -> None:
@@ -316,7 +317,7 @@ class MujocoRun:
         sliding = self.sliding
         res.measured = {"engine": "mujoco", "contacts": [it.f.name for it in plant.contacts], "normal_force": recs.normal[sl],
                         "penetration": recs.pen[sl], "slip": recs.slip[sl],
-                        "frictional": [_sticks(it) for it in plant.contacts],
+                        "frictional": self.sticks.tolist(),
                         "sliding_friction": plant.params.sliding_friction,
                         "explicit_friction": {plant.contacts[k].f.name: recs.friction[sl, i] for i, (k, _) in enumerate(sliding)}}  # fmt: skip
         ft = {it.f.name: (recs.friction[sl, [i for i, (kk, _) in enumerate(sliding) if kk == k][0]] if it.sliding is not None
@@ -465,15 +466,16 @@ def _sliding_force(plant, sliding, q, v, fn_hist, f_slide):
     return tau
 
 
-def _slip(plant, q, v, normal, slip, dt):
+def _slip(plant, q, v, normal, slip, dt, sticks):
     """Accumulate each contact's slip [m]: the tangential speed of its frame while it pushes (the
-    frame's site velocity from MuJoCo's own kinematics at this sample's state)."""
-    if not any(normal[k] > 0.0 and _sticks(it) for k, it in enumerate(plant.contacts)):
+    frame's site velocity from MuJoCo's own kinematics at this sample's state); ``sticks``: per
+    contact whether it is meant to stick (:func:`_sticks`)."""
+    measured = sticks & (normal > 0.0)
+    if not measured.any():
         return  # a frictionless or a sliding contact slides by design: its slip is not measured
     mj, m, d, vel6 = plant.mujoco, plant.m, plant.d, plant._f6
-    for k, it in enumerate(plant.contacts):
-        if normal[k] <= 0.0 or not _sticks(it):
-            continue
+    for k in np.flatnonzero(measured):
+        it = plant.contacts[k]
         mj.mj_objectVelocity(m, d, mj.mjtObj.mjOBJ_SITE, plant._sites[k], vel6, 0)  # [angular; linear], world axes
         vel = vel6[3:]
         nrm = plant._normals[k] if it.kind == "point" else d.site_xmat[plant._sites[k]].reshape(3, 3)[:, 2]
