@@ -59,21 +59,37 @@ def compare(name, duration=None):
 
 
 def cost(name, rounds, target_s, window=0.2):
-    """Controller plus mj_step per control sample, and the floor, in the same rounds."""
+    """Per control sample in the same rounds: the MuJoCo run (the law, the state maps,
+    mj_step1/mj_step2, the force readout, the records), the floor, and the two parts the loop
+    cannot do without: the law's step at the start state and mj_step1 + mj_step2 on the same model
+    (the issue's target: the run at most 1.25 × their sum)."""
     job = Job.from_file(ROOT / "configs" / f"{name}.yaml")
-    sysm, q, v = job.system, job.q0, job.v0
+    sysm = job.task.phases[0].system if job.task is not None else job.system
+    q, v = job.q0, job.v0
     floor, _ = floor_fn(sysm, q, v)
     plant = job.mujoco_plant()
+    mj, m, d = plant.mujoco, plant.m, plant.d
+    law = job.controller
     walls = []
 
     def run():
-        r = ff.simulate(plant, job.controller, q, v, window, plant.params.timestep)
+        r = ff.simulate(plant, law, q, v, window, plant.params.timestep)
         walls.append(r.wall_time / max(1, r.t.size) * 1e6)
 
-    res = run_suite([("floor", floor), ("sim", run)], rounds, target_s)
+    def step12():
+        mj.mj_step1(m, d)
+        mj.mj_step2(m, d)
+
+    def law_step():
+        law(0.0, q, v)
+
+    plant.reset(q, v)
+    res = run_suite([("floor", floor), ("sim", run), ("law", law_step), ("step12", step12)], rounds, target_s)
     per = statistics.median(walls[-rounds:])
+    parts = res["law"]["median"] + res["step12"]["median"]
     return {"case": name, "floor_us": res["floor"]["median"], "mujoco_us_per_step": per,
-            "ratio": per / res["floor"]["median"], "rtf": plant.params.timestep * 1e6 / per, "contacts": len(plant.contacts)}  # fmt: skip
+            "ratio": per / res["floor"]["median"], "rtf": plant.params.timestep * 1e6 / per, "contacts": len(plant.contacts),
+            "law_us": res["law"]["median"], "step12_us": res["step12"]["median"], "parts_ratio": per / parts}  # fmt: skip
 
 
 def solref_study(tcs=(0.002, 0.004, 0.008, 0.016, 0.032)):
@@ -117,12 +133,16 @@ def main(argv=None):
               "contact pair's margin); the first sample's force error and the run's:", "",
               "| config | first sample N | settled: first sample N | settled: after the transient N (whole run) | stop |",
               "|---|--:|--:|--:|---|", *settled_rows, "",
-              "Cost per control sample (the law, the state maps, `mj_step1`/`mj_step2`, the force readout) against the "
-              "bare Pinocchio floor of the step, same rounds:", "",
-              "| config | contacts | floor µs | MuJoCo run µs/step (/floor) | real-time factor |", "|---|--:|--:|--:|--:|"]  # fmt: skip
-    for name in ("ur5_table", "solo12_stand", "talos_stand"):
+              "Cost per control sample (the law, the state maps, `mj_step1`/`mj_step2`, the force readout, the records; "
+              "`sim/mujoco_run.py`) against the bare Pinocchio floor of the step, and against the two parts the loop "
+              "cannot do without, the law's step and `mj_step1` + `mj_step2` on the same model, same rounds (the "
+              "target: at most 1.25 × their sum):", "",
+              "| config | contacts | floor µs | MuJoCo run µs/step (/floor) | law µs | mj_step1+2 µs | run / (law + step) "
+              "| real-time factor |", "|---|--:|--:|--:|--:|--:|--:|--:|"]  # fmt: skip
+    for name in ("ur5_table", "solo12_stand", "talos_stand", "arm_touch_press_lift"):
         c = cost(name, rounds, target)
-        lines.append(f"| {name} | {c['contacts']} | {c['floor_us']:.1f} | {c['mujoco_us_per_step']:.0f} ({c['ratio']:.1f}) | {c['rtf']:.1f} |")
+        lines.append(f"| {name} | {c['contacts']} | {c['floor_us']:.1f} | {c['mujoco_us_per_step']:.0f} ({c['ratio']:.1f}) "
+                     f"| {c['law_us']:.1f} | {c['step12_us']:.1f} | **{c['parts_ratio']:.2f}** | {c['rtf']:.1f} |")  # fmt: skip
         print(lines[-1], flush=True)
     lines += ["", "Where the rigid law stops holding: ur5_table's force error after 1.5 s against the contact's time "
               "constant (solref[0]; stiffness ∝ 1/tc²):", "", "| solref tc s | force error N | max penetration m |",
