@@ -82,7 +82,7 @@ if sys.version_info >= (3, 11):
     def test_mujoco_pad_friction_acts_at_the_centre_of_pressure():
         """The explicit Coulomb force on the pad, applied at a centre of pressure r off its
         frame: Jᵀ of that point (a frame placed there, Pinocchio's Jacobian), not the frame's."""
-        from flatforce.sim.mujoco_plant import _sliding_force
+        from flatforce.sim.mujoco_run import _sliding_force
 
         job = Job.from_file(CONFIGS / "panda_wipe.yaml")
         plant = job.mujoco_plant()
