@@ -51,7 +51,8 @@ def newton_point(q, Jw, X, I, F, iw, S, tol, euclidean, q_next, t, out):
     rc = lu_solve(At, v if converged else dq, iw, _f(I, F, F_FW, 4 * n + 2))
     NT[3 * n] = rc
     if converged and out.shape[0] > 0:
-        control_chart(t, q, v, Jw, X, I, F, iw, out, 5, S)  # rows (1), the chart's factors (4)
+        control_chart(t, q, v, Jw, X, I, F, iw, out, np.int64(5), S)  # rows (1), the chart's factors (4); int64, not a
+        # literal 5, so that the caller from Python and this one share one compiled signature
     if euclidean and not converged:
         for k in range(n):
             q_next[k] = q[k] + dq[k]

@@ -182,9 +182,11 @@ class Evaluator:
         self.X = placements_view(self.data, self.model.njoints)
         self.fetch = []
         if self.X is None:
-            self.X = np.zeros((self.model.njoints, 12))
-            self.X[:, [0, 4, 8]] = 1.0  # identity rotations (the world, joint 0, stays so)
+            self._X = np.zeros((self.model.njoints, 12))  # the copy, written by the pass
+            self._X[:, [0, 4, 8]] = 1.0  # identity rotations (the world, joint 0, stays so)
             self.fetch = [(j, self.data.oMi[j]) for j in table.joints if j != 0]
+            self.X = self._X.view()  # read-only as the view of data.oMi is: the kernels compile one signature
+            self.X.flags.writeable = False
 
     @property
     def compiled(self) -> bool:
@@ -197,8 +199,8 @@ class Evaluator:
         call: the kernels form it from J_w and q̇ (:func:`~flatforce.kernels.rows.joint_jacobian_rate`),
         so ``v`` is not used here."""
         pin.computeJointJacobians(self.model, self.data, q)
-        X = self.X
-        for j, M in self.fetch:  # only when data.oMi could not be viewed
+        for j, M in self.fetch:  # only when data.oMi could not be viewed: into the copy
+            X = self._X
             X[j, :9] = M.rotation.ravel(order="F")
             X[j, 9:] = M.translation
 
