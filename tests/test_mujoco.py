@@ -345,3 +345,56 @@ def test_a_lost_contact_stops_the_mujoco_run_or_is_recorded():
     assert np.abs(on.tau_bar).max() > limit and np.abs(on.tau_applied).max() <= limit + 1e-9
     stand = Job.from_file(CONFIGS / "solo12_stand.yaml", ["simulation.engine=mujoco", "simulation.duration=0.5"]).simulate()
     assert stand.completed and stand.contact_events == []
+
+
+@pytest.mark.parametrize("config,cone", [("solo12_stand", "elliptic"), ("solo12_stand", "pyramidal"), ("talos_stand", "elliptic"),
+                                         ("talos_stand", "pyramidal")])  # fmt: skip
+def test_the_compiled_readout_is_mujocos_own(config, cone):
+    """The compiled readout (flatforce.kernels.mujoco) against MuJoCo's own functions at states
+    in contact: each contact's force on the robot from mj_contactForce (an elliptic cone's
+    forces copied, a pyramid's decoded), turned by the contact frame and signed onto the robot;
+    its moment about a sole's frame; the slip's site velocity from mj_objectVelocity; the state
+    map against its inverse.  To 1e-12 relative."""
+    from flatforce.kernels import mujoco as mk
+
+    job = Job.from_file(CONFIGS / f"{config}.yaml")
+    plant = MujocoPlant(job.system, cone=cone)
+    m, d = plant.m, plant.d
+    plant.reset(job.q0, job.v0)
+    K = len(plant.contacts)
+    lam, normal, pen, tang = np.zeros(len(plant.rows)), np.zeros(K), np.zeros(K), np.zeros(K)
+    f6, vel6 = np.zeros(6), np.zeros(6)
+    checked = 0
+    for step in range(40):
+        d.qfrc_applied[:] = plant.smap.force_to_mj(job.q0, job.controller(0.0, job.q0, job.v0).tau)
+        mujoco.mj_step(m, d)
+        q, v = plant.smap.to_pin(d.qpos, d.qvel)
+        qpos, qvel = plant.smap.to_mj(q, v)
+        assert np.abs(qpos - d.qpos).max() < 1e-14 and np.abs(qvel - d.qvel).max() < 1e-13
+        mujoco.mj_forward(m, d)
+        plant.measure(q, lam, normal, pen, tang)
+        force, torque = np.zeros((K, 3)), np.zeros((K, 3))
+        pin.framesForwardKinematics(plant.model, plant.data, q)
+        for i in range(d.ncon):
+            c = d.contact[i]
+            k = int(plant._pair_k[c.geom[0], c.geom[1]])
+            if k < 0 or c.efc_address < 0:
+                continue
+            mujoco.mj_contactForce(m, d, i, f6)
+            fw = plant._pair_sign[c.geom[0], c.geom[1]] * (c.frame.reshape(3, 3).T @ f6[:3])
+            force[k] += fw
+            if plant.contacts[k].kind == "sole":
+                torque[k] += np.cross(c.pos - plant.data.oMf[plant.contacts[k].f.frame_id].translation, fw)
+            checked += 1
+        scale = max(1.0, np.abs(force).max())
+        assert np.abs(plant._force - force).max() <= 1e-12 * scale
+        assert np.abs(plant._torque - torque).max() <= 1e-12 * scale
+        for k in range(K):
+            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, int(plant._sites[k]), vel6, 0)
+            n = plant._normals[k] if plant.contacts[k].kind == "point" else d.site_xmat[plant._sites[k]].reshape(3, 3)[:, 2]
+            vt = vel6[3:] - (vel6[3:] @ n) * n
+            out = np.zeros(K)
+            mk.slip(np.ones(K, bool), np.ones(K), plant._sites, m.site_bodyid, m.body_rootid, d.cvel, d.site_xpos,
+                    d.subtree_com, d.site_xmat, plant._normals, plant._is_sole, 1.0, out)  # fmt: skip
+            assert abs(out[k] - np.linalg.norm(vt)) <= 1e-12 * max(1.0, np.linalg.norm(vel6))
+    assert checked > 40  # contacts were there to compare

@@ -29,6 +29,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import FlatforceError
+from ..kernels import mujoco as _k
 
 _HINGE = {"JointModelRX": (1, 0, 0), "JointModelRY": (0, 1, 0), "JointModelRZ": (0, 0, 1),
           "JointModelRUBX": (1, 0, 0), "JointModelRUBY": (0, 1, 0), "JointModelRUBZ": (0, 0, 1)}  # fmt: skip
@@ -200,27 +201,24 @@ class StateMap:
             jq.append(qa)
             iv.append(jm.idx_v)
             jv.append(da)
-        self.iq, self.jq = np.array(iq, int), np.array(jq, int)
-        self.iv, self.jv = np.array(iv, int), np.array(jv, int)
+        self.iq, self.jq = np.array(iq, np.int64), np.array(jq, np.int64)
+        self.iv, self.jv = np.array(iv, np.int64), np.array(jv, np.int64)
+        # the same as the kernels' maps: (pin idx_q, pin idx_v, mj qposadr, mj dofadr) rows
+        self._rub = np.array(self.rub, np.int64).reshape(-1, 4)
+        self._ball = np.array(self.ball, np.int64).reshape(-1, 4)
+        self._free = np.array(self.free if self.free is not None else (-1, -1, -1, -1), np.int64)
+        self._R = np.empty((3, 3))
 
     def to_pin(self, qpos, qvel):
-        q, v = np.zeros(self.nq), np.zeros(self.nv)
-        q[self.iq], v[self.iv] = qpos[self.jq], qvel[self.jv]
-        for pq, pv, mq, mv in self.rub:
-            q[pq], q[pq + 1], v[pv] = np.cos(qpos[mq]), np.sin(qpos[mq]), qvel[mv]
-        for pq, pv, mq, mv in self.ball:
-            w, x, y, z = qpos[mq : mq + 4]
-            q[pq : pq + 4] = (x, y, z, w)
-            v[pv : pv + 3] = qvel[mv : mv + 3]
-        if self.free is not None:
-            pq, pv, mq, mv = self.free
-            w, x, y, z = qpos[mq + 3 : mq + 7]
-            q[pq : pq + 3] = qpos[mq : mq + 3]
-            q[pq + 3 : pq + 7] = (x, y, z, w)
-            R = pin.Quaternion(w, x, y, z).toRotationMatrix()
-            v[pv : pv + 3] = R.T @ qvel[mv : mv + 3]  # world → body linear velocity
-            v[pv + 3 : pv + 6] = qvel[mv + 3 : mv + 6]  # angular: body frame in both
+        q, v = np.empty(self.nq), np.empty(self.nv)
+        self.to_pin_into(qpos, qvel, q, v)
         return q, v
+
+    def to_pin_into(self, qpos, qvel, q, v) -> bool:
+        """(q, v) into the given arrays (:func:`~flatforce.kernels.mujoco.state_to_pin`); False
+        when a coordinate is not finite."""
+        return _k.state_to_pin(qpos, qvel, self.iq, self.jq, self.iv, self.jv, self._rub, self._ball, self._free, q, v,
+                               self._R)  # fmt: skip
 
     def to_mj(self, q, v):
         qpos, qvel = np.zeros(self.mj_nq), np.zeros(self.mj_nv)
@@ -256,20 +254,13 @@ class StateMap:
             T[mv + 3 : mv + 6, pv + 3 : pv + 6] = np.eye(3)
         return T
 
-    def force_to_mj(self, q, tau) -> np.ndarray:
+    def force_to_mj(self, q, tau, qfrc=None) -> np.ndarray:
         """qfrc with the same power as τ: qfrc · qvel = τ · v, i.e. qfrc = T⁻ᵀ τ; T is a gather but
-        for a free-flyer's linear block, the rotation R (R⁻ᵀ = R), so no solve is needed."""
-        qfrc = np.zeros(self.mj_nv)
-        qfrc[self.jv] = tau[self.iv]
-        for _, pv, _, mv in self.rub:
-            qfrc[mv] = tau[pv]
-        for _, pv, _, mv in self.ball:
-            qfrc[mv : mv + 3] = tau[pv : pv + 3]
-        if self.free is not None:
-            pq, pv, mq, mv = self.free
-            x, y, z, w = q[pq + 3 : pq + 7]
-            qfrc[mv : mv + 3] = pin.Quaternion(w, x, y, z).toRotationMatrix() @ tau[pv : pv + 3]
-            qfrc[mv + 3 : mv + 6] = tau[pv + 3 : pv + 6]
+        for a free-flyer's linear block, the rotation R (R⁻ᵀ = R), so no solve is needed
+        (:func:`~flatforce.kernels.mujoco.force_to_mj`; into ``qfrc`` when given, MuJoCo's
+        ``qfrc_applied`` in the loop)."""
+        qfrc = np.empty(self.mj_nv) if qfrc is None else qfrc
+        _k.force_to_mj(q, tau, self.iv, self.jv, self._rub, self._ball, self._free, qfrc, self._R)
         return qfrc
 
     def force_to_pin(self, q, qfrc) -> np.ndarray:

@@ -42,6 +42,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import DimensionError, FlatforceError
+from ..kernels import mujoco as _k
 from ..model.functions import FramePlacement, FramePosition, FrameSphere, FramesCoincide
 from ..model.contacts import gap_weights
 from ..model.sliding import is_sliding
@@ -212,18 +213,39 @@ class MujocoPlant:
         self.data = self.model.createData()
         self.contacts = [it for it in self.items if it.kind in ("point", "sole")]
         self.cop = np.zeros((len(self.contacts), 3))  # a pad's centre of pressure from its frame [m], world
-        self._pair = {}
-        for k, it in enumerate(self.contacts):  # the sign of the force on the robot's geom
-            self._pair[(it.env_geom, it.robot_geom)] = (k, 1.0)  # the robot is geom 1
-            self._pair[(it.robot_geom, it.env_geom)] = (k, -1.0)  # the robot is geom 0
-        # what the per-sample readout needs, once: each item's rows, each contact's normal (a point's, world)
+        # what the per-sample readout needs, once (:mod:`flatforce.kernels.mujoco`): the declared
+        # contact of a geom pair and the sign of its force on the robot's geom (−1: none), each
+        # contact's normal (a point's, world; a sole's plane), its site, the point rows' axes
+        K, ng = len(self.contacts), int(self.m.ngeom)
+        self._pair_k, self._pair_sign = np.full((ng, ng), -1, np.int64), np.zeros((ng, ng))
+        for k, it in enumerate(self.contacts):
+            self._pair_k[it.env_geom, it.robot_geom], self._pair_sign[it.env_geom, it.robot_geom] = k, 1.0  # robot: geom 1
+            self._pair_k[it.robot_geom, it.env_geom], self._pair_sign[it.robot_geom, it.env_geom] = k, -1.0  # robot: geom 0
         self._dims = [it.f.dim for it in self.items]
-        self._is_sole = [it.kind == "sole" for it in self.contacts]
-        self._normals = [np.asarray(it.f.contact.normal if it.kind == "point" else it.f.rotation_target[:, 2], float)
-                         for it in self.contacts]  # fmt: skip
-        self._sites = [mj.mj_name2id(self.m, mj.mjtObj.mjOBJ_SITE, self.robot.model.frames[it.f.frame_id].name)
-                       for it in self.contacts]  # fmt: skip
-        self._force, self._torque, self._f6 = np.zeros((len(self.contacts), 3)), np.zeros((len(self.contacts), 3)), np.zeros(6)
+        self._is_sole = np.array([it.kind == "sole" for it in self.contacts], dtype=bool)
+        self._normals = np.array([np.asarray(it.f.contact.normal if it.kind == "point" else it.f.rotation_target[:, 2], float)
+                                  for it in self.contacts]).reshape(K, 3)  # fmt: skip
+        self._sites = np.array([mj.mj_name2id(self.m, mj.mjtObj.mjOBJ_SITE, self.robot.model.frames[it.f.frame_id].name)
+                                for it in self.contacts], dtype=np.int64)  # fmt: skip
+        self._pyramidal = p.cone == "pyramidal"
+        items = self._rows_of_items()
+        points = [(row, dim, kc, np.asarray(it.f.axes, float).reshape(dim, 3)) for it, row, dim, kc in items if it.kind == "point"]
+        self._prow = np.array([row + i for row, dim, _, _ in points for i in range(dim)], np.int64)
+        self._pk = np.array([kc for _, dim, kc, _ in points for _ in range(dim)], np.int64)
+        self._pax = np.array([a for *_, ax in points for a in ax], float).reshape(-1, 3)
+        self._others = [x for x in items if x[0].kind != "point"]  # soles and equalities: their own readout
+        self._force, self._torque = np.zeros((K, 3)), np.zeros((K, 3))
+        self._origin = np.zeros((K, 3))
+
+    def _rows_of_items(self):
+        """(item, first row, rows, contact index or −1) of each item, in the rows' order."""
+        out, row, kc = [], 0, 0
+        for it, dim in zip(self.items, self._dims):
+            c = it.kind in ("point", "sole")
+            out.append((it, row, dim, kc if c else -1))
+            kc += c
+            row += dim
+        return out
 
     def frictionloss_solref(self) -> tuple[float, float]:
         """The joints' ``solreffriction``: the given one, or (0, −b d_w) in MuJoCo's direct format
@@ -514,43 +536,26 @@ class MujocoPlant:
     def measure(self, q, lam, normal, pen, tangential=None) -> None:
         """The constraint forces of the last ``mj_step2`` on the rows (``lam``), each contact's
         normal force [N] (``normal``), deepest penetration [m] (``pen``, ≥ 0) and, when given,
-        the magnitude of its tangential force [N] (``tangential``)."""
-        mj, m, d = self.mujoco, self.m, self.d
-        force, torque, f6 = self._force, self._torque, self._f6
-        force[:] = 0.0
-        torque[:] = 0.0
-        normal[:] = 0.0
-        pen[:] = 0.0
-        origin = None
-        con = d.contact  # its fields as arrays over the contacts (one wrapper, not one per contact)
-        geoms, adr, frames, dist, cpos = con.geom, con.efc_address, con.frame, con.dist, con.pos
-        for i in range(d.ncon):
-            key = self._pair.get((int(geoms[i, 0]), int(geoms[i, 1])))
-            if key is None or adr[i] < 0:
-                continue
-            k, sign = key
-            mj.mj_contactForce(m, d, i, f6)
-            Rc = frames[i].reshape(3, 3)
-            f_w = sign * (Rc.T @ f6[:3])  # Rcᵀ f is the force by geom 0 on geom 1: signed onto the robot
-            force[k] += f_w
-            normal[k] += f6[0]
-            pen[k] = max(pen[k], -float(dist[i]))
-            if self._is_sole[k]:
-                if origin is None:
-                    origin = self._frame_origins(q)
-                r = cpos[i] - origin[k]
-                torque[k] += (r[1] * f_w[2] - r[2] * f_w[1], r[2] * f_w[0] - r[0] * f_w[2], r[0] * f_w[1] - r[1] * f_w[0])
+        the magnitude of its tangential force [N] (``tangential``): MuJoCo's active contacts
+        summed per declared contact (:func:`~flatforce.kernels.mujoco.contact_forces`), a point's
+        rows its force along its axes, a sole's its wrench through its contact map, an
+        equality's its constraint force."""
+        d = self.d
+        force, torque = self._force, self._torque
+        if self._is_sole.any():  # the moments about the soles' frames
+            self._frame_origins(q)
+        if d.ncon:
+            con = d.contact  # its fields as arrays over the contacts (one wrapper, not one per contact)
+            _k.contact_forces(d.ncon, con.geom, con.efc_address, con.dim, con.frame, con.dist, con.pos, con.friction,
+                              d.efc_force, self._pyramidal, self._pair_k, self._pair_sign, self._is_sole, self._origin,
+                              force, torque, normal, pen)  # fmt: skip
+        else:
+            force[:], torque[:], normal[:], pen[:] = 0.0, 0.0, 0.0, 0.0
         if tangential is not None:
-            for k, n in enumerate(self._normals):  # (a sole: its plane's normal)
-                ft = force[k] - (force[k] @ n) * n
-                tangential[k] = np.sqrt(ft @ ft)
-        row = 0
-        kc = 0
-        for it, dim in zip(self.items, self._dims):
-            if it.kind == "point":
-                lam[row : row + dim] = it.f.axes @ force[kc]
-                kc += 1
-            elif it.kind == "sole":
+            _k.tangential(force, self._normals, tangential)
+        _k.point_rows(force, self._prow, self._pk, self._pax, lam)
+        for it, row, dim, kc in self._others:
+            if it.kind == "sole":
                 _, Fc, Tc, _ = it.f.contact_map(q, self.model, self.data)
                 R = self.data.oMf[it.f.frame_id].rotation
                 w = np.concatenate([R.T @ force[kc], R.T @ torque[kc]])
@@ -560,15 +565,15 @@ class MujocoPlant:
                     n = R[:, 2]
                     fn = float(force[kc] @ n)
                     self.cop[kc] = np.cross(n, torque[kc]) / fn if fn > 0.0 else 0.0
-                kc += 1
             else:
                 lam[row : row + dim] = self._equality_force(it)
-            row += dim
 
-    def _frame_origins(self, q):
+    def _frame_origins(self, q) -> None:
+        """The soles' frame origins at q into ``_origin`` (world) [m]."""
         pin.framesForwardKinematics(self.model, self.data, q)
-        return [self.data.oMf[it.f.frame_id].translation.copy() if it.kind == "sole" else None
-                for it in self.contacts]  # fmt: skip
+        for k, it in enumerate(self.contacts):
+            if it.kind == "sole":
+                self._origin[k] = self.data.oMf[it.f.frame_id].translation
 
     def _equality_force(self, it):
         mj, d = self.mujoco, self.d

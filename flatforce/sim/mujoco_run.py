@@ -25,6 +25,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import DimensionError, FlatforceError, NonOrthogonalityError, SingularityError
+from ..kernels import mujoco as _k
 from ..model.sliding import is_sliding
 from .recorder import progress_bar
 from .result import (STOP_CHART, STOP_COMPLETED, STOP_CONTACT_LOST, STOP_INTERRUPTED, STOP_NAN, STOP_NO_LAW,
@@ -142,6 +143,7 @@ class MujocoRun:
         self.tau_applied = np.zeros((T, plant.robot.nv)) if self.rt is not None or self.keep_on else None
         self.limits = [sysm.actuator_limits() for sysm in self.systems] if self.keep_on else None
         self.sticks = np.array([_sticks(it) for it in plant.contacts], dtype=bool)
+        self.any_sticks = bool(self.sticks.any())  # a frictionless or a sliding contact slides by design: no slip
         self.gaps = plant.gap_rows()  # a lost contact: no force, its frame above its surface
         self.lost_now: set = set()
         self.events, self.warnings = [], []
@@ -151,6 +153,10 @@ class MujocoRun:
             w.watch_outputs(c.system)
             w.watch_error(c, duration)
         self.bad_qacc = int(plant.mujoco.mjtWarning.mjWARN_BADQACC)
+        m, d = plant.m, plant.d  # MuJoCo's arrays of a fixed size, viewed once (the views stay d's memory)
+        self.qpos, self.qvel, self.qfrc = d.qpos, d.qvel, d.qfrc_applied
+        self.kin = (m.site_bodyid, m.body_rootid, d.cvel, d.site_xpos, d.subtree_com, d.site_xmat)
+        self.finite = True
         plant.reset(q0, v0)
         if plant.params.settled_start:
             self.settle(q0, v0)
@@ -172,7 +178,8 @@ class MujocoRun:
         this sample's; a new phase's active constraints set (a slider that comes on moves only its
         own coordinates)."""
         plant = self.plant
-        q, v = plant.smap.to_pin(plant.d.qpos, plant.d.qvel)
+        q, v = np.empty(plant.robot.nq), np.empty(plant.robot.nv)
+        self.finite = plant.smap.to_pin_into(self.qpos, self.qvel, q, v)
         j = self.clock.phase(t, q) if self.task is not None else 0
         if j != self.j_active:
             if self.task is not None:
@@ -200,11 +207,11 @@ class MujocoRun:
             if self.events and self.keep_on:  # a contact was lost (continue): τ̄ within the effort limits
                 lim = self.limits[j]
                 applied = self.systems[j].actuation.P @ np.clip(out.tau_bar, -lim, lim)
-            plant.d.qfrc_applied[:] = plant.smap.force_to_mj(q, applied + extra)
+            plant.smap.force_to_mj(q, applied + extra, self.qfrc)
         else:
             out = self.ctrls[j](t, *rt.measure(q, v))
             applied = rt.delayed(rt.saturate(out.tau_bar))
-            plant.d.qfrc_applied[:] = plant.smap.force_to_mj(q, applied + rt.friction(v) + extra)
+            plant.smap.force_to_mj(q, applied + rt.friction(v) + extra, self.qfrc)
         self.watch[j].check_jumps(t, out.psi)
         self.watch[j].check_error(t, out.e)
         return out, applied
@@ -223,7 +230,8 @@ class MujocoRun:
             if lost and adapt is not None:
                 adapt.pending += lost  # re-formed before the next sample's effort
         self.fn_hist[0], self.fn_hist[1] = self.fn_hist[1], normal
-        _slip(plant, q, v, normal, self.slip, self.dt, self.sticks)
+        if self.any_sticks:
+            _k.slip(self.sticks, normal, plant._sites, *self.kin, plant._normals, plant._is_sole, self.dt, self.slip)
 
     # ------------------------------------------------------------ 6. the records
     def record(self, t, q, v, j, out, applied) -> None:
@@ -253,7 +261,7 @@ class MujocoRun:
                 t = t0 + k * dt
                 q, v, j = self.state(t)
                 mj.mj_step1(m, d)
-                if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+                if not self.finite:
                     raise Stop(STOP_NAN, f"t = {t:.6g} s: state became non-finite")
                 out, applied = self.effort(k, t, q, v, j)
                 mj.mj_step2(m, d)
@@ -464,23 +472,6 @@ def _sliding_force(plant, sliding, q, v, fn_hist, f_slide):
         if r[0] or r[1] or r[2]:
             tau += J[3:].T @ np.array([r[1] * ft[2] - r[2] * ft[1], r[2] * ft[0] - r[0] * ft[2], r[0] * ft[1] - r[1] * ft[0]])
     return tau
-
-
-def _slip(plant, q, v, normal, slip, dt, sticks):
-    """Accumulate each contact's slip [m]: the tangential speed of its frame while it pushes (the
-    frame's site velocity from MuJoCo's own kinematics at this sample's state); ``sticks``: per
-    contact whether it is meant to stick (:func:`_sticks`)."""
-    measured = sticks & (normal > 0.0)
-    if not measured.any():
-        return  # a frictionless or a sliding contact slides by design: its slip is not measured
-    mj, m, d, vel6 = plant.mujoco, plant.m, plant.d, plant._f6
-    for k in np.flatnonzero(measured):
-        it = plant.contacts[k]
-        mj.mj_objectVelocity(m, d, mj.mjtObj.mjOBJ_SITE, plant._sites[k], vel6, 0)  # [angular; linear], world axes
-        vel = vel6[3:]
-        nrm = plant._normals[k] if it.kind == "point" else d.site_xmat[plant._sites[k]].reshape(3, 3)[:, 2]
-        vt = vel - (vel @ nrm) * nrm
-        slip[k] += np.sqrt(vt @ vt) * dt
 
 
 def _sticks(it) -> bool:

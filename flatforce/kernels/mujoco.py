@@ -1,0 +1,187 @@
+r"""The MuJoCo loop's per-sample bookkeeping, compiled (:mod:`flatforce.sim.mujoco_run`).
+
+Each kernel reads MuJoCo's arrays in place (``qpos``, ``qvel``, the contact list's fields,
+``efc_force``, ``cvel``) through maps built once per run, and writes into preallocated buffers:
+
+- :func:`state_to_pin`: q, q̇ from qpos, qvel: a gather, the continuous joints' (cos θ, sin θ),
+  the quaternions (w, x, y, z) → (x, y, z, w), a free-flyer's linear velocity turned from the
+  world into the body axes, v_lin = Rᵀ qvel_lin;
+- :func:`force_to_mj`: qfrc = T⁻ᵀ τ, the same gather the other way (a free-flyer's linear block
+  R τ_lin);
+- :func:`contact_forces`: each contact's force on the robot [N] (world), its normal force, its
+  deepest penetration and, for a sole, its moment about the sole's frame; MuJoCo's
+  ``mj_contactForce`` per active contact (an elliptic cone's efc_force copied, a pyramid's
+  decoded), turned into the world by the contact frame: f_w = ± Rcᵀ f_c;
+- :func:`point_rows`: the point contacts' rows, λ_i = a_iᵀ f_w(k_i);
+- :func:`slip`: a sticking contact's slip grows by |v_t| dt, v_t its site's tangential velocity
+  from MuJoCo's ``mj_objectVelocity`` (the body's ``cvel`` moved from its root's subtree centre
+  of mass to the site: v = v_c − (p − c) × ω).
+
+Each follows MuJoCo's own arithmetic in MuJoCo's order, so its numbers are MuJoCo's (a test
+compares them with ``mj_contactForce`` and ``mj_objectVelocity``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, inline="always")
+def _rotation(x, y, z, w, R):
+    """Eigen's ``Quaternion::toRotationMatrix`` (the same products in the same order)."""
+    tx, ty, tz = 2.0 * x, 2.0 * y, 2.0 * z
+    twx, twy, twz = tx * w, ty * w, tz * w
+    txx, txy, txz = tx * x, ty * x, tz * x
+    tyy, tyz, tzz = ty * y, tz * y, tz * z
+    R[0, 0], R[0, 1], R[0, 2] = 1.0 - (tyy + tzz), txy - twz, txz + twy
+    R[1, 0], R[1, 1], R[1, 2] = txy + twz, 1.0 - (txx + tzz), tyz - twx
+    R[2, 0], R[2, 1], R[2, 2] = txz - twy, tyz + twx, 1.0 - (txx + tyy)
+
+
+@njit(cache=True)
+def state_to_pin(qpos, qvel, iq, jq, iv, jv, rub, ball, free, q, v, R):
+    """(q, q̇) into ``q``, ``v`` from MuJoCo's (qpos, qvel); ``rub``, ``ball``: rows (pin idx_q,
+    pin idx_v, mj qposadr, mj dofadr) of the continuous and spherical joints, ``free`` that of a
+    free-flyer (its first entry −1 when there is none); ``R`` a 3 × 3 scratch.  Returns False
+    when a coordinate is not finite."""
+    for k in range(iq.shape[0]):
+        q[iq[k]] = qpos[jq[k]]
+    for k in range(iv.shape[0]):
+        v[iv[k]] = qvel[jv[k]]
+    for k in range(rub.shape[0]):
+        pq, pv, mq, mv = rub[k, 0], rub[k, 1], rub[k, 2], rub[k, 3]
+        q[pq], q[pq + 1], v[pv] = np.cos(qpos[mq]), np.sin(qpos[mq]), qvel[mv]
+    for k in range(ball.shape[0]):
+        pq, pv, mq, mv = ball[k, 0], ball[k, 1], ball[k, 2], ball[k, 3]
+        q[pq], q[pq + 1], q[pq + 2], q[pq + 3] = qpos[mq + 1], qpos[mq + 2], qpos[mq + 3], qpos[mq]
+        for i in range(3):
+            v[pv + i] = qvel[mv + i]
+    if free[0] >= 0:
+        pq, pv, mq, mv = free[0], free[1], free[2], free[3]
+        w, x, y, z = qpos[mq + 3], qpos[mq + 4], qpos[mq + 5], qpos[mq + 6]
+        for i in range(3):
+            q[pq + i] = qpos[mq + i]
+        q[pq + 3], q[pq + 4], q[pq + 5], q[pq + 6] = x, y, z, w
+        _rotation(x, y, z, w, R)
+        a, b, c = qvel[mv], qvel[mv + 1], qvel[mv + 2]
+        for i in range(3):  # Rᵀ qvel_lin
+            v[pv + i] = R[0, i] * a + R[1, i] * b + R[2, i] * c
+            v[pv + 3 + i] = qvel[mv + 3 + i]
+    ok = True
+    for i in range(q.shape[0]):
+        ok &= np.isfinite(q[i])
+    for i in range(v.shape[0]):
+        ok &= np.isfinite(v[i])
+    return ok
+
+
+@njit(cache=True)
+def force_to_mj(q, tau, iv, jv, rub, ball, free, qfrc, R):
+    """qfrc = T⁻ᵀ τ into ``qfrc`` (MuJoCo's ``qfrc_applied``): the power qfrc · qvel = τ · v; 0 on
+    MuJoCo's own coordinates (an environment's slider)."""
+    qfrc[:] = 0.0
+    for k in range(iv.shape[0]):
+        qfrc[jv[k]] = tau[iv[k]]
+    for k in range(rub.shape[0]):
+        qfrc[rub[k, 3]] = tau[rub[k, 1]]
+    for k in range(ball.shape[0]):
+        for i in range(3):
+            qfrc[ball[k, 3] + i] = tau[ball[k, 1] + i]
+    if free[0] >= 0:
+        pq, pv, mv = free[0], free[1], free[3]
+        _rotation(q[pq + 3], q[pq + 4], q[pq + 5], q[pq + 6], R)
+        a, b, c = tau[pv], tau[pv + 1], tau[pv + 2]
+        for i in range(3):  # R τ_lin
+            qfrc[mv + i] = R[i, 0] * a + R[i, 1] * b + R[i, 2] * c
+            qfrc[mv + 3 + i] = tau[pv + 3 + i]
+
+
+@njit(cache=True)
+def contact_forces(ncon, geom, efc_address, dim, frame, dist, pos, mu, efc_force, pyramidal, pair_k, pair_sign,
+                   sole, origin, force, torque, normal, pen):  # fmt: skip
+    """Each declared contact's force on the robot ``force`` (K × 3, world) [N], normal force
+    ``normal`` [N], deepest penetration ``pen`` [m] (≥ 0) and, for a ``sole`` (its frame's origin
+    in ``origin``), its moment ``torque`` (K × 3) [N m] about that origin, from MuJoCo's active
+    contacts.  ``pair_k[g0, g1]``: the declared contact of a geom pair (−1 none), ``pair_sign``
+    ±1 as the robot is geom 1 or 0.  The contact frame's rows are (normal, tangent 1, tangent 2)."""
+    force[:] = 0.0
+    torque[:] = 0.0
+    normal[:] = 0.0
+    pen[:] = 0.0
+    f6 = np.zeros(6)
+    for i in range(ncon):
+        k = pair_k[geom[i, 0], geom[i, 1]]
+        a = efc_address[i]
+        if k < 0 or a < 0:
+            continue
+        n = dim[i]
+        f6[:] = 0.0
+        if n == 1 or not pyramidal:  # mj_contactForce: an elliptic cone's forces are the contact frame's
+            for j in range(n):
+                f6[j] = efc_force[a + j]
+        else:  # mju_decodePyramid: f_n = Σ pyramid, f_t,j = (p_2j − p_2j+1) μ_j
+            for j in range(2 * (n - 1)):
+                f6[0] += efc_force[a + j]
+            for j in range(n - 1):
+                f6[j + 1] = (efc_force[a + 2 * j] - efc_force[a + 2 * j + 1]) * mu[i, j]
+        s = pair_sign[geom[i, 0], geom[i, 1]]
+        fw0 = s * (frame[i, 0] * f6[0] + frame[i, 3] * f6[1] + frame[i, 6] * f6[2])
+        fw1 = s * (frame[i, 1] * f6[0] + frame[i, 4] * f6[1] + frame[i, 7] * f6[2])
+        fw2 = s * (frame[i, 2] * f6[0] + frame[i, 5] * f6[1] + frame[i, 8] * f6[2])
+        force[k, 0] += fw0
+        force[k, 1] += fw1
+        force[k, 2] += fw2
+        normal[k] += f6[0]
+        pen[k] = max(pen[k], -dist[i])
+        if sole[k]:
+            r0, r1, r2 = pos[i, 0] - origin[k, 0], pos[i, 1] - origin[k, 1], pos[i, 2] - origin[k, 2]
+            torque[k, 0] += r1 * fw2 - r2 * fw1
+            torque[k, 1] += r2 * fw0 - r0 * fw2
+            torque[k, 2] += r0 * fw1 - r1 * fw0
+
+
+@njit(cache=True)
+def tangential(force, normals, out):
+    """|f − (f · n) n| of each contact's force (``normals``: K × 3, unit) into ``out`` [N]."""
+    for k in range(force.shape[0]):
+        fn = force[k, 0] * normals[k, 0] + force[k, 1] * normals[k, 1] + force[k, 2] * normals[k, 2]
+        s = 0.0
+        for i in range(3):
+            ft = force[k, i] - fn * normals[k, i]
+            s += ft * ft
+        out[k] = np.sqrt(s)
+
+
+@njit(cache=True)
+def point_rows(force, rows, contact, axes, lam):
+    """The point contacts' rows: λ[rows_i] = axes_iᵀ force[contact_i]."""
+    for p in range(rows.shape[0]):
+        k = contact[p]
+        lam[rows[p]] = axes[p, 0] * force[k, 0] + axes[p, 1] * force[k, 1] + axes[p, 2] * force[k, 2]
+
+
+@njit(cache=True)
+def slip(sticks, normal, sites, site_body, body_root, cvel, site_xpos, subtree_com, site_xmat, normals, sole, dt,
+         out):  # fmt: skip
+    """``out[k] += |v_t| dt`` for each contact meant to stick (``sticks``) that pushes
+    (normal > 0): v the linear velocity of its site (``mj_objectVelocity``, world axes), v_t its
+    part off the contact's normal (a point's ``normals[k]``, a sole's site z axis)."""
+    for k in range(sticks.shape[0]):
+        if not (sticks[k] and normal[k] > 0.0):
+            continue
+        s = sites[k]
+        b = site_body[s]
+        c = body_root[b]
+        d0, d1, d2 = site_xpos[s, 0] - subtree_com[c, 0], site_xpos[s, 1] - subtree_com[c, 1], site_xpos[s, 2] - subtree_com[c, 2]
+        w0, w1, w2 = cvel[b, 0], cvel[b, 1], cvel[b, 2]
+        v0 = cvel[b, 3] - (d1 * w2 - d2 * w1)
+        v1 = cvel[b, 4] - (d2 * w0 - d0 * w2)
+        v2 = cvel[b, 5] - (d0 * w1 - d1 * w0)
+        if sole[k]:
+            n0, n1, n2 = site_xmat[s, 2], site_xmat[s, 5], site_xmat[s, 8]
+        else:
+            n0, n1, n2 = normals[k, 0], normals[k, 1], normals[k, 2]
+        vn = v0 * n0 + v1 * n1 + v2 * n2
+        t0, t1, t2 = v0 - vn * n0, v1 - vn * n1, v2 - vn * n2
+        out[k] += np.sqrt(t0 * t0 + t1 * t1 + t2 * t2) * dt
