@@ -98,13 +98,35 @@ def force_to_mj(q, tau, iv, jv, rub, ball, free, qfrc, R):
 
 
 @njit(cache=True)
+def tangential(force, normals, out):
+    """|f − (f · n) n| of each contact's force (``normals``: K × 3, unit) into ``out`` [N]."""
+    for k in range(force.shape[0]):
+        fn = force[k, 0] * normals[k, 0] + force[k, 1] * normals[k, 1] + force[k, 2] * normals[k, 2]
+        s = 0.0
+        for i in range(3):
+            ft = force[k, i] - fn * normals[k, i]
+            s += ft * ft
+        out[k] = np.sqrt(s)
+
+
+@njit(cache=True)
+def point_rows(force, rows, contact, axes, lam):
+    """The point contacts' rows: λ[rows_i] = axes_iᵀ force[contact_i]."""
+    for p in range(rows.shape[0]):
+        k = contact[p]
+        lam[rows[p]] = axes[p, 0] * force[k, 0] + axes[p, 1] * force[k, 1] + axes[p, 2] * force[k, 2]
+
+
+@njit(cache=True)
 def contact_forces(ncon, geom, efc_address, dim, frame, dist, pos, mu, efc_force, pyramidal, pair_k, pair_sign,
-                   sole, origin, force, torque, normal, pen):  # fmt: skip
+                   sole, origin, force, torque, normal, pen, normals, tang, rows, contact, axes, lam):  # fmt: skip
     """Each declared contact's force on the robot ``force`` (K × 3, world) [N], normal force
     ``normal`` [N], deepest penetration ``pen`` [m] (≥ 0) and, for a ``sole`` (its frame's origin
     in ``origin``), its moment ``torque`` (K × 3) [N m] about that origin, from MuJoCo's active
     contacts.  ``pair_k[g0, g1]``: the declared contact of a geom pair (−1 none), ``pair_sign``
-    ±1 as the robot is geom 1 or 0.  The contact frame's rows are (normal, tangent 1, tangent 2)."""
+    ±1 as the robot is geom 1 or 0.  The contact frame's rows are (normal, tangent 1, tangent 2).
+    Then the tangential forces into ``tang`` (:func:`tangential`) and the point rows into ``lam``
+    (:func:`point_rows`)."""
     force[:] = 0.0
     torque[:] = 0.0
     normal[:] = 0.0
@@ -139,26 +161,8 @@ def contact_forces(ncon, geom, efc_address, dim, frame, dist, pos, mu, efc_force
             torque[k, 0] += r1 * fw2 - r2 * fw1
             torque[k, 1] += r2 * fw0 - r0 * fw2
             torque[k, 2] += r0 * fw1 - r1 * fw0
-
-
-@njit(cache=True)
-def tangential(force, normals, out):
-    """|f − (f · n) n| of each contact's force (``normals``: K × 3, unit) into ``out`` [N]."""
-    for k in range(force.shape[0]):
-        fn = force[k, 0] * normals[k, 0] + force[k, 1] * normals[k, 1] + force[k, 2] * normals[k, 2]
-        s = 0.0
-        for i in range(3):
-            ft = force[k, i] - fn * normals[k, i]
-            s += ft * ft
-        out[k] = np.sqrt(s)
-
-
-@njit(cache=True)
-def point_rows(force, rows, contact, axes, lam):
-    """The point contacts' rows: λ[rows_i] = axes_iᵀ force[contact_i]."""
-    for p in range(rows.shape[0]):
-        k = contact[p]
-        lam[rows[p]] = axes[p, 0] * force[k, 0] + axes[p, 1] * force[k, 1] + axes[p, 2] * force[k, 2]
+    tangential(force, normals, tang)
+    point_rows(force, rows, contact, axes, lam)
 
 
 @njit(cache=True)
@@ -185,3 +189,21 @@ def slip(sticks, normal, sites, site_body, body_root, cvel, site_xpos, subtree_c
         vn = v0 * n0 + v1 * n1 + v2 * n2
         t0, t1, t2 = v0 - vn * n0, v1 - vn * n1, v2 - vn * n2
         out[k] += np.sqrt(t0 * t0 + t1 * t1 + t2 * t2) * dt
+
+
+@njit(cache=True)
+def record(M, i, t, j, vecs, buf, src, dst, phi, psrc, pdst):
+    """Sample i into row i of the records ``M``: (t, phase), the vectors ``vecs`` one after the
+    other, then the law's output ``buf`` gathered by (src → dst) and φ by (psrc → pdst) (a
+    phase's rows into the union's columns)."""
+    row = M[i]
+    row[0], row[1] = t, j
+    c = 2
+    for x in vecs:
+        for k in range(x.shape[0]):
+            row[c + k] = x[k]
+        c += x.shape[0]
+    for p in range(src.shape[0]):
+        row[dst[p]] = buf[src[p]]
+    for p in range(psrc.shape[0]):
+        row[pdst[p]] = phi[psrc[p]]

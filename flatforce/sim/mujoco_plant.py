@@ -236,6 +236,7 @@ class MujocoPlant:
         self._others = [x for x in items if x[0].kind != "point"]  # soles and equalities: their own readout
         self._force, self._torque = np.zeros((K, 3)), np.zeros((K, 3))
         self._origin = np.zeros((K, 3))
+        self._soles, self._tang = bool(self._is_sole.any()), np.zeros(K)
 
     def _rows_of_items(self):
         """(item, first row, rows, contact index or −1) of each item, in the rows' order."""
@@ -542,18 +543,18 @@ class MujocoPlant:
         equality's its constraint force."""
         d = self.d
         force, torque = self._force, self._torque
-        if self._is_sole.any():  # the moments about the soles' frames
+        if self._soles:  # the moments about the soles' frames
             self._frame_origins(q)
+        tang = self._tang if tangential is None else tangential
         if d.ncon:
             con = d.contact  # its fields as arrays over the contacts (one wrapper, not one per contact)
             _k.contact_forces(d.ncon, con.geom, con.efc_address, con.dim, con.frame, con.dist, con.pos, con.friction,
                               d.efc_force, self._pyramidal, self._pair_k, self._pair_sign, self._is_sole, self._origin,
-                              force, torque, normal, pen)  # fmt: skip
-        else:
+                              force, torque, normal, pen, self._normals, tang, self._prow, self._pk, self._pax, lam)  # fmt: skip
+        else:  # (no contact: the kernel's arrays would be of another layout)
             force[:], torque[:], normal[:], pen[:] = 0.0, 0.0, 0.0, 0.0
-        if tangential is not None:
-            _k.tangential(force, self._normals, tangential)
-        _k.point_rows(force, self._prow, self._pk, self._pax, lam)
+            _k.tangential(force, self._normals, tang)
+            _k.point_rows(force, self._prow, self._pk, self._pax, lam)
         for it, row, dim, kc in self._others:
             if it.kind == "sole":
                 _, Fc, Tc, _ = it.f.contact_map(q, self.model, self.data)

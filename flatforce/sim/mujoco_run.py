@@ -26,6 +26,7 @@ import pinocchio as pin
 
 from ..errors import DimensionError, FlatforceError, NonOrthogonalityError, SingularityError
 from ..kernels import mujoco as _k
+from ..law.protocol import ControlOutput
 from ..model.sliding import is_sliding
 from .recorder import progress_bar
 from .result import (STOP_CHART, STOP_COMPLETED, STOP_CONTACT_LOST, STOP_INTERRUPTED, STOP_NAN, STOP_NO_LAW,
@@ -50,44 +51,83 @@ def run_mujoco(plant, controller, q0, v0, duration, dt, t0=0.0, record_every=1, 
 
 
 class _Records:
-    """The run's records, preallocated for its T samples, in the union of the phases' rows
-    (NaN where a row is not active)."""
+    """The run's records, one row per recorded sample in one matrix preallocated for its T
+    samples (:func:`~flatforce.kernels.mujoco.record`), in the union of the phases' rows (NaN
+    where a row is not active): (t, phase), the state and the plant's forces and contacts in
+    fixed columns, then the law's output gathered per phase."""
 
-    def __init__(self, T, nq, nv, R, Mo, H, K, S):
-        nan = np.nan
-        self.row = {k: np.full((T, w), nan) for k, w in (("lambda_expected", R), ("phi", R), ("psi", Mo), ("psi_ref", Mo),
-                                                         ("e", Mo), ("e_dot", Mo), ("lambda_hat_ref", H))}  # fmt: skip
-        self.T = T
-        self.t, self.q, self.v, self.tau, self.lam = np.zeros(T), np.zeros((T, nq)), np.zeros((T, nv)), np.zeros((T, nv)), np.zeros((T, R))
-        self.tau_bar = None
-        self.rc_c, self.rc_s, self.sg_c, self.sg_s = np.zeros(T), np.zeros(T), np.zeros(T), np.zeros(T)
-        self.normal, self.pen, self.slip, self.tang = np.zeros((T, K)), np.zeros((T, K)), np.zeros((T, K)), np.zeros((T, K))
-        self.friction = np.zeros((T, S))  # the explicit Coulomb force's magnitude [N]
-        self.phase = np.zeros(T, np.int64)
-        self.n = 0
+    _STATE = ("q", "v", "lam", "normal", "pen", "slip", "friction", "tang")  # in :meth:`add`'s order
+    _OUT = ("tau", "tau_bar", "lambda_expected", "phi", "psi", "psi_ref", "e", "e_dot", "lambda_hat_ref",
+            "rcond_chart", "rcond_split", "det_sign_chart", "det_sign_split")  # fmt: skip
 
-    def add(self, t, q, v, out, lam, maps, phi, j, normal, pen, slip, f_slide, tangential) -> int:
-        """Sample i = n: the state, the law's output on its phase's rows (``maps``), the plant's
-        forces and contacts; returns i."""
+    def __init__(self, T, nq, nv, R, Mo, H, K, S, l):
+        widths = dict(q=nq, v=nv, lam=R, normal=K, pen=K, slip=K, friction=S, tang=K, tau=nv, tau_bar=l,
+                      lambda_expected=R, phi=R, psi=Mo, psi_ref=Mo, e=Mo, e_dot=Mo, lambda_hat_ref=H,
+                      rcond_chart=1, rcond_split=1, det_sign_chart=1, det_sign_split=1)  # fmt: skip
+        self.cols, c = {"t": (0, 1), "phase": (1, 2)}, 2
+        for name in self._STATE + self._OUT:
+            self.cols[name] = (c, c + widths[name])
+            c += widths[name]
+        self.T, self.n = T, 0
+        self.M = np.full((T, c), np.nan)
+        self.gathers: dict = {}  # (phase, the output's layout) → (src, dst)
+
+    def gather(self, j, lay, maps):
+        """The output buffer's entries → the record's columns, for phase j's rows ``maps``."""
+        key = (j, id(lay))
+        g = self.gathers.get(key)
+        if g is None:
+            ci, oi, hi = maps
+            src, dst = [], []
+            for name in self._OUT:
+                if name == "phi":
+                    continue
+                (a, b), c = lay[name], self.cols[name][0]
+                at = {"lambda_expected": ci, "lambda_hat_ref": hi}.get(name, oi if name in ("psi", "psi_ref", "e", "e_dot")
+                                                                       else range(b - a))  # fmt: skip
+                src += range(a, b)
+                dst += [c + x for x in at]
+            g = (np.array(src, np.int64), np.array(dst, np.int64), np.array(ci, np.int64),
+                 self.cols["phi"][0] + np.array(ci, np.int64), lay)  # the layout kept: its id stays its own  # fmt: skip
+            self.gathers[key] = g
+        return g
+
+    def add(self, t, j, vecs, out, maps, phi) -> int:
+        """Sample i = n: the state and the plant's ``vecs`` (in ``_STATE``'s order), the law's
+        output on its phase's rows (``maps``), the plant's φ; returns i."""
         i = self.n
-        self.t[i], self.q[i], self.v[i], self.tau[i], self.lam[i] = t, q, v, out.tau, lam
-        if self.tau_bar is None:
-            self.tau_bar = np.zeros((self.T, out.tau_bar.size))
-        self.tau_bar[i] = out.tau_bar
-        ci, oi, hi = maps
-        rec = self.row
-        rec["lambda_expected"][i, ci] = out.lambda_expected
-        rec["phi"][i, ci] = phi[ci]
-        rec["psi"][i, oi], rec["psi_ref"][i, oi] = out.psi, out.psi_ref
-        rec["e"][i, oi], rec["e_dot"][i, oi] = out.e, out.e_dot
-        rec["lambda_hat_ref"][i, hi] = out.lambda_hat_ref
-        self.rc_c[i], self.rc_s[i], self.sg_c[i], self.sg_s[i] = out.rcond_chart, out.rcond_split, out.det_sign_chart, out.det_sign_split
-        self.normal[i], self.pen[i], self.phase[i] = normal, pen, j
-        self.slip[i] = slip
-        self.friction[i] = f_slide
-        self.tang[i] = tangential
+        buf, lay = _output_buffer(out)
+        src, dst, psrc, pdst, _ = self.gather(j, lay, maps)
+        _k.record(self.M, i, t, float(j), vecs, buf, src, dst, phi, psrc, pdst)
         self.n += 1
         return i
+
+    def get(self, name) -> np.ndarray:
+        """The recorded samples of one field (a copy, contiguous)."""
+        a, b = self.cols[name]
+        return np.ascontiguousarray(self.M[: self.n, a:b])
+
+
+def _output_buffer(out):
+    """(buffer, layout) of a law's output: a :class:`~flatforce.law.protocol.ControlOutput`'s
+    own, or one gathered from another output's fields."""
+    if isinstance(out, ControlOutput):
+        return out._buf, out._lay
+    parts = {k: np.atleast_1d(np.asarray(getattr(out, k), float)) for k in ControlOutput._FIELDS}
+    parts.update({k: np.atleast_1d(float(getattr(out, k))) for k in ("rcond_chart", "rcond_split", "det_sign_chart",
+                                                                     "det_sign_split")})  # fmt: skip
+    sizes = tuple(x.size for x in parts.values())
+    lay = _LAYOUTS.get(sizes)
+    if lay is None:  # one layout per shape, so that the records gather it once
+        lay, c = {}, 0
+        for k, x in parts.items():
+            lay[k] = (c, c + x.size)
+            c += x.size
+        _LAYOUTS[sizes] = lay
+    return np.concatenate(list(parts.values())), lay
+
+
+_LAYOUTS: dict = {}
 
 
 class MujocoRun:
@@ -122,7 +162,7 @@ class MujocoRun:
         R, K = len(rows_c), len(plant.contacts)
         self.sliding = [(k, it.sliding) for k, it in enumerate(plant.contacts) if it.sliding is not None]
         self.recs = _Records(self.steps // record_every + 1, plant.robot.nq, plant.robot.nv, R, len(self.outputs),
-                             len(self.tracked), K, len(self.sliding))  # fmt: skip
+                             len(self.tracked), K, len(self.sliding), len(self.ctrls[0].system.actuation.names))  # fmt: skip
         self.lam, self.normal, self.pen, self.slip, self.tangential = np.zeros(R), np.zeros(K), np.zeros(K), np.zeros(K), np.zeros(K)
         self.f_slide = np.zeros(len(self.sliding))
         self.fn_hist = np.full((2, K), np.nan)  # the normal forces of the last two samples
@@ -229,7 +269,8 @@ class MujocoRun:
                                  self.lost_now, self.events, self.warnings, self.mode)  # fmt: skip
             if lost and adapt is not None:
                 adapt.pending += lost  # re-formed before the next sample's effort
-        self.fn_hist[0], self.fn_hist[1] = self.fn_hist[1], normal
+        if self.sliding:  # the last two normal forces, for the explicit sliding friction
+            self.fn_hist[0], self.fn_hist[1] = self.fn_hist[1], normal
         if self.any_sticks:
             _k.slip(self.sticks, normal, plant._sites, *self.kin, plant._normals, plant._is_sole, self.dt, self.slip)
 
@@ -238,8 +279,8 @@ class MujocoRun:
         """The sample's record; a stop when an active equality's |φ| passes ``max_violation``."""
         ev = self.ev
         ev.evaluate(q, v)
-        i = self.recs.add(t, q, v, out, self.lam, self.maps[j], ev.value, j, self.normal, self.pen, self.slip,
-                          self.f_slide, self.tangential)  # fmt: skip
+        i = self.recs.add(t, j, (q, v, self.lam, self.normal, self.pen, self.slip, self.f_slide, self.tangential), out,
+                          self.maps[j], ev.value)  # fmt: skip
         if self.tau_applied is not None:
             self.tau_applied[i] = applied
         eq = self.active_eq
@@ -251,7 +292,8 @@ class MujocoRun:
     # ------------------------------------------------------------ the loop
     def run(self) -> SimulationResult:
         mj, m, d = self.plant.mujoco, self.plant.m, self.plant.d
-        steps, t0, dt, sub, every, bad = self.steps, self.t0, self.dt, self.sub, self.record_every, self.bad_qacc
+        steps, t0, dt, sub, every = self.steps, self.t0, self.dt, self.sub, self.record_every
+        bad = d.warning[self.bad_qacc]  # a live view of MuJoCo's counter
         bar = progress_bar(self.progress, steps, f"mujoco {self.plant.robot.name}")
         stop, message = STOP_COMPLETED, ""
         wall = _time.perf_counter()
@@ -265,7 +307,7 @@ class MujocoRun:
                     raise Stop(STOP_NAN, f"t = {t:.6g} s: state became non-finite")
                 out, applied = self.effort(k, t, q, v, j)
                 mj.mj_step2(m, d)
-                if d.warning[bad].number:  # MuJoCo reset the state: say so and stop, keep the records
+                if bad.number:  # MuJoCo reset the state: say so and stop, keep the records
                     raise Stop(STOP_NAN, f"t = {t:.6g} s: {_UNSTABLE}")
                 self.readout(t, q, v, j)
                 if k % every == 0:
@@ -274,7 +316,7 @@ class MujocoRun:
                     break
                 for _ in range(sub - 1):
                     mj.mj_step(m, d)
-                if d.warning[bad].number:
+                if bad.number:
                     raise Stop(STOP_NAN, f"t = {t:.6g} s: {_UNSTABLE}")
                 if bar is not None and k % 200 == 0:
                     bar.update(200 if k else 1)
@@ -295,25 +337,26 @@ class MujocoRun:
     def result(self, stop, message, wall) -> SimulationResult:
         """What was recorded, with the measured contacts, the switches, the events."""
         plant, task, recs, rows_c, tracked = self.plant, self.task, self.recs, self.rows, self.tracked
-        sl, rec = slice(0, recs.n), recs.row
+        g = recs.get
+        one = lambda name: g(name)[:, 0]  # noqa: E731  (a column of its own)
         names = {"q": plant.robot.q_names, "v": plant.robot.v_names, "actuators": list(self.ctrls[0].system.actuation.names),
                  "constraints": list(rows_c), "outputs": list(self.outputs), "tracked": list(tracked)}  # fmt: skip
         if task is not None:
             names["phases"] = task.names
-        lam_hat = recs.lam[:, [rows_c.index(x) for x in tracked]].copy()
+        lam, lam_hat_ref = g("lam"), g("lambda_hat_ref")
+        lam_hat = lam[:, [rows_c.index(x) for x in tracked]]
         if task is not None:  # measured on a tracked row only while it is tracked
-            lam_hat[np.isnan(rec["lambda_hat_ref"])] = np.nan
-        tbar = recs.tau_bar if recs.tau_bar is not None else np.zeros((recs.T, 0))
+            lam_hat[np.isnan(lam_hat_ref)] = np.nan
         res = SimulationResult(
-            t=recs.t[sl], q=recs.q[sl], v=recs.v[sl], tau=recs.tau[sl], tau_bar=tbar[sl], lam=recs.lam[sl],
-            lambda_expected=rec["lambda_expected"][sl], lambda_hat=lam_hat[sl], lambda_hat_ref=rec["lambda_hat_ref"][sl],
-            psi=rec["psi"][sl], psi_ref=rec["psi_ref"][sl], e=rec["e"][sl], e_dot=rec["e_dot"][sl], phi=rec["phi"][sl],
-            rcond_chart=recs.rc_c[sl], rcond_split=recs.rc_s[sl], det_sign_chart=recs.sg_c[sl], det_sign_split=recs.sg_s[sl],
-            names=names, stop_reason=stop, message=message, wall_time=wall, dt=self.dt,
-            phase=recs.phase[sl] if task is not None else None,
+            t=one("t"), q=g("q"), v=g("v"), tau=g("tau"), tau_bar=g("tau_bar"), lam=lam,
+            lambda_expected=g("lambda_expected"), lambda_hat=lam_hat, lambda_hat_ref=lam_hat_ref,
+            psi=g("psi"), psi_ref=g("psi_ref"), e=g("e"), e_dot=g("e_dot"), phi=g("phi"),
+            rcond_chart=one("rcond_chart"), rcond_split=one("rcond_split"), det_sign_chart=one("det_sign_chart"),
+            det_sign_split=one("det_sign_split"), names=names, stop_reason=stop, message=message, wall_time=wall, dt=self.dt,
+            phase=one("phase").astype(np.int64) if task is not None else None,
         )  # fmt: skip
         if self.tau_applied is not None:
-            res.tau_applied = self.tau_applied[sl]
+            res.tau_applied = self.tau_applied[: recs.n]
         if self.fb is not None and res.t.size:  # the recorded λ̂_ref was the outer loop's command
             res.lambda_hat_cmd = res.lambda_hat_ref
             res.lambda_hat_ref = np.ascontiguousarray(self.controller.reference(res.t).lam.reshape(res.t.size, -1))
@@ -323,13 +366,14 @@ class MujocoRun:
         if self.adapt is not None:
             res.adaptations = list(self.adapt.law.reforms)
         sliding = self.sliding
-        res.measured = {"engine": "mujoco", "contacts": [it.f.name for it in plant.contacts], "normal_force": recs.normal[sl],
-                        "penetration": recs.pen[sl], "slip": recs.slip[sl],
+        normal, friction, tang = g("normal"), g("friction"), g("tang")
+        res.measured = {"engine": "mujoco", "contacts": [it.f.name for it in plant.contacts], "normal_force": normal,
+                        "penetration": g("pen"), "slip": g("slip"),
                         "frictional": self.sticks.tolist(),
                         "sliding_friction": plant.params.sliding_friction,
-                        "explicit_friction": {plant.contacts[k].f.name: recs.friction[sl, i] for i, (k, _) in enumerate(sliding)}}  # fmt: skip
-        ft = {it.f.name: (recs.friction[sl, [i for i, (kk, _) in enumerate(sliding) if kk == k][0]] if it.sliding is not None
-                          else recs.tang[sl, k], recs.normal[sl, k]) for k, it in enumerate(plant.contacts)}  # fmt: skip
+                        "explicit_friction": {plant.contacts[k].f.name: friction[:, i].copy() for i, (k, _) in enumerate(sliding)}}  # fmt: skip
+        ft = {it.f.name: (friction[:, [i for i, (kk, _) in enumerate(sliding) if kk == k][0]] if it.sliding is not None
+                          else tang[:, k], normal[:, k]) for k, it in enumerate(plant.contacts)}  # fmt: skip
         res.sliding = sliding_report(plant.system, res, plant.params.sliding_friction, ft)
         return res
 
