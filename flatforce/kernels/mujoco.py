@@ -13,6 +13,9 @@ Each kernel reads MuJoCo's arrays in place (``qpos``, ``qvel``, the contact list
   ``mj_contactForce`` per active contact (an elliptic cone's efc_force copied, a pyramid's
   decoded), turned into the world by the contact frame: f_w = ± Rcᵀ f_c;
 - :func:`point_rows`: the point contacts' rows, λ_i = a_iᵀ f_w(k_i);
+- :func:`sole_rows`: a full sole's six rows (x, y, z, and log3(R_targetᵀ R)) from its force f
+  and moment τ about its frame (world): λ_xyz = f, and λ_rot = J_r(e)ᵀ Rᵀ τ, the inverse of
+  the rows' map Jlog3(e)ᵀ λ_rot = Rᵀ τ (:meth:`FramePlacement.contact_map`), e = log3(R_targetᵀ R);
 - :func:`slip`: a sticking contact's slip grows by |v_t| dt, v_t its site's tangential velocity
   from MuJoCo's ``mj_objectVelocity`` (the body's ``cvel`` moved from its root's subtree centre
   of mass to the site: v = v_c − (p − c) × ω).
@@ -23,8 +26,12 @@ compares them with ``mj_contactForce`` and ``mj_objectVelocity``).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
+
+from .rows import log3
 
 
 @njit(cache=True, inline="always")
@@ -207,3 +214,33 @@ def record(M, i, t, j, vecs, buf, src, dst, phi, psrc, pdst):
         row[dst[p]] = buf[src[p]]
     for p in range(psrc.shape[0]):
         row[pdst[p]] = phi[psrc[p]]
+
+
+@njit(cache=True, error_model="numpy")
+def sole_rows(R, Rt, f, tau, out):
+    r"""A full sole's rows from its force ``f`` and moment ``tau`` about its frame (world) into
+    ``out`` (6): λ_xyz = f and λ_rot = J_r(e)ᵀ b with b = Rᵀ τ, e = log3(R_targetᵀ R), the right
+    Jacobian J_r(e) = I − α [e]× + β [e]×², α = (1 − cos θ)/θ², β = (θ − sin θ)/θ³ (series below
+    θ = 1e-2), the inverse of Jlog3(e); so J_r(e)ᵀ = I + α [e]× + β [e]×²."""
+    E = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            E[i, j] = Rt[0, i] * R[0, j] + Rt[1, i] * R[1, j] + Rt[2, i] * R[2, j]
+    e = np.empty(3)
+    log3(E, e)
+    th2 = e[0] * e[0] + e[1] * e[1] + e[2] * e[2]
+    if th2 < 1e-4:
+        a = 0.5 - th2 / 24.0 + th2 * th2 / 720.0
+        b = 1.0 / 6.0 - th2 / 120.0 + th2 * th2 / 5040.0
+    else:
+        th = math.sqrt(th2)
+        a = (1.0 - math.cos(th)) / th2
+        b = (th - math.sin(th)) / (th2 * th)
+    b0 = R[0, 0] * tau[0] + R[1, 0] * tau[1] + R[2, 0] * tau[2]
+    b1 = R[0, 1] * tau[0] + R[1, 1] * tau[1] + R[2, 1] * tau[2]
+    b2 = R[0, 2] * tau[0] + R[1, 2] * tau[1] + R[2, 2] * tau[2]
+    c0, c1, c2 = e[1] * b2 - e[2] * b1, e[2] * b0 - e[0] * b2, e[0] * b1 - e[1] * b0  # e × b
+    d0, d1, d2 = e[1] * c2 - e[2] * c1, e[2] * c0 - e[0] * c2, e[0] * c1 - e[1] * c0  # e × (e × b)
+    for i in range(3):
+        out[i] = f[i]
+    out[3], out[4], out[5] = b0 + a * c0 + b * d0, b1 + a * c1 + b * d1, b2 + a * c2 + b * d2

@@ -235,7 +235,7 @@ class MujocoPlant:
         self._pax = np.array([a for *_, ax in points for a in ax], float).reshape(-1, 3)
         self._others = [x for x in items if x[0].kind != "point"]  # soles and equalities: their own readout
         self._force, self._torque = np.zeros((K, 3)), np.zeros((K, 3))
-        self._origin = np.zeros((K, 3))
+        self._origin, self._R = np.zeros((K, 3)), np.zeros((K, 3, 3))
         self._soles, self._tang = bool(self._is_sole.any()), np.zeros(K)
 
     def _rows_of_items(self):
@@ -556,7 +556,9 @@ class MujocoPlant:
             _k.tangential(force, self._normals, tang)
             _k.point_rows(force, self._prow, self._pk, self._pax, lam)
         for it, row, dim, kc in self._others:
-            if it.kind == "sole":
+            if it.kind == "sole" and dim == 6:  # a full sole: its rows in closed form
+                _k.sole_rows(self._R[kc], it.f.rotation_target, force[kc], torque[kc], lam[row : row + 6])
+            elif it.kind == "sole":  # a pad's rows [z, rx, ry] (or another selection): in the least squares
                 _, Fc, Tc, _ = it.f.contact_map(q, self.model, self.data)
                 R = self.data.oMf[it.f.frame_id].rotation
                 w = np.concatenate([R.T @ force[kc], R.T @ torque[kc]])
@@ -570,11 +572,12 @@ class MujocoPlant:
                 lam[row : row + dim] = self._equality_force(it)
 
     def _frame_origins(self, q) -> None:
-        """The soles' frame origins at q into ``_origin`` (world) [m]."""
+        """The soles' frame origins at q into ``_origin`` (world) [m], their rotations into ``_R``."""
         pin.framesForwardKinematics(self.model, self.data, q)
         for k, it in enumerate(self.contacts):
             if it.kind == "sole":
-                self._origin[k] = self.data.oMf[it.f.frame_id].translation
+                M = self.data.oMf[it.f.frame_id]
+                self._origin[k], self._R[k] = M.translation, M.rotation
 
     def _equality_force(self, it):
         mj, d = self.mujoco, self.d
