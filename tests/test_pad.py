@@ -81,8 +81,9 @@ if sys.version_info >= (3, 11):
 
     def test_mujoco_pad_friction_acts_at_the_centre_of_pressure():
         """The explicit Coulomb force on the pad, applied at a centre of pressure r off its
-        frame: Jᵀ of that point (a frame placed there, Pinocchio's Jacobian), not the frame's."""
-        from flatforce.sim.mujoco_run import _sliding_force
+        frame: Jᵀ of that point (a frame placed there, Pinocchio's Jacobian, in MuJoCo's
+        coordinates by the state map), not the frame's; its slip velocity MuJoCo's at the state."""
+        from flatforce.sim.mujoco_run import _SlidingFriction
 
         job = Job.from_file(CONFIGS / "panda_wipe.yaml")
         plant = job.mujoco_plant()
@@ -98,7 +99,9 @@ if sys.version_info >= (3, 11):
         plant.cop[k] = r
         fn = 7.0
         f_slide = np.zeros(1)
-        tau = _sliding_force(plant, [(k, it.sliding)], q, v, np.array([[fn], [fn]]), f_slide)
+        plant.reset(q, v)  # MuJoCo's kinematics at (q, v)
+        qfrc = np.zeros(plant.m.nv)
+        _SlidingFriction(plant, [(k, it.sliding)]).apply(np.array([[fn], [fn]]), f_slide, qfrc)
         off = robot.with_frames({"cop": ("pad", R.T @ r, None)})
         d2 = off.model.createData()
         pin.computeJointJacobians(off.model, d2, q)
@@ -108,7 +111,8 @@ if sys.version_info >= (3, 11):
         n = np.array([0.0, 0.0, 1.0])
         vt = J_o @ v - (J_o @ v @ n) * n  # the pad's slip velocity (at its frame)
         ft = -0.3 * fn * vt / np.sqrt(vt @ vt + plant.params.sliding_eps**2)
-        assert np.abs(tau - J_c.T @ ft).max() < 1e-12 * max(1.0, np.abs(tau).max())
+        want = plant.smap.force_to_mj(q, J_c.T @ ft)
+        assert np.abs(qfrc - want).max() < 1e-12 * max(1.0, np.abs(want).max())
         assert np.abs(J_c.T @ ft - J_o.T @ ft).max() > 1e-3  # the lever matters here
         assert abs(f_slide[0] - np.linalg.norm(ft)) < 1e-12
 

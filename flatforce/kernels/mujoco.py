@@ -172,6 +172,17 @@ def contact_forces(ncon, geom, efc_address, dim, frame, dist, pos, mu, efc_force
     point_rows(force, rows, contact, axes, lam)
 
 
+@njit(cache=True, inline="always")
+def _site_velocity(s, site_body, body_root, cvel, site_xpos, subtree_com):
+    """The linear velocity of site s (world axes), ``mj_objectVelocity``'s: v = v_c − (p − c) × ω
+    with (ω, v_c) the body's ``cvel`` about its root's subtree centre of mass c."""
+    b = site_body[s]
+    c = body_root[b]
+    d0, d1, d2 = site_xpos[s, 0] - subtree_com[c, 0], site_xpos[s, 1] - subtree_com[c, 1], site_xpos[s, 2] - subtree_com[c, 2]
+    w0, w1, w2 = cvel[b, 0], cvel[b, 1], cvel[b, 2]
+    return cvel[b, 3] - (d1 * w2 - d2 * w1), cvel[b, 4] - (d2 * w0 - d0 * w2), cvel[b, 5] - (d0 * w1 - d1 * w0)
+
+
 @njit(cache=True)
 def slip(sticks, normal, sites, site_body, body_root, cvel, site_xpos, subtree_com, site_xmat, normals, sole, dt,
          out):  # fmt: skip
@@ -182,13 +193,7 @@ def slip(sticks, normal, sites, site_body, body_root, cvel, site_xpos, subtree_c
         if not (sticks[k] and normal[k] > 0.0):
             continue
         s = sites[k]
-        b = site_body[s]
-        c = body_root[b]
-        d0, d1, d2 = site_xpos[s, 0] - subtree_com[c, 0], site_xpos[s, 1] - subtree_com[c, 1], site_xpos[s, 2] - subtree_com[c, 2]
-        w0, w1, w2 = cvel[b, 0], cvel[b, 1], cvel[b, 2]
-        v0 = cvel[b, 3] - (d1 * w2 - d2 * w1)
-        v1 = cvel[b, 4] - (d2 * w0 - d0 * w2)
-        v2 = cvel[b, 5] - (d0 * w1 - d1 * w0)
+        v0, v1, v2 = _site_velocity(s, site_body, body_root, cvel, site_xpos, subtree_com)
         if sole[k]:
             n0, n1, n2 = site_xmat[s, 2], site_xmat[s, 5], site_xmat[s, 8]
         else:
@@ -196,6 +201,32 @@ def slip(sticks, normal, sites, site_body, body_root, cvel, site_xpos, subtree_c
         vn = v0 * n0 + v1 * n1 + v2 * n2
         t0, t1, t2 = v0 - vn * n0, v1 - vn * n1, v2 - vn * n2
         out[k] += np.sqrt(t0 * t0 + t1 * t1 + t2 * t2) * dt
+
+
+@njit(cache=True)
+def sliding_friction(which, mu, normals, sites, site_body, body_root, cvel, site_xpos, subtree_com, fn_hist, eps, cop,
+                     force, torque, magnitude):  # fmt: skip
+    r"""The explicit Coulomb force of each sliding contact i (contact ``which[i]``, friction
+    ``mu[i]``, normal ``normals[i]``) on the robot, f_t = −μ f_n ŝ_ε, ŝ_ε = v_t/√(|v_t|² + ε²)
+    (v_t its site's velocity off the normal), at its site (world) [N] into ``force[i]``; its
+    moment r × f_t [N m] about the site into ``torque[i]`` (a pad's acts at its centre of
+    pressure r = ``cop[k]``; a point's at the point, r = 0); |f_t| into ``magnitude``.  f_n is
+    this sample's normal force extrapolated from the last two measured, 2 f_n[k−1] − f_n[k−2]
+    (≥ 0; the last alone after one sample, 0 before)."""
+    for i in range(which.shape[0]):
+        k = which[i]
+        v0, v1, v2 = _site_velocity(sites[k], site_body, body_root, cvel, site_xpos, subtree_com)
+        n0, n1, n2 = normals[i, 0], normals[i, 1], normals[i, 2]
+        vn = v0 * n0 + v1 * n1 + v2 * n2
+        t0, t1, t2 = v0 - vn * n0, v1 - vn * n1, v2 - vn * n2
+        a, b = fn_hist[0, k], fn_hist[1, k]
+        fn = 0.0 if np.isnan(b) else max(b if np.isnan(a) else 2.0 * b - a, 0.0)
+        g = -mu[i] * fn / np.sqrt(t0 * t0 + t1 * t1 + t2 * t2 + eps * eps)
+        f0, f1, f2 = g * t0, g * t1, g * t2
+        force[i, 0], force[i, 1], force[i, 2] = f0, f1, f2
+        magnitude[i] = np.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
+        r0, r1, r2 = cop[k, 0], cop[k, 1], cop[k, 2]
+        torque[i, 0], torque[i, 1], torque[i, 2] = r1 * f2 - r2 * f1, r2 * f0 - r0 * f2, r0 * f1 - r1 * f0
 
 
 @njit(cache=True)

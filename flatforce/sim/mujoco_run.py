@@ -22,7 +22,6 @@ from __future__ import annotations
 import time as _time
 
 import numpy as np
-import pinocchio as pin
 
 from ..errors import DimensionError, FlatforceError, NonOrthogonalityError, SingularityError
 from ..kernels import mujoco as _k
@@ -165,6 +164,7 @@ class MujocoRun:
                              len(self.tracked), K, len(self.sliding), len(self.ctrls[0].system.actuation.names))  # fmt: skip
         self.lam, self.normal, self.pen, self.slip, self.tangential = np.zeros(R), np.zeros(K), np.zeros(K), np.zeros(K), np.zeros(K)
         self.f_slide = np.zeros(len(self.sliding))
+        self.friction = _SlidingFriction(plant, self.sliding) if self.sliding else None
         self.fn_hist = np.full((2, K), np.nan)  # the normal forces of the last two samples
         self.ev = _constraint_evaluator(plant)
         self.eq_rows = [i for it in plant.items if it.kind == "equality"
@@ -238,7 +238,6 @@ class MujocoRun:
         if fb is not None and k:  # the sensor's last sample: the force that acted over the previous step
             meas = lam[self.rhat] if rt is None else rt.measure_force(lam[self.rhat])
             fb.update(t, self.controller.reference(t).lam, meas)
-        extra = _sliding_force(plant, self.sliding, q, v, self.fn_hist, self.f_slide) if self.sliding else 0.0
         if rt is None:
             out = self.ctrls[j](t, q, v)
             if self.adapt is not None:  # the law re-formed on the contacts that remain, when one is lost
@@ -247,11 +246,13 @@ class MujocoRun:
             if self.events and self.keep_on:  # a contact was lost (continue): τ̄ within the effort limits
                 lim = self.limits[j]
                 applied = self.systems[j].actuation.P @ np.clip(out.tau_bar, -lim, lim)
-            plant.smap.force_to_mj(q, applied + extra, self.qfrc)
+            plant.smap.force_to_mj(q, applied, self.qfrc)
         else:
             out = self.ctrls[j](t, *rt.measure(q, v))
             applied = rt.delayed(rt.saturate(out.tau_bar))
-            plant.smap.force_to_mj(q, applied + rt.friction(v) + extra, self.qfrc)
+            plant.smap.force_to_mj(q, applied + rt.friction(v), self.qfrc)
+        if self.friction is not None:  # the explicit sliding friction, at this state
+            self.friction.apply(self.fn_hist, self.f_slide, self.qfrc)
         self.watch[j].check_jumps(t, out.psi)
         self.watch[j].check_error(t, out.e)
         return out, applied
@@ -492,30 +493,36 @@ class _PhaseClock:
         return self.j
 
 
-def _sliding_force(plant, sliding, q, v, fn_hist, f_slide):
-    r"""The explicit Coulomb force of the sliding contacts as a generalized force (nv):
-    Σ J_pᵀ (−μ f_n ŝ_ε), ŝ_ε = v_t/√(|v_t|² + ε²), f_n this sample's normal force extrapolated
-    from the last two MuJoCo measured (2 f_n[k−1] − f_n[k−2]: the force is solved after the
-    friction is applied; the one-sample lag cost ur5_table 3e-3 N, the extrapolation leaves
-    O(dt²)); its magnitudes into ``f_slide`` [N]."""
-    model, data, eps = plant.model, plant.data, plant.params.sliding_eps
-    pin.computeJointJacobians(model, data, q)
-    pin.updateFramePlacements(model, data)
-    tau = np.zeros(model.nv)
-    for i, (k, (mu, fid, n)) in enumerate(sliding):
-        J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
-        Jp = J[:3]
-        vp = Jp @ v
-        vt = vp - (vp @ n) * n
-        a, b = fn_hist[0, k], fn_hist[1, k]
-        fn = 0.0 if np.isnan(b) else max(float(b if np.isnan(a) else 2.0 * b - a), 0.0)
-        ft = -mu * fn * vt / np.sqrt(vt @ vt + eps * eps)
-        f_slide[i] = float(np.sqrt(ft @ ft))
-        tau += Jp.T @ ft
-        r = plant.cop[k]  # a pad's acts at its centre of pressure (a point's at the point: r = 0)
-        if r[0] or r[1] or r[2]:
-            tau += J[3:].T @ np.array([r[1] * ft[2] - r[2] * ft[1], r[2] * ft[0] - r[0] * ft[2], r[0] * ft[1] - r[1] * ft[0]])
-    return tau
+class _SlidingFriction:
+    r"""The explicit Coulomb force of the sliding contacts (``sliding_friction: explicit``), added
+    to MuJoCo's ``qfrc_applied`` at each sample: f_t = −μ f_n ŝ_ε at each contact's site (its
+    moment r × f_t about the site for a pad's centre of pressure r), ŝ_ε = v_t/√(|v_t|² + ε²)
+    from the site's velocity in MuJoCo's kinematics at this sample's state, f_n this sample's
+    normal force extrapolated from the last two measured (2 f_n[k−1] − f_n[k−2]: the force is
+    solved after the friction is applied; the one-sample lag cost ur5_table 3e-3 N, the
+    extrapolation leaves O(dt²)) (:func:`~flatforce.kernels.mujoco.sliding_friction`); the
+    generalized force Jᵀ (f_t, r × f_t) by ``mj_applyFT``."""
+
+    def __init__(self, plant, sliding):
+        self.plant = plant
+        self.which = np.array([k for k, _ in sliding], np.int64)
+        self.mu = np.array([float(sl[0]) for _, sl in sliding])
+        self.normals = np.array([np.asarray(sl[2], float) for _, sl in sliding]).reshape(-1, 3)
+        m, d = plant.m, plant.d
+        self.sites = [int(plant._sites[k]) for k in self.which]
+        self.bodies = [int(m.site_bodyid[s]) for s in self.sites]
+        self.kin = (plant._sites, m.site_bodyid, m.body_rootid, d.cvel, d.site_xpos, d.subtree_com)
+        self.force, self.torque = np.zeros((len(sliding), 3)), np.zeros((len(sliding), 3))
+
+    def apply(self, fn_hist, magnitude, qfrc) -> None:
+        """Add the forces into ``qfrc`` (MuJoCo's coordinates), their magnitudes into ``magnitude`` [N]."""
+        plant = self.plant
+        mj, m, d = plant.mujoco, plant.m, plant.d
+        _k.sliding_friction(self.which, self.mu, self.normals, *self.kin, fn_hist, plant.params.sliding_eps, plant.cop,
+                            self.force, self.torque, magnitude)  # fmt: skip
+        xpos = d.site_xpos
+        for i, (s, b) in enumerate(zip(self.sites, self.bodies)):
+            mj.mj_applyFT(m, d, self.force[i], self.torque[i], xpos[s], b, qfrc)
 
 
 def _sticks(it) -> bool:
