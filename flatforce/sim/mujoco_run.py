@@ -167,6 +167,11 @@ class MujocoRun:
         self.friction = _SlidingFriction(plant, self.sliding) if self.sliding else None
         self.fn_hist = np.full((2, K), np.nan)  # the normal forces of the last two samples
         self.ev = _constraint_evaluator(plant)
+        # φ recorded: the law's own when its constraints are the plant's functions (the same
+        # objects, in the same order: the same rows of the same kernels at the same q), else the
+        # plant's evaluated (offset surfaces, a task's union, a re-formed law)
+        law_c = list(getattr(controller, "system", None).constraints) if task is None and self.adapt is None else []
+        self.phi_from_law = len(law_c) == len(plant.functions) and all(a is b for a, b in zip(law_c, plant.functions))
         self.eq_rows = [i for it in plant.items if it.kind == "equality"
                         for i in range(rows_c.index(it.rows[0]), rows_c.index(it.rows[0]) + it.f.dim)]  # fmt: skip
         self.fb = getattr(controller, "force_feedback", None) if task is None else None  # a sensor: MuJoCo's force
@@ -278,16 +283,19 @@ class MujocoRun:
     # ------------------------------------------------------------ 6. the records
     def record(self, t, q, v, j, out, applied) -> None:
         """The sample's record; a stop when an active equality's |φ| passes ``max_violation``."""
-        ev = self.ev
-        ev.evaluate(q, v)
+        if self.phi_from_law:
+            phi = out.phi
+        else:
+            self.ev.evaluate(q, v)
+            phi = self.ev.value
         i = self.recs.add(t, j, (q, v, self.lam, self.normal, self.pen, self.slip, self.f_slide, self.tangential), out,
-                          self.maps[j], ev.value)  # fmt: skip
+                          self.maps[j], phi)  # fmt: skip
         if self.tau_applied is not None:
             self.tau_applied[i] = applied
         eq = self.active_eq
-        if eq and np.abs(ev.value[eq]).max() > self.max_violation:
-            bad = max(eq, key=lambda r: abs(ev.value[r]))
-            raise Stop(STOP_VIOLATION, f"t = {t:.6g} s: |phi[{self.rows[bad]}]| = {abs(ev.value[bad]):.3g} > "
+        if eq and np.abs(phi[eq]).max() > self.max_violation:
+            bad = max(eq, key=lambda r: abs(phi[r]))
+            raise Stop(STOP_VIOLATION, f"t = {t:.6g} s: |phi[{self.rows[bad]}]| = {abs(phi[bad]):.3g} > "
                                        f"{self.max_violation:g}")  # fmt: skip
 
     # ------------------------------------------------------------ the loop
