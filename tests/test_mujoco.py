@@ -310,13 +310,17 @@ def test_export_reloads_to_the_model_it_built(path, tmp_path):
 
 
 @pytest.mark.parametrize("name, first, whole", [("paper_full", 1e-3, 2e-3), ("five_bar", 1e-4, 1e-3), ("crank_3r", 1e-9, 1e-6),
-                                                ("solo12_stand", 5e-2, 5e-2)])  # fmt: skip
+                                                ("solo12_stand", 5e-2, 5e-2), ("ur5_table", 5e-4, 2e-3),
+                                                ("panda_wipe", 5e-4, 5e-4)])  # fmt: skip
 def test_a_settled_start_loads_the_constraints_from_the_first_sample(name, first, whole):
     """simulation.mujoco.settled_start: each equality's anchor (or a ball's tendon length) and each
     contact pair's margin set so that MuJoCo's soft rows carry the rigid law's λ at t = 0
     (R f = a_ref at rest). The first sample's |λ − λ_expected| (measured: 5.5e-4, 1.7e-5, 2.1e-11,
     1.1e-2 N) against 0.50, 8.3e-3, 0.28 and 6.1 N unsettled; solo12's feet keep the tangential
-    part, which MuJoCo's friction rows carry only when they slip."""
+    part, which MuJoCo's friction rows carry only when they slip.  A sliding contact (ur5_table's
+    tool, panda_wipe's pad) is settled under the law's effort plus its explicit friction, whose
+    first normal force is the settled one (measured 7.6e-5 and 4.9e-5 N at the first sample, 5.2e-4
+    and 8.4e-5 N over the run, against 0.066 and 2.0 N unsettled)."""
     sets = ["simulation.engine=mujoco", "simulation.duration=0.3"]
     err = {}
     for settled in (False, True):

@@ -216,6 +216,25 @@ class MujocoRun:
         lam0 = np.zeros(len(self.rows))
         lam0[self.maps[j0][0]] = out0.lambda_expected
         plant.settle(q0, v0, out0.tau, lam0)
+        if self.sliding:  # the explicit sliding friction at the start: its normal force the settled contacts'
+            tau = out0.tau  # own, and the contacts settled again under the law's effort with that friction
+            for _ in range(2):
+                self._start_normals(q0, v0, tau)
+                qf = np.zeros(plant.m.nv)
+                self.friction.apply(self.fn_hist, self.f_slide, qf)
+                tau = out0.tau + plant.smap.force_to_pin(q0, qf)
+                plant.settle(q0, v0, tau, lam0)
+            self._start_normals(q0, v0, tau)
+
+    def _start_normals(self, q0, v0, tau) -> None:
+        """MuJoCo's normal forces at the start under ``tau`` into the sliding friction's history."""
+        plant, d = self.plant, self.plant.d
+        plant.reset(q0, v0)
+        plant.smap.force_to_mj(q0, tau, d.qfrc_applied)
+        plant.mujoco.mj_forward(plant.m, d)
+        plant.measure(q0, np.zeros(len(self.rows)), self.normal, self.pen)
+        self.fn_hist[:] = self.normal
+        plant.reset(q0, v0)
 
     # ------------------------------------------------------------ 1. the state map
     def state(self, t):
