@@ -89,11 +89,26 @@ def _three_feet_checks(res, duration):
     return e
 
 
-def test_solo12_stands_on_three_feet_when_a_foot_is_pulled_own_plant():
+def test_solo12_stands_on_three_feet_when_a_foot_is_pulled_own_plant(tmp_path):
     """configs/solo12_three_feet.yaml (on_contact_loss: adapt): HR released at t = 0, the law
     re-formed on FL, FR, HL; 3 s standing, the base on its reference (the exact plant: to rounding),
-    τ̄ within ±3 N·m, HR's foot held where it left, every foot left pushing."""
+    τ̄ within ±3 N·m, HR's foot held where it left, every foot left pushing.  The saved result keeps
+    its events and re-formations, and the viewer's legend says which rows they changed."""
+    from flatforce.app.results import load_npz, save_npz
+    from flatforce.view.viz import reformation_notes
+
     res = Job.from_file(CONFIGS / "solo12_three_feet.yaml").simulate()
+    back, _ = load_npz(save_npz(tmp_path / "r.npz", res))
+    assert back.adaptations == res.adaptations and back.contact_events == [tuple(e) for e in res.contact_events]
+    notes, lines = reformation_notes(back.adaptations, back.names["tracked"])
+    assert {r: notes[r] for r in ("HR_FOOT.x", "HR_FOOT.z")} == dict.fromkeys(("HR_FOOT.x", "HR_FOOT.z"),
+                                                                               "lost at t = 0 s, held as an output")  # fmt: skip
+    dropped = [r for r in res.names["tracked"] if r not in res.adaptations[-1]["tracked"] and not r.startswith("HR_")]
+    assert dropped and all(notes[r] == "tracked until t = 0 s" for r in dropped)
+    added = [r for r in res.adaptations[-1]["tracked"] if r not in res.names["tracked"]]
+    assert added and all(notes[r] == "tracked from t = 0 s" for r in added)
+    assert lines == [f"law re-formed at t = 0 s without HR_FOOT: tracked {', '.join(res.adaptations[-1]['tracked'])}; "
+                     f"holds HR_FOOT.x, HR_FOOT.y, HR_FOOT.z"]  # fmt: skip
     e = _three_feet_checks(res, 3.0)
     assert np.abs(e).max() < 1e-9
     hr = [i for i, x in enumerate(res.names["constraints"]) if x.startswith("HR_FOOT.")]

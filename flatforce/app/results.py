@@ -90,6 +90,9 @@ def save_npz(path, result, extra: dict | None = None) -> Path:
     if result.phase is not None:  # a task's run: the phase of each sample and the switch records
         arrays["phase"] = result.phase
         meta["switches"] = to_jsonable(result.switches)
+    for k in ("contact_events", "adaptations"):  # a lost contact and the law's re-formations
+        if getattr(result, k, None):
+            meta[k] = to_jsonable(getattr(result, k))
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays, meta=np.array(json.dumps(meta)))
     return atomic_write_bytes(path, buf.getvalue())
@@ -109,11 +112,12 @@ def load_npz(path):
             phase = z["phase"] if "phase" in z.files else None
     except (KeyError, ValueError, OSError) as exc:
         raise FlatforceError(f"{path} is not a flatforce result file: {exc}") from None
-    own = ("names", "stop_reason", "message", "dt", "wall_time", "switches")
+    own = ("names", "stop_reason", "message", "dt", "wall_time", "switches", "contact_events", "adaptations")
     extra = {k: v for k, v in meta.items() if k not in own}
     res = SimulationResult(**arrays, names=meta["names"], stop_reason=meta["stop_reason"],
                            message=meta["message"], wall_time=meta["wall_time"], dt=meta["dt"], phase=phase,
-                           switches=meta.get("switches", []))  # fmt: skip
+                           switches=meta.get("switches", []), adaptations=meta.get("adaptations", []),
+                           contact_events=[tuple(e) for e in meta.get("contact_events", [])])  # fmt: skip
     return res, extra
 
 

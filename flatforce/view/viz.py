@@ -17,6 +17,7 @@ import atexit
 import contextlib
 import time
 from dataclasses import dataclass
+from html import escape as html_escape
 from pathlib import Path
 
 import numpy as np
@@ -392,13 +393,38 @@ def _camera(viewer, system, q):
     viewer["/Cameras/default/rotated/<object>"].set_property("position", [0.45 * extent, 0.4 * extent, 1.6 * extent])
 
 
-def _legend_html(scene: Scene, tracked, force_scale, name) -> str:
+def reformation_notes(adaptations, tracked=()) -> tuple[dict, list[str]]:
+    """What the law's re-formations (``on_contact_loss: adapt``, ``result.adaptations``) did to
+    each row of the nominal law (its ``tracked`` rows): {row: "tracked from t = … s; tracked until
+    t = … s; lost at t = … s, held as an output" (the changes in order)}, and one line per
+    re-formation (its time, the contacts it went without, the rows it tracked and held)."""
+    notes, lines, before = {}, [], list(tracked)
+    for a in adaptations or []:
+        t, now, holds = float(a["t"]), list(a["tracked"]), a.get("holds", {})
+        for row in holds:
+            notes.setdefault(row, []).append(f"lost at t = {t:.4g} s, held as an output")
+        for row in before:
+            if row not in now and row not in holds:
+                notes.setdefault(row, []).append(f"tracked until t = {t:.4g} s")
+        for row in now:
+            if row not in before:
+                notes.setdefault(row, []).append(f"tracked from t = {t:.4g} s")
+        before = now
+        what = f"without {', '.join(a['lost'])}" if a["lost"] else "on every contact again"
+        lines.append(f"law re-formed at t = {t:.4g} s {what}: tracked {', '.join(now) or 'none'}"
+                     + (f"; holds {', '.join(holds)}" if holds else ""))  # fmt: skip
+    return {row: "; ".join(x) for row, x in notes.items()}, lines
+
+
+def _legend_html(scene: Scene, tracked, force_scale, name, adaptations=()) -> str:
+    notes, lines = reformation_notes(adaptations, tracked)
+    row_of = lambda a: a.path.split("/", 1)[1]  # noqa: E731
     rows = "".join(
         f'<div><span style="display:inline-block;width:14px;height:4px;background:#{(TRACKED_COLOR if a.tracked else FOLLOW_COLOR):06x};'
-        f'margin-right:6px;vertical-align:middle"></span>{a.path.split("/", 1)[1]}'
-        f' ({"tracked" if a.tracked else "follows"})</div>'
+        f'margin-right:6px;vertical-align:middle"></span>{row_of(a)}'
+        f' ({"tracked" if a.tracked else "follows"}{"; " + notes[row_of(a)] if row_of(a) in notes else ""})</div>'
         for a in scene.arrows
-    )
+    ) + "".join(f"<div>{html_escape(x)}</div>" for x in lines)
     return (
         '<div id="flatforce-legend" style="position:fixed;left:10px;bottom:10px;background:rgba(255,255,255,0.85);'
         'font:12px sans-serif;padding:6px 8px;border-radius:4px;z-index:10">'
@@ -441,7 +467,7 @@ def export_html(result, system, path, title=None, force_scale=None, speed=1.0, f
     with Server() as server:
         scene = build_scene(server.viewer, system, result, force_scale=force_scale, speed=speed, fps=fps)
         html = server.scene_html()
-    legend = _legend_html(scene, result.names.get("tracked", []), scene.force_scale, name)
+    legend = _legend_html(scene, result.names.get("tracked", []), scene.force_scale, name, result.adaptations)
     html = html.replace("</body>", legend + "\n</body>", 1) if "</body>" in html else html + legend
     return atomic_write_text(path, html)
 
@@ -479,6 +505,8 @@ def play_live(result, system, speed=1.0, zmq_url=None, force_scale=None, out=pri
         scene.draw_path(reference_path(system, result))
         tracked = result.names.get("tracked", [])
         out(f"force arrows: {scale * 100:.3g} cm per N; orange = tracked {tracked or '(none)'}, blue = follow the motion")
+        for line in reformation_notes(result.adaptations, tracked)[1]:
+            out(line)
         t0 = time.perf_counter()
         frames = 0
         step = max(1, int(round((1 / 30) * speed / max(result.dt, 1e-9))))
