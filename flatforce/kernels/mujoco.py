@@ -133,7 +133,7 @@ def contact_forces(ncon, geom, efc_address, dim, frame, dist, pos, mu, efc_force
     contacts.  ``pair_k[g0, g1]``: the declared contact of a geom pair (−1 none), ``pair_sign``
     ±1 as the robot is geom 1 or 0.  The contact frame's rows are (normal, tangent 1, tangent 2).
     Then the tangential forces into ``tang`` (:func:`tangential`) and the point rows into ``lam``
-    (:func:`point_rows`)."""
+    (:func:`point_rows`); returns how many declared contacts carry no normal force."""
     force[:] = 0.0
     torque[:] = 0.0
     normal[:] = 0.0
@@ -170,6 +170,10 @@ def contact_forces(ncon, geom, efc_address, dim, frame, dist, pos, mu, efc_force
             torque[k, 2] += r0 * fw1 - r1 * fw0
     tangential(force, normals, tang)
     point_rows(force, rows, contact, axes, lam)
+    unloaded = 0
+    for k in range(normal.shape[0]):
+        unloaded += normal[k] <= 0.0
+    return unloaded
 
 
 @njit(cache=True, inline="always")

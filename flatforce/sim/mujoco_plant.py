@@ -534,13 +534,13 @@ class MujocoPlant:
         for k, u in enumerate(axes):
             d.qpos[qa[k]], d.qvel[da[k]] = float(u @ (p - p0)), float(u @ vel)
 
-    def measure(self, q, lam, normal, pen, tangential=None) -> None:
+    def measure(self, q, lam, normal, pen, tangential=None) -> int:
         """The constraint forces of the last ``mj_step2`` on the rows (``lam``), each contact's
         normal force [N] (``normal``), deepest penetration [m] (``pen``, ≥ 0) and, when given,
         the magnitude of its tangential force [N] (``tangential``): MuJoCo's active contacts
         summed per declared contact (:func:`~flatforce.kernels.mujoco.contact_forces`), a point's
         rows its force along its axes, a sole's its wrench through its contact map, an
-        equality's its constraint force."""
+        equality's its constraint force.  Returns how many contacts carry no normal force."""
         d = self.d
         force, torque = self._force, self._torque
         if self._soles:  # the moments about the soles' frames
@@ -548,13 +548,14 @@ class MujocoPlant:
         tang = self._tang if tangential is None else tangential
         if d.ncon:
             con = d.contact  # its fields as arrays over the contacts (one wrapper, not one per contact)
-            _k.contact_forces(d.ncon, con.geom, con.efc_address, con.dim, con.frame, con.dist, con.pos, con.friction,
+            unloaded = _k.contact_forces(d.ncon, con.geom, con.efc_address, con.dim, con.frame, con.dist, con.pos, con.friction,
                               d.efc_force, self._pyramidal, self._pair_k, self._pair_sign, self._is_sole, self._origin,
                               force, torque, normal, pen, self._normals, tang, self._prow, self._pk, self._pax, lam)  # fmt: skip
         else:  # (no contact: the kernel's arrays would be of another layout)
             force[:], torque[:], normal[:], pen[:] = 0.0, 0.0, 0.0, 0.0
             _k.tangential(force, self._normals, tang)
             _k.point_rows(force, self._prow, self._pk, self._pax, lam)
+            unloaded = len(self.contacts)
         for it, row, dim, kc in self._others:
             if it.kind == "sole" and dim == 6:  # a full sole: its rows in closed form
                 _k.sole_rows(self._R[kc], it.f.rotation_target, force[kc], torque[kc], lam[row : row + 6])
@@ -570,6 +571,7 @@ class MujocoPlant:
                     self.cop[kc] = np.cross(n, torque[kc]) / fn if fn > 0.0 else 0.0
             else:
                 lam[row : row + dim] = self._equality_force(it)
+        return unloaded
 
     def _frame_origins(self, q) -> None:
         """The soles' frame origins at q into ``_origin`` (world) [m], their rotations into ``_R``."""

@@ -286,8 +286,8 @@ class MujocoRun:
         """The measured forces on the rows, the contacts' normal forces, penetrations and
         tangential forces; a lost contact (stop, recorded, or pending re-formation); the slip."""
         plant, normal = self.plant, self.normal
-        plant.measure(q, self.lam, normal, self.pen, self.tangential)
-        if self.gaps and (normal <= 0.0).any():  # a contact the law holds may have left its surface
+        unloaded = plant.measure(q, self.lam, normal, self.pen, self.tangential)
+        if self.gaps and unloaded:  # a contact the law holds may have left its surface
             adapt = self.adapt
             held_rows = self.systems[j].constraint_rows if adapt is None else adapt.held_rows()
             lost = _contact_loss(plant, self.gaps, plant.params.lift_band, normal, self.ev, q, v, held_rows, t,
