@@ -11,7 +11,7 @@ import pinocchio as pin
 import pytest
 
 import flatforce as ff
-from flatforce.model.functions import jlog3_rate, kinematics_pass
+from flatforce.model.functions import jlog3, jlog3_rate, kinematics_pass
 
 
 def value(fn, robot, q):
@@ -161,6 +161,24 @@ def test_orientation_drift_has_the_hessian_term(ur5):
     assert np.abs(ours - hess_term).max() < 1e-12
     _, _, drift = fn.evaluate(ur5.model, data, q, v)
     assert np.abs(drift - fd_drift(fn, ur5, q, v)).max() < 1e-5
+
+
+@pytest.mark.parametrize("angle", [0.0, 1e-7, 1e-4, 1.8e-4, 1e-3, 0.05, 0.19, 0.21, 1.5, 3.0])
+def test_jlog3_inverts_the_right_jacobian_at_all_angles(angle):
+    """Jlog3 (the rows' and the contact maps') times the right Jacobian of exp3, J_r = I −
+    (1 − cos θ)/θ² [e]× + (θ − sin θ)/θ³ [e]×² (its series below 1e-2, exact to rounding
+    there), is I to 2e-15 at every angle; pin.Jlog3 missed by 2.7e-9 at 1.8e-4 rad."""
+    rng = np.random.default_rng(int(angle * 1e4) + 1)
+    u = rng.normal(size=3)
+    e = angle * u / np.linalg.norm(u)
+    th2, S = float(e @ e), pin.skew(e)
+    if th2 < 1e-4:
+        a, b = 0.5 - th2 / 24 + th2**2 / 720, 1 / 6 - th2 / 120 + th2**2 / 5040
+    else:
+        th = np.sqrt(th2)
+        a, b = (1 - np.cos(th)) / th2, (th - np.sin(th)) / th**3
+    Jr = np.eye(3) - a * S + b * S @ S
+    assert np.abs(jlog3(pin.log3(pin.exp3(e))) @ Jr - np.eye(3)).max() < 2e-15
 
 
 @pytest.mark.parametrize("angle", [0.0, 1e-7, 1e-3, 0.05, 0.19, 0.21, 1.5, 3.0])

@@ -361,7 +361,6 @@ def test_the_compiled_readout_is_mujocos_own(config, cone):
     solved for that wrench; the slip's site velocity from mj_objectVelocity; the state
     map against its inverse.  To 1e-12 relative."""
     from flatforce.kernels import mujoco as mk
-    from flatforce.kernels.rows import jlog3, log3
 
     job = Job.from_file(CONFIGS / f"{config}.yaml")
     plant = MujocoPlant(job.system, cone=cone)
@@ -399,11 +398,6 @@ def test_the_compiled_readout_is_mujocos_own(config, cone):
             if it.kind == "sole":
                 _, Fc, Tc, _ = it.f.contact_map(q, plant.model, plant.data)
                 R = plant.data.oMf[it.f.frame_id].rotation
-                e, Jl = np.zeros(3), np.zeros((3, 3))  # Jlog3 from the law's kernel (its series below 0.2 rad): pin.Jlog3
-                log3(it.f.rotation_target.T @ R, e)  # loses 2.6e-9 relative to cancellation at 1.8e-4 rad (measured)
-                jlog3(e, Jl)
-                assert np.abs(Tc[:, 3:] - Jl.T).max() < 1e-7
-                Tc[:, 3:] = Jl.T
                 want = np.linalg.solve(np.vstack([Fc, Tc]), np.concatenate([R.T @ force[kc], R.T @ torque[kc]]))
                 assert np.abs(lam[row : row + dim] - want).max() <= 1e-12 * scale, it.f.name
         for k in range(K):

@@ -15,7 +15,7 @@ from .base import (
     stack_rows,
 )
 from .expression import ExpressionFunction
-from .frame_orientation import FrameOrientation, jlog3_rate
+from .frame_orientation import FrameOrientation, jlog3, jlog3_rate
 from .frame_placement import FramePlacement
 from .frame_position import FramePosition
 from .frame_sphere import FrameSphere
@@ -24,6 +24,6 @@ from .joint_coordinate import JointCoordinate, joint_angle
 
 __all__ = [
     "KINDS", "Anchor", "ExpressionFunction", "FrameOrientation", "FramePlacement", "FramePosition",
-    "FrameSphere", "FramesCoincide", "HolonomicFunction", "JointCoordinate", "Sketch", "evaluate_all", "jlog3_rate",
+    "FrameSphere", "FramesCoincide", "HolonomicFunction", "JointCoordinate", "Sketch", "evaluate_all", "jlog3", "jlog3_rate",
     "joint_angle", "kinematics_pass", "stack_rows",
 ]  # fmt: skip

@@ -36,6 +36,27 @@ def _rotation(target, name: str) -> np.ndarray:
     )
 
 
+def _c_coeffs(th2: float) -> tuple[float, float]:
+    """c(θ) = 1/θ² − cot(θ/2)/(2θ) and c'(θ)/θ, with their series below θ = 0.2."""
+    if th2 < 0.04:
+        c = 1 / 12 + th2 / 720 + th2**2 / 30240 + th2**3 / 1209600
+        dc_over_th = 1 / 360 + th2 / 7560 + th2**2 / 201600 + th2**3 / 5987520
+        return c, dc_over_th
+    th = np.sqrt(th2)
+    cot = 1.0 / np.tan(th / 2)
+    return 1 / th2 - cot / (2 * th), -2 / th2**2 + cot / (2 * th**3) + 1 / (4 * th2 * np.sin(th / 2) ** 2)
+
+
+def jlog3(e: np.ndarray) -> np.ndarray:
+    r"""The inverse right Jacobian Jlog3 = I + ½[e]× + c(θ)[e]×² at e = log3(R) (d/dt log3 R =
+    Jlog3 ω), c(θ) = 1/θ² − cot(θ/2)/(2θ) with its series below θ = 0.2.  Not ``pin.Jlog3``:
+    pin 4.1's loses up to 2.7e-9 relative around θ = 2e-4 rad (measured against the exact
+    inverse of the right Jacobian), where a sole's or a tool's orientation error lives."""
+    c, _ = _c_coeffs(float(e @ e))
+    S = pin.skew(e)
+    return np.eye(3) + 0.5 * S + c * (S @ S)
+
+
 def jlog3_rate(e: np.ndarray, e_dot: np.ndarray, w: np.ndarray) -> np.ndarray:
     r"""(d/dt Jlog3(R(t))) ω, the second-order term of d²/dt² log3(R(t)) for Ṙ = R[ω]×.
 
@@ -49,15 +70,7 @@ def jlog3_rate(e: np.ndarray, e_dot: np.ndarray, w: np.ndarray) -> np.ndarray:
     the identity in pin 4.1) this uses the series of c and c'/θ for θ < 0.2, so it is
     exact at R = I too (where the term vanishes).
     """
-    th2 = float(e @ e)
-    if th2 < 0.04:
-        c = 1 / 12 + th2 / 720 + th2**2 / 30240 + th2**3 / 1209600
-        dc_over_th = 1 / 360 + th2 / 7560 + th2**2 / 201600 + th2**3 / 5987520
-    else:
-        th = np.sqrt(th2)
-        cot = 1.0 / np.tan(th / 2)
-        c = 1 / th2 - cot / (2 * th)
-        dc_over_th = -2 / th2**2 + cot / (2 * th**3) + 1 / (4 * th2 * np.sin(th / 2) ** 2)
+    c, dc_over_th = _c_coeffs(float(e @ e))
     S, Sd = pin.skew(e), pin.skew(e_dot)  # [e]x, [ė]x (np.cross is slow on 3-vectors)
     e_x_w, ed_x_w = S @ w, Sd @ w
     return 0.5 * ed_x_w + dc_over_th * float(e @ e_dot) * (S @ e_x_w) + c * (Sd @ e_x_w + S @ ed_x_w)
@@ -136,7 +149,7 @@ class FrameOrientation(HolonomicFunction, tag="frame_orientation"):
     def _evaluate(self, model, data, q, v):
         R_err = self.target.T @ data.oMf[self.frame_id].rotation
         e = pin.log3(R_err)
-        Jl = pin.Jlog3(R_err)
+        Jl = jlog3(e)
         J = Jl @ pin.getFrameJacobian(model, data, self.frame_id, LOCAL)[3:]
         w = pin.getFrameVelocity(model, data, self.frame_id, LOCAL).angular
         alpha = pin.getFrameAcceleration(model, data, self.frame_id, LOCAL).angular

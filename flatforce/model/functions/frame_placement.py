@@ -11,7 +11,7 @@ import pinocchio as pin
 from ...errors import DimensionError
 from ...registry import lazy_spec
 from .base import Anchor, HolonomicFunction, Sketch
-from .frame_orientation import FrameOrientation, _rotation
+from .frame_orientation import FrameOrientation, _rotation, jlog3
 from .frame_position import FramePosition
 
 
@@ -188,6 +188,6 @@ class FramePlacement(HolonomicFunction, tag="frame_placement"):
         Fw, Fc, Tc = np.zeros((3, 6)), np.zeros((3, 6)), np.zeros((3, 6))
         Fw[:, :3] = np.eye(3)
         Fc[:, :3] = R.T
-        Tc[:, 3:] = pin.Jlog3(self.rotation_target.T @ R).T
+        Tc[:, 3:] = jlog3(pin.log3(self.rotation_target.T @ R)).T
         sel = list(self.selection)
         return Fw[:, sel], Fc[:, sel], Tc[:, sel], np.array([0.0, 0.0, 1.0])
