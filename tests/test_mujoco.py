@@ -409,3 +409,28 @@ def test_the_compiled_readout_is_mujocos_own(config, cone):
                     d.subtree_com, d.site_xmat, plant._normals, plant._is_sole, 1.0, out)  # fmt: skip
             assert abs(out[k] - np.linalg.norm(vt)) <= 1e-12 * max(1.0, np.linalg.norm(vel6))
     assert checked > 40  # contacts were there to compare
+
+
+def test_a_law_whose_output_is_not_a_control_output_is_recorded_the_same():
+    """The records gather the law's output buffer; an output of another type (the protocol's
+    fields as attributes) is gathered from its fields, to the same records bit for bit."""
+    from types import SimpleNamespace
+
+    from flatforce.law.protocol import ControlOutput
+
+    job = Job.from_file(CONFIGS / "ur5_table.yaml", ["simulation.duration=0.05"])
+    law = job.controller
+
+    class Plain:  # the same law, its output as a plain object
+        system, split, reference = law.system, law.split, law.reference
+
+        def __call__(self, t, q, v):
+            out = law(t, q, v)
+            fields = {k: getattr(out, k).copy() for k in ControlOutput._FIELDS}
+            return SimpleNamespace(**fields, rcond_chart=out.rcond_chart, rcond_split=out.rcond_split,
+                                   det_sign_chart=out.det_sign_chart, det_sign_split=out.det_sign_split)  # fmt: skip
+
+    a = ff.simulate(job.mujoco_plant(), law, job.q0, job.v0, 0.05, 1e-3)
+    b = ff.simulate(job.mujoco_plant(), Plain(), job.q0, job.v0, 0.05, 1e-3)
+    for k in ("t", "q", "tau", "tau_bar", "lam", "lambda_expected", "psi", "e", "e_dot", "phi", "lambda_hat_ref", "rcond_chart"):
+        np.testing.assert_array_equal(getattr(a, k), getattr(b, k), err_msg=k)

@@ -167,10 +167,12 @@ class MujocoRun:
         self.friction = _SlidingFriction(plant, self.sliding) if self.sliding else None
         self.fn_hist = np.full((2, K), np.nan)  # the normal forces of the last two samples
         self.ev = _constraint_evaluator(plant)
-        # φ recorded: the law's own when its constraints are the plant's functions (the same
-        # objects, in the same order: the same rows of the same kernels at the same q), else the
-        # plant's evaluated (offset surfaces, a task's union, a re-formed law)
-        law_c = list(getattr(controller, "system", None).constraints) if task is None and self.adapt is None else []
+        # φ recorded: the law's own (ControlOutput.phi, φ at q by the protocol) when its constraints
+        # are the plant's functions (the same objects, in the same order: the same rows of the same
+        # kernels at the same q), else the plant's evaluated (offset surfaces, a task's union, a
+        # re-formed law)
+        sysm = getattr(controller, "system", None)
+        law_c = list(sysm.constraints) if task is None and self.adapt is None and sysm is not None else []
         self.phi_from_law = len(law_c) == len(plant.functions) and all(a is b for a, b in zip(law_c, plant.functions))
         self.eq_rows = [i for it in plant.items if it.kind == "equality"
                         for i in range(rows_c.index(it.rows[0]), rows_c.index(it.rows[0]) + it.f.dim)]  # fmt: skip
