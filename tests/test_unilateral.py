@@ -167,3 +167,40 @@ def test_unilateral_modes_refused_where_not_built():
         ff.simulate(job.plant, job.controller, job.q0, job.v0, 0.1, on_contact_loss="adapt")
     with pytest.raises(ff.FlatforceError, match="on_contact_loss"):
         ff.simulate(job.plant, job.controller, job.q0, job.v0, 0.1, on_contact_loss="pause")
+
+
+def test_a_phased_task_releases_a_pulling_contact_and_keeps_it_released(tmp_path):
+    """arm_touch_press_lift with its press force ending at a 1 N pull, and a second phase on the
+    line (press2, 5.8-6 s), under on_contact_loss: continue.  The own plant releases the line at
+    the closed-form time where the tracked force crosses -tol (λ = -5 + 6 s((t - 5)/1 s), s the
+    minimum-jerk profile: f_n = -λ = -1e-9 N); until then the run is the bilateral one (to rounding:
+    the bilateral law's step is fused with its plant);
+    after it λ = 0 and the tip rises; press2 starts with the line still released (no new event,
+    its law clipped to the effort limits), and the lift phase follows."""
+    import yaml
+    from scipy.optimize import brentq
+
+    cfg = yaml.safe_load((CONFIGS / "arm_touch_press_lift.yaml").read_text())
+    cfg["robot"]["urdf"] = str(ROOT / "robots" / "two_link_arm.urdf")
+    cfg["reference"]["forces"]["line"]["terms"][1]["end"] = 6.0  # -5 N + 6 N: it ends pulling 1 N
+    approach, press, lift = cfg["phases"]
+    press2 = {"name": "press2", "until": {"time": 6.0}, "constraints": ["line"], "outputs": ["x"], "controlled_forces": ["line"]}
+    cfg["phases"] = [approach, {**press, "until": {"time": 5.8}}, press2, lift]
+    cfg["simulation"]["duration"] = 6.3
+    path = tmp_path / "pull.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    res = Job.from_file(path, ["simulation.on_contact_loss=continue"]).simulate()
+    bil = Job.from_file(path, ["simulation.stop_on_contact_violation=false"]).simulate()
+    assert res.completed and [s["after"] for s in res.switches] == ["press", "press2", "lift"]
+    (t_rel, name, kind, fn), = res.contact_events
+    s = lambda x: 10 * x**3 - 15 * x**4 + 6 * x**5  # noqa: E731
+    t_cf = 5.0 + brentq(lambda x: 6.0 * s(x) - (5.0 + RELEASE_TOL), 0.0, 1.0, xtol=1e-15)
+    assert name == "line" and kind == "released" and abs(t_rel - t_cf) < 1e-10 and abs(fn + RELEASE_TOL) < 1e-11
+    before = res.t < t_rel - 1e-3
+    gap = {f: float(np.nanmax(np.abs(getattr(res, f)[before] - getattr(bil, f)[before]))) for f in ("q", "v", "tau", "lam")}
+    assert gap["q"] < 1e-14 and gap["v"] < 1e-13 and gap["tau"] < 1e-11 and gap["lam"] < 1e-11, gap  # (1e-16 .. 3e-14)
+    li = res.names["constraints"].index("line")
+    on = (res.t > t_rel) & (res.t < 6.0)  # press after the release, then press2
+    assert np.all(res.lam[on, li] == 0.0) and np.all(-res.phi[on, li][1:] > 0.0)  # no force; the tip above the line
+    assert np.all(bil.lam[on, li] > 0.0)  # the bilateral plant pulls instead
+    assert res.tau_applied is not None and res.tau_applied.shape == res.tau.shape

@@ -79,6 +79,7 @@ def simulate_task(task: Task, controller, q, v, steps, dt, hold, t0, make_run, r
                 if i:
                     rec, v = _switch(task, phases[i], runs[i - 1], run, t0 + ka * dt, q, v, max_violation,
                                      max_velocity_violation)  # fmt: skip
+                    carry_contacts(runs[i - 1], run)
                     switches.append(rec)
                 q, v = run.advance(t0, ka, kb, q, v, i == len(bounds) - 1, bar)
             except BaseException as exc:
@@ -143,6 +144,7 @@ def _simulate_events(task, controller, ctrls, q, v, steps, dt, t0, make_run, rec
             try:
                 if i:
                     rec, v = _switch(task, j, runs[reach[i - 1]], run, t_cur, q, v, max_violation, max_velocity)
+                    carry_contacts(runs[reach[i - 1]], run)
                     rec["t_planned"] = planned.switches[j - 1].t
                     switches.append(rec)
                 spec = task.specs[j]
@@ -228,6 +230,22 @@ def _impact(task, j, new, t, q, v, J, rec):
     return v_plus
 
 
+def carry_contacts(old, new) -> None:
+    """The unilateral plant (``on_contact_loss: continue``) across a switch: a contact released in
+    the old phase that the new one declares stays released (and armed: it touches down when it
+    comes back to its surface); once a contact was lost, the new phase's τ̄ is clipped to the
+    effort limits too.  Nothing is recorded: the release is the old phase's event."""
+    if old.clip is not None and new.mode is not None:
+        new.clip = new.system.actuator_limits()
+    if old.uni is None or new.uni is None:
+        return
+    for name in old.uni.lost:
+        if name in new.uni.names:
+            k = new.uni.names.index(name)
+            new.uni.set_held(k, False)
+            new.uni.armed[k] = old.uni.armed[old.uni.names.index(name)]
+
+
 def _union(task: Task, controller) -> dict:
     tracked = {x for s in controller.splits for x in s.hat_names}
     return {"constraints": task.rows("constraints"), "outputs": task.rows("outputs"),
@@ -262,6 +280,10 @@ def merge(task: Task, parts: list[SimulationResult], phases: list[int], stop, me
                            switches=switches)  # fmt: skip
     res.warnings = [w for p in parts for w in p.warnings]
     res.friction_events = [e for p in parts for e in p.friction_events]
+    res.contact_events = [e for p in parts for e in p.contact_events]  # the unilateral plant's (continue)
+    res.impacts = [e for p in parts for e in p.impacts]
+    if parts and all(getattr(p, "tau_applied", None) is not None for p in parts):
+        res.tau_applied = np.concatenate([p.tau_applied for p in parts])
     for p in parts:  # a contact sliding in several phases: its reversals and stuck time added up
         for name, rep in p.sliding.items():
             acc = res.sliding.setdefault(name, {**rep, "reversals": [], "stuck_time": 0.0, "max_abs_dtau_reversal": 0.0})

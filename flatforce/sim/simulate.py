@@ -134,12 +134,13 @@ def simulate(
     if isinstance(system, PerturbedPlant):
         system, effects = system.system, system.effects
     if isinstance(system, Task):
-        if on_contact_loss in ("continue", "adapt"):
-            raise DimensionError(f"on_contact_loss: {on_contact_loss} (a unilateral plant) is not supported for a "
-                                 f"phased task's own plant yet; its contacts switch by phase (use the MuJoCo plant)")  # fmt: skip
+        if on_contact_loss == "adapt":
+            raise DimensionError("on_contact_loss: adapt (a law re-formed on the contacts that remain) is not supported "
+                                 "for a phased task yet: each phase has its own law; 'continue' keeps the phases' laws "
+                                 "on the unilateral plant")  # fmt: skip
         return _simulate_task(system, controller, effects, q0, v0, duration, dt, control_period, baumgarte, projection,
                               max_violation, min_margin, record_every, t0, progress, stop_on_contact_violation,
-                              max_velocity_violation, contact_tol, max_error)  # fmt: skip
+                              max_velocity_violation, contact_tol, max_error, on_contact_loss)  # fmt: skip
     q, v = _check_inputs(system, controller, q0, v0, duration, dt)
     steps, hold = _grid(duration, dt, control_period)
     run = Run(system, controller, effects, steps, dt, hold, baumgarte, projection,
@@ -150,8 +151,10 @@ def simulate(
 
 def _simulate_task(task, controller, effects, q0, v0, duration, dt, control_period, baumgarte, projection,
                    max_violation, min_margin, record_every, t0, progress, stop_on_contact, max_velocity,
-                   contact_tol, max_error="auto") -> SimulationResult:  # fmt: skip
-    """A task's run (:func:`~flatforce.sim.phased.simulate_task`): one :class:`Run` per phase."""
+                   contact_tol, max_error="auto", on_contact_loss=None) -> SimulationResult:  # fmt: skip
+    """A task's run (:func:`~flatforce.sim.phased.simulate_task`): one :class:`Run` per phase
+    (``on_contact_loss: continue``: each phase's plant unilateral, a contact released in one phase
+    released in the next that declares it, :func:`~flatforce.sim.phased.carry_contacts`)."""
     from .phased import check_task_inputs, simulate_task
 
     check_task_inputs(task, controller, effects)
@@ -162,7 +165,7 @@ def _simulate_task(task, controller, effects, q0, v0, duration, dt, control_peri
     def make_run(system, ctrl, k, samples):
         return Run(system, ctrl, None, k, dt, hold, baumgarte, projection,
                    StopPolicy(min_margin, max_violation, max_error=max_error), every, stop_on_contact, samples=samples,
-                   contact_tol=contact_tol)  # fmt: skip
+                   contact_tol=contact_tol, on_contact_loss=on_contact_loss)  # fmt: skip
 
     return simulate_task(task, controller, q, v, steps, dt, hold, t0, make_run, every, progress, max_violation,
                          max_velocity)  # fmt: skip
