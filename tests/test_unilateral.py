@@ -167,6 +167,10 @@ def test_unilateral_modes_refused_where_not_built():
         ff.simulate(job.plant, job.controller, job.q0, job.v0, 0.1, on_contact_loss="adapt")
     with pytest.raises(ff.FlatforceError, match="on_contact_loss"):
         ff.simulate(job.plant, job.controller, job.q0, job.v0, 0.1, on_contact_loss="pause")
+    event = Job.from_file(CONFIGS / "arm_touch_press_lift.yaml", ["simulation.duration=0.1", "phases[1].impact=plastic",
+                                                                  "phases[0].until={contact: line, after: 1.5, timeout: 2.5}"])  # fmt: skip
+    with pytest.raises(ff.FlatforceError, match="not supported yet for a task with touchdown events"):
+        ff.simulate(event.plant, event.controller, event.q0, event.v0, 0.1, on_contact_loss="continue")
 
 
 def test_a_phased_task_releases_a_pulling_contact_and_keeps_it_released(tmp_path):

@@ -158,6 +158,10 @@ def _simulate_task(task, controller, effects, q0, v0, duration, dt, control_peri
     from .phased import check_task_inputs, simulate_task
 
     check_task_inputs(task, controller, effects)
+    if on_contact_loss == "continue" and task.events:
+        raise DimensionError("on_contact_loss: continue is not supported yet for a task with touchdown events (a phase "
+                             "that ends at its touchdown integrates without the unilateral plant's events); give its "
+                             "switches as times, or use the MuJoCo plant")  # fmt: skip
     q, v = _check_inputs(task.phases[task.phase_index(t0)].system, controller, q0, v0, duration, dt)
     steps, hold = _grid(duration, dt, control_period)
     every = max(1, int(record_every))
