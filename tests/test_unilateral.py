@@ -208,3 +208,30 @@ def test_a_phased_task_releases_a_pulling_contact_and_keeps_it_released(tmp_path
     assert np.all(res.lam[on, li] == 0.0) and np.all(-res.phi[on, li][1:] > 0.0)  # no force; the tip above the line
     assert np.all(bil.lam[on, li] > 0.0)  # the bilateral plant pulls instead
     assert res.tau_applied is not None and res.tau_applied.shape == res.tau.shape
+
+
+def test_with_a_zero_order_hold_the_law_reacts_to_an_event_at_its_next_tick():
+    """ur5_table over a table 5 mm lower, continue, the law sampled every 4 ms (control_period):
+    the tool touches down at 0.138 s, between two ticks.  The plant takes the contact at once;
+    the law is sampled at its ticks only (never at the event), so the effort applied over every
+    period is the one commanded at its tick, the touchdown's period included, as on a sampled
+    controller."""
+    job = Job.from_file(CONFIGS / "ur5_table.yaml", ["plant.constraint_offsets.table=-0.005", "simulation.duration=0.3",
+                                                    "simulation.on_contact_loss=continue"])  # (its start stays apart)  # fmt: skip
+    calls = []
+
+    class Logged:  # the law, its calls' times logged
+        system, split, reference = job.controller.system, job.controller.split, job.controller.reference
+
+        def __call__(self, t, q, v):
+            calls.append(t)
+            return job.controller(t, q, v)
+
+    res = ff.simulate(job.plant, Logged(), job.q0, job.v0, 0.3, 1e-3, control_period=0.004, on_contact_loss="continue")
+    assert res.completed and [e[2] for e in res.contact_events] == ["no_contact", "touchdown"]
+    t_td = res.contact_events[1][0]
+    assert abs(t_td / 0.004 - round(t_td / 0.004)) > 1e-3  # between two ticks
+    ticks = np.asarray(calls) / 0.004
+    assert np.abs(ticks - np.round(ticks)).max() < 1e-9  # the law sampled at its ticks only
+    k = np.arange(res.t.size)
+    np.testing.assert_array_equal(res.tau_applied, res.tau_applied[(k // 4) * 4])  # held over each period

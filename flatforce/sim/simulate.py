@@ -241,6 +241,7 @@ class Run:
                                      f"on_contact_loss: {self.mode}")  # fmt: skip
         self.clip = None  # the effort limits τ̄ is clipped to once a contact is lost (continue)
         self._cache = None  # (q, output, plant state) of the end of the last step (unilateral)
+        self._react_at_tick = False  # an event between two ticks of a hold: the law reacts at the next
         self._started = False
         self.t_end = np.inf
         self.rk4 = RK4(system.robot)
@@ -329,6 +330,8 @@ class Run:
             applied = out.tau if rt is None else None
         else:
             if k % hold == 0:
+                if self._react_at_tick:  # an event since the last tick: the law reacts now
+                    self.react(t, q, v)
                 out, tau_cmd = self.command(t, q, v)
                 self.tau_held = tau_cmd if rt is None else rt.delayed(tau_cmd)
                 self.out = out
@@ -336,8 +339,8 @@ class Run:
             applied = self.tau_held
             ps = self.held_accel(q, v)
         if self.uni is not None:
-            out, ps = self.unilateral_sample(t, q, v, out, ps)
-            applied = self.tau_held if hold else None  # (an event commands anew)
+            out, ps = self.unilateral_sample(t, q, v, out, ps, tick=hold == 0 or k % hold == 0)
+            applied = self.tau_held if hold else None  # (an event at a tick commands anew)
         self.policy.kkt(t, ps.rcond)
         if k % self.record_every == 0:
             if self.tau_applied is not None:
@@ -360,11 +363,12 @@ class Run:
         return out.tau
 
     # ------------------------------------------------------------ the unilateral plant's events
-    def unilateral_sample(self, t, q, v, out, ps):
+    def unilateral_sample(self, t, q, v, out, ps, tick=True):
         """At a sample: the contacts apart from their surfaces at the start begin released
         (``no_contact``); a held contact that pulls (f_n < −tol: at the start, or where a held
-        effort changed) is released now, the most negative first, until none pulls.  Returns the
-        control output and the plant state after them."""
+        effort changed) is released now, the most negative first, until none pulls.  ``tick``:
+        whether the law is sampled here (always without a hold).  Returns the control output and
+        the plant state after them."""
         uni = self.uni
         uni.measure(q, ps.lam, ps.phi)
         if not self._started:
@@ -373,23 +377,37 @@ class Run:
             for k in apart:
                 uni.release(t, k, "no_contact")
             if apart.size:
-                out, ps = self.after_events(t, q, v)
+                out, ps = self.after_events(t, q, v, tick)
                 uni.measure(q, ps.lam, ps.phi)
         for _ in range(len(uni.names)):
             rel, _ = uni.pending()
             if not rel.any():
                 break
             uni.release(t, int(np.argmin(np.where(rel, uni.fn, np.inf))))
-            out, ps = self.after_events(t, q, v)
+            out, ps = self.after_events(t, q, v, tick)
             uni.measure(q, ps.lam, ps.phi)
         uni.arm()
         return out, ps
 
-    def after_events(self, t, q, v):
-        """After a release or touchdown at (t, q, v): ``continue`` clips τ̄ to the effort limits
+    def after_events(self, t, q, v, tick=True):
+        """After a release or touchdown at (t, q, v): the plant evaluated anew with its new
+        contact set, and the law's reaction (:meth:`react`) — here when the law is sampled here
+        (``tick``: always without a hold), else, between two ticks of a zero-order hold, at the
+        next tick: the held effort acts until then, as on a sampled controller."""
+        if self.hold and not tick:
+            self._react_at_tick = True
+            return self.out, self.held_accel(q, v)
+        self.react(t, q, v)
+        if self.hold:
+            self.out, self.tau_held = self.command(t, q, v)
+            return self.out, self.held_accel(q, v)
+        return self.control_and_plant(t, q, v)
+
+    def react(self, t, q, v) -> None:
+        """The law's reaction to the contacts' events: ``continue`` clips τ̄ to the effort limits
         from now on, ``adapt`` re-forms the law on the contacts that hold (a stop
-        ``no_valid_law`` naming why when none exists); the control and the plant evaluated anew
-        (a held effort commanded anew)."""
+        ``no_valid_law`` naming why when none exists)."""
+        self._react_at_tick = False
         if self.mode == "continue":
             self.clip = self.system.actuator_limits()
         else:
@@ -398,10 +416,6 @@ class Run:
             except FlatforceError as exc:
                 raise Stop(STOP_NO_LAW, str(exc)) from None
             self.policy.restart()  # the law's determinants start anew with it
-        if self.hold:
-            self.out, self.tau_held = self.command(t, q, v)
-            return self.out, self.held_accel(q, v)
-        return self.control_and_plant(t, q, v)
 
     def _evaluate(self, t, q, v):
         """The control and the plant at a state inside a step (the held effort with a hold)."""
@@ -449,8 +463,8 @@ class Run:
             t0, rem = t0 + hi, rem - hi
             uni.measure(q, *self._lam_phi(t0, q, v))
             v = self.apply_events(t0, q, v)
-            out, ps = self.after_events(t0, q, v)
-            out, ps = self.unilateral_sample(t0, q, v, out, ps)  # a release the event brought about
+            out, ps = self.after_events(t0, q, v, tick=False)  # inside a step: between two ticks of a hold
+            out, ps = self.unilateral_sample(t0, q, v, out, ps, tick=False)  # a release the event brought about
             qdd = ps.qdd
             if rem <= EVENT_TOL:
                 return q, v, bool(np.all(np.isfinite(q)) and np.all(np.isfinite(v)))
