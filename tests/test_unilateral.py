@@ -167,20 +167,22 @@ def test_unilateral_modes_refused_where_not_built():
         ff.simulate(job.plant, job.controller, job.q0, job.v0, 0.1, on_contact_loss="adapt")
     with pytest.raises(ff.FlatforceError, match="on_contact_loss"):
         ff.simulate(job.plant, job.controller, job.q0, job.v0, 0.1, on_contact_loss="pause")
-    event = Job.from_file(CONFIGS / "arm_touch_press_lift.yaml", ["simulation.duration=0.1", "phases[1].impact=plastic",
-                                                                  "phases[0].until={contact: line, after: 1.5, timeout: 2.5}"])  # fmt: skip
-    with pytest.raises(ff.FlatforceError, match="not supported yet for a task with touchdown events"):
-        ff.simulate(event.plant, event.controller, event.q0, event.v0, 0.1, on_contact_loss="continue")
+    ev = Job.from_file(CONFIGS / "solo12_crawl.yaml", ["phases[1].until={contact: HR_FOOT, after: 1.0, timeout: 1.6}"])
+    with pytest.raises(ff.FlatforceError, match=r"ends at a touchdown event while it holds declared contacts \(swing_HR\)"):
+        ff.simulate(ev.plant, ev.controller, ev.q0, ev.v0, 0.1, on_contact_loss="continue")
 
 
-def test_a_phased_task_releases_a_pulling_contact_and_keeps_it_released(tmp_path):
+
+@pytest.mark.parametrize("approach", ["time", "event"])
+def test_a_phased_task_releases_a_pulling_contact_and_keeps_it_released(tmp_path, approach):
     """arm_touch_press_lift with its press force ending at a 1 N pull, and a second phase on the
     line (press2, 5.8-6 s), under on_contact_loss: continue.  The own plant releases the line at
     the closed-form time where the tracked force crosses -tol (λ = -5 + 6 s((t - 5)/1 s), s the
     minimum-jerk profile: f_n = -λ = -1e-9 N); until then the run is the bilateral one (to rounding:
     the bilateral law's step is fused with its plant);
     after it λ = 0 and the tip rises; press2 starts with the line still released (no new event,
-    its law clipped to the effort limits), and the lift phase follows."""
+    its law clipped to the effort limits), and the lift phase follows.  The same when the approach
+    ends at a touchdown event (the tip descending at 5 cm/s through the line: at 2 s)."""
     import yaml
     from scipy.optimize import brentq
 
@@ -193,8 +195,11 @@ def test_a_phased_task_releases_a_pulling_contact_and_keeps_it_released(tmp_path
     cfg["simulation"]["duration"] = 6.3
     path = tmp_path / "pull.yaml"
     path.write_text(yaml.safe_dump(cfg))
-    res = Job.from_file(path, ["simulation.on_contact_loss=continue"]).simulate()
-    bil = Job.from_file(path, ["simulation.stop_on_contact_violation=false"]).simulate()
+    event = ["phases[0].until={contact: line, after: 1.5, timeout: 2.5}", "phases[1].impact=plastic",
+             "reference.outputs.line={type: polynomial, coefficients: [-0.1, 0.05]}"] if approach == "event" else []
+    res = Job.from_file(path, event + ["simulation.on_contact_loss=continue"]).simulate()
+    bil = Job.from_file(path, event + ["simulation.stop_on_contact_violation=false"]).simulate()
+    assert abs(res.switches[0]["t"] - 2.0) < 1e-9
     assert res.completed and [s["after"] for s in res.switches] == ["press", "press2", "lift"]
     (t_rel, name, kind, fn), = res.contact_events
     s = lambda x: 10 * x**3 - 15 * x**4 + 6 * x**5  # noqa: E731

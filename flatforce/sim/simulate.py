@@ -158,10 +158,14 @@ def _simulate_task(task, controller, effects, q0, v0, duration, dt, control_peri
     from .phased import check_task_inputs, simulate_task
 
     check_task_inputs(task, controller, effects)
-    if on_contact_loss == "continue" and task.events:
-        raise DimensionError("on_contact_loss: continue is not supported yet for a task with touchdown events (a phase "
-                             "that ends at its touchdown integrates without the unilateral plant's events); give its "
-                             "switches as times, or use the MuJoCo plant")  # fmt: skip
+    if on_contact_loss == "continue":
+        held = [task.phases[j].name for j in task.events if any(getattr(f, "contact", None) is not None
+                                                               for f in task.phases[j].system.constraints)]  # fmt: skip
+        if held:
+            raise DimensionError(f"on_contact_loss: continue is not supported yet for a phase that ends at a touchdown "
+                                 f"event while it holds declared contacts ({', '.join(held)}): its steps are integrated "
+                                 f"without the unilateral plant's events; give its end as a time, or use the MuJoCo "
+                                 f"plant")  # fmt: skip
     q, v = _check_inputs(task.phases[task.phase_index(t0)].system, controller, q0, v0, duration, dt)
     steps, hold = _grid(duration, dt, control_period)
     every = max(1, int(record_every))
