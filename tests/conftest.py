@@ -8,6 +8,9 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -15,6 +18,25 @@ import pytest
 import flatforce as ff
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def pytest_configure(config):
+    """On a cold kernel cache (a fresh clone), compile the suite's kernels first, in two processes
+    (tests/warm_kernels.py), before the workers start: else every worker compiles the kernels its
+    first tests meet, the same ones at the same time.  Off with FLATFORCE_NO_WARMUP=1; a worker
+    (pytest-xdist) never starts it."""
+    from flatforce.kernels import cache_is_cold
+
+    if hasattr(config, "workerinput") or os.environ.get("FLATFORCE_NO_WARMUP") or not cache_is_cold():
+        return
+    script = Path(__file__).with_name("warm_kernels.py")
+    procs = [subprocess.Popen([sys.executable, str(script), part], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL) for part in ("A", "B")]  # fmt: skip
+    for p in procs:
+        try:
+            p.wait(timeout=600)
+        except subprocess.TimeoutExpired:  # the tests compile what is missing themselves
+            p.kill()
 ARM_URDF = ROOT / "robots" / "two_link_arm.urdf"
 L_LINE = 1.2  # depth of the paper's dashed line below the base [m]
 
