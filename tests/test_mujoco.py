@@ -400,13 +400,13 @@ def test_the_compiled_readout_is_mujocos_own(config, cone):
                 R = plant.data.oMf[it.f.frame_id].rotation
                 want = np.linalg.solve(np.vstack([Fc, Tc]), np.concatenate([R.T @ force[kc], R.T @ torque[kc]]))
                 assert np.abs(lam[row : row + dim] - want).max() <= 1e-12 * scale, it.f.name
+        out = np.zeros(K)  # one sample's slip at dt = 1 s: each contact's |v_t|
+        mk.slip(np.ones(K, bool), np.ones(K), plant._sites, m.site_bodyid, m.body_rootid, d.cvel, d.site_xpos,
+                d.subtree_com, d.site_xmat, plant._normals, plant._is_sole, 1.0, out)  # fmt: skip
         for k in range(K):
             mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, int(plant._sites[k]), vel6, 0)
             n = plant._normals[k] if plant.contacts[k].kind == "point" else d.site_xmat[plant._sites[k]].reshape(3, 3)[:, 2]
             vt = vel6[3:] - (vel6[3:] @ n) * n
-            out = np.zeros(K)
-            mk.slip(np.ones(K, bool), np.ones(K), plant._sites, m.site_bodyid, m.body_rootid, d.cvel, d.site_xpos,
-                    d.subtree_com, d.site_xmat, plant._normals, plant._is_sole, 1.0, out)  # fmt: skip
             assert abs(out[k] - np.linalg.norm(vt)) <= 1e-12 * max(1.0, np.linalg.norm(vel6))
     assert checked > 40  # contacts were there to compare
 

@@ -237,13 +237,8 @@ def carry_contacts(old, new) -> None:
     effort limits too.  Nothing is recorded: the release is the old phase's event."""
     if old.clip is not None and new.mode is not None:
         new.clip = new.system.actuator_limits()
-    if old.uni is None or new.uni is None:
-        return
-    for name in old.uni.lost:
-        if name in new.uni.names:
-            k = new.uni.names.index(name)
-            new.uni.set_held(k, False)
-            new.uni.armed[k] = old.uni.armed[old.uni.names.index(name)]
+    if old.uni is not None and new.uni is not None:
+        new.uni.carry(old.uni)
 
 
 def _union(task: Task, controller) -> dict:

@@ -159,8 +159,7 @@ def _simulate_task(task, controller, effects, q0, v0, duration, dt, control_peri
 
     check_task_inputs(task, controller, effects)
     if on_contact_loss == "continue":
-        held = [task.phases[j].name for j in task.events if any(getattr(f, "contact", None) is not None
-                                                               for f in task.phases[j].system.constraints)]  # fmt: skip
+        held = [task.phases[j].name for j in task.events if UnilateralContacts(task.phases[j].system, None)]
         if held:
             raise DimensionError(f"on_contact_loss: continue is not supported yet for a phase that ends at a touchdown "
                                  f"event while it holds declared contacts ({', '.join(held)}): its steps are integrated "

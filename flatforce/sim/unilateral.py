@@ -105,6 +105,15 @@ class UnilateralContacts:
         if self.plant is not None:
             self.plant.set_active(np.concatenate([self.rows[i] for i in np.flatnonzero(self.held)] or [np.zeros(0, int)]))
 
+    def carry(self, other: "UnilateralContacts") -> None:
+        """The released state of ``other`` (another phase's contacts) for the contacts of the same
+        name here: released, and armed as they were; nothing recorded (the release was the other's event)."""
+        for name in other.lost:
+            if name in self.names:
+                k = self.names.index(name)
+                self.set_held(k, False)
+                self.armed[k] = other.armed[other.names.index(name)]
+
     def release(self, t: float, k: int, kind: str = "released") -> None:
         """Contact k released at t [s] and recorded: ``released`` (its f_n) or ``no_contact`` (its gap)."""
         self.events.append((float(t), self.names[k], kind, float(self.gap[k] if kind == "no_contact" else self.fn[k])))
