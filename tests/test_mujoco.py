@@ -309,26 +309,32 @@ def test_export_reloads_to_the_model_it_built(path, tmp_path):
         assert np.abs(da.qfrc_bias - db.qfrc_bias).max() <= 1e-12 * max(1.0, np.abs(da.qfrc_bias).max())
 
 
-@pytest.mark.parametrize("name, first, whole", [("paper_full", 1e-3, 2e-3), ("five_bar", 1e-4, 1e-3), ("crank_3r", 1e-9, 1e-6),
-                                                ("solo12_stand", 5e-2, 5e-2), ("ur5_table", 5e-4, 2e-3),
-                                                ("panda_wipe", 5e-4, 5e-4)])  # fmt: skip
+@pytest.mark.parametrize("name, first, whole", [("paper_full", 1e-3, 2e-3), ("five_bar", 1e-6, 1e-3), ("crank_3r", 1e-9, 1e-6),
+                                                ("solo12_stand", 5e-4, 5e-3), ("talos_stand", 5e-2, 5e-1),
+                                                ("ur5_table", 5e-4, 2e-3), ("panda_wipe", 5e-4, 5e-4)])  # fmt: skip
 def test_a_settled_start_loads_the_constraints_from_the_first_sample(name, first, whole):
-    """simulation.mujoco.settled_start: each equality's anchor (or a ball's tendon length) and each
-    contact pair's margin set so that MuJoCo's soft rows carry the rigid law's λ at t = 0
-    (R f = a_ref at rest). The first sample's |λ − λ_expected| (measured: 5.5e-4, 1.7e-5, 2.1e-11,
-    1.1e-2 N) against 0.50, 8.3e-3, 0.28 and 6.1 N unsettled; solo12's feet keep the tangential
-    part, which MuJoCo's friction rows carry only when they slip.  A sliding contact (ur5_table's
-    tool, panda_wipe's pad) is settled under the law's effort plus its explicit friction, whose
-    first normal force is the settled one (measured 7.6e-5 and 4.9e-5 N at the first sample, 5.2e-4
+    """simulation.mujoco.settled_start: each constraint preloaded so that MuJoCo's soft rows carry
+    the rigid law's λ at its acceleration at t = 0 (a_ref = R λ + J q̈*): an equality's anchor (or a
+    ball's tendon length), a point's pair margin, a sole's margin and its box's tilt (each corner
+    its share of the sole's moments), the friction rows' creep velocity in the start state (the
+    outputs' velocities held). The first sample's |λ − λ_expected| (measured: 5.5e-4, 4.3e-8,
+    2.1e-11, 6.2e-5, 9.7e-3 N) against 0.50, 8.3e-3, 0.28, 6.1 and 256 N unsettled (solo12 1.1e-2
+    N and talos 14.7 N before the tilt, the creep and J q̈*).  A sliding contact (ur5_table's tool,
+    panda_wipe's pad) is settled under the law's effort plus its explicit friction, whose first
+    normal force is the settled one (measured 8.1e-6 and 4.9e-6 N at the first sample, 5.2e-4
     and 8.4e-5 N over the run, against 0.066 and 2.0 N unsettled)."""
     sets = ["simulation.engine=mujoco", "simulation.duration=0.3"]
     err = {}
+    job = Job.from_file(CONFIGS / f"{name}.yaml")
     for settled in (False, True):
         res = Job.from_file(CONFIGS / f"{name}.yaml", sets + [f"simulation.mujoco.settled_start={str(settled).lower()}"]).simulate()
         assert res.completed
         d = np.abs(res.lam - res.lambda_expected)
         err[settled] = (np.nanmax(d[0]), np.nanmax(d))
     assert err[True][0] < first and err[True][1] < whole and err[True][0] * 20 < err[False][0], err
+    dv = res.v[0] - job.v0  # the creep: small, and none of it in the outputs' velocities
+    st = (job.task.phases[0].system if job.task is not None else job.system).kinematics(job.q0)
+    assert np.abs(dv).max() < 1e-3 and np.abs(st.J_psi @ dv).max() < 1e-12, dv
 
 
 def test_a_lost_contact_stops_the_mujoco_run_or_is_recorded():

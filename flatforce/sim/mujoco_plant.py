@@ -141,6 +141,8 @@ class _Item:
         self.robot_geom = self.env_geom = self.eq = self.site = -1
         self.rail = None  # (joint ids, axes, origin) of a slider body
         self.sliding = None  # an explicit sliding contact's (μ, frame id, normal)
+        self.box = None  # a sole's box: (its frame's placement on the body, its bottom face's centre, half height)
+        self.tilt = np.zeros(3)  # the box tilted about that centre by the settled start [rad]
 
 
 class MujocoPlant:
@@ -288,6 +290,7 @@ class MujocoPlant:
             fr = self.robot.model.frames[fid]
             xmin, xmax, ymin, ymax = c.sole
             h = p.sole_thickness / 2
+            it.box = (fr.placement, np.array([(xmin + xmax) / 2, (ymin + ymax) / 2, 0.0]), h)  # the settle tilts it
             local = pin.SE3(np.eye(3), np.array([(xmin + xmax) / 2, (ymin + ymax) / 2, h]))
             P = fr.placement * local
             body_of(fid).add_geom(name=f"ff_{name}_robot", type=mj.mjtGeom.mjGEOM_BOX,
@@ -413,22 +416,36 @@ class MujocoPlant:
         return out
 
     # ------------------------------------------------------------------ a settled start
-    def settle(self, q, v, tau, lam, iterations: int = 4) -> float:
+    def settle(self, q, v, tau, lam, qdd=None, hold=None, iterations: int = 6) -> tuple[float, np.ndarray]:
         r"""Preload every constraint with the rigid force ``lam`` (the law's λ on the rows, at the
-        state (q, v) under the generalized force ``tau``), so that MuJoCo's soft constraints carry
-        it from the first sample instead of sinking into it.
+        state (q, v) under the generalized force ``tau``, with its acceleration ``qdd``), so that
+        MuJoCo's soft constraints carry it from the first sample instead of sinking into it.
 
-        MuJoCo's soft row i has (A + R) f = a_ref − a₀ with a_ref = −B v − K I (pos − margin)
-        (its ``efc_R``, ``efc_KBIP``); the rigid solution is the static one, A f = −a₀, so it holds
-        when R f = a_ref: at rest, pos − margin = −R f / (K I).  That offset goes into the model,
-        never the state: a contact pair's ``margin`` (its points share the pair's normal force),
-        an equality's anchor site moved by the violation it needs (a connect), a tendon's length
-        offset (a ball).  I depends on the offset (``solimp``), hence a few passes.  Friction rows
-        have no position term (a_ref = −B v): they are left to ``noslip_iterations``.
+        MuJoCo's soft row i solves (A + R) f = a_ref − a₀ with a_ref = −B J v − K I (pos − margin)
+        (its ``efc_R``, ``efc_KBIP``), so that J q̈ = a_ref − R f.  The rigid solution has f = λ and
+        J q̈ = J q̈* (``qdd`` mapped to MuJoCo's coordinates: the constraint's drift, which MuJoCo's
+        J q̈ leaves out); both hold when a_ref = R λ + J q̈*, that is
 
-        Returns the largest |λ_MuJoCo − lam| [N] at the start afterwards."""
+        * a contact's normal row: pos − margin = −(R λ + J q̈* + B J v) / (K I), an offset in the
+          model, never the state: a contact pair's ``margin`` (a point's), a sole's margin and its
+          box tilted about its bottom face's centre so that each corner carries its share of the
+          sole's normal force and moments (:meth:`_settle_sole`);
+        * an equality's rows: pos = −(R λ + B J v) / (K I), its anchor site moved by the violation
+          it needs (a connect), a tendon's length offset (a ball).  Their fixed point already
+          reaches the rigid acceleration (measured at five_bar's start: J q̈ = J q̈* to 1.5e-7 m/s²,
+          λ to 4e-8 N), where the contacts' reach it only with the J q̈* term; with the term, an
+          equality's J q̈ − J q̈* doubles instead (measured: λ off by 1.6e-3 N);
+        * a friction row (no position term: a_ref = −B J v): the creep velocity J v = −(R f + J q̈*)/B,
+          its f the solver's own (at the fixed point the rigid one), put into the state: v moves by
+          the least-squares δv with those rows' velocities, the normal rows' unchanged and the rows
+          ``hold`` (rows × nv, Pinocchio's coordinates: the law's outputs) at rest, δv ~ 1e-5 m/s.
+
+        I and R depend on the offset (``solimp``), f on the velocity, hence a few passes.
+
+        Returns (the largest |λ_MuJoCo − lam| [N] at the start afterwards, the start's v)."""
         mj, m, d = self.mujoco, self.m, self.d
         lam = np.asarray(lam, dtype=float)
+        v = np.array(v, dtype=float)
         tau_mj = self.smap.force_to_mj(q, tau)
         meas, normal, pen = np.zeros(len(self.rows)), np.zeros(len(self.contacts)), np.zeros(len(self.contacts))
         pairs = {}
@@ -439,6 +456,7 @@ class MujocoPlant:
             self.reset(q, v)
             d.qfrc_applied[:] = tau_mj
             mj.mj_forward(m, d)
+            self._extra = self._rigid_rows(q, v, qdd)
             row = 0
             for it in self.items:
                 target = lam[row : row + it.f.dim]
@@ -447,6 +465,8 @@ class MujocoPlant:
                     self._settle_contact(it, target, q, pairs)
                 elif it.eq >= 0 and d.eq_active[it.eq]:
                     self._settle_equality(it, target)
+            if qdd is not None:
+                v = v + self._creep(q, hold)
         self.reset(q, v)
         d.qfrc_applied[:] = tau_mj
         mj.mj_forward(m, d)
@@ -454,7 +474,69 @@ class MujocoPlant:
         self.reset(q, v)
         active = np.array([any(r in it.rows for it in self.items if it.kind in ("point", "sole") or
                                (it.eq >= 0 and d.eq_active[it.eq])) for r in self.rows])  # fmt: skip
-        return float(np.abs(meas - lam)[active].max(initial=0.0))
+        return float(np.abs(meas - lam)[active].max(initial=0.0)), v
+
+    def _efc_jacobian(self) -> np.ndarray:
+        """MuJoCo's constraint Jacobian (nefc × nv), dense whichever layout the model uses."""
+        mj, m, d = self.mujoco, self.m, self.d
+        Jt, e = np.zeros((m.nv, d.nefc)), np.zeros(m.nv)
+        for k in range(m.nv):
+            e[k] = 1.0
+            mj.mj_mulJacVec(m, d, Jt[k], e)
+            e[k] = 0.0
+        return Jt.T
+
+    def _rigid_rows(self, q, v, qdd) -> np.ndarray:
+        """Per MuJoCo constraint row at the state: J q̈* + B J v (the rigid acceleration's part and
+        the damping term of a_ref; J q̈* = 0 without ``qdd``)."""
+        mj, m, d = self.mujoco, self.m, self.d
+        acc = np.zeros(m.nv) if qdd is None else self._acc_to_mj(q, v, qdd)
+        Ja, Jv = np.zeros(d.nefc), np.zeros(d.nefc)
+        mj.mj_mulJacVec(m, d, Ja, acc)
+        mj.mj_mulJacVec(m, d, Jv, d.qvel)
+        self._Jv, self._damp = Jv, d.efc_KBIP[:, 1] * Jv
+        return Ja + self._damp
+
+    def _acc_to_mj(self, q, v, qdd) -> np.ndarray:
+        """q̈ in MuJoCo's coordinates: T q̈ + Ṫ v (a free joint's world linear velocity R v_l has
+        the rate R (ω_l × v_l + v̇_l)); a slider the rate of its frame along its axes."""
+        acc = self.smap.T(q) @ qdd
+        if self.smap.free is not None:
+            _, pv, _, mv = self.smap.free
+            acc[mv : mv + 3] += self.smap.T(q)[mv : mv + 3, pv : pv + 3] @ np.cross(v[pv + 3 : pv + 6], v[pv : pv + 3])
+        rails = [it for it in self.items if it.rail is not None]
+        if rails:
+            model, data = self.model, self.data
+            pin.forwardKinematics(model, data, q, v, qdd)
+            for it in rails:
+                a = pin.getFrameClassicalAcceleration(model, data, it.f.frame_id, pin.LOCAL_WORLD_ALIGNED).linear
+                for k, u in zip(it.rail[1], it.rail[2]):
+                    acc[k] = float(u @ a)
+        return acc
+
+    def _creep(self, q, hold) -> np.ndarray:
+        """δv (Pinocchio's coordinates) that gives each friction row of an elliptic contact its
+        creep velocity (see :meth:`settle`), the normal rows' and ``hold``'s velocities unchanged."""
+        d = self.d
+        if self.params.cone != "elliptic" or not d.ncon:
+            return np.zeros(self.robot.nv)
+        fric, norm = [], []
+        for i in range(d.ncon):
+            c = d.contact[i]
+            if c.efc_address >= 0 and c.dim > 1:
+                norm.append(int(c.efc_address))
+                fric.extend(range(c.efc_address + 1, c.efc_address + c.dim))
+        if not fric:
+            return np.zeros(self.robot.nv)
+        fric, norm = np.array(fric), np.array(norm)
+        JT = self._efc_jacobian() @ self.smap.T(q)
+        B = d.efc_KBIP[fric, 1]
+        now = self._Jv[fric]
+        want = -(d.efc_R[fric] * d.efc_force[fric] + self._extra[fric] - B * now) / B  # −(R f + J q̈*)/B
+        H = np.zeros((0, JT.shape[1])) if hold is None else np.atleast_2d(hold)
+        A = np.vstack([JT[fric], JT[norm], H])
+        rhs = np.concatenate([want - now, np.zeros(len(norm) + H.shape[0])])
+        return np.linalg.lstsq(A, rhs, rcond=None)[0]
 
     def _settle_contact(self, it, target, q, pairs) -> None:
         """A contact pair's margin for its rigid normal force (see :meth:`settle`; elliptic cones,
@@ -472,15 +554,61 @@ class MujocoPlant:
         p = pairs.get((it.env_geom, it.robot_geom))
         if p is None or fn <= 0.0:
             return
-        rows = [int(d.contact[i].efc_address) for i in range(d.ncon)
+        cons = [i for i in range(d.ncon)
                 if {int(d.contact[i].geom[0]), int(d.contact[i].geom[1])} == {it.env_geom, it.robot_geom}
                 and d.contact[i].efc_address >= 0]  # fmt: skip
+        rows = [int(d.contact[i].efc_address) for i in cons]
         if not rows:  # touching exactly, not yet a contact: a first margin to make one
             m.pair_margin[p] = 1e-5
             return
+        if it.kind == "sole" and len(rows) >= 3:  # a sole's corners: its moments too (margin and tilt)
+            self._settle_sole(it, target, q, p, cons)
+            return
         f = fn / len(rows)  # the pair's points share its normal force
-        margins = [d.efc_pos[a] + d.efc_R[a] * f / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2]) for a in rows]
+        margins = [d.efc_pos[a] + (d.efc_R[a] * f + self._extra[a]) / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2]) for a in rows]
         m.pair_margin[p] = max(0.0, float(np.mean(margins)))
+
+    def _settle_sole(self, it, target, q, p, cons) -> None:
+        r"""A sole's corners loaded with its rigid normal force f_n and moments τ_x, τ_y (sole frame).
+
+        Corner i at (x_i, y_i) in the sole frame carries f_i with Σ f_i = f_n, Σ y_i f_i = τ_x,
+        −Σ x_i f_i = τ_y (A f = b).  It holds at rest when pos_i − margin = −c_i f_i,
+        c_i = R_i / (K_i I_i) (see :meth:`settle`): with the pair's one margin and the box tilted
+        about its bottom face's centre, pos_i − margin moves by −m + g·(x_i, y_i), affine in the
+        corner; so f is the solution of A f = b whose pos_i + c_i f_i is affine too
+        (f = f₀ + N t, N the null space of A: Nᵀ(pos + C f) = 0), and (m, g) fit it exactly."""
+        m, d = self.m, self.d
+        _, Fc, Tc, _ = it.f.contact_map(q, self.model, self.data)
+        pin.framesForwardKinematics(self.model, self.data, q)
+        oMf = self.data.oMf[it.f.frame_id]
+        fc, tc = Fc @ target, Tc @ target
+        xy = np.array([(oMf.rotation.T @ (d.contact[i].pos - oMf.translation))[:2] for i in cons])
+        a = np.array([int(d.contact[i].efc_address) for i in cons])
+        ki = d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2]
+        pos, cw = d.efc_pos[a] + self._extra[a] / ki, d.efc_R[a] / ki  # (pos: as it stands, with the rigid rows' part)
+        A = np.vstack([np.ones(len(a)), xy[:, 1], -xy[:, 0]])
+        b = np.array([fc[2], tc[0], tc[1]])
+        f = np.linalg.lstsq(A, b, rcond=None)[0]
+        if len(a) > 3:
+            N = np.linalg.svd(A)[2][3:].T
+            f = f + N @ np.linalg.solve(N.T @ (cw[:, None] * N), -N.T @ (pos + cw * f))
+        u = pos + cw * f  # the margin each corner wants, as it stands now
+        _, c0, _ = it.box
+        B = np.column_stack([np.ones(len(a)), -(xy - c0[:2])])
+        mg = np.linalg.lstsq(B, u, rcond=None)[0]
+        m.pair_margin[p] = max(0.0, float(mg[0]))
+        it.tilt += np.array([mg[2], -mg[1], 0.0])  # a corner at r rises by (ω × r)_z = ω_x r_y − ω_y r_x
+        self._place_box(it)
+
+    def _place_box(self, it) -> None:
+        """A sole's box on its body, tilted by ``it.tilt`` about its bottom face's centre."""
+        placement, c0, h = it.box
+        Rw = pin.exp3(it.tilt)
+        P = placement * pin.SE3(Rw, c0 + Rw @ np.array([0.0, 0.0, h]))
+        g = it.robot_geom
+        self.m.geom_pos[g] = P.translation
+        self.m.geom_quat[g] = wxyz(P.rotation)
+        self.m.geom_sameframe[g] = 0
 
     def _settle_equality(self, it, target) -> None:
         """An equality's anchor (a connect) or length offset (a tendon) for its rigid force."""
@@ -488,12 +616,12 @@ class MujocoPlant:
         sel = np.flatnonzero((d.efc_type == mj.mjtConstraint.mjCNSTR_EQUALITY) & (d.efc_id == it.eq))
         if it.kind == "tendon":
             a = sel[0]
-            want = -d.efc_R[a] * target[0] / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2])
+            want = -(d.efc_R[a] * target[0] + self._damp[a]) / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2])
             m.eq_data[it.eq, 0] += d.efc_pos[a] - want
             return
         f = it.f.axes.T @ target  # the world force on the robot's site (a connect's rows)
         a = sel[:3]
-        want = -d.efc_R[a] * f / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2])
+        want = -(d.efc_R[a] * f + self._damp[a]) / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2])
         shift = d.efc_pos[a] - want  # the anchor (site 2) moves by it: pos = p₁ − p₂
         if it.rail is not None:  # a slider's anchor: only across its plane or line (it slides along them)
             shift = it.f.axes.T @ (it.f.axes @ shift)

@@ -209,24 +209,29 @@ class MujocoRun:
             self.settle(q0, v0)
 
     def settle(self, q0, v0) -> None:
-        """Every constraint loaded with the rigid law's λ at t0 (:meth:`MujocoPlant.settle`)."""
+        """Every constraint loaded with the rigid law's λ and acceleration at t0
+        (:meth:`MujocoPlant.settle`); the law's outputs' velocities held, the friction rows' creep
+        velocity in the start state (MuJoCo's state afterwards)."""
         plant, task, t0 = self.plant, self.task, self.t0
         j0 = self.clock.phase(t0, q0) if task is not None else 0
         if task is not None:
             plant.set_active(self.systems[j0].constraint_rows, q0, v0)
-        out0 = self.ctrls[j0](t0, q0, v0)
+        hold = self.systems[j0].kinematics(q0).J_psi
         lam0 = np.zeros(len(self.rows))
-        lam0[self.maps[j0][0]] = out0.lambda_expected
-        plant.settle(q0, v0, out0.tau, lam0)
+        v = v0
+        for _ in range(2):  # the law at the settled velocity (its drift moves with the creep)
+            out0 = self.ctrls[j0](t0, q0, v)
+            lam0[self.maps[j0][0]] = out0.lambda_expected
+            _, v = plant.settle(q0, v0, out0.tau, lam0, out0.qdd, hold)
         if self.sliding:  # the explicit sliding friction at the start: its normal force the settled contacts'
             tau = out0.tau  # own, and the contacts settled again under the law's effort with that friction
             for _ in range(2):
-                self._start_normals(q0, v0, tau)
+                self._start_normals(q0, v, tau)
                 qf = np.zeros(plant.m.nv)
                 self.friction.apply(self.fn_hist, self.f_slide, qf)
                 tau = out0.tau + plant.smap.force_to_pin(q0, qf)
-                plant.settle(q0, v0, tau, lam0)
-            self._start_normals(q0, v0, tau)
+                _, v = plant.settle(q0, v0, tau, lam0, out0.qdd, hold)
+            self._start_normals(q0, v, tau)
 
     def _start_normals(self, q0, v0, tau) -> None:
         """MuJoCo's normal forces at the start under ``tau`` into the sliding friction's history."""
