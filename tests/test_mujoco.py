@@ -309,15 +309,16 @@ def test_export_reloads_to_the_model_it_built(path, tmp_path):
         assert np.abs(da.qfrc_bias - db.qfrc_bias).max() <= 1e-12 * max(1.0, np.abs(da.qfrc_bias).max())
 
 
-@pytest.mark.parametrize("name, first, whole", [("paper_full", 1e-3, 2e-3), ("five_bar", 1e-6, 1e-3), ("crank_3r", 1e-9, 1e-6),
+@pytest.mark.parametrize("name, first, whole", [("paper_full", 1e-3, 1e-3), ("five_bar", 1e-6, 1e-3), ("crank_3r", 1e-9, 1e-6),
                                                 ("solo12_stand", 5e-4, 5e-3), ("talos_stand", 5e-2, 5e-1),
                                                 ("ur5_table", 5e-4, 2e-3), ("panda_wipe", 5e-4, 5e-4)])  # fmt: skip
 def test_a_settled_start_loads_the_constraints_from_the_first_sample(name, first, whole):
     """simulation.mujoco.settled_start: each constraint preloaded so that MuJoCo's soft rows carry
     the rigid law's λ at its acceleration at t = 0 (a_ref = R λ + J q̈*): an equality's anchor (or a
     ball's tendon length), a point's pair margin, a sole's margin and its box's tilt (each corner
-    its share of the sole's moments), the friction rows' creep velocity in the start state (the
-    outputs' velocities held). The first sample's |λ − λ_expected| (measured: 5.5e-4, 4.3e-8,
+    its share of the sole's moments), the friction rows' creep velocity and a point's or an
+    equality's velocity for the rigid λ̇ (J v = −R λ̇ / (K I)) in the start state (the outputs'
+    velocities held): paper_full's run peaks at 6.8e-4 N against 1.3e-3 N without the rate. The first sample's |λ − λ_expected| (measured: 5.5e-4, 4.3e-8,
     2.1e-11, 6.2e-5, 9.7e-3 N) against 0.50, 8.3e-3, 0.28, 6.1 and 256 N unsettled (solo12 1.1e-2
     N and talos 14.7 N before the tilt, the creep and J q̈*).  A sliding contact (ur5_table's tool,
     panda_wipe's pad) is settled under the law's effort plus its explicit friction, whose first

@@ -416,7 +416,7 @@ class MujocoPlant:
         return out
 
     # ------------------------------------------------------------------ a settled start
-    def settle(self, q, v, tau, lam, qdd=None, hold=None, iterations: int = 6) -> tuple[float, np.ndarray]:
+    def settle(self, q, v, tau, lam, qdd=None, hold=None, lam_dot=None, iterations: int = 6) -> tuple[float, np.ndarray]:
         r"""Preload every constraint with the rigid force ``lam`` (the law's λ on the rows, at the
         state (q, v) under the generalized force ``tau``, with its acceleration ``qdd``), so that
         MuJoCo's soft constraints carry it from the first sample instead of sinking into it.
@@ -438,7 +438,11 @@ class MujocoPlant:
         * a friction row (no position term: a_ref = −B J v): the creep velocity J v = −(R f + J q̈*)/B,
           its f the solver's own (at the fixed point the rigid one), put into the state: v moves by
           the least-squares δv with those rows' velocities, the normal rows' unchanged and the rows
-          ``hold`` (rows × nv, Pinocchio's coordinates: the law's outputs) at rest, δv ~ 1e-5 m/s.
+          ``hold`` (rows × nv, Pinocchio's coordinates: the law's outputs) at rest, δv ~ 1e-5 m/s;
+        * with ``lam_dot`` (the rigid λ̇ on the rows), a point's normal row and an equality's rows move
+          at the velocity whose offset follows λ: J v = −R λ̇ / (K I), so that the soft row starts on
+          its tracking solution instead of rising to it (else it lags by a transient of solref's
+          time constant).
 
         I and R depend on the offset (``solimp``), f on the velocity, hence a few passes.
 
@@ -457,15 +461,17 @@ class MujocoPlant:
             d.qfrc_applied[:] = tau_mj
             mj.mj_forward(m, d)
             self._extra = self._rigid_rows(q, v, qdd)
+            self._vel = {}  # efc row: the velocity it starts with (lam_dot)
             row = 0
             for it in self.items:
                 target = lam[row : row + it.f.dim]
+                rate = None if lam_dot is None else np.asarray(lam_dot, float)[row : row + it.f.dim]
                 row += it.f.dim
                 if it.kind in ("point", "sole"):
-                    self._settle_contact(it, target, q, pairs)
+                    self._settle_contact(it, target, q, pairs, rate)
                 elif it.eq >= 0 and d.eq_active[it.eq]:
-                    self._settle_equality(it, target)
-            if qdd is not None:
+                    self._settle_equality(it, target, rate)
+            if qdd is not None or self._vel:
                 v = v + self._creep(q, hold)
         self.reset(q, v)
         d.qfrc_applied[:] = tau_mj
@@ -516,29 +522,31 @@ class MujocoPlant:
 
     def _creep(self, q, hold) -> np.ndarray:
         """δv (Pinocchio's coordinates) that gives each friction row of an elliptic contact its
-        creep velocity (see :meth:`settle`), the normal rows' and ``hold``'s velocities unchanged."""
+        creep velocity and each row of ``_vel`` its velocity (see :meth:`settle`), the other
+        normal rows' and ``hold``'s velocities unchanged."""
         d = self.d
-        if self.params.cone != "elliptic" or not d.ncon:
-            return np.zeros(self.robot.nv)
-        fric, norm = [], []
-        for i in range(d.ncon):
+        fric, keep = [], []
+        for i in range(d.ncon if self.params.cone == "elliptic" else 0):
             c = d.contact[i]
             if c.efc_address >= 0 and c.dim > 1:
-                norm.append(int(c.efc_address))
+                keep.append(int(c.efc_address))
                 fric.extend(range(c.efc_address + 1, c.efc_address + c.dim))
-        if not fric:
+        if not fric and not self._vel:
             return np.zeros(self.robot.nv)
-        fric, norm = np.array(fric), np.array(norm)
+        fric = np.array(fric, dtype=int)
+        keep = np.array([a for a in keep if a not in self._vel], dtype=int)
+        given = np.array(sorted(self._vel), dtype=int)
         JT = self._efc_jacobian() @ self.smap.T(q)
         B = d.efc_KBIP[fric, 1]
         now = self._Jv[fric]
         want = -(d.efc_R[fric] * d.efc_force[fric] + self._extra[fric] - B * now) / B  # −(R f + J q̈*)/B
         H = np.zeros((0, JT.shape[1])) if hold is None else np.atleast_2d(hold)
-        A = np.vstack([JT[fric], JT[norm], H])
-        rhs = np.concatenate([want - now, np.zeros(len(norm) + H.shape[0])])
+        A = np.vstack([JT[fric], JT[given], JT[keep], H])
+        rhs = np.concatenate([want - now, np.array([self._vel[a] for a in given]) - self._Jv[given],
+                              np.zeros(len(keep) + H.shape[0])])  # fmt: skip
         return np.linalg.lstsq(A, rhs, rcond=None)[0]
 
-    def _settle_contact(self, it, target, q, pairs) -> None:
+    def _settle_contact(self, it, target, q, pairs, rate=None) -> None:
         """A contact pair's margin for its rigid normal force (see :meth:`settle`; elliptic cones,
         whose first row of a contact is its normal)."""
         m, d = self.m, self.d
@@ -565,6 +573,9 @@ class MujocoPlant:
             self._settle_sole(it, target, q, p, cons)
             return
         f = fn / len(rows)  # the pair's points share its normal force
+        if rate is not None and it.kind == "point":
+            for a in rows:
+                self._vel[a] = -d.efc_R[a] * float(n @ (it.f.axes.T @ rate)) / len(rows) / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2])
         margins = [d.efc_pos[a] + (d.efc_R[a] * f + self._extra[a]) / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2]) for a in rows]
         m.pair_margin[p] = max(0.0, float(np.mean(margins)))
 
@@ -610,18 +621,23 @@ class MujocoPlant:
         self.m.geom_quat[g] = wxyz(P.rotation)
         self.m.geom_sameframe[g] = 0
 
-    def _settle_equality(self, it, target) -> None:
+    def _settle_equality(self, it, target, rate=None) -> None:
         """An equality's anchor (a connect) or length offset (a tendon) for its rigid force."""
         mj, m, d = self.mujoco, self.m, self.d
         sel = np.flatnonzero((d.efc_type == mj.mjtConstraint.mjCNSTR_EQUALITY) & (d.efc_id == it.eq))
         if it.kind == "tendon":
             a = sel[0]
             want = -(d.efc_R[a] * target[0] + self._damp[a]) / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2])
+            if rate is not None:
+                self._vel[a] = -d.efc_R[a] * rate[0] / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2])
             m.eq_data[it.eq, 0] += d.efc_pos[a] - want
             return
         f = it.f.axes.T @ target  # the world force on the robot's site (a connect's rows)
         a = sel[:3]
         want = -(d.efc_R[a] * f + self._damp[a]) / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2])
+        if rate is not None:
+            for k, x in zip(a, -d.efc_R[a] * (it.f.axes.T @ rate) / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2])):
+                self._vel[int(k)] = float(x)
         shift = d.efc_pos[a] - want  # the anchor (site 2) moves by it: pos = p₁ − p₂
         if it.rail is not None:  # a slider's anchor: only across its plane or line (it slides along them)
             shift = it.f.axes.T @ (it.f.axes @ shift)

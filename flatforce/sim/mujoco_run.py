@@ -219,10 +219,14 @@ class MujocoRun:
         hold = self.systems[j0].kinematics(q0).J_psi
         lam0 = np.zeros(len(self.rows))
         v = v0
+        rate = None
         for _ in range(2):  # the law at the settled velocity (its drift moves with the creep)
             out0 = self.ctrls[j0](t0, q0, v)
             lam0[self.maps[j0][0]] = out0.lambda_expected
-            _, v = plant.settle(q0, v0, out0.tau, lam0, out0.qdd, hold)
+            if task is None and self.fb is None and self.adapt is None:
+                rate = self._force_rate(q0, v, out0)
+                out0 = self.ctrls[j0](t0, q0, v)
+            _, v = plant.settle(q0, v0, out0.tau, lam0, out0.qdd, hold, rate)
         if self.sliding:  # the explicit sliding friction at the start: its normal force the settled contacts'
             tau = out0.tau  # own, and the contacts settled again under the law's effort with that friction
             for _ in range(2):
@@ -230,8 +234,18 @@ class MujocoRun:
                 qf = np.zeros(plant.m.nv)
                 self.friction.apply(self.fn_hist, self.f_slide, qf)
                 tau = out0.tau + plant.smap.force_to_pin(q0, qf)
-                _, v = plant.settle(q0, v0, tau, lam0, out0.qdd, hold)
+                _, v = plant.settle(q0, v0, tau, lam0, out0.qdd, hold, rate)
             self._start_normals(q0, v, tau)
+
+    def _force_rate(self, q0, v, out0, h: float = 1e-6) -> np.ndarray:
+        """The rigid λ̇ at t0 on the plant's rows: the law's λ after an Euler step h along its own
+        acceleration (q ⊕ h v, v + h q̈*), by forward difference [N/s]."""
+        lam0, qdd = out0.lambda_expected.copy(), out0.qdd.copy()
+        robot = self.plant.robot
+        out1 = self.ctrls[0](self.t0 + h, robot.integrate(q0, h * v), v + h * qdd)
+        rate = np.zeros(len(self.rows))
+        rate[self.maps[0][0]] = (out1.lambda_expected - lam0) / h
+        return rate
 
     def _start_normals(self, q0, v0, tau) -> None:
         """MuJoCo's normal forces at the start under ``tau`` into the sliding friction's history."""
