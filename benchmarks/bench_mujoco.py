@@ -129,8 +129,10 @@ def main(argv=None):
                             f"({fmt(r['settled_whole'])}) | {r['settled_stop']} |")  # fmt: skip
     lines += ["", "The whole-run force error is the start: the contacts begin at zero penetration and carry no force "
               "until the robot has settled into them (a few ms). With `simulation.mujoco.settled_start: true` each "
-              "constraint is preloaded with the rigid law's λ at t = 0 (an equality's anchor, a tendon's length, a "
-              "contact pair's margin); the first sample's force error and the run's:", "",
+              "constraint is preloaded with the rigid law's λ and acceleration at t = 0 (an equality's anchor, a "
+              "tendon's length, a contact pair's margin, a sole's box tilted for its moments; the friction rows' creep "
+              "velocity and the rows' velocity for the rigid λ̇ in the start state); the first sample's force error and "
+              "the run's:", "",
               "| config | first sample N | settled: first sample N | settled: after the transient N (whole run) | stop |",
               "|---|--:|--:|--:|---|", *settled_rows, "",
               "Cost per control sample (the law, the state maps, `mj_step1`/`mj_step2`, the force readout, the records; "
