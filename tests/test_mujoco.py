@@ -358,6 +358,22 @@ def test_a_lost_contact_stops_the_mujoco_run_or_is_recorded():
     assert stand.completed and stand.contact_events == []
 
 
+def test_state_map_acceleration_is_the_rate_of_mujocos_velocity():
+    """StateMap.acc_to_mj (the settled start's rigid acceleration in MuJoCo's coordinates) against
+    central differences of qvel = to_mj(q, v) along the motion (q ⊕ t v, v + t a) on solo12's
+    free-flyer, whose world linear velocity R v_l turns with the base: to 1e-8 relative."""
+    job = Job.from_file(CONFIGS / "solo12_stand.yaml")
+    smap = MujocoPlant(job.system).smap
+    rng = np.random.default_rng(3)
+    q, v, a = job.q0, rng.normal(size=job.system.n), rng.normal(size=job.system.n)
+    robot, h = job.system.robot, 1e-6
+    at = lambda t: smap.to_mj(robot.integrate(q, t * v + 0.5 * t * t * a), v + t * a)[1]  # noqa: E731
+    fd = (at(h) - at(-h)) / (2 * h)
+    exact = smap.acc_to_mj(q, v, a)
+    assert np.abs(exact - fd).max() < 1e-8 * np.abs(exact).max(), np.abs(exact - fd).max()
+    assert np.abs(exact - smap.T(q) @ a).max() > 1e-3  # the free-flyer's term is there (it is not T a)
+
+
 @pytest.mark.parametrize("config,cone", [("solo12_stand", "elliptic"), ("solo12_stand", "pyramidal"), ("talos_stand", "elliptic"),
                                          ("talos_stand", "pyramidal")])  # fmt: skip
 def test_the_compiled_readout_is_mujocos_own(config, cone):

@@ -254,6 +254,16 @@ class StateMap:
             T[mv + 3 : mv + 6, pv + 3 : pv + 6] = np.eye(3)
         return T
 
+    def acc_to_mj(self, q, v, a) -> np.ndarray:
+        """qacc = T a + Ṫ v: T's only moving block is a free-flyer's rotation, so its world linear
+        velocity R v_l has the rate R (v̇_l + ω_l × v_l) (a slider's dofs left at 0)."""
+        T = self.T(q)
+        acc = T @ a
+        if self.free is not None:
+            _, pv, _, mv = self.free
+            acc[mv : mv + 3] += T[mv : mv + 3, pv : pv + 3] @ np.cross(v[pv + 3 : pv + 6], v[pv : pv + 3])
+        return acc
+
     def force_to_mj(self, q, tau, qfrc=None) -> np.ndarray:
         """qfrc with the same power as τ: qfrc · qvel = τ · v, i.e. qfrc = T⁻ᵀ τ; T is a gather but
         for a free-flyer's linear block, the rotation R (R⁻ᵀ = R), so no solve is needed

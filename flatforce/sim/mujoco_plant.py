@@ -37,6 +37,7 @@ for an equality, the same from the connect's force.  So λ, λ̂ and the law's p
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -143,6 +144,15 @@ class _Item:
         self.sliding = None  # an explicit sliding contact's (μ, frame id, normal)
         self.box = None  # a sole's box: (its frame's placement on the body, its bottom face's centre, half height)
         self.tilt = np.zeros(3)  # the box tilted about that centre by the settled start [rad]
+
+
+class _SettleRows(NamedTuple):
+    """MuJoCo's constraint rows in one pass of :meth:`MujocoPlant.settle` (per efc row)."""
+
+    Jv: np.ndarray  # J v, the rows' velocity
+    damp: np.ndarray  # B J v, a_ref's damping term
+    extra: np.ndarray  # J q̈* + B J v: what a row's offset carries besides R λ
+    vel: dict  # efc row -> the velocity it is to start with (the rate)
 
 
 class MujocoPlant:
@@ -460,19 +470,18 @@ class MujocoPlant:
             self.reset(q, v)
             d.qfrc_applied[:] = tau_mj
             mj.mj_forward(m, d)
-            self._extra = self._rigid_rows(q, v, qdd)
-            self._vel = {}  # efc row: the velocity it starts with (lam_dot)
+            st = self._rigid_rows(q, v, qdd)
             row = 0
             for it in self.items:
                 target = lam[row : row + it.f.dim]
                 rate = None if lam_dot is None else np.asarray(lam_dot, float)[row : row + it.f.dim]
                 row += it.f.dim
                 if it.kind in ("point", "sole"):
-                    self._settle_contact(it, target, q, pairs, rate)
+                    self._settle_contact(it, target, q, pairs, st, rate)
                 elif it.eq >= 0 and d.eq_active[it.eq]:
-                    self._settle_equality(it, target, rate)
-            if qdd is not None or self._vel:
-                v = v + self._creep(q, hold)
+                    self._settle_equality(it, target, st, rate)
+            if qdd is not None or st.vel:
+                v = v + self._creep(q, hold, st)
         self.reset(q, v)
         d.qfrc_applied[:] = tau_mj
         mj.mj_forward(m, d)
@@ -492,24 +501,20 @@ class MujocoPlant:
             e[k] = 0.0
         return Jt.T
 
-    def _rigid_rows(self, q, v, qdd) -> np.ndarray:
-        """Per MuJoCo constraint row at the state: J q̈* + B J v (the rigid acceleration's part and
-        the damping term of a_ref; J q̈* = 0 without ``qdd``)."""
+    def _rigid_rows(self, q, v, qdd) -> _SettleRows:
+        """MuJoCo's constraint rows at the state, for one pass of :meth:`settle`."""
         mj, m, d = self.mujoco, self.m, self.d
         acc = np.zeros(m.nv) if qdd is None else self._acc_to_mj(q, v, qdd)
         Ja, Jv = np.zeros(d.nefc), np.zeros(d.nefc)
         mj.mj_mulJacVec(m, d, Ja, acc)
         mj.mj_mulJacVec(m, d, Jv, d.qvel)
-        self._Jv, self._damp = Jv, d.efc_KBIP[:, 1] * Jv
-        return Ja + self._damp
+        damp = d.efc_KBIP[:, 1] * Jv
+        return _SettleRows(Jv, damp, Ja + damp, {})
 
     def _acc_to_mj(self, q, v, qdd) -> np.ndarray:
-        """q̈ in MuJoCo's coordinates: T q̈ + Ṫ v (a free joint's world linear velocity R v_l has
-        the rate R (ω_l × v_l + v̇_l)); a slider the rate of its frame along its axes."""
-        acc = self.smap.T(q) @ qdd
-        if self.smap.free is not None:
-            _, pv, _, mv = self.smap.free
-            acc[mv : mv + 3] += self.smap.T(q)[mv : mv + 3, pv : pv + 3] @ np.cross(v[pv + 3 : pv + 6], v[pv : pv + 3])
+        """q̈ in MuJoCo's coordinates (:meth:`StateMap.acc_to_mj`), a slider's dofs the rate of
+        its frame along its axes."""
+        acc = self.smap.acc_to_mj(q, v, qdd)
         rails = [it for it in self.items if it.rail is not None]
         if rails:
             model, data = self.model, self.data
@@ -520,9 +525,9 @@ class MujocoPlant:
                     acc[k] = float(u @ a)
         return acc
 
-    def _creep(self, q, hold) -> np.ndarray:
+    def _creep(self, q, hold, st) -> np.ndarray:
         """δv (Pinocchio's coordinates) that gives each friction row of an elliptic contact its
-        creep velocity and each row of ``_vel`` its velocity (see :meth:`settle`), the other
+        creep velocity and each row of ``st.vel`` its velocity (see :meth:`settle`), the other
         normal rows' and ``hold``'s velocities unchanged."""
         d = self.d
         fric, keep = [], []
@@ -531,22 +536,22 @@ class MujocoPlant:
             if c.efc_address >= 0 and c.dim > 1:
                 keep.append(int(c.efc_address))
                 fric.extend(range(c.efc_address + 1, c.efc_address + c.dim))
-        if not fric and not self._vel:
+        if not fric and not st.vel:
             return np.zeros(self.robot.nv)
         fric = np.array(fric, dtype=int)
-        keep = np.array([a for a in keep if a not in self._vel], dtype=int)
-        given = np.array(sorted(self._vel), dtype=int)
+        keep = np.array([a for a in keep if a not in st.vel], dtype=int)
+        given = np.array(sorted(st.vel), dtype=int)
         JT = self._efc_jacobian() @ self.smap.T(q)
         B = d.efc_KBIP[fric, 1]
-        now = self._Jv[fric]
-        want = -(d.efc_R[fric] * d.efc_force[fric] + self._extra[fric] - B * now) / B  # −(R f + J q̈*)/B
+        now = st.Jv[fric]
+        want = -(d.efc_R[fric] * d.efc_force[fric] + st.extra[fric] - B * now) / B  # −(R f + J q̈*)/B
         H = np.zeros((0, JT.shape[1])) if hold is None else np.atleast_2d(hold)
         A = np.vstack([JT[fric], JT[given], JT[keep], H])
-        rhs = np.concatenate([want - now, np.array([self._vel[a] for a in given]) - self._Jv[given],
+        rhs = np.concatenate([want - now, np.array([st.vel[a] for a in given]) - st.Jv[given],
                               np.zeros(len(keep) + H.shape[0])])  # fmt: skip
         return np.linalg.lstsq(A, rhs, rcond=None)[0]
 
-    def _settle_contact(self, it, target, q, pairs, rate=None) -> None:
+    def _settle_contact(self, it, target, q, pairs, st, rate=None) -> None:
         """A contact pair's margin for its rigid normal force (see :meth:`settle`; elliptic cones,
         whose first row of a contact is its normal)."""
         m, d = self.m, self.d
@@ -570,21 +575,22 @@ class MujocoPlant:
             m.pair_margin[p] = 1e-5
             return
         if it.kind == "sole" and len(rows) >= 3:  # a sole's corners: its moments too (margin and tilt)
-            self._settle_sole(it, target, q, p, cons)
+            self._settle_sole(it, target, q, p, cons, st)
             return
         f = fn / len(rows)  # the pair's points share its normal force
         if rate is not None and it.kind == "point":
+            f_dot = float(n @ (it.f.axes.T @ rate)) / len(rows)
             for a in rows:
-                self._vel[a] = -d.efc_R[a] * float(n @ (it.f.axes.T @ rate)) / len(rows) / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2])
-        margins = [d.efc_pos[a] + (d.efc_R[a] * f + self._extra[a]) / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2]) for a in rows]
+                st.vel[a] = -d.efc_R[a] * f_dot / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2])
+        margins = [d.efc_pos[a] + (d.efc_R[a] * f + st.extra[a]) / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2]) for a in rows]
         m.pair_margin[p] = max(0.0, float(np.mean(margins)))
 
-    def _settle_sole(self, it, target, q, p, cons) -> None:
+    def _settle_sole(self, it, target, q, p, cons, st) -> None:
         r"""A sole's corners loaded with its rigid normal force f_n and moments τ_x, τ_y (sole frame).
 
         Corner i at (x_i, y_i) in the sole frame carries f_i with Σ f_i = f_n, Σ y_i f_i = τ_x,
-        −Σ x_i f_i = τ_y (A f = b).  It holds at rest when pos_i − margin = −c_i f_i,
-        c_i = R_i / (K_i I_i) (see :meth:`settle`): with the pair's one margin and the box tilted
+        −Σ x_i f_i = τ_y (A f = b).  It holds when pos_i − margin = −c_i f_i − e_i, c_i = R_i / (K_i I_i)
+        and e_i = (J q̈* + B J v)_i / (K_i I_i) (see :meth:`settle`): with the pair's one margin and the box tilted
         about its bottom face's centre, pos_i − margin moves by −m + g·(x_i, y_i), affine in the
         corner; so f is the solution of A f = b whose pos_i + c_i f_i is affine too
         (f = f₀ + N t, N the null space of A: Nᵀ(pos + C f) = 0), and (m, g) fit it exactly."""
@@ -596,7 +602,7 @@ class MujocoPlant:
         xy = np.array([(oMf.rotation.T @ (d.contact[i].pos - oMf.translation))[:2] for i in cons])
         a = np.array([int(d.contact[i].efc_address) for i in cons])
         ki = d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2]
-        pos, cw = d.efc_pos[a] + self._extra[a] / ki, d.efc_R[a] / ki  # (pos: as it stands, with the rigid rows' part)
+        pos, cw = d.efc_pos[a] + st.extra[a] / ki, d.efc_R[a] / ki  # (pos: as it stands, plus e)
         A = np.vstack([np.ones(len(a)), xy[:, 1], -xy[:, 0]])
         b = np.array([fc[2], tc[0], tc[1]])
         f = np.linalg.lstsq(A, b, rcond=None)[0]
@@ -621,23 +627,23 @@ class MujocoPlant:
         self.m.geom_quat[g] = wxyz(P.rotation)
         self.m.geom_sameframe[g] = 0
 
-    def _settle_equality(self, it, target, rate=None) -> None:
+    def _settle_equality(self, it, target, st, rate=None) -> None:
         """An equality's anchor (a connect) or length offset (a tendon) for its rigid force."""
         mj, m, d = self.mujoco, self.m, self.d
         sel = np.flatnonzero((d.efc_type == mj.mjtConstraint.mjCNSTR_EQUALITY) & (d.efc_id == it.eq))
         if it.kind == "tendon":
             a = sel[0]
-            want = -(d.efc_R[a] * target[0] + self._damp[a]) / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2])
+            want = -(d.efc_R[a] * target[0] + st.damp[a]) / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2])
             if rate is not None:
-                self._vel[a] = -d.efc_R[a] * rate[0] / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2])
+                st.vel[a] = -d.efc_R[a] * rate[0] / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2])
             m.eq_data[it.eq, 0] += d.efc_pos[a] - want
             return
         f = it.f.axes.T @ target  # the world force on the robot's site (a connect's rows)
         a = sel[:3]
-        want = -(d.efc_R[a] * f + self._damp[a]) / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2])
+        want = -(d.efc_R[a] * f + st.damp[a]) / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2])
         if rate is not None:
             for k, x in zip(a, -d.efc_R[a] * (it.f.axes.T @ rate) / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2])):
-                self._vel[int(k)] = float(x)
+                st.vel[int(k)] = float(x)
         shift = d.efc_pos[a] - want  # the anchor (site 2) moves by it: pos = p₁ − p₂
         if it.rail is not None:  # a slider's anchor: only across its plane or line (it slides along them)
             shift = it.f.axes.T @ (it.f.axes @ shift)

@@ -224,7 +224,7 @@ class MujocoRun:
             out0 = self.ctrls[j0](t0, q0, v)
             lam0[self.maps[j0][0]] = out0.lambda_expected
             if task is None and self.fb is None and self.adapt is None:
-                rate = self._force_rate(q0, v, out0)
+                rate = self._force_rate(q0, v, out0)  # (one law: j0 = 0)
                 out0 = self.ctrls[j0](t0, q0, v)
             _, v = plant.settle(q0, v0, out0.tau, lam0, out0.qdd, hold, rate)
         if self.sliding:  # the explicit sliding friction at the start: its normal force the settled contacts'
