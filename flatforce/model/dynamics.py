@@ -116,6 +116,8 @@ class Plant:
         self.sliding = sliding_contacts(system.constraints)
         self._slots = [self.evaluator.frame_table.slot(c.frame_id) for c in self.sliding]
         self._tangent = [np.eye(3) - np.outer(c.normal, c.normal) for c in self.sliding]
+        self._J_force = np.zeros((r, n))  # J_eff's buffer (:meth:`_slipping`)
+        self._motion: tuple | None = None  # (the packed buffer, contact_motion's views into it)
         self.friction = self._D is not None or bool(self.sliding)
         #: frozen modes (:class:`FrictionModes`), or None: decided at each evaluation (sign of the
         #: velocity while moving, the active set at rest)
@@ -247,8 +249,13 @@ class Plant:
         """Per sliding contact (J_p (3 × nv), J̇_p q̇ (3), J_ω (3 × nv)), world-aligned, from the
         rows last evaluated."""
         ev = self.evaluator
+        cached = self._motion
+        if cached is not None and cached[0] is ev.F:  # views into the packed buffer: built once
+            return cached[1]
         JL, ACC = ev.views[("f", L.F_JL)], ev.views[("f", L.F_ACC)]
-        return [(JL[k, :3], ACC[k, :3], JL[k, 3:]) for k in self._slots]
+        motion = [(JL[k, :3], ACC[k, :3], JL[k, 3:]) for k in self._slots]
+        self._motion = (ev.F, motion)
+        return motion
 
     def tangential_velocity(self, q, v) -> np.ndarray:
         """v_t (k × 3) [m/s] of the sliding contacts at (q, q̇) (one rows evaluation)."""
@@ -287,10 +294,14 @@ class Plant:
             if speed > REST_SPEED:
                 moving[k], vdir[k] = True, x / speed
         if self.modes is not None:
+            if self._all_slipping(self.modes):
+                return self._slipping(q, v, base, M, h, self.modes, motion, vdir, moving)
             return self._with_modes(q, v, base, M, h, self.modes, motion, vdir, moving)
         modes = FrictionModes(np.sign(v[self.coulomb]), moving.astype(float), vdir.copy())
         jrest, crest = modes.joints == 0, ~moving & ~self.released_sliding
         if not jrest.any() and not crest.any():
+            if self._all_slipping(modes):
+                return self._slipping(q, v, base, M, h, modes, motion, vdir, moving)
             return self._with_modes(q, v, base, M, h, modes, motion, vdir, moving)
         if K == 0:  # joints alone: the consistent modes are unique (a convex problem): from the last modes,
             for start in (self.last_modes.joints, np.zeros_like(modes.joints)):  # then all those at rest stuck
@@ -366,6 +377,43 @@ class Plant:
             na = np.linalg.norm(at)
             modes.contacts[k], modes.dirs[k] = (1.0, at / na) if na > REST_ACCEL else (0.0, np.zeros(3))
         return modes
+
+    def _all_slipping(self, modes) -> bool:
+        """True when ``modes`` stick nothing (every Coulomb joint and every held sliding contact
+        slips) and the rows are compiled: :meth:`_slipping` then solves them."""
+        if self.evaluator.python or (self.coulomb.size and not modes.joints.all()):
+            return False
+        return not self.sliding or bool(modes.contacts.all()) or bool(np.all((modes.contacts != 0) | self.released_sliding))
+
+    def _slipping(self, q, v, base, M, h, modes, motion, vdir, moving) -> PlantState:
+        """:meth:`_with_modes` where nothing sticks (:meth:`_all_slipping`), the frozen piece's
+        common case, without its stick rows: τ − F ŝ on the joints, J_eff on the contacts, one
+        KKT solve; no stick force."""
+        cd = self.coulomb
+        tau_eff = base.copy()
+        if cd.size:
+            tau_eff[cd] -= self._Fc * modes.joints
+        ev = self.evaluator
+        J_force = ev.J
+        if self.sliding:
+            J_force = self._J_force
+            np.copyto(J_force, ev.J)
+            frozen = self.modes is not None
+            for k, c in enumerate(self.sliding):
+                if self.released_sliding[k]:
+                    continue
+                Jp, _, Jw = motion[k]
+                s = vdir[k] if moving[k] and (not frozen or vdir[k] @ modes.dirs[k] > 0.0) else modes.dirs[k]
+                slide_rows(J_force, c, Jp, Jw, s)
+            ps = self._accel_mixed(q, v, tau_eff, M, h, J_force=J_force)
+        else:
+            ps = self._solve(q, v, tau_eff, M, h)
+        self.stick_force = np.zeros(cd.size)
+        K = len(self.sliding)
+        self.contact_stick, self.contact_stick_force = np.zeros(K), np.zeros((K, 3))
+        self.stick_ratio = 0.0
+        self.last_modes = modes
+        return ps
 
     def _with_modes(self, q, v, base, M, h, modes, motion, vdir, moving, released=None) -> PlantState:
         """The KKT solve with the friction in ``modes``: a slipping joint −F_j ŝ_j, a stuck one a
