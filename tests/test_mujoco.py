@@ -311,7 +311,7 @@ def test_export_reloads_to_the_model_it_built(path, tmp_path):
 
 @pytest.mark.parametrize("name, first, whole", [("paper_full", 1e-3, 1e-3), ("five_bar", 1e-6, 1e-3), ("crank_3r", 1e-9, 1e-6),
                                                 ("solo12_stand", 5e-4, 5e-3), ("talos_stand", 5e-2, 5e-1),
-                                                ("ur5_table", 5e-4, 2e-3), ("panda_wipe", 5e-4, 5e-4)])  # fmt: skip
+                                                ("ur5_table", 5e-4, 5e-5), ("panda_wipe", 5e-4, 5e-4)])  # fmt: skip
 def test_a_settled_start_loads_the_constraints_from_the_first_sample(name, first, whole):
     """simulation.mujoco.settled_start: each constraint preloaded so that MuJoCo's soft rows carry
     the rigid law's λ at its acceleration at t = 0 (a_ref = R λ + J q̈*): an equality's anchor (or a
@@ -322,8 +322,10 @@ def test_a_settled_start_loads_the_constraints_from_the_first_sample(name, first
     2.1e-11, 6.2e-5, 9.7e-3 N) against 0.50, 8.3e-3, 0.28, 6.1 and 256 N unsettled (solo12 1.1e-2
     N and talos 14.7 N before the tilt, the creep and J q̈*).  A sliding contact (ur5_table's tool,
     panda_wipe's pad) is settled under the law's effort plus its explicit friction, whose first
-    normal force is the settled one (measured 8.1e-6 and 4.9e-6 N at the first sample, 5.2e-4
-    and 8.4e-5 N over the run, against 0.066 and 2.0 N unsettled)."""
+    normal force is the settled one, with a history already changing at the rigid rate (the
+    friction's extrapolated f_n follows from the first step: ur5_table's 0.3 s peak 4.2e-4 N at
+    1 ms without it) (measured 8.1e-6 and 4.9e-6 N at the first sample, 1.8e-5 and 4.6e-5 N over
+    the 0.3 s, against 0.066 and 2.0 N unsettled)."""
     sets = ["simulation.engine=mujoco", "simulation.duration=0.3"]
     err = {}
     job = Job.from_file(CONFIGS / f"{name}.yaml")

@@ -236,6 +236,24 @@ class MujocoRun:
                 tau = out0.tau + plant.smap.force_to_pin(q0, qf)
                 _, v = plant.settle(q0, v0, tau, lam0, out0.qdd, hold, rate)
             self._start_normals(q0, v, tau)
+            if rate is not None:  # the history of a normal force already changing at the rigid rate
+                self._start_normal_rates(q0, rate)
+
+    def _start_normal_rates(self, q0, rate) -> None:
+        """The sliding friction's normal forces of the two samples before the start, f_n − dt ḟ_n
+        and f_n − 2 dt ḟ_n (f_n the settled one, ḟ_n the rigid rate's normal force,
+        :meth:`UnilateralContacts.normal_forces`, linear in λ): its extrapolation 2 f_n[k−1] −
+        f_n[k−2] then follows a force that is already changing, at the first two samples as at
+        every later one."""
+        from .unilateral import UnilateralContacts
+
+        uni = UnilateralContacts(self.plant.system, None)
+        dn = uni.normal_forces(q0, rate, np.zeros(len(uni.names)))
+        for k, _ in self.sliding:
+            name = self.plant.contacts[k].f.name
+            if name in uni.names:
+                f, df = self.fn_hist[1, k], self.dt * dn[uni.names.index(name)]
+                self.fn_hist[0, k], self.fn_hist[1, k] = f - 2.0 * df, f - df
 
     def _force_rate(self, q0, v, out0, h: float = 1e-6) -> np.ndarray:
         """The rigid λ̇ at t0 on the plant's rows: the law's λ after an Euler step h along its own
