@@ -309,16 +309,20 @@ def test_export_reloads_to_the_model_it_built(path, tmp_path):
         assert np.abs(da.qfrc_bias - db.qfrc_bias).max() <= 1e-12 * max(1.0, np.abs(da.qfrc_bias).max())
 
 
-@pytest.mark.parametrize("name, first, whole", [("paper_full", 1e-3, 1e-3), ("five_bar", 1e-6, 1e-3), ("crank_3r", 1e-9, 1e-6),
-                                                ("solo12_stand", 5e-4, 5e-3), ("talos_stand", 5e-2, 5e-1),
+@pytest.mark.parametrize("name, first, whole", [("paper_full", 1e-3, 1e-3), ("five_bar", 1e-6, 1e-5), ("crank_3r", 1e-9, 1e-6),
+                                                ("solo12_stand", 5e-4, 2e-3), ("talos_stand", 5e-2, 5e-1),
                                                 ("ur5_table", 5e-4, 5e-5), ("panda_wipe", 5e-4, 5e-4)])  # fmt: skip
 def test_a_settled_start_loads_the_constraints_from_the_first_sample(name, first, whole):
     """simulation.mujoco.settled_start: each constraint preloaded so that MuJoCo's soft rows carry
     the rigid law's λ at its acceleration at t = 0 (a_ref = R λ + J q̈*): an equality's anchor (or a
     ball's tendon length), a point's pair margin, a sole's margin and its box's tilt (each corner
     its share of the sole's moments), the friction rows' creep velocity and a point's or an
-    equality's velocity for the rigid λ̇ (J v = −R λ̇ / (K I)) in the start state (the outputs'
-    velocities held): paper_full's run peaks at 6.8e-4 N against 1.3e-3 N without the rate. The first sample's |λ − λ_expected| (measured: 5.5e-4, 4.3e-8,
+    equality's velocity for the rigid λ̇ less the semi-implicit step's half-step lead (J v = −R λ̇ /
+    (K I) − ½ h J q̈*: MuJoCo's discrete tracking solution) in the start state (the outputs'
+    velocities held): paper_full's run peaks at 6.8e-4 N against 1.3e-3 N without the rate; over
+    0.3 s five_bar peaks at 4.8e-6 N against 2.0e-4 N without the half step (whose start velocity
+    a least-squares shooting fit of the first 30 ms puts within 10 % of −½ h J q̈*), solo12 at
+    9.6e-4 N. The first sample's |λ − λ_expected| (measured: 5.5e-4, 1.2e-7,
     2.1e-11, 6.2e-5, 9.7e-3 N) against 0.50, 8.3e-3, 0.28, 6.1 and 256 N unsettled (solo12 1.1e-2
     N and talos 14.7 N before the tilt, the creep and J q̈*).  A sliding contact (ur5_table's tool,
     panda_wipe's pad) is settled under the law's effort plus its explicit friction, whose first
@@ -335,9 +339,10 @@ def test_a_settled_start_loads_the_constraints_from_the_first_sample(name, first
         d = np.abs(res.lam - res.lambda_expected)
         err[settled] = (np.nanmax(d[0]), np.nanmax(d))
     assert err[True][0] < first and err[True][1] < whole and err[True][0] * 20 < err[False][0], err
-    dv = res.v[0] - job.v0  # the creep: small, and none of it in the outputs' velocities
+    dv = res.v[0] - job.v0  # the creep and the rate: small, and none of it in the outputs' velocities
     st = (job.task.phases[0].system if job.task is not None else job.system).kinematics(job.q0)
-    assert np.abs(dv).max() < 1e-3 and np.abs(st.J_psi @ dv).max() < 1e-12, dv
+    # (solo12's half-step lead, 1.3e-4 m/s at its HR foot's normal, takes 1.04e-3 rad/s of its joints)
+    assert np.abs(dv).max() < 2e-3 and np.abs(st.J_psi @ dv).max() < 1e-12, dv
 
 
 def test_a_lost_contact_stops_the_mujoco_run_or_is_recorded():

@@ -153,6 +153,7 @@ class _SettleRows(NamedTuple):
     damp: np.ndarray  # B J v, a_ref's damping term
     extra: np.ndarray  # J q̈* + B J v: what a row's offset carries besides R λ
     vel: dict  # efc row -> the velocity it is to start with (the rate)
+    half: np.ndarray  # ½ h J q̈*: the semi-implicit step's position lead, taken off the start velocity
 
 
 class MujocoPlant:
@@ -450,9 +451,13 @@ class MujocoPlant:
           the least-squares δv with those rows' velocities, the normal rows' unchanged and the rows
           ``hold`` (rows × nv, Pinocchio's coordinates: the law's outputs) at rest, δv ~ 1e-5 m/s;
         * with ``lam_dot`` (the rigid λ̇ on the rows), a point's normal row and an equality's rows move
-          at the velocity whose offset follows λ: J v = −R λ̇ / (K I), so that the soft row starts on
-          its tracking solution instead of rising to it (else it lags by a transient of solref's
-          time constant).
+          at the velocity of MuJoCo's discrete tracking solution, J v = −R λ̇ / (K I) − ½ h J q̈*, so
+          that the soft row starts on it instead of rising to it (else it lags by a transient of
+          solref's time constant).  The first term makes the offset follow λ; the second takes off
+          the semi-implicit step's lead: q₁ = q₀ + h v₁ moves the row's position by h J v₀ + ½ h² J q̈*
+          where the rigid motion moves it by h J v₀ (p̈os = J q̈* + J̇v = 0).  Measured on five_bar:
+          its run's peak 2.0e-4 → 4.8e-6 N (after the transient 3.5e-6 N); a least-squares
+          shooting fit of the start velocity over 30 ms lands within 10 % of −½ h J q̈*.
 
         I and R depend on the offset (``solimp``), f on the velocity, hence a few passes.
 
@@ -509,7 +514,7 @@ class MujocoPlant:
         mj.mj_mulJacVec(m, d, Ja, acc)
         mj.mj_mulJacVec(m, d, Jv, d.qvel)
         damp = d.efc_KBIP[:, 1] * Jv
-        return _SettleRows(Jv, damp, Ja + damp, {})
+        return _SettleRows(Jv, damp, Ja + damp, {}, 0.5 * self.params.timestep * Ja)
 
     def _acc_to_mj(self, q, v, qdd) -> np.ndarray:
         """q̈ in MuJoCo's coordinates (:meth:`StateMap.acc_to_mj`), a slider's dofs the rate of
@@ -581,7 +586,7 @@ class MujocoPlant:
         if rate is not None and it.kind == "point":
             f_dot = float(n @ (it.f.axes.T @ rate)) / len(rows)
             for a in rows:
-                st.vel[a] = -d.efc_R[a] * f_dot / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2])
+                st.vel[a] = -d.efc_R[a] * f_dot / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2]) - st.half[a]
         margins = [d.efc_pos[a] + (d.efc_R[a] * f + st.extra[a]) / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2]) for a in rows]
         m.pair_margin[p] = max(0.0, float(np.mean(margins)))
 
@@ -635,14 +640,14 @@ class MujocoPlant:
             a = sel[0]
             want = -(d.efc_R[a] * target[0] + st.damp[a]) / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2])
             if rate is not None:
-                st.vel[a] = -d.efc_R[a] * rate[0] / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2])
+                st.vel[a] = -d.efc_R[a] * rate[0] / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2]) - st.half[a]
             m.eq_data[it.eq, 0] += d.efc_pos[a] - want
             return
         f = it.f.axes.T @ target  # the world force on the robot's site (a connect's rows)
         a = sel[:3]
         want = -(d.efc_R[a] * f + st.damp[a]) / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2])
         if rate is not None:
-            for k, x in zip(a, -d.efc_R[a] * (it.f.axes.T @ rate) / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2])):
+            for k, x in zip(a, -d.efc_R[a] * (it.f.axes.T @ rate) / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2]) - st.half[a]):
                 st.vel[int(k)] = float(x)
         shift = d.efc_pos[a] - want  # the anchor (site 2) moves by it: pos = p₁ − p₂
         if it.rail is not None:  # a slider's anchor: only across its plane or line (it slides along them)
