@@ -250,6 +250,15 @@ class MujocoPlant:
         self._force, self._torque = np.zeros((K, 3)), np.zeros((K, 3))
         self._origin, self._R = np.zeros((K, 3)), np.zeros((K, 3, 3))
         self._soles, self._tang = bool(self._is_sole.any()), np.zeros(K)
+        # a sole's frame is its site's (the site of a frame's name sits on the first frame of that
+        # name): then its pose is MuJoCo's own at the sample, else Pinocchio's at q
+        frames = self.robot.model.frames
+        first = {}
+        for i, f in enumerate(frames):
+            first.setdefault(f.name, i)
+        self._sole_k = np.flatnonzero(self._is_sole)
+        self._sole_sites = all(first[frames[self.contacts[k].f.frame_id].name] == self.contacts[k].f.frame_id
+                               for k in self._sole_k)  # fmt: skip
 
     def _rows_of_items(self):
         """(item, first row, rows, contact index or −1) of each item, in the rows' order."""
@@ -729,7 +738,15 @@ class MujocoPlant:
         return unloaded
 
     def _frame_origins(self, q) -> None:
-        """The soles' frame origins at q into ``_origin`` (world) [m], their rotations into ``_R``."""
+        """The soles' frame origins at q into ``_origin`` (world) [m], their rotations into ``_R``:
+        their sites' in MuJoCo's kinematics (at q after mj_step1 or mj_forward, and still after
+        mj_step2, which moves no body), or Pinocchio's frames at q where a sole's frame has no
+        site of its own."""
+        if self._sole_sites:
+            d, k, s = self.d, self._sole_k, self._sites[self._sole_k]
+            self._origin[k] = d.site_xpos[s]
+            self._R[k] = d.site_xmat[s].reshape(-1, 3, 3)
+            return
         pin.framesForwardKinematics(self.model, self.data, q)
         for k, it in enumerate(self.contacts):
             if it.kind == "sole":
