@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import statistics
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -92,6 +93,54 @@ def cost(name, rounds, target_s, window=0.2):
             "law_us": res["law"]["median"], "step12_us": res["step12"]["median"], "parts_ratio": per / parts}  # fmt: skip
 
 
+class _Timed:
+    """A proxy that adds the wall time of its target's calls (or of the named functions of a
+    module) into ``acc[key]``."""
+
+    def __init__(self, target, acc, key, names=None):
+        self._t, self._acc, self._key, self._names = target, acc, key, names
+
+    def __call__(self, *a):
+        t0 = time.perf_counter()
+        out = self._t(*a)
+        self._acc[self._key] += time.perf_counter() - t0
+        return out
+
+    def __getattr__(self, name):
+        x = getattr(self._t, name)
+        return _Timed(x, self._acc, self._key) if self._names and name in self._names else x
+
+
+def within_loop(name, window=0.5, repeats=3):
+    """The parts' cost inside the loop itself, per control sample: the law's call and mj_step1 +
+    mj_step2 timed where the loop makes them (a proxy around each), the rest the loop's own
+    bookkeeping.  Inside the loop both cost more than alone at one state (`cost`): MuJoCo's step
+    and the law evict each other's data from the caches.  The best of ``repeats`` runs."""
+    from flatforce.sim.mujoco_run import MujocoRun
+
+    job = Job.from_file(ROOT / "configs" / f"{name}.yaml")
+    plant = job.mujoco_plant()
+    dt = plant.params.timestep  # one control sample per MuJoCo step, as in `cost`
+    best = None
+    for _ in range(repeats + 1):  # (the first run warms up)
+        acc = {"law": 0.0, "step": 0.0}
+        run = MujocoRun(plant, job.controller, job.q0, job.v0, window, dt)
+        run.ctrls = [_Timed(c, acc, "law") for c in run.ctrls]
+        real = plant.mujoco
+        plant.mujoco = _Timed(real, acc, "step", ("mj_step1", "mj_step2"))
+        try:
+            res = run.run()
+        finally:
+            plant.mujoco = real
+        n = max(1, res.t.size)
+        row = {"run_us": res.wall_time / n * 1e6, "law_us": acc["law"] / n * 1e6, "step12_us": acc["step"] / n * 1e6}
+        if best is None or row["run_us"] < best["run_us"]:
+            best = row
+    best["rest_us"] = best["run_us"] - best["law_us"] - best["step12_us"]
+    best["parts_ratio"] = best["run_us"] / (best["law_us"] + best["step12_us"])
+    return best
+
+
 def solref_study(tcs=(0.002, 0.004, 0.008, 0.016, 0.032)):
     job = Job.from_file(ROOT / "configs" / "ur5_table.yaml", ["simulation.duration=3.0"])
     rows = []
@@ -145,6 +194,18 @@ def main(argv=None):
         c = cost(name, rounds, target)
         lines.append(f"| {name} | {c['contacts']} | {c['floor_us']:.1f} | {c['mujoco_us_per_step']:.0f} ({c['ratio']:.1f}) "
                      f"| {c['law_us']:.1f} | {c['step12_us']:.1f} | **{c['parts_ratio']:.2f}** | {c['rtf']:.1f} |")  # fmt: skip
+        print(lines[-1], flush=True)
+    lines += ["", "The same parts timed inside the loop (a timing proxy around the law's call and around "
+              "`mj_step1`/`mj_step2`, `within_loop`; the best of 3 runs of 0.5 s; the proxies add about 0.3 µs per "
+              "call): inside the loop the law and MuJoCo's step each cost more than alone at one state, since each "
+              "evicts the other's data from the caches; the rest is the loop's own bookkeeping (state map, effort "
+              "map, sliding friction, force readout, records, checks):", "",
+              "| config | run µs/step | law in the loop µs | mj_step1+2 in the loop µs | rest µs | run / (in-loop law + step) |",
+              "|---|--:|--:|--:|--:|--:|"]  # fmt: skip
+    for name in ("ur5_table", "solo12_stand", "talos_stand", "arm_touch_press_lift"):
+        c = within_loop(name)
+        lines.append(f"| {name} | {c['run_us']:.0f} | {c['law_us']:.1f} | {c['step12_us']:.1f} | {c['rest_us']:.1f} "
+                     f"| **{c['parts_ratio']:.2f}** |")  # fmt: skip
         print(lines[-1], flush=True)
     lines += ["", "Where the rigid law stops holding: ur5_table's force error after 1.5 s against the contact's time "
               "constant (solref[0]; stiffness ∝ 1/tc²):", "", "| solref tc s | force error N | max penetration m |",

@@ -167,10 +167,26 @@ def test_unilateral_modes_refused_where_not_built():
         ff.simulate(job.plant, job.controller, job.q0, job.v0, 0.1, on_contact_loss="adapt")
     with pytest.raises(ff.FlatforceError, match="on_contact_loss"):
         ff.simulate(job.plant, job.controller, job.q0, job.v0, 0.1, on_contact_loss="pause")
-    ev = Job.from_file(CONFIGS / "solo12_crawl.yaml", ["phases[1].until={contact: HR_FOOT, after: 1.0, timeout: 1.6}"])
-    with pytest.raises(ff.FlatforceError, match=r"ends at a touchdown event while it holds declared contacts \(swing_HR\)"):
-        ff.simulate(ev.plant, ev.controller, ev.q0, ev.v0, 0.1, on_contact_loss="continue")
 
+
+
+
+def test_a_touchdown_event_phase_on_the_unilateral_plant():
+    """solo12_crawl with swing_HR ending at HR's touchdown (after 1.0 s) while it holds three feet,
+    under on_contact_loss: continue: the unilateral plant's steps isolate the touchdown as one more
+    event beside its contacts' releases and touchdowns (the first first).  No foot pulls here, so
+    the run is the bilateral one: to rounding before the touchdown; the touchdown itself, where the
+    foot arrives at ~0 speed (a minimum-jerk landing) and its time is ill-conditioned, within
+    1e-7 s (measured 1.7e-8 s), and the states after it within 1e-8 (measured 2.6e-9)."""
+    ev = Job.from_file(CONFIGS / "solo12_crawl.yaml", ["phases[1].until={contact: HR_FOOT, after: 1.0, timeout: 1.6}"])
+    uni = ff.simulate(ev.plant, ev.controller, ev.q0, ev.v0, 1.6, 0.002, on_contact_loss="continue")
+    bil = ff.simulate(ev.plant, ev.controller, ev.q0, ev.v0, 1.6, 0.002)
+    assert uni.completed and bil.completed and uni.contact_events == [] and uni.t.size == bil.t.size
+    (_, s1), (_, b1) = uni.switches, bil.switches
+    assert s1["after"] == "shift_FR" and s1["t"] > 1.4 and abs(s1["t"] - b1["t"]) < 1e-7
+    before = uni.t < s1["t"] - 0.002
+    assert np.abs(uni.q[before] - bil.q[before]).max() < 1e-12 and np.nanmax(np.abs(uni.lam[before] - bil.lam[before])) < 1e-9
+    assert np.abs(uni.q - bil.q).max() < 1e-8
 
 
 @pytest.mark.parametrize("approach", ["time", "event"])

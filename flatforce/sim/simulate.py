@@ -158,13 +158,6 @@ def _simulate_task(task, controller, effects, q0, v0, duration, dt, control_peri
     from .phased import check_task_inputs, simulate_task
 
     check_task_inputs(task, controller, effects)
-    if on_contact_loss == "continue":
-        held = [task.phases[j].name for j in task.events if UnilateralContacts(task.phases[j].system, None)]
-        if held:
-            raise DimensionError(f"on_contact_loss: continue is not supported yet for a phase that ends at a touchdown "
-                                 f"event while it holds declared contacts ({', '.join(held)}): its steps are integrated "
-                                 f"without the unilateral plant's events; give its end as a time, or use the MuJoCo "
-                                 f"plant")  # fmt: skip
     q, v = _check_inputs(task.phases[task.phase_index(t0)].system, controller, q0, v0, duration, dt)
     steps, hold = _grid(duration, dt, control_period)
     every = max(1, int(record_every))
@@ -244,6 +237,7 @@ class Run:
                                      f"on_contact_loss: {self.mode}")  # fmt: skip
         self.clip = None  # the effort limits τ̄ is clipped to once a contact is lost (continue)
         self._cache = None  # (q, output, plant state) of the end of the last step (unilateral)
+        self.touchdown_at = None  # the touchdown a unilateral step stopped at (advance_to_event)
         self._react_at_tick = False  # an event between two ticks of a hold: the law reacts at the next
         self._started = False
         self.t_end = np.inf
@@ -433,13 +427,20 @@ class Run:
         self._modes_prev, n, self.plant.last_modes = snap
         del self.friction_events[n:]
 
-    def integrate_unilateral(self, t, q, v, qdd, dt):
+    def integrate_unilateral(self, t, q, v, qdd, dt, height=None):
         """:meth:`integrate` with the unilateral plant's events: a step cut at each release or
         touchdown, the event isolated by bisection on the piece re-integrated from its start (to
         :data:`~.unilateral.EVENT_TOL`), applied (:meth:`apply_events`), the rest of the step
         integrated with the new contact set.  The evaluation at the step's end is the next
-        sample's (kept in ``_cache``)."""
+        sample's (kept in ``_cache``).
+
+        ``height`` (a function of q, or None): a phase that ends at a touchdown event
+        (:meth:`advance_to_event`); its row's crossing, height(q) ≤ 0, is one more event, isolated
+        the same way: the step stops there, the contacts' events up to it applied, and its time
+        goes to ``touchdown_at`` (else None)."""
         uni, t0, rem = self.uni, t, dt
+        self.touchdown_at = None
+        down = (lambda x: height(x) <= 0.0) if height is not None else (lambda x: False)  # noqa: E731
         for _ in range(self.MAX_EVENTS):
             snap = self._snapshot()
             q1, v1, finite = self.integrate(t0, q, v, qdd, rem)
@@ -447,7 +448,7 @@ class Run:
                 return q1, v1, finite
             out1, ps1 = self._evaluate(t0 + rem, q1, v1)
             uni.measure(q1, ps1.lam, ps1.phi)
-            if not uni.event():
+            if not uni.event() and not down(q1):
                 uni.arm()
                 self._cache = (q1, out1, ps1)
                 return q1, v1, True
@@ -457,7 +458,7 @@ class Run:
                 self._restore(snap)
                 qm, vm, ok = self.integrate(t0, q, v, qdd, mid)
                 uni.measure(qm, *self._lam_phi(t0 + mid, qm, vm))
-                if ok and uni.event():
+                if ok and (uni.event() or down(qm)):
                     hi = mid
                 else:
                     lo = mid
@@ -465,10 +466,15 @@ class Run:
             q, v, _ = self.integrate(t0, q, v, qdd, hi)
             t0, rem = t0 + hi, rem - hi
             uni.measure(q, *self._lam_phi(t0, q, v))
-            v = self.apply_events(t0, q, v)
-            out, ps = self.after_events(t0, q, v, tick=False)  # inside a step: between two ticks of a hold
-            out, ps = self.unilateral_sample(t0, q, v, out, ps, tick=False)  # a release the event brought about
-            qdd = ps.qdd
+            if uni.event():
+                v = self.apply_events(t0, q, v)
+                out, ps = self.after_events(t0, q, v, tick=False)  # inside a step: between two ticks of a hold
+                out, ps = self.unilateral_sample(t0, q, v, out, ps, tick=False)  # a release the event brought about
+                qdd = ps.qdd
+            if down(q):  # the phase's touchdown: its run ends here
+                uni.arm()
+                self.touchdown_at = t0
+                return q, v, bool(np.all(np.isfinite(q)) and np.all(np.isfinite(v)))
             if rem <= EVENT_TOL:
                 return q, v, bool(np.all(np.isfinite(q)) and np.all(np.isfinite(v)))
         return self.integrate(t0, q, v, qdd, rem)
@@ -666,6 +672,17 @@ class Run:
             ps = self.sample(k, t, q, v, ps)
             if k == kmax:
                 return None, q, v
+            if self.uni is not None:  # the unilateral plant: its events and the touchdown, the first first
+                armed = h_prev > 0.0 and t + dt >= after
+                q1, v1, finite = self.integrate_unilateral(t, q, v, ps.qdd, dt, height if armed else None)
+                if not finite:
+                    self.policy.non_finite(t + dt)
+                if self.touchdown_at is not None:
+                    return self.touchdown_at, q1, v1
+                q, v, h_prev = q1, v1, height(q1)
+                if bar is not None and k % 200 == 0:
+                    bar.update(200 if k else 1)
+                continue
             q1, v1, finite = self.rk4.step(self.accel, t, q, v, ps.qdd, dt)
             if not finite:
                 self.policy.non_finite(t + dt)
