@@ -163,11 +163,11 @@ def test_no_valid_law_on_what_remains_is_named():
 
 def test_unilateral_modes_refused_where_not_built():
     job = Job.from_file(CONFIGS / "arm_touch_press_lift.yaml", ["simulation.duration=0.1"])
-    with pytest.raises(ff.FlatforceError, match="not supported for a phased task"):
-        ff.simulate(job.plant, job.controller, job.q0, job.v0, 0.1, on_contact_loss="adapt")
     with pytest.raises(ff.FlatforceError, match="on_contact_loss"):
         ff.simulate(job.plant, job.controller, job.q0, job.v0, 0.1, on_contact_loss="pause")
-
+    pytest.importorskip("mujoco")
+    with pytest.raises(ff.FlatforceError, match="adapt in MuJoCo needs the law of an unphased config"):
+        ff.simulate(job.mujoco_plant(), job.controller, job.q0, job.v0, 0.1, on_contact_loss="adapt")
 
 
 
@@ -189,18 +189,10 @@ def test_a_touchdown_event_phase_on_the_unilateral_plant():
     assert np.abs(uni.q - bil.q).max() < 1e-8
 
 
-@pytest.mark.parametrize("approach", ["time", "event"])
-def test_a_phased_task_releases_a_pulling_contact_and_keeps_it_released(tmp_path, approach):
-    """arm_touch_press_lift with its press force ending at a 1 N pull, and a second phase on the
-    line (press2, 5.8-6 s), under on_contact_loss: continue.  The own plant releases the line at
-    the closed-form time where the tracked force crosses -tol (λ = -5 + 6 s((t - 5)/1 s), s the
-    minimum-jerk profile: f_n = -λ = -1e-9 N); until then the run is the bilateral one (to rounding:
-    the bilateral law's step is fused with its plant);
-    after it λ = 0 and the tip rises; press2 starts with the line still released (no new event,
-    its law clipped to the effort limits), and the lift phase follows.  The same when the approach
-    ends at a touchdown event (the tip descending at 5 cm/s through the line: at 2 s)."""
+def _pulled_press(tmp_path):
+    """arm_touch_press_lift whose press force ends pulling 1 N (−5 N + 6 N), then press2 on the
+    line (5.8–6 s) and the lift: a YAML file in ``tmp_path``."""
     import yaml
-    from scipy.optimize import brentq
 
     cfg = yaml.safe_load((CONFIGS / "arm_touch_press_lift.yaml").read_text())
     cfg["robot"]["urdf"] = str(ROOT / "robots" / "two_link_arm.urdf")
@@ -211,6 +203,45 @@ def test_a_phased_task_releases_a_pulling_contact_and_keeps_it_released(tmp_path
     cfg["simulation"]["duration"] = 6.3
     path = tmp_path / "pull.yaml"
     path.write_text(yaml.safe_dump(cfg))
+    return path
+
+
+def test_a_phased_task_adapts_each_phase_law_to_a_released_contact(tmp_path):
+    """The pulled press under on_contact_loss: adapt.  The own plant releases the line at the same
+    closed-form time as under continue; press's law is re-formed there without it (its row an
+    output held at the height where it left, no force left to track), and press2, which declares
+    the line, starts with it still released, so its law is re-formed at the switch before its
+    first sample; the lift phase's law is its own.  So the tip holds the line's height (|φ| <
+    1e-12 m, measured 9.8e-14) with λ = 0 until the lift, where under continue it rises; x tracks
+    to 1e-12 (measured 2.8e-13 m); both re-formations are recorded."""
+    from scipy.optimize import brentq
+
+    res = Job.from_file(_pulled_press(tmp_path), ["simulation.on_contact_loss=adapt"]).simulate()
+    assert res.completed and [s["after"] for s in res.switches] == ["press", "press2", "lift"]
+    (t_rel, name, kind, _), = res.contact_events
+    s = lambda x: 10 * x**3 - 15 * x**4 + 6 * x**5  # noqa: E731
+    t_cf = 5.0 + brentq(lambda x: 6.0 * s(x) - (5.0 + RELEASE_TOL), 0.0, 1.0, xtol=1e-15)
+    assert name == "line" and kind == "released" and abs(t_rel - t_cf) < 1e-10
+    assert [(a["t"], a["lost"], a["tracked"]) for a in res.adaptations] == [(t_rel, ["line"], []), (5.8, ["line"], [])]
+    li = res.names["constraints"].index("line")
+    on = (res.t > t_rel) & (res.t < 6.0)
+    assert np.all(res.lam[on, li] == 0.0) and np.abs(res.phi[on, li]).max() < 1e-12
+    assert np.nanmax(np.abs(res.e[on])) < 1e-12 and np.all(np.isfinite(res.tau_bar))
+
+
+@pytest.mark.parametrize("approach", ["time", "event"])
+def test_a_phased_task_releases_a_pulling_contact_and_keeps_it_released(tmp_path, approach):
+    """arm_touch_press_lift with its press force ending at a 1 N pull, and a second phase on the
+    line (press2, 5.8-6 s), under on_contact_loss: continue.  The own plant releases the line at
+    the closed-form time where the tracked force crosses -tol (λ = -5 + 6 s((t - 5)/1 s), s the
+    minimum-jerk profile: f_n = -λ = -1e-9 N); until then the run is the bilateral one (to rounding:
+    the bilateral law's step is fused with its plant);
+    after it λ = 0 and the tip rises; press2 starts with the line still released (no new event,
+    its law clipped to the effort limits), and the lift phase follows.  The same when the approach
+    ends at a touchdown event (the tip descending at 5 cm/s through the line: at 2 s)."""
+    from scipy.optimize import brentq
+
+    path = _pulled_press(tmp_path)
     event = ["phases[0].until={contact: line, after: 1.5, timeout: 2.5}", "phases[1].impact=plastic",
              "reference.outputs.line={type: polynomial, coefficients: [-0.1, 0.05]}"] if approach == "event" else []
     res = Job.from_file(path, event + ["simulation.on_contact_loss=continue"]).simulate()

@@ -73,13 +73,13 @@ def simulate_task(task: Task, controller, q, v, steps, dt, hold, t0, make_run, r
     try:
         for i, (ka, kb) in enumerate(bounds):
             run = runs[i]
-            run.t_now = t0 + ka * dt
+            run.t_now, run.t_end = t0 + ka * dt, t0 + kb * dt
             done = i + 1
             try:
                 if i:
                     rec, v = _switch(task, phases[i], runs[i - 1], run, t0 + ka * dt, q, v, max_violation,
                                      max_velocity_violation)  # fmt: skip
-                    carry_contacts(runs[i - 1], run)
+                    carry_contacts(runs[i - 1], run, t0 + ka * dt, q, v)
                     switches.append(rec)
                 q, v = run.advance(t0, ka, kb, q, v, i == len(bounds) - 1, bar)
             except BaseException as exc:
@@ -138,13 +138,13 @@ def _simulate_events(task, controller, ctrls, q, v, steps, dt, t0, make_run, rec
     try:
         for i, j in enumerate(reach):
             run = runs[j]
-            run.t_now = t_cur
+            run.t_now, run.t_end = t_cur, latest[j]
             phases.append(j)
             done = i + 1
             try:
                 if i:
                     rec, v = _switch(task, j, runs[reach[i - 1]], run, t_cur, q, v, max_violation, max_velocity)
-                    carry_contacts(runs[reach[i - 1]], run)
+                    carry_contacts(runs[reach[i - 1]], run, t_cur, q, v)
                     rec["t_planned"] = planned.switches[j - 1].t
                     switches.append(rec)
                 spec = task.specs[j]
@@ -230,15 +230,19 @@ def _impact(task, j, new, t, q, v, J, rec):
     return v_plus
 
 
-def carry_contacts(old, new) -> None:
-    """The unilateral plant (``on_contact_loss: continue``) across a switch: a contact released in
-    the old phase that the new one declares stays released (and armed: it touches down when it
-    comes back to its surface); once a contact was lost, the new phase's τ̄ is clipped to the
-    effort limits too.  Nothing is recorded: the release is the old phase's event."""
+def carry_contacts(old, new, t=None, q=None, v=None) -> None:
+    """The unilateral plant (``on_contact_loss: continue | adapt``) across a switch at (t, q, v): a
+    contact released in the old phase that the new one declares stays released (and armed: it
+    touches down when it comes back to its surface); once a contact was lost, ``continue`` clips
+    the new phase's τ̄ to the effort limits too, ``adapt`` re-forms the new phase's law on the
+    contacts that hold, before its first sample.  Nothing is recorded: the release is the old
+    phase's event (the re-formation is in ``adaptations``)."""
     if old.clip is not None and new.mode is not None:
         new.clip = new.system.actuator_limits()
     if old.uni is not None and new.uni is not None:
         new.uni.carry(old.uni)
+        if new.mode == "adapt" and new.uni.lost and t is not None:
+            new.react(t, q, v)
 
 
 def _union(task: Task, controller) -> dict:
@@ -275,7 +279,8 @@ def merge(task: Task, parts: list[SimulationResult], phases: list[int], stop, me
                            switches=switches)  # fmt: skip
     res.warnings = [w for p in parts for w in p.warnings]
     res.friction_events = [e for p in parts for e in p.friction_events]
-    res.contact_events = [e for p in parts for e in p.contact_events]  # the unilateral plant's (continue)
+    res.contact_events = [e for p in parts for e in p.contact_events]  # the unilateral plant's (continue, adapt)
+    res.adaptations = [a for p in parts for a in p.adaptations]  # each phase's re-formations (adapt)
     res.impacts = [e for p in parts for e in p.impacts]
     if parts and all(getattr(p, "tau_applied", None) is not None for p in parts):
         res.tau_applied = np.concatenate([p.tau_applied for p in parts])

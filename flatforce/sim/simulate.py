@@ -120,7 +120,9 @@ def simulate(
 
     ``system`` may be a :class:`~flatforce.Task` with a
     :class:`~flatforce.law.phased.PhasedController`: its plant switches constraint sets with
-    the phases (:mod:`.phased`).
+    the phases (:mod:`.phased`); under ``adapt`` each phase's law is an
+    :class:`~flatforce.AdaptiveLaw`, re-formed at a release inside its phase and at the switch
+    into a phase that declares a contact still released.
     """
     if on_contact_loss not in (None, "stop", "continue", "adapt"):
         raise DimensionError(f"on_contact_loss: 'stop', 'continue' or 'adapt', got {on_contact_loss!r}")
@@ -134,10 +136,6 @@ def simulate(
     if isinstance(system, PerturbedPlant):
         system, effects = system.system, system.effects
     if isinstance(system, Task):
-        if on_contact_loss == "adapt":
-            raise DimensionError("on_contact_loss: adapt (a law re-formed on the contacts that remain) is not supported "
-                                 "for a phased task yet: each phase has its own law; 'continue' keeps the phases' laws "
-                                 "on the unilateral plant")  # fmt: skip
         return _simulate_task(system, controller, effects, q0, v0, duration, dt, control_period, baumgarte, projection,
                               max_violation, min_margin, record_every, t0, progress, stop_on_contact_violation,
                               max_velocity_violation, contact_tol, max_error, on_contact_loss)  # fmt: skip
@@ -153,8 +151,9 @@ def _simulate_task(task, controller, effects, q0, v0, duration, dt, control_peri
                    max_violation, min_margin, record_every, t0, progress, stop_on_contact, max_velocity,
                    contact_tol, max_error="auto", on_contact_loss=None) -> SimulationResult:  # fmt: skip
     """A task's run (:func:`~flatforce.sim.phased.simulate_task`): one :class:`Run` per phase
-    (``on_contact_loss: continue``: each phase's plant unilateral, a contact released in one phase
-    released in the next that declares it, :func:`~flatforce.sim.phased.carry_contacts`)."""
+    (``on_contact_loss: continue | adapt``: each phase's plant unilateral, a contact released in one
+    phase released in the next that declares it, :func:`~flatforce.sim.phased.carry_contacts`;
+    ``adapt``: each phase's law wrapped in an :class:`~flatforce.AdaptiveLaw`)."""
     from .phased import check_task_inputs, simulate_task
 
     check_task_inputs(task, controller, effects)
@@ -163,6 +162,10 @@ def _simulate_task(task, controller, effects, q0, v0, duration, dt, control_peri
     every = max(1, int(record_every))
 
     def make_run(system, ctrl, k, samples):
+        if on_contact_loss == "adapt" and not callable(getattr(ctrl, "adapt", None)):
+            from ..planning.adapt import AdaptiveLaw  # each phase's law re-forms itself on the contacts that remain
+
+            ctrl = AdaptiveLaw(ctrl)
         return Run(system, ctrl, None, k, dt, hold, baumgarte, projection,
                    StopPolicy(min_margin, max_violation, max_error=max_error), every, stop_on_contact, samples=samples,
                    contact_tol=contact_tol, on_contact_loss=on_contact_loss)  # fmt: skip
