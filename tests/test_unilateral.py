@@ -166,8 +166,9 @@ def test_unilateral_modes_refused_where_not_built():
     with pytest.raises(ff.FlatforceError, match="on_contact_loss"):
         ff.simulate(job.plant, job.controller, job.q0, job.v0, 0.1, on_contact_loss="pause")
     pytest.importorskip("mujoco")
-    with pytest.raises(ff.FlatforceError, match="adapt in MuJoCo needs the law of an unphased config"):
-        ff.simulate(job.mujoco_plant(), job.controller, job.q0, job.v0, 0.1, on_contact_loss="adapt")
+    paper = Job.from_file(CONFIGS / "paper_full.yaml")  # an unphased law must re-form itself: ff.AdaptiveLaw(law)
+    with pytest.raises(ff.FlatforceError, match=r"adapt in MuJoCo needs a law that re-forms itself \(ff.AdaptiveLaw"):
+        ff.simulate(paper.mujoco_plant(), paper.controller, paper.q0, paper.v0, 0.1, on_contact_loss="adapt")
 
 
 
@@ -227,6 +228,27 @@ def test_a_phased_task_adapts_each_phase_law_to_a_released_contact(tmp_path):
     on = (res.t > t_rel) & (res.t < 6.0)
     assert np.all(res.lam[on, li] == 0.0) and np.abs(res.phi[on, li]).max() < 1e-12
     assert np.nanmax(np.abs(res.e[on])) < 1e-12 and np.all(np.isfinite(res.tau_bar))
+
+
+def test_a_phased_task_adapts_to_a_released_contact_in_mujoco(tmp_path):
+    """The pulled press in MuJoCo under adapt: the law's own λ is found pulling at the sample after
+    the own plant's closed-form release (5.6973 s; MuJoCo at 5.698 s), press's law re-formed there and
+    press2's at its switch (the line still carries no force); the tip holds the line's height within
+    1e-5 m (measured 1.2e-6: the soft contact just touching, 0.06 N) and x within 2e-4 m (7e-5),
+    where under continue it rises 2.4 cm before the lift and x's error grows to 3.4e-2 m."""
+    pytest.importorskip("mujoco")
+    path = _pulled_press(tmp_path)
+    sets = ["simulation.engine=mujoco", "simulation.duration=6.0"]
+    res = Job.from_file(path, sets + ["simulation.on_contact_loss=adapt"]).simulate()
+    assert res.completed and [s["after"] for s in res.switches] == ["press", "press2", "lift"]  # (lift at 6.0 s)
+    (t_rel, name, kind, _), = res.contact_events
+    assert name == "line" and kind == "released" and 5.6973 < t_rel <= 5.6973 + 2e-3
+    assert [(a["t"], a["lost"], a["tracked"]) for a in res.adaptations] == [(t_rel, ["line"], []), (5.8, ["line"], [])]
+    li = res.names["constraints"].index("line")
+    on = (res.t > t_rel) & (res.t < 6.0)
+    assert np.abs(res.phi[on, li]).max() < 1e-5 and np.nanmax(np.abs(res.e[on])) < 2e-4
+    cont = Job.from_file(path, sets + ["simulation.on_contact_loss=continue"]).simulate()
+    assert -np.nanmin(cont.phi[cont.t < 6.0, li]) > 1e-2  # without the re-formed law the tip rises off the line
 
 
 @pytest.mark.parametrize("approach", ["time", "event"])

@@ -137,8 +137,10 @@ class MujocoRun:
                  max_violation=1e-3, max_error="auto", on_contact_loss="stop"):  # fmt: skip
         if on_contact_loss not in ("stop", "continue", "adapt"):
             raise DimensionError(f"on_contact_loss: 'stop', 'continue' or 'adapt', got {on_contact_loss!r}")
-        self.adapt = _Adapt(plant, controller, t0 + duration) if on_contact_loss == "adapt" else None
-        if self.adapt is not None:
+        #: on_contact_loss: adapt: one re-forming law per phase (one for an unphased run), else None
+        self.adapters = _adapters(plant, controller, t0 + duration) if on_contact_loss == "adapt" else None
+        self.adapt = self.adapters[0] if self.adapters else None  # the first phase's (an unphased run's)
+        if self.adapt is not None and plant.task is None:
             controller = self.adapt.law
         self.plant, self.controller, self.mode = plant, controller, on_contact_loss
         h = plant.params.timestep
@@ -152,6 +154,8 @@ class MujocoRun:
         self.clock = _PhaseClock(task, controller, t0) if task is not None else None
         rows_c = self.rows = plant.rows
         self.ctrls = controller.controllers if task is not None else [controller]
+        if self.adapters is not None:
+            self.ctrls = [a.law for a in self.adapters]
         self.systems = [ph.system for ph in task.phases] if task is not None else [controller.system]
         self.outputs = task.rows("outputs") if task is not None else list(controller.system.output_rows)
         self.tracked = [x for x in rows_c if any(x in c.split.hat_names for c in self.ctrls)] if task is not None else \
@@ -289,10 +293,18 @@ class MujocoRun:
                 active = self.systems[j].constraint_rows
                 plant.set_active(active, q, v)
                 self.active_eq = [i for i in self.eq_rows if self.rows[i] in active]
+                if self.adapters is not None and self.j_active >= 0:
+                    self._carry_losses(self.adapters[self.j_active], self.adapters[j])
             else:
                 self.active_eq = self.eq_rows
             self.j_active = j
         return q, v, j
+
+    def _carry_losses(self, old, new) -> None:
+        """A contact lost in the last phase that the new one declares and that carries no force
+        now: lost for the new phase's law too, re-formed without it before its first effort."""
+        unloaded = {it.f.name for k, it in enumerate(self.plant.contacts) if not self.normal[k] > 0.0}
+        new.pending += [x for x in old.contacts.lost if x in new.contacts.names and x in unloaded and x not in new.pending]
 
     # ------------------------------------------------------------ 3. the law's call
     def effort(self, k, t, q, v, j):
@@ -303,8 +315,8 @@ class MujocoRun:
             fb.update(t, self.controller.reference(t).lam, meas)
         if rt is None:
             out = self.ctrls[j](t, q, v)
-            if self.adapt is not None:  # the law re-formed on the contacts that remain, when one is lost
-                out = self.adapt.check(t, q, v, out, self.events, self.warnings)
+            if self.adapters is not None:  # the law re-formed on the contacts that remain, when one is lost
+                out = self.adapters[j].check(t, q, v, out, self.events, self.warnings)
             applied = out.tau
             if self.events and self.keep_on:  # a contact was lost (continue): τ̄ within the effort limits
                 lim = self.limits[j]
@@ -327,7 +339,7 @@ class MujocoRun:
         plant, normal = self.plant, self.normal
         unloaded = plant.measure(q, self.lam, normal, self.pen, self.tangential)
         if self.gaps and unloaded:  # a contact the law holds may have left its surface
-            adapt = self.adapt
+            adapt = self.adapters[j] if self.adapters is not None else None
             held_rows = self.systems[j].constraint_rows if adapt is None else adapt.held_rows()
             lost = _contact_loss(plant, self.gaps, plant.params.lift_band, normal, self.ev, q, v, held_rows, t,
                                  self.lost_now, self.events, self.warnings, self.mode)  # fmt: skip
@@ -430,8 +442,8 @@ class MujocoRun:
         if self.clock is not None:
             res.switches = self.clock.switches
         res.contact_events, res.warnings = self.events, self.warnings + res.warnings
-        if self.adapt is not None:
-            res.adaptations = list(self.adapt.law.reforms)
+        if self.adapters is not None:
+            res.adaptations = sorted((r for a in self.adapters for r in a.law.reforms), key=lambda r: r["t"])
         sliding = self.sliding
         normal, friction, tang = g("normal"), g("friction"), g("tang")
         res.measured = {"engine": "mujoco", "contacts": [it.f.name for it in plant.contacts], "normal_force": normal,
@@ -449,18 +461,29 @@ class _Timeout(Exception):
     pass
 
 
-class _Adapt:
-    """``on_contact_loss: adapt`` in MuJoCo: the law (:class:`~flatforce.AdaptiveLaw`)
-    re-formed without a contact, at the sample where it is found lost — MuJoCo's measure (no force,
-    its frame past ``lift_band``: :func:`_contact_loss`), or the law's own expectation that the
-    contact would pull (f_n of λ_expected below −tol: a soft contact cannot pull, it would lift)."""
+def _adapters(plant, controller, t_end) -> list:
+    """One :class:`_Adapt` per phase of a task's law (each phase's law wrapped in an
+    :class:`~flatforce.AdaptiveLaw`), or the one of an unphased run's law, which re-forms itself."""
+    if plant.task is None:
+        if not callable(getattr(controller, "adapt", None)):
+            raise DimensionError(f"on_contact_loss: adapt in MuJoCo needs a law that re-forms itself "
+                                 f"(ff.AdaptiveLaw(law)), got a {type(controller).__name__}")  # fmt: skip
+        return [_Adapt(controller, t_end)]
+    from ..planning.adapt import AdaptiveLaw
 
-    def __init__(self, plant, controller, t_end):
+    return [_Adapt(c if callable(getattr(c, "adapt", None)) else AdaptiveLaw(c), t_end) for c in controller.controllers]
+
+
+class _Adapt:
+    """``on_contact_loss: adapt`` in MuJoCo: a law (:class:`~flatforce.AdaptiveLaw`, a phase's or
+    the run's) re-formed without a contact, at the sample where it is found lost — MuJoCo's measure
+    (no force, its frame past ``lift_band``: :func:`_contact_loss`), or the law's own expectation
+    that the contact would pull (f_n of λ_expected below −tol: a soft contact cannot pull, it would
+    lift) — or, in a phase that declares a contact lost in the phase before, at its first sample."""
+
+    def __init__(self, controller, t_end):
         from .unilateral import RELEASE_TOL, UnilateralContacts
 
-        if plant.task is not None or not callable(getattr(controller, "adapt", None)):
-            raise DimensionError(f"on_contact_loss: adapt in MuJoCo needs the law of an unphased config that re-forms "
-                                 f"itself (ff.AdaptiveLaw(law)), got a {type(controller).__name__}")  # fmt: skip
         self.law, self.t_end, self.tol = controller, float(t_end), RELEASE_TOL
         self.contacts = UnilateralContacts(controller.system, None)
         self.fn = np.zeros(len(self.contacts.names))
