@@ -46,7 +46,7 @@ _PUBLIC = {
     "law.protocol": ('AdaptiveController', 'ControlOutput', 'Controller',),
     "law.reference": ('Constant', 'Hermite', 'MinimumJerk', 'Polynomial', 'Reference', 'Signal', 'Sine', 'Spline', 'Sum',),
     "planning.actuators": ('ActuatorChoice', 'advise_actuators',),
-    "planning.adapt": ('AdaptiveLaw',),
+    "planning.adapt": ('AdaptiveLaw', 'adaptive',),
     "planning.distribution": ('ForceDistribution', 'distribute_forces',),
     "planning.flatsys": ('FlatTrajectory', 'to_flatsys', 'trajectory_reference',),
     "planning.parametrization": ('Plan', 'TaskPlan', 'initial_state', 'plan', 'plan_task',),
@@ -117,7 +117,7 @@ if _TYPE_CHECKING:  # the same names, for type checkers and editors
     from .app.config import Config, load_config
     from .app.job import Job
     from .planning.actuators import ActuatorChoice, advise_actuators
-    from .planning.adapt import AdaptiveLaw
+    from .planning.adapt import AdaptiveLaw, adaptive
     from .planning.distribution import ForceDistribution, distribute_forces
     from .planning.flatsys import FlatTrajectory, to_flatsys, trajectory_reference
     from .planning.parametrization import Plan, TaskPlan, initial_state, plan, plan_task

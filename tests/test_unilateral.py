@@ -165,9 +165,14 @@ def test_unilateral_modes_refused_where_not_built():
     job = Job.from_file(CONFIGS / "arm_touch_press_lift.yaml", ["simulation.duration=0.1"])
     with pytest.raises(ff.FlatforceError, match="on_contact_loss"):
         ff.simulate(job.plant, job.controller, job.q0, job.v0, 0.1, on_contact_loss="pause")
+    with pytest.raises(ff.FlatforceError, match=r"adapt needs a law that re-forms itself .*\(ff.adaptive\(law\)"):
+        ff.simulate(job.plant, job.controller, job.q0, job.v0, 0.1, on_contact_loss="adapt")  # a task's plain law
+    law = ff.adaptive(job.controller)  # each phase's law an AdaptiveLaw, the nominal task law untouched
+    assert all(isinstance(c, ff.AdaptiveLaw) for c in law.controllers) and not isinstance(job.controller.controllers[0], ff.AdaptiveLaw)
+    assert ff.simulate(job.plant, law, job.q0, job.v0, 0.1, on_contact_loss="adapt").completed
     pytest.importorskip("mujoco")
     paper = Job.from_file(CONFIGS / "paper_full.yaml")  # an unphased law must re-form itself: ff.AdaptiveLaw(law)
-    with pytest.raises(ff.FlatforceError, match=r"adapt in MuJoCo needs a law that re-forms itself \(ff.AdaptiveLaw"):
+    with pytest.raises(ff.FlatforceError, match=r"adapt in MuJoCo needs a law that re-forms itself \(ff.adaptive\(law\)"):
         ff.simulate(paper.mujoco_plant(), paper.controller, paper.q0, paper.v0, 0.1, on_contact_loss="adapt")
 
 

@@ -132,10 +132,10 @@ class Job:
     def simulate(self, progress: bool = False) -> SimulationResult:
         s = self.config.spec.simulation
         controller = self.controller
-        if s.on_contact_loss == "adapt" and self.task is None:  # a fresh law that re-forms itself on a loss
-            from ..planning.adapt import AdaptiveLaw
+        if s.on_contact_loss == "adapt":  # a fresh law that re-forms itself on a loss (a task's: one per phase)
+            from ..planning.adapt import adaptive
 
-            controller = AdaptiveLaw(controller)
+            controller = adaptive(controller)
         stop_on_loss = s.stop_on_contact_violation if s.on_contact_loss is None else s.on_contact_loss == "stop"
         if s.engine == "mujoco":
             return simulate(self.mujoco_plant(), controller, self.q0, self.v0, s.duration, s.control_period or s.dt,

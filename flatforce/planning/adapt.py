@@ -23,7 +23,8 @@ raises :class:`~flatforce.errors.FlatforceError` naming why; the run stops with
 ``no_valid_law``.
 
 A run asks for it with ``on_contact_loss: adapt`` (the config wraps its law; from Python,
-``ff.simulate(system, ff.AdaptiveLaw(law), …, on_contact_loss="adapt")``): the simulators see only
+``ff.simulate(system, ff.adaptive(law), …, on_contact_loss="adapt")``, which makes a task's law
+one with an :class:`AdaptiveLaw` per phase): the simulators see only
 its ``adapt`` method (:class:`~flatforce.law.protocol.AdaptiveController`).
 
 The adaptive law keeps the nominal law's interface (``system``, ``split``, ``reference``, its
@@ -41,6 +42,25 @@ from ..law.protocol import ControlOutput
 from ..law.reference import Constant, Reference
 from ..model.system import ConstrainedSystem
 from .distribution import distribute_forces
+
+
+def adaptive(controller):
+    """The law of ``on_contact_loss: adapt``: ``controller`` (a
+    :class:`~flatforce.FlatController`) as an :class:`AdaptiveLaw`; a task's
+    :class:`~flatforce.law.phased.PhasedController` as a copy whose phases' laws are each an
+    :class:`AdaptiveLaw` (each re-forms itself in its phase); a law that re-forms itself already
+    as it is."""
+    import copy
+
+    if callable(getattr(controller, "adapt", None)):
+        return controller
+    phases = getattr(controller, "controllers", None)
+    if phases is None:
+        return AdaptiveLaw(controller)
+    out = copy.copy(controller)
+    out.controllers = [c if callable(getattr(c, "adapt", None)) else AdaptiveLaw(c) for c in phases]
+    out._span, out._law = (np.inf, -np.inf, None), out.controllers[0]
+    return out
 
 
 class AdaptiveLaw:

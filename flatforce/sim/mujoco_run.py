@@ -462,16 +462,15 @@ class _Timeout(Exception):
 
 
 def _adapters(plant, controller, t_end) -> list:
-    """One :class:`_Adapt` per phase of a task's law (each phase's law wrapped in an
-    :class:`~flatforce.AdaptiveLaw`), or the one of an unphased run's law, which re-forms itself."""
-    if plant.task is None:
-        if not callable(getattr(controller, "adapt", None)):
+    """One :class:`_Adapt` per phase of a task's law, or the one of an unphased run's law: each a
+    law that re-forms itself (:func:`flatforce.planning.adapt.adaptive`)."""
+    laws = [controller] if plant.task is None else list(controller.controllers)
+    for law in laws:
+        if not callable(getattr(law, "adapt", None)):
             raise DimensionError(f"on_contact_loss: adapt in MuJoCo needs a law that re-forms itself "
-                                 f"(ff.AdaptiveLaw(law)), got a {type(controller).__name__}")  # fmt: skip
-        return [_Adapt(controller, t_end)]
-    from ..planning.adapt import AdaptiveLaw
-
-    return [_Adapt(c if callable(getattr(c, "adapt", None)) else AdaptiveLaw(c), t_end) for c in controller.controllers]
+                                 f"(ff.adaptive(law): an ff.AdaptiveLaw, or a task's law with one per phase), got a "
+                                 f"{type(law).__name__}")  # fmt: skip
+    return [_Adapt(law, t_end) for law in laws]
 
 
 class _Adapt:

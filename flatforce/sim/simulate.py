@@ -120,9 +120,9 @@ def simulate(
 
     ``system`` may be a :class:`~flatforce.Task` with a
     :class:`~flatforce.law.phased.PhasedController`: its plant switches constraint sets with
-    the phases (:mod:`.phased`); under ``adapt`` each phase's law is an
-    :class:`~flatforce.AdaptiveLaw`, re-formed at a release inside its phase and at the switch
-    into a phase that declares a contact still released.
+    the phases (:mod:`.phased`); under ``adapt`` each phase's law re-forms itself (a
+    :class:`~flatforce.AdaptiveLaw`: ``ff.adaptive(controller)`` wraps them all), at a release
+    inside its phase and at the switch into a phase that declares a contact still released.
     """
     if on_contact_loss not in (None, "stop", "continue", "adapt"):
         raise DimensionError(f"on_contact_loss: 'stop', 'continue' or 'adapt', got {on_contact_loss!r}")
@@ -153,7 +153,7 @@ def _simulate_task(task, controller, effects, q0, v0, duration, dt, control_peri
     """A task's run (:func:`~flatforce.sim.phased.simulate_task`): one :class:`Run` per phase
     (``on_contact_loss: continue | adapt``: each phase's plant unilateral, a contact released in one
     phase released in the next that declares it, :func:`~flatforce.sim.phased.carry_contacts`;
-    ``adapt``: each phase's law wrapped in an :class:`~flatforce.AdaptiveLaw`)."""
+    ``adapt``: each phase's law one that re-forms itself, :func:`flatforce.planning.adapt.adaptive`)."""
     from .phased import check_task_inputs, simulate_task
 
     check_task_inputs(task, controller, effects)
@@ -162,10 +162,6 @@ def _simulate_task(task, controller, effects, q0, v0, duration, dt, control_peri
     every = max(1, int(record_every))
 
     def make_run(system, ctrl, k, samples):
-        if on_contact_loss == "adapt" and not callable(getattr(ctrl, "adapt", None)):
-            from ..planning.adapt import AdaptiveLaw  # each phase's law re-forms itself on the contacts that remain
-
-            ctrl = AdaptiveLaw(ctrl)
         return Run(system, ctrl, None, k, dt, hold, baumgarte, projection,
                    StopPolicy(min_margin, max_violation, max_error=max_error), every, stop_on_contact, samples=samples,
                    contact_tol=contact_tol, on_contact_loss=on_contact_loss)  # fmt: skip
@@ -754,5 +750,6 @@ def _adaptive(controller):
     (:class:`~flatforce.law.protocol.AdaptiveController`, e.g. :class:`~flatforce.AdaptiveLaw`)."""
     if not callable(getattr(controller, "adapt", None)):
         raise DimensionError(f"on_contact_loss: adapt needs a law that re-forms itself on the contacts that remain "
-                             f"(ff.AdaptiveLaw(law)), got a {type(controller).__name__}")  # fmt: skip
+                             f"(ff.adaptive(law): an ff.AdaptiveLaw, or a task's law with one per phase), got a "
+                             f"{type(controller).__name__}")  # fmt: skip
     return controller
