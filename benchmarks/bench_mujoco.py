@@ -180,7 +180,8 @@ def main(argv=None):
               "until the robot has settled into them (a few ms). With `simulation.mujoco.settled_start: true` each "
               "constraint is preloaded with the rigid law's λ and acceleration at t = 0 (an equality's anchor, a "
               "tendon's length, a contact pair's margin, a sole's box tilted for its moments; the friction rows' creep "
-              "velocity and the rows' velocity for the rigid λ̇ in the start state); the first sample's force error and "
+              "velocity and the rows' velocity of MuJoCo's discrete tracking solution, the rigid λ̇'s rate less the "
+              "semi-implicit step's half-step lead, in the start state); the first sample's force error and "
               "the run's:", "",
               "| config | first sample N | settled: first sample N | settled: after the transient N (whole run) | stop |",
               "|---|--:|--:|--:|---|", *settled_rows, "",
