@@ -46,6 +46,27 @@ def test_a_point_mass_pulled_up_is_released_when_its_normal_force_crosses_zero()
     assert res.tau_applied.shape == res.tau.shape and any("table released" in w for w in res.warnings)
 
 
+@pytest.mark.parametrize("t_c", [0.4908, 0.5])
+def test_a_touchdown_phase_end_after_a_release_in_its_step_or_a_later_one(t_c):
+    """The pulled point mass's run stepped as a phase that ends when its height reaches h* (the
+    touchdown-event end, Run.advance_to_event on the unilateral plant): the release at its
+    closed-form time (m g + tol)/a comes first, the mass then rises as z = a (t − g/a)³/6, and the
+    phase ends where z = h*, at t_c = g/a + (6 h*/a)^(1/3) (closed form), whether t_c falls in
+    the release's own 1 ms step (0.4908 s) or a later one (0.5 s)."""
+    from flatforce.sim.simulate import Run
+    from flatforce.sim.stops import StopPolicy
+
+    a = 20.0
+    sysm, ctrl = _point_mass(ff.Polynomial([G, -a]))
+    h = a * (t_c - G / a) ** 3 / 6.0
+    run = Run(sysm, ctrl, None, 600, 1e-3, 0, 10.0, False, StopPolicy(), 1, False, on_contact_loss="continue")
+    t_ev, q, v = run.advance_to_event(0.0, 600, np.zeros(2), np.zeros(2), lambda x: h - x[1], 0.0)
+    (t_r, name, kind, _), = run.uni.events
+    assert name == "table" and kind == "released" and abs(t_r - (G + RELEASE_TOL) / a) < 5 * EVENT_TOL
+    assert t_ev is not None and abs(t_ev - t_c) < 1e-11 and abs(q[1] - h) < 1e-15, (t_ev - t_c, q[1] - h)  # (3.7e-13, 0)
+    assert int(np.floor(t_r / 1e-3)) == int(np.floor(t_ev / 1e-3)) or t_c == 0.5  # (the same step, or not)
+
+
 def test_a_point_mass_dropped_1_cm_touches_down_at_the_ballistic_time():
     """Dropped from 1 cm with τ_z = 0 (λ_ref = m g): it begins released (no surface under it),
     falls freely and touches down at √(2h/g) at √(2gh) (closed forms); the plastic impact takes
