@@ -171,6 +171,7 @@ class MujocoRun:
         self.friction = _SlidingFriction(plant, self.sliding) if self.sliding else None
         self.fn_hist = np.full((2, K), np.nan)  # the normal forces of the last two samples
         self.ev = _constraint_evaluator(plant)
+        self._phi_q = None  # the q the plant's φ was last evaluated at (_phi)
         # φ recorded: the law's own (ControlOutput.phi, φ at q by the protocol) when its constraints
         # are the plant's functions (the same objects, in the same order: the same rows of the same
         # kernels at the same q), else the plant's evaluated (offset surfaces, a task's union, a
@@ -341,7 +342,7 @@ class MujocoRun:
         if self.gaps and unloaded:  # a contact the law holds may have left its surface
             adapt = self.adapters[j] if self.adapters is not None else None
             held_rows = self.systems[j].constraint_rows if adapt is None else adapt.held_rows()
-            lost = _contact_loss(plant, self.gaps, plant.params.lift_band, normal, self.ev, q, v, held_rows, t,
+            lost = _contact_loss(plant, self.gaps, plant.params.lift_band, normal, lambda: self._phi(q, v), held_rows, t,
                                  self.lost_now, self.events, self.warnings, self.mode)  # fmt: skip
             if lost and adapt is not None:
                 adapt.pending += lost  # re-formed before the next sample's effort
@@ -350,14 +351,18 @@ class MujocoRun:
         if self.any_sticks:
             _k.slip(self.sticks, normal, plant._sites, *self.kin, plant._normals, plant._is_sole, self.dt, self.slip)
 
+    def _phi(self, q, v) -> np.ndarray:
+        """The plant's φ at the sample's (q, v), evaluated once per sample (the loss check and the
+        records share it)."""
+        if self._phi_q is not q:
+            self.ev.evaluate(q, v)
+            self._phi_q = q
+        return self.ev.value
+
     # ------------------------------------------------------------ 6. the records
     def record(self, t, q, v, j, out, applied) -> None:
         """The sample's record; a stop when an active equality's |φ| passes ``max_violation``."""
-        if self.phi_from_law:
-            phi = out.phi
-        else:
-            self.ev.evaluate(q, v)
-            phi = self.ev.value
+        phi = out.phi if self.phi_from_law else self._phi(q, v)
         i = self.recs.add(t, j, (q, v, self.lam, self.normal, self.pen, self.slip, self.f_slide, self.tangential), out,
                           self.maps[j], phi)  # fmt: skip
         if self.tau_applied is not None:
@@ -519,18 +524,20 @@ class _Adapt:
         return out
 
 
-def _contact_loss(plant, gaps, band, normal, ev, q, v, active_rows, t, lost_now, events, warnings, mode) -> None:
+def _contact_loss(plant, gaps, band, normal, phi, active_rows, t, lost_now, events, warnings, mode) -> None:
     """The contacts the active law holds as constraints that have no force and their frames more
     than ``band`` above their surfaces are lost: a stop naming them all (``mode="stop"``), else an
-    event and a warning each (once, until the contact carries force again)."""
-    ev.evaluate(q, v)
-    lost = []
+    event and a warning each (once, until the contact carries force again).  ``phi()``: the plant's
+    φ at the sample (evaluated only when a held contact carries no force)."""
+    lost, value = [], None
     for k, idx, w in gaps:
         it = plant.contacts[k]
         if normal[k] > 0.0 or not all(r in active_rows for r in it.rows):
             lost_now.discard(k)
             continue
-        gap = float(w @ ev.value[idx])
+        if value is None:
+            value = phi()
+        gap = float(w @ value[idx])
         if gap > band and k not in lost_now:
             lost.append((k, it.f.name, gap))
     if not lost:
