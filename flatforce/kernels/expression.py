@@ -65,15 +65,19 @@ def tape_jet(ops, consts, x, F, G, H) -> int:
             if op == VAR:
                 G[i, a] = 1.0
             continue
-        if op == ADD or op == SUB:
+        if op == ADD or op == SUB:  # (element loops: an array assigned into a slice costs numba ~10 s to compile)
             sg = 1.0 if op == ADD else -1.0
             F[i] = F[a] + sg * F[b]
-            G[i, :] = G[a, :] + sg * G[b, :]
-            H[i, :, :] = H[a, :, :] + sg * H[b, :, :]
+            for p in range(k):
+                G[i, p] = G[a, p] + sg * G[b, p]
+                for s in range(k):
+                    H[i, p, s] = H[a, p, s] + sg * H[b, p, s]
         elif op == NEG:
             F[i] = -F[a]
-            G[i, :] = -G[a, :]
-            H[i, :, :] = -H[a, :, :]
+            for p in range(k):
+                G[i, p] = -G[a, p]
+                for s in range(k):
+                    H[i, p, s] = -H[a, p, s]
         elif op == MUL:
             _mul(i, a, F[b], G[b].copy(), H[b].copy(), F, G, H)
         elif op == DIV:

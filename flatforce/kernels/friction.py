@@ -164,10 +164,12 @@ def plant_kkt_eff(ctrl, M, b, v, wb, I, F, Ip, Fp, iwp, out):
     save = _f2(I, F, F_JSAVE, SL_ROWS * ns, n)
     sl = _i2(I, I_SLIDE, ns, SI_COLS)
     Jk = J[:r].copy()  # the kinematic rows: Jφ (saved where a sliding row was replaced)
-    for k in range(ns):
-        Jk[sl[k, 0]] = save[SL_ROWS * k]
+    for k in range(ns):  # (element loops: an array assigned into a row costs numba seconds to compile)
+        for c in range(n):
+            Jk[sl[k, 0], c] = save[SL_ROWS * k, c]
         for j in range(sl[k, 2]):
-            Jk[sl[k, 3 + j]] = save[SL_ROWS * k + 1 + j]
+            for c in range(n):
+                Jk[sl[k, 3 + j], c] = save[SL_ROWS * k + 1 + j, c]
     o = n + l + r + nb + nh + 6 * m
     rhs = np.empty(n)
     for i in range(n):
