@@ -302,10 +302,13 @@ class MujocoRun:
         return q, v, j
 
     def _carry_losses(self, old, new) -> None:
-        """A contact lost in the last phase that the new one declares and that carries no force
-        now: lost for the new phase's law too, re-formed without it before its first effort."""
+        """A contact lost in the last phase (or found lost at its last sample) that the new one
+        declares and that carries no force now: lost for the new phase's law too, re-formed without
+        it before its first effort."""
         unloaded = {it.f.name for k, it in enumerate(self.plant.contacts) if not self.normal[k] > 0.0}
-        new.pending += [x for x in old.contacts.lost if x in new.contacts.names and x in unloaded and x not in new.pending]
+        for x in old.contacts.lost + old.pending:
+            if x in new.contacts.names and x in unloaded and x not in new.pending:
+                new.pending.append(x)
 
     # ------------------------------------------------------------ 3. the law's call
     def effort(self, k, t, q, v, j):
