@@ -13,7 +13,8 @@ import yaml
 
 import flatforce as ff
 from flatforce.app.cli import main
-from flatforce.app.job import Job
+from flatforce.app.config import load_config
+from flatforce.app.job import Job, mujoco_plant_of
 from conftest import ROOT
 
 if sys.version_info < (3, 11):  # mujoco 4 needs Python >= 3.11; there, a missing mujoco fails
@@ -276,6 +277,19 @@ ALL_CONFIGS = sorted(CONFIGS.glob("*.yaml"))
 NO_MUJOCO = {"paper_ring"}  # an expression constraint has no MuJoCo equality (paper_ring_atlas: a frame_sphere does)
 
 
+@pytest.mark.parametrize("name, sets", [("paper_full", []), ("paper_full", ["plant.mass_scale=1.1", "plant.com_offset={joint2: [0.01, 0, 0]}"]),
+                                        ("talos_weight_shift", []), ("ur5_touch_slide_lift", []), ("paper_ring_atlas", [])])  # fmt: skip
+def test_the_model_alone_builds_the_jobs_mujoco_plant(name, sets):
+    """mujoco_plant_of (export-mujoco: no start, no plan) writes the MJCF of the plant the whole
+    Job builds, character for character: an unphased config, one with model errors, phased ones
+    (soles; a sliding tool), an atlas (planned first).  (Measured too on solo12_crawl: the same file,
+    0.34 s against 3.85 s.)"""
+    sets = sets + ["simulation.mujoco.collisions=true"]
+    a = mujoco_plant_of(load_config(CONFIGS / f"{name}.yaml", overrides=sets))
+    b = Job.from_file(CONFIGS / f"{name}.yaml", sets).mujoco_plant()
+    assert exact_xml(a.spec, a.m) == exact_xml(b.spec, b.m)
+
+
 @pytest.mark.parametrize("path", ALL_CONFIGS, ids=[p.stem for p in ALL_CONFIGS])
 def test_export_reloads_to_the_model_it_built(path, tmp_path):
     """export-mujoco writes every number at full precision: the reloaded file is the in-memory
@@ -284,9 +298,9 @@ def test_export_reloads_to_the_model_it_built(path, tmp_path):
     6 digits: 1.8e-6 on solo12's M, 5.7e-7 on Talos's masses)."""
     if path.stem in NO_MUJOCO:
         with pytest.raises(ff.ConfigError, match="has no MuJoCo equality"):
-            Job.from_file(path, ["simulation.mujoco.collisions=true"]).mujoco_plant()
+            mujoco_plant_of(load_config(path, overrides=["simulation.mujoco.collisions=true"]))
         return
-    plant = Job.from_file(path, ["simulation.mujoco.collisions=true"]).mujoco_plant()  # what export-mujoco writes
+    plant = mujoco_plant_of(load_config(path, overrides=["simulation.mujoco.collisions=true"]))  # what export-mujoco writes
     m, r = plant.m, mujoco.MjModel.from_xml_string(exact_xml(plant.spec, plant.m))
     for field in ("body_mass", "body_inertia", "body_ipos", "body_iquat", "body_pos", "body_quat", "site_pos", "site_quat",
                   "jnt_range", "dof_armature", "dof_damping", "dof_frictionloss", "geom_size", "geom_pos", "eq_data"):  # fmt: skip

@@ -522,10 +522,11 @@ def cmd_export_mujoco(args) -> int:
     """``flatforce export-mujoco CONFIG -o model.xml``: the MuJoCo plant's model as MJCF."""
     from ..files import atomic_write_text
     from ..sim.mujoco_export import exact_xml
-    from .job import Job
+    from .config import load_config
+    from .job import mujoco_plant_of
 
-    job = Job.from_file(args.config, list(args.set or ()) + ["simulation.mujoco.collisions=true"])  # the meshes too
-    plant = job.mujoco_plant()
+    cfg = load_config(args.config, overrides=list(args.set or ()) + ["simulation.mujoco.collisions=true"])  # the meshes too
+    plant = mujoco_plant_of(cfg)  # the model alone: no start, no plan
     xml = exact_xml(plant.spec, plant.m)  # MuJoCo's writer, its numbers again at full precision
     explicit = [it.f.name for it in plant.contacts if it.sliding is not None]
     note = (f"sliding contacts {explicit} are frictionless pairs here: flatforce applies their Coulomb force "

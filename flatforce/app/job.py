@@ -121,13 +121,7 @@ class Job:
     def mujoco_plant(self):
         """The MuJoCo plant of the config's system or task (``simulation.mujoco`` settings), with
         the plant's model errors when ``plant:`` gives some."""
-        from ..sim.mujoco_plant import MujocoPlant
-
-        plant = self.plant  # a PerturbedPlant: its model errors built in, its running effects kept
-        try:
-            return MujocoPlant(plant, **self.config.spec.simulation.mujoco.params())
-        except FlatforceError as exc:
-            raise ConfigError(f"simulation.engine: mujoco: {exc}") from None
+        return _mujoco_plant(self.config, self.plant)  # a PerturbedPlant: its model errors built in, its running effects kept
 
     def simulate(self, progress: bool = False) -> SimulationResult:
         s = self.config.spec.simulation
@@ -199,6 +193,28 @@ class PhaseRows:
 
     def as_dict(self) -> dict:
         return {k: getattr(self, k) for k in ("name", "t_start", "t_end", "constraint_rows", "output_rows", "tracked_rows")}
+
+
+def _mujoco_plant(cfg: Config, plant):
+    from ..sim.mujoco_plant import MujocoPlant
+
+    try:
+        return MujocoPlant(plant, **cfg.spec.simulation.mujoco.params())
+    except FlatforceError as exc:
+        raise ConfigError(f"simulation.engine: mujoco: {exc}") from None
+
+
+def mujoco_plant_of(cfg: Config):
+    """The config's MuJoCo plant without its law: the plant a :class:`Job` builds (its system or
+    task, with ``plant:``'s model errors), from the model alone — no start, no plan, no
+    distribution (``export-mujoco``: solo12_crawl's in 0.3 s against 5 s).  A task whose phases
+    are an atlas or hand over by margin is planned first (its schedules come from the plan): the
+    whole :class:`Job`."""
+    if not cfg.phased:
+        return _mujoco_plant(cfg, cfg.build_plant(cfg.build_system()))
+    if cfg.atlas_phases() or cfg.margin_handover_phases():
+        return Job.from_config(cfg).mujoco_plant()
+    return _mujoco_plant(cfg, cfg.build_plant(cfg.build_task(reference=cfg.build_reference())))
 
 
 def _distribute_task(cfg: Config, task: Task, reference: Reference, gains, q0, q_starts) -> Reference:
