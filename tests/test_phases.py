@@ -657,10 +657,11 @@ def test_at_switch_takes_where_the_foot_lands(crawl_run):
     explicit = "targets: {HR_FOOT: [-0.0946, -0.16891, 0.019103]}"
     assert explicit in text
     a = crawl_run[0]
-    b = Job.from_config(load_config(text=text.replace(explicit, "targets: {HR_FOOT: at_switch}")))
+    cfg = load_config(text=text.replace(explicit, "targets: {HR_FOOT: at_switch}"))
+    b = cfg.build_task(reference=cfg.build_reference())  # the task as a Job builds it (the targets need no plan)
     k = [p.name for p in a.phases].index("shift_FR")
     ta = [c for c in a.task.phases[k].system.constraints if c.name == "HR_FOOT"][0].target
-    tb = [c for c in b.task.phases[k].system.constraints if c.name == "HR_FOOT"][0].target
+    tb = [c for c in b.phases[k].system.constraints if c.name == "HR_FOOT"][0].target
     assert np.abs(ta - tb).max() < 1e-12
 
 
