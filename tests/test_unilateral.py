@@ -67,6 +67,30 @@ def test_a_touchdown_phase_end_after_a_release_in_its_step_or_a_later_one(t_c):
     assert int(np.floor(t_r / 1e-3)) == int(np.floor(t_ev / 1e-3)) or t_c == 0.5  # (the same step, or not)
 
 
+def test_the_result_figure_marks_each_contact_event():
+    """figure_result draws each unplanned contact event as a dotted line at its time, named at the
+    foot of the force panel: the pulled point mass's release, the dropped one's no_contact and
+    touchdown (a loss red, a touchdown green)."""
+    pytest.importorskip("matplotlib")
+    from flatforce.view.plotting import figure_result
+
+    a = 20.0
+    runs = []
+    for force, q0 in ((ff.Polynomial([G, -a]), np.zeros(2)), (G, np.array([0.0, 0.01]))):
+        sysm, ctrl = _point_mass(force)
+        runs.append(ff.simulate(sysm, ctrl, q0, np.zeros(2), duration=0.6, dt=1e-3, on_contact_loss="continue"))
+    for res in runs:
+        fig = figure_result(res)
+        ax = fig.axes[3]  # the force panel
+        lines = [ln for ln in ax.get_lines() if ln.get_label() == "_event"]
+        assert [float(ln.get_xdata()[0]) for ln in lines] == [e[0] for e in res.contact_events]
+        assert [ln.get_color() for ln in lines] == ["C2" if e[2] == "touchdown" else "C3" for e in res.contact_events]
+        texts = [x.get_text().strip() for x in ax.texts]
+        assert all(f"{e[1]} {e[2]}" in texts for e in res.contact_events), texts
+        fig.clf()
+    assert [e[2] for e in runs[0].contact_events] == ["released"] and [e[2] for e in runs[1].contact_events] == ["no_contact", "touchdown"]
+
+
 def test_a_point_mass_dropped_1_cm_touches_down_at_the_ballistic_time():
     """Dropped from 1 cm with τ_z = 0 (λ_ref = m g): it begins released (no surface under it),
     falls freely and touches down at √(2h/g) at √(2gh) (closed forms); the plastic impact takes

@@ -98,6 +98,7 @@ def figure_result(result, title: str = ""):
     ax.legend(fontsize=7, loc="upper right")
 
     _force_panel(axes[1, 1], t, result.lam, result.lambda_hat_ref, nm["constraints"], nm.get("tracked", []))
+    mark_contact_events(axes[1, 1], getattr(result, "contact_events", []))
     for a in axes.ravel():
         a.grid(alpha=0.3)
     shade_phases(axes.ravel(), t, result.phase, nm.get("phases", []))
@@ -105,6 +106,20 @@ def figure_result(result, title: str = ""):
     fig.suptitle(f"{title}{stop}")
     fig.tight_layout()
     return fig
+
+
+#: a contact event's line colour: a loss red, a touchdown green
+_EVENT_COLOR = {"released": "C3", "lost": "C3", "no_contact": "C3", "touchdown": "C2"}
+
+
+def mark_contact_events(ax, events, most: int = 8) -> None:
+    """The unplanned contact events (``SimulationResult.contact_events``: t [s], contact, kind,
+    value) as dotted vertical lines on ``ax``, the first ``most`` of them named at its foot."""
+    for i, (t, name, kind, _) in enumerate(events):
+        ax.axvline(t, color=_EVENT_COLOR.get(kind, "0.3"), lw=1.0, ls=":", label="_event")
+        if i < most:
+            ax.text(t, 0.02, f" {name} {kind}", transform=ax.get_xaxis_transform(), rotation=90, ha="right",
+                    va="bottom", fontsize=6, color=_EVENT_COLOR.get(kind, "0.3"))  # fmt: skip  (below the legend)
 
 
 def shade_phases(axes, t, phase, names) -> None:
