@@ -172,6 +172,18 @@ def test_solo12_stands_on_three_feet_when_a_foot_is_pulled_mujoco():
     assert np.abs(e[:, :3]).max() < 1e-3  # (measured 2.2e-5 m over 3 s)
 
 
+def test_mujoco_adapts_with_plant_effects_too():
+    """A MuJoCo plant with running effects (here the URDF's effort limits, 1000 N·m, which never
+    bind) re-forms its law as one without: before, the effects' branch skipped the re-formation,
+    so HR and FL were lost, the law went on with four feet and MuJoCo went unstable at 82 ms."""
+    pytest.importorskip("mujoco")
+    sets = ["simulation.engine=mujoco", "simulation.duration=0.3"]
+    bare = Job.from_file(CONFIGS / "solo12_three_feet.yaml", sets).simulate()
+    sat = Job.from_file(CONFIGS / "solo12_three_feet.yaml", sets + ["plant.saturation=urdf"]).simulate()
+    assert sat.completed and sat.adaptations == bare.adaptations and sat.contact_events == bare.contact_events
+    assert np.abs(sat.tau_bar - bare.tau_bar).max() < 1e-9 and np.abs(sat.q - bare.q).max() < 1e-12
+
+
 @pytest.mark.parametrize("engine", ["own", pytest.param("mujoco", marks=pytest.mark.xdist_group("mujoco"))])
 def test_a_tool_over_a_lower_table_stops_pressing_and_holds_its_height(engine):
     """ur5_table's table is 5 mm lower than its config says.  With adapt the tool finds no surface

@@ -327,7 +327,10 @@ class MujocoRun:
                 applied = self.systems[j].actuation.P @ np.clip(out.tau_bar, -lim, lim)
             plant.smap.force_to_mj(q, applied, self.qfrc)
         else:
-            out = self.ctrls[j](t, *rt.measure(q, v))
+            qm, vm = rt.measure(q, v)  # the law sees the sensors' state (noise), re-formed on it too
+            out = self.ctrls[j](t, qm, vm)
+            if self.adapters is not None:
+                out = self.adapters[j].check(t, qm, vm, out, self.events, self.warnings)
             applied = rt.delayed(rt.saturate(out.tau_bar))
             plant.smap.force_to_mj(q, applied + rt.friction(v), self.qfrc)
         if self.friction is not None:  # the explicit sliding friction, at this state
