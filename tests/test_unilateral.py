@@ -172,6 +172,23 @@ def test_solo12_stands_on_three_feet_when_a_foot_is_pulled_mujoco():
     assert np.abs(e[:, :3]).max() < 1e-3  # (measured 2.2e-5 m over 3 s)
 
 
+def test_continue_bounds_the_effort_with_plant_effects_too():
+    """With running effects (sensor noise here) ``continue`` still bounds τ̄ by the effort limits
+    once a contact is lost, in MuJoCo (the law's τ̄ past 1000 N·m, what acts within it) and in the
+    own plant (before: the effects' branch applied the law's τ̄ as it was)."""
+    pytest.importorskip("mujoco")
+    sets = ['reference.forces["HR_FOOT.z"]=-3.0', "simulation.duration=0.2", "simulation.on_contact_loss=continue",
+            "plant.noise={q: 1.0e-9}"]  # fmt: skip
+    res = Job.from_file(CONFIGS / "solo12_stand.yaml", sets + ["simulation.engine=mujoco"]).simulate()
+    assert any(kind == "lost" for _, _, kind, _ in res.contact_events)
+    assert np.abs(res.tau_bar).max() > 1000.0 and np.abs(res.tau_applied).max() <= 1000.0 + 1e-9
+    sysm, ctrl = _point_mass(ff.Polynomial([G, -200.0]))  # the own plant: released at 49 ms, then τ_z = 200 t past 100 N
+    own = ff.simulate(ff.perturbed_plant(sysm, noise={"q": 1e-12}), ctrl, np.zeros(2), np.zeros(2), duration=0.8, dt=1e-3,
+                      on_contact_loss="continue")  # fmt: skip
+    assert [e[2] for e in own.contact_events] == ["released"]
+    assert np.abs(own.tau_bar).max() > 150.0 and np.abs(own.tau_applied).max() <= 100.0 + 1e-9  # the URDF's 100 N
+
+
 def test_mujoco_adapts_with_plant_effects_too():
     """A MuJoCo plant with running effects (here the URDF's effort limits, 1000 N·m, which never
     bind) re-forms its law as one without: before, the effects' branch skipped the re-formation,

@@ -331,7 +331,10 @@ class MujocoRun:
             out = self.ctrls[j](t, qm, vm)
             if self.adapters is not None:
                 out = self.adapters[j].check(t, qm, vm, out, self.events, self.warnings)
-            applied = rt.delayed(rt.saturate(out.tau_bar))
+            tau_bar = out.tau_bar
+            if self.events and self.keep_on:  # a contact was lost (continue): τ̄ within the effort limits
+                tau_bar = np.clip(tau_bar, -self.limits[j], self.limits[j])
+            applied = rt.delayed(rt.saturate(tau_bar))
             plant.smap.force_to_mj(q, applied + rt.friction(v), self.qfrc)
         if self.friction is not None:  # the explicit sliding friction, at this state
             self.friction.apply(self.fn_hist, self.f_slide, self.qfrc)

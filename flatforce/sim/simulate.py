@@ -268,7 +268,11 @@ class Run:
                 return out, self.system.actuation.P @ np.clip(out.tau_bar, -self.clip, self.clip)
             return out, out.tau
         out = controller(ts, *rt.measure(qs, vs))
-        return out, rt.saturate(out.tau_bar)
+        return out, rt.saturate(self._clipped(out.tau_bar))
+
+    def _clipped(self, tau_bar):
+        """τ̄ within the effort limits once a contact is lost (``continue``), else as it is."""
+        return tau_bar if self.clip is None else np.clip(tau_bar, -self.clip, self.clip)
 
     def coupling(self):
         """``f(t, q, v) → (ControlOutput, PlantState)``: the control and the plant's response at
@@ -353,7 +357,7 @@ class Run:
         """The generalized effort the plant applies for the output ``out`` (saturated with plant
         effects; τ̄ clipped to the effort limits once a contact is lost under ``continue``)."""
         if self.rt is not None:
-            return self.rt.saturate(out.tau_bar)
+            return self.rt.saturate(self._clipped(out.tau_bar))
         if self.clip is not None:
             return self.system.actuation.P @ np.clip(out.tau_bar, -self.clip, self.clip)
         return out.tau
