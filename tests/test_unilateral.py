@@ -172,6 +172,14 @@ def test_solo12_stands_on_three_feet_when_a_foot_is_pulled_mujoco():
     assert np.abs(e[:, :3]).max() < 1e-3  # (measured 2.2e-5 m over 3 s)
 
 
+def test_adapt_refuses_a_force_feedback_loop():
+    """force_feedback with adapt: refused with the reason, naming both keys (before: the run went on
+    with the loop silently open, its sensor never sampled)."""
+    job = Job.from_file(CONFIGS / "solo12_three_feet.yaml", ["simulation.duration=0.05", "force_feedback={kp: 0.5, ki: 20.0}"])
+    with pytest.raises(ff.FlatforceError, match="force_feedback with on_contact_loss: adapt is not supported"):
+        job.simulate()
+
+
 def test_continue_bounds_the_effort_with_plant_effects_too():
     """With running effects (sensor noise here) ``continue`` still bounds τ̄ by the effort limits
     once a contact is lost, in MuJoCo (the law's τ̄ past 1000 N·m, what acts within it) and in the

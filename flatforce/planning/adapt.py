@@ -71,6 +71,10 @@ class AdaptiveLaw:
     def __init__(self, law, distribution_dt: float = 0.02):
         if not isinstance(law, FlatController):
             raise FlatforceError(f"AdaptiveLaw re-forms a FlatController, got a {type(law).__name__}")
+        if law.force_feedback is not None:  # (the simulators would not sample its sensor: the loop would stay open)
+            raise FlatforceError("force_feedback with on_contact_loss: adapt is not supported: a re-formed law tracks "
+                                 "other force rows than the loop measures; use on_contact_loss: continue, or leave "
+                                 "force_feedback out")  # fmt: skip
         self.nominal = law
         self.system, self.split, self.reference = law.system, law.split, law.reference
         self.force_feedback = None
