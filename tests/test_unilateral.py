@@ -172,6 +172,16 @@ def test_solo12_stands_on_three_feet_when_a_foot_is_pulled_mujoco():
     assert np.abs(e[:, :3]).max() < 1e-3  # (measured 2.2e-5 m over 3 s)
 
 
+def test_a_chattering_contact_stops_the_run_saying_so():
+    """solo12_three_feet on a plant 5 % heavier than its law: HR, released at t = 0 and held where
+    it left, sinks below its surface and touches down; the law re-formed on four feet makes it pull
+    again at once.  The unilateral plant cannot resolve that (before: 6401 events in 0.2 s, run
+    'completed'): the run stops contact_chatter at the step, naming the contact."""
+    res = Job.from_file(CONFIGS / "solo12_three_feet.yaml", ["simulation.duration=0.2", "plant.mass_scale=1.05"]).simulate()
+    assert res.stop_reason == "contact_chatter" and "HR_FOOT touchdown, HR_FOOT released" in res.message
+    assert res.t[-1] < 1e-3 and len(res.contact_events) <= 1 + 2 * 32
+
+
 def test_adapt_refuses_a_force_feedback_loop():
     """force_feedback with adapt: refused with the reason, naming both keys (before: the run went on
     with the loop silently open, its sensor never sampled)."""

@@ -22,6 +22,7 @@ STOP_OUTPUT_JUMP = "output_jump"  # an angle output through its cut, without a p
 STOP_DIVERGED = "diverged"  # an output's error past its bound (simulation.max_error)
 STOP_CONTACT_LOST = "contact_lost"  # MuJoCo: a contact the law holds carries no force, its frame off its surface
 STOP_NO_LAW = "no_valid_law"  # on_contact_loss: adapt found no law on the contacts that remain
+STOP_CHATTER = "contact_chatter"  # the unilateral plant: more contact events in one step than it isolates
 
 
 @dataclass

@@ -46,6 +46,7 @@ from .unilateral import EVENT_TOL, UnilateralContacts, event_warnings
 from .sliding_report import sliding_report
 from .result import (
     STOP_CHART,
+    STOP_CHATTER,
     STOP_COMPLETED,
     STOP_CONTACT,
     STOP_INTERRUPTED,
@@ -480,7 +481,10 @@ class Run:
                 return q, v, bool(np.all(np.isfinite(q)) and np.all(np.isfinite(v)))
             if rem <= EVENT_TOL:
                 return q, v, bool(np.all(np.isfinite(q)) and np.all(np.isfinite(v)))
-        return self.integrate(t0, q, v, qdd, rem)
+        last = ", ".join(f"{name} {kind}" for _, name, kind, _ in uni.events[-4:])
+        raise Stop(STOP_CHATTER, f"t = {t0:.9g} s: {self.MAX_EVENTS} contact events inside one step, the last "
+                                 f"{last}: a contact chatters (released and touching down again at once), which "
+                                 f"the unilateral plant does not resolve")  # fmt: skip
 
     def _lam_phi(self, t, q, v):
         ps = self._evaluate(t, q, v)[1]
