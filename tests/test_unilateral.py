@@ -172,14 +172,26 @@ def test_solo12_stands_on_three_feet_when_a_foot_is_pulled_mujoco():
     assert np.abs(e[:, :3]).max() < 1e-3  # (measured 2.2e-5 m over 3 s)
 
 
-def test_a_chattering_contact_stops_the_run_saying_so():
+def test_a_returning_contact_the_law_would_pull_stays_with_the_plant(monkeypatch):
     """solo12_three_feet on a plant 5 % heavier than its law: HR, released at t = 0 and held where
-    it left, sinks below its surface and touches down; the law re-formed on four feet makes it pull
-    again at once.  The unilateral plant cannot resolve that (before: 6401 events in 0.2 s, run
-    'completed'): the run stops contact_chatter at the step, naming the contact."""
+    it left, sinks below its surface and touches down (6.5e-5 s).  The law on four feet would make
+    it pull at once, so adapt leaves it out of the law while the plant holds it, pushing (λ_z ≥ 0,
+    up to 0.025 N); the nominal law takes it back once it would push.  Before, the law took it back,
+    the plant released it, and the two chattered: 6401 events in 0.2 s, the run 'completed'.  A step
+    with more events than the plant isolates (MAX_EVENTS, set to 1 here on the dropped point mass)
+    stops contact_chatter, naming the contact."""
+    from flatforce.sim.simulate import Run
+
     res = Job.from_file(CONFIGS / "solo12_three_feet.yaml", ["simulation.duration=0.2", "plant.mass_scale=1.05"]).simulate()
-    assert res.stop_reason == "contact_chatter" and "HR_FOOT touchdown, HR_FOOT released" in res.message
-    assert res.t[-1] < 1e-3 and len(res.contact_events) <= 1 + 2 * 32
+    assert res.completed and [(n, k) for _, n, k, _ in res.contact_events] == [("HR_FOOT", "released"), ("HR_FOOT", "touchdown")]
+    assert [(a["t"], a["lost"]) for a in res.adaptations] == [(0.0, ["HR_FOOT"])]  # (no re-formation at the touchdown)
+    hr = res.names["constraints"].index("HR_FOOT.z")
+    after = res.t > res.contact_events[1][0]
+    assert res.lam[after, hr].min() >= 0.0 and res.lam[after, hr].max() > 1e-3 and np.abs(res.tau_bar).max() < 3.0
+    monkeypatch.setattr(Run, "MAX_EVENTS", 1)
+    sysm, ctrl = _point_mass(G)
+    drop = ff.simulate(sysm, ctrl, np.array([0.0, 0.01]), np.zeros(2), duration=0.1, dt=1e-3, on_contact_loss="continue")
+    assert drop.stop_reason == "contact_chatter" and "table touchdown" in drop.message
 
 
 def test_adapt_refuses_a_force_feedback_loop():

@@ -236,6 +236,9 @@ class Run:
                 raise DimensionError(f"projection puts q back on every constraint, a released contact's too: not with "
                                      f"on_contact_loss: {self.mode}")  # fmt: skip
         self.clip = None  # the effort limits τ̄ is clipped to once a contact is lost (continue)
+        #: adapt: contacts the plant holds (they came back) that the law leaves out, as they would pull
+        self.excluded: list[str] = []
+        self._law_contacts = UnilateralContacts(controller.system, None) if self.mode == "adapt" else None
         self._cache = None  # (q, output, plant state) of the end of the last step (unilateral)
         self.touchdown_at = None  # the touchdown a unilateral step stopped at (advance_to_event)
         self._react_at_tick = False  # an event between two ticks of a hold: the law reacts at the next
@@ -325,6 +328,8 @@ class Run:
         if fb is not None and ps_prev is not None and (hold == 0 or k % hold == 0):
             meas = ps_prev.lam[self.rhat] if rt is None else rt.measure_force(ps_prev.lam[self.rhat])
             fb.update(t, self.controller.reference(t).lam, meas)  # the sensor's last sample
+        if self.excluded and (hold == 0 or k % hold == 0) and self.retake_excluded(t, q, v):
+            self._cache = None  # (the law re-formed: the step's last evaluation was the old law's)
         if hold == 0:
             c, self._cache = self._cache, None
             out, ps = (c[1], c[2]) if c is not None and c[0] is q else self.control_and_plant(t, q, v)
@@ -411,12 +416,56 @@ class Run:
         self._react_at_tick = False
         if self.mode == "continue":
             self.clip = self.system.actuator_limits()
-        else:
-            try:
-                self.controller.adapt(t, q, v, self.uni.lost, self.t_end)
-            except FlatforceError as exc:
-                raise Stop(STOP_NO_LAW, str(exc)) from None
-            self.policy.restart()  # the law's determinants start anew with it
+            return
+        if not hasattr(self.controller, "lost") or not hasattr(self.controller, "nominal"):  # another AdaptiveController
+            self._adapt(t, q, v, list(self.uni.lost))
+            return
+        held = set(self.uni.names) - set(self.uni.lost)
+        self.excluded = [x for x in self.excluded if x in held]  # (one the plant released is lost anyway)
+        before = set(self.controller.lost)
+        for _ in range(len(self.uni.names) + 1):
+            lost = list(self.uni.lost) + self.excluded
+            back = [x for x in before if x in held and x not in lost]  # returned, to be in the law again
+            nominal = not lost and back  # (the law on every contact is at hand: asked before it is formed again)
+            pull = self._law_pulls(t, q, v, back, self.controller.nominal) if nominal else None
+            if pull is None:
+                if set(lost) != set(self.controller.lost):
+                    self._adapt(t, q, v, lost)
+                pull = None if nominal else self._law_pulls(t, q, v, back, self.controller)
+            if pull is None:
+                return
+            self.excluded.append(pull)  # the plant holds it, the law leaves it out while it would pull
+
+    def _adapt(self, t, q, v, lost) -> None:
+        try:
+            self.controller.adapt(t, q, v, lost, self.t_end)
+        except FlatforceError as exc:
+            raise Stop(STOP_NO_LAW, str(exc)) from None
+        self.policy.restart()  # the law's determinants start anew with it
+
+    def _law_pulls(self, t, q, v, names, ctrl) -> str | None:
+        """Of the contacts ``names``, the one the law ``ctrl`` would make pull most at (t, q, v)
+        (its λ_expected's f_n below −tol), or None."""
+        if not names:
+            return None
+        law = self._law_contacts
+        fn = law.normal_forces(q, ctrl(t, q, v).lambda_expected, np.zeros(len(law.names)))
+        worst = min(names, key=lambda x: fn[law.names.index(x)])
+        return worst if fn[law.names.index(worst)] < -self.uni.tol else None
+
+    def retake_excluded(self, t, q, v) -> bool:
+        """``adapt``: contacts the plant holds and the law leaves out (they would pull) taken back
+        into the law once the nominal law, on every contact, would make none of them pull; True
+        when the law was re-formed."""
+        if not self.excluded or self.uni.lost:
+            return False
+        law = self._law_contacts
+        fn = law.normal_forces(q, self.controller.nominal(t, q, v).lambda_expected, np.zeros(len(law.names)))
+        if any(fn[law.names.index(x)] < -self.uni.tol for x in self.excluded):
+            return False
+        self.excluded = []
+        self._adapt(t, q, v, [])
+        return True
 
     def _evaluate(self, t, q, v):
         """The control and the plant at a state inside a step (the held effort with a hold)."""
