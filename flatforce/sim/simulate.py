@@ -426,12 +426,14 @@ class Run:
         for _ in range(len(self.uni.names) + 1):
             lost = list(self.uni.lost) + self.excluded
             back = [x for x in before if x in held and x not in lost]  # returned, to be in the law again
-            nominal = not lost and back  # (the law on every contact is at hand: asked before it is formed again)
-            pull = self._law_pulls(t, q, v, back, self.controller.nominal) if nominal else None
-            if pull is None:
+            if lost:  # the law without them: formed, then asked
                 if set(lost) != set(self.controller.lost):
                     self._adapt(t, q, v, lost)
-                pull = None if nominal else self._law_pulls(t, q, v, back, self.controller)
+                pull = self._law_pulls(t, q, v, back, self.controller)
+            else:  # the law on every contact is at hand: asked before it is formed again
+                pull = self._law_pulls(t, q, v, back, self.controller.nominal)
+                if pull is None and self.controller.lost:
+                    self._adapt(t, q, v, [])
             if pull is None:
                 return
             self.excluded.append(pull)  # the plant holds it, the law leaves it out while it would pull
@@ -457,11 +459,7 @@ class Run:
         """``adapt``: contacts the plant holds and the law leaves out (they would pull) taken back
         into the law once the nominal law, on every contact, would make none of them pull; True
         when the law was re-formed."""
-        if not self.excluded or self.uni.lost:
-            return False
-        law = self._law_contacts
-        fn = law.normal_forces(q, self.controller.nominal(t, q, v).lambda_expected, np.zeros(len(law.names)))
-        if any(fn[law.names.index(x)] < -self.uni.tol for x in self.excluded):
+        if not self.excluded or self.uni.lost or self._law_pulls(t, q, v, self.excluded, self.controller.nominal):
             return False
         self.excluded = []
         self._adapt(t, q, v, [])
