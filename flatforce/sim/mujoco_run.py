@@ -139,9 +139,8 @@ class MujocoRun:
             raise DimensionError(f"on_contact_loss: 'stop', 'continue' or 'adapt', got {on_contact_loss!r}")
         #: on_contact_loss: adapt: one re-forming law per phase (one for an unphased run), else None
         self.adapters = _adapters(plant, controller, t0 + duration) if on_contact_loss == "adapt" else None
-        self.adapt = self.adapters[0] if self.adapters else None  # the first phase's (an unphased run's)
-        if self.adapt is not None and plant.task is None:
-            controller = self.adapt.law
+        if self.adapters is not None and plant.task is None:
+            controller = self.adapters[0].law
         self.plant, self.controller, self.mode = plant, controller, on_contact_loss
         h = plant.params.timestep
         self.sub = int(round(dt / h))
@@ -177,7 +176,7 @@ class MujocoRun:
         # kernels at the same q), else the plant's evaluated (offset surfaces, a task's union, a
         # re-formed law)
         sysm = getattr(controller, "system", None)
-        law_c = list(sysm.constraints) if task is None and self.adapt is None and sysm is not None else []
+        law_c = list(sysm.constraints) if task is None and self.adapters is None and sysm is not None else []
         self.phi_from_law = len(law_c) == len(plant.functions) and all(a is b for a, b in zip(law_c, plant.functions))
         self.eq_rows = [i for it in plant.items if it.kind == "equality"
                         for i in range(rows_c.index(it.rows[0]), rows_c.index(it.rows[0]) + it.f.dim)]  # fmt: skip
@@ -228,7 +227,7 @@ class MujocoRun:
         for _ in range(2):  # the law at the settled velocity (its drift moves with the creep)
             out0 = self.ctrls[j0](t0, q0, v)
             lam0[self.maps[j0][0]] = out0.lambda_expected
-            if task is None and self.fb is None and self.adapt is None:
+            if task is None and self.fb is None and self.adapters is None:
                 rate = self._force_rate(q0, v, out0)  # (one law: j0 = 0)
                 out0 = self.ctrls[j0](t0, q0, v)
             _, v = plant.settle(q0, v0, out0.tau, lam0, out0.qdd, hold, rate)
