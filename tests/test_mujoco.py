@@ -455,6 +455,32 @@ def test_the_compiled_readout_is_mujocos_own(config, cone):
     assert checked > 40  # contacts were there to compare
 
 
+@pytest.mark.parametrize("config", ["ur5_table", "solo12_stand", "five_bar"])
+def test_the_compiled_apply_ft_is_mujocos_own(config):
+    """The compiled generalized force of a wrench on a body (the explicit sliding friction's,
+    flatforce.kernels.mujoco.apply_ft) against MuJoCo's mj_applyFT, bit for bit: on every body
+    (the world's adds nothing), a fixed arm, a floating base, a closed chain, at a random state,
+    onto a random qfrc."""
+    from flatforce.kernels import mujoco as mk
+
+    plant = Job.from_file(CONFIGS / f"{config}.yaml").mujoco_plant()
+    m, d = plant.m, plant.d
+    rng = np.random.default_rng(3)
+    d.qpos[:] += 0.1 * rng.normal(size=m.nq)
+    d.qvel[:] = rng.normal(size=m.nv)
+    mujoco.mj_forward(m, d)
+    moved = 0
+    for b in range(m.nbody):
+        f, tau, point, qfrc = rng.normal(size=3), rng.normal(size=3), rng.normal(size=3), rng.normal(size=m.nv)
+        before, want = qfrc.copy(), qfrc.copy()
+        mujoco.mj_applyFT(m, d, f, tau, point, b, want)
+        mk.apply_ft(f, tau, point, b, m.body_dofnum, m.body_dofadr, m.body_parentid, m.dof_parentid, m.body_rootid, d.cdof,
+                    d.subtree_com, qfrc)  # fmt: skip
+        assert np.array_equal(qfrc, want), (config, b, np.abs(qfrc - want).max())
+        moved += int(np.abs(want - before).max() > 0.0)
+    assert moved >= m.nbody - 1 - int((m.body_dofnum == 0).sum() - 1)  # every body on a dof was pushed
+
+
 def test_a_law_whose_output_is_not_a_control_output_is_recorded_the_same():
     """The records gather the law's output buffer; an output of another type (the protocol's
     fields as attributes) is gathered from its fields, to the same records bit for bit."""

@@ -208,15 +208,42 @@ def slip(sticks, normal, sites, site_body, body_root, cvel, site_xpos, subtree_c
 
 
 @njit(cache=True)
+def apply_ft(f, tau, point, body, body_dofnum, body_dofadr, body_parentid, dof_parentid, body_root, cdof, subtree_com,
+             qfrc):  # fmt: skip
+    r"""``mj_applyFT``: qfrc ← (qfrc + Jₚᵀ f) + Jᵣᵀ τ for a force ``f`` [N] at ``point`` (world) and a
+    moment ``tau`` [N m] on ``body``, with ``mj_jac``'s Jacobians along the body's dof chain
+    (from its last dof, or its nearest ancestor's, through ``dof_parentid``): Jᵣ's column j the
+    dof's motion axis cdof_j[0:3], Jₚ's cdof_j[3:6] + cdof_j[0:3] × (point − c), c the subtree
+    centre of mass of the body's root; MuJoCo's products in MuJoCo's order."""
+    c = body_root[body]
+    o0, o1, o2 = point[0] - subtree_com[c, 0], point[1] - subtree_com[c, 1], point[2] - subtree_com[c, 2]
+    b = body
+    while b > 0 and body_dofnum[b] == 0:
+        b = body_parentid[b]
+    if b == 0:
+        return
+    j = body_dofadr[b] + body_dofnum[b] - 1
+    while j >= 0:
+        a0, a1, a2 = cdof[j, 0], cdof[j, 1], cdof[j, 2]
+        p0 = cdof[j, 3] + (a1 * o2 - a2 * o1)
+        p1 = cdof[j, 4] + (a2 * o0 - a0 * o2)
+        p2 = cdof[j, 5] + (a0 * o1 - a1 * o0)
+        qfrc[j] = (qfrc[j] + ((p0 * f[0] + p1 * f[1]) + p2 * f[2])) + ((a0 * tau[0] + a1 * tau[1]) + a2 * tau[2])
+        j = dof_parentid[j]
+
+
+@njit(cache=True)
 def sliding_friction(which, mu, normals, sites, site_body, body_root, cvel, site_xpos, subtree_com, fn_hist, eps, cop,
-                     force, torque, magnitude):  # fmt: skip
+                     force, torque, magnitude, chain, cdof, qfrc):  # fmt: skip
     r"""The explicit Coulomb force of each sliding contact i (contact ``which[i]``, friction
     ``mu[i]``, normal ``normals[i]``) on the robot, f_t = −μ f_n ŝ_ε, ŝ_ε = v_t/√(|v_t|² + ε²)
     (v_t its site's velocity off the normal), at its site (world) [N] into ``force[i]``; its
     moment r × f_t [N m] about the site into ``torque[i]`` (a pad's acts at its centre of
     pressure r = ``cop[k]``; a point's at the point, r = 0); |f_t| into ``magnitude``.  f_n is
     this sample's normal force extrapolated from the last two measured, 2 f_n[k−1] − f_n[k−2]
-    (≥ 0; the last alone after one sample, 0 before)."""
+    (≥ 0; the last alone after one sample, 0 before); the generalized force added into ``qfrc``
+    (:func:`apply_ft`; ``chain`` the model's body_dofnum, body_dofadr, body_parentid,
+    dof_parentid)."""
     for i in range(which.shape[0]):
         k = which[i]
         v0, v1, v2 = _site_velocity(sites[k], site_body, body_root, cvel, site_xpos, subtree_com)
@@ -231,20 +258,20 @@ def sliding_friction(which, mu, normals, sites, site_body, body_root, cvel, site
         magnitude[i] = np.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
         r0, r1, r2 = cop[k, 0], cop[k, 1], cop[k, 2]
         torque[i, 0], torque[i, 1], torque[i, 2] = r1 * f2 - r2 * f1, r2 * f0 - r0 * f2, r0 * f1 - r1 * f0
+        s = sites[k]
+        apply_ft(force[i], torque[i], site_xpos[s], site_body[s], chain[0], chain[1], chain[2], chain[3], body_root, cdof,
+                 subtree_com, qfrc)  # fmt: skip
 
 
 @njit(cache=True)
-def record(M, i, t, j, vecs, buf, src, dst, phi, psrc, pdst):
-    """Sample i into row i of the records ``M``: (t, phase), the vectors ``vecs`` one after the
-    other, then the law's output ``buf`` gathered by (src → dst) and φ by (psrc → pdst) (a
-    phase's rows into the union's columns)."""
+def record(M, i, t, j, sample, buf, src, dst, phi, psrc, pdst):
+    """Sample i into row i of the records ``M``: (t, phase), the state and the plant's measures
+    ``sample`` (one buffer), then the law's output ``buf`` gathered by (src → dst) and φ by
+    (psrc → pdst) (a phase's rows into the union's columns)."""
     row = M[i]
     row[0], row[1] = t, j
-    c = 2
-    for x in vecs:
-        for k in range(x.shape[0]):
-            row[c + k] = x[k]
-        c += x.shape[0]
+    for k in range(sample.shape[0]):
+        row[2 + k] = sample[k]
     for p in range(src.shape[0]):
         row[dst[p]] = buf[src[p]]
     for p in range(psrc.shape[0]):

@@ -67,6 +67,9 @@ class _Records:
         for name in self._STATE + self._OUT:
             self.cols[name] = (c, c + widths[name])
             c += widths[name]
+        self.state_width = c_state = self.cols[self._OUT[0]][0] - 2
+        self._widths = [widths[name] for name in self._STATE]
+        assert c_state == sum(self._widths)
         self.T, self.n = T, 0
         self.M = np.full((T, c), np.nan)
         self.gathers: dict = {}  # (phase, the output's layout) → (src, dst)
@@ -91,13 +94,22 @@ class _Records:
             self.gathers[key] = g
         return g
 
-    def add(self, t, j, vecs, out, maps, phi) -> int:
-        """Sample i = n: the state and the plant's ``vecs`` (in ``_STATE``'s order), the law's
+    def views(self, sample) -> list[np.ndarray]:
+        """The state's and the plant's vectors (``_STATE``'s order) as views of one buffer of
+        ``state_width`` entries, the sample that :meth:`add` records."""
+        out, c = [], 0
+        for w in self._widths:
+            out.append(sample[c : c + w])
+            c += w
+        return out
+
+    def add(self, t, j, sample, out, maps, phi) -> int:
+        """Sample i = n: the state and the plant's measures ``sample`` (:meth:`views`), the law's
         output on its phase's rows (``maps``), the plant's φ; returns i."""
         i = self.n
         buf, lay = _output_buffer(out)
         src, dst, psrc, pdst, _ = self.gather(j, lay, maps)
-        _k.record(self.M, i, t, float(j), vecs, buf, src, dst, phi, psrc, pdst)
+        _k.record(self.M, i, t, float(j), sample, buf, src, dst, phi, psrc, pdst)
         self.n += 1
         return i
 
@@ -165,12 +177,15 @@ class MujocoRun:
         self.sliding = [(k, it.sliding) for k, it in enumerate(plant.contacts) if it.sliding is not None]
         self.recs = _Records(self.steps // record_every + 1, plant.robot.nq, plant.robot.nv, R, len(self.outputs),
                              len(self.tracked), K, len(self.sliding), len(self.ctrls[0].system.actuation.names))  # fmt: skip
-        self.lam, self.normal, self.pen, self.slip, self.tangential = np.zeros(R), np.zeros(K), np.zeros(K), np.zeros(K), np.zeros(K)
-        self.f_slide = np.zeros(len(self.sliding))
+        # the sample's state and the plant's measures, views of one buffer in the records' column order
+        # (_Records._STATE): filled in place at each sample, recorded by one copy
+        self.sample = np.zeros(self.recs.state_width)
+        self.q, self.v, self.lam, self.normal, self.pen, self.slip, self.f_slide, self.tangential = self.recs.views(self.sample)
         self.friction = _SlidingFriction(plant, self.sliding) if self.sliding else None
         self.fn_hist = np.full((2, K), np.nan)  # the normal forces of the last two samples
         self.ev = _constraint_evaluator(plant)
-        self._phi_q = None  # the q the plant's φ was last evaluated at (_phi)
+        self._phi_k = -1  # the sample the plant's φ was last evaluated at (_phi)
+        self.k = 0  # the sample
         # φ recorded: the law's own (ControlOutput.phi, φ at q by the protocol) when its constraints
         # are the plant's functions (the same objects, in the same order: the same rows of the same
         # kernels at the same q), else the plant's evaluated (offset surfaces, a task's union, a
@@ -284,8 +299,7 @@ class MujocoRun:
         """(q, q̇, phase) of the sample at t: mj_step1 moves no coordinate, so MuJoCo's state now is
         this sample's; a new phase's active constraints set (a slider that comes on moves only its
         own coordinates)."""
-        plant = self.plant
-        q, v = np.empty(plant.robot.nq), np.empty(plant.robot.nv)
+        plant, q, v = self.plant, self.q, self.v
         self.finite = plant.smap.to_pin_into(self.qpos, self.qvel, q, v)
         j = self.clock.phase(t, q) if self.task is not None else 0
         if j != self.j_active:
@@ -362,17 +376,16 @@ class MujocoRun:
     def _phi(self, q, v) -> np.ndarray:
         """The plant's φ at the sample's (q, v), evaluated once per sample (the loss check and the
         records share it)."""
-        if self._phi_q is not q:
+        if self._phi_k != self.k:
             self.ev.evaluate(q, v)
-            self._phi_q = q
+            self._phi_k = self.k
         return self.ev.value
 
     # ------------------------------------------------------------ 6. the records
     def record(self, t, q, v, j, out, applied) -> None:
         """The sample's record; a stop when an active equality's |φ| passes ``max_violation``."""
         phi = out.phi if self.phi_from_law else self._phi(q, v)
-        i = self.recs.add(t, j, (q, v, self.lam, self.normal, self.pen, self.slip, self.f_slide, self.tangential), out,
-                          self.maps[j], phi)  # fmt: skip
+        i = self.recs.add(t, j, self.sample, out, self.maps[j], phi)
         if self.tau_applied is not None:
             self.tau_applied[i] = applied
         eq = self.active_eq
@@ -393,6 +406,7 @@ class MujocoRun:
         try:
             for k in range(steps + 1):
                 t = t0 + k * dt
+                self.k = k
                 q, v, j = self.state(t)
                 mj.mj_step1(m, d)
                 if not self.finite:
@@ -604,7 +618,7 @@ class _SlidingFriction:
     normal force extrapolated from the last two measured (2 f_n[k−1] − f_n[k−2]: the force is
     solved after the friction is applied; the one-sample lag cost ur5_table 3e-3 N, the
     extrapolation leaves O(dt²)) (:func:`~flatforce.kernels.mujoco.sliding_friction`); the
-    generalized force Jᵀ (f_t, r × f_t) by ``mj_applyFT``."""
+    generalized force Jᵀ (f_t, r × f_t) as ``mj_applyFT``'s (:func:`~flatforce.kernels.mujoco.apply_ft`)."""
 
     def __init__(self, plant, sliding):
         self.plant = plant
@@ -612,20 +626,16 @@ class _SlidingFriction:
         self.mu = np.array([float(sl[0]) for _, sl in sliding])
         self.normals = np.array([np.asarray(sl[2], float) for _, sl in sliding]).reshape(-1, 3)
         m, d = plant.m, plant.d
-        self.sites = [int(plant._sites[k]) for k in self.which]
-        self.bodies = [int(m.site_bodyid[s]) for s in self.sites]
         self.kin = (plant._sites, m.site_bodyid, m.body_rootid, d.cvel, d.site_xpos, d.subtree_com)
+        self.chain = (m.body_dofnum, m.body_dofadr, m.body_parentid, m.dof_parentid)
+        self.cdof = d.cdof
         self.force, self.torque = np.zeros((len(sliding), 3)), np.zeros((len(sliding), 3))
 
     def apply(self, fn_hist, magnitude, qfrc) -> None:
         """Add the forces into ``qfrc`` (MuJoCo's coordinates), their magnitudes into ``magnitude`` [N]."""
         plant = self.plant
-        mj, m, d = plant.mujoco, plant.m, plant.d
         _k.sliding_friction(self.which, self.mu, self.normals, *self.kin, fn_hist, plant.params.sliding_eps, plant.cop,
-                            self.force, self.torque, magnitude)  # fmt: skip
-        xpos = d.site_xpos
-        for i, (s, b) in enumerate(zip(self.sites, self.bodies)):
-            mj.mj_applyFT(m, d, self.force[i], self.torque[i], xpos[s], b, qfrc)
+                            self.force, self.torque, magnitude, self.chain, self.cdof, qfrc)  # fmt: skip
 
 
 def _sticks(it) -> bool:
