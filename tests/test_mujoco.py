@@ -455,6 +455,37 @@ def test_the_compiled_readout_is_mujocos_own(config, cone):
     assert checked > 40  # contacts were there to compare
 
 
+@pytest.mark.parametrize("config", ["talos_stand", "panda_wipe"])
+def test_a_soles_readout_on_its_site_equals_it_off_its_site(config):
+    """A sole's pose in the readout: its site's in MuJoCo's kinematics, read in the contacts'
+    compiled pass (full soles: talos; a pad: panda_wipe), against Pinocchio's frame at q and
+    the rows after the pass, the path of a sole whose frame has no site of its own: the same
+    rows, normal forces and moments to 1e-12 relative, at states in contact."""
+    job = Job.from_file(CONFIGS / f"{config}.yaml")
+    on = job.mujoco_plant()
+    off = job.mujoco_plant()
+    off._sole_sites = False
+    off._readout_maps()
+    assert len(on._full[2]) == (2 if config == "talos_stand" else 0) and len(off._full[0]) == 0
+    m, d = on.m, on.d
+    on.reset(job.q0, job.v0)
+    R, K = len(on.rows), len(on.contacts)
+    got = {p: (np.zeros(R), np.zeros(K), np.zeros(K)) for p in ("on", "off")}
+    for step in range(20):
+        d.qfrc_applied[:] = on.smap.force_to_mj(job.q0, job.controller(0.0, job.q0, job.v0).tau)
+        mujoco.mj_step(m, d)
+        mujoco.mj_forward(m, d)
+        q, _ = on.smap.to_pin(d.qpos, d.qvel)
+        off.d = d  # the same MuJoCo state, read both ways
+        for p, plant in (("on", on), ("off", off)):
+            plant.measure(q, *got[p])
+        scale = max(1.0, np.abs(got["on"][0]).max())
+        assert np.abs(got["on"][0] - got["off"][0]).max() <= 1e-12 * scale
+        assert np.abs(on._torque - off._torque).max() <= 1e-12 * scale
+        assert np.abs(got["on"][1] - got["off"][1]).max() <= 1e-12 * scale
+    assert got["on"][1].min() > 0.0  # in contact
+
+
 @pytest.mark.parametrize("config", ["ur5_table", "solo12_stand", "five_bar"])
 def test_the_compiled_apply_ft_is_mujocos_own(config):
     """The compiled generalized force of a wrench on a body (the explicit sliding friction's,

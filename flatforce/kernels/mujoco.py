@@ -176,6 +176,30 @@ def contact_forces(ncon, geom, efc_address, dim, frame, dist, pos, mu, efc_force
     return unloaded
 
 
+@njit(cache=True)
+def readout(ncon, geom, efc_address, dim, frame, dist, pos, mu, efc_force, pyramidal, pair_k, pair_sign, sole, origin,
+            force, torque, normal, pen, normals, tang, rows, contact, axes, lam, on_sites, sites, full, full_rows,
+            full_targets, site_xpos, site_xmat, R):  # fmt: skip
+    """:func:`contact_forces` with the soles on their sites in one pass: the frame origin of each
+    sole ``on_sites[s]`` its site's (``sites[k]``, MuJoCo's kinematics at the sample), its moment
+    about that origin, then each full sole ``full[s]``'s six rows from ``full_rows[s]`` on
+    (:func:`sole_rows`, its rotation its site's, its target ``full_targets[s]``; ``R`` a 3 × 3
+    scratch).  Returns how many declared contacts carry no normal force."""
+    for s in range(on_sites.shape[0]):
+        k = on_sites[s]
+        for a in range(3):
+            origin[k, a] = site_xpos[sites[k], a]
+    unloaded = contact_forces(ncon, geom, efc_address, dim, frame, dist, pos, mu, efc_force, pyramidal, pair_k, pair_sign,
+                              sole, origin, force, torque, normal, pen, normals, tang, rows, contact, axes, lam)  # fmt: skip
+    for s in range(full.shape[0]):
+        k, r = full[s], full_rows[s]
+        for a in range(3):
+            for b in range(3):
+                R[a, b] = site_xmat[sites[k], 3 * a + b]
+        sole_rows(R, full_targets[s], force[k], torque[k], lam[r : r + 6])
+    return unloaded
+
+
 @njit(cache=True, inline="always")
 def _site_velocity(s, site_body, body_root, cvel, site_xpos, subtree_com):
     """The linear velocity of site s (world axes), ``mj_objectVelocity``'s: v = v_c − (p − c) × ω

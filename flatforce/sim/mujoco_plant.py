@@ -259,6 +259,22 @@ class MujocoPlant:
         self._sole_k = np.flatnonzero(self._is_sole)
         self._sole_sites = all(first[frames[self.contacts[k].f.frame_id].name] == self.contacts[k].f.frame_id
                                for k in self._sole_k)  # fmt: skip
+        self._readout_maps()
+        self._R3 = np.zeros((3, 3))
+        # a contact list's fields when MuJoCo has none (theirs are of another layout: one compiled readout)
+        self._no_contact = (np.zeros((1, 4), np.int32)[:, ::2], np.zeros(2, np.int32)[::2], np.zeros(2, np.int32)[::2],
+                            np.zeros((1, 18))[:, ::2], np.zeros(2)[::2], np.zeros((1, 6))[:, ::2], np.zeros((1, 10))[:, ::2],
+                            np.zeros(2)[::2])  # fmt: skip
+
+    def _readout_maps(self) -> None:
+        """The soles on their sites (``_sole_sites``): their origins, and a full sole's rows, in the
+        contacts' pass (:func:`~flatforce.kernels.mujoco.readout`); the pads, the soles off their
+        sites and the equalities after it (``_rest``)."""
+        full = [(it, row, kc) for it, row, dim, kc in self._others if it.kind == "sole" and dim == 6] if self._sole_sites else []
+        self._full = (self._sole_k.astype(np.int64) if self._sole_sites else np.zeros(0, np.int64), self._sites,
+                      np.array([kc for _, _, kc in full], np.int64), np.array([row for _, row, _ in full], np.int64),
+                      np.array([np.asarray(it.f.rotation_target, float) for it, _, _ in full]).reshape(-1, 3, 3))  # fmt: skip
+        self._rest = [x for x in self._others if not (x[0].kind == "sole" and x[2] == 6 and self._sole_sites)]
 
     def _rows_of_items(self):
         """(item, first row, rows, contact index or −1) of each item, in the rows' order."""
@@ -707,21 +723,19 @@ class MujocoPlant:
         equality's its constraint force.  Returns how many contacts carry no normal force."""
         d = self.d
         force, torque = self._force, self._torque
-        if self._soles:  # the moments about the soles' frames
+        if self._soles and not self._sole_sites:  # the soles' frames at q (else their sites', in the readout)
             self._frame_origins(q)
         tang = self._tang if tangential is None else tangential
         if d.ncon:
             con = d.contact  # its fields as arrays over the contacts (one wrapper, not one per contact)
-            unloaded = _k.contact_forces(d.ncon, con.geom, con.efc_address, con.dim, con.frame, con.dist, con.pos, con.friction,
-                              d.efc_force, self._pyramidal, self._pair_k, self._pair_sign, self._is_sole, self._origin,
-                              force, torque, normal, pen, self._normals, tang, self._prow, self._pk, self._pax, lam)  # fmt: skip
-        else:  # (no contact: the kernel's arrays would be of another layout)
-            force[:], torque[:], normal[:], pen[:] = 0.0, 0.0, 0.0, 0.0
-            _k.tangential(force, self._normals, tang)
-            _k.point_rows(force, self._prow, self._pk, self._pax, lam)
-            unloaded = len(self.contacts)
-        for it, row, dim, kc in self._others:
-            if it.kind == "sole" and dim == 6:  # a full sole: its rows in closed form
+            fields = (con.geom, con.efc_address, con.dim, con.frame, con.dist, con.pos, con.friction, d.efc_force)
+        else:
+            fields = self._no_contact
+        unloaded = _k.readout(d.ncon, *fields, self._pyramidal, self._pair_k, self._pair_sign, self._is_sole, self._origin,
+                              force, torque, normal, pen, self._normals, tang, self._prow, self._pk, self._pax, lam, *self._full,
+                              d.site_xpos, d.site_xmat, self._R3)  # fmt: skip
+        for it, row, dim, kc in self._rest:
+            if it.kind == "sole" and dim == 6:  # a full sole off its site: its rows in closed form
                 _k.sole_rows(self._R[kc], it.f.rotation_target, force[kc], torque[kc], lam[row : row + 6])
             elif it.kind == "sole":  # a pad's rows [z, rx, ry] (or another selection): in the least squares
                 _, Fc, Tc, _ = it.f.contact_map(q, self.model, self.data)
@@ -739,14 +753,9 @@ class MujocoPlant:
 
     def _frame_origins(self, q) -> None:
         """The soles' frame origins at q into ``_origin`` (world) [m], their rotations into ``_R``:
-        their sites' in MuJoCo's kinematics (at q after mj_step1 or mj_forward, and still after
-        mj_step2, which moves no body), or Pinocchio's frames at q where a sole's frame has no
-        site of its own."""
-        if self._sole_sites:
-            d, k, s = self.d, self._sole_k, self._sites[self._sole_k]
-            self._origin[k] = d.site_xpos[s]
-            self._R[k] = d.site_xmat[s].reshape(-1, 3, 3)
-            return
+        Pinocchio's frames at q, where a sole's frame has no site of its own (else the readout
+        takes its site's, MuJoCo's kinematics at q after mj_step1 or mj_forward, and still after
+        mj_step2, which moves no body)."""
         pin.framesForwardKinematics(self.model, self.data, q)
         for k, it in enumerate(self.contacts):
             if it.kind == "sole":
