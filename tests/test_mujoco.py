@@ -455,6 +455,60 @@ def test_the_compiled_readout_is_mujocos_own(config, cone):
     assert checked > 40  # contacts were there to compare
 
 
+@pytest.mark.parametrize("config", ["ur5_sphere", "talos_weight_shift", "paper_full", "five_bar"])
+def test_the_recorded_phi_is_the_plants_at_the_recorded_state(config):
+    """The φ recorded in MuJoCo is the plant's at each recorded q on the phase's rows (NaN off
+    them), to 1e-14 of the plant's evaluator at that q: taken from the law's output where the
+    law's constraints are plant functions (the unphased configs), the plant's evaluated where
+    a phase's are its own selections (a task: a phase may retarget a foot)."""
+    from flatforce.model.evaluator import Evaluator
+    from flatforce.sim.mujoco_run import MujocoRun
+
+    job = Job.from_file(CONFIGS / f"{config}.yaml")
+    plant, T = job.mujoco_plant(), 2.6 if config == "talos_weight_shift" else 0.6
+    run = MujocoRun(plant, job.controller, job.q0, job.v0, T, 2 * plant.params.timestep)
+    assert run.phi_from_law == [job.task is None] * len(run.systems)
+    res = run.run()
+    assert res.completed, res.message
+    ev = Evaluator(plant.robot, plant.functions)
+    phases = res.phase if res.phase is not None else np.zeros(res.t.size, int)
+    assert len(set(phases.tolist())) == (2 if config == "talos_weight_shift" else 1)  # (talos: a switch on the way)
+    for i in range(0, res.t.size, 7):
+        ev.evaluate(res.q[i], res.v[i])
+        on = np.isin(np.arange(len(plant.rows)), run.maps[phases[i]][0])
+        assert np.abs(res.phi[i, on] - ev.value[on]).max() <= 1e-14 and np.all(np.isnan(res.phi[i, ~on]))
+
+
+@pytest.mark.parametrize("config", ["paper_full", "five_bar", "ur5_sphere", "crank_3r"])
+def test_the_compiled_equality_readout_is_mujocos_constraint_force(config):
+    """An equality's rows in the readout (flatforce.kernels.mujoco.equality_rows) against its
+    rows found by MuJoCo's constraint type and id (efc_type, efc_id) over the whole efc list:
+    a tendon's row its force, a connect's its axes times the world force on the robot's site;
+    along a run under the law (a surface, a closed chain, a sphere's tendon, a crank)."""
+    job = Job.from_file(CONFIGS / f"{config}.yaml")
+    plant = job.mujoco_plant()
+    m, d = plant.m, plant.d
+    plant.reset(job.q0, job.v0)
+    lam, K = np.zeros(len(plant.rows)), len(plant.contacts)
+    eqs = [(it, row, dim) for it, row, dim, _ in plant._rows_of_items() if it.kind in ("equality", "tendon")]
+    assert eqs and len(plant._eqs[2]) == len(eqs)
+    for step in range(30):
+        q, v = plant.smap.to_pin(d.qpos, d.qvel)
+        d.qfrc_applied[:] = plant.smap.force_to_mj(q, job.controller(step * 1e-3, q, v).tau)
+        mujoco.mj_step(m, d)
+        mujoco.mj_forward(m, d)
+        plant.measure(plant.smap.to_pin(d.qpos, d.qvel)[0], lam, np.zeros(K), np.zeros(K))
+        for it, row, dim in eqs:
+            sel = np.flatnonzero((d.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY) & (d.efc_id == it.eq))
+            want = d.efc_force[sel[:1]] if it.kind == "tendon" else np.asarray(it.f.axes).reshape(dim, 3) @ d.efc_force[sel[:3]]
+            assert np.abs(lam[row : row + dim] - want).max() <= 1e-12 * max(1.0, np.abs(want).max()), (config, it.f.name)
+            assert np.abs(want).max() > 1e-6  # a force there to compare
+    d.eq_active[:] = 0  # an inactive equality: no force
+    mujoco.mj_forward(m, d)
+    plant.measure(plant.smap.to_pin(d.qpos, d.qvel)[0], lam, np.zeros(K), np.zeros(K))
+    assert all(np.all(lam[row : row + dim] == 0.0) for _, row, dim in eqs)
+
+
 @pytest.mark.parametrize("config", ["talos_stand", "panda_wipe"])
 def test_a_soles_readout_on_its_site_equals_it_off_its_site(config):
     """A sole's pose in the readout: its site's in MuJoCo's kinematics, read in the contacts'
@@ -535,3 +589,18 @@ def test_a_law_whose_output_is_not_a_control_output_is_recorded_the_same():
     b = ff.simulate(job.mujoco_plant(), Plain(), job.q0, job.v0, 0.05, 1e-3)
     for k in ("t", "q", "tau", "tau_bar", "lam", "lambda_expected", "psi", "e", "e_dot", "phi", "lambda_hat_ref", "rcond_chart"):
         np.testing.assert_array_equal(getattr(a, k), getattr(b, k), err_msg=k)
+
+
+def test_an_equality_past_max_violation_stops_the_mujoco_run_naming_its_row():
+    """five_bar's loop closure in MuJoCo (a soft equality) under a bound below its first step's
+    drift: the run stops constraint_violation at the first sample past it, naming the worst
+    row and its |φ|, the records kept up to it; under the default bound it completes."""
+    job = Job.from_file(CONFIGS / "five_bar.yaml")
+    plant = job.mujoco_plant()
+    res = ff.simulate(plant, job.controller, job.q0, job.v0, 0.2, plant.params.timestep, max_violation=1e-7)
+    assert res.stop_reason == "constraint_violation"
+    worst = np.abs(res.phi[-1])
+    row = plant.rows[int(np.argmax(worst))]
+    assert f"|phi[{row}]| = {worst.max():.3g} > 1e-07" in res.message
+    assert np.abs(res.phi[:-1]).max() <= 1e-7 < worst.max()
+    assert ff.simulate(plant, job.controller, job.q0, job.v0, 0.2, plant.params.timestep).completed

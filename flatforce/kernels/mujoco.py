@@ -200,6 +200,35 @@ def readout(ncon, geom, efc_address, dim, frame, dist, pos, mu, efc_force, pyram
     return unloaded
 
 
+@njit(cache=True)
+def equality_rows(efc_type, efc_id, efc_force, equality, eq_active, eqs, rows, dims, tendon, axes, lam):
+    """The equalities' rows from their constraint forces: equality ``eqs[e]``'s rows from
+    ``rows[e]`` on (``dims[e]`` of them), 0 while it is inactive; a tendon's row its efc row's
+    force (the tendon force), a connect's λ = A f with f its three efc rows' force (the world
+    force on the robot's site) and A = ``axes[e]`` (dims[e] × 3).  MuJoCo's equality rows
+    (``efc_type == equality``) come first, an equality's in a block."""
+    for e in range(eqs.shape[0]):
+        r, n = rows[e], dims[e]
+        for i in range(n):
+            lam[r + i] = 0.0
+        if not eq_active[eqs[e]]:
+            continue
+        a = -1
+        for i in range(efc_type.shape[0]):
+            if efc_type[i] != equality:
+                break
+            if efc_id[i] == eqs[e]:
+                a = i
+                break
+        if a < 0:
+            continue
+        if tendon[e]:
+            lam[r] = efc_force[a]
+        else:
+            for i in range(n):
+                lam[r + i] = axes[e, i, 0] * efc_force[a] + axes[e, i, 1] * efc_force[a + 1] + axes[e, i, 2] * efc_force[a + 2]
+
+
 @njit(cache=True, inline="always")
 def _site_velocity(s, site_body, body_root, cvel, site_xpos, subtree_com):
     """The linear velocity of site s (world axes), ``mj_objectVelocity``'s: v = v_c − (p − c) × ω
@@ -288,10 +317,11 @@ def sliding_friction(which, mu, normals, sites, site_body, body_root, cvel, site
 
 
 @njit(cache=True)
-def record(M, i, t, j, sample, buf, src, dst, phi, psrc, pdst):
+def record(M, i, t, j, sample, buf, src, dst, phi, psrc, pdst, eq):
     """Sample i into row i of the records ``M``: (t, phase), the state and the plant's measures
     ``sample`` (one buffer), then the law's output ``buf`` gathered by (src → dst) and φ by
-    (psrc → pdst) (a phase's rows into the union's columns)."""
+    (psrc → pdst) (a phase's rows into the union's columns).  Returns max |φ[eq]| (the active
+    equalities' violation; 0 without any)."""
     row = M[i]
     row[0], row[1] = t, j
     for k in range(sample.shape[0]):
@@ -300,6 +330,10 @@ def record(M, i, t, j, sample, buf, src, dst, phi, psrc, pdst):
         row[dst[p]] = buf[src[p]]
     for p in range(psrc.shape[0]):
         row[pdst[p]] = phi[psrc[p]]
+    worst = 0.0
+    for p in range(eq.shape[0]):
+        worst = max(worst, abs(phi[eq[p]]))
+    return worst
 
 
 @njit(cache=True, error_model="numpy")

@@ -274,7 +274,17 @@ class MujocoPlant:
         self._full = (self._sole_k.astype(np.int64) if self._sole_sites else np.zeros(0, np.int64), self._sites,
                       np.array([kc for _, _, kc in full], np.int64), np.array([row for _, row, _ in full], np.int64),
                       np.array([np.asarray(it.f.rotation_target, float) for it, _, _ in full]).reshape(-1, 3, 3))  # fmt: skip
-        self._rest = [x for x in self._others if not (x[0].kind == "sole" and x[2] == 6 and self._sole_sites)]
+        rest = [x for x in self._others if not (x[0].kind == "sole" and x[2] == 6 and self._sole_sites)]
+        eqs = [x for x in rest if x[0].kind in ("equality", "tendon")]
+        self._rest = [x for x in rest if x[0].kind == "sole"]
+        axes = np.zeros((len(eqs), 3, 3))
+        for e, (it, _, dim, _) in enumerate(eqs):
+            if it.kind != "tendon":
+                axes[e, :dim] = np.asarray(it.f.axes, float).reshape(dim, 3)
+        self._eqs = (int(self.mujoco.mjtConstraint.mjCNSTR_EQUALITY), self.d.eq_active,
+                     np.array([it.eq for it, *_ in eqs], np.int64), np.array([row for _, row, _, _ in eqs], np.int64),
+                     np.array([dim for _, _, dim, _ in eqs], np.int64), np.array([it.kind == "tendon" for it, *_ in eqs], bool),
+                     axes)  # fmt: skip
 
     def _rows_of_items(self):
         """(item, first row, rows, contact index or −1) of each item, in the rows' order."""
@@ -734,10 +744,12 @@ class MujocoPlant:
         unloaded = _k.readout(d.ncon, *fields, self._pyramidal, self._pair_k, self._pair_sign, self._is_sole, self._origin,
                               force, torque, normal, pen, self._normals, tang, self._prow, self._pk, self._pax, lam, *self._full,
                               d.site_xpos, d.site_xmat, self._R3)  # fmt: skip
+        if self._eqs[2].size:
+            _k.equality_rows(d.efc_type, d.efc_id, d.efc_force, *self._eqs, lam)
         for it, row, dim, kc in self._rest:
-            if it.kind == "sole" and dim == 6:  # a full sole off its site: its rows in closed form
+            if dim == 6:  # a full sole off its site: its rows in closed form
                 _k.sole_rows(self._R[kc], it.f.rotation_target, force[kc], torque[kc], lam[row : row + 6])
-            elif it.kind == "sole":  # a pad's rows [z, rx, ry] (or another selection): in the least squares
+            else:  # a pad's rows [z, rx, ry] (or another selection): in the least squares
                 _, Fc, Tc, _ = it.f.contact_map(q, self.model, self.data)
                 R = self.data.oMf[it.f.frame_id].rotation
                 w = np.concatenate([R.T @ force[kc], R.T @ torque[kc]])
@@ -747,8 +759,6 @@ class MujocoPlant:
                     n = R[:, 2]
                     fn = float(force[kc] @ n)
                     self.cop[kc] = np.cross(n, torque[kc]) / fn if fn > 0.0 else 0.0
-            else:
-                lam[row : row + dim] = self._equality_force(it)
         return unloaded
 
     def _frame_origins(self, q) -> None:
@@ -761,16 +771,6 @@ class MujocoPlant:
             if it.kind == "sole":
                 M = self.data.oMf[it.f.frame_id]
                 self._origin[k], self._R[k] = M.translation, M.rotation
-
-    def _equality_force(self, it):
-        mj, d = self.mujoco, self.d
-        if not d.eq_active[it.eq]:
-            return np.zeros(it.f.dim)
-        sel = np.flatnonzero((d.efc_type == mj.mjtConstraint.mjCNSTR_EQUALITY) & (d.efc_id == it.eq))
-        if it.kind == "tendon":  # its row's Jacobian is the tendon's, ∂L/∂q: λ is the tendon force itself
-            return d.efc_force[sel[:1]].copy()
-        f = d.efc_force[sel[:3]]  # a connect: the world force on site 1's body (the robot)
-        return it.f.axes @ f
 
     def __repr__(self) -> str:
         return f"MujocoPlant({self.robot.name}: {len(self.contacts)} contacts, {len(self.items) - len(self.contacts)} equalities)"

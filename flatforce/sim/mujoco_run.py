@@ -74,9 +74,10 @@ class _Records:
         self.M = np.full((T, c), np.nan)
         self.gathers: dict = {}  # (phase, the output's layout) → (src, dst)
 
-    def gather(self, j, lay, maps):
-        """The output buffer's entries → the record's columns, for phase j's rows ``maps``."""
-        key = (j, id(lay))
+    def gather(self, j, lay, maps, law_phi):
+        """The output buffer's entries → the record's columns, for phase j's rows ``maps``; φ's
+        entries → its columns, φ the law's on its rows (``law_phi``) or the plant's on all."""
+        key = (j, id(lay), law_phi)
         g = self.gathers.get(key)
         if g is None:
             ci, oi, hi = maps
@@ -89,7 +90,7 @@ class _Records:
                                                                        else range(b - a))  # fmt: skip
                 src += range(a, b)
                 dst += [c + x for x in at]
-            g = (np.array(src, np.int64), np.array(dst, np.int64), np.array(ci, np.int64),
+            g = (np.array(src, np.int64), np.array(dst, np.int64), np.arange(len(ci)) if law_phi else np.array(ci, np.int64),
                  self.cols["phi"][0] + np.array(ci, np.int64), lay)  # the layout kept: its id stays its own  # fmt: skip
             self.gathers[key] = g
         return g
@@ -103,15 +104,16 @@ class _Records:
             c += w
         return out
 
-    def add(self, t, j, sample, out, maps, phi) -> int:
+    def add(self, t, j, sample, out, maps, phi, law_phi, eq) -> tuple[int, float]:
         """Sample i = n: the state and the plant's measures ``sample`` (:meth:`views`), the law's
-        output on its phase's rows (``maps``), the plant's φ; returns i."""
+        output on its phase's rows (``maps``), φ (the law's on those rows, ``law_phi``, or the
+        plant's); returns i and max |φ[eq]| (0 without ``eq``)."""
         i = self.n
         buf, lay = _output_buffer(out)
-        src, dst, psrc, pdst, _ = self.gather(j, lay, maps)
-        _k.record(self.M, i, t, float(j), sample, buf, src, dst, phi, psrc, pdst)
+        src, dst, psrc, pdst, _ = self.gather(j, lay, maps, law_phi)
+        worst = _k.record(self.M, i, t, float(j), sample, buf, src, dst, phi, psrc, pdst, eq)
         self.n += 1
-        return i
+        return i, worst
 
     def get(self, name) -> np.ndarray:
         """The recorded samples of one field (a copy, contiguous)."""
@@ -186,13 +188,13 @@ class MujocoRun:
         self.ev = _constraint_evaluator(plant)
         self._phi_k = -1  # the sample the plant's φ was last evaluated at (_phi)
         self.k = 0  # the sample
-        # φ recorded: the law's own (ControlOutput.phi, φ at q by the protocol) when its constraints
-        # are the plant's functions (the same objects, in the same order: the same rows of the same
-        # kernels at the same q), else the plant's evaluated (offset surfaces, a task's union, a
-        # re-formed law)
-        sysm = getattr(controller, "system", None)
-        law_c = list(sysm.constraints) if task is None and self.adapters is None and sysm is not None else []
-        self.phi_from_law = len(law_c) == len(plant.functions) and all(a is b for a, b in zip(law_c, plant.functions))
+        # φ recorded, per phase: the law's own (ControlOutput.phi, φ at q on its rows by the
+        # protocol) when its constraints are plant functions (the same objects: the same rows of
+        # the same kernels at the same q), else the plant's evaluated (offset surfaces, a re-formed
+        # law, a law that sees a measured state)
+        funcs = {id(f) for f in plant.functions}
+        self.phi_from_law = [self.adapters is None and plant.effects is None and sysm is not None
+                             and all(id(f) in funcs for f in getattr(sysm, "constraints", [None])) for sysm in self.systems]  # fmt: skip
         self.eq_rows = [i for it in plant.items if it.kind == "equality"
                         for i in range(rows_c.index(it.rows[0]), rows_c.index(it.rows[0]) + it.f.dim)]  # fmt: skip
         self.fb = getattr(controller, "force_feedback", None) if task is None else None  # a sensor: MuJoCo's force
@@ -213,7 +215,7 @@ class MujocoRun:
         self.gaps = plant.gap_rows()  # a lost contact: no force, its frame above its surface
         self.lost_now: set = set()
         self.events, self.warnings = [], []
-        self.j_active, self.active_eq = -1, []
+        self.j_active, self.active_eq, self.eq_at = -1, [], np.zeros(0, np.int64)
         self.watch = [StopPolicy(max_error=max_error) for _ in self.ctrls]  # an angle through its cut, an error past its bound
         for w, c in zip(self.watch, self.ctrls):
             w.watch_outputs(c.system)
@@ -311,6 +313,8 @@ class MujocoRun:
                     self._carry_losses(self.adapters[self.j_active], self.adapters[j])
             else:
                 self.active_eq = self.eq_rows
+            ci = self.maps[j][0]  # the active equalities' entries in the φ recorded (the law's rows, or the plant's)
+            self.eq_at = np.array([ci.index(i) if self.phi_from_law[j] else i for i in self.active_eq], np.int64)
             self.j_active = j
         return q, v, j
 
@@ -351,8 +355,7 @@ class MujocoRun:
             plant.smap.force_to_mj(q, applied + rt.friction(v), self.qfrc)
         if self.friction is not None:  # the explicit sliding friction, at this state
             self.friction.apply(self.fn_hist, self.f_slide, self.qfrc)
-        self.watch[j].check_jumps(t, out.psi)
-        self.watch[j].check_error(t, out.e)
+        self.watch[j].check_outputs(t, out)
         return out, applied
 
     # ------------------------------------------------------------ 5. the force readout
@@ -384,15 +387,14 @@ class MujocoRun:
     # ------------------------------------------------------------ 6. the records
     def record(self, t, q, v, j, out, applied) -> None:
         """The sample's record; a stop when an active equality's |φ| passes ``max_violation``."""
-        phi = out.phi if self.phi_from_law else self._phi(q, v)
-        i = self.recs.add(t, j, self.sample, out, self.maps[j], phi)
+        law = self.phi_from_law[j]
+        phi = out.phi if law else self._phi(q, v)
+        i, worst = self.recs.add(t, j, self.sample, out, self.maps[j], phi, law, self.eq_at)
         if self.tau_applied is not None:
             self.tau_applied[i] = applied
-        eq = self.active_eq
-        if eq and np.abs(phi[eq]).max() > self.max_violation:
-            bad = max(eq, key=lambda r: abs(phi[r]))
-            raise Stop(STOP_VIOLATION, f"t = {t:.6g} s: |phi[{self.rows[bad]}]| = {abs(phi[bad]):.3g} > "
-                                       f"{self.max_violation:g}")  # fmt: skip
+        if worst > self.max_violation:
+            bad = self.active_eq[int(np.argmax(np.abs(phi[self.eq_at])))]
+            raise Stop(STOP_VIOLATION, f"t = {t:.6g} s: |phi[{self.rows[bad]}]| = {worst:.3g} > {self.max_violation:g}")
 
     # ------------------------------------------------------------ the loop
     def run(self) -> SimulationResult:
@@ -420,10 +422,11 @@ class MujocoRun:
                     self.record(t, q, v, j, out, applied)
                 if k == steps:
                     break
-                for _ in range(sub - 1):
-                    mj.mj_step(m, d)
-                if bad.number:
-                    raise Stop(STOP_NAN, f"t = {t:.6g} s: {_UNSTABLE}")
+                if sub > 1:  # the rest of the sample under the held effort
+                    for _ in range(sub - 1):
+                        mj.mj_step(m, d)
+                    if bad.number:
+                        raise Stop(STOP_NAN, f"t = {t:.6g} s: {_UNSTABLE}")
                 if bar is not None and k % 200 == 0:
                     bar.update(200 if k else 1)
         except SingularityError as exc:

@@ -77,13 +77,18 @@ class StopPolicy:
             raise Stop(STOP_CHART, f"t = {t:.6g} s: chart [Jphi; Jpsi] margin {rc_c:.3g} < {self.min_margin:g}")
         if rc_s < self.min_margin:
             raise Stop(STOP_NONORTH, f"t = {t:.6g} s: [Jphi^T Rbar P] margin {rc_s:.3g} < {self.min_margin:g} (non-orthogonality)")
+        self.check_outputs(t, out)
+        worst = ps.violation
+        if worst > self.max_violation:
+            raise Stop(STOP_VIOLATION, f"t = {t:.6g} s: max |phi| = {worst:.3g} > {self.max_violation:g}")
+
+    def check_outputs(self, t, out) -> None:
+        """The output checks of one sample (t, the law's output): an angle through its cut
+        (:meth:`check_jumps`), an error past its bound (:meth:`check_error`), each when watched."""
         if self._watch is not None:
             self.check_jumps(t, out.psi)
         if self._errors is not None or self._pending is not None:
             self.check_error(t, out.e)
-        worst = ps.violation
-        if worst > self.max_violation:
-            raise Stop(STOP_VIOLATION, f"t = {t:.6g} s: max |phi| = {worst:.3g} > {self.max_violation:g}")
 
     def check_jumps(self, t, psi) -> None:
         """The output jump check (:meth:`watch_outputs`) at one sample (t, ψ)."""
