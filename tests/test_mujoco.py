@@ -530,7 +530,7 @@ def test_a_soles_readout_on_its_site_equals_it_off_its_site(config):
         mujoco.mj_step(m, d)
         mujoco.mj_forward(m, d)
         q, _ = on.smap.to_pin(d.qpos, d.qvel)
-        off.d = d  # the same MuJoCo state, read both ways
+        mujoco.mj_copyData(off.d, m, d)  # the same MuJoCo state (its contacts and forces), read both ways
         for p, plant in (("on", on), ("off", off)):
             plant.measure(q, *got[p])
         scale = max(1.0, np.abs(got["on"][0]).max())
@@ -604,3 +604,52 @@ def test_an_equality_past_max_violation_stops_the_mujoco_run_naming_its_row():
     assert f"|phi[{row}]| = {worst.max():.3g} > 1e-07" in res.message
     assert np.abs(res.phi[:-1]).max() <= 1e-7 < worst.max()
     assert ff.simulate(plant, job.controller, job.q0, job.v0, 0.2, plant.params.timestep).completed
+
+
+@pytest.mark.parametrize("config", ["solo12_stand", "talos_stand", "five_bar", "panda_wipe"])
+def test_the_readout_in_mujocos_memory_equals_the_bindings_readout(config):
+    """The readout that reads the sample's contacts and constraint forces in mjData's own memory
+    (sim.mujoco_layout, checked against the installed bindings) against the one through the
+    bindings' views, bit for bit along a run: a floating base on four points, full soles, a
+    closed chain's equality, a pad; and with a scratch too small for the contacts (one), the
+    sample read through the bindings and the scratch grown."""
+    job = Job.from_file(CONFIGS / f"{config}.yaml")
+    raw, views = job.mujoco_plant(), job.mujoco_plant()
+    assert raw._layout is not None  # the installed MuJoCo's layout is the one checked
+    views._layout = None
+    raw._scratch(1)
+    m, d = raw.m, raw.d
+    raw.reset(job.q0, job.v0)
+    R, K = len(raw.rows), len(raw.contacts)
+    bufs = {p: (np.zeros(R), np.zeros(K), np.zeros(K), np.zeros(K)) for p in ("raw", "views")}
+    contacts = 0
+    for step in range(25):
+        q, v = raw.smap.to_pin(d.qpos, d.qvel)
+        d.qfrc_applied[:] = raw.smap.force_to_mj(q, job.controller(step * 1e-3, q, v).tau)
+        mujoco.mj_step(m, d)
+        mujoco.mj_forward(m, d)
+        mujoco.mj_copyData(views.d, m, d)
+        q, _ = raw.smap.to_pin(d.qpos, d.qvel)
+        n = [p.measure(q, *bufs[name]) for name, p in (("raw", raw), ("views", views))]
+        assert n[0] == n[1] and all(np.array_equal(a, b) for a, b in zip(bufs["raw"], bufs["views"]))
+        assert np.array_equal(raw._torque, views._torque)
+        contacts = max(contacts, d.ncon)
+    assert len(raw._con[1]) >= contacts  # grown past the contacts it met
+    assert contacts > 1 or config == "five_bar"
+
+
+def test_a_layout_that_is_not_mujocos_is_refused():
+    """The raw readout's layouts are used only when the bindings agree with them: an mjData
+    layout shifted by one pointer, or an mjContact one with two fields swapped, is refused."""
+    import ctypes
+
+    from flatforce.sim import mujoco_layout as ml
+
+    Data, Contact = ml._layouts(mujoco)
+    _, d = ml._probe(mujoco)
+    assert ml._checked(mujoco, Data, Contact, d)
+    shifted = type("mjData", (ctypes.Structure,), {"_fields_": [("pad", ctypes.c_void_p)] + Data._fields_})
+    assert not ml._checked(mujoco, shifted, Contact, d)
+    f = list(Contact._fields_)
+    f[0], f[1] = f[1], f[0]  # pos before dist
+    assert not ml._checked(mujoco, Data, type("mjContact", (ctypes.Structure,), {"_fields_": f}), d)

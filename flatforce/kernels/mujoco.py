@@ -29,7 +29,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import carray, njit, types
+from numba.extending import intrinsic
 
 from .rows import log3
 
@@ -227,6 +228,66 @@ def equality_rows(efc_type, efc_id, efc_force, equality, eq_active, eqs, rows, d
         else:
             for i in range(n):
                 lam[r + i] = axes[e, i, 0] * efc_force[a] + axes[e, i, 1] * efc_force[a + 1] + axes[e, i, 2] * efc_force[a + 2]
+
+
+def _pointer_to(dtype):
+    @intrinsic
+    def at(typingctx, addr):
+        """The address ``addr`` (an int64) as a pointer to ``dtype``."""
+        sig = types.CPointer(dtype)(types.int64)
+
+        def codegen(context, builder, signature, args):
+            return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+
+        return sig, codegen
+
+    return at
+
+
+_f64_at, _i32_at, _i64_at = _pointer_to(types.float64), _pointer_to(types.int32), _pointer_to(types.int64)
+
+# the layout table's entries (flatforce.sim.mujoco_layout.L_*)
+_NCON, _NEFC, _CONTACT, _EFC_TYPE, _EFC_ID, _EFC_FORCE, _STRIDE, _DIST, _POS, _FRAME, _FRICTION, _DIM, _GEOM, _EFC_ADDRESS = range(14)
+
+
+@njit(cache=True)
+def readout_raw(layout, geom, efc_address, dim, frame, dist, pos, mu, pyramidal, pair_k, pair_sign, sole, origin, force,
+                torque, normal, pen, normals, tang, rows, contact, axes, lam, on_sites, sites, full, full_rows,
+                full_targets, site_xpos, site_xmat, R, equality, eq_active, eqs, eq_rows_at, eq_dims, tendon, eq_axes):  # fmt: skip
+    """:func:`readout` and :func:`equality_rows` with the sample's contact list and constraint
+    rows read in ``mjData``'s own memory (``layout``: :func:`flatforce.sim.mujoco_layout.raw_layout`):
+    ``ncon``, ``nefc`` and the pointers ``contact``, ``efc_type``, ``efc_id``, ``efc_force``,
+    each contact's fields copied into the scratch arrays ``geom`` … ``mu`` (their capacity the
+    first axis).  Returns how many declared contacts carry no normal force, or −1 (nothing
+    read) when the contacts exceed the scratch."""
+    ncon = _i32_at(layout[_NCON])[0]
+    if ncon > geom.shape[0]:
+        return -1
+    nefc = _i32_at(layout[_NEFC])[0]
+    base, stride = _i64_at(layout[_CONTACT])[0], layout[_STRIDE]
+    for i in range(ncon):
+        b = base + i * stride
+        dist[i] = _f64_at(b + layout[_DIST])[0]
+        p, fr, f = _f64_at(b + layout[_POS]), _f64_at(b + layout[_FRAME]), _f64_at(b + layout[_FRICTION])
+        for a in range(3):
+            pos[i, a] = p[a]
+        for a in range(9):
+            frame[i, a] = fr[a]
+        for a in range(5):
+            mu[i, a] = f[a]
+        g = _i32_at(b + layout[_GEOM])
+        geom[i, 0], geom[i, 1] = g[0], g[1]
+        dim[i] = _i32_at(b + layout[_DIM])[0]
+        efc_address[i] = _i32_at(b + layout[_EFC_ADDRESS])[0]
+    efc_force = carray(_f64_at(_i64_at(layout[_EFC_FORCE])[0]), (nefc,))
+    unloaded = readout(ncon, geom, efc_address, dim, frame, dist, pos, mu, efc_force, pyramidal, pair_k, pair_sign, sole,
+                       origin, force, torque, normal, pen, normals, tang, rows, contact, axes, lam, on_sites, sites, full,
+                       full_rows, full_targets, site_xpos, site_xmat, R)  # fmt: skip
+    if eqs.shape[0]:
+        efc_type = carray(_i32_at(_i64_at(layout[_EFC_TYPE])[0]), (nefc,))
+        efc_id = carray(_i32_at(_i64_at(layout[_EFC_ID])[0]), (nefc,))
+        equality_rows(efc_type, efc_id, efc_force, equality, eq_active, eqs, eq_rows_at, eq_dims, tendon, eq_axes, lam)
+    return unloaded
 
 
 @njit(cache=True, inline="always")

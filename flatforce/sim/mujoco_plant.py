@@ -261,10 +261,22 @@ class MujocoPlant:
                                for k in self._sole_k)  # fmt: skip
         self._readout_maps()
         self._R3 = np.zeros((3, 3))
+        # the sample's contacts read in mjData's own memory where the installed MuJoCo's layout is
+        # the one checked (sim.mujoco_layout), into scratch arrays of a capacity that grows
+        from .mujoco_layout import raw_layout
+
+        self._layout = raw_layout(mj, self.d)
+        self._scratch(64)
         # a contact list's fields when MuJoCo has none (theirs are of another layout: one compiled readout)
         self._no_contact = (np.zeros((1, 4), np.int32)[:, ::2], np.zeros(2, np.int32)[::2], np.zeros(2, np.int32)[::2],
                             np.zeros((1, 18))[:, ::2], np.zeros(2)[::2], np.zeros((1, 6))[:, ::2], np.zeros((1, 10))[:, ::2],
                             np.zeros(2)[::2])  # fmt: skip
+
+    def _scratch(self, n) -> None:
+        """The raw readout's copies of n contacts' fields (geom, efc_address, dim, frame, dist, pos,
+        friction)."""
+        self._con = (np.zeros((n, 2), np.int32), np.zeros(n, np.int32), np.zeros(n, np.int32), np.zeros((n, 9)),
+                     np.zeros(n), np.zeros((n, 3)), np.zeros((n, 5)))  # fmt: skip
 
     def _readout_maps(self) -> None:
         """The soles on their sites (``_sole_sites``): their origins, and a full sole's rows, in the
@@ -736,6 +748,15 @@ class MujocoPlant:
         if self._soles and not self._sole_sites:  # the soles' frames at q (else their sites', in the readout)
             self._frame_origins(q)
         tang = self._tang if tangential is None else tangential
+        if self._layout is not None:
+            unloaded = _k.readout_raw(self._layout, *self._con, self._pyramidal, self._pair_k, self._pair_sign, self._is_sole,
+                                      self._origin, force, torque, normal, pen, self._normals, tang, self._prow, self._pk,
+                                      self._pax, lam, *self._full, d.site_xpos, d.site_xmat, self._R3, *self._eqs)  # fmt: skip
+            if unloaded < 0:  # more contacts than the scratch holds: a larger one, this sample through the bindings
+                self._scratch(2 * max(d.ncon, len(self._con[1])))
+            else:
+                self._rest_rows(q, lam, force, torque)
+                return unloaded
         if d.ncon:
             con = d.contact  # its fields as arrays over the contacts (one wrapper, not one per contact)
             fields = (con.geom, con.efc_address, con.dim, con.frame, con.dist, con.pos, con.friction, d.efc_force)
@@ -746,6 +767,11 @@ class MujocoPlant:
                               d.site_xpos, d.site_xmat, self._R3)  # fmt: skip
         if self._eqs[2].size:
             _k.equality_rows(d.efc_type, d.efc_id, d.efc_force, *self._eqs, lam)
+        self._rest_rows(q, lam, force, torque)
+        return unloaded
+
+    def _rest_rows(self, q, lam, force, torque) -> None:
+        """The rows after the compiled pass: a sole off its site, a pad (see :meth:`measure`)."""
         for it, row, dim, kc in self._rest:
             if dim == 6:  # a full sole off its site: its rows in closed form
                 _k.sole_rows(self._R[kc], it.f.rotation_target, force[kc], torque[kc], lam[row : row + 6])
@@ -759,7 +785,6 @@ class MujocoPlant:
                     n = R[:, 2]
                     fn = float(force[kc] @ n)
                     self.cop[kc] = np.cross(n, torque[kc]) / fn if fn > 0.0 else 0.0
-        return unloaded
 
     def _frame_origins(self, q) -> None:
         """The soles' frame origins at q into ``_origin`` (world) [m], their rotations into ``_R``:
