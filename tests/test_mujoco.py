@@ -653,3 +653,43 @@ def test_a_layout_that_is_not_mujocos_is_refused():
     f = list(Contact._fields_)
     f[0], f[1] = f[1], f[0]  # pos before dist
     assert not ml._checked(mujoco, Data, type("mjContact", (ctypes.Structure,), {"_fields_": f}), d)
+
+
+_PULLED = ['reference.forces["HR_FOOT.z"]=-3.0']
+
+
+@pytest.mark.parametrize("config,sets", [("ur5_table", []), ("solo12_stand", []), ("talos_stand", []), ("panda_wipe", []),
+                                         ("five_bar", []), ("arm_touch_press_lift", []), ("solo12_stand", ["scratch"]),
+                                         ("solo12_stand", _PULLED)])  # fmt: skip
+def test_the_compiled_sample_equals_the_python_one(config, sets):
+    """The compiled rest of a MuJoCo sample (the effort and sliding friction into qfrc_applied,
+    mj_step2 and mj_step through their addresses, the readout in MuJoCo's memory, the slip, the
+    next state; its arguments by address) against the same sample through the bindings and the
+    Python parts, bit for bit over every record: a sliding point, four sticking feet, full
+    soles, a pad, a closed chain, a phased touch (its switches); a readout scratch too small
+    for the feet (grown on the way); a pulled foot lost (continue: the effort limited, in
+    Python from the loss on) until MuJoCo turns unstable (the same stop, at the same sample)."""
+    from flatforce.sim.mujoco_run import MujocoRun
+
+    job = Job.from_file(CONFIGS / f"{config}.yaml", [x for x in sets if x != "scratch"])
+    T = 0.6 if config == "arm_touch_press_lift" else (0.3 if sets == _PULLED else 0.15)
+    runs = []
+    for compiled in (True, False):
+        plant = job.mujoco_plant()
+        if "scratch" in sets:
+            plant._scratch(1)
+        run = MujocoRun(plant, job.controller, job.q0, job.v0, T, job.config.spec.simulation.dt,
+                        max_error=None if sets == _PULLED else "auto", on_contact_loss="continue" if sets == _PULLED else "stop")  # fmt: skip
+        assert run.compiled is not None
+        if not compiled:
+            run.compiled, run.steps_at = None, None
+        runs.append(run.run())
+    a, b = runs
+    assert a.stop_reason == b.stop_reason == ("nan" if sets == _PULLED else "completed"), a.message
+    assert a.message == b.message and a.t.size == b.t.size > 10
+    for name in ("q", "v", "tau", "lam", "phi", "e"):
+        assert np.array_equal(getattr(a, name), getattr(b, name), equal_nan=True), name
+    for name, x in a.measured.items():
+        if isinstance(x, np.ndarray):
+            assert np.array_equal(x, b.measured[name], equal_nan=True), name
+    assert a.contact_events == b.contact_events and a.switches == b.switches

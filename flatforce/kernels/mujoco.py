@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from llvmlite import ir
 from numba import carray, njit, types
 from numba.extending import intrinsic
 
@@ -245,6 +246,22 @@ def _pointer_to(dtype):
 
 
 _f64_at, _i32_at, _i64_at = _pointer_to(types.float64), _pointer_to(types.int32), _pointer_to(types.int64)
+_b_at = _pointer_to(types.boolean)
+
+
+@intrinsic
+def call_mj(typingctx, fn, m, d):
+    """``fn(m, d)``: a MuJoCo function ``void f(const mjModel*, mjData*)`` at the address ``fn``
+    (:func:`flatforce.sim.mujoco_layout.step_functions`), on the model and data at ``m``, ``d``."""
+    sig = types.void(types.int64, types.int64, types.int64)
+
+    def codegen(context, builder, signature, args):
+        vp = ir.IntType(8).as_pointer()
+        f = builder.inttoptr(args[0], ir.FunctionType(ir.VoidType(), [vp, vp]).as_pointer())
+        builder.call(f, [builder.inttoptr(args[1], vp), builder.inttoptr(args[2], vp)])
+        return context.get_dummy_value()
+
+    return sig, codegen
 
 # the layout table's entries (flatforce.sim.mujoco_layout.L_*)
 _NCON, _NEFC, _CONTACT, _EFC_TYPE, _EFC_ID, _EFC_FORCE, _STRIDE, _DIST, _POS, _FRAME, _FRICTION, _DIM, _GEOM, _EFC_ADDRESS = range(14)
@@ -425,3 +442,128 @@ def sole_rows(R, Rt, f, tau, out):
     for i in range(3):
         out[i] = f[i]
     out[3], out[4], out[5] = b0 + a * c0 + b * d0, b1 + a * c1 + b * d1, b2 + a * c2 + b * d2
+
+
+@njit(cache=True)
+def advance(step, m, d, n, bad, qpos, qvel, iq, jq, iv, jv, rub, ball, free, q, v, R):
+    """The rest of a control sample and the next one's state: ``n`` calls of ``mj_step`` (at the
+    address ``step``, :func:`call_mj`) under the held effort, then q, q̇ from MuJoCo's state
+    (:func:`state_to_pin`).  Returns 0, 1 when MuJoCo counts a bad acceleration (the int32
+    counter at the address ``bad``: it reset the state), 2 when a coordinate is not finite."""
+    for _ in range(n):
+        call_mj(step, m, d)
+    if n and _i32_at(bad)[0]:
+        return 1
+    return 0 if state_to_pin(qpos, qvel, iq, jq, iv, jv, rub, ball, free, q, v, R) else 2
+
+
+@njit(cache=True)
+def after_law(step2, m, d, bad, q, buf, tau_a, tau_b, iv, jv, rub, ball, free, R, qfrc, which, mu_s, normals_s, sites,
+              site_body, body_root, cvel, site_xpos, subtree_com, fn_hist, eps, cop, force_s, torque_s, magnitude, dofnum,
+              dofadr, parent, dof_parent, cdof, layout, geom, efc_address, dim, frame, dist, pos, mu, pyramidal, pair_k, pair_sign, sole, origin, force,
+              torque, normal, pen, normals, tang, rows, contact, axes, lam, on_sites, full, full_rows, full_targets,
+              site_xmat, R3, equality, eq_active, eqs, eq_rows_at, eq_dims, tendon, eq_axes, sticks, dt, slipped):  # fmt: skip
+    """A control sample after the law's call, compiled: its effort τ = ``buf[tau_a:tau_b]``
+    into ``qfrc_applied`` (:func:`force_to_mj`) with the explicit sliding friction's
+    (:func:`sliding_friction`, none without ``which``), ``mj_step2`` (at the address ``step2``),
+    the readout in MuJoCo's memory (:func:`readout_raw`), the last two normal forces of the
+    sliding friction (``fn_hist``) and the slip of the contacts that stick (:func:`slip`).
+    Returns how many contacts carry no normal force; −1 when MuJoCo counts a bad acceleration
+    (the int32 counter at the address ``bad``: nothing read), −2 when the contacts exceed the
+    readout's scratch."""
+    force_to_mj(q, buf[tau_a:tau_b], iv, jv, rub, ball, free, qfrc, R)
+    if which.shape[0]:
+        sliding_friction(which, mu_s, normals_s, sites, site_body, body_root, cvel, site_xpos, subtree_com, fn_hist, eps,
+                         cop, force_s, torque_s, magnitude, (dofnum, dofadr, parent, dof_parent), cdof, qfrc)  # fmt: skip
+    call_mj(step2, m, d)
+    if _i32_at(bad)[0]:
+        return -1
+    unloaded = readout_raw(layout, geom, efc_address, dim, frame, dist, pos, mu, pyramidal, pair_k, pair_sign, sole, origin,
+                           force, torque, normal, pen, normals, tang, rows, contact, axes, lam, on_sites, sites, full,
+                           full_rows, full_targets, site_xpos, site_xmat, R3, equality, eq_active, eqs, eq_rows_at, eq_dims,
+                           tendon, eq_axes)  # fmt: skip
+    if unloaded < 0:
+        return -2
+    if which.shape[0]:
+        for k in range(normal.shape[0]):
+            fn_hist[0, k], fn_hist[1, k] = fn_hist[1, k], normal[k]
+    slip(sticks, normal, sites, site_body, body_root, cvel, site_xpos, subtree_com, site_xmat, normals, sole, dt, slipped)
+    return unloaded
+
+
+# ------------------------------------------------------------------ arguments by address
+# A kernel's arrays as rows (address, n0, n1, n2) of one int64 table (flatforce.sim.mujoco_layout.ArgTable):
+# one argument to unbox instead of sixty, and arrays without reference counts (views of memory
+# the run keeps alive)
+
+
+@njit(cache=True, inline="always")
+def _f1(T, s):
+    return carray(_f64_at(T[s, 0]), (T[s, 1],))
+
+
+@njit(cache=True, inline="always")
+def _f2(T, s):
+    return carray(_f64_at(T[s, 0]), (T[s, 1], T[s, 2]))
+
+
+@njit(cache=True, inline="always")
+def _f3(T, s):
+    return carray(_f64_at(T[s, 0]), (T[s, 1], T[s, 2], T[s, 3]))
+
+
+@njit(cache=True, inline="always")
+def _i1(T, s):
+    return carray(_i64_at(T[s, 0]), (T[s, 1],))
+
+
+@njit(cache=True, inline="always")
+def _i2(T, s):
+    return carray(_i64_at(T[s, 0]), (T[s, 1], T[s, 2]))
+
+
+@njit(cache=True, inline="always")
+def _j1(T, s):
+    return carray(_i32_at(T[s, 0]), (T[s, 1],))
+
+
+@njit(cache=True, inline="always")
+def _j2(T, s):
+    return carray(_i32_at(T[s, 0]), (T[s, 1], T[s, 2]))
+
+
+@njit(cache=True, inline="always")
+def _b1(T, s):
+    return carray(_b_at(T[s, 0]), (T[s, 1],))
+
+
+#: after_law's arguments in its table's rows, and their kinds (flatforce.sim.mujoco_layout.ArgTable):
+#: "int" a value in the row's first entry, "float" one in the float table
+AFTER_LAW = (("step2", "int"), ("m", "int"), ("d", "int"), ("bad", "int"), ("q", "f1"), ("iv", "i1"), ("jv", "i1"),
+             ("rub", "i2"), ("ball", "i2"), ("free", "i1"), ("R", "f2"), ("qfrc", "f1"), ("which", "i1"), ("mu_s", "f1"),
+             ("normals_s", "f2"), ("sites", "i1"), ("site_body", "j1"), ("body_root", "j1"), ("cvel", "f2"),
+             ("site_xpos", "f2"), ("subtree_com", "f2"), ("fn_hist", "f2"), ("eps", "float"), ("cop", "f2"),
+             ("force_s", "f2"), ("torque_s", "f2"), ("magnitude", "f1"), ("dofnum", "j1"), ("dofadr", "j1"),
+             ("parent", "j1"), ("dof_parent", "j1"), ("cdof", "f2"), ("layout", "i1"), ("geom", "j2"),
+             ("efc_address", "j1"), ("dim", "j1"), ("frame", "f2"), ("dist", "f1"), ("pos", "f2"), ("mu", "f2"),
+             ("pyramidal", "int"), ("pair_k", "i2"), ("pair_sign", "f2"), ("sole", "b1"), ("origin", "f2"), ("force", "f2"),
+             ("torque", "f2"), ("normal", "f1"), ("pen", "f1"), ("normals", "f2"), ("tang", "f1"), ("rows", "i1"),
+             ("contact", "i1"), ("axes", "f2"), ("lam", "f1"), ("on_sites", "i1"), ("full", "i1"), ("full_rows", "i1"),
+             ("full_targets", "f3"), ("site_xmat", "f2"), ("R3", "f2"), ("equality", "int"), ("eq_active", "b1"),
+             ("eqs", "i1"), ("eq_rows_at", "i1"), ("eq_dims", "i1"), ("tendon", "b1"), ("eq_axes", "f3"), ("sticks", "b1"),
+             ("dt", "float"), ("slipped", "f1"))  # fmt: skip
+
+
+@njit(cache=True)
+def after_law_at(T, F, buf, tau_a, tau_b):
+    """:func:`after_law` with its arguments by address (``T``, ``F``: the rows of ``AFTER_LAW``)
+    and the law's output ``buf``, its effort ``buf[tau_a:tau_b]``."""
+    return after_law(T[0, 0], T[1, 0], T[2, 0], T[3, 0], _f1(T, 4), buf, tau_a, tau_b, _i1(T, 5), _i1(T, 6), _i2(T, 7),
+                     _i2(T, 8), _i1(T, 9), _f2(T, 10), _f1(T, 11), _i1(T, 12), _f1(T, 13), _f2(T, 14), _i1(T, 15), _j1(T, 16),
+                     _j1(T, 17), _f2(T, 18), _f2(T, 19), _f2(T, 20), _f2(T, 21), F[T[22, 0]], _f2(T, 23), _f2(T, 24),
+                     _f2(T, 25), _f1(T, 26), _j1(T, 27), _j1(T, 28), _j1(T, 29), _j1(T, 30), _f2(T, 31), _i1(T, 32),
+                     _j2(T, 33), _j1(T, 34), _j1(T, 35), _f2(T, 36), _f1(T, 37), _f2(T, 38), _f2(T, 39), T[40, 0] != 0,
+                     _i2(T, 41), _f2(T, 42), _b1(T, 43), _f2(T, 44), _f2(T, 45), _f2(T, 46), _f1(T, 47), _f1(T, 48),
+                     _f2(T, 49), _f1(T, 50), _i1(T, 51), _i1(T, 52), _f2(T, 53), _f1(T, 54), _i1(T, 55), _i1(T, 56),
+                     _i1(T, 57), _f3(T, 58), _f2(T, 59), _f2(T, 60), T[61, 0], _b1(T, 62), _i1(T, 63), _i1(T, 64),
+                     _i1(T, 65), _b1(T, 66), _f3(T, 67), _b1(T, 68), F[T[69, 0]], _f1(T, 70))  # fmt: skip

@@ -125,6 +125,45 @@ def _static(mujoco):
     return Data, Contact
 
 
+@lru_cache(maxsize=None)
+def step_functions(mujoco) -> tuple[int, int] | None:
+    """The addresses of ``mj_step`` and ``mj_step2`` in the MuJoCo library the bindings load (a
+    compiled loop calls them, :func:`~flatforce.kernels.mujoco.call_mj`), checked on the probe:
+    a step through each address is the bindings' step bit for bit; None where the library or
+    the check fails (the loop then steps through the bindings)."""
+    import glob
+    import os
+
+    libs = sorted(glob.glob(os.path.join(os.path.dirname(mujoco.__file__), "libmujoco.so*")))
+    if not libs or _static(mujoco) is None:
+        return None
+    try:
+        lib = ctypes.CDLL(libs[0])
+        lib.mj_versionString.restype = ctypes.c_char_p
+        if lib.mj_versionString().decode() != mujoco.mj_versionString():
+            return None
+        fns = []
+        for name in ("mj_step", "mj_step2"):
+            f = getattr(lib, name)
+            f.argtypes, f.restype = [ctypes.c_void_p, ctypes.c_void_p], None
+            fns.append(f)
+        m, d = _probe(mujoco)
+        a, b = mujoco.MjData(m), mujoco.MjData(m)
+        for x in (a, b):
+            mujoco.mj_copyData(x, m, d)
+        fns[0](m._address, a._address)
+        mujoco.mj_step(m, b)
+        mujoco.mj_step1(m, a)
+        mujoco.mj_step1(m, b)
+        fns[1](m._address, a._address)
+        mujoco.mj_step2(m, b)
+        if not (np.array_equal(a.qpos, b.qpos) and np.array_equal(a.qvel, b.qvel) and a.time == b.time):
+            return None
+        return tuple(int(ctypes.cast(f, ctypes.c_void_p).value) for f in fns)
+    except (OSError, AttributeError, ValueError):
+        return None
+
+
 def raw_layout(mujoco, d) -> np.ndarray | None:
     """The int64 table of :func:`~flatforce.kernels.mujoco.readout_raw` for ``d`` (its address,
     then the L_* entries: the counts' and pointers' addresses in ``d``, ``mjContact``'s size and
@@ -143,3 +182,39 @@ def raw_layout(mujoco, d) -> np.ndarray | None:
     for slot, f in zip(range(L_DIST, L_EFC_ADDRESS + 1), _CONTACT_FIELDS):
         t[slot] = getattr(Contact, f).offset
     return t
+
+
+_KINDS = {"f1": (np.float64, 1), "f2": (np.float64, 2), "f3": (np.float64, 3), "i1": (np.int64, 1), "i2": (np.int64, 2),
+          "j1": (np.int32, 1), "j2": (np.int32, 2), "b1": (np.bool_, 1)}  # fmt: skip
+
+
+class ArgTable:
+    """A compiled kernel's arguments by address (:mod:`flatforce.kernels.mujoco`'s ``_f1`` …):
+    ``T`` one row (address, n0, n1, n2) per array, in the order of ``spec`` ((name, kind) pairs:
+    ``f1``/``f2``/``f3`` float64, ``i1``/``i2`` int64, ``j1``/``j2`` int32, ``b1`` bool arrays of
+    that many axes, C-contiguous; ``int`` a value in the row; ``float`` an index into ``F``).
+    The arrays are kept here: the table is valid while they are the arrays the run fills (one
+    replaced, the table is built again)."""
+
+    def __init__(self, spec, values: dict):
+        from ..errors import DimensionError
+
+        self.T = np.zeros((len(spec), 4), np.int64)
+        floats, self._keep = [], []
+        for i, (name, kind) in enumerate(spec):
+            x = values[name]
+            if kind == "int":
+                self.T[i, 0] = int(x)
+            elif kind == "float":
+                self.T[i, 0] = len(floats)
+                floats.append(float(x))
+            else:
+                dtype, ndim = _KINDS[kind]
+                if not (isinstance(x, np.ndarray) and x.dtype == dtype and x.ndim == ndim and x.flags.c_contiguous):
+                    got = f"{x.dtype}, {x.ndim} axes, contiguous {x.flags.c_contiguous}" if isinstance(x, np.ndarray) else type(x).__name__
+                    raise DimensionError(f"compiled MuJoCo sample: argument {name} must be a C-contiguous {np.dtype(dtype)} "
+                                         f"array of {ndim} axes, got {got}")  # fmt: skip
+                self.T[i, 0] = x.ctypes.data
+                self.T[i, 1 : 1 + ndim] = x.shape
+                self._keep.append(x)
+        self.F = np.array(floats, float)

@@ -30,6 +30,7 @@ from ..model.sliding import is_sliding
 from .recorder import progress_bar
 from .result import (STOP_CHART, STOP_COMPLETED, STOP_CONTACT_LOST, STOP_INTERRUPTED, STOP_NAN, STOP_NO_LAW,
                      STOP_NONORTH, STOP_VIOLATION, SimulationResult)  # fmt: skip
+from .mujoco_layout import ArgTable, step_functions
 from .sliding_report import sliding_report
 from .stops import Stop, StopPolicy
 
@@ -225,9 +226,63 @@ class MujocoRun:
         self.qpos, self.qvel, self.qfrc = d.qpos, d.qvel, d.qfrc_applied
         self.kin = (m.site_bodyid, m.body_rootid, d.cvel, d.site_xpos, d.subtree_com, d.site_xmat)
         self.finite = True
+        self.steps_at = step_functions(plant.mujoco)  # mj_step, mj_step2 for the compiled parts (None: the bindings)
+        warn = d.warning.number  # the int32 counters of a strided view: the bad-acceleration one's address
+        self.bad_at = warn.ctypes.data + self.bad_qacc * warn.strides[0]
+        self.compiled = self._compiled()
         plant.reset(q0, v0)
         if plant.params.settled_start:
             self.settle(q0, v0)
+
+    def _compiled(self):
+        """The arguments of the compiled sample after the law (:meth:`after_law`) by address, or
+        None where it does not apply: plant effects, a force sensor's
+        loop or a re-forming law (their Python between the parts), a sole off its site (its pose
+        from Pinocchio first), or a MuJoCo whose memory or library is not the one checked
+        (:mod:`flatforce.sim.mujoco_layout`)."""
+        plant = self.plant
+        if (self.rt is not None or self.fb is not None or self.adapters is not None or plant._layout is None
+                or self.steps_at is None or (plant._soles and not plant._sole_sites)):  # fmt: skip
+            return None
+        m, d, sm = plant.m, plant.d, plant.smap
+        fr = self.friction
+        v = dict(step2=self.steps_at[1], m=m._address, d=d._address, bad=self.bad_at,
+                 q=self.q, iv=sm.iv, jv=sm.jv, rub=sm._rub, ball=sm._ball, free=sm._free, R=sm._R, qfrc=self.qfrc,
+                 sites=plant._sites, site_body=m.site_bodyid, body_root=m.body_rootid, cvel=d.cvel, site_xpos=d.site_xpos,
+                 subtree_com=d.subtree_com, fn_hist=self.fn_hist, eps=plant.params.sliding_eps, cop=plant.cop,
+                 magnitude=self.f_slide, dofnum=m.body_dofnum, dofadr=m.body_dofadr, parent=m.body_parentid,
+                 dof_parent=m.dof_parentid, cdof=d.cdof, layout=plant._layout, pyramidal=plant._pyramidal,
+                 pair_k=plant._pair_k, pair_sign=plant._pair_sign, sole=plant._is_sole, origin=plant._origin,
+                 force=plant._force, torque=plant._torque, normal=self.normal, pen=self.pen, normals=plant._normals,
+                 tang=self.tangential, rows=plant._prow, contact=plant._pk, axes=plant._pax, lam=self.lam,
+                 on_sites=plant._full[0], full=plant._full[2], full_rows=plant._full[3], full_targets=plant._full[4],
+                 site_xmat=d.site_xmat, R3=plant._R3, sticks=self.sticks, dt=self.dt, slipped=self.slip)  # fmt: skip
+        v.update(zip(("geom", "efc_address", "dim", "frame", "dist", "pos", "mu"), plant._con))
+        v.update(zip(("equality", "eq_active", "eqs", "eq_rows_at", "eq_dims", "tendon", "eq_axes"), plant._eqs))
+        if fr is not None:
+            v.update(which=fr.which, mu_s=fr.mu, normals_s=fr.normals, force_s=fr.force, torque_s=fr.torque)
+        else:  # (none: the same kernel, no sliding contact)
+            v.update(which=np.zeros(0, np.int64), mu_s=np.zeros(0), normals_s=np.zeros((0, 3)), force_s=np.zeros((0, 3)),
+                     torque_s=np.zeros((0, 3)))  # fmt: skip
+        return ArgTable(_k.AFTER_LAW, v)
+
+    def advance(self, t, sub) -> None:
+        """The rest of the sample under the held effort (``sub`` MuJoCo steps), then the next
+        sample's q, q̇ from MuJoCo's state (compiled, :func:`~flatforce.kernels.mujoco.advance`,
+        where the library is the one checked)."""
+        plant, d = self.plant, self.plant.d
+        sm = plant.smap
+        if self.steps_at is not None:
+            code = _k.advance(self.steps_at[0], plant.m._address, d._address, sub, self.bad_at, self.qpos, self.qvel, sm.iq,
+                              sm.jq, sm.iv, sm.jv, sm._rub, sm._ball, sm._free, self.q, self.v, sm._R)  # fmt: skip
+        else:
+            for _ in range(sub):
+                plant.mujoco.mj_step(plant.m, d)
+            code = 1 if sub and d.warning[self.bad_qacc].number else (0 if sm.to_pin_into(self.qpos, self.qvel, self.q, self.v)
+                                                                      else 2)  # fmt: skip
+        if code == 1:
+            raise Stop(STOP_NAN, f"t = {t:.6g} s: {_UNSTABLE}")
+        self.finite = code == 0
 
     def settle(self, q0, v0) -> None:
         """Every constraint loaded with the rigid law's λ and acceleration at t0
@@ -298,11 +353,13 @@ class MujocoRun:
 
     # ------------------------------------------------------------ 1. the state map
     def state(self, t):
-        """(q, q̇, phase) of the sample at t: mj_step1 moves no coordinate, so MuJoCo's state now is
-        this sample's; a new phase's active constraints set (a slider that comes on moves only its
-        own coordinates)."""
+        """(q, q̇, phase) of the sample at t: q, q̇ mapped from MuJoCo's state (at the end of the last
+        sample, :meth:`advance`, or here at the first); mj_step1 moves no coordinate, so MuJoCo's
+        state now is this sample's; a new phase's active constraints set (a slider that comes on
+        moves only its own coordinates)."""
         plant, q, v = self.plant, self.q, self.v
-        self.finite = plant.smap.to_pin_into(self.qpos, self.qvel, q, v)
+        if self.k == 0:
+            self.finite = plant.smap.to_pin_into(self.qpos, self.qvel, q, v)
         j = self.clock.phase(t, q) if self.task is not None else 0
         if j != self.j_active:
             if self.task is not None:
@@ -329,7 +386,8 @@ class MujocoRun:
 
     # ------------------------------------------------------------ 3. the law's call
     def effort(self, k, t, q, v, j):
-        """The law's output at the sample and the effort applied (into ``qfrc_applied``)."""
+        """The law's output at the sample and the effort applied (into ``qfrc_applied``, with the
+        explicit sliding friction's)."""
         plant, rt, fb, lam = self.plant, self.rt, self.fb, self.lam
         if fb is not None and k:  # the sensor's last sample: the force that acted over the previous step
             meas = lam[self.rhat] if rt is None else rt.measure_force(lam[self.rhat])
@@ -338,6 +396,9 @@ class MujocoRun:
             out = self.ctrls[j](t, q, v)
             if self.adapters is not None:  # the law re-formed on the contacts that remain, when one is lost
                 out = self.adapters[j].check(t, q, v, out, self.events, self.warnings)
+            if self.compiled is not None and isinstance(out, ControlOutput) and not (self.events and self.keep_on):
+                self.watch[j].check_outputs(t, out)
+                return out, None  # the effort applied by the compiled sample (after_law)
             applied = out.tau
             if self.events and self.keep_on:  # a contact was lost (continue): τ̄ within the effort limits
                 lim = self.limits[j]
@@ -362,8 +423,18 @@ class MujocoRun:
     def readout(self, t, q, v, j) -> None:
         """The measured forces on the rows, the contacts' normal forces, penetrations and
         tangential forces; a lost contact (stop, recorded, or pending re-formation); the slip."""
+        unloaded = self.plant.measure(q, self.lam, self.normal, self.pen, self.tangential)
+        self.losses(t, q, v, j, unloaded)
+        if self.sliding:  # the last two normal forces, for the explicit sliding friction
+            self.fn_hist[0], self.fn_hist[1] = self.fn_hist[1], self.normal
+        if self.any_sticks:
+            _k.slip(self.sticks, self.normal, self.plant._sites, *self.kin, self.plant._normals, self.plant._is_sole, self.dt,
+                    self.slip)  # fmt: skip
+
+    def losses(self, t, q, v, j, unloaded) -> None:
+        """A lost contact, when some carry no force: a stop, an event recorded, or a re-formation
+        pending (:func:`_contact_loss`)."""
         plant, normal = self.plant, self.normal
-        unloaded = plant.measure(q, self.lam, normal, self.pen, self.tangential)
         if self.gaps and unloaded:  # a contact the law holds may have left its surface
             adapt = self.adapters[j] if self.adapters is not None else None
             held_rows = self.systems[j].constraint_rows if adapt is None else adapt.held_rows()
@@ -371,10 +442,27 @@ class MujocoRun:
                                  self.lost_now, self.events, self.warnings, self.mode)  # fmt: skip
             if lost and adapt is not None:
                 adapt.pending += lost  # re-formed before the next sample's effort
-        if self.sliding:  # the last two normal forces, for the explicit sliding friction
-            self.fn_hist[0], self.fn_hist[1] = self.fn_hist[1], normal
-        if self.any_sticks:
-            _k.slip(self.sticks, normal, plant._sites, *self.kin, plant._normals, plant._is_sole, self.dt, self.slip)
+
+    def after_law(self, t, q, v, j, out) -> None:
+        """The compiled rest of a sample after the law (:func:`~flatforce.kernels.mujoco.after_law`):
+        its effort and the sliding friction into ``qfrc_applied``, ``mj_step2``, the readout in
+        MuJoCo's memory, the normal forces' history, the slip; then a lost contact."""
+        table = self.compiled
+        a, b = out._lay["tau"]
+        n = _k.after_law_at(table.T, table.F, out._buf, a, b)
+        if n == -1:
+            raise Stop(STOP_NAN, f"t = {t:.6g} s: {_UNSTABLE}")
+        plant = self.plant
+        if n == -2:  # more contacts than the readout's scratch: read through the bindings (the scratch grown)
+            n = plant.measure(q, self.lam, self.normal, self.pen, self.tangential)
+            self.compiled = self._compiled()  # (on the new scratch)
+            if self.sliding:
+                self.fn_hist[0], self.fn_hist[1] = self.fn_hist[1], self.normal
+            if self.any_sticks:
+                _k.slip(self.sticks, self.normal, plant._sites, *self.kin, plant._normals, plant._is_sole, self.dt, self.slip)
+        elif plant._rest:  # a pad's rows, a sole's off its site
+            plant._rest_rows(q, self.lam, plant._force, plant._torque)
+        self.losses(t, q, v, j, n)
 
     def _phi(self, q, v) -> np.ndarray:
         """The plant's φ at the sample's (q, v), evaluated once per sample (the loss check and the
@@ -414,19 +502,19 @@ class MujocoRun:
                 if not self.finite:
                     raise Stop(STOP_NAN, f"t = {t:.6g} s: state became non-finite")
                 out, applied = self.effort(k, t, q, v, j)
-                mj.mj_step2(m, d)
-                if bad.number:  # MuJoCo reset the state: say so and stop, keep the records
-                    raise Stop(STOP_NAN, f"t = {t:.6g} s: {_UNSTABLE}")
-                self.readout(t, q, v, j)
+                if applied is None:  # the compiled rest of the sample
+                    self.after_law(t, q, v, j, out)
+                    applied = out.tau if self.tau_applied is not None else None
+                else:
+                    mj.mj_step2(m, d)
+                    if bad.number:  # MuJoCo reset the state: say so and stop, keep the records
+                        raise Stop(STOP_NAN, f"t = {t:.6g} s: {_UNSTABLE}")
+                    self.readout(t, q, v, j)
                 if k % every == 0:
                     self.record(t, q, v, j, out, applied)
                 if k == steps:
                     break
-                if sub > 1:  # the rest of the sample under the held effort
-                    for _ in range(sub - 1):
-                        mj.mj_step(m, d)
-                    if bad.number:
-                        raise Stop(STOP_NAN, f"t = {t:.6g} s: {_UNSTABLE}")
+                self.advance(t, sub - 1)
                 if bar is not None and k % 200 == 0:
                     bar.update(200 if k else 1)
         except SingularityError as exc:
