@@ -567,3 +567,49 @@ def after_law_at(T, F, buf, tau_a, tau_b):
                      _f2(T, 49), _f1(T, 50), _i1(T, 51), _i1(T, 52), _f2(T, 53), _f1(T, 54), _i1(T, 55), _i1(T, 56),
                      _i1(T, 57), _f3(T, 58), _f2(T, 59), _f2(T, 60), T[61, 0], _b1(T, 62), _i1(T, 63), _i1(T, 64),
                      _i1(T, 65), _b1(T, 66), _f3(T, 67), _b1(T, 68), F[T[69, 0]], _f1(T, 70))  # fmt: skip
+
+
+#: the rows after AFTER_LAW's in sample_at's table: the records, the advance
+SAMPLE = (("M", "f2"), ("sample", "f1"), ("finish", "int"), ("max_violation", "float"), ("step", "int"), ("qpos", "f1"),
+          ("qvel", "f1"), ("iq", "i1"), ("jq", "i1"), ("v", "f1"), ("watched", "b1"))  # fmt: skip
+#: sample_at's outcomes
+(DONE, NOT_FINITE, UNSTABLE, UNSTABLE_AFTER, READ, UNREAD, VIOLATED) = range(7)
+
+
+@njit(cache=True)
+def sample_at(T, F, buf, tau_a, tau_b, i, t, j, src, dst, phi, psrc, pdst, eq, sub):
+    """A whole control sample after the law's call, compiled, by address (``T``, ``F``: the rows
+    of ``AFTER_LAW`` then ``SAMPLE``): :func:`after_law`; the record i (:func:`record`, none
+    when i < 0) of the law's output ``buf`` gathered by (src → dst), φ by (psrc → pdst); then
+    ``sub`` MuJoCo steps and the next state (:func:`advance`; none when sub < 0, the last
+    sample).  Returns (outcome, unloaded contacts, max |φ[eq]|): DONE, NOT_FINITE (the next
+    state), UNSTABLE (MuJoCo's bad acceleration at mj_step2: nothing read), UNSTABLE_AFTER (in
+    the rest of the sample: recorded), READ (read, not recorded: the caller's rows, loss check,
+    record and rest follow — always where ``finish`` is 2; where it is 1, when a contact the
+    phase's law holds, ``watched``, carries no force), UNREAD
+    (more contacts than the readout's scratch: stepped, not read), VIOLATED (an equality past
+    ``max_violation``: recorded, not advanced)."""
+    n = after_law_at(T, F, buf, tau_a, tau_b)
+    if n == -1:
+        return UNSTABLE, 0, 0.0
+    if n == -2:
+        return UNREAD, 0, 0.0
+    if T[73, 0] == 2:
+        return READ, n, 0.0
+    if n > 0 and T[73, 0] == 1:
+        normal, watched = _f1(T, 47), _b1(T, 81)
+        for k in range(normal.shape[0]):
+            if watched[k] and not normal[k] > 0.0:
+                return READ, n, 0.0
+    worst = 0.0
+    if i >= 0:
+        worst = record(_f2(T, 71), i, t, j, _f1(T, 72), buf, src, dst, phi, psrc, pdst, eq)
+        if worst > F[T[74, 0]]:
+            return VIOLATED, n, worst
+    if sub < 0:
+        return DONE, n, worst
+    code = advance(T[75, 0], T[1, 0], T[2, 0], sub, T[3, 0], _f1(T, 76), _f1(T, 77), _i1(T, 78), _i1(T, 79), _i1(T, 5),
+                   _i1(T, 6), _i2(T, 7), _i2(T, 8), _i1(T, 9), _f1(T, 4), _f1(T, 80), _f2(T, 10))  # fmt: skip
+    if code == 1:
+        return UNSTABLE_AFTER, n, worst
+    return (NOT_FINITE if code == 2 else DONE), n, worst

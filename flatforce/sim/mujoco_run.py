@@ -214,6 +214,7 @@ class MujocoRun:
         self.sticks = np.array([_sticks(it) for it in plant.contacts], dtype=bool)
         self.any_sticks = bool(self.sticks.any())  # a frictionless or a sliding contact slides by design: no slip
         self.gaps = plant.gap_rows()  # a lost contact: no force, its frame above its surface
+        self.watched = np.zeros(len(plant.contacts), bool)  # the contacts the phase's law holds (a loss to check)
         self.lost_now: set = set()
         self.events, self.warnings = [], []
         self.j_active, self.active_eq, self.eq_at = -1, [], np.zeros(0, np.int64)
@@ -229,6 +230,7 @@ class MujocoRun:
         self.steps_at = step_functions(plant.mujoco)  # mj_step, mj_step2 for the compiled parts (None: the bindings)
         warn = d.warning.number  # the int32 counters of a strided view: the bad-acceleration one's address
         self.bad_at = warn.ctypes.data + self.bad_qacc * warn.strides[0]
+        self.no_phi = np.zeros(len(self.rows))  # (φ where a sample is not recorded)
         self.compiled = self._compiled()
         plant.reset(q0, v0)
         if plant.params.settled_start:
@@ -259,12 +261,16 @@ class MujocoRun:
                  site_xmat=d.site_xmat, R3=plant._R3, sticks=self.sticks, dt=self.dt, slipped=self.slip)  # fmt: skip
         v.update(zip(("geom", "efc_address", "dim", "frame", "dist", "pos", "mu"), plant._con))
         v.update(zip(("equality", "eq_active", "eqs", "eq_rows_at", "eq_dims", "tendon", "eq_axes"), plant._eqs))
+        sm_ = plant.smap
+        v.update(M=self.recs.M, sample=self.sample, finish=2 if plant._rest else int(bool(self.gaps)),
+                 max_violation=self.max_violation, step=self.steps_at[0], qpos=self.qpos, qvel=self.qvel, iq=sm_.iq, jq=sm_.jq,
+                 v=self.v, watched=self.watched)  # fmt: skip
         if fr is not None:
             v.update(which=fr.which, mu_s=fr.mu, normals_s=fr.normals, force_s=fr.force, torque_s=fr.torque)
         else:  # (none: the same kernel, no sliding contact)
             v.update(which=np.zeros(0, np.int64), mu_s=np.zeros(0), normals_s=np.zeros((0, 3)), force_s=np.zeros((0, 3)),
                      torque_s=np.zeros((0, 3)))  # fmt: skip
-        return ArgTable(_k.AFTER_LAW, v)
+        return ArgTable(_k.AFTER_LAW + _k.SAMPLE, v)
 
     def advance(self, t, sub) -> None:
         """The rest of the sample under the held effort (``sub`` MuJoCo steps), then the next
@@ -370,6 +376,8 @@ class MujocoRun:
                     self._carry_losses(self.adapters[self.j_active], self.adapters[j])
             else:
                 self.active_eq = self.eq_rows
+            active = set(self.systems[j].constraint_rows)
+            self.watched[:] = [all(r in active for r in it.rows) for it in plant.contacts]
             ci = self.maps[j][0]  # the active equalities' entries in the φ recorded (the law's rows, or the plant's)
             self.eq_at = np.array([ci.index(i) if self.phi_from_law[j] else i for i in self.active_eq], np.int64)
             self.j_active = j
@@ -443,26 +451,43 @@ class MujocoRun:
             if lost and adapt is not None:
                 adapt.pending += lost  # re-formed before the next sample's effort
 
-    def after_law(self, t, q, v, j, out) -> None:
-        """The compiled rest of a sample after the law (:func:`~flatforce.kernels.mujoco.after_law`):
+    def compiled_sample(self, k, t, q, v, j, out) -> bool:
+        """The compiled rest of the sample after the law (:func:`~flatforce.kernels.mujoco.sample_at`):
         its effort and the sliding friction into ``qfrc_applied``, ``mj_step2``, the readout in
-        MuJoCo's memory, the normal forces' history, the slip; then a lost contact."""
-        table = self.compiled
+        MuJoCo's memory, the normal forces' history, the slip, the record, the rest of the
+        sample and the next state.  True when it did all that; False when the record and the
+        rest are the caller's, after a readout the Python finishes here (a pad's rows, a lost
+        contact, more contacts than the readout's scratch)."""
+        table, recs = self.compiled, self.recs
+        i = recs.n if k % self.record_every == 0 else -1
+        law = self.phi_from_law[j]
+        phi = out.phi if law else (self._phi(q, v) if i >= 0 else self.no_phi)
+        src, dst, psrc, pdst, _ = recs.gather(j, out._lay, self.maps[j], law)
         a, b = out._lay["tau"]
-        n = _k.after_law_at(table.T, table.F, out._buf, a, b)
-        if n == -1:
+        what, n, worst = _k.sample_at(table.T, table.F, out._buf, a, b, i, t, float(j), src, dst, phi, psrc, pdst, self.eq_at,
+                                      self.sub - 1 if k < self.steps else -1)  # fmt: skip
+        if what == _k.UNSTABLE:
             raise Stop(STOP_NAN, f"t = {t:.6g} s: {_UNSTABLE}")
         plant = self.plant
-        if n == -2:  # more contacts than the readout's scratch: read through the bindings (the scratch grown)
-            n = plant.measure(q, self.lam, self.normal, self.pen, self.tangential)
+        if what == _k.UNREAD:  # more contacts than the readout's scratch: read through the bindings (the scratch grown)
+            self.readout(t, q, v, j)
             self.compiled = self._compiled()  # (on the new scratch)
-            if self.sliding:
-                self.fn_hist[0], self.fn_hist[1] = self.fn_hist[1], self.normal
-            if self.any_sticks:
-                _k.slip(self.sticks, self.normal, plant._sites, *self.kin, plant._normals, plant._is_sole, self.dt, self.slip)
-        elif plant._rest:  # a pad's rows, a sole's off its site
-            plant._rest_rows(q, self.lam, plant._force, plant._torque)
-        self.losses(t, q, v, j, n)
+            return False
+        if what == _k.READ:
+            if plant._rest:  # a pad's rows, a sole's off its site
+                plant._rest_rows(q, self.lam, plant._force, plant._torque)
+            self.losses(t, q, v, j, n)
+            return False
+        if i >= 0:  # recorded
+            recs.n += 1
+            if self.tau_applied is not None:
+                self.tau_applied[i] = out.tau
+        if what == _k.UNSTABLE_AFTER:
+            raise Stop(STOP_NAN, f"t = {t:.6g} s: {_UNSTABLE}")
+        if what == _k.VIOLATED:
+            self._violated(t, phi, worst)
+        self.finite = what == _k.DONE
+        return True
 
     def _phi(self, q, v) -> np.ndarray:
         """The plant's φ at the sample's (q, v), evaluated once per sample (the loss check and the
@@ -481,8 +506,11 @@ class MujocoRun:
         if self.tau_applied is not None:
             self.tau_applied[i] = applied
         if worst > self.max_violation:
-            bad = self.active_eq[int(np.argmax(np.abs(phi[self.eq_at])))]
-            raise Stop(STOP_VIOLATION, f"t = {t:.6g} s: |phi[{self.rows[bad]}]| = {worst:.3g} > {self.max_violation:g}")
+            self._violated(t, phi, worst)
+
+    def _violated(self, t, phi, worst):
+        bad = self.active_eq[int(np.argmax(np.abs(phi[self.eq_at])))]
+        raise Stop(STOP_VIOLATION, f"t = {t:.6g} s: |phi[{self.rows[bad]}]| = {worst:.3g} > {self.max_violation:g}")
 
     # ------------------------------------------------------------ the loop
     def run(self) -> SimulationResult:
@@ -502,19 +530,22 @@ class MujocoRun:
                 if not self.finite:
                     raise Stop(STOP_NAN, f"t = {t:.6g} s: state became non-finite")
                 out, applied = self.effort(k, t, q, v, j)
-                if applied is None:  # the compiled rest of the sample
-                    self.after_law(t, q, v, j, out)
+                if applied is None:  # the compiled rest of the sample (or its readout, the rest below)
+                    done = self.compiled_sample(k, t, q, v, j, out)
                     applied = out.tau if self.tau_applied is not None else None
                 else:
+                    done = False
                     mj.mj_step2(m, d)
                     if bad.number:  # MuJoCo reset the state: say so and stop, keep the records
                         raise Stop(STOP_NAN, f"t = {t:.6g} s: {_UNSTABLE}")
                     self.readout(t, q, v, j)
-                if k % every == 0:
-                    self.record(t, q, v, j, out, applied)
+                if not done:
+                    if k % every == 0:
+                        self.record(t, q, v, j, out, applied)
+                    if k < steps:
+                        self.advance(t, sub - 1)
                 if k == steps:
                     break
-                self.advance(t, sub - 1)
                 if bar is not None and k % 200 == 0:
                     bar.update(200 if k else 1)
         except SingularityError as exc:
