@@ -457,40 +457,6 @@ def advance(step, m, d, n, bad, qpos, qvel, iq, jq, iv, jv, rub, ball, free, q, 
     return 0 if state_to_pin(qpos, qvel, iq, jq, iv, jv, rub, ball, free, q, v, R) else 2
 
 
-@njit(cache=True)
-def after_law(step2, m, d, bad, q, buf, tau_a, tau_b, iv, jv, rub, ball, free, R, qfrc, which, mu_s, normals_s, sites,
-              site_body, body_root, cvel, site_xpos, subtree_com, fn_hist, eps, cop, force_s, torque_s, magnitude, dofnum,
-              dofadr, parent, dof_parent, cdof, layout, geom, efc_address, dim, frame, dist, pos, mu, pyramidal, pair_k, pair_sign, sole, origin, force,
-              torque, normal, pen, normals, tang, rows, contact, axes, lam, on_sites, full, full_rows, full_targets,
-              site_xmat, R3, equality, eq_active, eqs, eq_rows_at, eq_dims, tendon, eq_axes, sticks, dt, slipped):  # fmt: skip
-    """A control sample after the law's call, compiled: its effort τ = ``buf[tau_a:tau_b]``
-    into ``qfrc_applied`` (:func:`force_to_mj`) with the explicit sliding friction's
-    (:func:`sliding_friction`, none without ``which``), ``mj_step2`` (at the address ``step2``),
-    the readout in MuJoCo's memory (:func:`readout_raw`), the last two normal forces of the
-    sliding friction (``fn_hist``) and the slip of the contacts that stick (:func:`slip`).
-    Returns how many contacts carry no normal force; −1 when MuJoCo counts a bad acceleration
-    (the int32 counter at the address ``bad``: nothing read), −2 when the contacts exceed the
-    readout's scratch."""
-    force_to_mj(q, buf[tau_a:tau_b], iv, jv, rub, ball, free, qfrc, R)
-    if which.shape[0]:
-        sliding_friction(which, mu_s, normals_s, sites, site_body, body_root, cvel, site_xpos, subtree_com, fn_hist, eps,
-                         cop, force_s, torque_s, magnitude, (dofnum, dofadr, parent, dof_parent), cdof, qfrc)  # fmt: skip
-    call_mj(step2, m, d)
-    if _i32_at(bad)[0]:
-        return -1
-    unloaded = readout_raw(layout, geom, efc_address, dim, frame, dist, pos, mu, pyramidal, pair_k, pair_sign, sole, origin,
-                           force, torque, normal, pen, normals, tang, rows, contact, axes, lam, on_sites, sites, full,
-                           full_rows, full_targets, site_xpos, site_xmat, R3, equality, eq_active, eqs, eq_rows_at, eq_dims,
-                           tendon, eq_axes)  # fmt: skip
-    if unloaded < 0:
-        return -2
-    if which.shape[0]:
-        for k in range(normal.shape[0]):
-            fn_hist[0, k], fn_hist[1, k] = fn_hist[1, k], normal[k]
-    slip(sticks, normal, sites, site_body, body_root, cvel, site_xpos, subtree_com, site_xmat, normals, sole, dt, slipped)
-    return unloaded
-
-
 # ------------------------------------------------------------------ arguments by address
 # A kernel's arrays as rows (address, n0, n1, n2) of one int64 table (flatforce.sim.mujoco_layout.ArgTable):
 # one argument to unbox instead of sixty, and arrays without reference counts (views of memory
@@ -537,8 +503,10 @@ def _b1(T, s):
     return carray(_b_at(T[s, 0]), (T[s, 1],))
 
 
-#: after_law's arguments in its table's rows, and their kinds (flatforce.sim.mujoco_layout.ArgTable):
-#: "int" a value in the row's first entry, "float" one in the float table
+#: sample_at's arrays and values in its table's rows, and their kinds (flatforce.sim.mujoco_layout.ArgTable):
+#: "int" a value in the row's first entry, "float" one in the float table (after the effort: mj_step2's
+#: address, the model's and the data's, the bad-acceleration counter's; the state map; the sliding
+#: friction; the readout; the slip)
 AFTER_LAW = (("step2", "int"), ("m", "int"), ("d", "int"), ("bad", "int"), ("q", "f1"), ("iv", "i1"), ("jv", "i1"),
              ("rub", "i2"), ("ball", "i2"), ("free", "i1"), ("R", "f2"), ("qfrc", "f1"), ("which", "i1"), ("mu_s", "f1"),
              ("normals_s", "f2"), ("sites", "i1"), ("site_body", "j1"), ("body_root", "j1"), ("cvel", "f2"),
@@ -554,22 +522,7 @@ AFTER_LAW = (("step2", "int"), ("m", "int"), ("d", "int"), ("bad", "int"), ("q",
              ("dt", "float"), ("slipped", "f1"))  # fmt: skip
 
 
-@njit(cache=True)
-def after_law_at(T, F, buf, tau_a, tau_b):
-    """:func:`after_law` with its arguments by address (``T``, ``F``: the rows of ``AFTER_LAW``)
-    and the law's output ``buf``, its effort ``buf[tau_a:tau_b]``."""
-    return after_law(T[0, 0], T[1, 0], T[2, 0], T[3, 0], _f1(T, 4), buf, tau_a, tau_b, _i1(T, 5), _i1(T, 6), _i2(T, 7),
-                     _i2(T, 8), _i1(T, 9), _f2(T, 10), _f1(T, 11), _i1(T, 12), _f1(T, 13), _f2(T, 14), _i1(T, 15), _j1(T, 16),
-                     _j1(T, 17), _f2(T, 18), _f2(T, 19), _f2(T, 20), _f2(T, 21), F[T[22, 0]], _f2(T, 23), _f2(T, 24),
-                     _f2(T, 25), _f1(T, 26), _j1(T, 27), _j1(T, 28), _j1(T, 29), _j1(T, 30), _f2(T, 31), _i1(T, 32),
-                     _j2(T, 33), _j1(T, 34), _j1(T, 35), _f2(T, 36), _f1(T, 37), _f2(T, 38), _f2(T, 39), T[40, 0] != 0,
-                     _i2(T, 41), _f2(T, 42), _b1(T, 43), _f2(T, 44), _f2(T, 45), _f2(T, 46), _f1(T, 47), _f1(T, 48),
-                     _f2(T, 49), _f1(T, 50), _i1(T, 51), _i1(T, 52), _f2(T, 53), _f1(T, 54), _i1(T, 55), _i1(T, 56),
-                     _i1(T, 57), _f3(T, 58), _f2(T, 59), _f2(T, 60), T[61, 0], _b1(T, 62), _i1(T, 63), _i1(T, 64),
-                     _i1(T, 65), _b1(T, 66), _f3(T, 67), _b1(T, 68), F[T[69, 0]], _f1(T, 70))  # fmt: skip
-
-
-#: the rows after AFTER_LAW's in sample_at's table: the records, the advance
+#: the rows after AFTER_LAW's in sample_at's table: the records, the advance, the held contacts
 SAMPLE = (("M", "f2"), ("sample", "f1"), ("finish", "int"), ("max_violation", "float"), ("step", "int"), ("qpos", "f1"),
           ("qvel", "f1"), ("iq", "i1"), ("jq", "i1"), ("v", "f1"), ("watched", "b1"))  # fmt: skip
 #: sample_at's outcomes
@@ -578,26 +531,49 @@ SAMPLE = (("M", "f2"), ("sample", "f1"), ("finish", "int"), ("max_violation", "f
 
 @njit(cache=True)
 def sample_at(T, F, buf, tau_a, tau_b, i, t, j, src, dst, phi, psrc, pdst, eq, sub):
-    """A whole control sample after the law's call, compiled, by address (``T``, ``F``: the rows
-    of ``AFTER_LAW`` then ``SAMPLE``): :func:`after_law`; the record i (:func:`record`, none
-    when i < 0) of the law's output ``buf`` gathered by (src → dst), φ by (psrc → pdst); then
-    ``sub`` MuJoCo steps and the next state (:func:`advance`; none when sub < 0, the last
+    """A control sample after the law's call, compiled, its arrays by address (``T``, ``F``: the
+    rows of ``AFTER_LAW`` then ``SAMPLE``): its effort τ = ``buf[tau_a:tau_b]`` into
+    ``qfrc_applied`` (:func:`force_to_mj`) with the explicit sliding friction's
+    (:func:`sliding_friction`, none without sliding contacts), ``mj_step2`` (at its address),
+    the readout in MuJoCo's memory (:func:`readout_raw`), the sliding friction's last two normal
+    forces, the slip of the contacts that stick (:func:`slip`); the record i (:func:`record`,
+    none when i < 0) of the law's output ``buf`` gathered by (src → dst), φ by (psrc → pdst);
+    then ``sub`` MuJoCo steps and the next state (:func:`advance`; none when sub < 0, the last
     sample).  Returns (outcome, unloaded contacts, max |φ[eq]|): DONE, NOT_FINITE (the next
     state), UNSTABLE (MuJoCo's bad acceleration at mj_step2: nothing read), UNSTABLE_AFTER (in
     the rest of the sample: recorded), READ (read, not recorded: the caller's rows, loss check,
     record and rest follow — always where ``finish`` is 2; where it is 1, when a contact the
-    phase's law holds, ``watched``, carries no force), UNREAD
-    (more contacts than the readout's scratch: stepped, not read), VIOLATED (an equality past
-    ``max_violation``: recorded, not advanced)."""
-    n = after_law_at(T, F, buf, tau_a, tau_b)
-    if n == -1:
+    phase's law holds, ``watched``, carries no force), UNREAD (more contacts than the readout's
+    scratch: stepped, not read), VIOLATED (an equality past ``max_violation``: recorded, not
+    advanced)."""
+    q, iv, jv, rub, ball, free, R, qfrc = _f1(T, 4), _i1(T, 5), _i1(T, 6), _i2(T, 7), _i2(T, 8), _i1(T, 9), _f2(T, 10), _f1(T, 11)
+    force_to_mj(q, buf[tau_a:tau_b], iv, jv, rub, ball, free, qfrc, R)
+    which, sites, site_body, body_root = _i1(T, 12), _i1(T, 15), _j1(T, 16), _j1(T, 17)
+    cvel, site_xpos, subtree_com, fn_hist = _f2(T, 18), _f2(T, 19), _f2(T, 20), _f2(T, 21)
+    if which.shape[0]:
+        sliding_friction(which, _f1(T, 13), _f2(T, 14), sites, site_body, body_root, cvel, site_xpos, subtree_com, fn_hist,
+                         F[T[22, 0]], _f2(T, 23), _f2(T, 24), _f2(T, 25), _f1(T, 26),
+                         (_j1(T, 27), _j1(T, 28), _j1(T, 29), _j1(T, 30)), _f2(T, 31), qfrc)  # fmt: skip
+    call_mj(T[0, 0], T[1, 0], T[2, 0])
+    if _i32_at(T[3, 0])[0]:
         return UNSTABLE, 0, 0.0
-    if n == -2:
+    sole, normal, normals, site_xmat = _b1(T, 43), _f1(T, 47), _f2(T, 49), _f2(T, 59)
+    n = readout_raw(_i1(T, 32), _j2(T, 33), _j1(T, 34), _j1(T, 35), _f2(T, 36), _f1(T, 37), _f2(T, 38), _f2(T, 39),
+                    T[40, 0] != 0, _i2(T, 41), _f2(T, 42), sole, _f2(T, 44), _f2(T, 45), _f2(T, 46), normal, _f1(T, 48),
+                    normals, _f1(T, 50), _i1(T, 51), _i1(T, 52), _f2(T, 53), _f1(T, 54), _i1(T, 55), sites, _i1(T, 56),
+                    _i1(T, 57), _f3(T, 58), site_xpos, site_xmat, _f2(T, 60), T[61, 0], _b1(T, 62), _i1(T, 63),
+                    _i1(T, 64), _i1(T, 65), _b1(T, 66), _f3(T, 67))  # fmt: skip
+    if n < 0:
         return UNREAD, 0, 0.0
+    if which.shape[0]:
+        for k in range(normal.shape[0]):
+            fn_hist[0, k], fn_hist[1, k] = fn_hist[1, k], normal[k]
+    slip(_b1(T, 68), normal, sites, site_body, body_root, cvel, site_xpos, subtree_com, site_xmat, normals, sole, F[T[69, 0]],
+         _f1(T, 70))  # fmt: skip
     if T[73, 0] == 2:
         return READ, n, 0.0
     if n > 0 and T[73, 0] == 1:
-        normal, watched = _f1(T, 47), _b1(T, 81)
+        watched = _b1(T, 81)
         for k in range(normal.shape[0]):
             if watched[k] and not normal[k] > 0.0:
                 return READ, n, 0.0
@@ -608,8 +584,8 @@ def sample_at(T, F, buf, tau_a, tau_b, i, t, j, src, dst, phi, psrc, pdst, eq, s
             return VIOLATED, n, worst
     if sub < 0:
         return DONE, n, worst
-    code = advance(T[75, 0], T[1, 0], T[2, 0], sub, T[3, 0], _f1(T, 76), _f1(T, 77), _i1(T, 78), _i1(T, 79), _i1(T, 5),
-                   _i1(T, 6), _i2(T, 7), _i2(T, 8), _i1(T, 9), _f1(T, 4), _f1(T, 80), _f2(T, 10))  # fmt: skip
+    code = advance(T[75, 0], T[1, 0], T[2, 0], sub, T[3, 0], _f1(T, 76), _f1(T, 77), _i1(T, 78), _i1(T, 79), iv, jv, rub, ball,
+                   free, q, _f1(T, 80), R)  # fmt: skip
     if code == 1:
         return UNSTABLE_AFTER, n, worst
     return (NOT_FINITE if code == 2 else DONE), n, worst

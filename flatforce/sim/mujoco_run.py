@@ -237,7 +237,7 @@ class MujocoRun:
             self.settle(q0, v0)
 
     def _compiled(self):
-        """The arguments of the compiled sample after the law (:meth:`after_law`) by address, or
+        """The arguments of the compiled sample after the law (:meth:`compiled_sample`) by address, or
         None where it does not apply: plant effects, a force sensor's
         loop or a re-forming law (their Python between the parts), a sole off its site (its pose
         from Pinocchio first), or a MuJoCo whose memory or library is not the one checked
@@ -406,7 +406,7 @@ class MujocoRun:
                 out = self.adapters[j].check(t, q, v, out, self.events, self.warnings)
             if self.compiled is not None and isinstance(out, ControlOutput) and not (self.events and self.keep_on):
                 self.watch[j].check_outputs(t, out)
-                return out, None  # the effort applied by the compiled sample (after_law)
+                return out, None  # the effort applied by the compiled sample (compiled_sample)
             applied = out.tau
             if self.events and self.keep_on:  # a contact was lost (continue): τ̄ within the effort limits
                 lim = self.limits[j]
