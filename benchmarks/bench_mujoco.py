@@ -62,8 +62,10 @@ def compare(name, duration=None):
 def cost(name, rounds, target_s, window=0.2):
     """Per control sample in the same rounds: the MuJoCo run (the law, the state maps,
     mj_step1/mj_step2, the force readout, the records), the floor, and the two parts the loop
-    cannot do without: the law's step at the start state and mj_step1 + mj_step2 on the same model
-    (the issue's target: the run at most 1.25 × their sum)."""
+    cannot do without, each alone at the run's own states (:func:`parts_at_states`): the law's
+    step and mj_step1 + mj_step2 (the issue's target: the run at most 1.25 × their sum).  Also
+    the same at one state, the start (the law's and an uncontrolled step's, as measured before:
+    an uncontrolled robot falls, and its contacts change the step's cost)."""
     job = Job.from_file(ROOT / "configs" / f"{name}.yaml")
     sysm = job.task.phases[0].system if job.task is not None else job.system
     q, v = job.q0, job.v0
@@ -87,10 +89,61 @@ def cost(name, rounds, target_s, window=0.2):
     plant.reset(q, v)
     res = run_suite([("floor", floor), ("sim", run), ("law", law_step), ("step12", step12)], rounds, target_s)
     per = statistics.median(walls[-rounds:])
-    parts = res["law"]["median"] + res["step12"]["median"]
+    at = parts_at_states(name, window)
+    parts = at["law_us"] + at["step12_us"]
     return {"case": name, "floor_us": res["floor"]["median"], "mujoco_us_per_step": per,
             "ratio": per / res["floor"]["median"], "rtf": plant.params.timestep * 1e6 / per, "contacts": len(plant.contacts),
-            "law_us": res["law"]["median"], "step12_us": res["step12"]["median"], "parts_ratio": per / parts}  # fmt: skip
+            "law_us": at["law_us"], "step12_us": at["step12_us"], "parts_ratio": per / parts,
+            "law_one_us": res["law"]["median"], "step12_one_us": res["step12"]["median"],
+            "one_ratio": per / (res["law"]["median"] + res["step12"]["median"])}  # fmt: skip
+
+
+def parts_at_states(name, window=0.2, repeats=3):
+    """The law's step and mj_step1 + mj_step2, each alone at the states of a run of ``window``
+    s (one control sample per MuJoCo step): the run's MuJoCo data copied before each sample's
+    mj_step2 (its effort applied), then each part timed on its own at every recorded state
+    (the copy untimed), the best of ``repeats`` passes [µs per sample]."""
+    from flatforce.sim.mujoco_run import MujocoRun
+
+    job = Job.from_file(ROOT / "configs" / f"{name}.yaml")
+    plant = job.mujoco_plant()
+    mj, m, d = plant.mujoco, plant.m, plant.d
+    run = MujocoRun(plant, job.controller, job.q0, job.v0, window, plant.params.timestep)
+    run.compiled, run.steps_at = None, None  # (the Python sample: its mj_step2 is the bindings', to copy the data at)
+    snaps = []
+    real = plant.mujoco
+
+    class Copying:  # mj_step2 through a proxy that keeps the data it steps from
+        def __getattr__(self, n):
+            if n == "mj_step2":
+                def step2(m_, d_):
+                    snap = real.MjData(m_)
+                    real.mj_copyData(snap, m_, d_)
+                    snaps.append(snap)
+                    real.mj_step2(m_, d_)
+                return step2
+            return getattr(real, n)
+
+    plant.mujoco = Copying()
+    try:
+        res = run.run()
+    finally:
+        plant.mujoco = real
+    law, pc = job.controller, time.perf_counter
+    best_law = best_step = np.inf
+    for _ in range(repeats):
+        tl = ts = 0.0
+        for i, snap in enumerate(snaps):
+            t0 = pc()
+            law(res.t[i], res.q[i], res.v[i])
+            tl += pc() - t0
+            mj.mj_copyData(d, m, snap)
+            t0 = pc()
+            mj.mj_step1(m, d)
+            mj.mj_step2(m, d)
+            ts += pc() - t0
+        best_law, best_step = min(best_law, tl / len(snaps)), min(best_step, ts / len(snaps))
+    return {"law_us": best_law * 1e6, "step12_us": best_step * 1e6, "samples": len(snaps)}
 
 
 class _Timed:
@@ -112,32 +165,37 @@ class _Timed:
 
 
 def within_loop(name, window=0.5, repeats=3):
-    """The parts' cost inside the loop itself, per control sample: the law's call and mj_step1 +
-    mj_step2 timed where the loop makes them (a proxy around each), the rest the loop's own
-    bookkeeping.  Inside the loop both cost more than alone at one state (`cost`): MuJoCo's step
-    and the law evict each other's data from the caches.  The best of ``repeats`` runs."""
+    """The parts' cost inside the loop itself, per control sample: the law's call, mj_step1, and
+    the compiled rest of the sample (kernels.mujoco.sample_at: mj_step2 with the effort, the
+    readout, the record, the next state) timed where the loop makes them (a proxy around each),
+    the rest the loop's Python (the phase, the checks, the records' gathers).  Inside the loop
+    the law and MuJoCo's step each cost more than alone (`cost`): they evict each other's data
+    and code from the caches.  The best of ``repeats`` runs."""
+    from flatforce.sim import mujoco_run as mr
     from flatforce.sim.mujoco_run import MujocoRun
 
     job = Job.from_file(ROOT / "configs" / f"{name}.yaml")
     plant = job.mujoco_plant()
     dt = plant.params.timestep  # one control sample per MuJoCo step, as in `cost`
     best = None
+    kernels = mr._k
     for _ in range(repeats + 1):  # (the first run warms up)
-        acc = {"law": 0.0, "step": 0.0}
+        acc = {"law": 0.0, "step1": 0.0, "sample": 0.0}
         run = MujocoRun(plant, job.controller, job.q0, job.v0, window, dt)
         run.ctrls = [_Timed(c, acc, "law") for c in run.ctrls]
         real = plant.mujoco
-        plant.mujoco = _Timed(real, acc, "step", ("mj_step1", "mj_step2"))
+        plant.mujoco = _Timed(real, acc, "step1", ("mj_step1",))
+        mr._k = _Timed(kernels, acc, "sample", ("sample_at",))
         try:
             res = run.run()
         finally:
-            plant.mujoco = real
+            plant.mujoco, mr._k = real, kernels
         n = max(1, res.t.size)
-        row = {"run_us": res.wall_time / n * 1e6, "law_us": acc["law"] / n * 1e6, "step12_us": acc["step"] / n * 1e6}
+        row = {"run_us": res.wall_time / n * 1e6, "law_us": acc["law"] / n * 1e6, "step1_us": acc["step1"] / n * 1e6,
+               "sample_us": acc["sample"] / n * 1e6}  # fmt: skip
         if best is None or row["run_us"] < best["run_us"]:
             best = row
-    best["rest_us"] = best["run_us"] - best["law_us"] - best["step12_us"]
-    best["parts_ratio"] = best["run_us"] / (best["law_us"] + best["step12_us"])
+    best["rest_us"] = best["run_us"] - best["law_us"] - best["step1_us"] - best["sample_us"]
     return best
 
 
@@ -186,27 +244,33 @@ def main(argv=None):
               "| config | first sample N | settled: first sample N | settled: after the transient N (whole run) | stop |",
               "|---|--:|--:|--:|---|", *settled_rows, "",
               "Cost per control sample (the law, the state maps, `mj_step1`/`mj_step2`, the force readout, the records; "
-              "`sim/mujoco_run.py`) against the bare Pinocchio floor of the step, and against the two parts the loop "
-              "cannot do without, the law's step and `mj_step1` + `mj_step2` on the same model, same rounds (the "
-              "target: at most 1.25 × their sum):", "",
+              "`sim/mujoco_run.py`, its sample after the law compiled, `kernels.mujoco.sample_at`) against the bare "
+              "Pinocchio floor of the step, and against the two parts the loop cannot do without, the law's step and "
+              "`mj_step1` + `mj_step2`, each alone at the run's own states (`parts_at_states`: the run's data copied "
+              "before each sample's step, each part timed on its own; the target: at most 1.25 × their sum); then the "
+              "same against the parts at one state, the start (the law's, and an uncontrolled step's: the robot falls "
+              "and its contacts change the step's cost; the comparison of the earlier tables):", "",
               "| config | contacts | floor µs | MuJoCo run µs/step (/floor) | law µs | mj_step1+2 µs | run / (law + step) "
-              "| real-time factor |", "|---|--:|--:|--:|--:|--:|--:|--:|"]  # fmt: skip
+              "| at the start: law, step µs | run / (law + step) | real-time factor |",
+              "|---|--:|--:|--:|--:|--:|--:|--:|--:|--:|"]  # fmt: skip
     for name in ("ur5_table", "solo12_stand", "talos_stand", "arm_touch_press_lift"):
         c = cost(name, rounds, target)
         lines.append(f"| {name} | {c['contacts']} | {c['floor_us']:.1f} | {c['mujoco_us_per_step']:.0f} ({c['ratio']:.1f}) "
-                     f"| {c['law_us']:.1f} | {c['step12_us']:.1f} | **{c['parts_ratio']:.2f}** | {c['rtf']:.1f} |")  # fmt: skip
+                     f"| {c['law_us']:.1f} | {c['step12_us']:.1f} | **{c['parts_ratio']:.2f}** | {c['law_one_us']:.1f}, "
+                     f"{c['step12_one_us']:.1f} | {c['one_ratio']:.2f} | {c['rtf']:.1f} |")  # fmt: skip
         print(lines[-1], flush=True)
-    lines += ["", "The same parts timed inside the loop (a timing proxy around the law's call and around "
-              "`mj_step1`/`mj_step2`, `within_loop`; the best of 3 runs of 0.5 s; the proxies add about 0.3 µs per "
-              "call): inside the loop the law and MuJoCo's step each cost more than alone at one state, since each "
-              "evicts the other's data from the caches; the rest is the loop's own bookkeeping (state map, effort "
-              "map, sliding friction, force readout, records, checks):", "",
-              "| config | run µs/step | law in the loop µs | mj_step1+2 in the loop µs | rest µs | run / (in-loop law + step) |",
+    lines += ["", "The same parts timed inside the loop (a timing proxy around the law's call, `mj_step1` and the "
+              "compiled rest of the sample, `within_loop`; the best of 3 runs of 0.5 s; the proxies add about 0.3 µs "
+              "per call): inside the loop the law and MuJoCo's step each cost more than alone, since each evicts the "
+              "other's data and code from the caches; the compiled rest holds `mj_step2` (with the effort, the "
+              "readout, the record, the next state); the rest is the loop's Python (the phase, the checks, the "
+              "records' gathers):", "",
+              "| config | run µs/step | law in the loop µs | mj_step1 µs | compiled rest (mj_step2 within) µs | Python rest µs |",
               "|---|--:|--:|--:|--:|--:|"]  # fmt: skip
     for name in ("ur5_table", "solo12_stand", "talos_stand", "arm_touch_press_lift"):
         c = within_loop(name)
-        lines.append(f"| {name} | {c['run_us']:.0f} | {c['law_us']:.1f} | {c['step12_us']:.1f} | {c['rest_us']:.1f} "
-                     f"| **{c['parts_ratio']:.2f}** |")  # fmt: skip
+        lines.append(f"| {name} | {c['run_us']:.0f} | {c['law_us']:.1f} | {c['step1_us']:.1f} | {c['sample_us']:.1f} "
+                     f"| {c['rest_us']:.1f} |")  # fmt: skip
         print(lines[-1], flush=True)
     lines += ["", "Where the rigid law stops holding: ur5_table's force error after 1.5 s against the contact's time "
               "constant (solref[0]; stiffness ∝ 1/tc²):", "", "| solref tc s | force error N | max penetration m |",

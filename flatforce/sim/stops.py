@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..kernels.checks import output_checks
 from ..margins import MIN_MARGIN
 from ..model.dynamics import PlantState
 from .result import STOP_CHART, STOP_DIVERGED, STOP_KKT, STOP_NAN, STOP_NONORTH, STOP_OUTPUT_JUMP, STOP_VIOLATION
@@ -11,6 +12,7 @@ from .result import STOP_CHART, STOP_DIVERGED, STOP_KKT, STOP_NAN, STOP_NONORTH,
 #: the default bound on |e| of an output row: this many times the larger of the reference's span over
 #: the run, the row's initial error and ERROR_FLOOR [m or rad]
 ERROR_SCALE, ERROR_FLOOR = 10.0, 0.1
+_NONE, _NO_ROWS = np.zeros(0), np.zeros(0, np.int64)  # (a check not watched)
 
 
 class Stop(Exception):
@@ -35,7 +37,7 @@ class StopPolicy:
         self._errors = None  # (bounds (a list per row), rows)
         self._last = None  # (t, sign det chart, sign det split) of the previous sample
         self._watch = None  # (output indices, their half ranges, their names) of bounded rows without a period
-        self._psi = None  # (t, ψ) of the previous sample
+        self._psi = None  # (t, ψ) of the previous sample (ψ filled in place)
 
     def watch_outputs(self, system) -> None:
         """Stop when a bounded output row without a period (an atan2 angle, a log3 row) jumps by
@@ -45,7 +47,7 @@ class StopPolicy:
             return  # (a controller of another kind: nothing to watch)
         rng = system.output_ranges
         idx = np.flatnonzero((rng > 0) & ~(system.output_periods > 0))
-        self._watch = (idx.tolist(), (rng[idx] / 2).tolist(), [system.output_rows[i] for i in idx]) if idx.size else None
+        self._watch = (idx.astype(np.int64), rng[idx] / 2, [system.output_rows[i] for i in idx]) if idx.size else None
 
     def restart(self) -> None:
         """Forget the last sample's determinant signs: the law was re-formed (its chart and split
@@ -84,26 +86,46 @@ class StopPolicy:
 
     def check_outputs(self, t, out) -> None:
         """The output checks of one sample (t, the law's output): an angle through its cut
-        (:meth:`check_jumps`), an error past its bound (:meth:`check_error`), each when watched."""
-        if self._watch is not None:
-            self.check_jumps(t, out.psi)
-        if self._errors is not None or self._pending is not None:
-            self.check_error(t, out.e)
+        (:meth:`check_jumps`), an error past its bound (:meth:`check_error`), each when watched
+        (compiled: :func:`~flatforce.kernels.checks.output_checks`)."""
+        if self._pending is not None:
+            self._bounds(t, np.asarray(out.e))
+        w, er = self._watch, self._errors
+        if w is None and er is None:
+            return
+        self._check(t, np.asarray(out.psi, float) if w is not None else _NONE, np.asarray(out.e, float) if er is not None else _NONE)
+
+    def _check(self, t, psi, e) -> None:
+        w, er = self._watch, self._errors
+        prev = self._psi
+        if w is not None and prev is None:  # the first sample: nothing to jump from
+            self._psi = prev = (t, np.array(psi, float))
+            idx = _NO_ROWS
+        else:
+            idx = w[0] if w is not None else _NO_ROWS
+        code = output_checks(psi, prev[1] if prev is not None else _NONE, idx, w[1] if w is not None else _NONE, e,
+                             er[0] if er is not None else _NONE)  # fmt: skip
+        if code > 0:
+            i = int(w[0][code - 1])
+            raise Stop(STOP_OUTPUT_JUMP, jump_message(w[2][code - 1], float(psi[i] - prev[1][i]), 2 * float(w[1][code - 1]),
+                                                      prev[0], t))  # fmt: skip
+        if code < 0:
+            k = -code - 1
+            x, b = float(e[k]), float(er[0][k])
+            raise Stop(STOP_DIVERGED, f"t = {t:.6g} s: |e[{er[1][k]}]| = {abs(x):.4g} > {b:.4g}: the run left its "
+                                      f"reference (simulation.max_error; the default is {ERROR_SCALE:g} x the larger "
+                                      f"of the reference's span, the initial error and {ERROR_FLOOR:g})")  # fmt: skip
+        if prev is not None:
+            self._psi = (t, prev[1])
 
     def check_jumps(self, t, psi) -> None:
         """The output jump check (:meth:`watch_outputs`) at one sample (t, ψ)."""
-        if self._watch is None:
-            return
-        idx, half, names = self._watch
-        x = psi.tolist()
-        prev, self._psi = self._psi, (t, x)
-        if prev is None:
-            return
-        last = prev[1]
-        for k, i in enumerate(idx):  # (floats: a few rows, at every sample)
-            d = x[i] - last[i]
-            if d > half[k] or d < -half[k]:  # (NaN passes: a non-finite state has its own stop)
-                raise Stop(STOP_OUTPUT_JUMP, jump_message(names[k], d, 2 * half[k], prev[0], t))
+        if self._watch is not None:
+            errors, self._errors = self._errors, None
+            try:
+                self._check(t, np.asarray(psi, float), _NONE)
+            finally:
+                self._errors = errors
 
     def watch_error(self, controller, duration: float) -> None:
         """Stop with ``diverged`` when an output's |e| passes its bound: ``max_error`` per row, or
@@ -131,20 +153,18 @@ class StopPolicy:
                 except Exception:  # a reference that cannot be sampled ahead: the floor and the start
                     pass
             bounds = ERROR_SCALE * np.maximum.reduce([span, np.abs(e), np.full(m, ERROR_FLOOR)])
-        self._pending, self._errors = None, (bounds.tolist(), rows)
+        self._pending, self._errors = None, (np.asarray(bounds, float), rows)
 
     def check_error(self, t, e) -> None:
         """The ``diverged`` check (:meth:`watch_error`) at one sample (t, e)."""
         if self._pending is not None:
             self._bounds(t, np.asarray(e))
-        if self._errors is None:
-            return
-        bounds, rows = self._errors
-        for k, (x, b) in enumerate(zip(e.tolist(), bounds)):  # (floats: a few rows, at every sample)
-            if x > b or x < -b:  # (NaN passes: a non-finite state has its own stop)
-                raise Stop(STOP_DIVERGED, f"t = {t:.6g} s: |e[{rows[k]}]| = {abs(x):.4g} > {b:.4g}: the run left its "
-                                          f"reference (simulation.max_error; the default is {ERROR_SCALE:g} x the larger "
-                                          f"of the reference's span, the initial error and {ERROR_FLOOR:g})")  # fmt: skip
+        if self._errors is not None:
+            watch, self._watch = self._watch, None
+            try:
+                self._check(t, _NONE, np.asarray(e, float))
+            finally:
+                self._watch = watch
 
     def non_finite(self, t: float) -> None:
         raise Stop(STOP_NAN, f"t = {t:.6g} s: state became non-finite")
