@@ -231,10 +231,23 @@ class MujocoRun:
         warn = d.warning.number  # the int32 counters of a strided view: the bad-acceleration one's address
         self.bad_at = warn.ctypes.data + self.bad_qacc * warn.strides[0]
         self.no_phi = np.zeros(len(self.rows))  # (φ where a sample is not recorded)
+        self._plan = None  # the compiled sample's gathers for the last output layout (_plan_of)
         self.compiled = self._compiled()
         plant.reset(q0, v0)
         if plant.params.settled_start:
             self.settle(q0, v0)
+
+    def _plan_of(self, j, lay) -> tuple:
+        """(layout, phase, the records' gathers, the active equalities' φ entries, the effort's
+        entries, φ from the law) of the compiled sample for phase j's output layout ``lay``: the
+        law's φ read in its buffer (the φ entries shifted to its φ field), else the plant's."""
+        law = self.phi_from_law[j]
+        src, dst, psrc, pdst, _ = self.recs.gather(j, lay, self.maps[j], law)
+        eq = self.eq_at
+        if law:
+            psrc, eq = psrc + lay["phi"][0], eq + lay["phi"][0]
+        a, b = lay["tau"]
+        return (lay, j, src, dst, psrc, pdst, eq, a, b, law)
 
     def _compiled(self):
         """The arguments of the compiled sample after the law (:meth:`compiled_sample`) by address, or
@@ -458,13 +471,14 @@ class MujocoRun:
         sample and the next state.  True when it did all that; False when the record and the
         rest are the caller's, after a readout the Python finishes here (a pad's rows, a lost
         contact, more contacts than the readout's scratch)."""
-        table, recs = self.compiled, self.recs
+        table, recs, buf, lay = self.compiled, self.recs, out._buf, out._lay
         i = recs.n if k % self.record_every == 0 else -1
-        law = self.phi_from_law[j]
-        phi = out.phi if law else (self._phi(q, v) if i >= 0 else self.no_phi)
-        src, dst, psrc, pdst, _ = recs.gather(j, out._lay, self.maps[j], law)
-        a, b = out._lay["tau"]
-        what, n, worst = _k.sample_at(table.T, table.F, out._buf, a, b, i, t, float(j), src, dst, phi, psrc, pdst, self.eq_at,
+        plan = self._plan
+        if plan is None or plan[0] is not lay or plan[1] != j:
+            plan = self._plan = self._plan_of(j, lay)
+        _, _, src, dst, psrc, pdst, eq, a, b, law = plan
+        phi = buf if law else (self._phi(q, v) if i >= 0 else self.no_phi)  # (the law's φ: in its buffer)
+        what, n, worst = _k.sample_at(table.T, table.F, buf, a, b, i, t, float(j), src, dst, phi, psrc, pdst, eq,
                                       self.sub - 1 if k < self.steps else -1)  # fmt: skip
         if what == _k.UNSTABLE:
             raise Stop(STOP_NAN, f"t = {t:.6g} s: {_UNSTABLE}")
@@ -485,7 +499,7 @@ class MujocoRun:
         if what == _k.UNSTABLE_AFTER:
             raise Stop(STOP_NAN, f"t = {t:.6g} s: {_UNSTABLE}")
         if what == _k.VIOLATED:
-            self._violated(t, phi, worst)
+            self._violated(t, phi, worst, eq)
         self.finite = what == _k.DONE
         return True
 
@@ -506,10 +520,11 @@ class MujocoRun:
         if self.tau_applied is not None:
             self.tau_applied[i] = applied
         if worst > self.max_violation:
-            self._violated(t, phi, worst)
+            self._violated(t, phi, worst, self.eq_at)
 
-    def _violated(self, t, phi, worst):
-        bad = self.active_eq[int(np.argmax(np.abs(phi[self.eq_at])))]
+    def _violated(self, t, phi, worst, eq):
+        """The stop at an active equality past ``max_violation`` (``eq``: their entries in ``phi``)."""
+        bad = self.active_eq[int(np.argmax(np.abs(phi[eq])))]
         raise Stop(STOP_VIOLATION, f"t = {t:.6g} s: |phi[{self.rows[bad]}]| = {worst:.3g} > {self.max_violation:g}")
 
     # ------------------------------------------------------------ the loop
