@@ -524,7 +524,8 @@ AFTER_LAW = (("step2", "int"), ("m", "int"), ("d", "int"), ("bad", "int"), ("q",
 
 #: the rows after AFTER_LAW's in sample_at's table: the records, the advance, the held contacts
 SAMPLE = (("M", "f2"), ("sample", "f1"), ("finish", "int"), ("max_violation", "float"), ("step", "int"), ("qpos", "f1"),
-          ("qvel", "f1"), ("iq", "i1"), ("jq", "i1"), ("v", "f1"), ("watched", "b1"))  # fmt: skip
+          ("qvel", "f1"), ("iq", "i1"), ("jq", "i1"), ("v", "f1"), ("watched", "b1"), ("step1", "int"),
+          ("step1_next", "int"))  # fmt: skip
 #: sample_at's outcomes
 (DONE, NOT_FINITE, UNSTABLE, UNSTABLE_AFTER, READ, UNREAD, VIOLATED) = range(7)
 
@@ -539,7 +540,7 @@ def sample_at(T, F, buf, tau_a, tau_b, i, t, j, src, dst, phi, psrc, pdst, eq, s
     forces, the slip of the contacts that stick (:func:`slip`); the record i (:func:`record`,
     none when i < 0) of the law's output ``buf`` gathered by (src → dst), φ by (psrc → pdst);
     then ``sub`` MuJoCo steps and the next state (:func:`advance`; none when sub < 0, the last
-    sample).  Returns (outcome, unloaded contacts, max |φ[eq]|): DONE, NOT_FINITE (the next
+    sample), and the next sample's ``mj_step1`` where ``step1_next`` says so.  Returns (outcome, unloaded contacts, max |φ[eq]|): DONE, NOT_FINITE (the next
     state), UNSTABLE (MuJoCo's bad acceleration at mj_step2: nothing read), UNSTABLE_AFTER (in
     the rest of the sample: recorded), READ (read, not recorded: the caller's rows, loss check,
     record and rest follow — always where ``finish`` is 2; where it is 1, when a contact the
@@ -588,4 +589,8 @@ def sample_at(T, F, buf, tau_a, tau_b, i, t, j, src, dst, phi, psrc, pdst, eq, s
                    free, q, _f1(T, 80), R)  # fmt: skip
     if code == 1:
         return UNSTABLE_AFTER, n, worst
-    return (NOT_FINITE if code == 2 else DONE), n, worst
+    if code == 2:
+        return NOT_FINITE, n, worst
+    if T[83, 0]:  # the next sample's mj_step1 (no phase to switch before it)
+        call_mj(T[82, 0], T[1, 0], T[2, 0])
+    return DONE, n, worst

@@ -126,8 +126,8 @@ def _static(mujoco):
 
 
 @lru_cache(maxsize=None)
-def step_functions(mujoco) -> tuple[int, int] | None:
-    """The addresses of ``mj_step`` and ``mj_step2`` in the MuJoCo library the bindings load (a
+def step_functions(mujoco) -> tuple[int, int, int] | None:
+    """The addresses of ``mj_step``, ``mj_step2`` and ``mj_step1`` in the MuJoCo library the bindings load (a
     compiled loop calls them, :func:`~flatforce.kernels.mujoco.call_mj`), checked on the probe:
     a step through each address is the bindings' step bit for bit; None where the library or
     the check fails (the loop then steps through the bindings)."""
@@ -143,7 +143,7 @@ def step_functions(mujoco) -> tuple[int, int] | None:
         if lib.mj_versionString().decode() != mujoco.mj_versionString():
             return None
         fns = []
-        for name in ("mj_step", "mj_step2"):
+        for name in ("mj_step", "mj_step2", "mj_step1"):
             f = getattr(lib, name)
             f.argtypes, f.restype = [ctypes.c_void_p, ctypes.c_void_p], None
             fns.append(f)
@@ -153,7 +153,7 @@ def step_functions(mujoco) -> tuple[int, int] | None:
             mujoco.mj_copyData(x, m, d)
         fns[0](m._address, a._address)
         mujoco.mj_step(m, b)
-        mujoco.mj_step1(m, a)
+        fns[2](m._address, a._address)
         mujoco.mj_step1(m, b)
         fns[1](m._address, a._address)
         mujoco.mj_step2(m, b)

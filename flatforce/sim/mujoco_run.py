@@ -232,6 +232,7 @@ class MujocoRun:
         self.bad_at = warn.ctypes.data + self.bad_qacc * warn.strides[0]
         self.no_phi = np.zeros(len(self.rows))  # (φ where a sample is not recorded)
         self._plan = None  # the compiled sample's gathers for the last output layout (_plan_of)
+        self.stepped1 = False  # the next sample's mj_step1 done by the compiled sample
         self.compiled = self._compiled()
         plant.reset(q0, v0)
         if plant.params.settled_start:
@@ -277,7 +278,7 @@ class MujocoRun:
         sm_ = plant.smap
         v.update(M=self.recs.M, sample=self.sample, finish=2 if plant._rest else int(bool(self.gaps)),
                  max_violation=self.max_violation, step=self.steps_at[0], qpos=self.qpos, qvel=self.qvel, iq=sm_.iq, jq=sm_.jq,
-                 v=self.v, watched=self.watched)  # fmt: skip
+                 v=self.v, watched=self.watched, step1=self.steps_at[2], step1_next=int(self.task is None))  # fmt: skip
         if fr is not None:
             v.update(which=fr.which, mu_s=fr.mu, normals_s=fr.normals, force_s=fr.force, torque_s=fr.torque)
         else:  # (none: the same kernel, no sliding contact)
@@ -480,6 +481,13 @@ class MujocoRun:
         phi = buf if law else (self._phi(q, v) if i >= 0 else self.no_phi)  # (the law's φ: in its buffer)
         what, n, worst = _k.sample_at(table.T, table.F, buf, a, b, i, t, float(j), src, dst, phi, psrc, pdst, eq,
                                       self.sub - 1 if k < self.steps else -1)  # fmt: skip
+        if what == _k.DONE:
+            if i >= 0:  # recorded
+                recs.n += 1
+                if self.tau_applied is not None:
+                    self.tau_applied[i] = out.tau
+            self.stepped1 = self.task is None and k < self.steps  # (the next sample's mj_step1 done)
+            return True
         if what == _k.UNSTABLE:
             raise Stop(STOP_NAN, f"t = {t:.6g} s: {_UNSTABLE}")
         plant = self.plant
@@ -492,7 +500,7 @@ class MujocoRun:
                 plant._rest_rows(q, self.lam, plant._force, plant._torque)
             self.losses(t, q, v, j, n)
             return False
-        if i >= 0:  # recorded
+        if i >= 0:  # recorded (NOT_FINITE, UNSTABLE_AFTER, VIOLATED)
             recs.n += 1
             if self.tau_applied is not None:
                 self.tau_applied[i] = out.tau
@@ -500,7 +508,7 @@ class MujocoRun:
             raise Stop(STOP_NAN, f"t = {t:.6g} s: {_UNSTABLE}")
         if what == _k.VIOLATED:
             self._violated(t, phi, worst, eq)
-        self.finite = what == _k.DONE
+        self.finite = False  # NOT_FINITE: the next sample stops at its state
         return True
 
     def _phi(self, q, v) -> np.ndarray:
@@ -541,7 +549,10 @@ class MujocoRun:
                 t = t0 + k * dt
                 self.k = k
                 q, v, j = self.state(t)
-                mj.mj_step1(m, d)
+                if self.stepped1:  # (by the last compiled sample)
+                    self.stepped1 = False
+                else:
+                    mj.mj_step1(m, d)
                 if not self.finite:
                     raise Stop(STOP_NAN, f"t = {t:.6g} s: state became non-finite")
                 out, applied = self.effort(k, t, q, v, j)
