@@ -660,7 +660,7 @@ _PULLED = ['reference.forces["HR_FOOT.z"]=-3.0']
 
 @pytest.mark.parametrize("config,sets", [("ur5_table", []), ("solo12_stand", []), ("talos_stand", []), ("panda_wipe", []),
                                          ("five_bar", []), ("arm_touch_press_lift", []), ("solo12_stand", ["scratch"]),
-                                         ("solo12_stand", _PULLED)])  # fmt: skip
+                                         ("solo12_stand", _PULLED), ("solo12_stand", ["max_error"]), ("ur5_table", ["jump"])])  # fmt: skip
 def test_the_compiled_sample_equals_the_python_one(config, sets):
     """The compiled rest of a MuJoCo sample (the effort and sliding friction into qfrc_applied,
     mj_step2 and mj_step through their addresses, the readout in MuJoCo's memory, the slip, the
@@ -668,25 +668,32 @@ def test_the_compiled_sample_equals_the_python_one(config, sets):
     Python parts, bit for bit over every record: a sliding point, four sticking feet, full
     soles, a pad, a closed chain, a phased touch (its switches); a readout scratch too small
     for the feet (grown on the way); a pulled foot lost (continue: the effort limited, in
-    Python from the loss on) until MuJoCo turns unstable (the same stop, at the same sample)."""
+    Python from the loss on) until MuJoCo turns unstable (the same stop, at the same sample); an
+    error past its bound at the second sample, an output row watched for a jump of 1e-9 of its
+    range (the same stops and messages: checked in the kernel after the first sample)."""
     from flatforce.sim.mujoco_run import MujocoRun
 
-    job = Job.from_file(CONFIGS / f"{config}.yaml", [x for x in sets if x != "scratch"])
+    job = Job.from_file(CONFIGS / f"{config}.yaml", [x for x in sets if x not in ("scratch", "max_error", "jump")])
     T = 0.6 if config == "arm_touch_press_lift" else (0.3 if sets == _PULLED else 0.15)
     runs = []
     for compiled in (True, False):
         plant = job.mujoco_plant()
         if "scratch" in sets:
             plant._scratch(1)
-        run = MujocoRun(plant, job.controller, job.q0, job.v0, T, job.config.spec.simulation.dt,
-                        max_error=None if sets == _PULLED else "auto", on_contact_loss="continue" if sets == _PULLED else "stop")  # fmt: skip
+        max_error = None if sets == _PULLED else (0.0100005 if "max_error" in sets else "auto")  # (|e| 0.0100007 at 1 ms)
+        run = MujocoRun(plant, job.controller, job.q0, job.v0, T, job.config.spec.simulation.dt, max_error=max_error,
+                        on_contact_loss="continue" if sets == _PULLED else "stop")  # fmt: skip
+        if "jump" in sets:
+            idx, half, names = run.watch[0]._watch
+            run.watch[0]._watch = (idx, half * 1e-9, names)
         assert run.compiled is not None
         if not compiled:
             run.compiled, run.steps_at = None, None
         runs.append(run.run())
     a, b = runs
-    assert a.stop_reason == b.stop_reason == ("nan" if sets == _PULLED else "completed"), a.message
-    assert a.message == b.message and a.t.size == b.t.size > 10
+    want = {"max_error": "diverged", "jump": "output_jump"}.get(sets[0] if sets else "", "nan" if sets == _PULLED else "completed")
+    assert a.stop_reason == b.stop_reason == want, a.message
+    assert a.message == b.message and a.t.size == b.t.size and (a.t.size > 10 or want != "completed")
     for name in ("q", "v", "tau", "lam", "phi", "e"):
         assert np.array_equal(getattr(a, name), getattr(b, name), equal_nan=True), name
     for name, x in a.measured.items():

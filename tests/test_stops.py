@@ -45,4 +45,4 @@ def test_an_error_past_its_bound_stops_and_nan_passes():
         p.check_outputs(0.2, _out([0.0, 0.0, 0.0], [0.0, -0.6, 0.0]))
     assert exc.value.reason == "diverged" and "|e[x]| = 0.6 > 0.5" in exc.value.message
     with pytest.raises(Stop, match=r"\|e\[s\]\| = 0.7 > 0.5"):
-        p.check_error(0.3, np.array([0.0, 0.0, 0.7]))
+        p.check_outputs(0.3, _out([0.0, 0.0, 0.0], [0.0, 0.0, 0.7]))

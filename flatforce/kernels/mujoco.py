@@ -33,6 +33,7 @@ from llvmlite import ir
 from numba import carray, njit, types
 from numba.extending import intrinsic
 
+from .checks import output_checks
 from .rows import log3
 
 
@@ -527,13 +528,16 @@ SAMPLE = (("M", "f2"), ("sample", "f1"), ("finish", "int"), ("max_violation", "f
           ("qvel", "f1"), ("iq", "i1"), ("jq", "i1"), ("v", "f1"), ("watched", "b1"), ("step1", "int"),
           ("step1_next", "int"))  # fmt: skip
 #: sample_at's outcomes
-(DONE, NOT_FINITE, UNSTABLE, UNSTABLE_AFTER, READ, UNREAD, VIOLATED) = range(7)
+(DONE, NOT_FINITE, UNSTABLE, UNSTABLE_AFTER, READ, UNREAD, VIOLATED, CHECKED) = range(8)
 
 
 @njit(cache=True)
-def sample_at(T, F, buf, tau_a, tau_b, i, t, j, src, dst, phi, psrc, pdst, eq, sub):
+def sample_at(T, F, buf, tau_a, tau_b, i, t, j, src, dst, phi, psrc, pdst, eq, sub, psi_a, psi_b, e_a, e_b, prev, prev_t, idx,
+              half, bounds):  # fmt: skip
     """A control sample after the law's call, compiled, its arrays by address (``T``, ``F``: the
-    rows of ``AFTER_LAW`` then ``SAMPLE``): its effort τ = ``buf[tau_a:tau_b]`` into
+    rows of ``AFTER_LAW`` then ``SAMPLE``): the output checks of ψ = ``buf[psi_a:psi_b]`` and
+    e = ``buf[e_a:e_b]`` (:func:`~flatforce.kernels.checks.output_checks`: a jump of the rows
+    ``idx`` from ``prev``, an error past ``bounds``); its effort τ = ``buf[tau_a:tau_b]`` into
     ``qfrc_applied`` (:func:`force_to_mj`) with the explicit sliding friction's
     (:func:`sliding_friction`, none without sliding contacts), ``mj_step2`` (at its address),
     the readout in MuJoCo's memory (:func:`readout_raw`), the sliding friction's last two normal
@@ -546,7 +550,11 @@ def sample_at(T, F, buf, tau_a, tau_b, i, t, j, src, dst, phi, psrc, pdst, eq, s
     record and rest follow — always where ``finish`` is 2; where it is 1, when a contact the
     phase's law holds, ``watched``, carries no force), UNREAD (more contacts than the readout's
     scratch: stepped, not read), VIOLATED (an equality past ``max_violation``: recorded, not
-    advanced)."""
+    advanced), CHECKED (an output check failed, its code second: nothing stepped)."""
+    if idx.shape[0] or bounds.shape[0]:
+        c = output_checks(buf[psi_a:psi_b], prev, prev_t, idx, half, t, buf[e_a:e_b], bounds)
+        if c != 0:
+            return CHECKED, c, 0.0
     q, iv, jv, rub, ball, free, R, qfrc = _f1(T, 4), _i1(T, 5), _i1(T, 6), _i2(T, 7), _i2(T, 8), _i1(T, 9), _f2(T, 10), _f1(T, 11)
     force_to_mj(q, buf[tau_a:tau_b], iv, jv, rub, ball, free, qfrc, R)
     which, sites, site_body, body_root = _i1(T, 12), _i1(T, 15), _j1(T, 16), _j1(T, 17)

@@ -142,6 +142,7 @@ def _output_buffer(out):
 
 
 _LAYOUTS: dict = {}
+_NO_CHECKS = (np.zeros(0), np.full(1, np.nan), np.zeros(0, np.int64), np.zeros(0), np.zeros(0))  # (sample_at: none)
 
 
 class MujocoRun:
@@ -238,17 +239,27 @@ class MujocoRun:
         if plant.params.settled_start:
             self.settle(q0, v0)
 
-    def _plan_of(self, j, lay) -> tuple:
+    def _plan_of(self, j, lay, out, t) -> tuple:
         """(layout, phase, the records' gathers, the active equalities' φ entries, the effort's
-        entries, φ from the law) of the compiled sample for phase j's output layout ``lay``: the
-        law's φ read in its buffer (the φ entries shifted to its φ field), else the plant's."""
+        entries, φ from the law, the output checks' entries and arrays) of the compiled sample for
+        phase j's output layout ``lay``: the law's φ read in its buffer (the φ entries shifted to
+        its φ field), else the plant's; the checks on ψ and e in the buffer (at the phase's first
+        sample, where the error bounds are fixed from it, checked here: the kernel checks none)."""
         law = self.phi_from_law[j]
         src, dst, psrc, pdst, _ = self.recs.gather(j, lay, self.maps[j], law)
         eq = self.eq_at
         if law:
             psrc, eq = psrc + lay["phi"][0], eq + lay["phi"][0]
         a, b = lay["tau"]
-        return (lay, j, src, dst, psrc, pdst, eq, a, b, law)
+        w = self.watch[j]
+        if w.error_bounds() is None:  # (the first sample: its bounds fixed from it, checked now)
+            w.check_outputs(t, out)
+            checks = (0, 0, 0, 0, *_NO_CHECKS)
+            plan = (None, j, src, dst, psrc, pdst, eq, a, b, law, checks)  # (no layout: built again next sample)
+            return plan
+        (pa, pb), (ea, eb) = lay["psi"], lay["e"]
+        checks = (pa, pb, ea, eb, *w.checks(pb - pa), w.error_bounds())
+        return (lay, j, src, dst, psrc, pdst, eq, a, b, law, checks)
 
     def _compiled(self):
         """The arguments of the compiled sample after the law (:meth:`compiled_sample`) by address, or
@@ -419,8 +430,7 @@ class MujocoRun:
             if self.adapters is not None:  # the law re-formed on the contacts that remain, when one is lost
                 out = self.adapters[j].check(t, q, v, out, self.events, self.warnings)
             if self.compiled is not None and isinstance(out, ControlOutput) and not (self.events and self.keep_on):
-                self.watch[j].check_outputs(t, out)
-                return out, None  # the effort applied by the compiled sample (compiled_sample)
+                return out, None  # checked and applied by the compiled sample (compiled_sample)
             applied = out.tau
             if self.events and self.keep_on:  # a contact was lost (continue): τ̄ within the effort limits
                 lim = self.limits[j]
@@ -476,11 +486,11 @@ class MujocoRun:
         i = recs.n if k % self.record_every == 0 else -1
         plan = self._plan
         if plan is None or plan[0] is not lay or plan[1] != j:
-            plan = self._plan = self._plan_of(j, lay)
-        _, _, src, dst, psrc, pdst, eq, a, b, law = plan
+            plan = self._plan = self._plan_of(j, lay, out, t)
+        _, _, src, dst, psrc, pdst, eq, a, b, law, checks = plan
         phi = buf if law else (self._phi(q, v) if i >= 0 else self.no_phi)  # (the law's φ: in its buffer)
         what, n, worst = _k.sample_at(table.T, table.F, buf, a, b, i, t, float(j), src, dst, phi, psrc, pdst, eq,
-                                      self.sub - 1 if k < self.steps else -1)  # fmt: skip
+                                      self.sub - 1 if k < self.steps else -1, *checks)  # fmt: skip
         if what == _k.DONE:
             if i >= 0:  # recorded
                 recs.n += 1
@@ -488,6 +498,9 @@ class MujocoRun:
                     self.tau_applied[i] = out.tau
             self.stepped1 = self.task is None and k < self.steps  # (the next sample's mj_step1 done)
             return True
+        if what == _k.CHECKED:
+            w, (pa, pb, ea, eb) = self.watch[j], checks[:4]
+            w.raise_for(n, t, buf[pa:pb], buf[ea:eb])
         if what == _k.UNSTABLE:
             raise Stop(STOP_NAN, f"t = {t:.6g} s: {_UNSTABLE}")
         plant = self.plant

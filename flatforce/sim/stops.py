@@ -12,7 +12,7 @@ from .result import STOP_CHART, STOP_DIVERGED, STOP_KKT, STOP_NAN, STOP_NONORTH,
 #: the default bound on |e| of an output row: this many times the larger of the reference's span over
 #: the run, the row's initial error and ERROR_FLOOR [m or rad]
 ERROR_SCALE, ERROR_FLOOR = 10.0, 0.1
-_NONE, _NO_ROWS = np.zeros(0), np.zeros(0, np.int64)  # (a check not watched)
+_NONE, _NO_ROWS, _NAN = np.zeros(0), np.zeros(0, np.int64), np.full(1, np.nan)  # (a check not watched)
 
 
 class Stop(Exception):
@@ -37,7 +37,7 @@ class StopPolicy:
         self._errors = None  # (bounds (a list per row), rows)
         self._last = None  # (t, sign det chart, sign det split) of the previous sample
         self._watch = None  # (output indices, their half ranges, their names) of bounded rows without a period
-        self._psi = None  # (t, ψ) of the previous sample (ψ filled in place)
+        self._psi = None  # (ψ, [t]) of the last sample checked, filled in place (checks)
 
     def watch_outputs(self, system) -> None:
         """Stop when a bounded output row without a period (an atan2 angle, a log3 row) jumps by
@@ -86,46 +86,51 @@ class StopPolicy:
 
     def check_outputs(self, t, out) -> None:
         """The output checks of one sample (t, the law's output): an angle through its cut
-        (:meth:`check_jumps`), an error past its bound (:meth:`check_error`), each when watched
-        (compiled: :func:`~flatforce.kernels.checks.output_checks`)."""
+        (:meth:`watch_outputs`), an error past its bound (:meth:`watch_error`), each when watched
+        (compiled: :func:`~flatforce.kernels.checks.output_checks`, its arrays :meth:`checks`)."""
         if self._pending is not None:
             self._bounds(t, np.asarray(out.e))
-        w, er = self._watch, self._errors
-        if w is None and er is None:
+        if self._watch is None and self._errors is None:
             return
-        self._check(t, np.asarray(out.psi, float) if w is not None else _NONE, np.asarray(out.e, float) if er is not None else _NONE)
+        psi = np.asarray(out.psi, float) if self._watch is not None else _NONE
+        e = np.asarray(out.e, float) if self._errors is not None else _NONE
+        self.raise_for(output_checks(psi, *self.checks(psi.size), t, e, self.error_bounds()), t, psi, e)
 
-    def _check(self, t, psi, e) -> None:
-        w, er = self._watch, self._errors
-        prev = self._psi
-        if w is not None and prev is None:  # the first sample: nothing to jump from
-            self._psi = prev = (t, np.array(psi, float))
-            idx = _NO_ROWS
+    def checks(self, n_psi: int) -> tuple:
+        """The arrays of :func:`~flatforce.kernels.checks.output_checks` after ψ: ψ of the last
+        sample checked, its time (NaN before the first), the watched rows, their half ranges;
+        empty where nothing is watched (the error bounds: :meth:`error_bounds`)."""
+        w = self._watch
+        if w is None:
+            head = (_NONE, _NAN, _NO_ROWS, _NONE)
         else:
-            idx = w[0] if w is not None else _NO_ROWS
-        code = output_checks(psi, prev[1] if prev is not None else _NONE, idx, w[1] if w is not None else _NONE, e,
-                             er[0] if er is not None else _NONE)  # fmt: skip
-        if code > 0:
-            i = int(w[0][code - 1])
-            raise Stop(STOP_OUTPUT_JUMP, jump_message(w[2][code - 1], float(psi[i] - prev[1][i]), 2 * float(w[1][code - 1]),
-                                                      prev[0], t))  # fmt: skip
-        if code < 0:
-            k = -code - 1
-            x, b = float(e[k]), float(er[0][k])
-            raise Stop(STOP_DIVERGED, f"t = {t:.6g} s: |e[{er[1][k]}]| = {abs(x):.4g} > {b:.4g}: the run left its "
-                                      f"reference (simulation.max_error; the default is {ERROR_SCALE:g} x the larger "
-                                      f"of the reference's span, the initial error and {ERROR_FLOOR:g})")  # fmt: skip
-        if prev is not None:
-            self._psi = (t, prev[1])
+            if self._psi is None or self._psi[0].size != n_psi:
+                self._psi = (np.zeros(n_psi), np.full(1, np.nan))
+            head = (*self._psi, w[0], w[1])
+        return head
 
-    def check_jumps(self, t, psi) -> None:
-        """The output jump check (:meth:`watch_outputs`) at one sample (t, ψ)."""
-        if self._watch is not None:
-            errors, self._errors = self._errors, None
-            try:
-                self._check(t, np.asarray(psi, float), _NONE)
-            finally:
-                self._errors = errors
+    def error_bounds(self):
+        """The error bounds of :func:`~flatforce.kernels.checks.output_checks` (empty: none), or
+        None while they wait for the first sample."""
+        if self._pending is not None:
+            return None
+        return self._errors[0] if self._errors is not None else _NONE
+
+    def raise_for(self, code: int, t, psi, e) -> None:
+        """The stop of an output check's ``code`` at t (k + 1: watched row k jumped from the last
+        sample checked, whose ψ and time the check left as they were; −(k + 1): error row k past
+        its bound; 0: none), with the sample's ψ and e."""
+        if code > 0:
+            w, (prev, prev_t) = self._watch, self._psi
+            i = int(w[0][code - 1])
+            raise Stop(STOP_OUTPUT_JUMP, jump_message(w[2][code - 1], float(psi[i] - prev[i]), 2 * float(w[1][code - 1]),
+                                                      float(prev_t[0]), t))  # fmt: skip
+        if code < 0:
+            bounds, rows = self._errors
+            k = -code - 1
+            raise Stop(STOP_DIVERGED, f"t = {t:.6g} s: |e[{rows[k]}]| = {abs(float(e[k])):.4g} > {float(bounds[k]):.4g}: "
+                                      f"the run left its reference (simulation.max_error; the default is {ERROR_SCALE:g} "
+                                      f"x the larger of the reference's span, the initial error and {ERROR_FLOOR:g})")  # fmt: skip
 
     def watch_error(self, controller, duration: float) -> None:
         """Stop with ``diverged`` when an output's |e| passes its bound: ``max_error`` per row, or
@@ -154,17 +159,6 @@ class StopPolicy:
                     pass
             bounds = ERROR_SCALE * np.maximum.reduce([span, np.abs(e), np.full(m, ERROR_FLOOR)])
         self._pending, self._errors = None, (np.asarray(bounds, float), rows)
-
-    def check_error(self, t, e) -> None:
-        """The ``diverged`` check (:meth:`watch_error`) at one sample (t, e)."""
-        if self._pending is not None:
-            self._bounds(t, np.asarray(e))
-        if self._errors is not None:
-            watch, self._watch = self._watch, None
-            try:
-                self._check(t, _NONE, np.asarray(e, float))
-            finally:
-                self._watch = watch
 
     def non_finite(self, t: float) -> None:
         raise Stop(STOP_NAN, f"t = {t:.6g} s: state became non-finite")
