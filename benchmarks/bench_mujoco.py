@@ -263,9 +263,9 @@ def main(argv=None):
               "compiled rest of the sample, `within_loop`; the best of 3 runs of 0.5 s; the proxies add about 0.3 µs "
               "per call): inside the loop the law and MuJoCo's step each cost more than alone, since each evicts the "
               "other's data and code from the caches; the compiled rest holds `mj_step2` (with the effort, the "
-              "readout, the record, the next state); the rest is the loop's Python (the phase, the checks, the "
-              "records' gathers):", "",
-              "| config | run µs/step | law in the loop µs | mj_step1 µs | compiled rest (mj_step2 within) µs | Python rest µs |",
+              "readout, the record, the next state) and, in an unphased run, the next sample's `mj_step1` (then "
+              "none is called from Python); the rest is the loop's Python (the phase, the records' gathers):", "",
+              "| config | run µs/step | law in the loop µs | mj_step1 from Python µs | compiled rest (mj_step2 within) µs | Python rest µs |",
               "|---|--:|--:|--:|--:|--:|"]  # fmt: skip
     for name in ("ur5_table", "solo12_stand", "talos_stand", "arm_touch_press_lift"):
         c = within_loop(name)
