@@ -13,6 +13,11 @@ out), and are used only once checked against the bindings of the installed MuJoC
 every count is the bindings' count, and each contact field of a probe contact sits where the
 bindings' view of it does.  Any mismatch (another MuJoCo, another platform): ``None``, and the
 loop reads through the bindings as before.
+
+Also here: the addresses of ``mj_step``, ``mj_step2``, ``mj_step1`` in the library the bindings
+load, for the compiled sample to call (:func:`step_functions`, checked on the probe: a step
+through each is the bindings' step bit for bit), and :class:`ArgTable`, a compiled kernel's
+arrays by address (one argument instead of eighty).
 """
 
 from __future__ import annotations

@@ -12,7 +12,15 @@ Per control sample at t = t0 + k dt (:class:`MujocoRun`, assembled once, then st
 5. the force readout (:meth:`MujocoRun.readout`): the measured forces on the constraint rows,
    a lost contact, the slip;
 6. the records (:meth:`MujocoRun.record`), into arrays sized for the run, and the equality rows'
-   |φ| check; then ``mj_step`` under the held τ for the rest of the sample.
+   |φ| check; then ``mj_step`` under the held τ for the rest of the sample and the next sample's
+   state (:meth:`MujocoRun.advance`).
+
+Everything after the law's call is compiled where it can be (:meth:`MujocoRun.compiled_sample`,
+:func:`~flatforce.kernels.mujoco.sample_at`: steps 3's effort and checks through 6, MuJoCo's
+functions called at their addresses, the readout in MuJoCo's memory, the arrays by address,
+:mod:`~flatforce.sim.mujoco_layout`), bit for bit the Python parts' numbers; the Python parts run
+for plant effects, a force sensor, a re-forming law, an effort limited after a loss, and finish a
+sample whose readout needs them (a pad's rows, a lost contact to check).
 
 A stop keeps what was recorded and says why (:meth:`MujocoRun.run`).
 """
@@ -286,9 +294,8 @@ class MujocoRun:
                  site_xmat=d.site_xmat, R3=plant._R3, sticks=self.sticks, dt=self.dt, slipped=self.slip)  # fmt: skip
         v.update(zip(("geom", "efc_address", "dim", "frame", "dist", "pos", "mu"), plant._con))
         v.update(zip(("equality", "eq_active", "eqs", "eq_rows_at", "eq_dims", "tendon", "eq_axes"), plant._eqs))
-        sm_ = plant.smap
         v.update(M=self.recs.M, sample=self.sample, finish=2 if plant._rest else int(bool(self.gaps)),
-                 max_violation=self.max_violation, step=self.steps_at[0], qpos=self.qpos, qvel=self.qvel, iq=sm_.iq, jq=sm_.jq,
+                 max_violation=self.max_violation, step=self.steps_at[0], qpos=self.qpos, qvel=self.qvel, iq=sm.iq, jq=sm.jq,
                  v=self.v, watched=self.watched, step1=self.steps_at[2], step1_next=int(self.task is None))  # fmt: skip
         if fr is not None:
             v.update(which=fr.which, mu_s=fr.mu, normals_s=fr.normals, force_s=fr.force, torque_s=fr.torque)
