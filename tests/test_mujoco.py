@@ -700,3 +700,22 @@ def test_the_compiled_sample_equals_the_python_one(config, sets):
         if isinstance(x, np.ndarray):
             assert np.array_equal(x, b.measured[name], equal_nan=True), name
     assert a.contact_events == b.contact_events and a.switches == b.switches
+
+
+def test_the_warm_up_compiles_the_mujoco_sample_runs_call():
+    """A first MuJoCo run's warm-up (flatforce.app.warm --mujoco) compiles the compiled sample at
+    the one signature every run calls it with (no run adds another: a sliding point, four feet,
+    a phased task, an equality), and the run command asks for it where the config's or the
+    overrides' engine is MuJoCo."""
+    from flatforce.app.cli import _engine
+    from flatforce.app.warm import _compile_mujoco
+    from flatforce.kernels.mujoco import sample_at
+
+    _compile_mujoco()
+    n = len(sample_at.signatures)
+    for config in ("ur5_table", "solo12_stand", "arm_touch_press_lift", "five_bar"):
+        Job.from_file(CONFIGS / f"{config}.yaml", ["simulation.engine=mujoco", "simulation.duration=0.01"]).simulate()
+    assert len(sample_at.signatures) == n == 1
+    assert _engine(CONFIGS / "ur5_table.yaml", ["simulation.engine=mujoco"]) == "mujoco"
+    assert _engine(CONFIGS / "ur5_table.yaml", ["simulation.engine=mujoco", "simulation.engine=own"]) == "own"
+    assert _engine(CONFIGS / "ur5_table.yaml", []) == "own" and _engine("/no/such.yaml", []) == "own"

@@ -85,10 +85,10 @@ def _print_distribution(job) -> None:
               f"margin {d.margin[k]:.4g} N at t = {d.t[k]:.4g} s ({d.binding[k]} binding)")  # fmt: skip
 
 
-def _first_run(args, warm_up: bool = False):
+def _first_run(args, warm_up: bool = False, mujoco: bool = False):
     """Say why a first run is slow (the kernels compile, once); with ``warm_up`` and when the
     command was started from the shell, compile the simulation's kernels in a second process
-    meanwhile (:mod:`flatforce.app.warm`): returns that process, or None."""
+    meanwhile (:mod:`flatforce.app.warm`; ``mujoco``: MuJoCo's): returns that process, or None."""
     from ..kernels import cache_is_cold
 
     if not cache_is_cold():
@@ -97,8 +97,25 @@ def _first_run(args, warm_up: bool = False):
     if warm_up and getattr(args, "shell", False):
         from .warm import start
 
-        return start()
+        return start(mujoco=mujoco)
     return None
+
+
+def _engine(path, overrides) -> str:
+    """The plant a run will use (``simulation.engine``: the last override that sets it, else the
+    config's), read before the job is built; "own" when the config cannot say (the job's own
+    error comes later)."""
+    for x in reversed(overrides):
+        key, _, value = x.partition("=")
+        if key.strip() == "simulation.engine":
+            return value.strip()
+    try:
+        import yaml
+
+        sim = (yaml.safe_load(Path(path).read_text(encoding="utf-8")) or {}).get("simulation") or {}
+        return str(sim.get("engine", "own"))
+    except Exception:  # (a config the job will refuse, naming why; a guess only: the warm-up's kernels)
+        return "own"
 
 
 def cmd_run(args) -> int:
@@ -106,8 +123,8 @@ def cmd_run(args) -> int:
     from ..files import atomic_write_text
     from .results import result_columns, save_figure, save_json, save_npz, table_csv
 
-    warm_up = _first_run(args, warm_up=True)
     overrides = list(args.set or ()) + ([f"simulation.engine={args.engine}"] if getattr(args, "engine", None) else [])
+    warm_up = _first_run(args, warm_up=True, mujoco=_engine(args.config, overrides) == "mujoco")
     job = Job.from_file(args.config, overrides)
     if warm_up is not None:  # the chart solve here while the warm-up ends, then its kernels from the cache
         from .warm import finish, prime

@@ -27,28 +27,33 @@ import sys
 import numpy as np
 
 
-def start() -> subprocess.Popen | None:
+def start(mujoco: bool = False) -> subprocess.Popen | None:
     """Launch the warm-up beside a run when the kernels are not cached yet; None when they are,
-    or when no second process can be started.  The process ends by itself when its kernels are
+    or when no second process can be started (``mujoco``: the run's plant is MuJoCo, whose
+    compiled sample the warm-up compiles too).  The process ends by itself when its kernels are
     compiled."""
     from ..kernels import cache_is_cold
 
     if not cache_is_cold() or os.environ.get("FLATFORCE_NO_WARMUP"):
         return None
     try:
-        return subprocess.Popen([sys.executable, "-m", "flatforce.app.warm"], stdin=subprocess.DEVNULL,
+        return subprocess.Popen([sys.executable, "-m", "flatforce.app.warm", *(["--mujoco"] if mujoco else [])], stdin=subprocess.DEVNULL,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
     except OSError:
         return None
 
 
-def warm() -> list[str]:
+def warm(mujoco: bool = False) -> list[str]:
     """Compile the kernels that a run reaches last and whose types no config changes: the LU
     solves, then the law's second solve fused with the plant's KKT solve (compiled for its
-    signature, not called: nothing of a config is read or built).  The run compiles the
-    signals, the rows, the RK4 stages and the chart solve meanwhile.  Returns the names of the
-    kernels it compiled."""
+    signature, not called: nothing of a config is read or built) or, for a MuJoCo run
+    (``mujoco``), MuJoCo's compiled sample (:func:`~flatforce.kernels.mujoco.sample_at`, at the
+    one signature every run passes: a first ``flatforce run --engine mujoco`` of ur5_table
+    took 22 s with it, 34 s without).  The run compiles the signals, the rows, the RK4 stages and the
+    chart solve meanwhile.  Returns the names of the kernels it compiled."""
     _compile_lu()
+    if mujoco:
+        return ["lu", *_compile_mujoco()]
     from numba import types as nt
 
     from ..kernels.step import control_split_plant
@@ -58,6 +63,21 @@ def warm() -> list[str]:
     # (b, M, v, wb, I, F, iw, out, Ip, Fp, iwp, res) as the law's step_and_plant passes them
     control_split_plant.compile((f1, f2, f1, nt.float64, i1, f1, i4, f1, i1, f1, i4, f1))
     return ["lu", "control_split_plant"]
+
+
+def _compile_mujoco() -> list[str]:
+    """MuJoCo's compiled sample for its signature: (T, F, the law's buffer, τ's entries, the
+    record's index, t, the phase, the gathers, φ, the equalities' entries, the steps, ψ's and
+    e's entries, the checks' arrays) as :meth:`~flatforce.sim.mujoco_run.MujocoRun.compiled_sample`
+    passes them."""
+    from numba import types as nt
+
+    from ..kernels.mujoco import sample_at
+
+    f1, i1, i2 = nt.Array(nt.float64, 1, "C"), nt.Array(nt.int64, 1, "C"), nt.Array(nt.int64, 2, "C")
+    i, f = nt.int64, nt.float64
+    sample_at.compile((i2, f1, f1, i, i, i, f, f, i1, i1, f1, i1, i1, i1, i, i, i, i, i, f1, f1, i1, f1, f1))
+    return ["sample_at"]
 
 
 def _compile_lu() -> None:
@@ -115,7 +135,8 @@ def finish(proc, timeout: float = 300.0) -> None:
 
 
 def main(argv=None) -> int:
-    warm()
+    argv = sys.argv[1:] if argv is None else argv
+    warm(mujoco="--mujoco" in argv)
     return 0
 
 
