@@ -529,6 +529,7 @@ SAMPLE = (("M", "f2"), ("sample", "f1"), ("finish", "int"), ("max_violation", "f
           ("step1_next", "int"))  # fmt: skip
 #: sample_at's outcomes
 (DONE, NOT_FINITE, UNSTABLE, UNSTABLE_AFTER, READ, UNREAD, VIOLATED, CHECKED) = range(8)
+STEP1_NEXT = 83  # the row of step1_next (the caller sets it per sample)
 
 
 @njit(cache=True)
@@ -599,6 +600,6 @@ def sample_at(T, F, buf, tau_a, tau_b, i, t, j, src, dst, phi, psrc, pdst, eq, s
         return UNSTABLE_AFTER, n, worst
     if code == 2:
         return NOT_FINITE, n, worst
-    if T[83, 0]:  # the next sample's mj_step1 (no phase to switch before it)
+    if T[STEP1_NEXT, 0]:  # the next sample's mj_step1 (no phase to switch before it)
         call_mj(T[82, 0], T[1, 0], T[2, 0])
     return DONE, n, worst

@@ -296,7 +296,7 @@ class MujocoRun:
         v.update(zip(("equality", "eq_active", "eqs", "eq_rows_at", "eq_dims", "tendon", "eq_axes"), plant._eqs))
         v.update(M=self.recs.M, sample=self.sample, finish=2 if plant._rest else int(bool(self.gaps)),
                  max_violation=self.max_violation, step=self.steps_at[0], qpos=self.qpos, qvel=self.qvel, iq=sm.iq, jq=sm.jq,
-                 v=self.v, watched=self.watched, step1=self.steps_at[2], step1_next=int(self.task is None))  # fmt: skip
+                 v=self.v, watched=self.watched, step1=self.steps_at[2], step1_next=1)  # fmt: skip
         if fr is not None:
             v.update(which=fr.which, mu_s=fr.mu, normals_s=fr.normals, force_s=fr.force, torque_s=fr.torque)
         else:  # (none: the same kernel, no sliding contact)
@@ -496,6 +496,8 @@ class MujocoRun:
             plan = self._plan = self._plan_of(j, lay, out, t)
         _, _, src, dst, psrc, pdst, eq, a, b, law, checks = plan
         phi = buf if law else (self._phi(q, v) if i >= 0 else self.no_phi)  # (the law's φ: in its buffer)
+        if self.clock is not None:  # the next sample's mj_step1 here where no phase switches before it
+            table.T[_k.STEP1_NEXT, 0] = k < self.steps and self.clock.steady(self.t0 + (k + 1) * self.dt)
         what, n, worst = _k.sample_at(table.T, table.F, buf, a, b, i, t, float(j), src, dst, phi, psrc, pdst, eq,
                                       self.sub - 1 if k < self.steps else -1, *checks)  # fmt: skip
         if what == _k.DONE:
@@ -503,7 +505,7 @@ class MujocoRun:
                 recs.n += 1
                 if self.tau_applied is not None:
                     self.tau_applied[i] = out.tau
-            self.stepped1 = self.task is None and k < self.steps  # (the next sample's mj_step1 done)
+            self.stepped1 = k < self.steps and bool(table.T[_k.STEP1_NEXT, 0])  # (the next sample's mj_step1 done)
             return True
         if what == _k.CHECKED:
             w, (pa, pb, ea, eb) = self.watch[j], checks[:4]
@@ -754,6 +756,18 @@ class _PhaseClock:
         self.j, self.start = task.phase_index(t0), t0
         self.switches: list[dict] = []
         self.heights = {k: task.event_height(k) for k in task.events}
+
+    def steady(self, t) -> bool:
+        """True when a sample at time t cannot switch the phase (:meth:`phase`): the last phase, or
+        a time-based end after t; False before a touchdown event (its height decides)."""
+        task, j = self.task, self.j
+        if j >= len(task.phases) - 1:
+            return True
+        if j in self.heights:
+            return False
+        until = task.specs[j].until
+        end = self.start + float(until["duration"]) if "duration" in until else float(until["time"])
+        return t < end - 1e-12
 
     def phase(self, t, q) -> int:
         task, j = self.task, self.j
