@@ -719,3 +719,26 @@ def test_the_warm_up_compiles_the_mujoco_sample_runs_call():
     assert _engine(CONFIGS / "ur5_table.yaml", ["simulation.engine=mujoco"]) == "mujoco"
     assert _engine(CONFIGS / "ur5_table.yaml", ["simulation.engine=mujoco", "simulation.engine=own"]) == "own"
     assert _engine(CONFIGS / "ur5_table.yaml", []) == "own" and _engine("/no/such.yaml", []) == "own"
+
+
+@pytest.mark.parametrize("config", ["talos_weight_shift", "arm_touch_press_lift"])
+def test_a_steady_phase_clock_never_switches(config):
+    """The phase clock's look-ahead (the compiled sample runs the next mj_step1 itself where it
+    says the phase stays) against the clock's own switch, sample by sample along a MuJoCo run's
+    states: where it says steady the phase never switched; in a time-based phase it says so
+    exactly where the phase holds (an event phase: never steady, its height decides)."""
+    from flatforce.sim.mujoco_run import _PhaseClock
+
+    job = Job.from_file(CONFIGS / f"{config}.yaml", ["simulation.engine=mujoco"])
+    res = job.simulate()
+    assert res.completed and len(res.switches) >= 2
+    clock = _PhaseClock(job.task, job.controller, float(res.t[0]))
+    steady_samples = 0
+    for t, q in zip(res.t, res.q):
+        j, steady = clock.j, clock.steady(float(t))
+        switched = clock.phase(float(t), q) != j
+        assert not (steady and switched), (t, j)
+        if j not in clock.heights and j < len(job.task.phases) - 1:
+            assert steady == (not switched), (t, j)
+        steady_samples += steady
+    assert [s["t"] for s in clock.switches] == [s["t"] for s in res.switches] and steady_samples > res.t.size // 2
