@@ -545,8 +545,8 @@ def sample_at(T, F, buf, tau_a, tau_b, i, t, j, src, dst, phi, psrc, pdst, eq, s
     forces, the slip of the contacts that stick (:func:`slip`); the record i (:func:`record`,
     none when i < 0) of the law's output ``buf`` gathered by (src → dst), φ by (psrc → pdst);
     then ``sub`` MuJoCo steps and the next state (:func:`advance`; none when sub < 0, the last
-    sample), and the next sample's ``mj_step1`` where ``step1_next`` says so.  Returns (outcome, unloaded contacts, max |φ[eq]|): DONE, NOT_FINITE (the next
-    state), UNSTABLE (MuJoCo's bad acceleration at mj_step2: nothing read), UNSTABLE_AFTER (in
+    sample), and the next sample's ``mj_step1`` where ``step1_next`` says so.  Returns (outcome,
+    unloaded contacts, max |φ[eq]|): DONE, NOT_FINITE (the next state), UNSTABLE (MuJoCo's bad acceleration at mj_step2: nothing read), UNSTABLE_AFTER (in
     the rest of the sample: recorded), READ (read, not recorded: the caller's rows, loss check,
     record and rest follow — always where ``finish`` is 2; where it is 1, when a contact the
     phase's law holds, ``watched``, carries no force), UNREAD (more contacts than the readout's
