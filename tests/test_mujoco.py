@@ -742,3 +742,31 @@ def test_a_steady_phase_clock_never_switches(config):
             assert steady == (not switched), (t, j)
         steady_samples += steady
     assert [s["t"] for s in clock.switches] == [s["t"] for s in res.switches] and steady_samples > res.t.size // 2
+
+
+def test_a_reused_output_is_the_laws_call():
+    """The compiled MuJoCo sample reuses one output per phase, filled by the law's step_into:
+    the same buffer as the law's call gives at the same (t, q, v), bit for bit; none for a
+    law whose call does more (a force-feedback loop) or another call (a subclass)."""
+    from flatforce.law.controller import FlatController
+
+    job = Job.from_file(CONFIGS / "ur5_table.yaml")
+    law = job.controller
+    out = law.reusable_output()
+    rng = np.random.default_rng(2)
+    for t in (0.0, 0.37, 1.2):
+        q, v = job.q0 + 0.01 * rng.normal(size=job.q0.size), rng.normal(size=job.v0.size)
+        law.step_into(t, q, v, None, out._buf)
+        assert np.array_equal(out._buf, law(t, q, v)._buf)
+    fb = Job.from_file(CONFIGS / "ur5_table.yaml", ["force_feedback={kp: 0.5, ki: 20.0}"]).controller
+    assert fb.reusable_output() is None
+
+    class Other(FlatController):
+        def __call__(self, t, q, v):
+            return super().__call__(t, q, v)
+
+    law.__class__ = Other
+    try:
+        assert law.reusable_output() is None
+    finally:
+        law.__class__ = FlatController

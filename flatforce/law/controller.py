@@ -243,6 +243,15 @@ class FlatController:
         self.step_into(t, q, v, ref, out, factored)
         return ControlOutput(out, self._lay)
 
+    def reusable_output(self) -> ControlOutput | None:
+        """An output whose buffer :meth:`step_into` can fill at every call, the same values as
+        ``self(t, q, v)`` gives (a loop that keeps no output past its sample saves the new one
+        per call); None where the call does more than the compiled step (the NumPy backend, a
+        force-feedback loop's command)."""
+        if self.backend == "numpy" or self.force_feedback is not None or type(self).__call__ is not FlatController.__call__:
+            return None  # (a subclass's own call: not this step's)
+        return ControlOutput(np.empty(self._nout), self._lay)
+
     def step_into(self, t, q, v, ref, out: np.ndarray, factored: bool = False) -> None:
         """:meth:`step` writing the output vector (layout :func:`~flatforce.kernels.step.out_layout`)
         into ``out``, e.g. a row of a plan's table."""

@@ -243,6 +243,10 @@ class MujocoRun:
         self._plan = None  # the compiled sample's gathers for the last output layout (_plan_of)
         self.stepped1 = False  # the next sample's mj_step1 done by the compiled sample
         self.compiled = self._compiled()
+        # a phase's law whose output the compiled sample can reuse (no new one per sample): one
+        # buffer per phase, filled by the law's step_into (the values its call gives)
+        self.reuse = [getattr(c, "reusable_output", lambda: None)() if self.compiled is not None else None
+                      for c in self.ctrls]  # fmt: skip
         plant.reset(q0, v0)
         if plant.params.settled_start:
             self.settle(q0, v0)
@@ -433,6 +437,10 @@ class MujocoRun:
             meas = lam[self.rhat] if rt is None else rt.measure_force(lam[self.rhat])
             fb.update(t, self.controller.reference(t).lam, meas)
         if rt is None:
+            reuse = self.reuse[j]
+            if reuse is not None and self.compiled is not None and not (self.events and self.keep_on):  # (its output reused)
+                self.ctrls[j].step_into(t, q, v, None, reuse._buf)
+                return reuse, None
             out = self.ctrls[j](t, q, v)
             if self.adapters is not None:  # the law re-formed on the contacts that remain, when one is lost
                 out = self.adapters[j].check(t, q, v, out, self.events, self.warnings)
