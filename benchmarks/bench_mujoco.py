@@ -182,7 +182,7 @@ def within_loop(name, window=0.5, repeats=3):
     for _ in range(repeats + 1):  # (the first run warms up)
         acc = {"law": 0.0, "step1": 0.0, "sample": 0.0}
         run = MujocoRun(plant, job.controller, job.q0, job.v0, window, dt)
-        run.ctrls = [_Timed(c, acc, "law") for c in run.ctrls]
+        run.ctrls = [_Timed(c, acc, "law", ("step_into",)) for c in run.ctrls]  # (the call, or step_into into a reused output)
         real = plant.mujoco
         plant.mujoco = _Timed(real, acc, "step1", ("mj_step1",))
         mr._k = _Timed(kernels, acc, "sample", ("sample_at",))
