@@ -280,8 +280,9 @@ class MujocoPlant:
 
     def _readout_maps(self) -> None:
         """The soles on their sites (``_sole_sites``): their origins, and a full sole's rows, in the
-        contacts' pass (:func:`~flatforce.kernels.mujoco.readout`); the pads, the soles off their
-        sites and the equalities after it (``_rest``)."""
+        contacts' pass (:func:`~flatforce.kernels.mujoco.readout`); the equalities' rows from their
+        constraint forces (``_eqs``, :func:`~flatforce.kernels.mujoco.equality_rows`); the pads and
+        the soles off their sites after it, in Python (``_rest``)."""
         full = [(it, row, kc) for it, row, dim, kc in self._others if it.kind == "sole" and dim == 6] if self._sole_sites else []
         self._full = (self._sole_k.astype(np.int64) if self._sole_sites else np.zeros(0, np.int64), self._sites,
                       np.array([kc for _, _, kc in full], np.int64), np.array([row for _, row, _ in full], np.int64),

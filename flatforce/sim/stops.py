@@ -34,7 +34,7 @@ class StopPolicy:
         self.min_margin, self.max_violation, self.min_kkt = float(min_margin), float(max_violation), min_kkt
         self.max_error = max_error  # "auto", a number [m or rad], {row: number}, or None (no bound)
         self._pending = None  # (reference, duration, rows) of watch_error, until the first sample fixes the bounds
-        self._errors = None  # (bounds (a list per row), rows)
+        self._errors = None  # (bounds (an array over the rows), rows)
         self._last = None  # (t, sign det chart, sign det split) of the previous sample
         self._watch = None  # (output indices, their half ranges, their names) of bounded rows without a period
         self._psi = None  # (ψ, [t]) of the last sample checked, filled in place (checks)
@@ -102,12 +102,10 @@ class StopPolicy:
         empty where nothing is watched (the error bounds: :meth:`error_bounds`)."""
         w = self._watch
         if w is None:
-            head = (_NONE, _NAN, _NO_ROWS, _NONE)
-        else:
-            if self._psi is None or self._psi[0].size != n_psi:
-                self._psi = (np.zeros(n_psi), np.full(1, np.nan))
-            head = (*self._psi, w[0], w[1])
-        return head
+            return _NONE, _NAN, _NO_ROWS, _NONE  # (nothing watched: the kernel writes none of them)
+        if self._psi is None or self._psi[0].size != n_psi:
+            self._psi = (np.zeros(n_psi), np.full(1, np.nan))
+        return (*self._psi, w[0], w[1])
 
     def error_bounds(self):
         """The error bounds of :func:`~flatforce.kernels.checks.output_checks` (empty: none), or
