@@ -37,6 +37,15 @@ def pytest_configure(config):
             p.wait(timeout=600)
         except subprocess.TimeoutExpired:  # the tests compile what is missing themselves
             p.kill()
+
+
+def pytest_collection_modifyitems(config, items):
+    """The slow tests (the notebooks, the browser) first, each in its own order: pytest-xdist
+    hands tests out in collection order (after the ``xdist_group``s, largest first), so a long
+    test collected last would leave the other worker idle at the end of the run."""
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)  # (a stable sort)
+
+
 ARM_URDF = ROOT / "robots" / "two_link_arm.urdf"
 L_LINE = 1.2  # depth of the paper's dashed line below the base [m]
 

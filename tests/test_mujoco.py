@@ -660,7 +660,8 @@ _PULLED = ['reference.forces["HR_FOOT.z"]=-3.0']
 
 @pytest.mark.parametrize("config,sets", [("ur5_table", []), ("solo12_stand", []), ("talos_stand", []), ("panda_wipe", []),
                                          ("five_bar", []), ("arm_touch_press_lift", []), ("solo12_stand", ["scratch"]),
-                                         ("solo12_stand", _PULLED), ("solo12_stand", ["max_error"]), ("ur5_table", ["jump"])])  # fmt: skip
+                                         ("solo12_stand", _PULLED), ("solo12_stand", ["max_error"]), ("ur5_table", ["jump"]),
+                                         ("five_bar", ["violation"])])  # fmt: skip
 def test_the_compiled_sample_equals_the_python_one(config, sets):
     """The compiled rest of a MuJoCo sample (the effort and sliding friction into qfrc_applied,
     mj_step2 and mj_step through their addresses, the readout in MuJoCo's memory, the slip, the
@@ -670,10 +671,12 @@ def test_the_compiled_sample_equals_the_python_one(config, sets):
     for the feet (grown on the way); a pulled foot lost (continue: the effort limited, in
     Python from the loss on) until MuJoCo turns unstable (the same stop, at the same sample); an
     error past its bound at the second sample, an output row watched for a jump of 1e-9 of its
-    range (the same stops and messages: checked in the kernel after the first sample)."""
+    range (the same stops and messages: checked in the kernel after the first sample); the loop
+    closure past its ``max_violation`` mid-run, in the compiled run's steady stretch
+    (MujocoRun.steady)."""
     from flatforce.sim.mujoco_run import MujocoRun
 
-    job = Job.from_file(CONFIGS / f"{config}.yaml", [x for x in sets if x not in ("scratch", "max_error", "jump")])
+    job = Job.from_file(CONFIGS / f"{config}.yaml", [x for x in sets if x not in ("scratch", "max_error", "jump", "violation")])
     T = 0.6 if config == "arm_touch_press_lift" else (0.3 if sets == _PULLED else 0.15)
     runs = []
     for compiled in (True, False):
@@ -682,6 +685,7 @@ def test_the_compiled_sample_equals_the_python_one(config, sets):
             plant._scratch(1)
         max_error = None if sets == _PULLED else (0.0100005 if "max_error" in sets else "auto")  # (|e| 0.0100007 at 1 ms)
         run = MujocoRun(plant, job.controller, job.q0, job.v0, T, job.config.spec.simulation.dt, max_error=max_error,
+                        max_violation=9e-7 if "violation" in sets else 1e-3,  # (five_bar's |φ| past it at sample 10-20)
                         on_contact_loss="continue" if sets == _PULLED else "stop")  # fmt: skip
         if "jump" in sets:
             idx, half, names = run.watch[0]._watch
@@ -691,9 +695,11 @@ def test_the_compiled_sample_equals_the_python_one(config, sets):
             run.compiled, run.steps_at = None, None
         runs.append(run.run())
     a, b = runs
-    want = {"max_error": "diverged", "jump": "output_jump"}.get(sets[0] if sets else "", "nan" if sets == _PULLED else "completed")
+    want = {"max_error": "diverged", "jump": "output_jump", "violation": "constraint_violation"}.get(
+        sets[0] if sets else "", "nan" if sets == _PULLED else "completed")
     assert a.stop_reason == b.stop_reason == want, a.message
     assert a.message == b.message and a.t.size == b.t.size and (a.t.size > 10 or want != "completed")
+    assert a.t.size > 5 or "violation" not in sets  # (past the first samples: in the steady stretch)
     for name in ("q", "v", "tau", "lam", "phi", "e"):
         assert np.array_equal(getattr(a, name), getattr(b, name), equal_nan=True), name
     for name, x in a.measured.items():

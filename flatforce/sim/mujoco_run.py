@@ -242,6 +242,7 @@ class MujocoRun:
         self.no_phi = np.zeros(len(self.rows))  # (φ where a sample is not recorded)
         self._plan = None  # the compiled sample's gathers for the last output layout (_plan_of)
         self.stepped1 = False  # the next sample's mj_step1 done by the compiled sample
+        self._bar = None  # the run's progress bar (run)
         self.compiled = self._compiled()
         # a phase's law whose output the compiled sample can reuse (no new one per sample): one
         # buffer per phase, filled by the law's step_into (the values its call gives)
@@ -508,16 +509,23 @@ class MujocoRun:
             table.T[_k.STEP1_NEXT, 0] = k < self.steps and self.clock.steady(self.t0 + (k + 1) * self.dt)
         what, n, worst = _k.sample_at(table.T, table.F, buf, a, b, i, t, float(j), src, dst, phi, psrc, pdst, eq,
                                       self.sub - 1 if k < self.steps else -1, *checks)  # fmt: skip
+        return self._outcome(what, n, worst, k, t, q, v, j, out, i, phi, eq, checks)
+
+    def _outcome(self, what, n, worst, k, t, q, v, j, out, i, phi, eq, checks) -> bool:
+        """After :func:`~flatforce.kernels.mujoco.sample_at` at sample k (recorded as i, or i < 0):
+        its outcome's bookkeeping, or its stop; True when the sample is done (see
+        :meth:`compiled_sample`)."""
+        recs = self.recs
         if what == _k.DONE:
             if i >= 0:  # recorded
                 recs.n += 1
                 if self.tau_applied is not None:
                     self.tau_applied[i] = out.tau
-            self.stepped1 = k < self.steps and bool(table.T[_k.STEP1_NEXT, 0])  # (the next sample's mj_step1 done)
+            self.stepped1 = k < self.steps and bool(self.compiled.T[_k.STEP1_NEXT, 0])  # (the next sample's mj_step1 done)
             return True
         if what == _k.CHECKED:
             w, (pa, pb, ea, eb) = self.watch[j], checks[:4]
-            w.raise_for(n, t, buf[pa:pb], buf[ea:eb])
+            w.raise_for(n, t, out._buf[pa:pb], out._buf[ea:eb])
         if what == _k.UNSTABLE:
             raise Stop(STOP_NAN, f"t = {t:.6g} s: {_UNSTABLE}")
         plant = self.plant
@@ -540,6 +548,60 @@ class MujocoRun:
             self._violated(t, phi, worst, eq)
         self.finite = False  # NOT_FINITE: the next sample stops at its state
         return True
+
+    def steady(self, k, j) -> int:
+        """Samples k, k + 1, … of phase j where the last one was done by the compiled sample and
+        nothing between the parts needs the loop's Python: each sample's mj_step1 done by the one
+        before (no phase switches at it: :meth:`_PhaseClock.steady`), the law's output reused
+        (:meth:`effort`'s first case) under the compiled sample's plan for it (its gathers and
+        checks fixed).  Each sample is the law's ``step_into`` and
+        :func:`~flatforce.kernels.mujoco.sample_at`: the calls :meth:`state`, :meth:`effort` and
+        :meth:`compiled_sample` make there, in one loop without their layers (the same
+        numbers).  Returns the first sample not done here (the loop's parts do it from its
+        start), or ``steps + 1``."""
+        out, plan, table = self.reuse[j], self._plan, self.compiled
+        if (out is None or table is None or (self.events and self.keep_on) or plan is None or plan[0] is not out._lay
+                or plan[1] != j):  # fmt: skip
+            return k
+        _, _, src, dst, psrc, pdst, eq, a, b, law, checks = plan
+        T, F, buf, fj, no_phi = table.T, table.F, out._buf, float(j), self.no_phi
+        step_into, sample_at, DONE = self.ctrls[j].step_into, _k.sample_at, _k.DONE
+        recs, every, steps, sub, t0, dt = self.recs, self.record_every, self.steps, self.sub - 1, self.t0, self.dt
+        clock, q, v, tau_applied, bar = self.clock, self.q, self.v, self.tau_applied, self._bar
+        while self.stepped1:
+            self.k = k
+            t = t0 + k * dt
+            step_into(t, q, v, None, buf)
+            i = recs.n if k % every == 0 else -1
+            phi = buf if law else (self._phi(q, v) if i >= 0 else no_phi)
+            last = k == steps
+            if clock is not None:
+                T[_k.STEP1_NEXT, 0] = not last and clock.steady(t0 + (k + 1) * dt)
+            what, n, worst = sample_at(T, F, buf, a, b, i, t, fj, src, dst, phi, psrc, pdst, eq, -1 if last else sub, *checks)
+            if what == DONE:
+                if i >= 0:
+                    recs.n += 1
+                    if tau_applied is not None:
+                        tau_applied[i] = out.tau
+                self.stepped1 = not last and bool(T[_k.STEP1_NEXT, 0])
+            else:
+                self.stepped1 = False
+                if not self._outcome(what, n, worst, k, t, q, v, j, out, i, phi, eq, checks):
+                    self.rest(k, t, q, v, j, out, out.tau if tau_applied is not None else None)
+            if last:
+                return k + 1
+            if bar is not None and k % 200 == 0:
+                bar.update(200)
+            k += 1
+        return k
+
+    def rest(self, k, t, q, v, j, out, applied) -> None:
+        """The sample's record and the rest of its step, where the compiled sample left them to
+        the Python parts."""
+        if k % self.record_every == 0:
+            self.record(t, q, v, j, out, applied)
+        if k < self.steps:
+            self.advance(t, self.sub - 1)
 
     def _phi(self, q, v) -> np.ndarray:
         """The plant's φ at the sample's (q, v), evaluated once per sample (the loss check and the
@@ -568,14 +630,14 @@ class MujocoRun:
     # ------------------------------------------------------------ the loop
     def run(self) -> SimulationResult:
         mj, m, d = self.plant.mujoco, self.plant.m, self.plant.d
-        steps, t0, dt, sub, every = self.steps, self.t0, self.dt, self.sub, self.record_every
+        steps, t0, dt = self.steps, self.t0, self.dt
         bad = d.warning[self.bad_qacc]  # a live view of MuJoCo's counter
-        bar = progress_bar(self.progress, steps, f"mujoco {self.plant.robot.name}")
+        bar = self._bar = progress_bar(self.progress, steps, f"mujoco {self.plant.robot.name}")
         stop, message = STOP_COMPLETED, ""
         wall = _time.perf_counter()
-        t = t0
+        k = 0
         try:
-            for k in range(steps + 1):
+            while k <= steps:
                 t = t0 + k * dt
                 self.k = k
                 q, v, j = self.state(t)
@@ -596,23 +658,23 @@ class MujocoRun:
                         raise Stop(STOP_NAN, f"t = {t:.6g} s: {_UNSTABLE}")
                     self.readout(t, q, v, j)
                 if not done:
-                    if k % every == 0:
-                        self.record(t, q, v, j, out, applied)
-                    if k < steps:
-                        self.advance(t, sub - 1)
+                    self.rest(k, t, q, v, j, out, applied)
                 if k == steps:
                     break
                 if bar is not None and k % 200 == 0:
                     bar.update(200 if k else 1)
+                k += 1
+                if self.stepped1:  # the samples after it, while nothing needs the parts' Python
+                    k = self.steady(k, j)
         except SingularityError as exc:
             stop = STOP_NONORTH if isinstance(exc, NonOrthogonalityError) else STOP_CHART
-            message = f"t = {t:.6g} s: {exc}"
+            message = f"t = {t0 + self.k * dt:.6g} s: {exc}"
         except _Timeout as exc:
             stop, message = "touchdown_timeout", str(exc)
         except Stop as exc:
             stop, message = exc.reason, exc.message
         except KeyboardInterrupt:
-            stop, message = STOP_INTERRUPTED, f"t = {t:.6g} s: interrupted"
+            stop, message = STOP_INTERRUPTED, f"t = {t0 + self.k * dt:.6g} s: interrupted"
         finally:
             if bar is not None:
                 bar.close()
