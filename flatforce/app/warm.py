@@ -66,17 +66,16 @@ def warm(mujoco: bool = False) -> list[str]:
 
 
 def _compile_mujoco() -> list[str]:
-    """MuJoCo's compiled sample for its signature: (T, F, the law's buffer, τ's entries, the
-    record's index, t, the phase, the gathers, φ, the equalities' entries, the steps, ψ's and
-    e's entries, the checks' arrays) as :meth:`~flatforce.sim.mujoco_run.MujocoRun.compiled_sample`
-    passes them."""
+    """MuJoCo's compiled sample for its signature: (T, F, the plan's table, the law's buffer, φ,
+    the record's index, t, the phase, the steps) as
+    :meth:`~flatforce.sim.mujoco_run.MujocoRun.compiled_sample` passes them."""
     from numba import types as nt
 
     from ..kernels.mujoco import sample_at
 
-    f1, i1, i2 = nt.Array(nt.float64, 1, "C"), nt.Array(nt.int64, 1, "C"), nt.Array(nt.int64, 2, "C")
+    f1, i2 = nt.Array(nt.float64, 1, "C"), nt.Array(nt.int64, 2, "C")
     i, f = nt.int64, nt.float64
-    sample_at.compile((i2, f1, f1, i, i, i, f, f, i1, i1, f1, i1, i1, i1, i, i, i, i, i, f1, f1, i1, f1, f1))
+    sample_at.compile((i2, f1, i2, f1, f1, i, f, f, i))
     return ["sample_at"]
 
 

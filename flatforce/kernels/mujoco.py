@@ -527,31 +527,39 @@ AFTER_LAW = (("step2", "int"), ("m", "int"), ("d", "int"), ("bad", "int"), ("q",
 SAMPLE = (("M", "f2"), ("sample", "f1"), ("finish", "int"), ("max_violation", "float"), ("step", "int"), ("qpos", "f1"),
           ("qvel", "f1"), ("iq", "i1"), ("jq", "i1"), ("v", "f1"), ("watched", "b1"), ("step1", "int"),
           ("step1_next", "int"))  # fmt: skip
+#: the rows of sample_at's plan table (a phase's output layout's: the effort's, ψ's and e's entries in the
+#: law's output, the records' gathers, the active equalities' φ entries, the output checks' arrays)
+PLAN = (("tau_a", "int"), ("tau_b", "int"), ("psi_a", "int"), ("psi_b", "int"), ("e_a", "int"), ("e_b", "int"),
+        ("src", "i1"), ("dst", "i1"), ("psrc", "i1"), ("pdst", "i1"), ("eq", "i1"), ("prev", "f1"), ("prev_t", "f1"),
+        ("idx", "i1"), ("half", "f1"), ("bounds", "f1"))  # fmt: skip
 #: sample_at's outcomes
 (DONE, NOT_FINITE, UNSTABLE, UNSTABLE_AFTER, READ, UNREAD, VIOLATED, CHECKED) = range(8)
 STEP1_NEXT = 83  # the row of step1_next (the caller sets it per sample)
 
 
 @njit(cache=True)
-def sample_at(T, F, buf, tau_a, tau_b, i, t, j, src, dst, phi, psrc, pdst, eq, sub, psi_a, psi_b, e_a, e_b, prev, prev_t, idx,
-              half, bounds):  # fmt: skip
+def sample_at(T, F, P, buf, phi, i, t, j, sub):
     """A control sample after the law's call, compiled, its arrays by address (``T``, ``F``: the
-    rows of ``AFTER_LAW`` then ``SAMPLE``): the output checks of ψ = ``buf[psi_a:psi_b]`` and
-    e = ``buf[e_a:e_b]`` (:func:`~flatforce.kernels.checks.output_checks`: a jump of the rows
-    ``idx`` from ``prev``, an error past ``bounds``); its effort τ = ``buf[tau_a:tau_b]`` into
-    ``qfrc_applied`` (:func:`force_to_mj`) with the explicit sliding friction's
-    (:func:`sliding_friction`, none without sliding contacts), ``mj_step2`` (at its address),
-    the readout in MuJoCo's memory (:func:`readout_raw`), the sliding friction's last two normal
-    forces, the slip of the contacts that stick (:func:`slip`); the record i (:func:`record`,
-    none when i < 0) of the law's output ``buf`` gathered by (src → dst), φ by (psrc → pdst);
-    then ``sub`` MuJoCo steps and the next state (:func:`advance`; none when sub < 0, the last
-    sample), and the next sample's ``mj_step1`` where ``step1_next`` says so.  Returns (outcome,
-    unloaded contacts, max |φ[eq]|): DONE, NOT_FINITE (the next state), UNSTABLE (MuJoCo's bad acceleration at mj_step2: nothing read), UNSTABLE_AFTER (in
-    the rest of the sample: recorded), READ (read, not recorded: the caller's rows, loss check,
-    record and rest follow — always where ``finish`` is 2; where it is 1, when a contact the
-    phase's law holds, ``watched``, carries no force), UNREAD (more contacts than the readout's
-    scratch: stepped, not read), VIOLATED (an equality past ``max_violation``: recorded, not
-    advanced), CHECKED (an output check failed, its code second: nothing stepped)."""
+    rows of ``AFTER_LAW`` then ``SAMPLE``; ``P``: the rows of ``PLAN``): the output checks of
+    ψ = ``buf[psi_a:psi_b]`` and e = ``buf[e_a:e_b]``
+    (:func:`~flatforce.kernels.checks.output_checks`: a jump of the rows ``idx`` from ``prev``,
+    an error past ``bounds``); its effort τ = ``buf[tau_a:tau_b]`` into ``qfrc_applied``
+    (:func:`force_to_mj`) with the explicit sliding friction's (:func:`sliding_friction`, none
+    without sliding contacts), ``mj_step2`` (at its address), the readout in MuJoCo's memory
+    (:func:`readout_raw`), the sliding friction's last two normal forces, the slip of the
+    contacts that stick (:func:`slip`); the record i (:func:`record`, none when i < 0) of the
+    law's output ``buf`` gathered by (src → dst), φ (``phi``) by (psrc → pdst); then ``sub``
+    MuJoCo steps and the next state (:func:`advance`; none when sub < 0, the last sample), and
+    the next sample's ``mj_step1`` where ``step1_next`` says so.  Returns (outcome, unloaded
+    contacts, max |φ[eq]|): DONE, NOT_FINITE (the next state), UNSTABLE (MuJoCo's bad
+    acceleration at mj_step2: nothing read), UNSTABLE_AFTER (in the rest of the sample:
+    recorded), READ (read, not recorded: the caller's rows, loss check, record and rest follow —
+    always where ``finish`` is 2; where it is 1, when a contact the phase's law holds,
+    ``watched``, carries no force), UNREAD (more contacts than the readout's scratch: stepped,
+    not read), VIOLATED (an equality past ``max_violation``: recorded, not advanced), CHECKED (an
+    output check failed, its code second: nothing stepped)."""
+    tau_a, tau_b, psi_a, psi_b, e_a, e_b = P[0, 0], P[1, 0], P[2, 0], P[3, 0], P[4, 0], P[5, 0]
+    prev, prev_t, idx, half, bounds = _f1(P, 11), _f1(P, 12), _i1(P, 13), _f1(P, 14), _f1(P, 15)
     if idx.shape[0] or bounds.shape[0]:
         c = output_checks(buf[psi_a:psi_b], prev, prev_t, idx, half, t, buf[e_a:e_b], bounds)
         if c != 0:
@@ -589,7 +597,7 @@ def sample_at(T, F, buf, tau_a, tau_b, i, t, j, src, dst, phi, psrc, pdst, eq, s
                 return READ, n, 0.0
     worst = 0.0
     if i >= 0:
-        worst = record(_f2(T, 71), i, t, j, _f1(T, 72), buf, src, dst, phi, psrc, pdst, eq)
+        worst = record(_f2(T, 71), i, t, j, _f1(T, 72), buf, _i1(P, 6), _i1(P, 7), phi, _i1(P, 8), _i1(P, 9), _i1(P, 10))
         if worst > F[T[74, 0]]:
             return VIOLATED, n, worst
     if sub < 0:

@@ -253,26 +253,30 @@ class MujocoRun:
             self.settle(q0, v0)
 
     def _plan_of(self, j, lay, out, t) -> tuple:
-        """(layout, phase, the records' gathers, the active equalities' φ entries, the effort's
-        entries, φ from the law, the output checks' entries and arrays) of the compiled sample for
-        phase j's output layout ``lay``: the law's φ read in its buffer (the φ entries shifted to
-        its φ field), else the plant's; the checks on ψ and e in the buffer (at the phase's first
-        sample, where the error bounds are fixed from it, checked here: the kernel checks none)."""
+        """(layout, phase, the plan's table, the active equalities' φ entries, φ from the law, the
+        output checks' entries and arrays) of the compiled sample for phase j's output layout
+        ``lay``: the table (:data:`~flatforce.kernels.mujoco.PLAN`'s rows) holds the effort's, ψ's
+        and e's entries, the records' gathers, the φ entries and the checks' arrays; the law's φ
+        read in its buffer (the φ entries shifted to its φ field), else the plant's; the checks on
+        ψ and e in the buffer (at the phase's first sample, where the error bounds are fixed from
+        it, checked here: the kernel checks none)."""
         law = self.phi_from_law[j]
         src, dst, psrc, pdst, _ = self.recs.gather(j, lay, self.maps[j], law)
         eq = self.eq_at
         if law:
             psrc, eq = psrc + lay["phi"][0], eq + lay["phi"][0]
-        a, b = lay["tau"]
-        w = self.watch[j]
-        if w.error_bounds() is None:  # (the first sample: its bounds fixed from it, checked now)
+        (a, b), w = lay["tau"], self.watch[j]
+        first = w.error_bounds() is None  # (the first sample: its bounds fixed from it, checked now)
+        if first:
             w.check_outputs(t, out)
             checks = (0, 0, 0, 0, *_NO_CHECKS)
-            plan = (None, j, src, dst, psrc, pdst, eq, a, b, law, checks)  # (no layout: built again next sample)
-            return plan
-        (pa, pb), (ea, eb) = lay["psi"], lay["e"]
-        checks = (pa, pb, ea, eb, *w.checks(pb - pa), w.error_bounds())
-        return (lay, j, src, dst, psrc, pdst, eq, a, b, law, checks)
+        else:
+            (pa, pb), (ea, eb) = lay["psi"], lay["e"]
+            checks = (pa, pb, ea, eb, *w.checks(pb - pa), w.error_bounds())
+        values = dict(zip(("psi_a", "psi_b", "e_a", "e_b", "prev", "prev_t", "idx", "half", "bounds"), checks))
+        values.update(tau_a=a, tau_b=b, src=src, dst=dst, psrc=psrc, pdst=pdst, eq=eq)
+        table = ArgTable(_k.PLAN, values)  # (it keeps the arrays its rows address)
+        return (None if first else lay, j, table, eq, law, checks)  # (no layout at the first: built again next sample)
 
     def _compiled(self):
         """The arguments of the compiled sample after the law (:meth:`compiled_sample`) by address, or
@@ -503,12 +507,11 @@ class MujocoRun:
         plan = self._plan
         if plan is None or plan[0] is not lay or plan[1] != j:
             plan = self._plan = self._plan_of(j, lay, out, t)
-        _, _, src, dst, psrc, pdst, eq, a, b, law, checks = plan
+        _, _, pt, eq, law, checks = plan
         phi = buf if law else (self._phi(q, v) if i >= 0 else self.no_phi)  # (the law's φ: in its buffer)
         if self.clock is not None:  # the next sample's mj_step1 here where no phase switches before it
             table.T[_k.STEP1_NEXT, 0] = k < self.steps and self.clock.steady(self.t0 + (k + 1) * self.dt)
-        what, n, worst = _k.sample_at(table.T, table.F, buf, a, b, i, t, float(j), src, dst, phi, psrc, pdst, eq,
-                                      self.sub - 1 if k < self.steps else -1, *checks)  # fmt: skip
+        what, n, worst = _k.sample_at(table.T, table.F, pt.T, buf, phi, i, t, float(j), self.sub - 1 if k < self.steps else -1)
         return self._outcome(what, n, worst, k, t, q, v, j, out, i, phi, eq, checks)
 
     def _outcome(self, what, n, worst, k, t, q, v, j, out, i, phi, eq, checks) -> bool:
@@ -563,8 +566,8 @@ class MujocoRun:
         if (out is None or table is None or (self.events and self.keep_on) or plan is None or plan[0] is not out._lay
                 or plan[1] != j):  # fmt: skip
             return k
-        _, _, src, dst, psrc, pdst, eq, a, b, law, checks = plan
-        T, F, buf, fj, no_phi = table.T, table.F, out._buf, float(j), self.no_phi
+        _, _, pt, eq, law, checks = plan
+        T, F, P, buf, fj, no_phi = table.T, table.F, pt.T, out._buf, float(j), self.no_phi
         step_into, sample_at, DONE = self.ctrls[j].step_into, _k.sample_at, _k.DONE
         recs, every, steps, sub, t0, dt = self.recs, self.record_every, self.steps, self.sub - 1, self.t0, self.dt
         clock, q, v, tau_applied, bar = self.clock, self.q, self.v, self.tau_applied, self._bar
@@ -577,7 +580,7 @@ class MujocoRun:
             last = k == steps
             if clock is not None:
                 T[_k.STEP1_NEXT, 0] = not last and clock.steady(t0 + (k + 1) * dt)
-            what, n, worst = sample_at(T, F, buf, a, b, i, t, fj, src, dst, phi, psrc, pdst, eq, -1 if last else sub, *checks)
+            what, n, worst = sample_at(T, F, P, buf, phi, i, t, fj, -1 if last else sub)
             if what == DONE:
                 if i >= 0:
                     recs.n += 1
