@@ -19,6 +19,7 @@ with a deliberate upward import and a deliberate cycle.
 from __future__ import annotations
 
 import ast
+import functools
 import shutil
 from pathlib import Path
 
@@ -74,9 +75,16 @@ def _type_checking_nodes(tree) -> set[int]:
 def imports(module: str, path: Path, known: set[str]) -> list[tuple[int, str]]:
     """(line, imported name) of every import in a module: package modules resolved to their
     dotted names (``from . import x`` to the submodule x when there is one), others by name."""
-    tree = ast.parse(path.read_text(), filename=str(path))
+    return list(_imports_of(module, path.name == "__init__.py", path.read_text(), frozenset(known)))
+
+
+@functools.lru_cache(maxsize=None)
+def _imports_of(module: str, init: bool, text: str, known: frozenset) -> tuple:
+    """:func:`imports` of a module's source ``text`` (parsed once per source: the tests below
+    check copies of the package that differ in one file)."""
+    tree = ast.parse(text, filename=module)
     skip = _type_checking_nodes(tree)
-    package = module.split(".") if path.name == "__init__.py" else module.split(".")[:-1]
+    package = module.split(".") if init else module.split(".")[:-1]
     out = []
     for node in ast.walk(tree):
         if id(node) in skip:
@@ -100,7 +108,7 @@ def imports(module: str, path: Path, known: set[str]) -> list[tuple[int, str]]:
                     out.append((node.lineno, sub))
                 elif node.module is None or target not in known:
                     out.append((node.lineno, target))
-    return out
+    return tuple(out)
 
 
 PACKAGE_NAME = "flatforce"

@@ -179,6 +179,7 @@ BAD = [
     (BASE.replace("{name: line, type: frame_position, frame: tip, axes: [[0, 0, -1]], target: 1.2}",
                   "{name: line, type: expression, expr: \"__import__('os').system('touch PWNED')\"}"), "call of anything but a plain function name"),
     (BASE.replace("type: sine, offset: 0.3", "type: sinus, offset: 0.3"), "unknown type 'sinus'"),
+    ("robot: !!python/object/apply:os.system ['touch PWNED']\n", "could not determine a constructor for the tag"),
 ]
 
 
@@ -193,6 +194,22 @@ def test_bad_input_exits_2_with_one_line(tmp_path, capsys, monkeypatch, text, ma
     assert "Traceback" not in err
     assert not (tmp_path / "PWNED").exists()
     assert not (tmp_path / "out").exists()  # nothing half-written
+
+
+def test_configs_are_read_as_pyyamls_pure_python_safe_loader_reads_them():
+    """The config loader (libyaml's parser where PyYAML has it, under PyYAML's safe constructor)
+    gives every shipped config's data exactly as the pure-Python ``yaml.SafeLoader`` does, and
+    is a safe loader (no tags, no code: the python tag above is refused)."""
+    import yaml
+
+    from flatforce.app.config import _SAFE, safe_load
+
+    assert issubclass(_SAFE, yaml.constructor.SafeConstructor)
+    files = sorted(CONFIGS.glob("*.yaml"))
+    assert len(files) > 10
+    for f in files:
+        text = f.read_text()
+        assert safe_load(text) == yaml.load(text, Loader=yaml.SafeLoader), f.name
 
 
 def test_singular_initial_state_is_an_input_error(tmp_path, capsys):

@@ -110,9 +110,10 @@ def _engine(path, overrides) -> str:
         if key.strip() == "simulation.engine":
             return value.strip()
     try:
-        import yaml
+        import yaml  # (not the config module: this runs before the heavy imports)
 
-        sim = (yaml.safe_load(Path(path).read_text(encoding="utf-8")) or {}).get("simulation") or {}
+        loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+        sim = (yaml.load(Path(path).read_text(encoding="utf-8"), Loader=loader) or {}).get("simulation") or {}
         return str(sim.get("engine", "own"))
     except Exception:  # (a config the job will refuse, naming why; a guess only: the warm-up's kernels)
         return "own"

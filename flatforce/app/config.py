@@ -443,14 +443,31 @@ class ConfigSpec(SpecModel):
 
 
 # ---------------------------------------------------------------- loading
+#: PyYAML's safe loader, on libyaml's parser where the wheel has it (the same safe constructor: no
+#: tags, no code; about ten times faster than the pure-Python parser)
+_SAFE = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+def safe_load(text: str):
+    """``yaml.safe_load`` on :data:`_SAFE`."""
+    return yaml.load(text, Loader=_SAFE)
+
+
 class _LineIndex:
-    """Key path → line number, from yaml's node tree (for error messages)."""
+    """Key path → line number, from yaml's node tree (for error messages), composed on the
+    first question (a valid config asks none)."""
 
     def __init__(self, text: str):
-        try:
-            self.root = yaml.compose(text, Loader=yaml.SafeLoader)
-        except yaml.YAMLError:
-            self.root = None
+        self.text, self._root = text, None
+
+    @property
+    def root(self):
+        if self._root is None:
+            try:
+                self._root = yaml.compose(self.text, Loader=_SAFE)
+            except yaml.YAMLError:
+                self._root = False
+        return self._root or None
 
     def line(self, path: Sequence) -> int | None:
         node = self.root
@@ -725,7 +742,7 @@ def _values_of(reference):
 def set_path(data: dict, dotted: str, value_text: str) -> None:
     """Apply one ``--set key.path=value`` (value parsed as YAML, so 2, [1, 2] and names work)."""
     try:
-        value = yaml.safe_load(value_text)
+        value = safe_load(value_text)
     except yaml.YAMLError as exc:
         raise ConfigError(f"--set {dotted}: value {value_text!r} is not valid YAML: {exc}") from None
     parts: list = []
@@ -773,7 +790,7 @@ def load_config(path: str | Path | None = None, text: str | None = None, overrid
             raise ConfigError(f"config file not found: {p}")
         text = p.read_text(encoding="utf-8")
     try:
-        raw = yaml.safe_load(text)
+        raw = safe_load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""

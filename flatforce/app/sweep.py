@@ -30,7 +30,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from ..errors import ConfigError, FlatforceError
 
@@ -73,7 +72,9 @@ def parse_grid(items: Sequence[str] | Mapping) -> dict:
 
 def _value(text: str):
     """A grid value: YAML data, with numbers such as 1e-6 (a string to YAML 1.1) as floats."""
-    x = yaml.safe_load(text)
+    from .config import safe_load
+
+    x = safe_load(text)
     if isinstance(x, str):
         try:
             return float(x)

@@ -20,7 +20,10 @@ Everything after the law's call is compiled where it can be (:meth:`MujocoRun.co
 functions called at their addresses, the readout in MuJoCo's memory, the arrays by address,
 :mod:`~flatforce.sim.mujoco_layout`), bit for bit the Python parts' numbers; the Python parts run
 for plant effects, a force sensor, a re-forming law, an effort limited after a loss, and finish a
-sample whose readout needs them (a pad's rows, a lost contact to check).
+sample whose readout needs them (a pad's rows, a lost contact to check).  Once a sample is done
+by the compiled rest with the next sample's ``mj_step1`` in it (no phase can switch there), the
+samples after it run as the steady stretch (:meth:`MujocoRun.steady`): the law's ``step_into`` and
+``sample_at``, one after the other in one loop, until a sample needs the parts again.
 
 A stop keeps what was recorded and says why (:meth:`MujocoRun.run`).
 """
