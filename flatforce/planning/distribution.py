@@ -110,8 +110,7 @@ def _contact_rows(contacts, q, pyramid, shrink=None):
         out.append((fn, f.name, True))
         if c.friction is not None:
             mu = c.friction * np.cos(np.pi / pyramid)
-            for t in _pyramid(n, pyramid):
-                out.append((mu * fn - t @ A, f.name, True))
+            out += [(g, f.name, True) for g in mu * fn - _pyramid(n, pyramid) @ A]
         if c.sole is not None:
             xmin, xmax, ymin, ymax = c.sole
             fz, tx, ty = A[2], Tq[0], Tq[1]
@@ -196,49 +195,37 @@ class LinearProgram:
     @classmethod
     def at(cls, system, split, q, v, a, prev=None, smooth=1e-3, pyramid=8, eff=None, data=None):
         """The LP at the planned state (q, q̇, q̈), λ̂_prev the previous time's solution."""
-        n, l = system.n, system.l
-        nb, nh = n - l, len(split.rhat)
+        nh = len(split.rhat)
         data = system.model.createData() if data is None else data
         eff = system.actuator_limits() if eff is None else eff
-        st = system.kinematics(q)
-        b = pin.rnea(system.model, data, q, v, a)
-        A = np.hstack([st.J_phi.T @ split.Rbar, system.actuation.P])
-        X0 = np.linalg.solve(A, b)
-        X1 = -np.linalg.solve(A, st.J_phi.T @ split.Rhat) if nh else np.zeros((n, 0))
-        c, D = split.Rbar @ X0[:nb], split.Rbar @ X1[:nb] + split.Rhat  # λ = c + D λ̂
-        e, E = X0[nb:], X1[nb:]  # τ̄ = e + E λ̂
+        c, D, e, E = _lp_maps(system, split, q, v, a, data)  # λ = c + D λ̂, τ̄ = e + E λ̂
         nz = 2 * nh + 1
-        A_ub, b_ub, names = [], [], []
         rows = _contact_rows(system.contacts, q, pyramid)
-        for g, name, soft in rows:  # g·λ ≥ s (soft) or ≥ 0
-            row = np.zeros(nz)
-            row[:nh] = -(g @ D)
-            row[nh] = 1.0 if soft else 0.0
-            A_ub.append(row)
-            b_ub.append(g @ c)
-            names.append(name if soft else None)
-        for k in np.flatnonzero(np.isfinite(eff)):  # |e + E λ̂| ≤ τ_max
-            for sgn in (1.0, -1.0):
-                row = np.zeros(nz)
-                row[:nh] = sgn * E[k]
-                A_ub.append(row)
-                b_ub.append(eff[k] - sgn * e[k])
-                names.append(None)
+        G = np.array([g for g, _, _ in rows]).reshape(len(rows), -1)  # g·λ ≥ s (soft) or ≥ 0
+        A_c = np.zeros((len(rows), nz))
+        A_c[:, :nh] = -(G @ D)
+        A_c[:, nh] = [1.0 if soft else 0.0 for _, _, soft in rows]
+        lim = np.flatnonzero(np.isfinite(eff))  # |e + E λ̂| ≤ τ_max: rows +, − per limited actuator
+        A_e = np.zeros((2 * lim.size, nz))
+        A_e[0::2, :nh], A_e[1::2, :nh] = E[lim], -E[lim]
+        b_e = np.empty(2 * lim.size)
+        b_e[0::2], b_e[1::2] = eff[lim] - e[lim], eff[lim] + e[lim]
         w = smooth if prev is not None else 0.0
-        if nh and w > 0:
-            for i in range(nh):  # u_i ≥ ±(λ̂_i − prev_i)
-                for sgn in (1.0, -1.0):
-                    row = np.zeros(nz)
-                    row[i], row[nh + 1 + i] = sgn, -1.0
-                    A_ub.append(row)
-                    b_ub.append(sgn * prev[i])
-                    names.append(None)
+        k = nh if nh and w > 0 else 0  # u_i ≥ ±(λ̂_i − prev_i)
+        A_s = np.zeros((2 * k, nz))
+        i = np.arange(k)
+        A_s[2 * i, i], A_s[2 * i + 1, i] = 1.0, -1.0
+        A_s[2 * i, nh + 1 + i] = A_s[2 * i + 1, nh + 1 + i] = -1.0
+        b_s = np.empty(2 * k)
+        if k:
+            b_s[0::2], b_s[1::2] = prev, -np.asarray(prev)
+        names = [name if soft else None for _, name, soft in rows] + [None] * (2 * lim.size + 2 * k)
         cost = np.zeros(nz)
         cost[nh] = -1.0
         cost[nh + 1 :] = w
         bounds = [(None, None)] * (nh + 1) + [(0, None)] * nh
-        lp = cls(cost, np.array(A_ub), np.array(b_ub), bounds, names, nh)
-        lp._rows = rows  # (for cap, at the same q)
+        lp = cls(cost, np.vstack([A_c, A_e, A_s]), np.concatenate([G @ c, b_e, b_s]), bounds, names, nh)
+        lp._rows, lp._G, lp._c, lp._D = rows, G, c, D  # (for cap, at the same state; λ of a solution)
         return lp
 
     def solve(self, method: str = "highs"):
@@ -258,14 +245,13 @@ class LinearProgram:
         return res.x[:nh], float(res.x[nh]), binding
 
     def cap(self, system, split, q, v, a, caps, data, pyramid):
-        """A task's LP (:func:`distribute_task_forces`): ``caps`` {contact: (bound [N], α)} bounds a
-        ramping contact's normal force, weights its margins by α in the maximised one (α goes 1 → 0
-        along a release ramp and 0 → 1 after a touchdown, so the LP changes continuously), and keeps
-        it inside its cone and sole shrunk towards half; every contact's centre-of-pressure and yaw
-        rows are maximised with its force margins (in N and N·m: a run must not sit on a bound)."""
-        c, D = _lp_maps(system, split, q, v, a, data)
-        self._c, self._D = c, D
-        nz = self.cost.size
+        """A task's LP (:func:`distribute_task_forces`) at the state of :meth:`at`: ``caps``
+        {contact: (bound [N], α)} bounds a ramping contact's normal force, weights its margins by α
+        in the maximised one (α goes 1 → 0 along a release ramp and 0 → 1 after a touchdown, so the
+        LP changes continuously), and keeps it inside its cone and sole shrunk towards half; every
+        contact's centre-of-pressure and yaw rows are maximised with its force margins (in N and
+        N·m: a run must not sit on a bound)."""
+        c, D, nz = self._c, self._D, self.cost.size
         rows = self._rows  # the contact rows at this q (at)
         for i, (g, name, soft) in enumerate(rows):  # every margin maximised (CoP and yaw too: a task's run
             alpha = caps[name][1] if name in caps else 1.0  # must not sit on a bound); a ramping contact's
@@ -273,24 +259,21 @@ class LinearProgram:
             self.names[i] = name if alpha > 0 else None
         if not caps:
             return
-        extra_A, extra_b, done = [], [], set()
         shrink = {name: 1.0 - 0.5 * (1.0 - al) for name, (_, al) in caps.items()}
-        for g, name, soft in _contact_rows(system.contacts, q, pyramid, shrink=shrink):
-            row = np.zeros(nz)  # a ramping contact inside its cone shrunk towards half (and sole): slack ∝ its
-            row[: self.nh] = -(g @ D)  # normal force, so the splines between samples stay in the real one
-            extra_A.append(row)
-            extra_b.append(g @ c)
-        for g, name, soft in rows:  # the first row of a contact is its normal force
-            if name in caps and name not in done:
-                done.add(name)
-                row = np.zeros(nz)
-                row[: self.nh] = g @ D
-                extra_A.append(row)
-                extra_b.append(caps[name][0] - g @ c)
-        if extra_A:
-            self.A_ub = np.vstack([self.A_ub, extra_A])
-            self.b_ub = np.concatenate([self.b_ub, extra_b])
-            self.names += [None] * len(extra_A)
+        inner = _contact_rows(system.contacts, q, pyramid, shrink=shrink)  # a ramping contact inside its cone
+        first = {}  # shrunk towards half (and sole): slack ∝ its normal force, so the splines between samples
+        for i, (_, name, _) in enumerate(rows):  # stay in the real one; a contact's first row is its normal force
+            if name in caps and name not in first:
+                first[name] = i
+        G = np.array([g for g, _, _ in inner] + [self._G[i] for i in first.values()]).reshape(-1, c.size)
+        if G.shape[0]:
+            sign = np.concatenate([-np.ones(len(inner)), np.ones(len(first))])
+            extra = np.zeros((G.shape[0], nz))
+            extra[:, : self.nh] = sign[:, None] * (G @ D)
+            bound = np.array([caps[name][0] for name in first])
+            self.A_ub = np.vstack([self.A_ub, extra])
+            self.b_ub = np.concatenate([self.b_ub, G[: len(inner)] @ c, bound - G[len(inner) :] @ c])
+            self.names += [None] * G.shape[0]
         if all(nm is None for nm in self.names):  # nothing left to maximise: keep s bounded
             self.bounds[self.nh] = (None, 0.0)
 
@@ -362,14 +345,14 @@ def distribute_task_forces(controller, times, q_guess=None, branch=None, ramp: f
 
 
 def _lp_maps(system, split, q, v, a, data):
-    """(c, D): λ = c + D λ̂ at the planned state."""
+    """(c, D, e, E): λ = c + D λ̂ and τ̄ = e + E λ̂ at the planned state, from
+    [Jφᵀ R̄  P] (λ̄, τ̄) = RNEA(q, q̇, q̈) − Jφᵀ R̂ λ̂."""
     n, l = system.n, system.l
     nb, nh = n - l, len(split.rhat)
     st = system.kinematics(q)
     b = pin.rnea(system.model, data, q, v, a)
-    A = np.hstack([st.J_phi.T @ split.Rbar, system.actuation.P])
+    Rbar = split.Rbar
+    A = np.hstack([st.J_phi.T @ Rbar, system.actuation.P])
     X0 = np.linalg.solve(A, b)
     X1 = -np.linalg.solve(A, st.J_phi.T @ split.Rhat) if nh else np.zeros((n, 0))
-    return split.Rbar @ X0[:nb], split.Rbar @ X1[:nb] + split.Rhat
-
-
+    return Rbar @ X0[:nb], Rbar @ X1[:nb] + split.Rhat, X0[nb:], X1[nb:]
