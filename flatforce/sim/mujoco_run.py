@@ -574,6 +574,7 @@ class MujocoRun:
         step_into, sample_at, DONE = self.ctrls[j].step_into, _k.sample_at, _k.DONE
         recs, every, steps, sub, t0, dt = self.recs, self.record_every, self.steps, self.sub - 1, self.t0, self.dt
         clock, q, v, tau_applied, bar = self.clock, self.q, self.v, self.tau_applied, self._bar
+        until = clock._until if clock is not None else None
         while self.stepped1:
             self.k = k
             t = t0 + k * dt
@@ -581,8 +582,8 @@ class MujocoRun:
             i = recs.n if k % every == 0 else -1
             phi = buf if law else (self._phi(q, v) if i >= 0 else no_phi)
             last = k == steps
-            if clock is not None:
-                T[_k.STEP1_NEXT, 0] = not last and clock.steady(t0 + (k + 1) * dt)
+            if clock is not None:  # (no phase switches in the loop: the clock's limit stays)
+                T[_k.STEP1_NEXT, 0] = not last and t0 + (k + 1) * dt < until
             what, n, worst = sample_at(T, F, P, buf, phi, i, t, fj, -1 if last else sub)
             if what == DONE:
                 if i >= 0:
@@ -832,39 +833,45 @@ class _PhaseClock:
         self.j, self.start = task.phase_index(t0), t0
         self.switches: list[dict] = []
         self.heights = {k: task.event_height(k) for k in task.events}
+        self._until = self._steady_until()
+
+    def _steady_until(self) -> float:
+        """The time before which a sample cannot switch the phase (:meth:`steady`): +inf in the
+        last phase, −inf before a touchdown event (its height decides), else the phase's
+        time-based end less 1e-12 s."""
+        task, j = self.task, self.j
+        if j >= len(task.phases) - 1:
+            return np.inf
+        if j in self.heights:
+            return -np.inf
+        until = task.specs[j].until
+        end = self.start + float(until["duration"]) if "duration" in until else float(until["time"])
+        return end - 1e-12
 
     def steady(self, t) -> bool:
         """True when a sample at time t cannot switch the phase (:meth:`phase`): the last phase, or
         a time-based end after t; False before a touchdown event (its height decides)."""
-        task, j = self.task, self.j
-        if j >= len(task.phases) - 1:
-            return True
-        if j in self.heights:
-            return False
-        until = task.specs[j].until
-        end = self.start + float(until["duration"]) if "duration" in until else float(until["time"])
-        return t < end - 1e-12
+        return t < self._until
 
     def phase(self, t, q) -> int:
         task, j = self.task, self.j
         if j >= len(task.phases) - 1:
             return j
-        spec, switch = task.specs[j], False
+        switch = False
         if j in self.heights:
             e = task.events[j]
             if t >= e.after and self.heights[j](q) <= 0.0:
                 switch = True
             elif t >= e.timeout:
                 raise _Timeout(f"t = {t:.6g} s: {e.row} has not touched down by the timeout of phase {task.phases[j].name!r}")
-        elif "duration" in spec.until:
-            switch = t >= self.start + float(spec.until["duration"]) - 1e-12
         else:
-            switch = t >= float(spec.until["time"]) - 1e-12
+            switch = t >= self._until
         if switch:
             sw = self.planned.switches[j]
             self.switches.append({"t_planned": sw.t, "t": t, "before": sw.before, "after": sw.after,
                                   "released": list(sw.released), "added": list(sw.added)})  # fmt: skip
             self.j, self.start = j + 1, t
+            self._until = self._steady_until()
         return self.j
 
 
