@@ -575,6 +575,7 @@ class MujocoRun:
         recs, every, steps, sub, t0, dt = self.recs, self.record_every, self.steps, self.sub - 1, self.t0, self.dt
         clock, q, v, tau_applied, bar = self.clock, self.q, self.v, self.tau_applied, self._bar
         until = clock._until if clock is not None else None
+        flag = bool(T[_k.STEP1_NEXT, 0])  # (its value in the table: the kernel reads it there)
         while self.stepped1:
             self.k = k
             t = t0 + k * dt
@@ -582,15 +583,18 @@ class MujocoRun:
             i = recs.n if k % every == 0 else -1
             phi = buf if law else (self._phi(q, v) if i >= 0 else no_phi)
             last = k == steps
+            nxt = not last  # the next sample's mj_step1 in this one's kernel
             if clock is not None:  # (no phase switches in the loop: the clock's limit stays)
-                T[_k.STEP1_NEXT, 0] = not last and t0 + (k + 1) * dt < until
+                nxt = nxt and t0 + (k + 1) * dt < until
+                if nxt != flag:
+                    T[_k.STEP1_NEXT, 0] = flag = nxt
             what, n, worst = sample_at(T, F, P, buf, phi, i, t, fj, -1 if last else sub)
             if what == DONE:
                 if i >= 0:
                     recs.n += 1
                     if tau_applied is not None:
                         tau_applied[i] = out.tau
-                self.stepped1 = not last and bool(T[_k.STEP1_NEXT, 0])
+                self.stepped1 = nxt
             else:
                 self.stepped1 = False
                 if not self._outcome(what, n, worst, k, t, q, v, j, out, i, phi, eq, checks):
