@@ -89,11 +89,15 @@ def cost(name, rounds, target_s, window=0.2):
     plant.reset(q, v)
     res = run_suite([("floor", floor), ("sim", run), ("law", law_step), ("step12", step12)], rounds, target_s)
     per = statistics.median(walls[-rounds:])
-    at = parts_at_states(name, window)
-    parts = at["law_us"] + at["step12_us"]
+    parts = parts_at_states(name, window)  # paired rounds: a run, then its parts at its states, ratio per round
+    pairs = []
+    for _ in range(rounds):
+        run()
+        pairs.append((walls[-1], *parts()))
+    law_us, step_us = (statistics.median(p[i] for p in pairs) for i in (1, 2))
     return {"case": name, "floor_us": res["floor"]["median"], "mujoco_us_per_step": per,
             "ratio": per / res["floor"]["median"], "rtf": plant.params.timestep * 1e6 / per, "contacts": len(plant.contacts),
-            "law_us": at["law_us"], "step12_us": at["step12_us"], "parts_ratio": per / parts,
+            "law_us": law_us, "step12_us": step_us, "parts_ratio": statistics.median(w / (a + b) for w, a, b in pairs),
             "law_one_us": res["law"]["median"], "step12_one_us": res["step12"]["median"],
             "one_ratio": per / (res["law"]["median"] + res["step12"]["median"])}  # fmt: skip
 
@@ -102,7 +106,8 @@ def parts_at_states(name, window=0.2, repeats=3):
     """The law's step and mj_step1 + mj_step2, each alone at the states of a run of ``window``
     s (one control sample per MuJoCo step): the run's MuJoCo data copied before each sample's
     mj_step2 (its effort applied), then each part timed on its own at every recorded state
-    (the copy untimed), the best of ``repeats`` passes [µs per sample]."""
+    (the copy untimed).  Returns a function whose call times the best of ``repeats`` passes:
+    (law, mj_step1 + mj_step2) [µs per sample]."""
     from flatforce.sim.mujoco_run import MujocoRun
 
     job = Job.from_file(ROOT / "configs" / f"{name}.yaml")
@@ -130,20 +135,24 @@ def parts_at_states(name, window=0.2, repeats=3):
     finally:
         plant.mujoco = real
     law, pc = job.controller, time.perf_counter
-    best_law = best_step = np.inf
-    for _ in range(repeats):
-        tl = ts = 0.0
-        for i, snap in enumerate(snaps):
-            t0 = pc()
-            law(res.t[i], res.q[i], res.v[i])
-            tl += pc() - t0
-            mj.mj_copyData(d, m, snap)
-            t0 = pc()
-            mj.mj_step1(m, d)
-            mj.mj_step2(m, d)
-            ts += pc() - t0
-        best_law, best_step = min(best_law, tl / len(snaps)), min(best_step, ts / len(snaps))
-    return {"law_us": best_law * 1e6, "step12_us": best_step * 1e6, "samples": len(snaps)}
+
+    def passes():
+        best_law = best_step = np.inf
+        for _ in range(repeats):
+            tl = ts = 0.0
+            for i, snap in enumerate(snaps):
+                t0 = pc()
+                law(res.t[i], res.q[i], res.v[i])
+                tl += pc() - t0
+                mj.mj_copyData(d, m, snap)
+                t0 = pc()
+                mj.mj_step1(m, d)
+                mj.mj_step2(m, d)
+                ts += pc() - t0
+            best_law, best_step = min(best_law, tl / len(snaps)), min(best_step, ts / len(snaps))
+        return best_law * 1e6, best_step * 1e6
+
+    return passes
 
 
 class _Timed:
@@ -247,7 +256,8 @@ def main(argv=None):
               "`sim/mujoco_run.py`, its sample after the law compiled, `kernels.mujoco.sample_at`) against the bare "
               "Pinocchio floor of the step, and against the two parts the loop cannot do without, the law's step and "
               "`mj_step1` + `mj_step2`, each alone at the run's own states (`parts_at_states`: the run's data copied "
-              "before each sample's step, each part timed on its own; the target: at most 1.25 × their sum); then the "
+              "before each sample's step, each part timed on its own; in paired rounds, a run then its parts, the median "
+              "of the rounds' ratios; the target: at most 1.25 × their sum); then the "
               "same against the parts at one state, the start (the law's, and an uncontrolled step's: the robot falls "
               "and its contacts change the step's cost; the comparison of the earlier tables):", "",
               "| config | contacts | floor µs | MuJoCo run µs/step (/floor) | law µs | mj_step1+2 µs | run / (law + step) "
@@ -263,8 +273,9 @@ def main(argv=None):
               "compiled rest of the sample, `within_loop`; the best of 3 runs of 0.5 s; the proxies add about 0.3 µs "
               "per call): inside the loop the law and MuJoCo's step each cost more than alone, since each evicts the "
               "other's data and code from the caches; the compiled rest holds `mj_step2` (with the effort, the "
-              "readout, the record, the next state) and, in an unphased run, the next sample's `mj_step1` (then "
-              "none is called from Python); the rest is the loop's Python (the phase, the records' gathers):", "",
+              "readout, the record, the next state) and, wherever no phase can switch before it, the next sample's "
+              "`mj_step1` (then none is called from Python); the rest is the loop's Python (its steady stretch, "
+              "`MujocoRun.steady`, at nearly every sample):", "",
               "| config | run µs/step | law in the loop µs | mj_step1 from Python µs | compiled rest (mj_step2 within) µs | Python rest µs |",
               "|---|--:|--:|--:|--:|--:|"]  # fmt: skip
     for name in ("ur5_table", "solo12_stand", "talos_stand", "arm_touch_press_lift"):
