@@ -107,7 +107,7 @@ def test_continuous_joint_coordinate():
     names = [n for n, j in robot.joints.items() if j.nq == 2]
     assert names
     for _ in range(4):
-        q = pin.randomConfiguration(robot.model, -np.ones(robot.nq), np.ones(robot.nq))
+        q = robot.integrate(pin.neutral(robot.model), rng.uniform(-np.pi, np.pi, robot.nv))  # (seeded: cos θ, sin θ)
         v = rng.normal(size=robot.nv)
         assert_evaluator_matches(robot, [ff.JointCoordinate(n, target=0.4) for n in names], q, v)
 

@@ -30,9 +30,19 @@ def fd_jacobian(fn, robot, q, eps=1e-6):
 
 
 def fd_drift(fn, robot, q, v, h=1e-4):
-    fp = value(fn, robot, robot.integrate(q, h * v))
-    fm = value(fn, robot, robot.integrate(q, -h * v))
-    return (fp - 2 * value(fn, robot, q) + fm) / h**2
+    """d²f(q ⊕ t q̇)/dt² at t = 0, the drift J̇ q̇ (q̈ = 0), by the central second difference
+    D(h) = (f(q ⊕ h q̇) − 2 f(q) + f(q ⊕ −h q̇))/h² extrapolated (Richardson): (4 D(h) − D(2h))/3,
+    whose truncation error is O(h⁴).  D(h) alone errs by h² f⁗/12, which near a sphere chart's
+    pole (elevation ±1.5 rad, drift ~500) passed 2e-6 of the drift in 2 % of random ur5
+    configurations (falling as h², to our drift)."""
+    f0 = value(fn, robot, q)
+
+    def second(k):
+        fp = value(fn, robot, robot.integrate(q, k * v))
+        fm = value(fn, robot, robot.integrate(q, -k * v))
+        return (fp - 2 * f0 + fm) / k**2
+
+    return (4 * second(h) - second(2 * h)) / 3
 
 
 def check_function(fn_spec, robot, q, v, tol_j=1e-7, tol_d=2e-6):
@@ -122,7 +132,7 @@ def ur5_functions(robot, q):
 def test_ur5_functions_against_fd(ur5):
     rng = np.random.default_rng(1)
     for _ in range(3):
-        q = pin.randomConfiguration(ur5.model, -np.pi * np.ones(6), np.pi * np.ones(6))
+        q = rng.uniform(-np.pi, np.pi, 6)  # (seeded: pin.randomConfiguration draws from its own generator)
         v = rng.normal(scale=1.5, size=6)
         for fn in ur5_functions(ur5, q):
             check_function(fn, ur5, q, v)

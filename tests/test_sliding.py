@@ -118,7 +118,7 @@ def test_effective_jacobian_and_drift_against_finite_differences(ur5):
     model, data = ur5.model, ur5.model.createData()
     rng = np.random.default_rng(4)
     for _ in range(3):
-        q, v = pin.randomConfiguration(model), rng.normal(size=6)
+        q, v = rng.uniform(model.lowerPositionLimit, model.upperPositionLimit), rng.normal(size=6)  # (seeded)
         st = sysm.kinematics(q, v, data, backend="numpy")
         Jp, acc, Jw = frame_motion(model, data, c.frame_id)
         s = np.array([0.6, -0.8, 0.0])
