@@ -574,7 +574,7 @@ class MujocoRun:
         step_into, sample_at, DONE = self.ctrls[j].step_into, _k.sample_at, _k.DONE
         recs, every, steps, sub, t0, dt = self.recs, self.record_every, self.steps, self.sub - 1, self.t0, self.dt
         clock, q, v, tau_applied, bar = self.clock, self.q, self.v, self.tau_applied, self._bar
-        until = clock._until if clock is not None else None
+        until = clock.until if clock is not None else None
         flag = bool(T[_k.STEP1_NEXT, 0])  # (its value in the table: the kernel reads it there)
         while self.stepped1:
             self.k = k
@@ -837,7 +837,7 @@ class _PhaseClock:
         self.j, self.start = task.phase_index(t0), t0
         self.switches: list[dict] = []
         self.heights = {k: task.event_height(k) for k in task.events}
-        self._until = self._steady_until()
+        self.until = self._steady_until()  #: the time [s] before which this phase cannot switch
 
     def _steady_until(self) -> float:
         """The time before which a sample cannot switch the phase (:meth:`steady`): +inf in the
@@ -855,7 +855,7 @@ class _PhaseClock:
     def steady(self, t) -> bool:
         """True when a sample at time t cannot switch the phase (:meth:`phase`): the last phase, or
         a time-based end after t; False before a touchdown event (its height decides)."""
-        return t < self._until
+        return t < self.until
 
     def phase(self, t, q) -> int:
         task, j = self.task, self.j
@@ -869,13 +869,13 @@ class _PhaseClock:
             elif t >= e.timeout:
                 raise _Timeout(f"t = {t:.6g} s: {e.row} has not touched down by the timeout of phase {task.phases[j].name!r}")
         else:
-            switch = t >= self._until
+            switch = t >= self.until
         if switch:
             sw = self.planned.switches[j]
             self.switches.append({"t_planned": sw.t, "t": t, "before": sw.before, "after": sw.after,
                                   "released": list(sw.released), "added": list(sw.added)})  # fmt: skip
             self.j, self.start = j + 1, t
-            self._until = self._steady_until()
+            self.until = self._steady_until()
         return self.j
 
 
