@@ -244,7 +244,7 @@ class LinearProgram:
         binding = self.names[min(soft, key=lambda i: slack[i])] if soft else None
         return res.x[:nh], float(res.x[nh]), binding
 
-    def cap(self, system, split, q, v, a, caps, data, pyramid):
+    def cap(self, system, q, caps, pyramid):
         """A task's LP (:func:`distribute_task_forces`) at the state of :meth:`at`: ``caps``
         {contact: (bound [N], α)} bounds a ramping contact's normal force, weights its margins by α
         in the maximised one (α goes 1 → 0 along a release ramp and 0 → 1 after a touchdown, so the
@@ -326,7 +326,7 @@ def distribute_task_forces(controller, times, q_guess=None, branch=None, ramp: f
                 caps.update({c: min(1.0, max(t - ph.t_start, 0.0) / ramp) for c in add})
             caps = {c: (weight * a, a) for c, a in caps.items()}  # (the normal-force bound [N], its fraction α)
             lp = LinearProgram.at(sysm, split, p.q[i], p.v[i], p.a[i], prev, smooth, pyramid, eff, data)
-            lp.cap(sysm, split, p.q[i], p.v[i], p.a[i], caps, data, pyramid)
+            lp.cap(sysm, p.q[i], caps, pyramid)
             if i == 0 and k:  # continuity across the switch: the rows the previous phase knew
                 for j, r in enumerate(hat):
                     if r in last:
