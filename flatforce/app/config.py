@@ -1,6 +1,6 @@
 """YAML configuration → flatforce objects, validated with a schema.
 
-A config is data: it is read with ``yaml.safe_load`` (no tags, no code) and validated
+A config is data: it is read by PyYAML's safe loader (:func:`safe_load`; no tags, no code) and validated
 by pydantic models that forbid unknown keys and non-finite numbers.  Every error names
 the key path (``constraints[0].frame``) and, when the file is known, its line.  See
 ``docs/config.md`` for every key and its unit.
