@@ -1,11 +1,12 @@
 """Compile the suite's numba kernels before its tests, on both cores (tests/conftest.py starts it
 on a cold cache): ``python tests/warm_kernels.py A`` and ``... B`` run short jobs whose kernels
-barely overlap: A the configs without orientation rows (the ``*_basic`` kernels, friction,
-expressions, an atlas, a perturbed plant, a plan) and a legged plan, B legs, soles, MuJoCo's
-compiled sample and a sliding tool.  Each kernel is compiled once and cached; the tests then load
-it instead of both workers compiling it at once.  Measured: 64 of the suite's 66 kernels in 34 s;
-with MuJoCo's compiled sample (about 10 s more), A 30 s and B 35 s beside each other (the legged
-plan moved from B to A: B took 38 s).
+barely overlap: A MuJoCo's compiled sample (compiled for its signature, first, so that B's MuJoCo
+runs load it) and the configs without orientation rows (the ``*_basic`` kernels, friction,
+expressions, an atlas, a perturbed plant), B legs (a run and a plan), soles, a sliding tool in
+MuJoCo and the paper's plan.  Each kernel is compiled once and cached; the tests then load it
+instead of both workers compiling it at once.  Measured beside each other from a cold cache:
+A 33.7 s and B 32.9 s (36.2 s against 39.4 s for the last split, run after run: its legged plan
+in A compiled the orientation rows at the same time as B's legged run).
 """
 
 from __future__ import annotations
@@ -16,10 +17,10 @@ from pathlib import Path
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 PARTS = {
-    "A": [("paper_full_friction", [], "simulate"), ("paper_ring_atlas", [], "simulate"),
-          ("paper_full", ["plant.mass_scale=1.1"], "simulate"), ("paper_full", [], "plan"), ("solo12_stand", [], "plan")],
-    "B": [("solo12_stand", [], "simulate"), ("ur5_table", ["simulation.engine=mujoco"], "simulate"),
-          ("talos_stand", ["simulation.engine=mujoco"], "simulate")],
+    "A": [("mujoco", [], "compile"), ("paper_full_friction", [], "simulate"), ("paper_ring_atlas", [], "simulate"),
+          ("paper_full", ["plant.mass_scale=1.1"], "simulate")],
+    "B": [("solo12_stand", [], "simulate"), ("solo12_stand", [], "plan"), ("ur5_table", ["simulation.engine=mujoco"], "simulate"),
+          ("talos_stand", ["simulation.engine=mujoco"], "simulate"), ("paper_full", [], "plan")],
 }  # fmt: skip
 
 
@@ -29,6 +30,11 @@ def main(part: str) -> int:
 
     for name, sets, what in PARTS[part]:
         try:
+            if what == "compile":  # (MuJoCo's compiled sample at the one signature every run calls)
+                from flatforce.app.warm import _compile_mujoco
+
+                _compile_mujoco()
+                continue
             job = Job.from_file(CONFIGS / f"{name}.yaml", sets + ["simulation.duration=0.02"])
             job.simulate() if what == "simulate" else job.plan()
         except Exception:  # (MuJoCo missing, say): the tests compile what is left themselves
