@@ -512,22 +512,25 @@ class MujocoRun:
             plan = self._plan = self._plan_of(j, lay, out, t)
         _, _, pt, eq, law, checks = plan
         phi = buf if law else (self._phi(q, v) if i >= 0 else self.no_phi)  # (the law's φ: in its buffer)
-        if self.clock is not None:  # the next sample's mj_step1 here where no phase switches before it
-            table.T[_k.STEP1_NEXT, 0] = k < self.steps and self.clock.steady(self.t0 + (k + 1) * self.dt)
+        nxt = k < self.steps  # the next sample's mj_step1 in this one's kernel, where no phase switches before it
+        if self.clock is not None:  # (unphased: the table's flag stays 1)
+            nxt = nxt and self.clock.steady(self.t0 + (k + 1) * self.dt)
+            table.T[_k.STEP1_NEXT, 0] = nxt
         what, n, worst = _k.sample_at(table.T, table.F, pt.T, buf, phi, i, t, float(j), self.sub - 1 if k < self.steps else -1)
-        return self._outcome(what, n, worst, k, t, q, v, j, out, i, phi, eq, checks)
+        return self._outcome(what, n, worst, k, t, q, v, j, out, i, phi, eq, checks, nxt)
 
-    def _outcome(self, what, n, worst, k, t, q, v, j, out, i, phi, eq, checks) -> bool:
-        """After :func:`~flatforce.kernels.mujoco.sample_at` at sample k (recorded as i, or i < 0):
-        its outcome's bookkeeping, or its stop; True when the sample is done (see
-        :meth:`compiled_sample`)."""
+    def _outcome(self, what, n, worst, k, t, q, v, j, out, i, phi, eq, checks, nxt) -> bool:
+        """After :func:`~flatforce.kernels.mujoco.sample_at` at sample k (recorded as i, or i < 0;
+        ``nxt``: the kernel was asked for the next sample's mj_step1): its outcome's bookkeeping,
+        or its stop; True when the sample is done (see :meth:`compiled_sample`)."""
         recs = self.recs
+        self.stepped1 = False
         if what == _k.DONE:
             if i >= 0:  # recorded
                 recs.n += 1
                 if self.tau_applied is not None:
                     self.tau_applied[i] = out.tau
-            self.stepped1 = k < self.steps and bool(self.compiled.T[_k.STEP1_NEXT, 0])  # (the next sample's mj_step1 done)
+            self.stepped1 = nxt  # (the next sample's mj_step1 done)
             return True
         if what == _k.CHECKED:
             w, (pa, pb, ea, eb) = self.watch[j], checks[:4]
@@ -571,7 +574,7 @@ class MujocoRun:
             return k
         _, _, pt, eq, law, checks = plan
         T, F, P, buf, fj, no_phi = table.T, table.F, pt.T, out._buf, float(j), self.no_phi
-        step_into, sample_at, DONE = self.ctrls[j].step_into, _k.sample_at, _k.DONE
+        step_into, sample_at, outcome = self.ctrls[j].step_into, _k.sample_at, self._outcome
         recs, every, steps, sub, t0, dt = self.recs, self.record_every, self.steps, self.sub - 1, self.t0, self.dt
         clock, q, v, tau_applied, bar = self.clock, self.q, self.v, self.tau_applied, self._bar
         until = clock.until if clock is not None else None
@@ -589,16 +592,8 @@ class MujocoRun:
                 if nxt != flag:
                     T[_k.STEP1_NEXT, 0] = flag = nxt
             what, n, worst = sample_at(T, F, P, buf, phi, i, t, fj, -1 if last else sub)
-            if what == DONE:
-                if i >= 0:
-                    recs.n += 1
-                    if tau_applied is not None:
-                        tau_applied[i] = out.tau
-                self.stepped1 = nxt
-            else:
-                self.stepped1 = False
-                if not self._outcome(what, n, worst, k, t, q, v, j, out, i, phi, eq, checks):
-                    self.rest(k, t, q, v, j, out, out.tau if tau_applied is not None else None)
+            if not outcome(what, n, worst, k, t, q, v, j, out, i, phi, eq, checks, nxt):
+                self.rest(k, t, q, v, j, out, out.tau if tau_applied is not None else None)
             if last:
                 return k + 1
             if bar is not None and k % 200 == 0:
