@@ -142,6 +142,24 @@ def test_plant_at_rest_sticks_within_its_friction_and_slips_beyond():
             assert plant.last_modes.joints[0] == 0 and plant.stick_force[0] == pytest.approx(-tau, abs=1e-14)
 
 
+def test_a_one_joint_robots_kernels_take_the_layout_every_robots_do():
+    """A 6 × 1 J_w is C- and F-contiguous at once and numba would type it C, compiling every
+    kernel a second time for a one-joint robot: the evaluator hands the kernels a Fortran
+    buffer, typed as the arm's J_w is, that holds Pinocchio's J_w after every pass."""
+    import numba
+    import pinocchio as pin
+
+    ev = ff.ConstrainedSystem(one_joint_robot(), [], [ff.JointCoordinate("j")]).evaluator
+    arm = arm_systems(ff.Robot.from_urdf(ARM_URDF))[0].evaluator
+    assert numba.typeof(ev.Jw) == numba.typeof(arm.Jw) and numba.typeof(arm.Jw).layout == "F"
+    assert not ev.in_place and arm.in_place
+    for q in (0.3, -1.2):
+        ev.pinocchio_pass(np.array([q]))
+        data = ev.model.createData()
+        pin.computeJointJacobians(ev.model, data, np.array([q]))
+        assert np.array_equal(ev.Jw[:, 0], data.J.ravel()) and ev.Jw[:, 1].tolist() == [0.0] * 6
+
+
 def test_joint_dynamics_keys_and_errors():
     """robot.joint_dynamics: urdf keeps the URDF's (the Panda's damping), none removes them,
     a mapping overrides a joint; unknown joints and negative values are refused by name."""

@@ -558,8 +558,8 @@ def test_the_compiled_apply_ft_is_mujocos_own(config):
     for b in range(m.nbody):
         f, tau, point, qfrc = rng.normal(size=3), rng.normal(size=3), rng.normal(size=3), rng.normal(size=m.nv)
         before, want = qfrc.copy(), qfrc.copy()
-        mujoco.mj_applyFT(m, d, f, tau, point, b, want)
-        mk.apply_ft(f, tau, point, b, m.body_dofnum, m.body_dofadr, m.body_parentid, m.dof_parentid, m.body_rootid, d.cdof,
+        mujoco.mj_applyFT(m, d, f, tau, point, b, want)  # (the kernel takes the id as int32, as from site_body)
+        mk.apply_ft(f, tau, point, np.int32(b), m.body_dofnum, m.body_dofadr, m.body_parentid, m.dof_parentid, m.body_rootid, d.cdof,
                     d.subtree_com, qfrc)  # fmt: skip
         assert np.array_equal(qfrc, want), (config, b, np.abs(qfrc - want).max())
         moved += int(np.abs(want - before).max() > 0.0)

@@ -175,8 +175,14 @@ class Evaluator:
         self.J = self.views[("f", L.F_J)]
         self.drift = self.views[("f", L.F_DRIFT)]
         self.Jw = self.data.J  # a view into pin.Data, filled in place by the pass
+        self._J1 = None
         if self.Jw.ndim == 1:  # nv = 1: Pinocchio hands a 6 × 1 matrix over as a vector
-            self.Jw = self.Jw.reshape(6, 1)
+            # A 6 × 1 array is C- and F-contiguous at once and numba types it C, so every kernel
+            # would compile a second time for a one-joint robot.  The pass copies it into the
+            # first column of a 6 × 2 Fortran buffer, typed F as every other robot's J_w (the
+            # kernels read nv = len(q̇) columns).
+            self._J1 = self.Jw
+            self.Jw = np.zeros((6, 2), order="F")
         # the joint placements: a view of data.oMi itself when its layout allows, else a copy
         # of the parent joints' placements made at each pass
         self.X = placements_view(self.data, self.model.njoints)
@@ -189,6 +195,12 @@ class Evaluator:
             self.X.flags.writeable = False
 
     @property
+    def in_place(self) -> bool:
+        """True when :meth:`pinocchio_pass` is the one Pinocchio call alone: the kernels read
+        the placements and J_w where it leaves them (no copy to make after it)."""
+        return not self.fetch and self._J1 is None
+
+    @property
     def compiled(self) -> bool:
         """True when every row is compiled (no NumPy fallback)."""
         return not self.python
@@ -199,6 +211,8 @@ class Evaluator:
         call: the kernels form it from J_w and q̇ (:func:`~flatforce.kernels.rows.joint_jacobian_rate`),
         so ``v`` is not used here."""
         pin.computeJointJacobians(self.model, self.data, q)
+        if self._J1 is not None:
+            self.Jw[:, 0] = self._J1
         for j, M in self.fetch:  # only when data.oMi could not be viewed: into the copy
             X = self._X
             X[j, :9] = M.rotation.ravel(order="F")

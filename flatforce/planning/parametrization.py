@@ -323,7 +323,7 @@ class _Newton:
         ev, tol, eu = self.ev, self.tol, self.euclidean
         Jw, X, I, F, iw = ev.Jw, ev.X, ev.I, ev.F, ev.iw
         newton_point = ev.kernels.newton_point
-        bare = not ev.fetch  # the placements are read in place: the pass is one Pinocchio call
+        bare = ev.in_place  # the pass is one Pinocchio call
         self.factored = self.charted = False
         prev, good = np.inf, q
         for _ in range(self.max_iter):

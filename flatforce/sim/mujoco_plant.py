@@ -267,14 +267,11 @@ class MujocoPlant:
 
         self._layout = raw_layout(mj, self.d)
         self._scratch(64)
-        # a contact list's fields when MuJoCo has none (theirs are of another layout: one compiled readout)
-        self._no_contact = (np.zeros((1, 4), np.int32)[:, ::2], np.zeros(2, np.int32)[::2], np.zeros(2, np.int32)[::2],
-                            np.zeros((1, 18))[:, ::2], np.zeros(2)[::2], np.zeros((1, 6))[:, ::2], np.zeros((1, 10))[:, ::2],
-                            np.zeros(2)[::2])  # fmt: skip
 
     def _scratch(self, n) -> None:
-        """The raw readout's copies of n contacts' fields (geom, efc_address, dim, frame, dist, pos,
-        friction)."""
+        """The readout's copies of n contacts' fields (geom, efc_address, dim, frame, dist, pos,
+        friction): the raw readout fills them from mjData's memory, the bindings' path from their
+        views, so that both call the one compiled readout (int32 count, C arrays)."""
         self._con = (np.zeros((n, 2), np.int32), np.zeros(n, np.int32), np.zeros(n, np.int32), np.zeros((n, 9)),
                      np.zeros(n), np.zeros((n, 3)), np.zeros((n, 5)))  # fmt: skip
 
@@ -758,12 +755,14 @@ class MujocoPlant:
             else:
                 self._rest_rows(q, lam, force, torque)
                 return unloaded
-        if d.ncon:
+        n = d.ncon
+        if n:
+            if n > len(self._con[1]):
+                self._scratch(2 * n)
             con = d.contact  # its fields as arrays over the contacts (one wrapper, not one per contact)
-            fields = (con.geom, con.efc_address, con.dim, con.frame, con.dist, con.pos, con.friction, d.efc_force)
-        else:
-            fields = self._no_contact
-        unloaded = _k.readout(d.ncon, *fields, self._pyramidal, self._pair_k, self._pair_sign, self._is_sole, self._origin,
+            for dst, src in zip(self._con, (con.geom, con.efc_address, con.dim, con.frame, con.dist, con.pos, con.friction)):
+                dst[:n] = src
+        unloaded = _k.readout(np.int32(n), *self._con, d.efc_force, self._pyramidal, self._pair_k, self._pair_sign, self._is_sole, self._origin,
                               force, torque, normal, pen, self._normals, tang, self._prow, self._pk, self._pax, lam, *self._full,
                               d.site_xpos, d.site_xmat, self._R3)  # fmt: skip
         if self._eqs[2].size:
