@@ -730,11 +730,12 @@ class Config:
 
 
 def _values_of(reference):
-    """``values(row, t)``: the reference's value of an output row at task time t [s] (a KeyError
-    for a row it has no signal for)."""
+    """``values(row, t)``: the reference's value of an output row at task time t [s], a float, or
+    an array of them at an array of times (a KeyError for a row it has no signal for)."""
 
-    def values(row: str, t: float) -> float:
-        return float(reference.outputs[row].derivatives(t)[0])
+    def values(row: str, t):
+        r = reference.outputs[row].derivatives(t)[0]
+        return r if getattr(r, "ndim", 0) else float(r)
 
     return values
 

@@ -62,7 +62,7 @@ def nominal_touchdowns(task: Task, reference: Reference) -> None:
     config has them already)."""
     from ..model.assembly import nominal_touchdowns as from_values
 
-    from_values(task, lambda row, t: float(reference.outputs[row].derivatives(float(t))[0]))
+    from_values(task, lambda row, t: reference.outputs[row].derivatives(t)[0])  # (a time or an array of times)
 
 
 def default_splits(task: Task, q_starts: Sequence[np.ndarray] | None = None) -> list[ForceSplit]:

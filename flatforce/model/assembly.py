@@ -160,7 +160,9 @@ def assemble_task(robot, functions: Sequence[HolonomicFunction], phases: Sequenc
 def nominal_touchdowns(task: Task, values: Callable[[str, float], float]) -> None:
     """The nominal time of each touchdown event of ``task`` that has none: the first time in
     [after, timeout] where ``values(row, t)`` of its normal row reaches the surface (the height
-    sign × ψ_ref from > 0 to ≤ 0; sampled at 0.1 ms, refined by Brent's method)."""
+    sign × ψ_ref from > 0 to ≤ 0; sampled at 0.1 ms, refined by Brent's method).  ``values``
+    takes a time [s] or an array of times (the samples, in one call) and returns a value of the
+    same shape (the reference's signals do: :class:`~flatforce.law.signals.base.Signal`)."""
     todo = {k: e for k, e in task.events.items() if e.at is None}
     if not todo:
         return
@@ -173,7 +175,7 @@ def nominal_touchdowns(task: Task, values: Callable[[str, float], float]) -> Non
 
         ts = np.arange(e.after, e.timeout + 1e-12, 1e-4)
         try:
-            hs = np.array([h(t) for t in ts])
+            hs = e.sign * np.broadcast_to(np.asarray(values(e.row, ts), dtype=float), ts.shape)
         except KeyError:
             raise PhaseError(f"phase {task.phases[k].name!r}: no reference for {e.row!r}, whose touchdown ends it") from None
         below = np.flatnonzero(hs <= 0.0)
