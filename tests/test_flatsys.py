@@ -6,11 +6,17 @@ import pytest
 import flatforce as ff
 from conftest import ARM_URDF, arm_systems
 
-fs = pytest.importorskip("control.flatsys")
+# python-control takes seconds to import: only the worker that runs this module imports it
+pytestmark = pytest.mark.xdist_group("python-control")
 
 
 @pytest.fixture(scope="module")
-def arm_flat():
+def fs():
+    return pytest.importorskip("control.flatsys")
+
+
+@pytest.fixture(scope="module")
+def arm_flat(fs):
     arm = ff.Robot.from_urdf(ARM_URDF)
     full, _ = arm_systems(arm)
     q0, _ = ff.initial_state(full, ff.Reference({"x": 0.1}, {"line": 5.0}), branch={"joint2": "positive"}, velocity="zero")
@@ -33,7 +39,7 @@ def test_forward_and_reverse_are_inverse(arm_flat):
         np.testing.assert_allclose(np.concatenate([x2, u2]), np.concatenate([x, u]), atol=1e-9)
 
 
-def test_point_to_point_plan_is_tracked(arm_flat):
+def test_point_to_point_plan_is_tracked(arm_flat, fs):
     """python-control plans a rest-to-rest move of the paper's arm (x from 0.1 to 0.5 m in 2 s,
     5 N on the line); flatforce tracks it: states and torques equal the plan's to 1e-9 (against
     python-control's own evaluation of its trajectory, every 10 ms)."""

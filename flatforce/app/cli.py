@@ -276,13 +276,13 @@ def _show(args, result, system, title):
         viz.play_live(result, system, speed=args.speed, zmq_url=args.zmq_url)
 
 
-def _structure_along(job, p):
+def _structure_along(p, along):
     """Closest approach of the plan to each singular set: the smallest margin (rcond₁, the
     controller's own measure, recorded by the plan) and when; a sign change of a determinant
-    between two samples (the controller's LU factors, as a run sees them) is a crossing."""
-    from ..planning.friction import sign_changes, sliding_along
+    between two samples (the controller's LU factors, as a run sees them) is a crossing.
+    ``along``: the sliding contacts along the plan (where one reverses, [J_effᵀ R̄  P] jumps)."""
+    from ..planning.friction import sign_changes
 
-    along = sliding_along(job.system, p)  # where a sliding contact reverses, [J_effᵀ R̄  P] jumps
     worst = {}
     for key, margin, sign in (("chart", p.rcond_chart, p.det_sign_chart),
                               ("nonorthogonality", p.rcond_split, p.det_sign_split)):  # fmt: skip
@@ -315,14 +315,17 @@ def cmd_check(args) -> int:
     if not p.complete:
         print(f"  plan stopped: {p.message}")
     if len(p.t):
-        worst = _structure_along(job, p)
+        from ..planning.friction import sliding_along
+
+        along = sliding_along(job.system, p)
+        worst = _structure_along(p, along)
         for key, (val, t, crossing) in worst.items():
             flag = "ok" if val >= threshold else "FAILS"
             ok &= val >= threshold
             where = f"crosses between t = {crossing[0]:.4g} and {crossing[1]:.4g} s" if crossing else f"at t = {t:.4g} s"
             print(f"  closest approach, {key:<17}: margin {val:.3e} {where}  {flag}")
         ok &= _print_feasibility(job, p)
-        ok &= _print_sliding(job, p)
+        ok &= _print_sliding(along)
     print("check " + ("passed" if ok else f"FAILED (threshold {threshold:g} on the margins; contacts and efforts >= 0)"))
     return EXIT_OK if ok else EXIT_STOPPED
 
@@ -359,13 +362,13 @@ def _print_wrapping(job) -> bool:
     return not lines
 
 
-def _print_sliding(job, p) -> bool:
-    """One line per sliding contact along the plan (reversals with τ̄'s jump, the Painlevé ratio);
-    True when none fails."""
-    from ..planning.friction import PAINLEVE_MIN, sliding_along
+def _print_sliding(along) -> bool:
+    """One line per sliding contact along the plan (``along``: reversals with τ̄'s jump, the
+    Painlevé ratio); True when none fails."""
+    from ..planning.friction import PAINLEVE_MIN
 
     ok = True
-    for sl in sliding_along(job.system, p):
+    for sl in along:
         jumps = ", ".join(f"t = {t:.4g} s |d tau_bar| {d:.3g}" for t, d in sl.reversals[:4]) or "none"
         probs = sl.problems()
         print(f"  sliding {sl.name}: mu {sl.mu:g}, friction up to {np.abs(sl.friction).max(initial=0.0):.4g} N, "

@@ -25,6 +25,7 @@ import numpy as np
 import pinocchio as pin
 import scipy.linalg
 
+from ..model.functions.base import kinematics_pass
 from ..model.sliding import effective_jacobian, frame_motion, slip_direction, sliding_contacts
 
 #: a Painlevé ratio below this fails ``check`` (the contact force is nearly indeterminate there)
@@ -84,7 +85,8 @@ def sliding_along(system, plan) -> list[SlidingAlongPlan]:
     S, pain, det = np.zeros((T, K, 3)), np.zeros((T, K)), np.zeros(T)
     for i in range(T):
         q, v, a = plan.q[i], plan.v[i], plan.a[i]
-        st = system.kinematics(q, v, data, backend="numpy")
+        kinematics_pass(model, data, q, v)  # (the contacts' frames' motion)
+        st = system.kinematics(q, v)  # Jφ of the compiled rows, the law's own
         motions = [frame_motion(model, data, c.frame_id) for c in contacts]
         for k, (c, m) in enumerate(zip(contacts, motions)):
             S[i, k] = slip_direction(m[0], m[1], c.normal, v, a, 1e-12)[0]
