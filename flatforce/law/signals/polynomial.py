@@ -37,10 +37,13 @@ class Polynomial(Signal, tag="polynomial"):
                 f"polynomial coefficients must be finite numbers, got {coefficients!r}"
             )
         self.poly = np.polynomial.Polynomial(c)
+        P = np.polynomial.polynomial
+        self._coef = (c, P.polyder(c, 1), P.polyder(c, 2))  # (r, ṙ, r̈: formed once, not per call)
 
     def derivatives(self, t):
         t = np.asarray(t, dtype=float)
-        return np.stack([self.poly(t), self.poly.deriv(1)(t), self.poly.deriv(2)(t)])
+        polyval = np.polynomial.polynomial.polyval  # (Horner, as Polynomial's own call on its identity domain)
+        return np.array([polyval(t, c) for c in self._coef])  # (3, *shape(t)), as np.stack
 
     def compile(self):
         c = self.poly.coef
