@@ -13,6 +13,8 @@ distribution and of the plant's stick forces.
 
 from __future__ import annotations
 
+import os
+import threading
 from types import SimpleNamespace
 
 import numpy as np
@@ -44,6 +46,26 @@ def det_sign(A: np.ndarray) -> float:
 
 
 _HIGHS_STATUS = {"kOptimal": 0, "kTimeLimit": 1, "kIterationLimit": 1, "kInfeasible": 2, "kUnbounded": 3}
+_SOLVERS = threading.local()  # {method: (pid, Highs)} per thread
+
+
+def _highs(method: str):
+    """A HiGHS instance of this thread and process for ``method``, reused from call to call:
+    ``clearModel`` leaves it as a new one with its options (no model, basis or solution), without
+    highspy's set-up of a new instance (about 85 µs; a plan's force distribution solves one LP per
+    sample).  A forked process makes its own."""
+    import highspy  # on use
+
+    pid, h = getattr(_SOLVERS, method, (None, None))
+    if pid == os.getpid():
+        h.clearModel()
+        return h
+    h = highspy.Highs()
+    h.setOptionValue("output_flag", False)
+    if method == "highs-ipm":
+        h.setOptionValue("solver", "ipm")
+    setattr(_SOLVERS, method, (os.getpid(), h))
+    return h
 
 
 def linprog(cost, A_ub, b_ub, bounds, method="highs"):
@@ -55,10 +77,7 @@ def linprog(cost, A_ub, b_ub, bounds, method="highs"):
 
     if method not in ("highs", "highs-ipm"):
         raise ValueError(f"LP method: 'highs' or 'highs-ipm', got {method!r}")
-    h = highspy.Highs()
-    h.setOptionValue("output_flag", False)
-    if method == "highs-ipm":
-        h.setOptionValue("solver", "ipm")
+    h = _highs(method)
     inf = highspy.kHighsInf
     A = np.asarray(A_ub, dtype=float)
     m, nz = A.shape

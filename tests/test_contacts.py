@@ -228,3 +228,33 @@ def test_force_distribution_names_the_time_and_contact_when_infeasible(tmp_path,
     err = capsys.readouterr().err
     assert re.search(r"reference\.forces: .*no force distribution keeps every contact at t = [0-9.]+ s: "
                      r"contact (FL|FR|HL|HR)_FOOT binds \(best margin -", err)  # fmt: skip
+
+
+def test_the_reused_lp_solver_carries_nothing_from_one_lp_to_the_next():
+    """flatforce.linalg.linprog reuses one HiGHS per thread and process (cleared between LPs):
+    random LPs, with an infeasible and an unbounded one among them, solved in one order and then
+    in the reverse order give the same status and x bit for bit, and x equals scipy's linprog
+    (its own HiGHS instance per call) to 1e-9 where it is optimal."""
+    import scipy.optimize
+
+    from flatforce.linalg import linprog
+
+    rng = np.random.default_rng(11)
+    lps = []
+    for _ in range(12):
+        n, m = rng.integers(2, 6), rng.integers(3, 9)
+        A = rng.normal(size=(m, n))
+        lps.append((rng.normal(size=n), A, A @ rng.normal(size=n) + rng.uniform(0.1, 1.0, m), [(-5.0, 5.0)] * n, "highs"))
+    lps.append((np.ones(2), np.array([[1.0, 0.0], [-1.0, 0.0]]), np.array([-1.0, -1.0]), [(None, None)] * 2, "highs"))  # x ≤ −1, x ≥ 1
+    lps.append((np.array([-1.0, 0.0]), np.array([[0.0, 1.0]]), np.array([1.0]), [(None, None)] * 2, "highs"))  # unbounded
+    lps.append(lps[0][:4] + ("highs-ipm",))
+    first = [linprog(*lp) for lp in lps]
+    again = [linprog(*lp) for lp in reversed(lps)][::-1]
+    for lp, a, b in zip(lps, first, again):
+        assert a.status == b.status and (a.x is None) == (b.x is None)
+        if a.x is not None:
+            assert np.array_equal(a.x, b.x)
+    assert [r.status for r in first[-3:-1]] == [2, 3]
+    for lp, a in zip(lps[:12], first[:12]):
+        ref = scipy.optimize.linprog(lp[0], A_ub=lp[1], b_ub=lp[2], bounds=lp[3], method="highs")
+        assert ref.status == a.status == 0 and np.abs(a.x - ref.x).max() < 1e-9
