@@ -359,6 +359,21 @@ def test_a_settled_start_loads_the_constraints_from_the_first_sample(name, first
     assert np.abs(dv).max() < 2e-3 and np.abs(st.J_psi @ dv).max() < 1e-12, dv
 
 
+def test_a_settled_start_that_does_not_settle_says_so():
+    """Talos started 1 cm off its base reference: the settled start's fixed point leaves MuJoCo's
+    force 45 N (10 %) off the rigid λ on a sole's row (measured), and the run's warnings say so,
+    naming the row, both forces and the tolerance; the shipped 5 mm start settles to 9.8e-3 N and
+    says nothing."""
+    from flatforce.sim.mujoco_run import SETTLE_TOL
+
+    sets = ["simulation.engine=mujoco", "simulation.mujoco.settled_start=true", "simulation.duration=0.004"]
+    far = Job.from_file(CONFIGS / "talos_stand.yaml", sets + ["simulation.initial.offset={base.y: 0.01}"]).simulate()
+    said = [w for w in far.warnings if "settled start" in w]
+    assert len(said) == 1 and "left_sole." in said[0] and f"more than {SETTLE_TOL:.1%} of the largest force" in said[0], far.warnings
+    near = Job.from_file(CONFIGS / "talos_stand.yaml", sets).simulate()
+    assert not [w for w in near.warnings if "settled start" in w], near.warnings
+
+
 def test_a_lost_contact_stops_the_mujoco_run_or_is_recorded():
     """solo12 asked to pull its HR foot (HR_FOOT.z = -3 N): in MuJoCo HR and FL lift off at once.
     Before, the law went on commanding four rigid feet (|tau_bar| to 1.2e6 N·m, NaN at 68 ms); now

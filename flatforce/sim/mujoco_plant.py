@@ -506,7 +506,8 @@ class MujocoPlant:
 
         I and R depend on the offset (``solimp``), f on the velocity, hence a few passes.
 
-        Returns (the largest |λ_MuJoCo − lam| [N] at the start afterwards, the start's v)."""
+        Returns (the largest |λ_MuJoCo − lam| [N] at the start afterwards, the start's v); its row,
+        MuJoCo's force and the rigid one in :attr:`settle_worst`."""
         mj, m, d = self.mujoco, self.m, self.d
         lam = np.asarray(lam, dtype=float)
         v = np.array(v, dtype=float)
@@ -539,7 +540,10 @@ class MujocoPlant:
         self.reset(q, v)
         active = np.array([any(r in it.rows for it in self.items if it.kind in ("point", "sole") or
                                (it.eq >= 0 and d.eq_active[it.eq])) for r in self.rows])  # fmt: skip
-        return float(np.abs(meas - lam)[active].max(initial=0.0)), v
+        dev = np.where(active, np.abs(meas - lam), 0.0)
+        i = int(np.argmax(dev)) if dev.size else -1
+        self.settle_worst = (self.rows[i], float(meas[i]), float(lam[i])) if i >= 0 else None  # (row, MuJoCo's, rigid)
+        return float(dev.max(initial=0.0)), v
 
     def _efc_jacobian(self) -> np.ndarray:
         """MuJoCo's constraint Jacobian (nefc × nv), dense whichever layout the model uses."""

@@ -46,6 +46,9 @@ from .sliding_report import sliding_report
 from .stops import Stop, StopPolicy
 
 _UNSTABLE = "MuJoCo: the simulation is unstable (NaN, Inf or huge acceleration)"
+SETTLE_TOL = 1e-2
+"""A settled start that leaves MuJoCo's force at the start further than this fraction of the
+largest rigid force (taken as at least 1 N) from the rigid λ is said in the run's warnings."""
 
 
 def run_mujoco(plant, controller, q0, v0, duration, dt, t0=0.0, record_every=1, progress=False,
@@ -352,7 +355,7 @@ class MujocoRun:
             if task is None and self.fb is None and self.adapters is None:
                 rate = self._force_rate(q0, v, out0)  # (one law: j0 = 0)
                 out0 = self.ctrls[j0](t0, q0, v)
-            _, v = plant.settle(q0, v0, out0.tau, lam0, out0.qdd, hold, rate)
+            err, v = plant.settle(q0, v0, out0.tau, lam0, out0.qdd, hold, rate)
         if self.sliding:  # the explicit sliding friction at the start: its normal force the settled contacts'
             tau = out0.tau  # own, and the contacts settled again under the law's effort with that friction
             for _ in range(2):
@@ -360,10 +363,16 @@ class MujocoRun:
                 qf = np.zeros(plant.m.nv)
                 self.friction.apply(self.fn_hist, self.f_slide, qf)
                 tau = out0.tau + plant.smap.force_to_pin(q0, qf)
-                _, v = plant.settle(q0, v0, tau, lam0, out0.qdd, hold, rate)
+                err, v = plant.settle(q0, v0, tau, lam0, out0.qdd, hold, rate)
             self._start_normals(q0, v, tau)
             if rate is not None:  # the history of a normal force already changing at the rigid rate
                 self._start_normal_rates(q0, rate)
+        big = float(np.abs(lam0).max(initial=0.0))
+        if err > SETTLE_TOL * max(big, 1.0) and plant.settle_worst is not None:  # said, never silent
+            row, got, want = plant.settle_worst
+            self.warnings.append(f"t = {t0:.6g} s: settled start: MuJoCo's force on {row} is {got:.6g} where the rigid "
+                                 f"law has {want:.6g} ({err:.3g} off, more than {SETTLE_TOL:.1%} of the largest force, "
+                                 f"{big:.4g}): the run starts with that transient")  # fmt: skip
 
     def _start_normal_rates(self, q0, rate) -> None:
         """The sliding friction's normal forces of the two samples before the start, f_n − dt ḟ_n
