@@ -30,7 +30,9 @@ from flatforce.sim.mujoco_plant import MujocoPlant  # noqa: E402
 from bench_step import floor_fn, machine, run_suite  # noqa: E402
 
 CONFIGS = ["paper_full", "paper_under", "ur5_table", "ur5_table_passive", "panda_wipe", "five_bar", "solo12_stand", "talos_stand",
-           "arm_touch_press_lift", "ur5_touch_slide_lift", "talos_weight_shift", "paper_ring_atlas", "ur5_sphere", "crank_3r"]  # fmt: skip
+           "arm_touch_press_lift", "ur5_touch_slide_lift", "talos_weight_shift", "paper_ring_atlas", "ur5_sphere", "crank_3r",
+           "paper_full_friction", "paper_under_friction", "ur5_wipe", "xarm7_table", "solo12_crawl", "solo12_three_feet",
+           "paper_ring"]  # fmt: skip (every shipped config: tests/test_small_things.py checks)
 
 
 def compare(name, duration=None):

@@ -100,3 +100,14 @@ def test_a_frame_name_a_link_and_a_joint_share_means_the_link():
 def test_the_package_exports_job_and_lists_only_its_own_names():
     assert ff.Job.from_file and ff.load_config and "Job" in dir(ff) and "Job" in ff.__all__
     assert not {"TYPE_CHECKING", "annotations"} & set(dir(ff))
+
+
+def test_the_mujoco_benchmark_runs_every_shipped_config():
+    """benchmarks/bench_mujoco.py's table is of every config in configs/ (read from its source,
+    not imported): a config added later is benchmarked in MuJoCo too."""
+    import ast
+
+    src = (ROOT / "benchmarks" / "bench_mujoco.py").read_text()
+    node = next(n for n in ast.parse(src).body if isinstance(n, ast.Assign) and getattr(n.targets[0], "id", "") == "CONFIGS")
+    listed = ast.literal_eval(node.value)
+    assert len(listed) == len(set(listed)) and set(listed) == {p.stem for p in (ROOT / "configs").glob("*.yaml")}
