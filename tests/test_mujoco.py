@@ -325,7 +325,8 @@ def test_export_reloads_to_the_model_it_built(path, tmp_path):
 
 @pytest.mark.parametrize("name, first, whole", [("paper_full", 1e-3, 1e-3), ("five_bar", 1e-6, 1e-5), ("crank_3r", 1e-9, 1e-6),
                                                 ("solo12_stand", 5e-4, 2e-3), ("talos_stand", 5e-2, 5e-1),
-                                                ("ur5_table", 5e-4, 5e-5), ("panda_wipe", 5e-4, 5e-4)])  # fmt: skip
+                                                ("ur5_table", 5e-4, 5e-5), ("panda_wipe", 5e-4, 5e-4),
+                                                ("paper_full_friction", 1e-4, 1e-3)])  # fmt: skip
 def test_a_settled_start_loads_the_constraints_from_the_first_sample(name, first, whole):
     """simulation.mujoco.settled_start: each constraint preloaded so that MuJoCo's soft rows carry
     the rigid law's λ at its acceleration at t = 0 (a_ref = R λ + J q̈*): an equality's anchor (or a
@@ -343,7 +344,10 @@ def test_a_settled_start_loads_the_constraints_from_the_first_sample(name, first
     normal force is the settled one, with a history already changing at the rigid rate (the
     friction's extrapolated f_n follows from the first step: ur5_table's 0.3 s peak 4.2e-4 N at
     1 ms without it) (measured 8.1e-6 and 4.9e-6 N at the first sample, 1.8e-5 and 4.6e-5 N over
-    the 0.3 s, against 0.066 and 2.0 N unsettled)."""
+    the 0.3 s, against 0.066 and 2.0 N unsettled). A sliding contact at rest (paper_full_friction's
+    tip, v: zero) slides at its first sample along the law's ŝ, its tangential acceleration's, not
+    along ŝ_ε of the creep velocity (about 0: no friction where the law has μ f_n): its first
+    sample 3.7e-5 N (0.26 N before, 0.071 N unsettled), 4.8e-4 N over the 0.3 s."""
     sets = ["simulation.engine=mujoco", "simulation.duration=0.3"]
     err = {}
     job = Job.from_file(CONFIGS / f"{name}.yaml")

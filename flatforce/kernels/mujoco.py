@@ -365,11 +365,13 @@ def apply_ft(f, tau, point, body, body_dofnum, body_dofadr, body_parentid, dof_p
 
 
 @njit(cache=True)
-def sliding_friction(which, mu, normals, sites, site_body, body_root, cvel, site_xpos, subtree_com, fn_hist, eps, cop,
-                     force, torque, magnitude, chain, cdof, qfrc):  # fmt: skip
+def sliding_friction(which, mu, normals, rest, sites, site_body, body_root, cvel, site_xpos, subtree_com, fn_hist, eps,
+                     cop, force, torque, magnitude, chain, cdof, qfrc):  # fmt: skip
     r"""The explicit Coulomb force of each sliding contact i (contact ``which[i]``, friction
     ``mu[i]``, normal ``normals[i]``) on the robot, f_t = −μ f_n ŝ_ε, ŝ_ε = v_t/√(|v_t|² + ε²)
-    (v_t its site's velocity off the normal), at its site (world) [N] into ``force[i]``; its
+    (v_t its site's velocity off the normal; where ``rest[i]`` is not zero, ŝ = ``rest[i]``: a
+    start at rest, at its first sample, slides along the rigid law's unit direction), at its site
+    (world) [N] into ``force[i]``; its
     moment r × f_t [N m] about the site into ``torque[i]`` (a pad's acts at its centre of
     pressure r = ``cop[k]``; a point's at the point, r = 0); |f_t| into ``magnitude``.  f_n is
     this sample's normal force extrapolated from the last two measured, 2 f_n[k−1] − f_n[k−2]
@@ -384,7 +386,11 @@ def sliding_friction(which, mu, normals, sites, site_body, body_root, cvel, site
         t0, t1, t2 = v0 - vn * n0, v1 - vn * n1, v2 - vn * n2
         a, b = fn_hist[0, k], fn_hist[1, k]
         fn = 0.0 if np.isnan(b) else max(b if np.isnan(a) else 2.0 * b - a, 0.0)
-        g = -mu[i] * fn / np.sqrt(t0 * t0 + t1 * t1 + t2 * t2 + eps * eps)
+        r0, r1, r2 = rest[i, 0], rest[i, 1], rest[i, 2]
+        if r0 != 0.0 or r1 != 0.0 or r2 != 0.0:  # a start at rest: along the direction it starts to slide
+            g, t0, t1, t2 = -mu[i] * fn, r0, r1, r2
+        else:
+            g = -mu[i] * fn / np.sqrt(t0 * t0 + t1 * t1 + t2 * t2 + eps * eps)
         f0, f1, f2 = g * t0, g * t1, g * t2
         force[i, 0], force[i, 1], force[i, 2] = f0, f1, f2
         magnitude[i] = np.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
@@ -526,7 +532,7 @@ AFTER_LAW = (("step2", "int"), ("m", "int"), ("d", "int"), ("bad", "int"), ("q",
 #: the rows after AFTER_LAW's in sample_at's table: the records, the advance, the held contacts
 SAMPLE = (("M", "f2"), ("sample", "f1"), ("finish", "int"), ("max_violation", "float"), ("step", "int"), ("qpos", "f1"),
           ("qvel", "f1"), ("iq", "i1"), ("jq", "i1"), ("v", "f1"), ("watched", "b1"), ("step1", "int"),
-          ("step1_next", "int"))  # fmt: skip
+          ("step1_next", "int"), ("rest_s", "f2"))  # fmt: skip
 #: the rows of sample_at's plan table (a phase's output layout's: the effort's, ψ's and e's entries in the
 #: law's output, the records' gathers, the active equalities' φ entries, the output checks' arrays)
 PLAN = (("tau_a", "int"), ("tau_b", "int"), ("psi_a", "int"), ("psi_b", "int"), ("e_a", "int"), ("e_b", "int"),
@@ -535,6 +541,7 @@ PLAN = (("tau_a", "int"), ("tau_b", "int"), ("psi_a", "int"), ("psi_b", "int"), 
 #: sample_at's outcomes
 (DONE, NOT_FINITE, UNSTABLE, UNSTABLE_AFTER, READ, UNREAD, VIOLATED, CHECKED) = range(8)
 STEP1_NEXT = 83  # the row of step1_next (the caller sets it per sample)
+REST_S = 84  # the row of the sliding contacts' directions at rest (sliding_friction's ``rest``)
 
 
 @njit(cache=True)
@@ -569,7 +576,7 @@ def sample_at(T, F, P, buf, phi, i, t, j, sub):
     which, sites, site_body, body_root = _i1(T, 12), _i1(T, 15), _j1(T, 16), _j1(T, 17)
     cvel, site_xpos, subtree_com, fn_hist = _f2(T, 18), _f2(T, 19), _f2(T, 20), _f2(T, 21)
     if which.shape[0]:
-        sliding_friction(which, _f1(T, 13), _f2(T, 14), sites, site_body, body_root, cvel, site_xpos, subtree_com, fn_hist,
+        sliding_friction(which, _f1(T, 13), _f2(T, 14), _f2(T, REST_S), sites, site_body, body_root, cvel, site_xpos, subtree_com, fn_hist,
                          F[T[22, 0]], _f2(T, 23), _f2(T, 24), _f2(T, 25), _f1(T, 26),
                          (_j1(T, 27), _j1(T, 28), _j1(T, 29), _j1(T, 30)), _f2(T, 31), qfrc)  # fmt: skip
     call_mj(T[0, 0], T[1, 0], T[2, 0])

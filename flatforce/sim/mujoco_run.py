@@ -313,10 +313,10 @@ class MujocoRun:
                  max_violation=self.max_violation, step=self.steps_at[0], qpos=self.qpos, qvel=self.qvel, iq=sm.iq, jq=sm.jq,
                  v=self.v, watched=self.watched, step1=self.steps_at[2], step1_next=1)  # fmt: skip
         if fr is not None:
-            v.update(which=fr.which, mu_s=fr.mu, normals_s=fr.normals, force_s=fr.force, torque_s=fr.torque)
+            v.update(which=fr.which, mu_s=fr.mu, normals_s=fr.normals, force_s=fr.force, torque_s=fr.torque, rest_s=fr.rest)
         else:  # (none: the same kernel, no sliding contact)
             v.update(which=np.zeros(0, np.int64), mu_s=np.zeros(0), normals_s=np.zeros((0, 3)), force_s=np.zeros((0, 3)),
-                     torque_s=np.zeros((0, 3)))  # fmt: skip
+                     torque_s=np.zeros((0, 3)), rest_s=np.zeros((0, 3)))  # fmt: skip
         return ArgTable(_k.AFTER_LAW + _k.SAMPLE, v)
 
     def advance(self, t, sub) -> None:
@@ -358,6 +358,7 @@ class MujocoRun:
             err, v = plant.settle(q0, v0, out0.tau, lam0, out0.qdd, hold, rate)
         if self.sliding:  # the explicit sliding friction at the start: its normal force the settled contacts'
             tau = out0.tau  # own, and the contacts settled again under the law's effort with that friction
+            self.friction.start_at_rest(q0, v0, out0.qdd)  # (a contact at rest: along the law's ŝ)
             for _ in range(2):
                 self._start_normals(q0, v, tau)
                 qf = np.zeros(plant.m.nv)
@@ -676,6 +677,8 @@ class MujocoRun:
                     self.rest(k, t, q, v, j, out, applied)
                 if k == steps:
                     break
+                if k == 0 and self.friction is not None:  # (a start at rest slides along the law's ŝ at its first sample)
+                    self.friction.rest[:] = 0.0
                 if bar is not None and k % 200 == 0:
                     bar.update(200 if k else 1)
                 k += 1
@@ -903,12 +906,30 @@ class _SlidingFriction:
         self.chain = (m.body_dofnum, m.body_dofadr, m.body_parentid, m.dof_parentid)
         self.cdof = d.cdof
         self.force, self.torque = np.zeros((len(sliding), 3)), np.zeros((len(sliding), 3))
+        self.rest = np.zeros((len(sliding), 3))  # ŝ of a start at rest, for its first sample (zero: ŝ_ε)
 
     def apply(self, fn_hist, magnitude, qfrc) -> None:
         """Add the forces into ``qfrc`` (MuJoCo's coordinates), their magnitudes into ``magnitude`` [N]."""
         plant = self.plant
-        _k.sliding_friction(self.which, self.mu, self.normals, *self.kin, fn_hist, plant.params.sliding_eps, plant.cop,
-                            self.force, self.torque, magnitude, self.chain, self.cdof, qfrc)  # fmt: skip
+        _k.sliding_friction(self.which, self.mu, self.normals, self.rest, *self.kin, fn_hist, plant.params.sliding_eps,
+                            plant.cop, self.force, self.torque, magnitude, self.chain, self.cdof, qfrc)  # fmt: skip
+
+    def start_at_rest(self, q, v, qdd) -> None:
+        """At a settled start (q, q̇) with the rigid law's q̈*: each sliding contact at rest
+        (|v_t| ≤ REST_SPEED) slides at its first sample along the direction the law's does, its
+        tangential acceleration's (:func:`~flatforce.model.sliding.slip_direction`), not along
+        ŝ_ε of the creep velocity (about 0 at rest: no friction where the law has μ f_n)."""
+        from ..model.dynamics import REST_SPEED
+        from ..model.functions.base import kinematics_pass
+        from ..model.sliding import frame_motion, slip_direction
+
+        plant = self.plant
+        kinematics_pass(plant.model, plant.data, q, v)
+        for i, k in enumerate(self.which):
+            Jp, acc, _ = frame_motion(plant.model, plant.data, plant.contacts[k].f.frame_id)
+            s, speed = slip_direction(Jp, acc, self.normals[i], v, qdd, REST_SPEED)
+            if speed <= REST_SPEED:
+                self.rest[i] = s
 
 
 def _sticks(it) -> bool:
