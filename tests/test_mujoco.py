@@ -324,9 +324,9 @@ def test_export_reloads_to_the_model_it_built(path, tmp_path):
 
 
 @pytest.mark.parametrize("name, first, whole", [("paper_full", 1e-3, 1e-3), ("five_bar", 1e-6, 1e-5), ("crank_3r", 1e-9, 1e-6),
-                                                ("solo12_stand", 5e-4, 2e-3), ("talos_stand", 5e-2, 5e-1),
+                                                ("solo12_stand", 5e-4, 2e-3), ("talos_stand", 2e-2, 2e-1),
                                                 ("ur5_table", 5e-4, 5e-5), ("panda_wipe", 5e-4, 5e-4),
-                                                ("paper_full_friction", 1e-4, 1e-3)])  # fmt: skip
+                                                ("paper_full_friction", 1e-4, 1e-3), ("xarm7_table", 1e-2, 1.5e-2)])  # fmt: skip
 def test_a_settled_start_loads_the_constraints_from_the_first_sample(name, first, whole):
     """simulation.mujoco.settled_start: each constraint preloaded so that MuJoCo's soft rows carry
     the rigid law's λ at its acceleration at t = 0 (a_ref = R λ + J q̈*): an equality's anchor (or a
@@ -347,7 +347,11 @@ def test_a_settled_start_loads_the_constraints_from_the_first_sample(name, first
     the 0.3 s, against 0.066 and 2.0 N unsettled). A sliding contact at rest (paper_full_friction's
     tip, v: zero) slides at its first sample along the law's ŝ, its tangential acceleration's, not
     along ŝ_ε of the creep velocity (about 0: no friction where the law has μ f_n): its first
-    sample 3.7e-5 N (0.26 N before, 0.071 N unsettled), 4.8e-4 N over the 0.3 s."""
+    sample 3.7e-5 N (0.26 N before, 0.071 N unsettled), 4.8e-4 N over the 0.3 s.  A sole's
+    corners start on the rate of its split (talos_stand's 0.3 s peak 0.13 N, 0.22 N without);
+    a damped robot's offsets carry the explicit acceleration MuJoCo's solve sees, a = ā + h M⁻¹ D ā
+    (xarm7_table's first sample 8.4e-3 N, 2.1e-2 N with ā; 1.7e-6 N without the Coulomb friction
+    of its two joints at rest, whose frictionloss rows have no velocity free to settle them)."""
     sets = ["simulation.engine=mujoco", "simulation.duration=0.3"]
     err = {}
     job = Job.from_file(CONFIGS / f"{name}.yaml")
@@ -412,6 +416,35 @@ def test_state_map_acceleration_is_the_rate_of_mujocos_velocity():
     exact = smap.acc_to_mj(q, v, a)
     assert np.abs(exact - fd).max() < 1e-8 * np.abs(exact).max(), np.abs(exact - fd).max()
     assert np.abs(exact - smap.T(q) @ a).max() > 1e-3  # the free-flyer's term is there (it is not T a)
+
+
+@pytest.mark.parametrize("integrator", ["implicitfast", "euler", "discrete"])
+def test_the_settled_starts_explicit_acceleration_is_mujocos_own(integrator):
+    """MujocoPlant._explicit_acc against MuJoCo's own step on the damped xArm7 (2–10 N·m·s/rad),
+    away from its table: the step moves the state by ā = (v₊ − v)/h while mj_forward's qacc is the
+    explicit acceleration a its constraint solve sees; _explicit_acc(ā) = a to 1e-9 relative (an
+    implicit-damping integrator, where a − ā = h M⁻¹ D ā is 1e-2 of ā here) and ā itself under
+    ``discrete``, which solves in the damped metric."""
+    job = Job.from_file(CONFIGS / "xarm7_table.yaml")
+    plant = MujocoPlant(job.system, integrator=integrator)
+    m, d, h = plant.m, plant.d, plant.params.timestep
+    rng = np.random.default_rng(5)
+    q = job.q0.copy()
+    q[1] -= 0.4  # the tool lifted off the table: no constraint row but the joints' frictionloss
+    plant.reset(q, rng.normal(size=m.nv))
+    m.dof_frictionloss[:] = 0.0
+    d.qfrc_applied[:] = rng.normal(size=m.nv)
+    mujoco.mj_forward(m, d)
+    assert d.nefc == 0
+    a, v = d.qacc.copy(), d.qvel.copy()
+    mujoco.mj_step(m, d)
+    a_bar = (d.qvel - v) / h
+    explicit = plant._explicit_acc(a_bar)
+    if integrator == "discrete":
+        assert np.array_equal(explicit, a_bar)
+    else:
+        assert np.abs(explicit - a).max() <= 1e-9 * np.abs(a).max(), np.abs(explicit - a).max()
+        assert np.abs(a - a_bar).max() > 1e-3 * np.abs(a).max()  # (the damping's term is there)
 
 
 @pytest.mark.parametrize("config,cone", [("solo12_stand", "elliptic"), ("solo12_stand", "pyramidal"), ("talos_stand", "elliptic"),

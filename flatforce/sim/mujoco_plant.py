@@ -485,7 +485,8 @@ class MujocoPlant:
         * a contact's normal row: pos − margin = −(R λ + J q̈* + B J v) / (K I), an offset in the
           model, never the state: a contact pair's ``margin`` (a point's), a sole's margin and its
           box tilted about its bottom face's centre so that each corner carries its share of the
-          sole's normal force and moments (:meth:`_settle_sole`);
+          sole's normal force and moments (:meth:`_settle_sole`); J q̈* there is the explicit
+          acceleration MuJoCo's solve sees, with implicit joint damping (:meth:`_explicit_acc`);
         * an equality's rows: pos = −(R λ + B J v) / (K I), its anchor site moved by the violation
           it needs (a connect), a tendon's length offset (a ball).  Their fixed point already
           reaches the rigid acceleration (measured at five_bar's start: J q̈ = J q̈* to 1.5e-7 m/s²,
@@ -498,7 +499,8 @@ class MujocoPlant:
         * with ``lam_dot`` (the rigid λ̇ on the rows), a point's normal row and an equality's rows move
           at the velocity of MuJoCo's discrete tracking solution, J v = −R λ̇ / (K I) − ½ h J q̈*, so
           that the soft row starts on it instead of rising to it (else it lags by a transient of
-          solref's time constant).  The first term makes the offset follow λ; the second takes off
+          solref's time constant); a sole's corners on the rate of their split (:meth:`_sole_rates`).
+          The first term makes the offset follow λ; the second takes off
           the semi-implicit step's lead: q₁ = q₀ + h v₁ moves the row's position by h J v₀ + ½ h² J q̈*
           where the rigid motion moves it by h J v₀ (p̈os = J q̈* + J̇v = 0).  Measured on five_bar:
           its run's peak 2.0e-4 → 4.8e-6 N (after the transient 3.5e-6 N); a least-squares
@@ -559,11 +561,31 @@ class MujocoPlant:
         """MuJoCo's constraint rows at the state, for one pass of :meth:`settle`."""
         mj, m, d = self.mujoco, self.m, self.d
         acc = np.zeros(m.nv) if qdd is None else self._acc_to_mj(q, v, qdd)
-        Ja, Jv = np.zeros(d.nefc), np.zeros(d.nefc)
+        Ja, Jx, Jv = np.zeros(d.nefc), np.zeros(d.nefc), np.zeros(d.nefc)
         mj.mj_mulJacVec(m, d, Ja, acc)
+        mj.mj_mulJacVec(m, d, Jx, self._explicit_acc(acc))
         mj.mj_mulJacVec(m, d, Jv, d.qvel)
         damp = d.efc_KBIP[:, 1] * Jv
-        return _SettleRows(Jv, damp, Ja + damp, {}, 0.5 * self.params.timestep * Ja)
+        return _SettleRows(Jv, damp, Jx + damp, {}, 0.5 * self.params.timestep * Ja)  # (the lead: the step's motion)
+
+    def _explicit_acc(self, acc) -> np.ndarray:
+        r"""The acceleration MuJoCo's constraint solve sees when the step moves at ``acc``
+        (MuJoCo's coordinates) [rad/s², m/s²].  An integrator with implicit joint damping
+        (``euler``, ``implicitfast``, ``implicit``) solves the constraints at the explicit
+        acceleration a, with the damping at the start velocity, and then moves the state by
+        ā = (M + h D)⁻¹ M a (MuJoCo's computation chapter, "implicit-in-velocity update"), so
+        a = ā + h M⁻¹ D ā: a soft row's offset carries J h M⁻¹ D ā besides J ā (the half-step
+        lead is ā's, the step's motion).  ``discrete`` solves in the damped metric: a = ā.
+        (D: the joints' damping; the law's D (q̇ + h q̈*) is that step's.)  Measured on
+        xarm7_table (D = 2–10 N·m·s/rad): its first sample's force error 2.1e-2 → 8.4e-3 N, and
+        1.7e-6 N without the Coulomb friction of its two joints at rest, whose frictionloss rows
+        see h (M⁻¹ D ā)_j too and have no velocity free to settle them (n = r + outputs)."""
+        m = self.m
+        if self.params.integrator == "discrete" or not np.any(m.dof_damping):
+            return acc
+        M = np.zeros((m.nv, m.nv))
+        self.mujoco.mj_fullM(m, self.d, M)  # (mj_forward has run: qM at the state)
+        return acc + self.params.timestep * np.linalg.solve(M, m.dof_damping * acc)
 
     def _acc_to_mj(self, q, v, qdd) -> np.ndarray:
         """q̈ in MuJoCo's coordinates (:meth:`StateMap.acc_to_mj`), a slider's dofs the rate of
@@ -629,7 +651,7 @@ class MujocoPlant:
             m.pair_margin[p] = 1e-5
             return
         if it.kind == "sole" and len(rows) >= 3:  # a sole's corners: its moments too (margin and tilt)
-            self._settle_sole(it, target, q, p, cons, st)
+            self._settle_sole(it, target, q, p, cons, st, rate)
             return
         f = fn / len(rows)  # the pair's points share its normal force
         if rate is not None and it.kind == "point":
@@ -639,7 +661,7 @@ class MujocoPlant:
         margins = [d.efc_pos[a] + (d.efc_R[a] * f + st.extra[a]) / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2]) for a in rows]
         m.pair_margin[p] = max(0.0, float(np.mean(margins)))
 
-    def _settle_sole(self, it, target, q, p, cons, st) -> None:
+    def _settle_sole(self, it, target, q, p, cons, st, rate=None) -> None:
         r"""A sole's corners loaded with its rigid normal force f_n and moments τ_x, τ_y (sole frame).
 
         Corner i at (x_i, y_i) in the sole frame carries f_i with Σ f_i = f_n, Σ y_i f_i = τ_x,
@@ -663,6 +685,8 @@ class MujocoPlant:
         if len(a) > 3:
             N = np.linalg.svd(A)[2][3:].T
             f = f + N @ np.linalg.solve(N.T @ (cw[:, None] * N), -N.T @ (pos + cw * f))
+        if rate is not None:
+            self._sole_rates(Fc @ rate, Tc @ rate, a, A, N if len(a) > 3 else None, cw, st)
         u = pos + cw * f  # the margin each corner wants, as it stands now
         _, c0, _ = it.box
         B = np.column_stack([np.ones(len(a)), -(xy - c0[:2])])
@@ -670,6 +694,21 @@ class MujocoPlant:
         m.pair_margin[p] = max(0.0, float(mg[0]))
         it.tilt += np.array([mg[2], -mg[1], 0.0])  # a corner at r rises by (ω × r)_z = ω_x r_y − ω_y r_x
         self._place_box(it)
+
+    def _sole_rates(self, fc_dot, tc_dot, a, A, N, cw, st) -> None:
+        r"""A sole's corners' normal rows started on the rigid rate of its normal force and
+        moments (``fc_dot``, ``tc_dot``: sole frame, about its origin) [N/s, N m/s], as a point's
+        (see :meth:`settle`): the rate of :meth:`_settle_sole`'s split,
+        ḟ = (I − N (Nᵀ C N)⁻¹ Nᵀ C) A⁺ ḃ with ḃ = (ḟ_n, τ̇_x, τ̇_y), each corner's velocity
+        J v = −R ḟ / (K I) − ½ h J q̈*.  (Measured on talos_stand, 5 mm off its base reference:
+        its run's peak 0.22 → 0.13 N.  The friction rows' creep ramp, ṡ = −R ḟ / B, left its peak
+        as it was, to 2e-6 N, and raised its first sample 9.8e-3 → 1.03e-2 N: left out.)"""
+        d = self.d
+        f_dot = np.linalg.lstsq(A, np.array([fc_dot[2], tc_dot[0], tc_dot[1]]), rcond=None)[0]
+        if N is not None:
+            f_dot = f_dot - N @ np.linalg.solve(N.T @ (cw[:, None] * N), N.T @ (cw * f_dot))
+        for ai, fi in zip(a, f_dot):
+            st.vel[int(ai)] = -d.efc_R[ai] * fi / (d.efc_KBIP[ai, 0] * d.efc_KBIP[ai, 2]) - st.half[ai]
 
     def _place_box(self, it) -> None:
         """A sole's box on its body, tilted by ``it.tilt`` about its bottom face's centre."""
