@@ -665,6 +665,17 @@ def test_at_switch_takes_where_the_foot_lands(crawl_run):
     assert np.abs(ta - tb).max() < 1e-12
 
 
+def test_a_run_that_ends_before_a_handover_needs_no_force_for_it():
+    """solo12_crawl for 0.3 s, inside its first phase: the handovers' forces (planned from the
+    phase before each, the first into shift_FR@handover at 1.85 s) are never used, and the job
+    builds and completes (before, it stopped: "the handover into 'shift_FR@handover' has no
+    planned force: the plan stopped before it ()")."""
+    job = Job.from_file(CONFIGS / "solo12_crawl.yaml", ["simulation.duration=0.3"])
+    assert [p.name for p in job.task.phases][3] == "shift_FR@handover" and job.task.phases[3].t_start == 1.85
+    res = job.simulate()
+    assert res.completed and res.t[-1] == 0.3 and res.switches == []
+
+
 def test_an_impact_that_would_pull_stops_the_run():
     """The arm's tip reaching the line on time but moving away from it (the sine's rate the other
     way): the plastic impact would need the line to pull, and the run stops saying so."""

@@ -267,10 +267,13 @@ def _handover_forces(cfg: Config, task: Task, reference: Reference, gains, q0, q
 
     def plan_before(k, phase_forces):
         ctrl = PhasedController(task, provisional, gains, splits=splits, phase_forces=phase_forces)
-        tp = plan_task(ctrl, plan_times(cfg), q_guess=q0, branch=branch)
+        times = plan_times(cfg)
+        tp = plan_task(ctrl, times, q_guess=q0, branch=branch)
         if k - 1 >= len(tp.phases) or not tp.phases[k - 1].t.size:
-            raise ConfigError(f"phases: the handover into {task.phases[k].name!r} has no planned force: the plan stopped "
-                              f"before it ({tp.message})")  # fmt: skip
+            if tp.complete and task.phases[k].t_start > times[-1]:  # the run ends before the handover: never used
+                return lambda r: Constant(0.0)
+            raise ConfigError(f"phases: the handover into {task.phases[k].name!r} (t = {task.phases[k].t_start:g} s) has "
+                              f"no planned force: the plan stopped before it ({tp.message or 'no sample of the phase before it'})")  # fmt: skip
         p = tp.phases[k - 1]
         return lambda r: Constant(float(p.lam[-1, p.names["constraints"].index(r)]))
 
