@@ -367,6 +367,19 @@ def test_a_settled_start_loads_the_constraints_from_the_first_sample(name, first
     assert np.abs(dv).max() < 2e-3 and np.abs(st.J_psi @ dv).max() < 1e-12, dv
 
 
+def test_a_settled_start_with_pyramidal_cones_is_refused_where_there_are_contacts():
+    """The preload solves an elliptic cone's normal and friction rows (a pyramid's edges mix them):
+    a settled start with cone: pyramidal and contacts is an error naming the field, the cone and
+    the contacts, never a silent unsettled start; five_bar's loop (no contact) settles under it."""
+    job = Job.from_file(CONFIGS / "talos_stand.yaml")
+    with pytest.raises(ff.FlatforceError, match=r"mujoco\.settled_start: .*cone: pyramidal here, with contacts \['left_sole', 'right_sole'\]"):
+        MujocoPlant(job.system, cone="pyramidal", settled_start=True)
+    sets = ["simulation.engine=mujoco", "simulation.mujoco.cone=pyramidal", "simulation.mujoco.settled_start=true",
+            "simulation.duration=0.05"]  # fmt: skip
+    res = Job.from_file(CONFIGS / "five_bar.yaml", sets).simulate()
+    assert res.completed and np.abs(res.lam[0] - res.lambda_expected[0]).max() < 1e-6
+
+
 def test_a_settled_start_that_does_not_settle_says_so():
     """Talos started 1 cm off its base reference: the settled start's fixed point leaves MuJoCo's
     force 45 N (10 %) off the rigid λ on a sole's row (measured), and the run's warnings say so,

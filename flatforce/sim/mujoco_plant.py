@@ -241,6 +241,10 @@ class MujocoPlant:
         self._sites = np.array([mj.mj_name2id(self.m, mj.mjtObj.mjOBJ_SITE, self.robot.model.frames[it.f.frame_id].name)
                                 for it in self.contacts], dtype=np.int64)  # fmt: skip
         self._pyramidal = p.cone == "pyramidal"
+        if p.settled_start and self._pyramidal and self.contacts:  # said, never a silent unsettled start
+            raise DimensionError(f"mujoco.settled_start: the preload solves an elliptic cone's normal and friction rows; "
+                                 f"cone: pyramidal here, with contacts {[it.f.name for it in self.contacts]} (use cone: "
+                                 f"elliptic, or settled_start: false)")  # fmt: skip
         items = self._rows_of_items()
         points = [(row, dim, kc, np.asarray(it.f.axes, float).reshape(dim, 3)) for it, row, dim, kc in items if it.kind == "point"]
         self._prow = np.array([row + i for row, dim, _, _ in points for i in range(dim)], np.int64)
