@@ -367,6 +367,27 @@ def test_a_settled_start_loads_the_constraints_from_the_first_sample(name, first
     assert np.abs(dv).max() < 2e-3 and np.abs(st.J_psi @ dv).max() < 1e-12, dv
 
 
+def test_a_wrench_a_contact_cannot_carry_is_said_in_mujoco():
+    """talos_stand 1 cm off its base reference: the law's first wrench puts the left sole's centre
+    of pressure 1.65 cm outside the sole. The own plant, whose sole holds any wrench, stops there
+    (contact_violation); in MuJoCo the sole tips and the run goes on, and its warnings say what
+    the law asked, with the same margin and time; the shipped 5 mm start says nothing. A pulled
+    foot (solo12's HR at -3 N) is said as a pull its contact lifts off under."""
+    sets = ["simulation.duration=0.05", "simulation.initial.offset={base.y: 0.01}"]
+    own = Job.from_file(CONFIGS / "talos_stand.yaml", sets).simulate()
+    assert own.stop_reason == "contact_violation" and "left_sole: centre-of-pressure margin -0.01648 m < 0 (sole)" in own.message
+    mj = Job.from_file(CONFIGS / "talos_stand.yaml", sets + ["simulation.engine=mujoco"]).simulate()
+    said = [w for w in mj.warnings if w.startswith("the law's forces")]
+    assert mj.completed and said == ["the law's forces: left_sole: centre-of-pressure margin -0.01648 m < 0 from t = 0 s (sole): "
+                                     "MuJoCo's contact cannot carry them (it tips where the rigid law holds it)"], mj.warnings
+    near = Job.from_file(CONFIGS / "talos_stand.yaml", ["simulation.duration=0.05", "simulation.engine=mujoco"]).simulate()
+    assert not [w for w in near.warnings if w.startswith("the law's forces")], near.warnings
+    pull = Job.from_file(CONFIGS / "solo12_stand.yaml", ['reference.forces["HR_FOOT.z"]=-3.0', "simulation.engine=mujoco",
+                                                        "simulation.duration=0.05"]).simulate()  # fmt: skip
+    assert any(w.startswith("the law's forces: HR_FOOT: normal force -3 N < 0 from t = 0 s (unilateral)") and "lifts off" in w
+               for w in pull.warnings), pull.warnings
+
+
 def test_a_settled_start_with_pyramidal_cones_is_refused_where_there_are_contacts():
     """The preload solves an elliptic cone's normal and friction rows (a pyramid's edges mix them):
     a settled start with cone: pyramidal and contacts is an error naming the field, the cone and

@@ -739,7 +739,25 @@ class MujocoRun:
         ft = {it.f.name: (friction[:, [i for i, (kk, _) in enumerate(sliding) if kk == k][0]] if it.sliding is not None
                           else tang[:, k], normal[:, k]) for k, it in enumerate(plant.contacts)}  # fmt: skip
         res.sliding = sliding_report(plant.system, res, plant.params.sliding_friction, ft)
+        if task is None and res.t.size:
+            self._contact_margins(res)  # (a task's contacts change with its phases: not checked here)
         return res
+
+    def _contact_margins(self, res) -> None:
+        """A run without phases: a warning where the law's forces λ_expected leave a declared
+        contact's cone or support (:meth:`~flatforce.model.contacts.ContactModel.margins` over
+        the run), which MuJoCo's contact cannot carry: it slides or tips where the rigid law holds
+        it (the own plant, whose contacts hold any wrench, stops there: ``contact_violation``)."""
+        cm = self.systems[0].contacts
+        if not cm:
+            return
+        does = {"normal": "lifts off where the rigid law pulls", "friction": "slides where the rigid law holds it",
+                "cop": "tips where the rigid law holds it", "yaw": "turns where the rigid law holds it"}  # fmt: skip
+        for m in cm.margins(res.t, res.q, res.lambda_expected):
+            first = m.first_violation()
+            if first is not None:
+                res.warnings.append(f"the law's forces: {m.message()}: MuJoCo's contact cannot carry them (it "
+                                    f"{does.get(first[0], 'gives way')})")  # fmt: skip
 
 
 class _Timeout(Exception):
