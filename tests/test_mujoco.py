@@ -372,7 +372,8 @@ def test_a_wrench_a_contact_cannot_carry_is_said_in_mujoco():
     of pressure 1.65 cm outside the sole. The own plant, whose sole holds any wrench, stops there
     (contact_violation); in MuJoCo the sole tips and the run goes on, and its warnings say what
     the law asked, with the same margin and time; the shipped 5 mm start says nothing. A pulled
-    foot (solo12's HR at -3 N) is said as a pull its contact lifts off under."""
+    foot (solo12's HR at -3 N) is said as a pull its contact lifts off under, and a task's press
+    turned into a pull in its phase from the time the own plant stops."""
     sets = ["simulation.duration=0.05", "simulation.initial.offset={base.y: 0.01}"]
     own = Job.from_file(CONFIGS / "talos_stand.yaml", sets).simulate()
     assert own.stop_reason == "contact_violation" and "left_sole: centre-of-pressure margin -0.01648 m < 0 (sole)" in own.message
@@ -386,6 +387,15 @@ def test_a_wrench_a_contact_cannot_carry_is_said_in_mujoco():
                                                         "simulation.duration=0.05"]).simulate()  # fmt: skip
     assert any(w.startswith("the law's forces: HR_FOOT: normal force -3 N < 0 from t = 0 s (unilateral)") and "lifts off" in w
                for w in pull.warnings), pull.warnings
+    # a task's phase by phase: the arm's press turned into a pull (+5 N from 2 s), said from the time the own plant stops
+    sets = ["reference.forces.line.terms[0].end=5.0", "reference.forces.line.terms[1].end=-5.0", "switching.continuity=warn",
+            "simulation.duration=2.5"]  # fmt: skip
+    own = Job.from_file(CONFIGS / "arm_touch_press_lift.yaml", sets).simulate()
+    assert own.stop_reason == "contact_violation" and own.message.startswith("t = 2.003 s: line: normal force -")
+    mj = Job.from_file(CONFIGS / "arm_touch_press_lift.yaml", sets + ["simulation.engine=mujoco"]).simulate()
+    said = [w for w in mj.warnings if w.startswith("the law's forces")]
+    assert len(said) == 1 and said[0].startswith("the law's forces (phase 'press'): line: normal force -") and \
+        "< 0 from t = 2.003 s (unilateral)" in said[0], mj.warnings
 
 
 def test_a_settled_start_with_pyramidal_cones_is_refused_where_there_are_contacts():

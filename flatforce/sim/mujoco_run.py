@@ -739,25 +739,32 @@ class MujocoRun:
         ft = {it.f.name: (friction[:, [i for i, (kk, _) in enumerate(sliding) if kk == k][0]] if it.sliding is not None
                           else tang[:, k], normal[:, k]) for k, it in enumerate(plant.contacts)}  # fmt: skip
         res.sliding = sliding_report(plant.system, res, plant.params.sliding_friction, ft)
-        if task is None and res.t.size:
-            self._contact_margins(res)  # (a task's contacts change with its phases: not checked here)
+        if res.t.size:
+            self._contact_margins(res)
         return res
 
     def _contact_margins(self, res) -> None:
-        """A run without phases: a warning where the law's forces λ_expected leave a declared
-        contact's cone or support (:meth:`~flatforce.model.contacts.ContactModel.margins` over
-        the run), which MuJoCo's contact cannot carry: it slides or tips where the rigid law holds
-        it (the own plant, whose contacts hold any wrench, stops there: ``contact_violation``)."""
-        cm = self.systems[0].contacts
-        if not cm:
-            return
+        """A warning where the law's forces λ_expected leave a declared contact's cone or support
+        (:meth:`~flatforce.model.contacts.ContactModel.margins` over the run, after it; a task's
+        phase by phase, on its phase's rows, a margin within 1e-6 N of 0 unloaded by design at
+        its releases and touchdowns): MuJoCo's contact cannot carry them, it lifts off, slides or
+        tips there (the own plant, whose contacts hold any wrench, stops: ``contact_violation``)."""
         does = {"normal": "lifts off where the rigid law pulls", "friction": "slides where the rigid law holds it",
                 "cop": "tips where the rigid law holds it", "yaw": "turns where the rigid law holds it"}  # fmt: skip
-        for m in cm.margins(res.t, res.q, res.lambda_expected):
-            first = m.first_violation()
-            if first is not None:
-                res.warnings.append(f"the law's forces: {m.message()}: MuJoCo's contact cannot carry them (it "
-                                    f"{does.get(first[0], 'gives way')})")  # fmt: skip
+        tol = 1e-6 if self.task is not None else 0.0
+        for j, sysm in enumerate(self.systems):
+            cm = sysm.contacts
+            at = np.flatnonzero(res.phase == j) if self.task is not None else np.arange(res.t.size)
+            if not cm or not at.size:
+                continue
+            lam = res.lambda_expected[np.ix_(at, self.maps[j][0])]
+            at, lam = at[np.isfinite(lam).all(axis=1)], lam[np.isfinite(lam).all(axis=1)]  # (a re-formed law's lost rows)
+            for m in cm.margins(res.t[at], res.q[at], lam) if at.size else []:
+                first = m.first_violation(tol)
+                if first is not None:
+                    where = f" (phase {self.task.phases[j].name!r})" if self.task is not None else ""
+                    res.warnings.append(f"the law's forces{where}: {m.message(tol=tol)}: MuJoCo's contact cannot carry them "
+                                        f"(it {does.get(first[0], 'gives way')})")  # fmt: skip
 
 
 class _Timeout(Exception):
