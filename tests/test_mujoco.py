@@ -398,17 +398,22 @@ def test_a_wrench_a_contact_cannot_carry_is_said_in_mujoco():
         "< 0 from t = 2.003 s (unilateral)" in said[0], mj.warnings
 
 
-def test_a_settled_start_with_pyramidal_cones_is_refused_where_there_are_contacts():
-    """The preload solves an elliptic cone's normal and friction rows (a pyramid's edges mix them):
-    a settled start with cone: pyramidal and contacts is an error naming the field, the cone and
-    the contacts, never a silent unsettled start; five_bar's loop (no contact) settles under it."""
-    job = Job.from_file(CONFIGS / "talos_stand.yaml")
-    with pytest.raises(ff.FlatforceError, match=r"mujoco\.settled_start: .*cone: pyramidal here, with contacts \['left_sole', 'right_sole'\]"):
-        MujocoPlant(job.system, cone="pyramidal", settled_start=True)
-    sets = ["simulation.engine=mujoco", "simulation.mujoco.cone=pyramidal", "simulation.mujoco.settled_start=true",
-            "simulation.duration=0.05"]  # fmt: skip
-    res = Job.from_file(CONFIGS / "five_bar.yaml", sets).simulate()
-    assert res.completed and np.abs(res.lam[0] - res.lambda_expected[0]).max() < 1e-6
+@pytest.mark.parametrize("name, first, whole", [("paper_full", 1e-3, 1e-3), ("solo12_stand", 2e-4, 1e-3), ("talos_stand", 2e-2, 6e-2),
+                                                ("five_bar", 1e-6, 1e-5)])  # fmt: skip
+def test_a_settled_start_under_pyramidal_cones(name, first, whole):
+    """cone: pyramidal: a contact's normal row is its edges' mean (J_n; R̄ / n_e, their mean
+    offset) and its tangents' creep J_t v = ((R_m f_m − R_p f_p) / (2μ) − J_t q̈*) / B from each
+    edge pair J_n ± μ J_t: the first sample's force error (measured 5.5e-4, 9.6e-5, 1.5e-2,
+    1.2e-7 N) against 0.50, 6.1, 241 and 8.3e-3 N unsettled; without the creep solo12's was
+    4.8e-3 N, talos' 7.0e-2 N; over 0.3 s 6.8e-4, 4.7e-4, 4.6e-2, 4.8e-6 N."""
+    sets = ["simulation.engine=mujoco", "simulation.mujoco.cone=pyramidal", "simulation.duration=0.3"]
+    err = {}
+    for settled in (False, True):
+        res = Job.from_file(CONFIGS / f"{name}.yaml", sets + [f"simulation.mujoco.settled_start={str(settled).lower()}"]).simulate()
+        assert res.completed and not [w for w in res.warnings if "settled start" in w], res.warnings
+        d = np.abs(res.lam - res.lambda_expected)
+        err[settled] = (np.nanmax(d[0]), np.nanmax(d))
+    assert err[True][0] < first and err[True][1] < whole and err[True][0] * 20 < err[False][0], err
 
 
 def test_a_settled_start_that_does_not_settle_says_so():

@@ -241,10 +241,6 @@ class MujocoPlant:
         self._sites = np.array([mj.mj_name2id(self.m, mj.mjtObj.mjOBJ_SITE, self.robot.model.frames[it.f.frame_id].name)
                                 for it in self.contacts], dtype=np.int64)  # fmt: skip
         self._pyramidal = p.cone == "pyramidal"
-        if p.settled_start and self._pyramidal and self.contacts:  # said, never a silent unsettled start
-            raise DimensionError(f"mujoco.settled_start: the preload solves an elliptic cone's normal and friction rows; "
-                                 f"cone: pyramidal here, with contacts {[it.f.name for it in self.contacts]} (use cone: "
-                                 f"elliptic, or settled_start: false)")  # fmt: skip
         items = self._rows_of_items()
         points = [(row, dim, kc, np.asarray(it.f.axes, float).reshape(dim, 3)) for it, row, dim, kc in items if it.kind == "point"]
         self._prow = np.array([row + i for row, dim, _, _ in points for i in range(dim)], np.int64)
@@ -486,7 +482,8 @@ class MujocoPlant:
         J q̈ = J q̈* (``qdd`` mapped to MuJoCo's coordinates: the constraint's drift, which MuJoCo's
         J q̈ leaves out); both hold when a_ref = R λ + J q̈*, that is
 
-        * a contact's normal row: pos − margin = −(R λ + J q̈* + B J v) / (K I), an offset in the
+        * a contact's normal row (an elliptic cone's first row, a pyramid's edges' mean,
+          :meth:`_normal_rows`): pos − margin = −(R λ + J q̈* + B J v) / (K I), an offset in the
           model, never the state: a contact pair's ``margin`` (a point's), a sole's margin and its
           box tilted about its bottom face's centre so that each corner carries its share of the
           sole's normal force and moments (:meth:`_settle_sole`); J q̈* there is the explicit
@@ -610,8 +607,10 @@ class MujocoPlant:
         creep velocity and each row of ``st.vel`` its velocity (see :meth:`settle`), the other
         normal rows' and ``hold``'s velocities unchanged."""
         d = self.d
+        if self._pyramidal:
+            return self._creep_pyramidal(q, hold, st)
         fric, keep = [], []
-        for i in range(d.ncon if self.params.cone == "elliptic" else 0):
+        for i in range(d.ncon):
             c = d.contact[i]
             if c.efc_address >= 0 and c.dim > 1:
                 keep.append(int(c.efc_address))
@@ -631,12 +630,68 @@ class MujocoPlant:
                               np.zeros(len(keep) + H.shape[0])])  # fmt: skip
         return np.linalg.lstsq(A, rhs, rcond=None)[0]
 
+    def _pyramids(self) -> dict:
+        """{a contact's first efc row: (its edges' count n_e = 2(dim − 1), its μ_j)} of a pyramidal
+        cone's active contacts with friction (MuJoCo's edges J_n ± μ_j J_t,j, pair j at rows 2j, 2j+1)."""
+        d, out = self.d, {}
+        for i in range(d.ncon):
+            c = d.contact[i]
+            if c.efc_address >= 0 and c.dim > 1:
+                out[int(c.efc_address)] = (2 * (int(c.dim) - 1), np.array(c.friction[: int(c.dim) - 1], float))
+        return out
+
+    def _normal_rows(self, a, st) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(R, e, ½ h J q̈*) of the normal rows of the contacts whose first efc rows are ``a``:
+        an elliptic cone's first row's own; a pyramid's over its n_e edges, whose mean row is the
+        normal's (J_n) and which share its position: K I (pos − margin) = −(R̄ f_n / n_e + ē), so
+        R = R̄ / n_e and e, ½ h J q̈* the edges' means."""
+        a = np.atleast_1d(np.asarray(a, dtype=int))
+        d = self.d
+        if not self._pyramidal:
+            return d.efc_R[a], st.extra[a], st.half[a]
+        pyr = self._pyramids()
+        edges = [np.arange(x, x + pyr[int(x)][0]) if int(x) in pyr else np.array([x]) for x in a]
+        return (np.array([d.efc_R[e].mean() / e.size for e in edges]), np.array([st.extra[e].mean() for e in edges]),
+                np.array([st.half[e].mean() for e in edges]))  # fmt: skip
+
+    def _creep_pyramidal(self, q, hold, st) -> np.ndarray:
+        r""":meth:`_creep` on a pyramidal cone's edges.  Edges p, m = J_n ± μ J_t of pair j share
+        their position term, so their soft rows J_e q̈* = −B J_e v − K I (pos − margin) − R_e f_e
+        differ by 2μ J_t (q̈* + B v) = R_m f_m − R_p f_p: the tangent's creep velocity
+        J_t v = ((R_m f_m − R_p f_p) / (2μ) − J_t q̈*) / B (f the solver's own, as an elliptic
+        cone's); a contact's normal J_n (its edges' mean row) keeps its velocity or takes the
+        given one (``st.vel`` at its first edge), an equality's rows as :meth:`_creep`."""
+        d = self.d
+        pyr = self._pyramids()
+        if not pyr and not st.vel:
+            return np.zeros(self.robot.nv)
+        JT = self._efc_jacobian() @ self.smap.T(q)
+        Jx = st.extra - st.damp  # J q̈* (the explicit acceleration)
+        rows, rhs = [], []
+        for a, (ne, mu) in pyr.items():
+            for j in range(ne // 2):
+                pe, me, w = a + 2 * j, a + 2 * j + 1, 2.0 * mu[j]
+                now = (st.Jv[pe] - st.Jv[me]) / w
+                want = ((d.efc_R[me] * d.efc_force[me] - d.efc_R[pe] * d.efc_force[pe]) / w - (Jx[pe] - Jx[me]) / w) / d.efc_KBIP[pe, 1]
+                rows.append((JT[pe] - JT[me]) / w)
+                rhs.append(want - now)
+        normal = lambda a: (JT[a : a + pyr[a][0]].mean(axis=0), st.Jv[a : a + pyr[a][0]].mean()) if a in pyr else (JT[a], st.Jv[a])  # noqa: E731
+        for a in sorted(st.vel):
+            J, now = normal(a)
+            rows.append(J)
+            rhs.append(st.vel[a] - now)
+        for a in pyr:
+            if a not in st.vel:
+                rows.append(normal(a)[0])
+                rhs.append(0.0)
+        H = np.zeros((0, JT.shape[1])) if hold is None else np.atleast_2d(hold)
+        A = np.vstack([np.array(rows).reshape(-1, JT.shape[1]), H])
+        return np.linalg.lstsq(A, np.concatenate([rhs, np.zeros(H.shape[0])]), rcond=None)[0]
+
     def _settle_contact(self, it, target, q, pairs, st, rate=None) -> None:
-        """A contact pair's margin for its rigid normal force (see :meth:`settle`; elliptic cones,
-        whose first row of a contact is its normal)."""
+        """A contact pair's margin for its rigid normal force (see :meth:`settle`; a contact's
+        normal row: an elliptic cone's first, a pyramid's edges' mean, :meth:`_normal_rows`)."""
         m, d = self.m, self.d
-        if self.params.cone != "elliptic":
-            return
         if it.kind == "point":
             n = np.asarray(it.f.contact.normal, float)
             fn = float(n @ (it.f.axes.T @ target))
@@ -658,11 +713,12 @@ class MujocoPlant:
             self._settle_sole(it, target, q, p, cons, st, rate)
             return
         f = fn / len(rows)  # the pair's points share its normal force
+        R, e, half = self._normal_rows(rows, st)
         if rate is not None and it.kind == "point":
             f_dot = float(n @ (it.f.axes.T @ rate)) / len(rows)
-            for a in rows:
-                st.vel[a] = -d.efc_R[a] * f_dot / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2]) - st.half[a]
-        margins = [d.efc_pos[a] + (d.efc_R[a] * f + st.extra[a]) / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2]) for a in rows]
+            for a, Ra, ha in zip(rows, R, half):
+                st.vel[a] = -Ra * f_dot / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2]) - ha
+        margins = [d.efc_pos[a] + (Ra * f + ea) / (d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2]) for a, Ra, ea in zip(rows, R, e)]
         m.pair_margin[p] = max(0.0, float(np.mean(margins)))
 
     def _settle_sole(self, it, target, q, p, cons, st, rate=None) -> None:
@@ -682,7 +738,8 @@ class MujocoPlant:
         xy = np.array([(oMf.rotation.T @ (d.contact[i].pos - oMf.translation))[:2] for i in cons])
         a = np.array([int(d.contact[i].efc_address) for i in cons])
         ki = d.efc_KBIP[a, 0] * d.efc_KBIP[a, 2]
-        pos, cw = d.efc_pos[a] + st.extra[a] / ki, d.efc_R[a] / ki  # (pos: as it stands, plus e)
+        R, e, half = self._normal_rows(a, st)
+        pos, cw = d.efc_pos[a] + e / ki, R / ki  # (pos: as it stands, plus e)
         A = np.vstack([np.ones(len(a)), xy[:, 1], -xy[:, 0]])
         b = np.array([fc[2], tc[0], tc[1]])
         f = np.linalg.lstsq(A, b, rcond=None)[0]
@@ -690,7 +747,7 @@ class MujocoPlant:
             N = np.linalg.svd(A)[2][3:].T
             f = f + N @ np.linalg.solve(N.T @ (cw[:, None] * N), -N.T @ (pos + cw * f))
         if rate is not None:
-            self._sole_rates(Fc @ rate, Tc @ rate, a, A, N if len(a) > 3 else None, cw, st)
+            self._sole_rates(Fc @ rate, Tc @ rate, a, A, N if len(a) > 3 else None, cw, R, half, st)
         u = pos + cw * f  # the margin each corner wants, as it stands now
         _, c0, _ = it.box
         B = np.column_stack([np.ones(len(a)), -(xy - c0[:2])])
@@ -699,7 +756,7 @@ class MujocoPlant:
         it.tilt += np.array([mg[2], -mg[1], 0.0])  # a corner at r rises by (ω × r)_z = ω_x r_y − ω_y r_x
         self._place_box(it)
 
-    def _sole_rates(self, fc_dot, tc_dot, a, A, N, cw, st) -> None:
+    def _sole_rates(self, fc_dot, tc_dot, a, A, N, cw, R, half, st) -> None:
         r"""A sole's corners' normal rows started on the rigid rate of its normal force and
         moments (``fc_dot``, ``tc_dot``: sole frame, about its origin) [N/s, N m/s], as a point's
         (see :meth:`settle`): the rate of :meth:`_settle_sole`'s split,
@@ -711,8 +768,8 @@ class MujocoPlant:
         f_dot = np.linalg.lstsq(A, np.array([fc_dot[2], tc_dot[0], tc_dot[1]]), rcond=None)[0]
         if N is not None:
             f_dot = f_dot - N @ np.linalg.solve(N.T @ (cw[:, None] * N), N.T @ (cw * f_dot))
-        for ai, fi in zip(a, f_dot):
-            st.vel[int(ai)] = -d.efc_R[ai] * fi / (d.efc_KBIP[ai, 0] * d.efc_KBIP[ai, 2]) - st.half[ai]
+        for ai, fi, Ri, hi in zip(a, f_dot, R, half):
+            st.vel[int(ai)] = -Ri * fi / (d.efc_KBIP[ai, 0] * d.efc_KBIP[ai, 2]) - hi
 
     def _place_box(self, it) -> None:
         """A sole's box on its body, tilted by ``it.tilt`` about its bottom face's centre."""
