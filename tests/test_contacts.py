@@ -139,6 +139,38 @@ def test_sole_wrench_is_the_rows_generalized_force():
     np.testing.assert_allclose(fl[0], data.oMf[fid].rotation.T @ f[0], atol=1e-14)
 
 
+def test_the_per_sample_sole_check_is_the_margins_own():
+    """ContactModel.violation checks a sole or a pad at one state in scalars (local_wrench, the
+    conditions in floats): against margins() over arrays, at random states and wrenches of
+    talos' soles and panda_wipe's pad, each condition violated, some unloaded, with and without
+    the 1e-6 N band, the same message (condition and value to 4 digits); local_wrench is the
+    contact map's F_c λ, T_c λ to 1e-14 relative."""
+    for config in ("talos_stand", "panda_wipe"):
+        job = ff.Job.from_file(CONFIGS / f"{config}.yaml")
+        cm = job.system.contacts
+        rng = np.random.default_rng(11)
+        seen = set()
+        for k in range(400):
+            q = job.system.robot.integrate(job.q0, 0.05 * rng.normal(size=job.system.n))
+            for f, row, c in cm._soles:
+                lam = np.zeros(job.system.r)
+                lam[row : row + f.dim] = rng.normal(size=f.dim) * rng.choice([1e-7, 1.0, 30.0])
+                if k % 4 == 0:  # a loaded sole, its moments and tangential force small: mostly feasible
+                    lam[row : row + f.dim] *= 0.05
+                    lam[row + list(f.rows).index(f"{f.name}.z")] = 300.0
+                fl, tl = f.local_wrench(lam[row : row + f.dim], q, cm.model, cm.data)
+                _, Fc, Tc, _ = f.contact_map(q, cm.model, cm.data)
+                scale = np.abs(lam).max()
+                assert np.abs(np.array(fl) - Fc @ lam[row : row + f.dim]).max() <= 1e-14 * scale
+                assert np.abs(np.array(tl) - Tc @ lam[row : row + f.dim]).max() <= 1e-14 * scale
+                for tol in (0.0, 1e-6):
+                    want = cm.margins([0.0], q[None], lam[None], only=[(f, row, c)])[0].message(when=False, tol=tol)
+                    assert cm._sole_violation(f, row, c, q, lam, tol) == want
+                    seen.add(None if want is None else want.split(":")[1].split(" -")[0].split(" 0")[0].strip())
+        every = {None, "normal force", "centre-of-pressure margin"} | ({"friction margin", "yaw-torque margin"} if config == "talos_stand" else set())
+        assert seen == every, seen  # (a pad slides: no cone, no yaw bound)
+
+
 def auto_solo12(tmp_path):
     """solo12 standing, friction 0.7, with forces: auto and no initial error (the run then
     follows the plan the distribution was made on)."""

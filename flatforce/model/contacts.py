@@ -28,6 +28,7 @@ frame's own axes (the generalized force Jᵀλ of those rows).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -226,10 +227,42 @@ class ContactModel:
                     return f"{name}: normal force {value:.4g} N < 0 (unilateral)"
                 return f"{name}: friction margin {value:.4g} N < 0 (friction cone)"
         for f, row, c in self._soles:
-            m = self.margins([0.0], q[None, :], lam[None, :], only=[(f, row, c)])[0]
-            msg = m.message(when=False, tol=tol)
+            msg = self._sole_violation(f, row, c, q, lam, tol)
             if msg is not None:
                 return msg
+        return None
+
+    def _sole_violation(self, f, row, c, q, lam, tol) -> str | None:
+        """:meth:`margins` of one sole (or pad) at one state, in scalars: the same conditions in
+        the same order, the first violated one's message (as :meth:`ContactMargins.message` with
+        ``when=False``) or None.  A run's per-sample check: ~15 µs against ~200 µs through the
+        arrays of :meth:`margins` (Talos' two soles were 40 % of its own plant's run)."""
+        (fx, fy, fz), (tx, ty, tz) = f.local_wrench(lam[row : row + f.dim], q, self.model, self.data)
+        mu = None if f.dim == 1 or getattr(f, "is_pad", False) else c.friction
+        m = {NORMAL: fz}
+        if mu is not None:
+            m[FRICTION] = mu * fz - math.sqrt(fx * fx + fy * fy)
+        xmin, xmax, ymin, ymax = c.sole
+        if fz > 0:
+            px, py = -ty / fz, tx / fz
+            m[COP] = min(px - xmin, xmax - px, py - ymin, ymax - py)
+        else:
+            m[COP] = -math.inf
+        if mu is not None:
+            cx, cy = 0.5 * (xmin + xmax), 0.5 * (ymin + ymax)
+            X, Y = 0.5 * (xmax - xmin), 0.5 * (ymax - ymin)
+            t0, t1, t2 = tx - (cy * fz - 0.0 * fy), ty - (0.0 * fx - cx * fz), tz - (cx * fy - cy * fx)  # τ − c × f
+            tmax = mu * (X + Y) * fz - abs(Y * fx + mu * t0) - abs(X * fy + mu * t1)
+            tmin = -mu * (X + Y) * fz + abs(Y * fx - mu * t0) + abs(X * fy - mu * t1)
+            m[YAW] = min(tmax - t2, t2 - tmin)
+        unloaded = tol > 0 and fz <= tol
+        for cond, value in m.items():
+            if unloaded and cond != NORMAL:
+                continue
+            if not value >= -tol:
+                what, unit, kind = CONDITIONS[cond]
+                worst = value if math.isfinite(value) else -math.inf
+                return f"{f.name}: {what} {worst:.4g} {unit} < 0 ({kind})"
         return None
 
     @property
