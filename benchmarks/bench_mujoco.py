@@ -250,8 +250,12 @@ def main(argv=None):
               "constraint is preloaded with the rigid law's λ and acceleration at t = 0 (an equality's anchor, a "
               "tendon's length, a contact pair's margin, a sole's box tilted for its moments; the friction rows' creep "
               "velocity and the rows' velocity of MuJoCo's discrete tracking solution, the rigid λ̇'s rate less the "
-              "semi-implicit step's half-step lead, in the start state); the first sample's force error and "
-              "the run's:", "",
+              "semi-implicit step's half-step lead, a sole's corners on its split's rate, in the start state; the "
+              "acceleration the one MuJoCo's solve sees under implicit joint damping, a = ā + h M⁻¹ D ā); the first "
+              "sample's force error and the run's (talos_stand's whole run is no start effect: its elliptic cones' "
+              "sole friction alternates ±0.07 N about the rigid force from MuJoCo step to step under a control sample "
+              "of two steps while its 5 mm start offset asks 150 N/s of it; talos_weight_shift's is a touchdown at 3 s; "
+              "solo12_three_feet's foot is asked to pull):", "",
               "| config | first sample N | settled: first sample N | settled: after the transient N (whole run) | stop |",
               "|---|--:|--:|--:|---|", *settled_rows, "",
               "Cost per control sample (the law, the state maps, `mj_step1`/`mj_step2`, the force readout, the records; "
