@@ -740,17 +740,19 @@ class MujocoRun:
                           else tang[:, k], normal[:, k]) for k, it in enumerate(plant.contacts)}  # fmt: skip
         res.sliding = sliding_report(plant.system, res, plant.params.sliding_friction, ft)
         if res.t.size:
-            self._contact_margins(res)
+            self._law_force_warnings(res)
         return res
 
-    def _contact_margins(self, res) -> None:
+    def _law_force_warnings(self, res) -> None:
         """A warning where the law's forces λ_expected leave a declared contact's cone or support
         (:meth:`~flatforce.model.contacts.ContactModel.margins` over the run, after it; a task's
         phase by phase, on its phase's rows, a margin within 1e-6 N of 0 unloaded by design at
         its releases and touchdowns): MuJoCo's contact cannot carry them, it lifts off, slides or
         tips there (the own plant, whose contacts hold any wrench, stops: ``contact_violation``)."""
-        does = {"normal": "lifts off where the rigid law pulls", "friction": "slides where the rigid law holds it",
-                "cop": "tips where the rigid law holds it", "yaw": "turns where the rigid law holds it"}  # fmt: skip
+        from ..model.contacts import COP, FRICTION, NORMAL, YAW
+
+        does = {NORMAL: "lifts off where the rigid law pulls", FRICTION: "slides where the rigid law holds it",
+                COP: "tips where the rigid law holds it", YAW: "turns where the rigid law holds it"}  # fmt: skip
         tol = 1e-6 if self.task is not None else 0.0
         for j, sysm in enumerate(self.systems):
             cm = sysm.contacts
