@@ -670,6 +670,8 @@ class MujocoPlant:
         rows, rhs = [], []
         for a, (ne, mu) in pyr.items():
             for j in range(ne // 2):
+                if not mu[j] > 0.0:  # (a frictionless pair's edges are its normal twice: no tangent to creep along)
+                    continue
                 pe, me, w = a + 2 * j, a + 2 * j + 1, 2.0 * mu[j]
                 now = (st.Jv[pe] - st.Jv[me]) / w
                 want = ((d.efc_R[me] * d.efc_force[me] - d.efc_R[pe] * d.efc_force[pe]) / w - (Jx[pe] - Jx[me]) / w) / d.efc_KBIP[pe, 1]
