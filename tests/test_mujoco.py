@@ -471,9 +471,11 @@ def test_state_map_acceleration_is_the_rate_of_mujocos_velocity():
 def test_the_settled_starts_explicit_acceleration_is_mujocos_own(integrator):
     """MujocoPlant._explicit_acc against MuJoCo's own step on the damped xArm7 (2–10 N·m·s/rad),
     away from its table: the step moves the state by ā = (v₊ − v)/h while mj_forward's qacc is the
-    explicit acceleration a its constraint solve sees; _explicit_acc(ā) = a to 1e-9 relative (an
-    implicit-damping integrator, where a − ā = h M⁻¹ D ā is 1e-2 of ā here) and ā itself under
-    ``discrete``, which solves in the damped metric."""
+    explicit acceleration a its constraint solve sees; _explicit_acc(ā) = a to 1e-9 relative
+    (measured 2e-16 and 4e-16) under an implicit-damping integrator, where a − ā = h M⁻¹ D ā is
+    0.94 of a's largest entry here (the light wrist joints, 2 N·m·s/rad), and ā itself under
+    ``discrete``, which solves in the damped metric.  (``implicit`` adds the Coriolis terms'
+    derivative to D, which _explicit_acc leaves out: 6e-5 relative there, not tested.)"""
     job = Job.from_file(CONFIGS / "xarm7_table.yaml")
     plant = MujocoPlant(job.system, integrator=integrator)
     m, d, h = plant.m, plant.d, plant.params.timestep

@@ -577,7 +577,8 @@ class MujocoPlant:
         ā = (M + h D)⁻¹ M a (MuJoCo's computation chapter, "implicit-in-velocity update"), so
         a = ā + h M⁻¹ D ā: a soft row's offset carries J h M⁻¹ D ā besides J ā (the half-step
         lead is ā's, the step's motion).  ``discrete`` solves in the damped metric: a = ā.
-        (D: the joints' damping; the law's D (q̇ + h q̈*) is that step's.)  Measured on
+        (D: the joints' damping, the law's D (q̇ + h q̈*) that step's; ``implicit``'s D also holds
+        the Coriolis terms' derivative, left out here: 6e-5 of a on the xArm7, measured.)  Measured on
         xarm7_table (D = 2–10 N·m·s/rad): its first sample's force error 2.1e-2 → 8.4e-3 N, and
         1.7e-6 N without the Coulomb friction of its two joints at rest, whose frictionloss rows
         see h (M⁻¹ D ā)_j too and have no velocity free to settle them (n = r + outputs)."""
