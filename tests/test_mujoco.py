@@ -324,7 +324,7 @@ def test_export_reloads_to_the_model_it_built(path, tmp_path):
 
 
 @pytest.mark.parametrize("name, first, whole", [("paper_full", 1e-3, 1e-3), ("five_bar", 1e-6, 1e-5), ("crank_3r", 1e-9, 1e-6),
-                                                ("solo12_stand", 5e-4, 2e-3), ("talos_stand", 2e-2, 2e-1),
+                                                ("solo12_stand", 1e-4, 2e-3), ("talos_stand", 3e-3, 2e-1),
                                                 ("ur5_table", 5e-4, 5e-5), ("panda_wipe", 5e-4, 5e-4),
                                                 ("paper_full_friction", 1e-4, 1e-3), ("xarm7_table", 1e-2, 1.5e-2)])  # fmt: skip
 def test_a_settled_start_loads_the_constraints_from_the_first_sample(name, first, whole):
@@ -338,7 +338,7 @@ def test_a_settled_start_loads_the_constraints_from_the_first_sample(name, first
     0.3 s five_bar peaks at 4.8e-6 N against 2.0e-4 N without the half step (whose start velocity
     a least-squares shooting fit of the first 30 ms puts within 10 % of −½ h J q̈*), solo12 at
     9.6e-4 N. The first sample's |λ − λ_expected| (measured: 5.5e-4, 1.2e-7,
-    2.1e-11, 6.2e-5, 9.7e-3 N) against 0.50, 8.3e-3, 0.28, 6.1 and 256 N unsettled (solo12 1.1e-2
+    2.1e-11, 2.3e-5, 1.2e-3 N) against 0.50, 8.3e-3, 0.28, 6.1 and 256 N unsettled (solo12 1.1e-2
     N and talos 14.7 N before the tilt, the creep and J q̈*).  A sliding contact (ur5_table's tool,
     panda_wipe's pad) is settled under the law's effort plus its explicit friction, whose first
     normal force is the settled one, with a history already changing at the rigid rate (the
@@ -351,7 +351,10 @@ def test_a_settled_start_loads_the_constraints_from_the_first_sample(name, first
     corners start on the rate of its split (talos_stand's 0.3 s peak 0.13 N, 0.22 N without);
     a damped robot's offsets carry the explicit acceleration MuJoCo's solve sees, a = ā + h M⁻¹ D ā
     (xarm7_table's first sample 8.4e-3 N, 2.1e-2 N with ā; 1.7e-6 N without the Coulomb friction
-    of its two joints at rest, whose frictionloss rows have no velocity free to settle them)."""
+    of its two joints at rest, whose frictionloss rows have no velocity free to settle them).  The
+    velocity the passes leave free (the contacts' tangential motion, outputs and normal rows
+    held) is fitted to MuJoCo's forces by Newton: talos' first sample 1.2e-3 N (9.8e-3 N
+    without), solo12's 2.3e-5 N (6.2e-5 N)."""
     sets = ["simulation.engine=mujoco", "simulation.duration=0.3"]
     err = {}
     job = Job.from_file(CONFIGS / f"{name}.yaml")
@@ -398,14 +401,14 @@ def test_a_wrench_a_contact_cannot_carry_is_said_in_mujoco():
         "< 0 from t = 2.003 s (unilateral)" in said[0], mj.warnings
 
 
-@pytest.mark.parametrize("name, first, whole", [("paper_full", 1e-3, 1e-3), ("solo12_stand", 2e-4, 1e-3), ("talos_stand", 2e-2, 6e-2),
+@pytest.mark.parametrize("name, first, whole", [("paper_full", 1e-3, 1e-3), ("solo12_stand", 1e-4, 1e-3), ("talos_stand", 5e-3, 6e-2),
                                                 ("five_bar", 1e-6, 1e-5)])  # fmt: skip
 def test_a_settled_start_under_pyramidal_cones(name, first, whole):
     """cone: pyramidal: a contact's normal row is its edges' mean (J_n; R̄ / n_e, their mean
     offset) and its tangents' creep J_t v = ((R_m f_m − R_p f_p) / (2μ) − J_t q̈*) / B from each
-    edge pair J_n ± μ J_t: the first sample's force error (measured 5.5e-4, 9.6e-5, 1.5e-2,
+    edge pair J_n ± μ J_t: the first sample's force error (measured 5.5e-4, 3.8e-5, 2.1e-3,
     1.2e-7 N) against 0.50, 6.1, 241 and 8.3e-3 N unsettled; without the creep solo12's was
-    4.8e-3 N, talos' 7.0e-2 N; over 0.3 s 6.8e-4, 4.7e-4, 4.6e-2, 4.8e-6 N."""
+    4.8e-3 N, talos' 7.0e-2 N; over 0.3 s 6.8e-4, 4.7e-4, 2.2e-2, 4.8e-6 N."""
     sets = ["simulation.engine=mujoco", "simulation.mujoco.cone=pyramidal", "simulation.duration=0.3"]
     err = {}
     for settled in (False, True):

@@ -536,6 +536,8 @@ class MujocoPlant:
                     self._settle_equality(it, target, st, rate)
             if qdd is not None or st.vel:
                 v = v + self._creep(q, hold, st)
+        if qdd is not None:
+            v = self._tangential_newton(q, v, tau_mj, lam, hold)
         self.reset(q, v)
         d.qfrc_applied[:] = tau_mj
         mj.mj_forward(m, d)
@@ -547,6 +549,62 @@ class MujocoPlant:
         i = int(np.argmax(dev)) if dev.size else -1
         self.settle_worst = (self.rows[i], float(meas[i]), float(lam[i])) if i >= 0 else None  # (row, MuJoCo's, rigid)
         return float(dev.max(initial=0.0)), v
+
+    #: [m/s, rad/s] the largest velocity change :meth:`_tangential_newton` takes: a creep's (~1e-5)
+    MAX_CREEP = 1e-3
+
+    def _tangential_newton(self, q, v, tau_mj, lam, hold, iterations: int = 2, dv: float = 1e-7) -> np.ndarray:
+        r"""The velocity the passes leave free, fitted to MuJoCo's forces: after them the
+        contacts' rows are off λ by the residual of the creep's least squares (a sole's corners
+        each want their own creep; a rigid sole has one twist).  On the velocities that keep the
+        outputs' (``hold``) and every contact's normal row (its rate, :meth:`settle`) as they are,
+        δv = S z with S the null space of [hold; J_n], z solves G z = −(λ_MuJoCo − λ) on the
+        contacts' rows in the least squares, G = ∂λ_MuJoCo/∂z by forward differences (MuJoCo's
+        soft friction is affine in the velocity inside its cone); a step is taken only where it
+        brings MuJoCo's forces closer and moves v by at most :attr:`MAX_CREEP` (a force MuJoCo
+        cannot give, a foot asked to pull, takes none).  Where nothing is free (n = r + outputs, a
+        contact without friction) it leaves v as it is.  Measured at the first sample: talos_stand
+        9.8e-3 → 1.2e-3 N, solo12_stand 6.2e-5 → 2.3e-5 N (|δv| 5e-6 m/s)."""
+        mj, m, d = self.mujoco, self.m, self.d
+        lam = np.asarray(lam, float)
+        rows = np.array([i for it in self.items if it.kind in ("point", "sole") for i in range(len(self.rows))
+                         if self.rows[i] in it.rows and np.isfinite(lam[i])], dtype=int)  # fmt: skip
+        if hold is None or not rows.size:
+            return v
+        meas, normal, pen = np.zeros(len(self.rows)), np.zeros(len(self.contacts)), np.zeros(len(self.contacts))
+
+        def forces(vv):
+            self.reset(q, vv)
+            d.qfrc_applied[:] = tau_mj
+            mj.mj_forward(m, d)
+            self.measure(q, meas, normal, pen)
+            return meas[rows].copy()
+
+        forces(v)
+        JT = self._efc_jacobian() @ self.smap.T(q)
+        pyr = self._pyramids() if self._pyramidal else {}
+        Jn = [JT[int(c.efc_address) : int(c.efc_address) + pyr[int(c.efc_address)][0]].mean(axis=0)
+              if int(c.efc_address) in pyr else JT[int(c.efc_address)]
+              for c in (d.contact[i] for i in range(d.ncon)) if c.efc_address >= 0]  # fmt: skip
+        C = np.vstack([np.atleast_2d(hold), np.array(Jn).reshape(-1, JT.shape[1])])
+        _, sv, Vt = np.linalg.svd(C)
+        rank = int(np.count_nonzero(sv > 1e-10 * sv[0])) if sv.size else 0
+        S = Vt[rank:].T
+        if not S.shape[1]:
+            return v
+        f0 = forces(v)
+        for _ in range(iterations):
+            G = np.column_stack([(forces(v + dv * S[:, k]) - f0) / dv for k in range(S.shape[1])])
+            ok = np.isfinite(f0) & np.isfinite(G).all(axis=1)
+            if not ok.any():
+                break
+            step = S @ np.linalg.lstsq(G[ok], lam[rows][ok] - f0[ok], rcond=1e-10)[0]
+            f1 = forces(v + step)
+            # a creep's step, and closer: else (a force MuJoCo cannot give, a foot asked to pull) none
+            if not np.abs(step).max() <= self.MAX_CREEP or not np.nansum((f1 - lam[rows]) ** 2) < np.nansum((f0 - lam[rows]) ** 2):
+                break
+            v, f0 = v + step, f1
+        return v
 
     def _efc_jacobian(self) -> np.ndarray:
         """MuJoCo's constraint Jacobian (nefc × nv), dense whichever layout the model uses."""
