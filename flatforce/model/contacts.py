@@ -235,8 +235,9 @@ class ContactModel:
     def _sole_violation(self, f, row, c, q, lam, tol) -> str | None:
         """:meth:`margins` of one sole (or pad) at one state, in scalars: the same conditions in
         the same order, the first violated one's message (as :meth:`ContactMargins.message` with
-        ``when=False``) or None.  A run's per-sample check: ~15 µs against ~200 µs through the
-        arrays of :meth:`margins` (Talos' two soles were 40 % of its own plant's run)."""
+        ``when=False``) or None.  A run's per-sample check: 20 µs a sole on Talos against 200 µs
+        through the arrays of :meth:`margins` (its two soles were 43 % of talos_weight_shift's run
+        in the own plant; measured)."""
         (fx, fy, fz), (tx, ty, tz) = f.local_wrench(lam[row : row + f.dim], q, self.model, self.data)
         mu = None if f.dim == 1 or getattr(f, "is_pad", False) else c.friction
         m = {NORMAL: fz}
