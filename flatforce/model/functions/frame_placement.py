@@ -194,7 +194,7 @@ class FramePlacement(HolonomicFunction, tag="frame_placement"):
 
     def contact_wrench(self, lam, q, model, data):
         """As the base's (world force, sole-frame force and torque at each sample), by
-        :meth:`local_wrench` (equal to rounding; on Talos 12 µs a sample against 45 µs, measured):
+        :meth:`local_wrench` (equal to rounding; on Talos 16 µs a sample against 52 µs, measured):
         the world force is the x, y, z rows' λ."""
         T = lam.shape[0]
         full = np.zeros((T, 6))
