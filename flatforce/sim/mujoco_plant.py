@@ -538,10 +538,7 @@ class MujocoPlant:
                 v = v + self._creep(q, hold, st)
         if qdd is not None:
             v = self._tangential_newton(q, v, tau_mj, lam, hold)
-        self.reset(q, v)
-        d.qfrc_applied[:] = tau_mj
-        mj.mj_forward(m, d)
-        self.measure(q, meas, normal, pen)
+        self._forces_at(q, v, tau_mj, meas, normal, pen)
         self.reset(q, v)
         active = np.array([any(r in it.rows for it in self.items if it.kind in ("point", "sole") or
                                (it.eq >= 0 and d.eq_active[it.eq])) for r in self.rows])  # fmt: skip
@@ -565,34 +562,29 @@ class MujocoPlant:
         cannot give, a foot asked to pull, takes none).  Where nothing is free (n = r + outputs, a
         contact without friction) it leaves v as it is.  Measured at the first sample: talos_stand
         9.8e-3 → 1.2e-3 N, solo12_stand 6.2e-5 → 2.3e-5 N (|δv| 5e-6 m/s)."""
-        mj, m, d = self.mujoco, self.m, self.d
+        d = self.d
         lam = np.asarray(lam, float)
-        rows = np.array([i for it in self.items if it.kind in ("point", "sole") for i in range(len(self.rows))
-                         if self.rows[i] in it.rows and np.isfinite(lam[i])], dtype=int)  # fmt: skip
+        rows = np.array([row + j for it, row, dim, kc in self._rows_of_items() if kc >= 0 for j in range(dim)
+                         if np.isfinite(lam[row + j])], dtype=int)  # fmt: skip
         if hold is None or not rows.size:
             return v
         meas, normal, pen = np.zeros(len(self.rows)), np.zeros(len(self.contacts)), np.zeros(len(self.contacts))
 
         def forces(vv):
-            self.reset(q, vv)
-            d.qfrc_applied[:] = tau_mj
-            mj.mj_forward(m, d)
-            self.measure(q, meas, normal, pen)
+            self._forces_at(q, vv, tau_mj, meas, normal, pen)
             return meas[rows].copy()
 
-        forces(v)
+        f0 = forces(v)  # (and MuJoCo's rows at v)
         JT = self._efc_jacobian() @ self.smap.T(q)
         pyr = self._pyramids() if self._pyramidal else {}
-        Jn = [JT[int(c.efc_address) : int(c.efc_address) + pyr[int(c.efc_address)][0]].mean(axis=0)
-              if int(c.efc_address) in pyr else JT[int(c.efc_address)]
-              for c in (d.contact[i] for i in range(d.ncon)) if c.efc_address >= 0]  # fmt: skip
+        Jn = [JT[self._edges(int(c.efc_address), pyr)].mean(axis=0) for c in (d.contact[i] for i in range(d.ncon))
+              if c.efc_address >= 0]  # fmt: skip
         C = np.vstack([np.atleast_2d(hold), np.array(Jn).reshape(-1, JT.shape[1])])
         _, sv, Vt = np.linalg.svd(C)
         rank = int(np.count_nonzero(sv > 1e-10 * sv[0])) if sv.size else 0
         S = Vt[rank:].T
         if not S.shape[1]:
             return v
-        f0 = forces(v)
         for _ in range(iterations):
             G = np.column_stack([(forces(v + dv * S[:, k]) - f0) / dv for k in range(S.shape[1])])
             ok = np.isfinite(f0) & np.isfinite(G).all(axis=1)
@@ -605,6 +597,21 @@ class MujocoPlant:
                 break
             v, f0 = v + step, f1
         return v
+
+    def _forces_at(self, q, v, tau_mj, meas, normal, pen) -> None:
+        """MuJoCo's forces on the rows (:meth:`measure`) at the state (q, v) under ``tau_mj``
+        (its coordinates), by ``mj_forward``."""
+        self.reset(q, v)
+        self.d.qfrc_applied[:] = tau_mj
+        self.mujoco.mj_forward(self.m, self.d)
+        self.measure(q, meas, normal, pen)
+
+    @staticmethod
+    def _edges(a, pyr) -> slice:
+        """The efc rows of the contact whose first row is ``a``: a pyramid's n_e edges (``pyr``,
+        :meth:`_pyramids`), else its first row alone (an elliptic cone's normal; their mean is the
+        contact's normal row either way)."""
+        return slice(a, a + (pyr[a][0] if a in pyr else 1))
 
     def _efc_jacobian(self) -> np.ndarray:
         """MuJoCo's constraint Jacobian (nefc × nv), dense whichever layout the model uses."""
@@ -709,8 +716,8 @@ class MujocoPlant:
         if not self._pyramidal:
             return d.efc_R[a], st.extra[a], st.half[a]
         pyr = self._pyramids()
-        edges = [np.arange(x, x + pyr[int(x)][0]) if int(x) in pyr else np.array([x]) for x in a]
-        return (np.array([d.efc_R[e].mean() / e.size for e in edges]), np.array([st.extra[e].mean() for e in edges]),
+        edges = [self._edges(int(x), pyr) for x in a]
+        return (np.array([d.efc_R[e].mean() / (e.stop - e.start) for e in edges]), np.array([st.extra[e].mean() for e in edges]),
                 np.array([st.half[e].mean() for e in edges]))  # fmt: skip
 
     def _creep_pyramidal(self, q, hold, st) -> np.ndarray:
@@ -736,14 +743,12 @@ class MujocoPlant:
                 want = ((d.efc_R[me] * d.efc_force[me] - d.efc_R[pe] * d.efc_force[pe]) / w - (Jx[pe] - Jx[me]) / w) / d.efc_KBIP[pe, 1]
                 rows.append((JT[pe] - JT[me]) / w)
                 rhs.append(want - now)
-        normal = lambda a: (JT[a : a + pyr[a][0]].mean(axis=0), st.Jv[a : a + pyr[a][0]].mean()) if a in pyr else (JT[a], st.Jv[a])  # noqa: E731
-        for a in sorted(st.vel):
-            J, now = normal(a)
-            rows.append(J)
-            rhs.append(st.vel[a] - now)
+        for a in sorted(st.vel):  # (an equality's row, or a contact's normal: its edges' mean)
+            rows.append(JT[self._edges(a, pyr)].mean(axis=0))
+            rhs.append(st.vel[a] - st.Jv[self._edges(a, pyr)].mean())
         for a in pyr:
             if a not in st.vel:
-                rows.append(normal(a)[0])
+                rows.append(JT[self._edges(a, pyr)].mean(axis=0))
                 rhs.append(0.0)
         H = np.zeros((0, JT.shape[1])) if hold is None else np.atleast_2d(hold)
         A = np.vstack([np.array(rows).reshape(-1, JT.shape[1]), H])
