@@ -8,7 +8,7 @@ import pytest
 
 import flatforce as ff
 from flatforce.app.cli import main
-from flatforce.model.contacts import FRICTION, NORMAL, Contact, _cop_yaw
+from flatforce.model.contacts import CONDITIONS, FRICTION, NORMAL, Contact, _cop_yaw
 from conftest import ROOT
 
 CONFIGS = ROOT / "configs"
@@ -166,7 +166,7 @@ def test_the_per_sample_sole_check_is_the_margins_own():
                 for tol in (0.0, 1e-6):
                     want = cm.margins([0.0], q[None], lam[None], only=[(f, row, c)])[0].message(when=False, tol=tol)
                     assert cm._sole_violation(f, row, c, q, lam, tol) == want
-                    seen.add(None if want is None else want.split(":")[1].split(" -")[0].split(" 0")[0].strip())
+                    seen.add(None if want is None else next(w for w, _, _ in CONDITIONS.values() if f": {w} " in want))
         every = {None, "normal force", "centre-of-pressure margin"} | ({"friction margin", "yaw-torque margin"} if config == "talos_stand" else set())
         assert seen == every, seen  # (a pad slides: no cone, no yaw bound)
 
