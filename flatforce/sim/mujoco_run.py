@@ -760,7 +760,8 @@ class MujocoRun:
             if not cm or not at.size:
                 continue
             lam = res.lambda_expected[np.ix_(at, self.maps[j][0])]
-            at, lam = at[np.isfinite(lam).all(axis=1)], lam[np.isfinite(lam).all(axis=1)]  # (a re-formed law's lost rows)
+            ok = np.isfinite(lam).all(axis=1)  # (a re-formed law's lost rows)
+            at, lam = at[ok], lam[ok]
             for m in cm.margins(res.t[at], res.q[at], lam) if at.size else []:
                 first = m.first_violation(tol)
                 if first is not None:
