@@ -233,6 +233,25 @@ def test_handover_by_margin_config_errors():
         load("phases[0].handover.candidates=[[pin.x]]")
 
 
+@pytest.mark.parametrize("name, phase, hold", [("crank_3r", "round", "{name: hold, until: {time: 0.4}, constraints: [pin], outputs: [crank]}"),
+                                               ("paper_ring_atlas", "around", "{name: hold, until: {time: 0.4}, constraints: [ring], outputs: [angle]}")])  # fmt: skip
+def test_a_run_that_ends_before_a_margin_or_atlas_phase_builds(name, phase, hold):
+    """A margin handover's or an atlas' phase after a hold phase that outlasts the run: nothing to
+    schedule in it, and the job builds and completes (before, it stopped: "handover by margin: the
+    plan stopped before it ()" and "the plan of phase 'around' in its reference chart stopped ()");
+    over a run that reaches it, the phase is scheduled as before."""
+    text = (CONFIG.parent / f"{name}.yaml").read_text().replace("../robots", str(CONFIG.parent.parent / "robots"))
+    text = text.replace(f"  - name: {phase}\n", f"  - {hold}\n  - name: {phase}\n").replace("offset: {x: 0.02}", "offset: {angle: 0.02}")
+    short = Job.from_config(load_config(text=text, overrides=["simulation.duration=0.3"]))
+    assert [p.name for p in short.task.phases] == ["hold", phase] and short.task.phases[1].t_start == 0.4
+    res = short.simulate()
+    assert res.completed and res.t[-1] == pytest.approx(0.3) and res.switches == []
+    key = "handover" if name == "crank_3r" else "atlas"
+    assert phase not in short.info[key]
+    reached = Job.from_config(load_config(text=text, overrides=["simulation.duration=2.0"]))
+    assert phase in reached.info[key] and len(reached.task.phases) > 2  # scheduled: its segments are phases
+
+
 @pytest.mark.parametrize("name, duration, switches", [("paper_ring_atlas", 2.2, 2), ("ur5_sphere", 2.0, 2), ("crank_3r", 2.0, 2)])
 def test_the_chart_cases_run_in_mujoco(name, duration, switches):
     """Each case in MuJoCo too: the ring and the ball are tendons of fixed length there, the pin a

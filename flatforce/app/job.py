@@ -380,10 +380,14 @@ def _schedule_handovers(cfg: Config, task: Task, reference: Reference, gains):
 
     tp, step, law_task = _grid_plan(cfg, task, reference, gains)
     out, report = {}, {}
+    end = cfg.spec.simulation.duration
     for name in cfg.margin_handover_phases():
         k = law_task.origin.index(name)
+        if law_task.phases[k].t_start >= end - 1e-12:  # the run ends before it: no handover to schedule
+            continue
         if k >= len(tp.phases) or not tp.phases[k].t.size:
-            raise ConfigError(f"phases: {name!r}: handover by margin: the plan stopped before it ({tp.message})")
+            raise ConfigError(f"phases: {name!r}: handover by margin: the plan stopped before it "
+                              f"({tp.message or 'no sample of the phase'})")  # fmt: skip
         try:
             report[name], out[name] = schedule_handover(law_task, k, _on_grid(tp.phases[k], step), cfg.handover_of(name))
         except FlatforceError as exc:
@@ -406,16 +410,19 @@ def _schedule_atlases(cfg: Config, task: Task, reference: Reference, gains):
             raise ConfigError(f"reference.outputs: {given[0]} is a row of an atlas chart of phase {name!r}, whose reference "
                               f"is carried over from reference.chart {list(atlas.reference_rows)}: leave its signal out")  # fmt: skip
     tp, step, law_task = _grid_plan(cfg, task, reference, gains)
+    s_end = cfg.spec.simulation.duration
     L0 = gains.Lambda0
     omega = float(np.sqrt(np.linalg.eigvalsh(L0).min() if L0.ndim == 2 else np.min(L0)))  # the slowest ω [rad/s]
     outputs, schedules, report = dict(reference.outputs), {}, {}
     for name in cfg.atlas_phases():
         k = law_task.origin.index(name)
+        if law_task.phases[k].t_start >= s_end - 1e-12:  # the run ends before it: it keeps its reference chart
+            continue
         atlas = cfg.atlas_of(name)
         ref_rows = list(atlas.reference_rows)
         if k >= len(tp.phases) or (not tp.complete and k == len(tp.phases) - 1):
             raise ConfigError(f"reference.chart {ref_rows}: the plan of phase {name!r} in its reference chart stopped "
-                              f"({tp.message}): give the reference in a chart that is regular along the path")  # fmt: skip
+                              f"({tp.message or 'no sample of the phase'}): give the reference in a chart that is regular along the path")  # fmt: skip
         p = tp.phases[k]
         try:
             sched = schedule_atlas(law_task, k, _on_grid(p, step), atlas, mid=_on_grid(p, step, on=False), omega=omega)
