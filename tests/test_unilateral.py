@@ -265,6 +265,19 @@ def test_no_valid_law_on_what_remains_is_named():
     assert "without HR_FOOT" in res.message and "FL_FOOT binds" in res.message and "t = 1 s" in res.message
 
 
+@pytest.mark.parametrize("sets, why", [(["simulation.on_contact_loss=adapt"], "on_contact_loss: adapt releases a contact only where its normal force would pull"),
+                                       (["simulation.stop_on_contact_violation=false"], "stop_on_contact_violation is off")])  # fmt: skip
+def test_a_violation_the_unilateral_plant_holds_is_said_as_such(sets, why):
+    """talos_stand 1 cm off: the left sole's centre of pressure 1.65 cm outside it (the law's
+    forces).  Under adapt the own plant releases only a pulling contact, so it holds this sole
+    as it is and says so (before, the warning blamed stop_on_contact_violation, left at its
+    default); with stop_on_contact_violation off it says that."""
+    job = Job.from_file(CONFIGS / "talos_stand.yaml", ["simulation.initial.offset={base.y: 0.01}", "simulation.duration=0.02"] + sets)
+    res = job.simulate()
+    assert res.completed and len(res.warnings) == 1, res.warnings
+    assert res.warnings[0].startswith("t = 0 s: left_sole: centre-of-pressure margin -0.0164") and f"(the run went on: {why}" in res.warnings[0]
+
+
 def test_unilateral_modes_refused_where_not_built():
     job = Job.from_file(CONFIGS / "arm_touch_press_lift.yaml", ["simulation.duration=0.1"])
     with pytest.raises(ff.FlatforceError, match="on_contact_loss"):

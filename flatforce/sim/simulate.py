@@ -567,7 +567,10 @@ class Run:
         if self.stop_on_contact:
             raise Stop(STOP_CONTACT, f"t = {t:.6g} s: {bad}")
         if not self.warnings:
-            self.warnings.append(f"t = {t:.6g} s: {bad} (the run went on: stop_on_contact_violation is off)")
+            why = ("stop_on_contact_violation is off" if self.uni is None else
+                   f"on_contact_loss: {self.mode} releases a contact only where its normal force would pull; the "
+                   f"own plant holds this one as it is: its contacts do not slip, its soles do not tip")  # fmt: skip
+            self.warnings.append(f"t = {t:.6g} s: {bad} (the run went on: {why})")
 
     # ------------------------------------------------------------ steps 2-3 over time, step 4
     def execute(self, t0, q, v, progress=False) -> SimulationResult:
