@@ -57,6 +57,20 @@ def test_evaluator_on_the_arm(arm):
         assert [f.name for f, _ in ev.python] == ["phi_paper"]  # the expression falls back
 
 
+def test_evaluator_on_every_kind_on_the_ur5(ur5):
+    """Every compiled kind on the UR5 (positions, orientations, placements, a loop, both spheres:
+    the tool on a ball and its chart about another polar axis, a joint) against each function's
+    own NumPy rows (Pinocchio's frame Jacobian and classical acceleration): only the expression
+    falls back to NumPy."""
+    from test_functions import ur5_functions
+
+    rng = np.random.default_rng(7)
+    for _ in range(6):
+        q, v = rng.uniform(-np.pi, np.pi, 6), rng.normal(scale=1.5, size=6)
+        ev = assert_evaluator_matches(ur5, ur5_functions(ur5, q), q, v)
+        assert [f.name for f, _ in ev.python] == ["ex"] and ev.kernels.orientation
+
+
 @pytest.mark.parametrize("angle", [0.0, 1e-7, 0.3, 2.0, 3.0, np.pi - 1e-4])
 def test_evaluator_orientations_on_solo12(solo12, angle):
     """Free-flyer base and feet, log3 from identity to near π, against pin.log3/Jlog3."""

@@ -20,6 +20,8 @@ Row kinds (``KIND_*``), one op each, written at rows ``row0 .. row0 + k``:
 * difference a_i·(p_a − p_b) − c_i     (loop closures)
 * orientation log3(R_tᵀ R) on the selected rows (J: Jlog3 Rᵀ J_ang; exact drift)
 * joint coordinate θ − c               (unit J row, drift 0)
+* sphere    f(u), u = A (p − c): radius |u| − ρ, azimuth atan2(u₂, u₁), elevation
+  atan2(u₃, √(u₁² + u₂²))           (J: ∇fᵀ A J_lin, drift ∇fᵀ A a_p + u̇ᵀ ∇²f u̇, u̇ = A v_p)
 """
 
 from __future__ import annotations
@@ -35,11 +37,54 @@ KIND_POSITION = 0
 KIND_DIFFERENCE = 1
 KIND_ORIENTATION = 2
 KIND_JOINT = 3
+KIND_SPHERE = 4
 
 #: ints per op: kind, row0, nrows, frame_a, frame_b, float offset, int a, int b
 OP_INTS = 8
-#: whether :func:`write_rows` evaluates orientation ops (False in :data:`write_rows_basic`)
+#: whether :func:`write_rows` evaluates orientation and sphere ops (False in :data:`write_rows_basic`)
 WITH_ORIENTATION = True
+
+
+@njit(cache=True, error_model="numpy")
+def sphere_jet(kind, u, g, H):
+    """One spherical coordinate of u (``kind`` 0 radius |u| [m], 1 azimuth atan2(u₂, u₁), 2
+    elevation atan2(u₃, √(u₁² + u₂²)) [rad]): returns f, writes ∇f into g (3) and ∇²f into
+    H (3 × 3), in closed form (:func:`flatforce.model.functions.frame_sphere._jet`)."""
+    x, y, z = u[0], u[1], u[2]
+    if kind == 0:
+        r = math.sqrt(x * x + y * y + z * z)
+        for a in range(3):
+            g[a] = u[a] / r
+        for a in range(3):
+            for b in range(3):
+                H[a, b] = ((1.0 if a == b else 0.0) - g[a] * g[b]) / r
+        return r
+    s2 = x * x + y * y
+    if kind == 1:
+        g[0], g[1], g[2] = -y / s2, x / s2, 0.0
+        s4 = s2 * s2
+        for a in range(3):
+            for b in range(3):
+                H[a, b] = 0.0
+        H[0, 0], H[1, 1] = 2.0 * x * y / s4, -2.0 * x * y / s4
+        H[0, 1] = H[1, 0] = (y * y - x * x) / s4
+        return math.atan2(y, x)
+    w = math.sqrt(s2)
+    R2 = s2 + z * z
+    Fz, Fw = w / R2, -z / R2
+    R4 = R2 * R2
+    Fzz, Fww, Fzw = -2.0 * z * w / R4, 2.0 * z * w / R4, (z * z - w * w) / R4
+    wx, wy = x / w, y / w
+    w3 = w * w * w
+    wxx, wyy, wxy = y * y / w3, x * x / w3, -x * y / w3
+    g[0], g[1], g[2] = Fw * wx, Fw * wy, Fz
+    H[0, 0] = Fww * wx * wx + Fw * wxx
+    H[0, 1] = H[1, 0] = Fww * wx * wy + Fw * wxy
+    H[1, 1] = Fww * wy * wy + Fw * wyy
+    H[0, 2] = H[2, 0] = Fzw * wx
+    H[1, 2] = H[2, 1] = Fzw * wy
+    H[2, 2] = Fzz
+    return math.atan2(z, w)
 
 
 @njit(cache=True, error_model="numpy")
@@ -303,6 +348,42 @@ def write_rows(q, v, ops, fpar, P, R, JL, ACC, W, val, J, drift):
                     for c in range(nv):
                         J[row, c] = m0 * JL[fa, 3, c] + m1 * JL[fa, 4, c] + m2 * JL[fa, 5, c]
                     row += 1
+        elif kind == KIND_SPHERE:
+            if WITH_ORIENTATION:  # (pruned with the orientation rows in write_rows_basic)
+                # A (3 × 3, row-major), c (3), rho at off; ops[o, 6] = mask of radius, azimuth, elevation
+                u, au, vp, ud = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+                g, H = np.empty(3), np.empty((3, 3))
+                for b in range(3):
+                    s = 0.0
+                    for c in range(nv):
+                        s += JL[fa, b, c] * v[c]
+                    vp[b] = s
+                for a in range(3):
+                    su, sa, sv = 0.0, 0.0, 0.0
+                    for b in range(3):
+                        Aab = fpar[off + 3 * a + b]
+                        su += Aab * (P[fa, b] - fpar[off + 9 + b])
+                        sa += Aab * ACC[fa, b]
+                        sv += Aab * vp[b]
+                    u[a], au[a], ud[a] = su, sa, sv
+                mask = ops[o, 6]
+                row = row0
+                for kk in range(3):
+                    if not (mask >> kk) & 1:
+                        continue
+                    f = sphere_jet(kk, u, g, H)
+                    val[row] = f - fpar[off + 12] if kk == 0 else f
+                    d = g[0] * au[0] + g[1] * au[1] + g[2] * au[2]
+                    for a in range(3):
+                        d += ud[a] * (H[a, 0] * ud[0] + H[a, 1] * ud[1] + H[a, 2] * ud[2])
+                    drift[row] = d
+                    # ∇fᵀ A J_lin: m_b = Σ_a g_a A[a, b]
+                    m0 = g[0] * fpar[off] + g[1] * fpar[off + 3] + g[2] * fpar[off + 6]
+                    m1 = g[0] * fpar[off + 1] + g[1] * fpar[off + 4] + g[2] * fpar[off + 7]
+                    m2 = g[0] * fpar[off + 2] + g[1] * fpar[off + 5] + g[2] * fpar[off + 8]
+                    for c in range(nv):
+                        J[row, c] = m0 * JL[fa, 0, c] + m1 * JL[fa, 1, c] + m2 * JL[fa, 2, c]
+                    row += 1
         else:  # KIND_JOINT: ops[o, 6] = idx_q, ops[o, 7] = idx_v; nq = 2 for continuous joints
             iq, iv = ops[o, 6], ops[o, 7]
             if fb == 2:
@@ -316,7 +397,7 @@ def write_rows(q, v, ops, fpar, P, R, JL, ACC, W, val, J, drift):
             J[row0, iv] = 1.0
 
 
-#: :func:`write_rows` for ops without orientation rows (:mod:`.variant`): with the global
-#: ``WITH_ORIENTATION`` False, numba prunes the orientation branch before typing it, so neither it
-#: nor log3, Jlog3 and its rate are compiled.
+#: :func:`write_rows` for ops without orientation or sphere rows (:mod:`.variant`): with the global
+#: ``WITH_ORIENTATION`` False, numba prunes those branches before typing them, so neither they
+#: nor log3, Jlog3, its rate and the sphere's jet are compiled.
 write_rows_basic = variant(write_rows, "write_rows_basic", WITH_ORIENTATION=False)

@@ -19,7 +19,7 @@ import pinocchio as pin
 
 from ..kernels import layout as L
 from ..kernels import newton, step
-from ..kernels.rows import KIND_ORIENTATION, OP_INTS
+from ..kernels.rows import KIND_ORIENTATION, KIND_SPHERE, OP_INTS
 from .functions.base import kinematics_pass
 
 
@@ -106,8 +106,8 @@ def compile_functions(model, functions):
 
 class KernelSet:
     """The kernels that evaluate rows, in the version an evaluator's ops need: the ``*_basic``
-    ones (:mod:`flatforce.kernels.variant`) when no op is an orientation, so a config without
-    orientation rows never compiles them."""
+    ones (:mod:`flatforce.kernels.variant`) when no op is an orientation or a sphere, so a config
+    without such rows never compiles them."""
 
     __slots__ = ("eval_packed", "control_chart", "plant_kkt", "newton_point", "orientation")
 
@@ -144,7 +144,7 @@ class Evaluator:
         self._python_kinematics = any(getattr(f, "uses_kinematics", True) for f, _ in python)
         self.nrows = nrows
         self.frame_table = table  # frame id → slot of the packed frame tables
-        self.kernels = KernelSet(bool(len(ops)) and bool((ops[:, 0] == KIND_ORIENTATION).any()))
+        self.kernels = KernelSet(bool(len(ops)) and bool(np.isin(ops[:, 0], (KIND_ORIENTATION, KIND_SPHERE)).any()))
         nv = self.model.nv
         fjoint, fM, fmask = table.tables()
         nf = len(table.frames)

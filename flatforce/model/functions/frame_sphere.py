@@ -10,7 +10,7 @@ import pinocchio as pin
 
 from ...errors import DimensionError
 from ...registry import lazy_spec
-from .base import LWA, HolonomicFunction
+from .base import LWA, HolonomicFunction, Op
 
 ROWS = ("radius", "azimuth", "elevation")
 
@@ -92,6 +92,13 @@ class FrameSphere(HolonomicFunction, tag="frame_sphere"):
 
     def _bind(self, robot):
         self.frame_id = robot.frame_id(self.frame, where=self.name)
+
+    def compile(self, frames):
+        from ...kernels.rows import KIND_SPHERE
+
+        mask = sum(1 << ROWS.index(k) for k in self.kinds)
+        return [Op(KIND_SPHERE, 0, self.dim, frames.slot(self.frame_id), 0,
+                   np.concatenate([self.axes.ravel(), self.centre, [self.radius]]), ia=mask)]  # fmt: skip
 
     def _evaluate(self, model, data, q, v):
         R = self.axes
