@@ -54,21 +54,21 @@ def test_evaluator_on_the_arm(arm):
         q, v = rng.uniform(-2.5, 2.5, 2), rng.normal(scale=2.0, size=2)
         fns = arm_functions(arm, q) + [ff.FramesCoincide("tip", "universe", name="tip_world")]
         ev = assert_evaluator_matches(arm, fns, q, v)
-        assert [f.name for f, _ in ev.python] == ["phi_paper"]  # the expression falls back
+        assert ev.python == [] and [f.name for f, _ in ev.expressions] == ["phi_paper"]  # the expression compiled
 
 
 def test_evaluator_on_every_kind_on_the_ur5(ur5):
     """Every compiled kind on the UR5 (positions, orientations, placements, a loop, both spheres:
     the tool on a ball and its chart about another polar axis, a joint) against each function's
-    own NumPy rows (Pinocchio's frame Jacobian and classical acceleration): only the expression
-    falls back to NumPy."""
+    own NumPy rows (Pinocchio's frame Jacobian and classical acceleration, the expression's tape):
+    every kind compiled."""
     from test_functions import ur5_functions
 
     rng = np.random.default_rng(7)
     for _ in range(6):
         q, v = rng.uniform(-np.pi, np.pi, 6), rng.normal(scale=1.5, size=6)
         ev = assert_evaluator_matches(ur5, ur5_functions(ur5, q), q, v)
-        assert [f.name for f, _ in ev.python] == ["ex"] and ev.kernels.orientation
+        assert ev.python == [] and ev.kernels.orientation
 
 
 @pytest.mark.parametrize("angle", [0.0, 1e-7, 0.3, 2.0, 3.0, np.pi - 1e-4])
@@ -115,7 +115,8 @@ def test_placements_view_is_data_oMi_and_the_copy_fallback_agrees(solo12, monkey
 
 
 def test_continuous_joint_coordinate():
-    """A continuous joint (q = (cos θ, sin θ)) compiles to atan2 like the NumPy path."""
+    """A continuous joint (q = (cos θ, sin θ)) compiles to atan2 like the NumPy path, in a
+    joint coordinate and in an expression of it."""
     robot = ff.Robot.from_example_robot_data("double_pendulum_continuous")
     rng = np.random.default_rng(5)
     names = [n for n, j in robot.joints.items() if j.nq == 2]
@@ -123,7 +124,9 @@ def test_continuous_joint_coordinate():
     for _ in range(4):
         q = robot.integrate(pin.neutral(robot.model), rng.uniform(-np.pi, np.pi, robot.nv))  # (seeded: cos θ, sin θ)
         v = rng.normal(size=robot.nv)
-        assert_evaluator_matches(robot, [ff.JointCoordinate(n, target=0.4) for n in names], q, v)
+        expr = ff.ExpressionFunction(f"sin({names[0]}) * {names[-1]}**2 - atan2({names[-1]}, 2.0)", name="ex")
+        ev = assert_evaluator_matches(robot, [ff.JointCoordinate(n, target=0.4) for n in names] + [expr], q, v)
+        assert ev.compiled and len(ev.expressions) == 1
 
 
 class ScaledHeight(ff.FramePosition):

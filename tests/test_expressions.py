@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import flatforce as ff
+from conftest import ROOT
 from flatforce.model.expressions import Expression
 
 VARS = ["a", "b", "c"]
@@ -132,3 +133,26 @@ def test_bad_parameters():
         Expression("a - L", VARS, {"L": "x"})
     with pytest.raises(ff.ExpressionError, match="shadow joint names"):
         Expression("a", VARS, {"a": 1.0})
+
+
+def test_a_compiled_expression_row_undefined_at_a_point_is_the_same_clear_error():
+    """An expression row compiled into the packed rows (its kernel writes NaN outside a node's
+    domain) raises the expression's own error, naming the point, where the NumPy rows raised it:
+    in the rows' evaluation and in the law's step (not a singular chart); where it is defined the
+    law steps on, and the plant of constraints that stay defined does too."""
+    from flatforce.model.dynamics import Plant
+    from flatforce.model.evaluator import Evaluator
+
+    arm = ff.Robot.from_urdf(ROOT / "robots" / "two_link_arm.urdf")
+    line = ff.ExpressionFunction("cos(joint1) + cos(joint1 + joint2) - 1.2", name="line")
+    x = ff.ExpressionFunction("log(joint1 + 1.0)", name="x")
+    ev = Evaluator(arm, [line.bind(arm), x.bind(arm)])
+    assert ev.compiled and [f.name for f, _ in ev.expressions] == ["line", "x"]
+    with pytest.raises(ff.ExpressionError, match=r"'log\(joint1 \+ 1.0\)' undefined at joint1 = -1.3: math domain error"):
+        ev.evaluate(np.array([-1.3, 1.2]), np.zeros(2))
+    sysm = ff.ConstrainedSystem(arm, [line], [x])
+    ctrl = ff.FlatController(sysm, ff.Reference({"x": ff.Constant(-0.3)}, {"line": ff.Constant(5.0)}), ff.Gains.critical(5.0))
+    assert np.isfinite(ctrl.step(0.0, np.array([0.3, 1.2]), np.zeros(2)).tau).all()
+    with pytest.raises(ff.ExpressionError, match=r"undefined at joint1 = -1.3"):
+        ctrl.step(0.0, np.array([-1.3, 1.2]), np.zeros(2))
+    assert np.isfinite(Plant(sysm).accel(np.array([-1.3, 1.2]), np.zeros(2), np.zeros(2)).qdd).all()

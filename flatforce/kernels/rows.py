@@ -22,6 +22,9 @@ Row kinds (``KIND_*``), one op each, written at rows ``row0 .. row0 + k``:
 * joint coordinate θ − c               (unit J row, drift 0)
 * sphere    f(u), u = A (p − c): radius |u| − ρ, azimuth atan2(u₂, u₁), elevation
   atan2(u₃, √(u₁² + u₂²))           (J: ∇fᵀ A J_lin, drift ∇fᵀ A a_p + u̇ᵀ ∇²f u̇, u̇ = A v_p)
+* expression f(θ) of joint coordinates, its tape (:mod:`.expression`)
+                                      (J: ∇f at the joints' columns, drift θ̇ᵀ ∇²f θ̇; a point
+                                      outside a node's domain writes NaN into the row)
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ import math
 import numpy as np
 from numba import njit
 
+from .expression import tape_jet
 from .variant import variant
 
 KIND_POSITION = 0
@@ -38,10 +42,12 @@ KIND_DIFFERENCE = 1
 KIND_ORIENTATION = 2
 KIND_JOINT = 3
 KIND_SPHERE = 4
+KIND_EXPRESSION = 5
 
 #: ints per op: kind, row0, nrows, frame_a, frame_b, float offset, int a, int b
 OP_INTS = 8
-#: whether :func:`write_rows` evaluates orientation and sphere ops (False in :data:`write_rows_basic`)
+#: whether :func:`write_rows` evaluates orientation, sphere and expression ops (False in
+#: :data:`write_rows_basic`)
 WITH_ORIENTATION = True
 
 
@@ -384,6 +390,36 @@ def write_rows(q, v, ops, fpar, P, R, JL, ACC, W, val, J, drift):
                     for c in range(nv):
                         J[row, c] = m0 * JL[fa, 0, c] + m1 * JL[fa, 1, c] + m2 * JL[fa, 2, c]
                     row += 1
+        elif kind == KIND_EXPRESSION:
+            if WITH_ORIENTATION:  # (pruned with the orientation rows in write_rows_basic)
+                # ops[o, 6] = k variables, ops[o, 7] = N tape nodes; at off: (idx_q, idx_v, nq) of
+                # each variable's joint, the tape's N (op, a, b), its N constants
+                nk, nn = ops[o, 6], ops[o, 7]
+                x = np.empty(nk)
+                for p in range(nk):
+                    iq = int(fpar[off + 3 * p])
+                    x[p] = math.atan2(q[iq + 1], q[iq]) if fpar[off + 3 * p + 2] == 2.0 else q[iq]
+                t0 = off + 3 * nk
+                tape = np.empty((nn, 3), np.int64)
+                consts = np.empty(nn)
+                for i in range(nn):
+                    tape[i, 0], tape[i, 1], tape[i, 2] = int(fpar[t0 + 3 * i]), int(fpar[t0 + 3 * i + 1]), int(fpar[t0 + 3 * i + 2])
+                    consts[i] = fpar[t0 + 3 * nn + i]
+                Fx, Gx, Hx = np.empty(nn), np.empty((nn, nk)), np.empty((nn, nk, nk))
+                bad = tape_jet(tape, consts, x, Fx, Gx, Hx) != 0
+                for c in range(nv):
+                    J[row0, c] = np.nan if bad else 0.0
+                if bad:  # outside a node's domain: the caller names the point (Evaluator.explain)
+                    val[row0] = drift[row0] = np.nan
+                    continue
+                val[row0] = Fx[nn - 1]
+                d = 0.0
+                for p in range(nk):
+                    ivp = int(fpar[off + 3 * p + 1])
+                    J[row0, ivp] = Gx[nn - 1, p]
+                    for s_ in range(nk):
+                        d += v[ivp] * Hx[nn - 1, p, s_] * v[int(fpar[off + 3 * s_ + 1])]
+                drift[row0] = d
         else:  # KIND_JOINT: ops[o, 6] = idx_q, ops[o, 7] = idx_v; nq = 2 for continuous joints
             iq, iv = ops[o, 6], ops[o, 7]
             if fb == 2:
@@ -397,7 +433,7 @@ def write_rows(q, v, ops, fpar, P, R, JL, ACC, W, val, J, drift):
             J[row0, iv] = 1.0
 
 
-#: :func:`write_rows` for ops without orientation or sphere rows (:mod:`.variant`): with the global
-#: ``WITH_ORIENTATION`` False, numba prunes those branches before typing them, so neither they
-#: nor log3, Jlog3, its rate and the sphere's jet are compiled.
+#: :func:`write_rows` for ops without orientation, sphere or expression rows (:mod:`.variant`): with
+#: the global ``WITH_ORIENTATION`` False, numba prunes those branches before typing them, so neither
+#: they nor log3, Jlog3, its rate, the sphere's jet and the expression tape are compiled.
 write_rows_basic = variant(write_rows, "write_rows_basic", WITH_ORIENTATION=False)

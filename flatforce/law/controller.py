@@ -318,6 +318,8 @@ class FlatController:
                 ref[:, i] = self.reference.signals[i].derivatives(float(t))
         rc = ev.kernels.control_chart(t, q, v, ev.Jw, ev.X, ev.I, ev.F, ev.iw, out, flags, ref)
         if rc < self.min_margin:
+            if ev.expressions:  # an expression row undefined at q (NaN): its error names the point
+                ev.explain(q, v)
             raise self._chart_error(q, rc)
         return ev
 

@@ -592,6 +592,8 @@ class Plant:
             return self._accel_mixed(q, v, tau, M, h)
         out = np.empty(self._n + 2 * self._r + 1)
         rc = ev.kernels.plant_kkt(q, v, tau, M, h, self.baumgarte, ev.Jw, ev.X, ev.I, ev.F, ev.iw, out)
+        if ev.expressions:  # an expression row undefined at q (NaN): its error names the point
+            ev.explain(q, v)
         return PlantState(out, self._n, self._r, rc)
 
     def outputs(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

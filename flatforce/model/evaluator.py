@@ -19,7 +19,7 @@ import pinocchio as pin
 
 from ..kernels import layout as L
 from ..kernels import newton, step
-from ..kernels.rows import KIND_ORIENTATION, KIND_SPHERE, OP_INTS
+from ..kernels.rows import KIND_EXPRESSION, KIND_ORIENTATION, KIND_SPHERE, OP_INTS
 from .functions.base import kinematics_pass
 
 
@@ -144,7 +144,11 @@ class Evaluator:
         self._python_kinematics = any(getattr(f, "uses_kinematics", True) for f, _ in python)
         self.nrows = nrows
         self.frame_table = table  # frame id → slot of the packed frame tables
-        self.kernels = KernelSet(bool(len(ops)) and bool(np.isin(ops[:, 0], (KIND_ORIENTATION, KIND_SPHERE)).any()))
+        self.kernels = KernelSet(bool(len(ops)) and bool(np.isin(ops[:, 0], (KIND_ORIENTATION, KIND_SPHERE, KIND_EXPRESSION)).any()))
+        #: the compiled expressions (function, first row): their NaN rows are a point outside their domain
+        starts = np.cumsum([0] + [f.dim for f in self.functions])[:-1]
+        expr_rows = set(ops[ops[:, 0] == KIND_EXPRESSION, 1].tolist()) if len(ops) else set()
+        self.expressions = [(f, int(r)) for f, r in zip(self.functions, starts) if int(r) in expr_rows]
         nv = self.model.nv
         fjoint, fM, fmask = table.tables()
         nf = len(table.frames)
@@ -231,7 +235,20 @@ class Evaluator:
             self.drift[row : row + f.dim] = drift
 
     def evaluate(self, q, v) -> None:
-        """Fill :attr:`value`, :attr:`J`, :attr:`drift` at (q, v)."""
+        """Fill :attr:`value`, :attr:`J`, :attr:`drift` at (q, v).
+
+        Raises:
+            ExpressionError: an expression row undefined at q (:meth:`explain`)."""
         self.pinocchio_pass(q, v)
         self.kernels.eval_packed(q, v, self.Jw, self.X, self.I, self.F)
         self.python_rows(q, v)
+        if self.expressions:
+            self.explain(q, v)
+
+    def explain(self, q, v) -> None:
+        """Raise the :class:`~flatforce.errors.ExpressionError` that names the point where a
+        compiled expression row of the last evaluation is undefined (its kernel wrote NaN there),
+        by the expression's own evaluation; nothing if every expression row is finite."""
+        for f, row in self.expressions:
+            if not np.isfinite(self.value[row]):
+                f.evaluate(self.model, self.data, q, v)  # raises, naming the point

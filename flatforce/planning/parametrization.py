@@ -158,11 +158,13 @@ def plan(
             q = q_pred if euclidean else robot.integrate(q, d)
         if newton is not None:
             q, v, res, rc = newton.solve(q, S, t, out_all[k])
+            if ev.expressions:  # an expression row undefined where the Newton ended (NaN): its error names the point
+                ev.explain(q, v)
         else:
             target[r:], rate[r:] = S[0, :m], S[1, :m]
             q, res = _newton_evaluator(robot, ev, q, target, tol, np.zeros(n), periods=periods)
             v, rc = lu_solve(ev.J, rate.copy())
-        if res > 1e3 * tol:
+        if not res <= 1e3 * tol:  # (a NaN residual too)
             complete, message = False, f"t = {t:.6g} s: Newton did not converge (residual {res:.3g})"
             break
         try:

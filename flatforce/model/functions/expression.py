@@ -9,7 +9,7 @@ import numpy as np
 
 from ..expressions import Expression
 from ...registry import lazy_spec
-from .base import HolonomicFunction
+from .base import HolonomicFunction, Op
 from .joint_coordinate import joint_angle
 
 
@@ -78,6 +78,16 @@ class ExpressionFunction(HolonomicFunction, tag="expression"):
         J[0, self._iv] = jet.g
         dth = v[self._iv]
         return np.array([jet.f]), J, np.array([dth @ jet.h @ dth])
+
+    def compile(self, frames):
+        """One expression op (:data:`~flatforce.kernels.rows.KIND_EXPRESSION`): each variable's
+        joint (idx_q, idx_v, nq), then the tape's nodes and constants."""
+        from ...kernels.rows import KIND_EXPRESSION
+
+        ex = self._expression
+        joints = np.array([[j.idx_q, j.idx_v, j.nq] for j in self._joints], dtype=float).reshape(-1, 3)
+        params = np.concatenate([joints.ravel(), ex._ops.astype(float).ravel(), ex._consts])
+        return [Op(KIND_EXPRESSION, 0, 1, 0, 0, params, ia=len(self._joints), ib=ex._ops.shape[0])]
 
     def offset(self, delta: float) -> ExpressionFunction:
         return ExpressionFunction(f"({self.expr}) - ({float(delta)!r})", self.parameters, self.name)
