@@ -556,3 +556,58 @@ def test_the_report_counts_a_reversal_through_a_held_laws_stick():
     np.testing.assert_allclose(h["reversals"], c["reversals"], atol=1e-3)
     assert 0 < h["stuck_time"] < 2e-3 and c["stuck_time"] == 0.0
     assert h["max_abs_dtau_reversal"] == pytest.approx(c["max_abs_dtau_reversal"], rel=0.02)
+
+
+@pytest.mark.parametrize("name", ["ur5_table", "panda_wipe", "ur5_wipe"])
+def test_the_compiled_slipping_solve_is_the_numpy_one(name):
+    """Where nothing sticks the plant solves in one kernel (``plant_slipping``); it is the NumPy
+    solve (J_eff by ``slide_rows``, the pad's tilt rows too; the frozen modes' rule for a contact
+    that turned against its mode) to rounding, and hands a joint or contact at rest back to the
+    active set: random states about the run's, unfrozen and frozen (a contact whose velocity turned
+    against its mode slides along the mode)."""
+    from conftest import ROOT
+    from flatforce.app.job import Job
+    from flatforce.model.dynamics import FrictionModes, Plant
+
+    job = Job.from_file(ROOT / "configs" / f"{name}.yaml", ["simulation.duration=0.2"])
+    res = job.simulate()
+    fast, slow = Plant(job.system), Plant(job.system)
+    slow._compiled_slip = None
+    assert fast._compiled_slip is not None and fast.sliding
+    rng = np.random.default_rng(3)
+    K, calls = len(fast.sliding), 0
+    for i in rng.integers(0, len(res.t), 12):
+        q, v, tau = res.q[i], res.v[i] + rng.normal(scale=0.05, size=fast.n), res.tau[i] + rng.normal(scale=1.0, size=fast.n)
+        for frozen in (None, "along", "against"):
+            modes = None
+            if frozen is not None:
+                vt = fast.tangential_velocity(q, v)
+                dirs = vt / np.linalg.norm(vt, axis=1, keepdims=True) * (1.0 if frozen == "along" else -1.0)
+                modes = FrictionModes(np.sign(v[fast.coulomb]), np.ones(K), dirs)
+            for p in (fast, slow):
+                p.modes = modes
+            a, b = fast.accel(q, v, tau), slow.accel(q, v, tau)
+            scale = max(1.0, np.abs(b.buf).max())
+            assert np.abs(a.buf - b.buf).max() < 1e-12 * scale, (i, frozen)
+            assert a.rcond == pytest.approx(b.rcond, rel=1e-12)
+            np.testing.assert_array_equal(fast.last_modes.contacts, slow.last_modes.contacts)
+            assert np.abs(fast.last_modes.dirs - slow.last_modes.dirs).max() < 1e-14
+            calls += 1
+    # at rest the active set decides: the kernel hands it back (the same result as the NumPy path)
+    q, v, tau = res.q[-1], np.zeros(fast.n), res.tau[-1]
+    fast.modes = slow.modes = None
+    assert fast._slipping_compiled(v, tau, *_mh(fast, q, v)) is None
+    fast.modes = FrictionModes(np.zeros(fast.coulomb.size), np.zeros(K), np.zeros((K, 3)))  # frozen stuck
+    assert fast._slipping_compiled(res.v[-1], tau, *_mh(fast, q, res.v[-1])) is None
+    fast.modes = None
+    assert np.abs(fast.accel(q, v, tau).buf - slow.accel(q, v, tau).buf).max() < 1e-9
+    assert calls == 36
+
+
+def _mh(plant, q, v):
+    """(M, H) of ``plant`` at (q, v), its rows evaluated there (as its accel leaves them)."""
+    M = pin.crba(plant.model, plant.data, q).copy()
+    h = pin.nonLinearEffects(plant.model, plant.data, q, v).copy()
+    plant.evaluator.pinocchio_pass(q, v)
+    plant.evaluator.kernels.eval_packed(q, v, plant.evaluator.Jw, plant.evaluator.X, plant.evaluator.I, plant.evaluator.F)
+    return M, h

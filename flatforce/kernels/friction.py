@@ -223,3 +223,79 @@ def kkt_general(M, Jk, Jf, drift, phi, v, wb, rhs, Kt, iw, fw, out):
         worst = max(worst, abs(phi[k]))
     out[N + r] = worst
     return rc
+
+
+#: floats per sliding contact in :func:`plant_slipping`'s ``cflt``: μ, σ, n (3), two tilt axes (6)
+PC_FLT = 11
+#: ints per sliding contact in ``cint``: normal row, frame slot, tilt rows (count, two rows)
+PC_INT = 5
+
+
+@njit(cache=True, error_model="numpy")
+def plant_slipping(v, base, M, h, wb, cd, Fc, JL, J, drift, phi, cint, cflt, rest_speed, released, frozen,
+                   mjoints, mcontacts, mdirs, Jf, Kt, iw, fw, sj, moving, vdir, out):  # fmt: skip
+    r"""The own plant's KKT solve where nothing sticks (:meth:`~flatforce.model.dynamics.Plant._slipping`),
+    compiled: each sliding contact's tangential velocity v_t = (I − nnᵀ) J_p q̇ (moving past
+    ``rest_speed``, then along ŝ = v_t/|v_t| into ``vdir``), each Coulomb joint's sign(q̇_j) into
+    ``sj``; then τ − H − F ŝ on the joints (ŝ the frozen modes' ``mjoints`` when ``frozen``) and
+    J_eff in the force columns, J_eff,i = Jφ,i − μσ ŝᵀJ_p on a contact's normal row and
+    + μ (τ_j·ŝ) nᵀJ_ω on a pad's tilt rows (:func:`~flatforce.model.sliding.slide_rows`; ŝ its
+    velocity's direction, or while frozen the mode's ``mdirs`` unless it still moves that way), and
+    :func:`kkt_general` into out = (q̈, λ, φ, max |φ|).  Returns (status, rcond₁): status 1, and
+    nothing solved, where a joint or a held contact is at rest (unfrozen), or a frozen mode sticks
+    one (``mjoints``, ``mcontacts`` 0): the active set decides those (Python)."""
+    n = v.shape[0]
+    r = J.shape[0]
+    K = cint.shape[0]
+    for k in range(K):
+        slot = cint[k, 1]
+        n0, n1, n2 = cflt[k, 2], cflt[k, 3], cflt[k, 4]
+        x0 = x1 = x2 = 0.0
+        for c in range(n):
+            vc = v[c]
+            x0 += JL[slot, 0, c] * vc
+            x1 += JL[slot, 1, c] * vc
+            x2 += JL[slot, 2, c] * vc
+        xn = x0 * n0 + x1 * n1 + x2 * n2
+        x0, x1, x2 = x0 - xn * n0, x1 - xn * n1, x2 - xn * n2
+        speed = np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+        if speed > rest_speed:
+            moving[k] = True
+            vdir[k, 0], vdir[k, 1], vdir[k, 2] = x0 / speed, x1 / speed, x2 / speed
+        else:
+            moving[k] = False
+            vdir[k, 0] = vdir[k, 1] = vdir[k, 2] = 0.0
+    nc = cd.shape[0]
+    for i in range(nc):
+        x = v[cd[i]]
+        sj[i] = 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
+        if (mjoints[i] if frozen else sj[i]) == 0.0:
+            return 1, 0.0
+    for k in range(K):
+        if not released[k] and not (mcontacts[k] != 0.0 if frozen else moving[k]):
+            return 1, 0.0
+    rhs = np.empty(n)
+    for i in range(n):
+        rhs[i] = base[i] - h[i]
+    for i in range(nc):
+        rhs[cd[i]] -= Fc[i] * (mjoints[i] if frozen else sj[i])
+    for i in range(r):
+        for c in range(n):
+            Jf[i, c] = J[i, c]
+    for k in range(K):
+        if released[k]:
+            continue
+        s0, s1, s2 = vdir[k, 0], vdir[k, 1], vdir[k, 2]
+        if frozen and not (moving[k] and s0 * mdirs[k, 0] + s1 * mdirs[k, 1] + s2 * mdirs[k, 2] > 0.0):
+            s0, s1, s2 = mdirs[k, 0], mdirs[k, 1], mdirs[k, 2]
+        slot, row = cint[k, 1], cint[k, 0]
+        musig = cflt[k, 0] * cflt[k, 1]
+        for c in range(n):
+            Jf[row, c] -= musig * (s0 * JL[slot, 0, c] + s1 * JL[slot, 1, c] + s2 * JL[slot, 2, c])
+        for j in range(cint[k, 2]):
+            a = 5 + 3 * j
+            g = cflt[k, 0] * (cflt[k, a] * s0 + cflt[k, a + 1] * s1 + cflt[k, a + 2] * s2)
+            tr = cint[k, 3 + j]
+            for c in range(n):
+                Jf[tr, c] += g * (cflt[k, 2] * JL[slot, 3, c] + cflt[k, 3] * JL[slot, 4, c] + cflt[k, 4] * JL[slot, 5, c])
+    return 0, kkt_general(M, J, Jf, drift, phi, v, wb, rhs, Kt, iw, fw, out)

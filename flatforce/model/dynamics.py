@@ -36,7 +36,7 @@ import numpy as np
 import pinocchio as pin
 
 from .evaluator import Evaluator
-from ..kernels.friction import kkt_general
+from ..kernels.friction import PC_FLT, PC_INT, kkt_general, plant_slipping
 from .joint_dynamics import JointDynamics
 from .sliding import REST_ACCEL, slide_rows, sliding_contacts
 from ..kernels import layout as L
@@ -78,6 +78,14 @@ class PlantState:
 
     def __repr__(self) -> str:
         return f"PlantState(qdd={self.qdd.tolist()}, lam={self.lam.tolist()}, rcond={self.rcond:.3g})"
+
+
+def _frozen_zeros(shape) -> np.ndarray:
+    """A read-only array of zeros (the stick forces of an evaluation where nothing sticks, shared
+    from call to call: an evaluation that sticks assigns its own)."""
+    z = np.zeros(shape)
+    z.flags.writeable = False
+    return z
 
 
 class Plant:
@@ -135,6 +143,7 @@ class Plant:
         #: λ = 0 and its φ (the gap) still evaluated (:meth:`set_active`, :mod:`flatforce.sim.unilateral`)
         self.active: np.ndarray | None = None
         self.released_sliding = np.zeros(len(self.sliding), bool)  # a released sliding contact: no friction
+        self._compiled_slip = self._slip_buffers() if self.sliding and not self.evaluator.python else None
 
     def set_active(self, active) -> None:
         """Solve with the constraint rows ``active`` only (indices into the system's rows; None:
@@ -147,6 +156,42 @@ class Plant:
             return
         self.active = np.asarray(sorted(int(i) for i in active), dtype=np.int64)
         self.released_sliding[:] = [c.row not in self.active for c in self.sliding]
+
+    def _slip_buffers(self) -> dict:
+        """The sliding contacts packed for :func:`~flatforce.kernels.friction.plant_slipping` (rows,
+        frame slots, tilt rows; μ, σ, n, tilt axes) and its buffers."""
+        K, ev, N = len(self.sliding), self.evaluator, self._n + self._r
+        cint, cflt = np.zeros((K, PC_INT), np.int64), np.zeros((K, PC_FLT))
+        for k, c in enumerate(self.sliding):
+            cint[k, :3] = c.row, self._slots[k], len(c.tilt_rows)
+            cint[k, 3 : 3 + len(c.tilt_rows)] = c.tilt_rows
+            cflt[k, :5] = c.mu, c.sigma, *c.normal
+            if c.tilt_rows:
+                cflt[k, 5 : 5 + 3 * len(c.tilt_rows)] = np.asarray(c.tilt_axes, float).ravel()
+        nc = self.coulomb.size
+        return {"cint": cint, "cflt": cflt, "cd": np.ascontiguousarray(self.coulomb, np.int64), "JL": ev.views[("f", L.F_JL)],
+                "W1": ev.views[("f", L.F_W1)].reshape(N, N), "FW": ev.views[("f", L.F_FW)], "sj": np.zeros(nc),
+                "moving": np.zeros(K, bool), "vdir": np.zeros((K, 3)),
+                "none": FrictionModes(np.zeros(nc), np.zeros(K), np.zeros((K, 3))),
+                "zeros": tuple(_frozen_zeros(s) for s in (nc, 0, K, (K, 3)))}  # fmt: skip
+
+    def _slipping_compiled(self, v, base, M, h) -> PlantState | None:
+        """:meth:`_slipping` in one kernel (:func:`~flatforce.kernels.friction.plant_slipping`) where
+        nothing sticks and every row is compiled; None where a joint or contact is at rest or a
+        frozen mode sticks one (the active set decides: :meth:`_accel_friction`)."""
+        b, ev = self._compiled_slip, self.evaluator
+        frozen = self.modes is not None
+        m = self.modes if frozen else b["none"]
+        out = np.empty(self.size)
+        st, rc = plant_slipping(v, base, M, h, self.baumgarte, b["cd"], self._Fc, b["JL"], ev.J, ev.drift, ev.value,
+                                b["cint"], b["cflt"], REST_SPEED, self.released_sliding, frozen, m.joints, m.contacts,
+                                m.dirs, self._J_force, b["W1"], ev.iw, b["FW"], b["sj"], b["moving"], b["vdir"], out)  # fmt: skip
+        if st:
+            return None
+        self.stick_force, self.stick_force_rows, self.contact_stick, self.contact_stick_force = b["zeros"]  # nothing sticks
+        self.stick_ratio = 0.0
+        self.last_modes = m if frozen else FrictionModes(b["sj"].copy(), b["moving"].astype(float), b["vdir"].copy())
+        return PlantState(out, self._n, self._r, rc)
 
     @property
     def has_coulomb(self) -> bool:
@@ -285,6 +330,10 @@ class Plant:
         if ev.python:
             ev.python_rows(q, v)
         base = tau - self._D * v if self._D is not None else np.array(tau, dtype=float)
+        if self._compiled_slip is not None and self.active is None:  # nothing sticks: one kernel
+            ps = self._slipping_compiled(v, base, M, h)
+            if ps is not None:
+                return ps
         motion = self.contact_motion()
         K = len(self.sliding)
         moving, vdir = np.zeros(K, bool), np.zeros((K, 3))
