@@ -262,3 +262,49 @@ def test_many_joints_at_rest_take_their_consistent_coulomb_modes():
         np.testing.assert_allclose(ps.qdd, first, atol=1e-12)
     res = job.simulate()
     assert res.completed and len(res.friction_events) <= 5, res.friction_events
+
+
+def test_the_compiled_solve_with_stuck_joints_is_the_numpy_one():
+    """With joints alone, a stuck joint's row q̈_j = 0 removes its coordinate: the compiled solve
+    (``plant_stuck_joints``) on the free coordinates gives the full NumPy KKT solve's q̈, λ and
+    stick forces (f_j = (M q̈ − Jᵀλ − τ + H + F ŝ)_j) to 1e-12 relative, on Talos (20 Coulomb joints,
+    the soles' 12 rows) at random states and stuck sets, some joints slipping and some released;
+    where the stuck rows and the constraints are dependent it hands back to the NumPy solve."""
+    job = Job.from_file(CONFIGS / "talos_stand.yaml", ["simulation.duration=0.1", "plant.mass_scale=1.05"])
+    fast, slow = ff.Plant(job.plant.system), ff.Plant(job.plant.system)
+    slow._compiled_stuck = None
+    assert fast._compiled_stuck is not None
+    rng = np.random.default_rng(8)
+    nc = fast.coulomb.size
+    from flatforce.model.dynamics import FrictionModes
+
+    for _ in range(8):
+        q = job.plant.system.robot.integrate(job.q0, rng.normal(scale=0.05, size=fast.n))
+        v, tau = rng.normal(scale=0.1, size=fast.n), job.controller(0.0, job.q0, job.v0).tau + rng.normal(scale=2.0, size=fast.n)
+        joints = rng.choice([-1.0, 0.0, 1.0], size=nc)
+        released = (rng.random(nc) < 0.2) & (joints != 0)
+        modes = FrictionModes(joints, np.zeros(0), np.zeros((0, 3)))
+        out = []
+        for p in (fast, slow):
+            M = pin.crba(p.model, p.data, q).copy()
+            h = pin.nonLinearEffects(p.model, p.data, q, v).copy()
+            p.evaluator.evaluate(q, v)
+            base = tau - p._D * v
+            ps = p._with_modes(q, v, base, M, h, modes, [], np.zeros((0, 3)), np.zeros(0, bool), released=(released, np.zeros(0, bool)))
+            out.append((ps.buf.copy(), p.stick_force.copy(), p.stick_ratio))
+        (a, fa, ra), (b, fb, rb) = out
+        assert np.abs(a - b).max() < 1e-12 * max(1.0, np.abs(b).max())
+        assert np.abs(fa - fb).max() < 1e-12 * max(1.0, np.abs(fb).max()) and ra == pytest.approx(rb, rel=1e-10)
+    # the paper's arm on its line with both joints stuck: no free coordinate is left for the line's
+    # row (its force and the stick forces are not unique): the NumPy solve picks them
+    arm = with_joint_dynamics(ff.Robot.from_urdf(ARM_URDF), {"joint1": {"friction": 1.0}, "joint2": {"friction": 0.8}})
+    p = ff.Plant(arm_systems(arm)[0])
+    q = ff.initial_state(arm_systems(arm)[0], ff.Reference({"x": REF_X}, {"line": REF_LAMBDA}), branch={"joint2": "positive"})[0]
+    v = np.zeros(2)
+    M, h = pin.crba(p.model, p.data, q).copy(), pin.nonLinearEffects(p.model, p.data, q, v).copy()
+    p.evaluator.evaluate(q, v)
+    both = FrictionModes(np.zeros(2), np.zeros(0), np.zeros((0, 3)))
+    assert p._compiled_stuck is not None
+    assert p._stuck_compiled(v, np.zeros(2), M, h, both, np.zeros(2, bool), np.ones(2, bool)) is None
+    ps = p._with_modes(q, v, np.zeros(2), M, h, both, [], np.zeros((0, 3)), np.zeros(0, bool))
+    assert np.abs(ps.qdd).max() < 1e-12 and p._kkt_null is not None

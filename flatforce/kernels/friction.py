@@ -299,3 +299,79 @@ def plant_slipping(v, base, M, h, wb, cd, Fc, JL, J, drift, phi, cint, cflt, res
             for c in range(n):
                 Jf[tr, c] += g * (cflt[k, 2] * JL[slot, 3, c] + cflt[k, 3] * JL[slot, 4, c] + cflt[k, 4] * JL[slot, 5, c])
     return 0, kkt_general(M, J, Jf, drift, phi, v, wb, rhs, Kt, iw, fw, out)
+
+
+@njit(cache=True, error_model="numpy")
+def plant_stuck_joints(M, h, base, cd, Fc, sgn, stuck, J, drift, phi, v, wb, W, iw, fw, out, f):
+    r"""The own plant's KKT solve with stuck Coulomb joints and no sliding contact
+    (:meth:`~flatforce.model.dynamics.Plant._with_modes`), compiled: a stuck joint's row
+    q̈_j = 0 removes its coordinate, so on the free coordinates F
+
+        [M_FF  −J_Fᵀ] [q̈_F]   [τ − H − F ŝ]_F
+        [J_F     0  ] [λ  ] = [γ          ],   γ = −J̇q̇ − 2ω_b J q̇ − ω_b² φ,
+
+    and a stuck joint's force f_j = (M q̈ − Jᵀλ − (τ − H − F ŝ))_j (M q̈ − Jᵀλ − Gᵀf = τ − H − F ŝ
+    with G the stuck joints' unit rows).  ``sgn``: each Coulomb joint's ŝ (0 stuck or released),
+    ``stuck``: which are; ``W`` a flat work buffer of at least (n + r)² numbers.  out = (q̈, λ, φ,
+    max |φ|), f the stick forces (0 for the others).  Returns rcond₁ of the reduced matrix: at
+    most 1e-13 where the stuck rows and the constraints are dependent (then nothing is written
+    but out's first entries: the caller solves the full system, whose forces are not unique)."""
+    n, r = v.shape[0], J.shape[0]
+    nc = cd.shape[0]
+    free = np.ones(n, np.bool_)
+    for i in range(nc):
+        if stuck[i]:
+            free[cd[i]] = False
+    idx = np.empty(n, np.int64)
+    m = 0
+    for c in range(n):
+        if free[c]:
+            idx[m] = c
+            m += 1
+    rhs = np.empty(n)
+    for i in range(n):
+        rhs[i] = base[i] - h[i]
+    for i in range(nc):
+        rhs[cd[i]] -= Fc[i] * sgn[i]
+    N = m + r
+    Kt = W[: N * N].reshape((N, N))  # the transpose: column-major K
+    x = np.empty(N)
+    for a in range(m):
+        ia = idx[a]
+        x[a] = rhs[ia]
+        for b in range(m):
+            Kt[b, a] = M[ia, idx[b]]
+        for k in range(r):
+            Kt[m + k, a] = -J[k, ia]  # K[a, m + k] = −J_F[k, a]
+            Kt[a, m + k] = J[k, ia]   # K[m + k, a] = J_F[k, a]
+    for k in range(r):
+        jv = 0.0
+        for c in range(n):
+            jv += J[k, c] * v[c]
+        x[m + k] = -drift[k] - 2.0 * wb * jv - wb * wb * phi[k]
+        for s in range(r):
+            Kt[m + s, m + k] = 0.0
+    rc = lu_solve(Kt, x, iw, fw)
+    if not rc > 1e-13:
+        return rc
+    for c in range(n):
+        out[c] = 0.0
+    for a in range(m):
+        out[idx[a]] = x[a]
+    worst = 0.0
+    for k in range(r):
+        out[n + k] = x[m + k]
+        out[n + r + k] = phi[k]
+        worst = max(worst, abs(phi[k]))
+    out[n + 2 * r] = worst
+    for i in range(nc):
+        f[i] = 0.0
+        if stuck[i]:
+            j = cd[i]
+            s = -rhs[j]
+            for c in range(n):
+                s += M[j, c] * out[c]
+            for k in range(r):
+                s -= J[k, j] * x[m + k]
+            f[i] = s
+    return rc

@@ -36,7 +36,7 @@ import numpy as np
 import pinocchio as pin
 
 from .evaluator import Evaluator
-from ..kernels.friction import PC_FLT, PC_INT, kkt_general, plant_slipping
+from ..kernels.friction import PC_FLT, PC_INT, kkt_general, plant_slipping, plant_stuck_joints
 from .joint_dynamics import JointDynamics
 from .sliding import REST_ACCEL, slide_rows, sliding_contacts
 from ..kernels import layout as L
@@ -144,6 +144,12 @@ class Plant:
         self.active: np.ndarray | None = None
         self.released_sliding = np.zeros(len(self.sliding), bool)  # a released sliding contact: no friction
         self._compiled_slip = self._slip_buffers() if self.sliding and not self.evaluator.python else None
+        #: the compiled solve with stuck joints (joints alone, compiled rows: :meth:`_stuck_compiled`)
+        self._compiled_stuck = None
+        if self.coulomb.size and not self.sliding and not self.evaluator.python:
+            ev = self.evaluator
+            self._compiled_stuck = {"cd": np.ascontiguousarray(self.coulomb, np.int64), "W": ev.views[("f", L.F_W1)].reshape(-1),
+                                    "FW": ev.views[("f", L.F_FW)]}  # fmt: skip
 
     def set_active(self, active) -> None:
         """Solve with the constraint rows ``active`` only (indices into the system's rows; None:
@@ -192,6 +198,25 @@ class Plant:
         self.stick_ratio = 0.0
         self.last_modes = m if frozen else FrictionModes(b["sj"].copy(), b["moving"].astype(float), b["vdir"].copy())
         return PlantState(out, self._n, self._r, rc)
+
+    def _stuck_compiled(self, v, base, M, h, modes, jr, stuck_j) -> PlantState | None:
+        """:meth:`_with_modes` for joints alone with some stuck, in one kernel
+        (:func:`~flatforce.kernels.friction.plant_stuck_joints`: the stuck coordinates removed);
+        None where the stuck rows and the constraints are dependent (the NumPy solve then picks
+        the forces' split)."""
+        b, ev, n, r = self._compiled_stuck, self.evaluator, self._n, self._r
+        sgn = np.where(jr | stuck_j, 0.0, modes.joints)
+        out, f = np.empty(self.size), np.zeros(self.coulomb.size)
+        rc = plant_stuck_joints(M, h, base, b["cd"], self._Fc, sgn, stuck_j, ev.J, ev.drift, ev.value, v, self.baumgarte,
+                                b["W"], ev.iw, b["FW"], out, f)  # fmt: skip
+        if not rc > 1e-13:
+            return None
+        self.stick_force, self.stick_force_rows = f, f[stuck_j]
+        self._kkt_x, self._kkt_null = np.concatenate([out[: n + r], self.stick_force_rows]), None
+        self.contact_stick, self.contact_stick_force = np.zeros(0), np.zeros((0, 3))
+        self.stick_ratio = float(np.max(np.abs(f) / self._Fc, initial=0.0))
+        self.last_modes = modes
+        return PlantState(out, n, r, rc)
 
     @property
     def has_coulomb(self) -> bool:
@@ -473,6 +498,12 @@ class Plant:
         cd, Fc = self.coulomb, self._Fc
         jr = np.zeros(cd.size, bool) if released is None else released[0]
         cr = np.zeros(len(self.sliding), bool) if released is None else released[1]
+        if self._compiled_stuck is not None and self.active is None:  # joints alone: the compiled solve
+            stuck_j = (modes.joints == 0) & ~jr
+            if stuck_j.any():
+                ps = self._stuck_compiled(v, base, M, h, modes, jr, stuck_j)
+                if ps is not None:
+                    return ps
         tau_eff = base.copy()
         tau_eff[cd] -= Fc * np.where(jr, 0.0, modes.joints)
         stuck_j = (modes.joints == 0) & ~jr
