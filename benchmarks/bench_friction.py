@@ -26,6 +26,8 @@ from flatforce.app.job import Job  # noqa: E402
 CASES = [("paper_full_friction", 6.0), ("paper_under_friction", 6.0), ("ur5_table", 4.0), ("ur5_wipe", 4.0),
          ("xarm7_table", 4.0), ("panda_wipe", 4.0)]  # fmt: skip
 OFF = ["compensation.joint_dynamics=false", "compensation.sliding_friction=false"]
+#: the native friction's tip hops off its line: the study runs on through each loss (the default stops at the first)
+GO_ON = ["simulation.on_contact_loss=continue"]
 
 
 def measure(config, sets, transient):
@@ -56,7 +58,7 @@ def main(argv=None) -> None:
     lines += ["", "MuJoCo's native sliding friction (condim 3) on paper_full_friction, 6 s:", "",
               "| sliding_friction | in contact after 2 s | max normal force [N] | force error after 2 s [N] |", "|---|--:|--:|--:|"]  # fmt: skip
     for mode in ("explicit", "native"):
-        res, e, f, _ = measure("paper_full_friction", ["simulation.engine=mujoco", "simulation.duration=6.0",
+        res, e, f, _ = measure("paper_full_friction", ["simulation.engine=mujoco", "simulation.duration=6.0", *GO_ON,
                                                        f"simulation.mujoco.sliding_friction={mode}"], 2.0)  # fmt: skip
         nf = res.measured["normal_force"][:, 0]
         a = res.t >= 2.0
@@ -73,7 +75,7 @@ def main(argv=None) -> None:
                 for srf in (None, "[0.02,1]"):
                     if cone == "pyramidal" and srf is not None:
                         continue  # (MuJoCo takes solreffriction on elliptic cones only)
-                    sets = ["simulation.engine=mujoco", "simulation.duration=6.0", "simulation.mujoco.sliding_friction=native",
+                    sets = ["simulation.engine=mujoco", "simulation.duration=6.0", *GO_ON, "simulation.mujoco.sliding_friction=native",
                             f"simulation.mujoco.cone={cone}", f"simulation.mujoco.impratio={imp}",
                             f"simulation.mujoco.noslip_iterations={noslip}"] + ([f"simulation.mujoco.solreffriction={srf}"] if srf else [])  # fmt: skip
                     res, e, f, _ = measure("paper_full_friction", sets, 2.0)
