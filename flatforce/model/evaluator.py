@@ -106,8 +106,8 @@ def compile_functions(model, functions):
 
 class KernelSet:
     """The kernels that evaluate rows, in the version an evaluator's ops need: the ``*_basic``
-    ones (:mod:`flatforce.kernels.variant`) when no op is an orientation or a sphere, so a config
-    without such rows never compiles them."""
+    ones (:mod:`flatforce.kernels.variant`) when no op is an orientation, a sphere or an
+    expression, so a config without such rows never compiles them."""
 
     __slots__ = ("eval_packed", "control_chart", "plant_kkt", "newton_point", "orientation")
 
