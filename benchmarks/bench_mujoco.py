@@ -245,6 +245,9 @@ def main(argv=None):
         print(lines[-1], flush=True)
         settled_rows.append(f"| {name} | {fmt(r['first'])} | {fmt(r['first_settled'])} | {fmt(r['settled_after'])} "
                             f"({fmt(r['settled_whole'])}) | {r['settled_stop']} |")  # fmt: skip
+    lines += ["", "paper_ring_atlas's peak after its transient is at the ring's top, where the light arm is fastest, "
+              "and is that sensitive: starts 1e-7 m apart (its x offset 0.02 m ± 1e-7) gave 0.089–4.29 N unsettled and "
+              "0.038–4.5 N settled (measured one after the other, 2026-12-18)."]
     lines += ["", "The whole-run force error is the start: the contacts begin at zero penetration and carry no force "
               "until the robot has settled into them (a few ms). With `simulation.mujoco.settled_start: true` each "
               "constraint is preloaded with the rigid law's λ and acceleration at t = 0 (an equality's anchor, a "
