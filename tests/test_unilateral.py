@@ -431,3 +431,23 @@ def test_with_a_zero_order_hold_the_law_reacts_to_an_event_at_its_next_tick():
     assert np.abs(ticks - np.round(ticks)).max() < 1e-9  # the law sampled at its ticks only
     k = np.arange(res.t.size)
     np.testing.assert_array_equal(res.tau_applied, res.tau_applied[(k // 4) * 4])  # held over each period
+
+
+@pytest.mark.xdist_group("mujoco")
+def test_a_contact_that_returns_touches_down_in_both_plants():
+    """ur5_table asked to pull on its table for a while (λ_ref = 2 + 6 sin(2πt) N), continue: the
+    own plant releases the tool at t = 0.554 s and it touches down again at 1.468 s (the law pushes
+    once more; released again at 1.554 s); MuJoCo loses it at 0.647 s (its frame 1 mm above the
+    table, no force) and records its touchdown within 5 ms of the own plant's, with the force of
+    its first loaded sample (measured: 1.468 s)."""
+    pytest.importorskip("mujoco")
+    sets = ["simulation.on_contact_loss=continue", "simulation.duration=1.5",
+            "reference.forces.table={type: sine, offset: 2.0, amplitude: 6.0, frequency: 1.0}"]  # fmt: skip
+    own = Job.from_file(CONFIGS / "ur5_table.yaml", sets).simulate()
+    mj = Job.from_file(CONFIGS / "ur5_table.yaml", sets + ["simulation.engine=mujoco"]).simulate()
+    assert own.completed and mj.completed
+    assert [k for _, _, k, _ in own.contact_events] == ["released", "touchdown"]
+    assert [k for _, _, k, _ in mj.contact_events] == ["lost", "touchdown"]
+    t_own, t_mj = own.contact_events[1][0], mj.contact_events[1][0]
+    assert 1.4 < t_own < 1.5 and abs(t_mj - t_own) < 5e-3, (t_own, t_mj)
+    assert mj.contact_events[1][3] > 0.0 and any(w.startswith(f"t = {t_mj:.6g} s: contact table touched down again") for w in mj.warnings)

@@ -231,6 +231,10 @@ class MujocoRun:
         self.gaps = plant.gap_rows()  # a lost contact: no force, its frame above its surface
         self.watched = np.zeros(len(plant.contacts), bool)  # the contacts the phase's law holds (a loss to check)
         self.lost_now: set = set()
+        #: contacts lost or released (continue, adapt): {index: armed}, armed once more than lift_band
+        #: above their surface; an armed one that carries force again has touched down (:meth:`returns`)
+        self.away: dict = {}
+        self._seen = 0  # the events already read for new losses and releases
         self.events, self.warnings = [], []
         self.j_active, self.active_eq, self.eq_at = -1, [], np.zeros(0, np.int64)
         self.watch = [StopPolicy(max_error=max_error) for _ in self.ctrls]  # an angle through its cut, an error past its bound
@@ -498,8 +502,11 @@ class MujocoRun:
 
     def losses(self, t, q, v, j, unloaded) -> None:
         """A lost contact, when some carry no force: a stop, an event recorded, or a re-formation
-        pending (:func:`_contact_loss`)."""
+        pending (:func:`_contact_loss`); a lost or released one that touched down again
+        (:meth:`returns`)."""
         plant, normal = self.plant, self.normal
+        if self.mode != "stop" and (self.away or len(self.events) > self._seen):
+            self.returns(t, q, v)
         if self.gaps and unloaded:  # a contact the law holds may have left its surface
             adapt = self.adapters[j] if self.adapters is not None else None
             held_rows = self.systems[j].constraint_rows if adapt is None else adapt.held_rows()
@@ -507,6 +514,34 @@ class MujocoRun:
                                  self.lost_now, self.events, self.warnings, self.mode)  # fmt: skip
             if lost and adapt is not None:
                 adapt.pending += lost  # re-formed before the next sample's effort
+
+    def returns(self, t, q, v) -> None:
+        """The contacts lost (MuJoCo's measure) or released (the law expected a pull) since the
+        last sample join :attr:`away`; one of them more than ``lift_band`` above its surface is
+        armed, and an armed one that carries force again has touched down: an event (t, contact,
+        ``touchdown``, its normal force [N]) and a warning; it stays away, disarmed, until it
+        leaves again (a law under ``adapt`` holds it as an output still: it is not taken back)."""
+        plant, normal, away = self.plant, self.normal, self.away
+        index = {it.f.name: k for k, it in enumerate(plant.contacts)}
+        for ev in self.events[self._seen :]:
+            if ev[2] in ("lost", "released") and ev[1] in index:
+                away[index[ev[1]]] = ev[2] == "lost"  # (lost: already past the band)
+        self._seen = len(self.events)
+        value = None
+        for k in list(away):
+            if normal[k] > 0.0:
+                if away[k]:
+                    name = plant.contacts[k].f.name
+                    self.events.append((float(t), name, "touchdown", float(normal[k])))
+                    self.warnings.append(f"t = {t:.6g} s: contact {name} touched down again (f_n = {normal[k]:.4g} N)")
+                    self._seen = len(self.events)
+                    away[k] = False
+                continue
+            if not away[k]:
+                gap_of = [(idx, w) for kk, idx, w in self.gaps if kk == k]
+                if gap_of:
+                    value = self._phi(q, v) if value is None else value
+                    away[k] = float(gap_of[0][1] @ value[gap_of[0][0]]) > plant.params.lift_band
 
     def compiled_sample(self, k, t, q, v, j, out) -> bool:
         """The compiled rest of the sample after the law (:func:`~flatforce.kernels.mujoco.sample_at`):
