@@ -257,8 +257,9 @@ def main(argv=None):
               "acceleration the one MuJoCo's solve sees under implicit joint damping, a = ā + h M⁻¹ D ā); the first "
               "sample's force error and the run's (talos_stand's whole run is no start effect: its elliptic cones' "
               "sole friction alternates ±0.07 N about the rigid force from MuJoCo step to step under a control sample "
-              "of two steps while its 5 mm start offset asks 150 N/s of it; talos_weight_shift's is a touchdown at 3 s; "
-              "solo12_three_feet's foot is asked to pull):", "",
+              "of two steps while its 5 mm start offset asks 150 N/s of it: started on its reference the settled run is "
+              "1.0×; talos_weight_shift's is a touchdown at 3 s; solo12_three_feet's law, which expects HR to pull, "
+              "re-forms before the start is settled):", "",
               "| config | first sample N | settled: first sample N | settled: after the transient N (whole run) | stop |",
               "|---|--:|--:|--:|---|", *settled_rows, "",
               "Cost per control sample (the law, the state maps, `mj_step1`/`mj_step2`, the force readout, the records; "

@@ -172,6 +172,21 @@ def test_solo12_stands_on_three_feet_when_a_foot_is_pulled_mujoco():
     assert np.abs(e[:, :3]).max() < 1e-3  # (measured 2.2e-5 m over 3 s)
 
 
+@pytest.mark.xdist_group("mujoco")
+def test_a_settled_start_settles_the_law_that_starts_the_run():
+    """solo12_three_feet settled in MuJoCo: its law expects HR to pull at t = 0, so adapt re-forms
+    it before the first effort; the settled start now loads the contacts with that law's forces
+    (HR's 0) instead of the nominal law's (HR's pull, which MuJoCo's contact cannot carry): the
+    first sample's force error 1.8e-4 N (measured; 2.42 N before), HR released once at t = 0."""
+    pytest.importorskip("mujoco")
+    res = Job.from_file(CONFIGS / "solo12_three_feet.yaml", ["simulation.engine=mujoco", "simulation.mujoco.settled_start=true",
+                                                             "simulation.duration=0.1"]).simulate()  # fmt: skip
+    assert res.completed and res.contact_events == [(0.0, "HR_FOOT", "released", -3.0)] and len(res.adaptations) == 1
+    d = np.abs(res.lam - res.lambda_expected)
+    assert np.nanmax(d[0]) < 1e-3 and np.nanmax(d) < 1e-2, (np.nanmax(d[0]), np.nanmax(d))
+    assert not [w for w in res.warnings if "settled start" in w], res.warnings
+
+
 def test_a_returning_contact_the_law_would_pull_stays_with_the_plant(monkeypatch):
     """solo12_three_feet on a plant 5 % heavier than its law: HR, released at t = 0 and held where
     it left, sinks below its surface and touches down (6.5e-5 s).  The law on four feet would make

@@ -350,6 +350,8 @@ class MujocoRun:
         if task is not None:
             plant.set_active(self.systems[j0].constraint_rows, q0, v0)
         hold = self.systems[j0].kinematics(q0).J_psi
+        if self.adapters is not None:  # a law that expects a contact to pull re-forms first: settled as it starts
+            self.adapters[j0].check(t0, q0, v0, self.ctrls[j0](t0, q0, v0), self.events, self.warnings)
         lam0 = np.zeros(len(self.rows))
         v = v0
         rate = None
