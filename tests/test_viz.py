@@ -193,6 +193,29 @@ def test_force_arrow_ends_at_contact_plus_scaled_force(arm_full_system, lam):
     assert np.abs(tip - expected).max() < 1e-4 + 1e-12
 
 
+def test_an_impact_spike_does_not_shrink_every_arrow(arm_full_system):
+    """The automatic scale draws the run's largest force 0.25 m long; where that force is a spike
+    (an impact: ur5_table's tool touched down at 2800 N in MuJoCo, its press a few N), the 99th
+    percentile of each sample's largest force draws 0.25 m instead and a spike's arrow stops at
+    1 m; an explicit scale is drawn as asked, however long."""
+    from flatforce.view import viz
+
+    lam = np.full((1000, 1), 5.0)
+    assert viz._auto_force_scale(lam) == pytest.approx(0.25 / 5.0)
+    lam[500] = 2800.0  # one sample's impact
+    assert viz._auto_force_scale(lam) == pytest.approx(0.25 / 5.0)
+    ramp = np.linspace(0.0, 10.0, 1000)[:, None]  # no spike: the largest force sets the scale
+    assert viz._auto_force_scale(ramp) == pytest.approx(0.25 / 10.0)
+    q = np.array([-0.66, 1.81])
+    with viz.Server() as s:
+        scene = viz.Scene(arm_full_system, s.viewer, force_scale=0.05)
+        scene.draw_constraints(q, ["line"])
+        (arrow,) = scene.arrows
+        assert scene._arrow_transform(arrow, 2800.0)[1] == pytest.approx(140.0)  # as asked
+        scene.max_length = 1.0
+        assert scene._arrow_transform(arrow, 2800.0)[1] == 1.0 and scene._arrow_transform(arrow, 5.0)[1] == pytest.approx(0.25)
+
+
 def test_a_task_shows_a_constraint_only_while_it_is_active():
     """The arm's line (surface and force arrow) is hidden while the tip is free and shown while
     it presses: the animation's visibility tracks follow the phase of each frame."""

@@ -151,6 +151,8 @@ class Scene:
         self.visual = visual
         self.visual_data = visual.createData()
         self.force_scale = force_scale
+        #: the longest an arrow draws [m] (None: |λ|·scale however long; an automatic scale caps its spikes)
+        self.max_length: float | None = None
         self.arrows: list[ForceArrow] = []
         self.objects = len(visual.geometryObjects)
         self.cones = 0
@@ -260,11 +262,13 @@ class Scene:
 
     def _arrow_transform(self, arrow: ForceArrow, lam: float):
         """(pose, length [m]) of an arrow: from the contact point along sign(λ)·a, |λ|·scale long
-        (a floor of 0.1 mm keeps the transform invertible for a zero force)."""
+        (a floor of 0.1 mm keeps the transform invertible for a zero force; at most
+        :attr:`max_length` when set)."""
         p = self.data.oMf[arrow.frame_id].translation
         T = np.eye(4)
         T[:3, :3], T[:3, 3] = _rotation_y_to(arrow.direction if lam >= 0 else -arrow.direction), p
-        return T, max(abs(float(lam)) * self.force_scale, 1e-4)
+        length = max(abs(float(lam)) * self.force_scale, 1e-4)
+        return T, length if self.max_length is None else min(length, self.max_length)
 
     def _place_arrow(self, arrow: ForceArrow, lam: float) -> None:
         T, length = self._arrow_transform(arrow, lam)
@@ -322,10 +326,25 @@ class Scene:
         return anim, n_frames
 
 
+#: an automatic scale draws the largest force (or the run's 99th percentile, past a spike) this long [m]
+ARROW_LENGTH = 0.25
+#: a run's largest force more than this many times its 99th percentile is a spike (an impact)
+SPIKE = 4.0
+
+
 def _auto_force_scale(lam: np.ndarray) -> float:
-    """Scale so that the largest force draws 0.25 m long [m/N]."""
-    peak = float(np.nanmax(np.abs(lam), initial=0.0)) if np.size(lam) else 0.0
-    return 0.25 / peak if peak > 0 else 0.01
+    """Scale [m/N] so that the largest force draws :data:`ARROW_LENGTH` long; where the run's
+    largest force is a spike (more than :data:`SPIKE` × the 99th percentile of each sample's
+    largest |λ|: an impact), so that the 99th percentile does, and the spike's arrows are capped
+    (:attr:`Scene.max_length`) instead of shrinking every other arrow to nothing."""
+    if not np.size(lam):
+        return 0.01
+    per = np.nanmax(np.abs(np.atleast_2d(lam)), axis=1, initial=0.0)
+    peak = float(per.max(initial=0.0))
+    if peak <= 0:
+        return 0.01
+    typical = float(np.percentile(per, 99))
+    return ARROW_LENGTH / (typical if 0 < typical and peak > SPIKE * typical else peak)
 
 
 def reference_path(system, result) -> np.ndarray | None:
@@ -428,7 +447,8 @@ def _legend_html(scene: Scene, tracked, force_scale, name, adaptations=()) -> st
     return (
         '<div id="flatforce-legend" style="position:fixed;left:10px;bottom:10px;background:rgba(255,255,255,0.85);'
         'font:12px sans-serif;padding:6px 8px;border-radius:4px;z-index:10">'
-        f"<b>{name}</b><br>force arrows: {force_scale * 100:.3g} cm per N {rows}"
+        f"<b>{name}</b><br>force arrows: {force_scale * 100:.3g} cm per N"
+        + (f" (capped at {scene.max_length:g} m)" if scene.max_length is not None else "") + f" {rows}"
         f'<div><span style="display:inline-block;width:14px;height:2px;background:#{PATH_COLOR:06x};margin-right:6px;vertical-align:middle"></span>output reference path</div>'
         + (f'<div><span style="display:inline-block;width:14px;height:3px;background:#{INFEASIBLE_COLOR:06x};margin-right:6px;vertical-align:middle"></span>'
            f'contact infeasible (lifts off, slips or tips); cones: friction'
@@ -442,9 +462,12 @@ def build_scene(server_viewer, system, result=None, q=None, force_scale=None, sp
     """Fill a viewer with the robot, decorations and (for a result) the animation."""
     tracked = result.names.get("tracked", []) if result is not None else []
     q0 = result.q[0] if result is not None else q
-    if force_scale is None:
+    auto = force_scale is None
+    if auto:
         force_scale = _auto_force_scale(result.lam) if result is not None else 0.01
     scene = Scene(system, server_viewer, force_scale)
+    if auto:
+        scene.max_length = SPIKE * ARROW_LENGTH
     scene.draw_constraints(q0, tracked)
     _camera(server_viewer, system, q0)
     if result is not None:
