@@ -558,7 +558,7 @@ def test_the_report_counts_a_reversal_through_a_held_laws_stick():
     assert h["max_abs_dtau_reversal"] == pytest.approx(c["max_abs_dtau_reversal"], rel=0.02)
 
 
-@pytest.mark.parametrize("name", ["ur5_table", "panda_wipe", "ur5_wipe"])
+@pytest.mark.parametrize("name", ["ur5_table", "panda_wipe", "ur5_wipe", "xarm7_table"])
 def test_the_compiled_slipping_solve_is_the_numpy_one(name):
     """Where nothing sticks the plant solves in one kernel (``plant_slipping``); it is the NumPy
     solve (J_eff by ``slide_rows``, the pad's tilt rows too; the frozen modes' rule for a contact
@@ -575,7 +575,9 @@ def test_the_compiled_slipping_solve_is_the_numpy_one(name):
     slow._compiled_slip = None
     assert fast._compiled_slip is not None and fast.sliding
     rng = np.random.default_rng(3)
-    K, calls = len(fast.sliding), 0
+    K, calls, compiled = len(fast.sliding), 0, []
+    solve = fast._slipping_compiled
+    fast._slipping_compiled = lambda *a: compiled.append(solve(*a)) or compiled[-1]
     for i in rng.integers(0, len(res.t), 12):
         q, v, tau = res.q[i], res.v[i] + rng.normal(scale=0.05, size=fast.n), res.tau[i] + rng.normal(scale=1.0, size=fast.n)
         for frozen in (None, "along", "against"):
@@ -596,12 +598,12 @@ def test_the_compiled_slipping_solve_is_the_numpy_one(name):
     # at rest the active set decides: the kernel hands it back (the same result as the NumPy path)
     q, v, tau = res.q[-1], np.zeros(fast.n), res.tau[-1]
     fast.modes = slow.modes = None
-    assert fast._slipping_compiled(v, tau, *_mh(fast, q, v)) is None
+    assert solve(v, tau, *_mh(fast, q, v)) is None
     fast.modes = FrictionModes(np.zeros(fast.coulomb.size), np.zeros(K), np.zeros((K, 3)))  # frozen stuck
-    assert fast._slipping_compiled(res.v[-1], tau, *_mh(fast, q, res.v[-1])) is None
+    assert solve(res.v[-1], tau, *_mh(fast, q, res.v[-1])) is None
     fast.modes = None
     assert np.abs(fast.accel(q, v, tau).buf - slow.accel(q, v, tau).buf).max() < 1e-9
-    assert calls == 36
+    assert calls == 36 and sum(ps is not None for ps in compiled) >= 24, [ps is not None for ps in compiled]  # (the kernel solved them)
 
 
 def _mh(plant, q, v):
