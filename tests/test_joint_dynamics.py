@@ -278,6 +278,9 @@ def test_the_compiled_solve_with_stuck_joints_is_the_numpy_one():
     nc = fast.coulomb.size
     from flatforce.model.dynamics import FrictionModes
 
+    solved, solve = [], fast._stuck_compiled
+    fast._stuck_compiled = lambda *a: solved.append(solve(*a)) or solved[-1]
+
     for _ in range(8):
         q = job.plant.system.robot.integrate(job.q0, rng.normal(scale=0.05, size=fast.n))
         v, tau = rng.normal(scale=0.1, size=fast.n), job.controller(0.0, job.q0, job.v0).tau + rng.normal(scale=2.0, size=fast.n)
@@ -295,6 +298,7 @@ def test_the_compiled_solve_with_stuck_joints_is_the_numpy_one():
         (a, fa, ra), (b, fb, rb) = out
         assert np.abs(a - b).max() < 1e-12 * max(1.0, np.abs(b).max())
         assert np.abs(fa - fb).max() < 1e-12 * max(1.0, np.abs(fb).max()) and ra == pytest.approx(rb, rel=1e-10)
+    assert len(solved) == 8 and all(ps is not None for ps in solved)  # (the kernel solved every one)
     # the paper's arm on its line with both joints stuck: no free coordinate is left for the line's
     # row (its force and the stick forces are not unique): the NumPy solve picks them
     arm = with_joint_dynamics(ff.Robot.from_urdf(ARM_URDF), {"joint1": {"friction": 1.0}, "joint2": {"friction": 0.8}})
