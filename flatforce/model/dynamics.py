@@ -214,7 +214,7 @@ class Plant:
         self.stick_force, self.stick_force_rows = f, f[stuck_j]
         self._kkt_x, self._kkt_null = np.concatenate([out[: n + r], self.stick_force_rows]), None
         self.contact_stick, self.contact_stick_force = np.zeros(0), np.zeros((0, 3))
-        self.stick_ratio = float(np.max(np.abs(f) / self._Fc, initial=0.0))
+        self.stick_ratio = float((np.abs(f) / self._Fc).max())  # (Coulomb joints exist here: no empty max)
         self.last_modes = modes
         return PlantState(out, n, r, rc)
 
