@@ -76,5 +76,6 @@ gains: {natural_frequency: 6.0, damping_ratio: 1.0}
 simulation:
   duration: 2.0
   dt: 0.002
-  initial: {offset: {base.y: 0.005}, v: reference}
+  initial: {offset: {base.y: 0.005}, v: reference}   # 5 mm off: in MuJoCo (settled_start) its transient asks 150 N/s of the
+                                                       # soft sole friction, 4.6x the error after it (1.0x from the reference)
 output: {dir: results, transient: 1.0}
