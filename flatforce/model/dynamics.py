@@ -212,7 +212,6 @@ class Plant:
         if not rc > 1e-13:
             return None
         self.stick_force, self.stick_force_rows = f, f[stuck_j]
-        self._kkt_x, self._kkt_null = np.concatenate([out[: n + r], self.stick_force_rows]), None
         self.contact_stick, self.contact_stick_force = np.zeros(0), np.zeros((0, 3))
         self.stick_ratio = float((np.abs(f) / self._Fc).max())  # (Coulomb joints exist here: no empty max)
         self.last_modes = modes

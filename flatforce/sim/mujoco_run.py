@@ -235,6 +235,8 @@ class MujocoRun:
         #: above their surface; an armed one that carries force again has touched down (:meth:`returns`)
         self.away: dict = {}
         self._seen = 0  # the events already read for new losses and releases
+        self._index = {it.f.name: k for k, it in enumerate(plant.contacts)}  # contact name → index
+        self._gap_of = {k: (idx, w) for k, idx, w in self.gaps}  # contact index → its gap's φ entries, weights
         self.events, self.warnings = [], []
         self.j_active, self.active_eq, self.eq_at = -1, [], np.zeros(0, np.int64)
         self.watch = [StopPolicy(max_error=max_error) for _ in self.ctrls]  # an angle through its cut, an error past its bound
@@ -523,8 +525,7 @@ class MujocoRun:
         armed, and an armed one that carries force again has touched down: an event (t, contact,
         ``touchdown``, its normal force [N]) and a warning; it stays away, disarmed, until it
         leaves again (a law under ``adapt`` holds it as an output still: it is not taken back)."""
-        plant, normal, away = self.plant, self.normal, self.away
-        index = {it.f.name: k for k, it in enumerate(plant.contacts)}
+        plant, normal, away, index = self.plant, self.normal, self.away, self._index
         for ev in self.events[self._seen :]:
             if ev[2] in ("lost", "released") and ev[1] in index:
                 away[index[ev[1]]] = ev[2] == "lost"  # (lost: already past the band)
@@ -539,11 +540,10 @@ class MujocoRun:
                     self._seen = len(self.events)
                     away[k] = False
                 continue
-            if not away[k]:
-                gap_of = [(idx, w) for kk, idx, w in self.gaps if kk == k]
-                if gap_of:
-                    value = self._phi(q, v) if value is None else value
-                    away[k] = float(gap_of[0][1] @ value[gap_of[0][0]]) > plant.params.lift_band
+            if not away[k] and k in self._gap_of:
+                idx, w = self._gap_of[k]
+                value = self._phi(q, v) if value is None else value
+                away[k] = float(w @ value[idx]) > plant.params.lift_band
 
     def compiled_sample(self, k, t, q, v, j, out) -> bool:
         """The compiled rest of the sample after the law (:func:`~flatforce.kernels.mujoco.sample_at`):
