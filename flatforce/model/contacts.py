@@ -252,7 +252,7 @@ class ContactModel:
         if mu is not None:
             cx, cy = 0.5 * (xmin + xmax), 0.5 * (ymin + ymax)
             X, Y = 0.5 * (xmax - xmin), 0.5 * (ymax - ymin)
-            t0, t1, t2 = tx - (cy * fz - 0.0 * fy), ty - (0.0 * fx - cx * fz), tz - (cx * fy - cy * fx)  # τ − c × f
+            t0, t1, t2 = tx - cy * fz, ty + cx * fz, tz - (cx * fy - cy * fx)  # τ − c × f, c = (cx, cy, 0)
             tmax = mu * (X + Y) * fz - abs(Y * fx + mu * t0) - abs(X * fy + mu * t1)
             tmin = -mu * (X + Y) * fz + abs(Y * fx - mu * t0) + abs(X * fy - mu * t1)
             m[YAW] = min(tmax - t2, t2 - tmin)
