@@ -76,6 +76,9 @@ gains: {natural_frequency: 6.0, damping_ratio: 1.0}
 simulation:
   duration: 2.0
   dt: 0.002
-  initial: {offset: {base.y: 0.005}, v: reference}   # 5 mm off: in MuJoCo (settled_start) its transient asks 150 N/s of the
-                                                       # soft sole friction, 4.6x the error after it (1.0x from the reference)
+  initial: {offset: {base.y: 0.005}, v: reference}   # 5 mm off: the law's transient asks 150 N/s of the soles' friction
+  mujoco:                                # --engine mujoco: stiff soles.  MuJoCo's default impedance (0.9, 0.95) lets a
+    solimp: [0.99, 0.999, 0.001, 0.5, 2] # jump of the effort reach the sole friction over two steps (62 % in the first):
+                                         # with settled_start the whole run was 4.6x the error after the transient
+                                         # (0.133 / 0.029 N); with this one 1.18x (0.0148 / 0.0126 N)
 output: {dir: results, transient: 1.0}

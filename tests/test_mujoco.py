@@ -324,7 +324,7 @@ def test_export_reloads_to_the_model_it_built(path, tmp_path):
 
 
 @pytest.mark.parametrize("name, first, whole", [("paper_full", 1e-3, 1e-3), ("five_bar", 1e-6, 1e-5), ("crank_3r", 1e-9, 1e-6),
-                                                ("solo12_stand", 1e-4, 2e-3), ("talos_stand", 3e-3, 2e-1),
+                                                ("solo12_stand", 1e-4, 2e-3), ("talos_stand", 1e-3, 3e-2),
                                                 ("ur5_table", 5e-4, 5e-5), ("panda_wipe", 5e-4, 5e-4),
                                                 ("paper_full_friction", 1e-4, 1e-3), ("xarm7_table", 1e-2, 1.5e-2)])  # fmt: skip
 def test_a_settled_start_loads_the_constraints_from_the_first_sample(name, first, whole):
@@ -338,7 +338,8 @@ def test_a_settled_start_loads_the_constraints_from_the_first_sample(name, first
     0.3 s five_bar peaks at 4.8e-6 N against 2.0e-4 N without the half step (whose start velocity
     a least-squares shooting fit of the first 30 ms puts within 10 % of −½ h J q̈*), solo12 at
     9.6e-4 N. The first sample's |λ − λ_expected| (measured: 5.5e-4, 1.2e-7,
-    2.1e-11, 2.3e-5, 1.2e-3 N) against 0.50, 8.3e-3, 0.28, 6.1 and 256 N unsettled (solo12 1.1e-2
+    2.1e-11, 2.3e-5, 5.0e-4 N) against 0.50, 8.3e-3, 0.28, 6.1 and 240 N unsettled (talos on its
+    config's stiff soles; under MuJoCo's default impedance 1.2e-3 against 256 N; solo12 1.1e-2
     N and talos 14.7 N before the tilt, the creep and J q̈*).  A sliding contact (ur5_table's tool,
     panda_wipe's pad) is settled under the law's effort plus its explicit friction, whose first
     normal force is the settled one, with a history already changing at the rigid rate (the
@@ -348,13 +349,14 @@ def test_a_settled_start_loads_the_constraints_from_the_first_sample(name, first
     tip, v: zero) slides at its first sample along the law's ŝ, its tangential acceleration's, not
     along ŝ_ε of the creep velocity (about 0: no friction where the law has μ f_n): its first
     sample 3.7e-5 N (0.26 N before, 0.071 N unsettled), 4.8e-4 N over the 0.3 s.  A sole's
-    corners start on the rate of its split (talos_stand's 0.3 s peak 0.13 N, 0.22 N without);
+    corners start on the rate of its split (talos_stand's 0.3 s peak 0.13 N, 0.22 N without,
+    under the default impedance; 1.5e-2 N on its stiff soles);
     a damped robot's offsets carry the explicit acceleration MuJoCo's solve sees, a = ā + h M⁻¹ D ā
     (xarm7_table's first sample 8.4e-3 N, 2.1e-2 N with ā; 1.7e-6 N without the Coulomb friction
     of its two joints at rest, whose frictionloss rows have no velocity free to settle them).  The
     velocity the passes leave free (the contacts' tangential motion, outputs and normal rows
     held) is fitted to MuJoCo's forces by Newton: talos' first sample 1.2e-3 N (9.8e-3 N
-    without), solo12's 2.3e-5 N (6.2e-5 N)."""
+    without; default impedance), solo12's 2.3e-5 N (6.2e-5 N)."""
     sets = ["simulation.engine=mujoco", "simulation.duration=0.3"]
     err = {}
     job = Job.from_file(CONFIGS / f"{name}.yaml")
@@ -374,7 +376,9 @@ def test_a_wrench_a_contact_cannot_carry_is_said_in_mujoco():
     """talos_stand 1 cm off its base reference: the law's first wrench puts the left sole's centre
     of pressure 1.65 cm outside the sole. The own plant, whose sole holds any wrench, stops there
     (contact_violation); in MuJoCo the sole tips and the run goes on, and its warnings say what
-    the law asked, with the same margin and time; the shipped 5 mm start says nothing. A pulled
+    the law asked from the same time, with the worst margin of the run (−0.01673 m on the config's
+    stiff soles, whose tipping the law's next wrenches push further; under MuJoCo's default
+    impedance it was the first, −0.01648 m); the shipped 5 mm start says nothing. A pulled
     foot (solo12's HR at -3 N) is said as a pull its contact lifts off under, and a task's press
     turned into a pull in its phase from the time the own plant stops."""
     sets = ["simulation.duration=0.05", "simulation.initial.offset={base.y: 0.01}"]
@@ -382,7 +386,7 @@ def test_a_wrench_a_contact_cannot_carry_is_said_in_mujoco():
     assert own.stop_reason == "contact_violation" and "left_sole: centre-of-pressure margin -0.01648 m < 0 (sole)" in own.message
     mj = Job.from_file(CONFIGS / "talos_stand.yaml", sets + ["simulation.engine=mujoco"]).simulate()
     said = [w for w in mj.warnings if w.startswith("the law's forces")]
-    assert mj.completed and said == ["the law's forces: left_sole: centre-of-pressure margin -0.01648 m < 0 from t = 0 s (sole): "
+    assert mj.completed and said == ["the law's forces: left_sole: centre-of-pressure margin -0.01673 m < 0 from t = 0 s (sole): "
                                      "MuJoCo's contact cannot carry them (it tips where the rigid law holds it)"], mj.warnings
     near = Job.from_file(CONFIGS / "talos_stand.yaml", ["simulation.duration=0.05", "simulation.engine=mujoco"]).simulate()
     assert not [w for w in near.warnings if w.startswith("the law's forces")], near.warnings
@@ -406,9 +410,10 @@ def test_a_wrench_a_contact_cannot_carry_is_said_in_mujoco():
 def test_a_settled_start_under_pyramidal_cones(name, first, whole):
     """cone: pyramidal: a contact's normal row is its edges' mean (J_n; R̄ / n_e, their mean
     offset) and its tangents' creep J_t v = ((R_m f_m − R_p f_p) / (2μ) − J_t q̈*) / B from each
-    edge pair J_n ± μ J_t: the first sample's force error (measured 5.5e-4, 3.8e-5, 2.1e-3,
-    1.2e-7 N) against 0.50, 6.1, 241 and 8.3e-3 N unsettled; without the creep solo12's was
-    4.8e-3 N, talos' 7.0e-2 N; over 0.3 s 6.8e-4, 4.7e-4, 2.2e-2, 4.8e-6 N."""
+    edge pair J_n ± μ J_t: the first sample's force error (measured 5.5e-4, 3.8e-5, 1.2e-3,
+    1.2e-7 N) against 0.50, 6.1, 239 and 8.3e-3 N unsettled; without the creep solo12's was
+    4.8e-3 N, talos' 7.0e-2 N; over 0.3 s 6.8e-4, 4.7e-4, 3.9e-2, 4.8e-6 N (talos on its config's
+    stiff soles; under MuJoCo's default impedance 2.1e-3 N against 241 N, 2.2e-2 N over 0.3 s)."""
     sets = ["simulation.engine=mujoco", "simulation.mujoco.cone=pyramidal", "simulation.duration=0.3"]
     err = {}
     for settled in (False, True):
@@ -419,11 +424,28 @@ def test_a_settled_start_under_pyramidal_cones(name, first, whole):
     assert err[True][0] < first and err[True][1] < whole and err[True][0] * 20 < err[False][0], err
 
 
+def test_talos_on_stiff_soles_has_no_start_transient():
+    """talos_stand's soles in MuJoCo are stiff (its config's ``solimp: [0.99, 0.999, 0.001, 0.5,
+    2]``): settled, its whole run's force error is at most twice the error after its transient
+    (measured 1.48e-2 / 1.26e-2 N, 1.18x). Under MuJoCo's default impedance (0.9, 0.95) a jump of
+    the effort reaches the soles' friction over two steps, and the law's 5 mm start offset asks
+    150 N/s of it: 0.133 / 0.029 N, 4.6x (the same run here, the claim's other side)."""
+    tr = Job.from_file(CONFIGS / "talos_stand.yaml").config.spec.output.transient
+    ratio = {}
+    for solimp in ("[0.99, 0.999, 0.001, 0.5, 2]", "[0.9, 0.95, 0.001, 0.5, 2]"):
+        res = Job.from_file(CONFIGS / "talos_stand.yaml", ["simulation.engine=mujoco", "simulation.mujoco.settled_start=true",
+                                                            f"simulation.mujoco.solimp={solimp}"]).simulate()  # fmt: skip
+        assert res.completed and res.t[-1] > tr + 0.9
+        d = np.nanmax(np.abs(res.lam - res.lambda_expected), axis=1)
+        ratio[solimp] = d.max() / d[res.t >= tr].max()
+    assert ratio["[0.99, 0.999, 0.001, 0.5, 2]"] <= 2.0 < ratio["[0.9, 0.95, 0.001, 0.5, 2]"], ratio
+
+
 def test_a_settled_start_that_does_not_settle_says_so():
     """Talos started 1 cm off its base reference: the settled start's fixed point leaves MuJoCo's
-    force 45 N (10 %) off the rigid λ on a sole's row (measured), and the run's warnings say so,
-    naming the row, both forces and the tolerance; the shipped 5 mm start settles to 9.8e-3 N and
-    says nothing."""
+    force 48 N (11 %) off the rigid λ on a sole's row (measured; 45 N under MuJoCo's default
+    impedance), and the run's warnings say so, naming the row, both forces and the tolerance; the
+    shipped 5 mm start settles to 5.0e-4 N and says nothing."""
     from flatforce.sim.mujoco_run import SETTLE_TOL
 
     sets = ["simulation.engine=mujoco", "simulation.mujoco.settled_start=true", "simulation.duration=0.004"]
