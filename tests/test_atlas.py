@@ -21,7 +21,8 @@ from flatforce.app.job import Job
 from flatforce.model.atlas import Select, select_charts, tangent_margin
 from flatforce.planning.atlas import chart_errors, segment_closed_form, switch_report
 
-CONFIG = Path(__file__).parents[1] / "configs" / "paper_ring_atlas.yaml"
+ROOT = Path(__file__).parents[1]
+CONFIG = ROOT / "configs" / "paper_ring_atlas.yaml"
 FAST = ["simulation.dt=0.002"]  # the control grid 2 ms; the plan grid 10 ms (plan.dt)
 
 
@@ -127,6 +128,33 @@ def test_a_switch_at_an_error_jumps_as_its_first_order_formula():
     for j, row in enumerate(res.names["outputs"]):
         active = ~np.isnan(res.e[:, j])
         assert np.abs(errs[row][active] - res.e[active, j]).max() < 1e-12 and not np.isnan(errs[row]).any()
+
+
+@pytest.mark.parametrize("config, duration", [("paper_ring_atlas", 0.3), ("paper_ring_atlas", 0.004), ("ur5_sphere", 0.2)])
+def test_a_run_that_ends_before_the_first_switch_writes_every_charts_error(tmp_path, config, duration):
+    """A run shorter than its atlas' first switch (0.3 s; 0.004 s, under half of the 10 ms plan
+    step) never tracks the other charts' rows, so the law's reference holds only its first
+    chart's: the CSV's chart_e_ROW of the rows it never tracked take their reference from the
+    schedule's carried-over signals. Before, ``flatforce run`` ended in an internal KeyError
+    after the simulation, and under half a plan step in an IndexError, writing nothing."""
+    import csv
+
+    from flatforce.app.cli import main
+
+    path = ROOT / "configs" / f"{config}.yaml"
+    assert main(["run", str(path), "-o", str(tmp_path), "-q", "--no-plot", "--set", f"simulation.duration={duration}"]) == 0
+    rows = list(csv.reader((tmp_path / f"{config}.csv").open()))
+    head, data = rows[0], np.array(rows[1:], dtype=float)
+    charts = [h for h in head if h.startswith("chart_e_")]
+    job = Job.from_file(path, [f"simulation.duration={duration}"])
+    atlas_rows = {r for name in job.info["atlas"] for c in job.config.atlas_of(name).charts for r in c}
+    names = {h[len("chart_e_"):] for h in charts}  # (a chart may name a function: tool_R, its rows tool_R.rx, ...)
+    of = lambda n, r: n == r or n.startswith(r + ".")  # noqa: E731
+    assert all(any(of(n, r) for n in names) for r in atlas_rows) and all(any(of(n, r) for r in atlas_rows) for n in names)
+    assert np.isfinite(data[:, [head.index(h) for h in charts]]).all()
+    for h in head:  # the tracked rows: the law's own e
+        if h.startswith("e_"):
+            assert np.abs(data[:, head.index("chart_" + h)] - data[:, head.index(h)]).max() < 1e-12, h
 
 
 def test_atlas_config_errors_name_the_field(tmp_path):

@@ -159,7 +159,7 @@ def cmd_run(args) -> int:
         from ..planning.atlas import chart_errors
 
         for row, e in chart_errors(result, job.task, job.controller.reference,
-                                   {n: job.config.atlas_of(n) for n in job.info["atlas"]}).items():  # fmt: skip
+                                   {n: job.config.atlas_of(n) for n in job.info["atlas"]}, job.info["atlas"]).items():  # fmt: skip
             header.append(f"chart_e_{row}")
             cols.append(e)
     files["csv"] = str(atomic_write_text(out / f"{job.name}.csv", table_csv(header, cols)))

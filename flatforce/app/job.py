@@ -359,7 +359,7 @@ def _grid_plan(cfg: Config, task: Task, reference: Reference, gains):
     law_task = _law_task(cfg, task, reference)
     ctrl, q0, _ = _phased_law(cfg, law_task, reference, gains, at_reference=True)
     step = period * max(1, int(round(plan_times(cfg)[1] / period)))
-    n = int(round(s.duration / step))
+    n = max(1, int(round(s.duration / step)))
     grid = np.linspace(0.0, n * step, n + 1)
     times = np.sort(np.concatenate([grid, 0.5 * (grid[1:] + grid[:-1])[::10]]))
     return plan_task(ctrl, times, q_guess=q0, branch=s.initial.branch or None), step, law_task
@@ -496,10 +496,11 @@ def _plan_slip_directions(cfg: Config, system, reference, q0, samples: int = 200
 
 
 def plan_times(cfg: Config) -> np.ndarray:
-    """The grid of ``flatforce plan`` / ``check`` [s]: ``plan.dt`` (default max(dt, duration/2000))."""
+    """The grid of ``flatforce plan`` / ``check`` [s]: ``plan.dt`` (default max(dt, duration/2000)),
+    at least one step (a run shorter than half a step plans to the step's end)."""
     s = cfg.spec.simulation
     dt = cfg.spec.plan.dt or max(s.dt, s.duration / 2000)
-    n = int(round(s.duration / dt))
+    n = max(1, int(round(s.duration / dt)))
     return np.linspace(0.0, n * dt, n + 1)
 
 

@@ -341,10 +341,14 @@ def schedule_handover(task, k: int, plan, handover) -> tuple[AtlasSchedule, list
     return sched, hat
 
 
-def chart_errors(result, task, reference, atlases: dict) -> dict[str, np.ndarray]:
+def chart_errors(result, task, reference, atlases: dict, schedules: dict | None = None) -> dict[str, np.ndarray]:
     """{row: e (T,)}: the error of every atlas row over its whole atlas phase, active chart or not
     (ψ_c(q) − ψ_c,ref(t), wrapped where periodic; NaN outside the phase): how each chart would
-    have seen the run.  ``atlases`` {phase as given: :class:`~flatforce.model.atlas.Atlas`}."""
+    have seen the run.  ``atlases`` {phase as given: :class:`~flatforce.model.atlas.Atlas`};
+    ``schedules`` {phase: :class:`AtlasSchedule`} carries the reference of the charts the law
+    never switched into (a short run keeps only the rows it tracks in ``reference``)."""
+    signals = {r: sg for sch in (schedules or {}).values() for r, sg in sch.signals.items()}
+    signals.update(reference.outputs)
     out = {}
     for name, atlas in atlases.items():
         ks = [k for k, o in enumerate(task.origin) if o == name]
@@ -356,7 +360,7 @@ def chart_errors(result, task, reference, atlases: dict) -> dict[str, np.ndarray
         for i in sel:
             e[i] = union.kinematics(result.q[i], result.v[i]).psi
         for j, row in enumerate(union.output_rows):
-            ref = reference.outputs[row](result.t[sel])
+            ref = signals[row](result.t[sel])
             d = e[sel, j] - ref
             per = union.output_periods[j]
             e[sel, j] = (d + per / 2) % per - per / 2 if per > 0 else d
