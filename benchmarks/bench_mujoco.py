@@ -255,10 +255,11 @@ def main(argv=None):
               "velocity and the rows' velocity of MuJoCo's discrete tracking solution, the rigid λ̇'s rate less the "
               "semi-implicit step's half-step lead, a sole's corners on its split's rate, in the start state; the "
               "acceleration the one MuJoCo's solve sees under implicit joint damping, a = ā + h M⁻¹ D ā); the first "
-              "sample's force error and the run's (talos_stand's whole run is no start effect: its elliptic cones' "
-              "sole friction alternates ±0.07 N about the rigid force from MuJoCo step to step under a control sample "
-              "of two steps while its 5 mm start offset asks 150 N/s of it: started on its reference the settled run is "
-              "1.0×; talos_weight_shift's is a touchdown at 3 s; solo12_three_feet's law, which expects HR to pull, "
+              "sample's force error and the run's (talos_stand's soles are stiff in its config, `solimp: [0.99, 0.999, "
+              "0.001, 0.5, 2]`: under MuJoCo's default impedance its elliptic cones' sole friction alternates ±0.07 N "
+              "about the rigid force from MuJoCo step to step under a control sample of two steps while its 5 mm start "
+              "offset asks 150 N/s of it, and its settled whole run was 4.6× the error after the transient; "
+              "talos_weight_shift's is a touchdown at 3 s; solo12_three_feet's law, which expects HR to pull, "
               "re-forms before the start is settled):", "",
               "| config | first sample N | settled: first sample N | settled: after the transient N (whole run) | stop |",
               "|---|--:|--:|--:|---|", *settled_rows, "",
