@@ -112,6 +112,24 @@ def test_early_stop_keeps_partial_results(tmp_path, capsys):
     assert 100 < len(c["t"]) < 4001 and c["t"][-1] == pytest.approx(doc["summary"]["t_end"])
 
 
+def test_a_run_keeps_its_result_when_what_derives_from_it_fails(tmp_path, capsys, monkeypatch):
+    """The result file (npz: every record and the config) is written before the CSV, the figure
+    and the report; when one of those fails (here the CSV's columns, as the chart errors of a
+    short atlas run once did) the run says where its result is, and the npz loads."""
+    from flatforce.app import results
+
+    def broken(result):
+        raise RuntimeError("planted")
+
+    monkeypatch.setattr(results, "result_columns", broken)
+    code = main(["run", str(CONFIGS / "paper_full.yaml"), "-o", str(tmp_path), "-q", "--no-plot", "--set", "simulation.duration=0.2"])
+    err = capsys.readouterr().err
+    assert code == 3 and "internal error (RuntimeError): planted" in err
+    assert f"the run's result is in {tmp_path / 'paper_full.npz'}" in err
+    res = np.load(tmp_path / "paper_full.npz")
+    assert res["t"][-1] == pytest.approx(0.2) and not (tmp_path / "paper_full.csv").exists()
+
+
 def test_a_crossing_stops_the_run_where_check_finds_it(tmp_path, capsys):
     """joint2 actuated alone on the paper's arm: the reference crosses x = 0, where
     [Jphi^T P] is singular, between two samples whose margins both stay above the threshold.

@@ -119,41 +119,15 @@ def _engine(path, overrides) -> str:
         return "own"
 
 
-def cmd_run(args) -> int:
-    from .job import Job
+def _write_run(args, job, result, out, npz) -> dict:
+    """The files a run derives from its saved result ``npz``: the CSV (with every atlas row's
+    chart error), the figure, the JSON report; the report (its ``summary``, its ``files``
+    {kind: path})."""
     from ..files import atomic_write_text
-    from .results import result_columns, save_figure, save_json, save_npz, table_csv
+    from .results import result_columns, save_figure, save_json, table_csv
 
-    overrides = list(args.set or ()) + ([f"simulation.engine={args.engine}"] if getattr(args, "engine", None) else [])
-    warm_up = _first_run(args, warm_up=True, mujoco=_engine(args.config, overrides) == "mujoco")
-    job = Job.from_file(args.config, overrides)
-    if warm_up is not None:  # the chart solve here while the warm-up ends, then its kernels from the cache
-        from .warm import finish, prime
-
-        prime(job, plot=not args.no_plot)
-        finish(warm_up)
-    print(f"flatforce run {job.name}: {job.system}" + (" in MuJoCo" if job.config.spec.simulation.engine == "mujoco" else ""))
-    print(str(job.structure0))
-    _print_joint_dynamics(job)
-    _print_distribution(job)
-    problems = []
-    if job.task is not None:
-        _print_phases(job)
-        mode = job.config.spec.switching.continuity
-        if mode != "off":
-            _, problems = job.check_task()
-            if problems and mode == "strict":
-                for line in problems:
-                    print(f"  {line}")
-                print(f"run refused: {len(problems)} problem(s) in the phases and switches (switching.continuity: "
-                      f"strict; 'warn' runs anyway)")  # fmt: skip
-                return EXIT_STOPPED
-    result = job.simulate(progress=not args.quiet)
-    result.warnings = [f"check: {line}" for line in problems] + result.warnings
-    out = _out_dir(args, job)
-    out.mkdir(parents=True, exist_ok=True)
-    summary = result.summary(transient=job.config.spec.output.transient)
     files = {}
+    summary = result.summary(transient=job.config.spec.output.transient)
     header, cols = result_columns(result)
     if job.info.get("atlas"):  # every atlas row's error over its phase, whichever chart is active (chart_e_ROW)
         from ..planning.atlas import chart_errors
@@ -163,8 +137,7 @@ def cmd_run(args) -> int:
             header.append(f"chart_e_{row}")
             cols.append(e)
     files["csv"] = str(atomic_write_text(out / f"{job.name}.csv", table_csv(header, cols)))
-    files["npz"] = str(save_npz(out / f"{job.name}.npz", result, {"config": job.config.raw, "name": job.name,
-                                                                 "config_path": str(job.config.path)}))  # fmt: skip
+    files["npz"] = str(npz)
     if not args.no_plot:
         from ..view.plotting import figure_result
 
@@ -195,6 +168,48 @@ def cmd_run(args) -> int:
             doc["handover_switches"] = [sw for sw in result.switches if task.names.index(sw["after"]) in task.margin_handovers]
     files["json"] = str(out / f"{job.name}.json")
     save_json(out / f"{job.name}.json", doc)
+    return doc
+
+
+def cmd_run(args) -> int:
+    from .job import Job
+    from .results import save_npz
+
+    overrides = list(args.set or ()) + ([f"simulation.engine={args.engine}"] if getattr(args, "engine", None) else [])
+    warm_up = _first_run(args, warm_up=True, mujoco=_engine(args.config, overrides) == "mujoco")
+    job = Job.from_file(args.config, overrides)
+    if warm_up is not None:  # the chart solve here while the warm-up ends, then its kernels from the cache
+        from .warm import finish, prime
+
+        prime(job, plot=not args.no_plot)
+        finish(warm_up)
+    print(f"flatforce run {job.name}: {job.system}" + (" in MuJoCo" if job.config.spec.simulation.engine == "mujoco" else ""))
+    print(str(job.structure0))
+    _print_joint_dynamics(job)
+    _print_distribution(job)
+    problems = []
+    if job.task is not None:
+        _print_phases(job)
+        mode = job.config.spec.switching.continuity
+        if mode != "off":
+            _, problems = job.check_task()
+            if problems and mode == "strict":
+                for line in problems:
+                    print(f"  {line}")
+                print(f"run refused: {len(problems)} problem(s) in the phases and switches (switching.continuity: "
+                      f"strict; 'warn' runs anyway)")  # fmt: skip
+                return EXIT_STOPPED
+    result = job.simulate(progress=not args.quiet)
+    result.warnings = [f"check: {line}" for line in problems] + result.warnings
+    out = _out_dir(args, job)
+    out.mkdir(parents=True, exist_ok=True)
+    npz = save_npz(out / f"{job.name}.npz", result, {"config": job.config.raw, "name": job.name, "config_path": str(job.config.path)})
+    try:  # the result first: what the columns, the figure and the report derive from, kept if one of them fails
+        doc = _write_run(args, job, result, out, npz)
+    except Exception:
+        print(f"flatforce: the run's result is in {npz}; writing what derives from it failed:", file=sys.stderr)
+        raise
+    summary, files = doc["summary"], doc["files"]
     print("summary:")
     print(_fmt_summary(summary))
     if result.phase is not None:
