@@ -180,6 +180,22 @@ def test_ur5_touch_slide_lift_in_mujoco(tmp_path, capsys):
     assert fn[press].min() > 11.0 and abs(fn[np.searchsorted(res.t, 3.0)] - 15.0) < 1e-2
 
 
+@pytest.mark.parametrize("key, value, said", [
+    ("solimp", "[1.5, 0.95, 0.001, 0.5, 2]", "d0 1.5 outside [0, 1)"),
+    ("frictionloss_solimp", "[0.9, 0.95, 0.001, 1.5, 0.5]", "midpoint 1.5 outside [0, 1], power 0.5 outside [1, inf)"),
+    ("solref", "[-0.01, 1]", "both > 0, or MuJoCo's direct (-stiffness, -damping), both <= 0"),
+    ("solreffriction", "[0, 1]", "both > 0, or MuJoCo's direct")])  # fmt: skip
+def test_solver_parameters_mujoco_would_change_silently_are_refused(key, value, said):
+    """MuJoCo clamps an impedance to [0.0001, 0.9999] and reads solref's format from its signs,
+    without a word: such a value is refused, naming the key and the number; the direct format
+    (both negative) and a stiffer impedance are taken as given."""
+    with pytest.raises(ff.ConfigError, match=re.escape(f"simulation.mujoco.{key}") + r".*" + re.escape(said)):
+        load_config(CONFIGS / "ur5_table.yaml", overrides=[f"simulation.mujoco.{key}={value}"])
+    ok = load_config(CONFIGS / "ur5_table.yaml", overrides=["simulation.mujoco.solref=[-250000, -1000]",
+                                                           "simulation.mujoco.solimp=[0.99, 0.999, 0.001, 0.5, 2]"])  # fmt: skip
+    assert ok.spec.simulation.mujoco.params()["solref"] == (-250000.0, -1000.0)
+
+
 def test_export_mujoco_and_bad_requests(tmp_path, capsys):
     out = tmp_path / "solo.xml"
     assert main(["export-mujoco", str(CONFIGS / "solo12_stand.yaml"), "-o", str(out)]) == 0

@@ -185,6 +185,29 @@ class MujocoSpec(SpecModel):
     settled_start: bool = False  # the constraints loaded with the rigid law's λ at t = 0 (MujocoPlant.settle)
     lift_band: Annotated[float, Field(gt=0)] = 1e-3  # [m] a contact with no force this far off its surface is lost
 
+    @field_validator("solref", "solreffriction", "frictionloss_solref")
+    @classmethod
+    def _solref(cls, v):
+        """(timeconst [s], dampratio), both > 0, or MuJoCo's direct (−stiffness, −damping), both ≤ 0."""
+        if v is not None and not (min(v) > 0 or max(v) <= 0 < -min(v)):
+            raise ValueError(f"{list(v)}: (timeconst [s], damping ratio), both > 0, or MuJoCo's direct (-stiffness, "
+                             f"-damping), both <= 0: the signs decide the format")  # fmt: skip
+        return v
+
+    @field_validator("solimp", "frictionloss_solimp")
+    @classmethod
+    def _solimp(cls, v):
+        """(d0, d_width, width [m], midpoint, power): impedances in [0, 1) (MuJoCo clamps them to
+        [0.0001, 0.9999]), width ≥ 0, midpoint in [0, 1], power ≥ 1."""
+        d0, dw, width, mid, power = v
+        bad = [f"{name} {x:g} outside {rng}" for name, x, ok, rng in (
+            ("d0", d0, 0 <= d0 < 1, "[0, 1)"), ("d_width", dw, 0 <= dw < 1, "[0, 1)"), ("width", width, width >= 0, "[0, inf)"),
+            ("midpoint", mid, 0 <= mid <= 1, "[0, 1]"), ("power", power, power >= 1, "[1, inf)")) if not ok]  # fmt: skip
+        if bad:
+            raise ValueError(f"{list(v)}: " + ", ".join(bad) + " (MuJoCo would clamp the impedances to [0.0001, 0.9999] "
+                             "silently)")  # fmt: skip
+        return v
+
     def params(self) -> dict:
         d = self.model_dump()
         d["solref"], d["solimp"] = tuple(d["solref"]), tuple(d["solimp"])
