@@ -197,6 +197,14 @@ BAD = [
     (BASE.replace("{name: line, type: frame_position, frame: tip, axes: [[0, 0, -1]], target: 1.2}",
                   "{name: line, type: expression, expr: \"__import__('os').system('touch PWNED')\"}"), "call of anything but a plain function name"),
     (BASE.replace("type: sine, offset: 0.3", "type: sinus, offset: 0.3"), "unknown type 'sinus'"),
+    # a union's members: the one the value was meant for speaks, not "Input should be 'auto'" (forces: auto | {row: signal})
+    (BASE.replace("{line: {type: sine, offset: 5.0, amplitude: 2.0, frequency: 0.5}}", "{line: abc}"),
+     "reference.forces.line (line 17): Input should be a valid number"),
+    (BASE.replace("{line: {type: sine, offset: 5.0, amplitude: 2.0, frequency: 0.5}}", "autox"),
+     "reference.forces (line 17): Input should be 'auto'"),
+    (BASE.replace("{line: {type: sine, offset: 5.0,", "{line: {type: sine, offst: 5.0,"), "reference.forces.line.offst (line 17): unknown key"),
+    (BASE.replace("{x: {type: sine, offset: 0.3,", "{x: {offset: 0.3,"), "reference.outputs.x (line 16): {'offset': 0.3, "
+     "'amplitude': 0.4, 'frequency': 0.25} has no 'type'"),
     ("robot: !!python/object/apply:os.system ['touch PWNED']\n", "could not determine a constructor for the tag"),
 ]
 

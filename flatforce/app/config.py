@@ -528,7 +528,7 @@ def _clean_loc(loc: Sequence, raw: Any) -> list:
         elif isinstance(node, list) and isinstance(k, int) and k < len(node):
             out.append(k)
             node = node[k]
-        elif isinstance(node, Mapping) and isinstance(k, str) and (k in _TAGS or "[" in k or k in _TYPE_WORDS):
+        elif isinstance(k, str) and (k in _TAGS or "[" in k or k in _TYPE_WORDS):
             continue  # a discriminator tag or a union member name
         else:
             out.append(k)
@@ -542,9 +542,22 @@ _MAX_PROBLEMS = 10
 
 
 def _is_union_echo(err) -> bool:
-    """A union member's complaint about a value another member was meant for (e.g. 'Input
-    should be a valid number' beside the real problem of a signal): shown only alone."""
-    return any(isinstance(k, str) and k.split("[")[0] in _PRIMITIVES for k in err["loc"])
+    """A union member's complaint about a value another member was meant for: 'Input should be
+    a valid number' about a mapping (a signal's real problem is inside it), "Input should be
+    'auto'" about anything but a string (``forces: {row: signal}`` beside ``forces: auto``), a
+    mapping's or a list's member about a scalar; shown only alone.  The member ends the error's
+    path (pydantic names the union's members there: float, literal['auto'], dict[...],
+    tagged-union[...])."""
+    last, given = (err["loc"] or [None])[-1], err.get("input")
+    if not (isinstance(last, str) and (last.split("[")[0] in _TYPE_WORDS or last.startswith("literal["))):
+        return False  # a field's own problem inside a member (a missing or unknown key)
+    if last.startswith("literal["):
+        return not isinstance(given, str)
+    if last.split("[")[0] in {"float", "int", "str", "bool"}:
+        return isinstance(given, (dict, list))
+    return not isinstance(given, (dict, list))  # a mapping's or a list's member about a scalar
+
+
 _TYPE_WORDS = {"float", "int", "str", "list", "dict", "function-after", "tagged-union", "union"}
 
 
@@ -834,8 +847,7 @@ def load_config(path: str | Path | None = None, text: str | None = None, overrid
         spec = ConfigSpec.model_validate(raw)
     except ValidationError as exc:
         def rank(e):  # real problems first; within a union, the member the input was meant for
-            primitive = any(isinstance(k, str) and k.split("[")[0] in _PRIMITIVES for k in e["loc"])
-            return (e["type"] == "missing", primitive, -len(e["loc"]))
+            return (_is_union_echo(e), e["type"] == "missing", -len(e["loc"]))
 
         errors = sorted(exc.errors(), key=rank)
         problems, seen = [], set()
@@ -848,6 +860,8 @@ def load_config(path: str | Path | None = None, text: str | None = None, overrid
                 msg = "unknown key"
             elif err["type"] == "union_tag_invalid":
                 msg = f"unknown type {err.get('input', {}).get('type')!r}; expected one of {err['ctx']['expected_tags']}"
+            elif err["type"] == "union_tag_not_found":
+                msg = f"{err.get('input')!r} has no 'type': give a number or a mapping with a type (and its parameters)"
             text = f"{format_path(loc) or 'config'}{where}: {msg}"
             if text not in seen and not (problems and _is_union_echo(err)):
                 seen.add(text)
