@@ -111,3 +111,19 @@ def test_the_mujoco_benchmark_runs_every_shipped_config():
     node = next(n for n in ast.parse(src).body if isinstance(n, ast.Assign) and getattr(n.targets[0], "id", "") == "CONFIGS")
     listed = ast.literal_eval(node.value)
     assert len(listed) == len(set(listed)) and set(listed) == {p.stem for p in (ROOT / "configs").glob("*.yaml")}
+
+
+def test_the_law_called_with_a_wrong_state_names_it(arm_full_system):
+    """A library call of the law (ctrl(t, q, v)) with q of the wrong size raised Pinocchio's
+    ValueError from computeJointJacobians, and a short v was read past its end by the compiled
+    step (a chart 'singular' at a regular q); both name the sizes now, and lists are taken as
+    the arrays they hold (the same τ̄, bit for bit)."""
+    ref = ff.Reference({"x": ff.Sine(0.3, 0.25, offset=0.3)}, {"line": ff.Sine(2.0, 0.5, offset=5.0)})
+    q0, v0 = ff.initial_state(arm_full_system, ref, branch={"joint2": "positive"})
+    for backend in ("compiled", "numpy"):
+        ctrl = ff.FlatController(arm_full_system, ref, ff.Gains.critical(5.0), backend=backend)
+        with pytest.raises(ff.DimensionError, match=r"q must be 2 finite numbers, got shape \(3,\)"):
+            ctrl(0.0, np.zeros(3), v0)
+        with pytest.raises(ff.DimensionError, match=r"v must be 2 finite numbers, got shape \(1,\)"):
+            ctrl(0.0, q0, np.zeros(1))
+        assert np.array_equal(ctrl(0.1, list(q0), list(v0)).tau, ctrl(0.1, q0, v0).tau)

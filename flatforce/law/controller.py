@@ -140,6 +140,7 @@ class FlatController:
             reference.bind(system.output_rows, split.hat_names) if isinstance(reference, Reference) else reference
         )
         self._lay, self._nout = out_layout(n, r, l)
+        self._shapes = ((system.robot.nq,), (n,))  # (q, v) as __call__ takes them without a check
         self._qdd = self._lay["qdd"]
         self._build()
 
@@ -215,6 +216,13 @@ class FlatController:
 
     # ------------------------------------------------------------------ the step
     def __call__(self, t: float, q: np.ndarray, v: np.ndarray) -> ControlOutput:
+        try:  # (the compiled step reads v without a bounds check: a short one would be garbage)
+            ok = q.shape == self._shapes[0] and v.shape == self._shapes[1]
+        except AttributeError:  # a list
+            ok = False
+        if not ok:  # a list, or a wrong size: a DimensionError naming it, not Pinocchio's
+            self.system.check_state(q, v)
+            q, v = np.asarray(q, dtype=float), np.asarray(v, dtype=float)
         if self.backend == "numpy":
             st = self.system.kinematics(q, v, self.data, backend="numpy")
             ref = self.reference(t)
@@ -235,7 +243,8 @@ class FlatController:
 
     def step(self, t: float, q: np.ndarray, v: np.ndarray, ref: np.ndarray | None = None,
              factored: bool = False) -> ControlOutput:  # fmt: skip
-        """The compiled step; ``ref`` (3 × rows: value, rate, acceleration of the ψ rows then
+        """The compiled step, for (q, v) float arrays of the model's sizes, unchecked (calling the
+        law, ``ctrl(t, q, v)``, checks them); ``ref`` (3 × rows: value, rate, acceleration of the ψ rows then
         the λ̂ rows) replaces the reference at t when given (plans sample it once).
         ``factored`` (the plan's Newton only): the chart's LU at this q is already in the work
         buffers."""
