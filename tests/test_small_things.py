@@ -127,3 +127,19 @@ def test_the_law_called_with_a_wrong_state_names_it(arm_full_system):
         with pytest.raises(ff.DimensionError, match=r"v must be 2 finite numbers, got shape \(1,\)"):
             ctrl(0.0, q0, np.zeros(1))
         assert np.array_equal(ctrl(0.1, list(q0), list(v0)).tau, ctrl(0.1, q0, v0).tau)
+
+
+def test_the_plant_and_the_kinematics_called_with_a_wrong_state_name_it(arm_full_system):
+    """ff.Plant.accel and ConstrainedSystem.kinematics, public and compiled: a short v or τ was
+    read past its end (no error, garbage), a short q raised Pinocchio's ValueError; each names
+    the sizes now, and lists give the arrays' numbers."""
+    plant, q, v = ff.Plant(arm_full_system), np.array([-0.66, 1.81]), np.array([0.1, -0.2])
+    for call, match in ((lambda: plant.accel(q, v, np.zeros(1)), r"tau must be 2 finite numbers .* got shape \(1,\)"),
+                        (lambda: plant.accel(q, v[:1], np.zeros(2)), r"v must be 2 finite numbers, got shape \(1,\)"),
+                        (lambda: plant.accel(q[:1], v, np.zeros(2)), r"q must be 2 finite numbers, got shape \(1,\)"),
+                        (lambda: arm_full_system.kinematics(q, v[:1]), r"v must be 2 finite numbers, got shape \(1,\)"),
+                        (lambda: arm_full_system.kinematics(np.zeros(3), v), r"q must be 2 finite numbers")):  # fmt: skip
+        with pytest.raises(ff.DimensionError, match=match):
+            call()
+    tau = np.array([1.0, -2.0])
+    assert np.array_equal(plant.accel(list(q), list(v), list(tau)).qdd, plant.accel(q, v, tau).qdd)

@@ -35,6 +35,7 @@ import math
 import numpy as np
 import pinocchio as pin
 
+from ..errors import DimensionError
 from .evaluator import Evaluator
 from ..kernels.friction import PC_FLT, PC_INT, kkt_general, plant_slipping, plant_stuck_joints
 from .joint_dynamics import JointDynamics
@@ -107,6 +108,7 @@ class Plant:
         N = n + r
         self._n, self._r = n, r
         self.n, self.r, self.size = n, r, n + 2 * r + 1  # PlantState.buf = (q̈, λ, φ, max |φ|)
+        self._shapes = ((system.robot.nq,), (n,))  # (q, v; τ) as accel takes them without a check
 
         def extra(pk, nrows):
             pk.dims[L.D_R] = r
@@ -224,6 +226,12 @@ class Plant:
 
     def accel(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> PlantState:
         """q̈ and λ under the generalized force τ (nv) [N·m, N] at (q, v)."""
+        try:  # (the compiled solve reads v and τ without a bounds check: a short one would be garbage)
+            ok = q.shape == self._shapes[0] and v.shape == tau.shape == self._shapes[1]
+        except AttributeError:  # a list
+            ok = False
+        if not ok:
+            q, v, tau = self._checked(q, v, tau)
         ev, model, data = self.evaluator, self.model, self.data
         M = pin.crba(model, data, q)
         h = pin.nonLinearEffects(model, data, q, v)
@@ -231,6 +239,14 @@ class Plant:
         if self.friction:
             return self._accel_friction(q, v, tau, M, h)
         return self._solve(q, v, tau, M, h)
+
+    def _checked(self, q, v, tau):
+        """(q, v, τ) as float arrays, or a DimensionError naming the one of the wrong size."""
+        self.system.check_state(q, v)
+        tau = np.asarray(tau, dtype=float)
+        if tau.shape != self._shapes[1] or not np.isfinite(tau).all():
+            raise DimensionError(f"tau must be {self.n} finite numbers (the generalized force, nv), got shape {tau.shape}")
+        return np.asarray(q, dtype=float), np.asarray(v, dtype=float), tau
 
     def _accel_mixed(self, q, v, tau, M, h, J_force=None, G=None, g=None) -> PlantState:
         r"""The KKT solve in NumPy: when some constraint rows are evaluated in NumPy, or with

@@ -226,6 +226,8 @@ class ConstrainedSystem:
         evaluator's oracle) on ``data``."""
         q = np.asarray(q, dtype=float)
         v = np.zeros(self.n) if v is None else np.asarray(v, dtype=float)
+        if q.shape != (self.robot.nq,) or v.shape != (self.n,):  # (the compiled rows read past a short one)
+            self.check_state(q, v)
         r = self.r
         if backend == "compiled":
             ev = self.evaluator
