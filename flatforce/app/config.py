@@ -537,7 +537,6 @@ def _clean_loc(loc: Sequence, raw: Any) -> list:
 
 
 _TAGS = set(fn.KINDS) | set(signals.SIGNALS)
-_PRIMITIVES = {"float", "int", "str", "bool", "list", "dict"}
 _MAX_PROBLEMS = 10
 
 
