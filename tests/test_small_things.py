@@ -143,3 +143,18 @@ def test_the_plant_and_the_kinematics_called_with_a_wrong_state_name_it(arm_full
             call()
     tau = np.array([1.0, -2.0])
     assert np.array_equal(plant.accel(list(q), list(v), list(tau)).qdd, plant.accel(q, v, tau).qdd)
+
+
+def test_a_file_that_is_no_result_is_refused_without_an_offer_to_unpickle(tmp_path, capsys):
+    """flatforce view on a file that is no .npz (a config, a text file) said NumPy's "contains
+    pickled (object) data ... load it unsafely using allow_pickle"; it says what the file is not
+    now, and an .npz of other arrays names the missing entry."""
+    text = tmp_path / "bad.npz"
+    text.write_text("x\n")
+    other = tmp_path / "other.npz"
+    np.savez(other, a=np.zeros(3))
+    for path, said in ((text, "not an .npz archive"), (ROOT / "configs" / "paper_full.yaml", "not an .npz archive"),
+                       (other, "meta is not a file in the archive")):  # fmt: skip
+        assert main(["view", str(path), "--html", str(tmp_path / "v.html")]) == 2
+        err = capsys.readouterr().err
+        assert f"{path} is not a flatforce result file: " in err and said in err and "pickle" not in err, err

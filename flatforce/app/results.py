@@ -105,6 +105,11 @@ def load_npz(path):
     path = Path(path)
     if not path.is_file():
         raise FlatforceError(f"result file not found: {path}")
+    import zipfile
+
+    if not zipfile.is_zipfile(path):  # (np.load would read it as a pickle and offer to unpickle it)
+        raise FlatforceError(f"{path} is not a flatforce result file: not an .npz archive (flatforce run writes NAME.npz "
+                             f"beside its CSV)")  # fmt: skip
     try:
         with np.load(path, allow_pickle=False) as z:
             meta = json.loads(str(z["meta"]))
