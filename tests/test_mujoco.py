@@ -196,6 +196,14 @@ def test_solver_parameters_mujoco_would_change_silently_are_refused(key, value, 
     assert ok.spec.simulation.mujoco.params()["solref"] == (-250000.0, -1000.0)
 
 
+def test_the_mujoco_plant_reset_names_a_wrong_state():
+    """MujocoPlant.reset(q, v) with a short q raised the state map's IndexError; it names the
+    size now (a DimensionError), as the own plant does."""
+    plant = Job.from_file(CONFIGS / "ur5_table.yaml").mujoco_plant()
+    with pytest.raises(ff.DimensionError, match=r"q must be 6 finite numbers, got shape \(2,\)"):
+        plant.reset(np.zeros(2), np.zeros(6))
+
+
 def test_export_mujoco_and_bad_requests(tmp_path, capsys):
     out = tmp_path / "solo.xml"
     assert main(["export-mujoco", str(CONFIGS / "solo12_stand.yaml"), "-o", str(out)]) == 0

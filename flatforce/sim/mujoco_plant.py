@@ -874,6 +874,7 @@ class MujocoPlant:
     # ------------------------------------------------------------------ state and forces
     def reset(self, q, v) -> None:
         """MuJoCo's state at the Pinocchio state (q, v); sliders placed under their frames."""
+        self.system.check_state(q, v)  # (a DimensionError naming the size, not the state map's IndexError)
         mj, m, d = self.mujoco, self.m, self.d
         mj.mj_resetData(m, d)
         qpos, qvel = self.smap.to_mj(q, v)
