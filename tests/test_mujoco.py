@@ -199,9 +199,12 @@ def test_solver_parameters_mujoco_would_change_silently_are_refused(key, value, 
 def test_the_mujoco_plant_reset_names_a_wrong_state():
     """MujocoPlant.reset(q, v) with a short q raised the state map's IndexError; it names the
     size now (a DimensionError), as the own plant does."""
-    plant = Job.from_file(CONFIGS / "ur5_table.yaml").mujoco_plant()
-    with pytest.raises(ff.DimensionError, match=r"q must be 6 finite numbers, got shape \(2,\)"):
-        plant.reset(np.zeros(2), np.zeros(6))
+    for config, nq, nv in (("ur5_table", 6, 6), ("arm_touch_press_lift", 2, 2)):  # (a task's plant too)
+        plant = Job.from_file(CONFIGS / f"{config}.yaml").mujoco_plant()
+        with pytest.raises(ff.DimensionError, match=rf"q must be {nq} finite numbers, got shape \(1,\)"):
+            plant.reset(np.zeros(1), np.zeros(nv))
+        with pytest.raises(ff.DimensionError, match=rf"v must be {nv} finite numbers, got shape \(1,\)"):
+            plant.reset(np.zeros(nq), np.zeros(1))
 
 
 def test_export_mujoco_and_bad_requests(tmp_path, capsys):
