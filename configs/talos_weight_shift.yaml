@@ -100,4 +100,7 @@ simulation:
   duration: 4.5
   dt: 0.002
   initial: {offset: {base.y: 0.005}, v: reference}   # e(0) = 5 mm: the error decays in every phase by its closed form
+  mujoco: {solimp: [0.99, 0.999, 0.001, 0.5, 2]}      # --engine mujoco: Talos' stiff soles, as in talos_stand (MuJoCo's
+                                                       # default 0.9/0.95: force error after the transient, median 0.019 N,
+                                                       # the touchdown's 20 N settled; with these 0.0021 N and 9.0 N)
 output: {dir: results, transient: 1.0}
