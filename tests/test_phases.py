@@ -326,6 +326,18 @@ def test_a_free_phase_of_the_underactuated_arm_is_refused(tmp_path, capsys):
     assert "phase 'approach': l = 1 < n - r = 2 - 0 = 2: no flat output" in capsys.readouterr().err
 
 
+def test_controlled_forces_naming_an_output_of_the_phase_is_refused_by_name(arm):
+    """A phase's controlled_forces naming a function that is an output there (x while pressing)
+    said "controlled_forces names 0 distinct rows"; it names the function and the phase's
+    constraint rows now."""
+    line = ff.FramePosition("tip", axes=[[0, 0, -1]], target=1.2, name="line")
+    x = ff.FramePosition("tip", axes=[[1, 0, 0]], name="x")
+    with pytest.raises(ff.PhaseError, match=r"phase 'press': controlled_forces: 'x' is not a constraint of this phase "
+                                            r"\(its constraint rows: \['line'\]\)"):  # fmt: skip
+        ff.Task(arm, [line, x], [ff.Phase("free", {"time": 1.0}, [], ["x", "line"]),
+                                 ff.Phase("press", None, ["line"], ["x"], controlled_forces=["x"])])  # fmt: skip
+
+
 def test_a_released_row_must_become_an_output(arm):
     line = ff.FramePosition("tip", axes=[[0, 0, -1]], target=1.2, name="line")
     x = ff.FramePosition("tip", axes=[[1, 0, 0]], name="x")
