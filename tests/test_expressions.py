@@ -156,3 +156,33 @@ def test_a_compiled_expression_row_undefined_at_a_point_is_the_same_clear_error(
     with pytest.raises(ff.ExpressionError, match=r"undefined at joint1 = -1.3"):
         ctrl.step(0.0, np.array([-1.3, 1.2]), np.zeros(2))
     assert np.isfinite(Plant(sysm).accel(np.array([-1.3, 1.2]), np.zeros(2), np.zeros(2)).qdd).all()
+
+
+def test_a_variable_exponent_in_the_packed_rows_is_the_numpy_rows():
+    """u**w with a variable exponent: the tape handed it to the Jet tree, which the packed rows'
+    kernel cannot call, so it wrote NaN where the expression is defined and the evaluation
+    raised nothing (joint1 ** joint2 at (0.5, 0.3): NaN against 0.8122524). The tape forms
+    exp(w log u) as the Jet does: the compiled rows equal the NumPy rows there (value, J, J̇v).
+    Where the tape and the expression's own evaluation still disagree, the evaluation says so
+    instead of returning NaN.  A negative base under a non-integer power (Python's power turns
+    complex: the NumPy rows returned 4.3e-17+0.707j) is the expression's own error in both."""
+    arm = ff.Robot.from_urdf(ROOT / "robots" / "two_link_arm.urdf")
+    x = ff.FramePosition("tip", axes=[[1, 0, 0]], name="x")
+    v = np.array([0.1, -0.2])
+    for text, q in (("joint1 ** joint2", [0.5, 0.3]), ("joint1 ** joint2", [2.0, -1.5]), ("2 ** joint1 - 1.5", [0.5, 0.3]),
+                    ("sin(joint2) ** (joint1 * joint2 + 1)", [0.7, 1.1])):  # fmt: skip
+        sysm = ff.ConstrainedSystem(arm, [ff.ExpressionFunction(text, name="c")], [x])
+        a, b = sysm.kinematics(np.array(q), v), sysm.kinematics(np.array(q), v, backend="numpy")
+        for got, want in ((a.phi, b.phi), (a.J_phi, b.J_phi), (a.drift_phi, b.drift_phi)):
+            assert np.isfinite(got).all() and np.abs(got - want).max() <= 1e-14 * max(1.0, np.abs(want).max()), (text, q)
+    sysm = ff.ConstrainedSystem(arm, [ff.ExpressionFunction("(joint1 - 1) ** 0.5", name="c")], [x])
+    for backend in ("compiled", "numpy"):
+        with pytest.raises(ff.ExpressionError, match=r"undefined at joint1 = 0.5: x\*\*c with a non-integer c = 0.5 needs x >= 0"):
+            sysm.kinematics(np.array([0.5, 0.3]), v, backend=backend)
+    from flatforce.model.evaluator import Evaluator
+
+    ev = Evaluator(arm, [ff.ExpressionFunction("2 ** joint1", name="c").bind(arm)])
+    ev.evaluate(np.array([0.5, 0.3]), v)
+    ev.value[ev.expressions[0][1]] = np.nan  # as a tape that disagrees with the expression would leave it
+    with pytest.raises(ff.FlatforceError, match=r"c: its compiled tape is undefined at q = \[0.5, 0.3\], where its own evaluation is not"):
+        ev.explain(np.array([0.5, 0.3]), v)

@@ -8,9 +8,11 @@ arithmetic, in the same order of operations:
     u·w:          g = u ∇w + w ∇u, H = u ∇²w + w ∇²u + ∇u ∇wᵀ + ∇w ∇uᵀ
     u / w:        u · (1/w), 1/w by the chain rule (−1/w², 2/w³)
 
-A node outside its domain (a division by zero, sqrt' at 0, log of x ≤ 0, asin(x > 1) …) or a
-non-finite value stops the tape with status 1: the caller evaluates the :class:`Jet` tree
-instead, which raises the error that names the point.
+A node outside its domain (a division by zero, sqrt' at 0, log of x ≤ 0, asin(x > 1), u**w
+with u ≤ 0 and a variable w, u**c with u < 0 and a non-integer c …) or a non-finite value stops
+the tape with status 1: the caller evaluates the :class:`Jet` tree instead, which raises the
+error that names the point.  u**w with a variable exponent is exp(w log u), formed as the Jet
+forms it.
 """
 
 from __future__ import annotations
@@ -99,8 +101,31 @@ def tape_jet(ops, consts, x, F, G, H) -> int:
                 for s in range(k):
                     if H[b, p, s] != 0.0:
                         const = False
-            if not const:
-                return 1  # exp(w log u): the Jet tree
+            if not const:  # u**w = exp(w log u), as the Jet forms it: L = log u, M = w L, exp M
+                u = F[a]
+                if u <= 0.0:
+                    return 1
+                fl, d1, d2 = math.log(u), 1.0 / u, -1.0 / u**2
+                for p in range(k):
+                    rg[p] = d1 * G[a, p]
+                for p in range(k):
+                    for s in range(k):
+                        rh[p, s] = d1 * H[a, p, s] + d2 * (G[a, p] * G[a, s])
+                _mul(i, b, fl, rg, rh, F, G, H)  # node i = M = w L
+                e = math.exp(F[i])
+                for p in range(k):
+                    rg[p] = G[i, p]
+                    for s in range(k):
+                        rh[p, s] = H[i, p, s]
+                F[i] = e
+                for p in range(k):
+                    G[i, p] = e * rg[p]
+                for p in range(k):
+                    for s in range(k):
+                        H[i, p, s] = e * rh[p, s] + e * (rg[p] * rg[s])
+                if not math.isfinite(F[i]):
+                    return 1
+                continue
             c, u = F[b], F[a]
             if c == 0.0:
                 F[i] = 1.0

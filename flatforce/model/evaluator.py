@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from ..errors import FlatforceError
 from ..kernels import layout as L
 from ..kernels import newton, step
 from ..kernels.rows import KIND_EXPRESSION, KIND_ORIENTATION, KIND_SPHERE, OP_INTS
@@ -252,3 +253,5 @@ class Evaluator:
         for f, row in self.expressions:
             if not np.isfinite(self.value[row]):
                 f.evaluate(self.model, self.data, q, v)  # raises, naming the point
+                raise FlatforceError(f"{f.name}: its compiled tape is undefined at q = {np.round(q, 6).tolist()}, where "
+                                     f"its own evaluation is not: please report it")  # fmt: skip

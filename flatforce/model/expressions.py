@@ -78,6 +78,8 @@ def _power(u: Jet, w: Jet) -> Jet:
             return Jet(1.0, 0 * u.g, 0 * u.h)
         if u.f == 0 and c < 2 and c not in (1.0,):
             raise ZeroDivisionError("derivative of x**c at x = 0")
+        if u.f < 0 and c != math.floor(c):  # (Python's power would turn complex)
+            raise ValueError(f"x**c with a non-integer c = {c:g} needs x >= 0")
         return u.chain(u.f**c, c * u.f ** (c - 1), c * (c - 1) * u.f ** (c - 2) if c != 1 else 0.0)
     if u.f <= 0:
         raise ValueError("x**y with a variable exponent needs x > 0")
