@@ -205,6 +205,8 @@ BAD = [
     (BASE.replace("{line: {type: sine, offset: 5.0,", "{line: {type: sine, offst: 5.0,"), "reference.forces.line.offst (line 17): unknown key"),
     (BASE.replace("{x: {type: sine, offset: 0.3,", "{x: {offset: 0.3,"), "reference.outputs.x (line 16): {'offset': 0.3, "
      "'amplitude': 0.4, 'frequency': 0.25} has no 'type'"),
+    (BASE.replace("gains: {natural_frequency: 5.0, damping_ratio: 1.0}", "gains: fast"),
+     "gains (line 18): Input should be a valid dictionary\n"),  # (not '... or instance of GainsSpec': the schema's class)
     ("robot: !!python/object/apply:os.system ['touch PWNED']\n", "could not determine a constructor for the tag"),
 ]
 

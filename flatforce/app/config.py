@@ -854,7 +854,7 @@ def load_config(path: str | Path | None = None, text: str | None = None, overrid
             loc = _clean_loc(err["loc"], raw)
             line = lines.line(loc)
             where = f" (line {line})" if line else ""
-            msg = err["msg"].removeprefix("Value error, ")
+            msg = re.sub(r" or instance of \w+", "", err["msg"].removeprefix("Value error, "))  # (our schema's class names)
             if err["type"] == "extra_forbidden":
                 msg = "unknown key"
             elif err["type"] == "union_tag_invalid":
