@@ -204,7 +204,11 @@ BAD = [
      "reference.forces (line 17): Input should be 'auto'"),
     (BASE.replace("{line: {type: sine, offset: 5.0,", "{line: {type: sine, offst: 5.0,"), "reference.forces.line.offst (line 17): unknown key"),
     (BASE.replace("{x: {type: sine, offset: 0.3,", "{x: {offset: 0.3,"), "reference.outputs.x (line 16): {'offset': 0.3, "
-     "'amplitude': 0.4, 'frequency': 0.25} has no 'type'"),
+     "'amplitude': 0.4, 'frequency': 0.25} has no 'type' (one of constant, hermite, minimum_jerk, polynomial, sine, spline, "
+     "sum); or give a number"),
+    (BASE.replace("{name: line, type: frame_position, frame: tip,", "{name: line, frame: tip,"),
+     "has no 'type' (one of expression, frame_orientation, frame_placement, frame_position, frame_sphere, frames_coincide, "
+     "joint)\n"),  # (a function: no "or give a number", which a signal may)
     (BASE.replace("gains: {natural_frequency: 5.0, damping_ratio: 1.0}", "gains: fast"),
      "gains (line 18): Input should be a valid dictionary\n"),  # (not '... or instance of GainsSpec': the schema's class)
     ("robot: !!python/object/apply:os.system ['touch PWNED']\n", "could not determine a constructor for the tag"),

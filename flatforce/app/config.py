@@ -859,8 +859,10 @@ def load_config(path: str | Path | None = None, text: str | None = None, overrid
                 msg = "unknown key"
             elif err["type"] == "union_tag_invalid":
                 msg = f"unknown type {err.get('input', {}).get('type')!r}; expected one of {err['ctx']['expected_tags']}"
-            elif err["type"] == "union_tag_not_found":
-                msg = f"{err.get('input')!r} has no 'type': give a number or a mapping with a type (and its parameters)"
+            elif err["type"] == "union_tag_not_found":  # a signal's (a number, or a mapping with a type) or a function's
+                signal = bool(loc) and (loc[0] == "reference" or "terms" in loc)
+                kinds = sorted(signals.SIGNALS if signal else fn.KINDS)
+                msg = f"{err.get('input')!r} has no 'type' (one of {', '.join(kinds)})" + ("; or give a number" if signal else "")
             text = f"{format_path(loc) or 'config'}{where}: {msg}"
             if text not in seen and not (problems and _is_union_echo(err)):
                 seen.add(text)
