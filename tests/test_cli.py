@@ -209,6 +209,8 @@ BAD = [
     (BASE.replace("{name: line, type: frame_position, frame: tip,", "{name: line, frame: tip,"),
      "has no 'type' (one of expression, frame_orientation, frame_placement, frame_position, frame_sphere, frames_coincide, "
      "joint)\n"),  # (a function: no "or give a number", which a signal may)
+    (BASE.replace("{x: {type: sine, offset: 0.3, amplitude: 0.4, frequency: 0.25}}", "{x: [0.3, 0.4]}"),
+     "reference.outputs.x (line 16): [0.3, 0.4] is not a signal: give a number or a mapping with a type (one of constant, "),
     (BASE.replace("gains: {natural_frequency: 5.0, damping_ratio: 1.0}", "gains: fast"),
      "gains (line 18): Input should be a valid dictionary\n"),  # (not '... or instance of GainsSpec': the schema's class)
     ("robot: !!python/object/apply:os.system ['touch PWNED']\n", "could not determine a constructor for the tag"),

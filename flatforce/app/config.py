@@ -854,7 +854,8 @@ def load_config(path: str | Path | None = None, text: str | None = None, overrid
             loc = _clean_loc(err["loc"], raw)
             line = lines.line(loc)
             where = f" (line {line})" if line else ""
-            msg = re.sub(r" or instance of \w+", "", err["msg"].removeprefix("Value error, "))  # (our schema's class names)
+            msg = re.sub(r" or (instance of \w+|object to extract fields from)", "",  # (our schema's class names; pydantic's
+                         err["msg"].removeprefix("Value error, "))  # words for a model's input)  # fmt: skip
             if err["type"] == "extra_forbidden":
                 msg = "unknown key"
             elif err["type"] == "union_tag_invalid":
@@ -863,6 +864,9 @@ def load_config(path: str | Path | None = None, text: str | None = None, overrid
                 signal = bool(loc) and (loc[0] == "reference" or "terms" in loc)
                 kinds = sorted(signals.SIGNALS if signal else fn.KINDS)
                 msg = f"{err.get('input')!r} has no 'type' (one of {', '.join(kinds)})" + ("; or give a number" if signal else "")
+            elif err["type"] == "model_attributes_type" and loc and loc[0] == "reference" and len(loc) > 2:
+                msg = (f"{err.get('input')!r} is not a signal: give a number or a mapping with a type (one of "
+                       f"{', '.join(sorted(signals.SIGNALS))})")  # fmt: skip
             text = f"{format_path(loc) or 'config'}{where}: {msg}"
             if text not in seen and not (problems and _is_union_echo(err)):
                 seen.add(text)
