@@ -220,13 +220,12 @@ class Task:
             cf = ph.controlled_forces
             if not isinstance(cf, str):  # a function's name stands for its rows in this phase's constraints
                 crow = [x for f in cons for x in f.rows]
-                gone = [item for item in cf if item in self.functions and item not in crow
-                        and not any(self._row_of.get(r, ("",))[0] == item for r in crow)]  # fmt: skip
+                rows_of = {item: [r for r in crow if self._row_of.get(r, ("",))[0] == item] for item in cf if item in self.functions}
+                gone = [item for item, rows in rows_of.items() if not rows]  # a function that is no constraint here
                 if gone:
                     raise PhaseError(f"phase {ph.name!r}: controlled_forces: {gone[0]!r} is not a constraint of this phase "
                                      f"(its constraint rows: {crow or 'none'})")  # fmt: skip
-                cf = [x for item in cf for x in ([r for r in crow if self._row_of.get(r, ("",))[0] == item]
-                                                 if item in self.functions else [item])]  # fmt: skip
+                cf = [x for item in cf for x in rows_of.get(item, [item])]
             try:
                 system = ConstrainedSystem(robot, cons, outs, self.actuation, cf)
             except FlatforceError as exc:

@@ -874,10 +874,8 @@ class MujocoPlant:
     # ------------------------------------------------------------------ state and forces
     def reset(self, q, v) -> None:
         """MuJoCo's state at the Pinocchio state (q, v); sliders placed under their frames."""
-        nq, nv = self.robot.model.nq, self.robot.model.nv  # (a DimensionError naming the size, not the state map's IndexError)
-        for name, x, size in (("q", q, nq), ("v", v, nv)):
-            if np.shape(x) != (size,) or not np.isfinite(x).all():
-                raise DimensionError(f"{name} must be {size} finite numbers, got shape {np.shape(x)}")
+        # (a DimensionError naming the size, not the state map's IndexError; a task's phases share its robot)
+        (self.task.phases[0].system if self.task is not None else self.system).check_state(q, v)
         mj, m, d = self.mujoco, self.m, self.d
         mj.mj_resetData(m, d)
         qpos, qvel = self.smap.to_mj(q, v)
