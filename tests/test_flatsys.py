@@ -53,3 +53,29 @@ def test_point_to_point_plan_is_tracked(arm_flat, fs):
     m = np.flatnonzero(res.t <= 2.0)[::10]  # every 10 ms: python-control's own evaluation is slow
     xs, us = traj.eval(res.t[m])
     assert np.abs(res.q[m] - xs[:2].T).max() < 1e-9 and np.abs(res.tau_bar[m] - us.T).max() < 1e-8
+
+
+def test_a_polyfamily_plan_compiles_to_its_own_derivatives(arm_flat, fs):
+    """A ``PolyFamily`` plan compiles (the law evaluates it with its other rows, not in Python per
+    stage): the compiled rows equal the signal's own ``derivatives`` (its Taylor polynomial) and
+    python-control's evaluation of the trajectory, inside [t0, t1] and held outside; another
+    basis stays in Python."""
+    full, q0, sysf = arm_flat
+    x0, u0 = sysf.reverse([np.array([0.1, 0.0, 0.0]), np.array([5.0, 0.0, 0.0])])
+    xf, uf = sysf.reverse([np.array([0.5, 0.0, 0.0]), np.array([5.0, 0.0, 0.0])])
+    traj = fs.point_to_point(sysf, [0.5, 2.5], x0, u0, xf, uf, basis=fs.PolyFamily(8, T=2.0))
+    ref = ff.trajectory_reference(full, traj, 0.5, 2.5)
+    bound = ref.bind(["x"], ["line"])
+    assert bound.external == []  # both rows compiled
+    t = np.concatenate([np.linspace(0.0, 3.0, 61), [0.5, 2.5]])
+    compiled = bound.sample(t)  # (T, 3, rows)
+    for i, sig in enumerate(bound.signals):
+        np.testing.assert_allclose(compiled[:, :, i], sig.derivatives(t).T, rtol=1e-12, atol=1e-10)
+    for tk in t[(t >= 0.5) & (t <= 2.5)][::10]:  # python-control's own flat flag of its plan
+        z = sysf.forward(*[a[:, 0] for a in traj.eval([tk])])
+        s = bound.sample(tk)
+        np.testing.assert_allclose(s[:, 0], z[0][:3], atol=1e-8)
+        assert s[0, 1] == pytest.approx(z[1][0], abs=1e-8)
+    assert (compiled[t < 0.5, 1:, :] == 0).all() and (compiled[t > 2.5, 1:, :] == 0).all()  # held: at rest
+    bezier = fs.point_to_point(sysf, [0.0, 2.0], x0, u0, xf, uf, basis=fs.BezierFamily(8))
+    assert ff.trajectory_reference(full, bezier, 0.0, 2.0).bind(["x"], ["line"]).external == [0, 1]

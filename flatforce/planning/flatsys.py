@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..kernels.signals import SIG_PPOLYK
 from ..law.controller import FlatController
 from ..errors import DimensionError, FlatforceError, InfeasibleError
 from ..law.gains import Gains
@@ -126,6 +127,16 @@ class FlatTrajectory(Signal):
                 for k in range(n)]  # fmt: skip
         p = np.polynomial.Polynomial(coef)
         return p, p.deriv(1), p.deriv(2)
+
+    def compile(self):
+        """A ``PolyFamily`` component as one piece of the compiled degree-k piecewise polynomial
+        (its Taylor coefficients about t0, highest power first; held outside [t0, t1], as
+        :meth:`derivatives`): the law then evaluates it with the other compiled rows, not in
+        Python at every stage.  None (Python) for any other basis."""
+        if self._taylor is None:
+            return None
+        c = self._taylor[0].coef
+        return [(SIG_PPOLYK, [1, c.size - 1, self.t0, self.t1, *c[::-1]])]
 
     def derivatives(self, t):
         t = np.asarray(t, dtype=float)
