@@ -21,9 +21,10 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def pytest_configure(config):
-    """On a cold kernel cache (a fresh clone), compile the suite's kernels first, in two processes
-    (tests/warm_kernels.py), before the workers start: else every worker compiles the kernels its
-    first tests meet, the same ones at the same time.  Off with FLATFORCE_NO_WARMUP=1; a worker
+    """On a cold kernel cache (the first run on a machine, or kernel sources no run has compiled
+    yet), compile the suite's kernels first, in two processes (tests/warm_kernels.py), before the
+    workers start: else every worker compiles the kernels its first tests meet, the same ones at
+    the same time.  Off with FLATFORCE_NO_WARMUP=1; a worker
     (pytest-xdist) never starts it."""
     from flatforce.kernels import cache_is_cold
 

@@ -153,3 +153,47 @@ def test_import_flatforce_loads_no_submodule():
     with pytest.raises(AttributeError, match="no attribute 'FlatControler'"):
         ff.FlatControler  # noqa: B018
     assert set(ff.__all__) <= set(dir(ff))
+
+
+def _cache_of(pythonpath, env, code="import flatforce.kernels as k; print(k.cache_dir())"):
+    """What ``code`` prints, run with the package of ``pythonpath`` (from a folder of its own:
+    ``python -c`` puts the working folder first on the path)."""
+    env = {**env, "PYTHONPATH": str(pythonpath)}
+    code = f"import flatforce; assert flatforce.__file__.startswith({str(pythonpath)!r}), flatforce.__file__; {code}"
+    return subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True,
+                          cwd=Path(env["NUMBA_CACHE_DIR"]).parent).stdout.split()  # fmt: skip
+
+
+def test_a_second_checkout_of_the_same_sources_loads_the_kernels_the_first_compiled(tmp_path):
+    """The cache is keyed by content, not by checkout: a copy of the package elsewhere (a fresh
+    clone, a reinstall) finds the folder the first one filled and loads its kernels (numba's
+    cache hits, no miss); a kernel source that differs by one comment has a folder of its own."""
+    import shutil
+
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    copy = tmp_path / "copy"
+    shutil.copytree(ROOT / "flatforce", copy / "flatforce", ignore=shutil.ignore_patterns("__pycache__"))
+    call = ("import numpy as np, flatforce.kernels as k; from flatforce.kernels.checks import output_checks as f; "
+            "z = np.zeros(0); f(z, z, np.full(1, np.nan), np.zeros(0, np.int64), z, 0.0, z, z); "
+            "print(k.cache_dir(), sum(f.stats.cache_hits.values()), sum(f.stats.cache_misses.values()))")  # fmt: skip
+    first = _cache_of(ROOT, env, call)
+    second = _cache_of(copy, env, call)
+    assert Path(first[0]).is_relative_to(tmp_path / "cache" / "flatforce") and Path(first[0]).name.startswith("kernels-")
+    assert first[2] == "1" and second[0] == first[0] and second[1:] == ["1", "0"], (first, second)  # compiled once, loaded
+    with open(copy / "flatforce" / "kernels" / "checks.py", "a") as f:
+        f.write("# another source\n")
+    assert _cache_of(copy, env)[0] != first[0]
+
+
+def test_the_cache_keeps_the_folders_used_last(tmp_path):
+    """A new content key prunes the folders beside it to the six used last (by their stamps)."""
+    root = tmp_path / "cache" / "flatforce"
+    for i in range(8):
+        d = root / f"kernels-old{i}"
+        d.mkdir(parents=True)
+        (d / "kernels.sha256").write_text("old")
+        os.utime(d / "kernels.sha256", (1e9 + i, 1e9 + i))
+    current = Path(_cache_of(ROOT, {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")})[0])
+    left = sorted(d.name for d in root.glob("kernels-*"))
+    assert current.name in left and len(left) == kernels._KEEP
+    assert sorted(set(left) - {current.name}) == [f"kernels-old{i}" for i in range(3, 8)]  # the newest five
