@@ -197,3 +197,15 @@ def test_the_cache_keeps_the_folders_used_last(tmp_path):
     left = sorted(d.name for d in root.glob("kernels-*"))
     assert current.name in left and len(left) == kernels._KEEP
     assert sorted(set(left) - {current.name}) == [f"kernels-old{i}" for i in range(3, 8)]  # the newest five
+
+
+def test_an_unwritable_cache_folder_leaves_the_kernels_to_numbas_own_locators(tmp_path):
+    """Where ``~/.cache/flatforce`` cannot be made (here $XDG_CACHE_HOME is a file), the kernels
+    are cached where numba puts them (``__pycache__`` beside the sources) and still run."""
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"} | {"XDG_CACHE_HOME": str(blocker)}
+    code = ("import numpy as np, flatforce.kernels as k; from flatforce.kernels.checks import output_checks as f; "
+            "z = np.zeros(0); print(k.cache_dir(), f(z, z, np.full(1, np.nan), np.zeros(0, np.int64), z, 0.0, z, z))")  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True).stdout.split()
+    assert not Path(out[0]).is_relative_to(tmp_path) and "kernels-" not in out[0] and out[1] == "0"

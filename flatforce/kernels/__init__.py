@@ -109,9 +109,9 @@ def _register_locator() -> None:
             try:
                 if _Path(py_file).resolve().parent != _HERE:
                     return None
-            except OSError:
+                return super().from_function(py_func, py_file)  # (None where the folder is not writable)
+            except Exception:  # no home folder, say: numba's own locators
                 return None
-            return super().from_function(py_func, py_file)  # (None where the folder is not writable)
 
     if not any(c.__name__ == "ContentLocator" for c in impl._locator_classes):
         impl._locator_classes.insert(0, ContentLocator)
