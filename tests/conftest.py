@@ -26,9 +26,7 @@ def pytest_configure(config):
     workers start: else every worker compiles the kernels its first tests meet, the same ones at
     the same time.  Off with FLATFORCE_NO_WARMUP=1; a worker
     (pytest-xdist) never starts it."""
-    from flatforce.kernels import cache_is_cold
-
-    if hasattr(config, "workerinput") or os.environ.get("FLATFORCE_NO_WARMUP") or not cache_is_cold():
+    if hasattr(config, "workerinput") or os.environ.get("FLATFORCE_NO_WARMUP") or not warm_up_needed():
         return
     script = Path(__file__).with_name("warm_kernels.py")
     procs = [subprocess.Popen([sys.executable, str(script), part], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
@@ -38,6 +36,27 @@ def pytest_configure(config):
             p.wait(timeout=600)
         except subprocess.TimeoutExpired:  # the tests compile what is missing themselves
             p.kill()
+
+
+#: the kernels tests/warm_kernels.py compiles at its top level (module.function): one missing from
+#: the cache (a cold one, or one a single `flatforce run` filled: the kernels are cached by content,
+#: shared by every checkout of the same sources) and the warm-up runs, loading the others
+WARM_KERNELS = ("mujoco.sample_at", "friction.control_split_plant_ext", "friction.control_split_ext",
+                "friction.plant_slipping", "friction.plant_stuck_joints", "lu.lu_solve", "step.plant_kkt",
+                "step.plant_kkt_basic", "step.eval_packed", "step.eval_packed_basic", "step.control_chart",
+                "step.control_chart_basic", "step.control_split_plant", "newton.newton_point",
+                "newton.newton_point_basic", "signals.eval_rows", "rk4.block_rate")  # fmt: skip
+
+
+def warm_up_needed() -> bool:
+    """True when a kernel of :data:`WARM_KERNELS` has no cached index."""
+    from flatforce.kernels import cache_dir
+
+    try:
+        d = cache_dir()
+        return any(not any(d.glob(f"{k}-*.nbi")) for k in WARM_KERNELS)
+    except OSError:
+        return False
 
 
 def pytest_collection_modifyitems(config, items):

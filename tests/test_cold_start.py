@@ -209,3 +209,16 @@ def test_an_unwritable_cache_folder_leaves_the_kernels_to_numbas_own_locators(tm
             "z = np.zeros(0); print(k.cache_dir(), f(z, z, np.full(1, np.nan), np.zeros(0, np.int64), z, 0.0, z, z))")  # fmt: skip
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True).stdout.split()
     assert not Path(out[0]).is_relative_to(tmp_path) and "kernels-" not in out[0] and out[1] == "0"
+
+
+def test_the_suites_warm_up_list_names_kernels():
+    """tests/conftest.py decides whether to warm the cache by these kernels' cached indexes: each
+    is a compiled kernel of flatforce.kernels, cached (numba ``cache=True``)."""
+    import importlib
+
+    from conftest import WARM_KERNELS
+
+    for name in WARM_KERNELS:
+        module, func = name.split(".")
+        kernel = getattr(importlib.import_module(f"flatforce.kernels.{module}"), func)
+        assert kernel._cache is not None and type(kernel._cache).__name__ == "FunctionCache", name
