@@ -12,7 +12,8 @@ hash of every kernel source of this folder and of the Python, numba, llvmlite an
 (:func:`cache_key`); ``<root>`` is ``$NUMBA_CACHE_DIR/flatforce`` when that is set, else
 ``$XDG_CACHE_HOME/flatforce`` (``~/.cache/flatforce``).  numba's own locators key a cache on the
 source folder's path, so a second checkout, a fresh clone or a reinstall of the same sources
-compiled everything again (40 s of CPU on this project's host); here they load what the first
+compiled everything again (the test suite's kernels: 72 s of CPU on this project's host, the
+user time of a cold and a warm run); here they load what the first
 compiled, and different sources can never meet each other's kernels (another key, another
 folder).  The six folders used last are kept.  Where ``<root>`` is not writable numba's own
 locators apply (``__pycache__`` beside the sources).
