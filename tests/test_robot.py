@@ -148,3 +148,24 @@ def test_urdf_entities_are_not_expanded(tmp_path):
     with pytest.raises(ff.RobotLoadError) as info:
         ff.Robot.from_urdf(bad)
     assert "leaked" not in str(info.value)
+
+
+@pytest.mark.parametrize("name, kw", [("ur5", {}), ("solo12", {}), ("talos", {}),
+                                      ("panda", {"locked_joints": {"panda_finger_joint1": 0.02, "panda_finger_joint2": 0.02}})])  # fmt: skip
+def test_visual_model_is_pinocchios_visual_geometry(name, kw):
+    """The visual meshes alone (no collision meshes loaded) are the visual model Pinocchio's
+    buildModelsFromUrdf gives, reduced the same way: every object's name, mesh, parent joint and
+    frame, placement and scale."""
+    robot = ff.Robot.from_example_robot_data(name, **kw)
+    args = [str(robot.urdf_path), robot.package_dirs]
+    if robot.model.joints[1].shortname() == "JointModelFreeFlyer":
+        full, _, ref = pin.buildModelsFromUrdf(*args, pin.JointModelFreeFlyer(), root_joint_name=robot.model.names[1])
+    else:
+        full, _, ref = pin.buildModelsFromUrdf(*args)
+    if robot.locked_joints:
+        _, ref = pin.buildReducedModel(full, ref, [full.getJointId(n) for n in robot.locked_joints], robot._lock_q)
+    got = robot.load_visual_model()
+    assert got.ngeoms == ref.ngeoms > 0
+    for a, b in zip(got.geometryObjects, ref.geometryObjects):
+        assert (a.name, a.meshPath, a.parentJoint, a.parentFrame) == (b.name, b.meshPath, b.parentJoint, b.parentFrame)
+        assert np.array_equal(a.placement.homogeneous, b.placement.homogeneous) and np.array_equal(a.meshScale, b.meshScale)

@@ -72,12 +72,10 @@ def visual_model(urdf_path, package_dirs, free_flyer: bool, root_joint_name: str
                  lock_q) -> pin.GeometryModel:  # fmt: skip
     """The visual geometry (meshes) of a URDF, reduced like the model when joints are locked
     (``locked`` names, at the full model's configuration ``lock_q``)."""
-    args = [str(urdf_path), package_dirs]
-    try:
-        if free_flyer:
-            full, _, visual = pin.buildModelsFromUrdf(*args, pin.JointModelFreeFlyer(), root_joint_name=root_joint_name)
-        else:
-            full, _, visual = pin.buildModelsFromUrdf(*args)
+    path = str(urdf_path)
+    try:  # (the model and its visual meshes only: buildModelsFromUrdf loads the collision meshes too)
+        full = pin.buildModelFromUrdf(path, pin.JointModelFreeFlyer(), root_joint_name) if free_flyer else pin.buildModelFromUrdf(path)
+        visual = pin.buildGeomFromUrdf(full, path, pin.GeometryType.VISUAL, package_dirs=package_dirs)
     except Exception as exc:
         raise RobotLoadError(f"visual meshes of {urdf_path} not loaded: {exc}") from exc
     if locked:
