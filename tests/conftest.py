@@ -24,8 +24,7 @@ def pytest_configure(config):
     """On a cold kernel cache (the first run on a machine, or kernel sources no run has compiled
     yet), compile the suite's kernels first, in two processes (tests/warm_kernels.py), before the
     workers start: else every worker compiles the kernels its first tests meet, the same ones at
-    the same time.  Off with FLATFORCE_NO_WARMUP=1; a worker
-    (pytest-xdist) never starts it."""
+    the same time.  Off with FLATFORCE_NO_WARMUP=1; a worker (pytest-xdist) never starts it."""
     if hasattr(config, "workerinput") or os.environ.get("FLATFORCE_NO_WARMUP") or not warm_up_needed():
         return
     script = Path(__file__).with_name("warm_kernels.py")
@@ -50,13 +49,9 @@ WARM_KERNELS = ("mujoco.sample_at", "friction.control_split_plant_ext", "frictio
 
 def warm_up_needed() -> bool:
     """True when a kernel of :data:`WARM_KERNELS` has no cached index."""
-    from flatforce.kernels import cache_dir
+    from flatforce.kernels import cache_is_cold
 
-    try:
-        d = cache_dir()
-        return any(not any(d.glob(f"{k}-*.nbi")) for k in WARM_KERNELS)
-    except OSError:
-        return False
+    return cache_is_cold(WARM_KERNELS)
 
 
 def pytest_collection_modifyitems(config, items):

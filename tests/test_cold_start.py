@@ -195,7 +195,7 @@ def test_the_cache_keeps_the_folders_used_last(tmp_path):
         os.utime(d / "kernels.sha256", (1e9 + i, 1e9 + i))
     current = Path(_cache_of(ROOT, {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")})[0])
     left = sorted(d.name for d in root.glob("kernels-*"))
-    assert current.name in left and len(left) == kernels._KEEP
+    assert current.name in left and len(left) == 6
     assert sorted(set(left) - {current.name}) == [f"kernels-old{i}" for i in range(3, 8)]  # the newest five
 
 

@@ -157,11 +157,12 @@ def _drop_stale_cache() -> None:
         pass
 
 
-def cache_is_cold() -> bool:
-    """True when the kernels have not been compiled and cached yet (a first run): no cached
-    index of the control step's kernels."""
+def cache_is_cold(kernels=("step.control_split_plant",)) -> bool:
+    """True when one of ``kernels`` (``module.function`` of this folder; default the control
+    step's fused solve) has no cached index yet: a first run."""
     try:
-        return not any(cache_dir().glob("step.control_split_plant-*.nbi"))
+        d = cache_dir()
+        return any(not any(d.glob(f"{k}-*.nbi")) for k in kernels)
     except OSError:
         return False
 
