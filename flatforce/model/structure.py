@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 import scipy.linalg
@@ -62,15 +63,21 @@ class ForceSplit:
     def hat_names(self) -> list[str]:
         return [self.rows[i] for i in self.rhat]
 
-    @property
+    @cached_property
     def Rbar(self) -> np.ndarray:
-        """r × (n − l) columns of the identity."""
-        return np.eye(len(self.rows))[:, list(self.rbar)]
+        """r × (n − l) columns of the identity (read-only, made once)."""
+        return _identity_columns(len(self.rows), self.rbar)
 
-    @property
+    @cached_property
     def Rhat(self) -> np.ndarray:
-        """r × (r − n + l) columns of the identity."""
-        return np.eye(len(self.rows))[:, list(self.rhat)]
+        """r × (r − n + l) columns of the identity (read-only, made once)."""
+        return _identity_columns(len(self.rows), self.rhat)
+
+
+def _identity_columns(r: int, cols) -> np.ndarray:
+    out = np.eye(r)[:, list(cols)]
+    out.flags.writeable = False
+    return out
 
 
 def _rcond(s: np.ndarray) -> float:

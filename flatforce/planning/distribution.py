@@ -84,10 +84,11 @@ def _pyramid(normal: np.ndarray, k: int) -> np.ndarray:
 
 
 def _contact_rows(contacts, q, pyramid, shrink=None):
-    """Linear forms of λ (r,) whose values must be ≥ s (margins) or ≥ 0 (hard): lists of
-    (row vector, name, soft).  ``shrink`` {contact: factor} scales a contact's friction
-    coefficient and its sole about the sole's centre (an inner cone and rectangle)."""
-    out = []
+    """Linear forms of λ (r,) whose values must be ≥ s (margins) or ≥ 0 (hard): (G, names,
+    soft) with the forms as the rows of G (m × r), each row's contact and whether it is a margin.
+    ``shrink`` {contact: factor} scales a contact's friction coefficient and its sole about the
+    sole's centre (an inner cone and rectangle), and keeps those contacts only."""
+    blocks, names, soft = [], [], []
     r = contacts.system.r
     for f, row, c in contacts.items:
         if shrink and f.name in shrink:
@@ -107,16 +108,19 @@ def _contact_rows(contacts, q, pyramid, shrink=None):
             Tq = np.zeros((3, r))  # the torque in the sole frame, Tq λ
             Tq[:, row : row + f.dim] = Tc
         fn = n @ A
-        out.append((fn, f.name, True))
-        if c.friction is not None:
+        blocks.append(fn[None, :])
+        count = 1
+        if c.friction is not None:  # the pyramid's k faces: margins
             mu = c.friction * np.cos(np.pi / pyramid)
-            out += [(g, f.name, True) for g in mu * fn - _pyramid(n, pyramid) @ A]
+            blocks.append(mu * fn - _pyramid(n, pyramid) @ A)
+            count += pyramid
+        names += [f.name] * count
+        soft += [True] * count
         if c.sole is not None:
             xmin, xmax, ymin, ymax = c.sole
             fz, tx, ty = A[2], Tq[0], Tq[1]
             # CoP (−τ_y / f_z, τ_x / f_z) inside the rectangle, multiplied through by f_z > 0
-            out += [(-ty - xmin * fz, f.name, False), (xmax * fz + ty, f.name, False),
-                    (tx - ymin * fz, f.name, False), (ymax * fz - tx, f.name, False)]  # fmt: skip
+            hard = [-ty - xmin * fz, xmax * fz + ty, tx - ymin * fz, ymax * fz - tx]
             if c.friction is not None:  # |yaw| bound: the four signs of the two absolute values
                 mu = c.friction
                 cx, cy = 0.5 * (xmin + xmax), 0.5 * (ymin + ymax)
@@ -126,9 +130,13 @@ def _contact_rows(contacts, q, pyramid, shrink=None):
                 tcz = Tq[2] - (cx * fy - cy * fx)
                 for s1 in (1.0, -1.0):
                     for s2 in (1.0, -1.0):
-                        out.append((mu * (X + Y) * fz - s1 * (Y * fx + mu * tcx) - s2 * (X * fy + mu * tcy) - tcz, f.name, False))
-                        out.append((mu * (X + Y) * fz - s1 * (Y * fx - mu * tcx) - s2 * (X * fy - mu * tcy) + tcz, f.name, False))
-    return out
+                        hard.append(mu * (X + Y) * fz - s1 * (Y * fx + mu * tcx) - s2 * (X * fy + mu * tcy) - tcz)
+                        hard.append(mu * (X + Y) * fz - s1 * (Y * fx - mu * tcx) - s2 * (X * fy - mu * tcy) + tcz)
+            blocks.append(np.array(hard))
+            names += [f.name] * len(hard)
+            soft += [False] * len(hard)
+    G = np.vstack(blocks) if blocks else np.zeros((0, r))
+    return G, names, np.array(soft, dtype=bool)
 
 
 def distribute_forces(system, reference: Reference, times, q_guess=None, branch=None, split=None,
@@ -200,11 +208,10 @@ class LinearProgram:
         eff = system.actuator_limits() if eff is None else eff
         c, D, e, E = _lp_maps(system, split, q, v, a, data)  # λ = c + D λ̂, τ̄ = e + E λ̂
         nz = 2 * nh + 1
-        rows = _contact_rows(system.contacts, q, pyramid)
-        G = np.array([g for g, _, _ in rows]).reshape(len(rows), -1)  # g·λ ≥ s (soft) or ≥ 0
-        A_c = np.zeros((len(rows), nz))
+        G, row_names, soft = _contact_rows(system.contacts, q, pyramid)  # g·λ ≥ s (soft) or ≥ 0
+        A_c = np.zeros((G.shape[0], nz))
         A_c[:, :nh] = -(G @ D)
-        A_c[:, nh] = [1.0 if soft else 0.0 for _, _, soft in rows]
+        A_c[:, nh] = soft
         lim = np.flatnonzero(np.isfinite(eff))  # |e + E λ̂| ≤ τ_max: rows +, − per limited actuator
         A_e = np.zeros((2 * lim.size, nz))
         A_e[0::2, :nh], A_e[1::2, :nh] = E[lim], -E[lim]
@@ -219,13 +226,13 @@ class LinearProgram:
         b_s = np.empty(2 * k)
         if k:
             b_s[0::2], b_s[1::2] = prev, -np.asarray(prev)
-        names = [name if soft else None for _, name, soft in rows] + [None] * (2 * lim.size + 2 * k)
+        names = [name if sf else None for name, sf in zip(row_names, soft)] + [None] * (2 * lim.size + 2 * k)
         cost = np.zeros(nz)
         cost[nh] = -1.0
         cost[nh + 1 :] = w
         bounds = [(None, None)] * (nh + 1) + [(0, None)] * nh
         lp = cls(cost, np.vstack([A_c, A_e, A_s]), np.concatenate([G @ c, b_e, b_s]), bounds, names, nh)
-        lp._rows, lp._G, lp._c, lp._D = rows, G, c, D  # (for cap, at the same state; λ of a solution)
+        lp._row_names, lp._G, lp._c, lp._D = row_names, G, c, D  # (for cap, at the same state; λ of a solution)
         return lp
 
     def solve(self, method: str = "highs"):
@@ -252,27 +259,27 @@ class LinearProgram:
         contact's centre-of-pressure and yaw rows are maximised with its force margins (in N and
         N·m: a run must not sit on a bound)."""
         c, D, nz = self._c, self._D, self.cost.size
-        rows = self._rows  # the contact rows at this q (at)
-        for i, (g, name, soft) in enumerate(rows):  # every margin maximised (CoP and yaw too: a task's run
-            alpha = caps[name][1] if name in caps else 1.0  # must not sit on a bound); a ramping contact's
-            self.A_ub[i, self.nh] = alpha  # weighted by α → 0: its margins fade out with its force, continuously
-            self.names[i] = name if alpha > 0 else None
+        row_names = self._row_names  # the contact rows at this q (at): every margin maximised (CoP and yaw
+        m = len(row_names)  # too: a task's run must not sit on a bound); a ramping contact's weighted by α → 0,
+        alpha = [caps[name][1] if name in caps else 1.0 for name in row_names]  # its margins fading out with
+        self.A_ub[:m, self.nh] = alpha  # its force, continuously
+        self.names[:m] = [name if al > 0 else None for name, al in zip(row_names, alpha)]
         if not caps:
             return
         shrink = {name: 1.0 - 0.5 * (1.0 - al) for name, (_, al) in caps.items()}
-        inner = _contact_rows(system.contacts, q, pyramid, shrink=shrink)  # a ramping contact inside its cone
-        first = {}  # shrunk towards half (and sole): slack ∝ its normal force, so the splines between samples
-        for i, (_, name, _) in enumerate(rows):  # stay in the real one; a contact's first row is its normal force
-            if name in caps and name not in first:
+        inner, _, _ = _contact_rows(system.contacts, q, pyramid, shrink=shrink)  # a ramping contact inside its
+        first = {}  # cone shrunk towards half (and sole): slack ∝ its normal force, so the splines between
+        for i, name in enumerate(row_names):  # samples stay in the real one; a contact's first row is its normal
+            if name in caps and name not in first:  # force
                 first[name] = i
-        G = np.array([g for g, _, _ in inner] + [self._G[i] for i in first.values()]).reshape(-1, c.size)
+        G = np.vstack([inner, self._G[list(first.values())]]) if first else inner
         if G.shape[0]:
-            sign = np.concatenate([-np.ones(len(inner)), np.ones(len(first))])
+            sign = np.concatenate([-np.ones(inner.shape[0]), np.ones(len(first))])
             extra = np.zeros((G.shape[0], nz))
             extra[:, : self.nh] = sign[:, None] * (G @ D)
             bound = np.array([caps[name][0] for name in first])
             self.A_ub = np.vstack([self.A_ub, extra])
-            self.b_ub = np.concatenate([self.b_ub, G[: len(inner)] @ c, bound - G[len(inner) :] @ c])
+            self.b_ub = np.concatenate([self.b_ub, G[: inner.shape[0]] @ c, bound - G[inner.shape[0] :] @ c])
             self.names += [None] * G.shape[0]
         if all(nm is None for nm in self.names):  # nothing left to maximise: keep s bounded
             self.bounds[self.nh] = (None, 0.0)
