@@ -23,13 +23,14 @@ def paper():
 def test_force_feedback_on_a_heavier_plant(paper):
     """The paper's arm, fully actuated, on a 10 % heavier plant: with the force loop
     (kp = 0.5, ki = 50 1/s) the tracked force error after the transient is at least 10 times
-    smaller than without, and the position error is no worse."""
+    smaller than without, and the position error is no worse.  6 s: the errors are periodic after
+    the transient, their maxima after 2 s the same over 4, 6 and 10 s (measured)."""
     _, full, q0, v0 = paper
     heavy = ff.perturbed_plant(full, mass_scale=1.1)
     runs = {}
     for name, fb in (("open", None), ("loop", ff.ForceFeedback(0.5, 50.0))):
         ctrl = ff.FlatController(full, REF, ff.Gains.critical(5.0), force_feedback=fb)
-        r = ff.simulate(heavy, ctrl, q0, v0, duration=10.0, dt=1e-3)
+        r = ff.simulate(heavy, ctrl, q0, v0, duration=6.0, dt=1e-3)
         assert r.completed
         after = r.t > 2.0
         runs[name] = (np.abs(r.lambda_hat - r.lambda_hat_ref)[after].max(), np.abs(r.e)[after].max(), r)
@@ -136,7 +137,8 @@ def test_urdf_saturation_limits(paper):
 def test_summary_reports_the_force_error_over_the_whole_run_and_after_the_transient(tmp_path, capsys):
     """Issue 14's case: the paper's arm with a 10 % heavier plant.  The force-feedback loop
     (ki = 50) takes a while to integrate the error away, so its whole-run maximum looks like no
-    improvement; after the 2 s transient it is two orders of magnitude below the open loop's."""
+    improvement; after the 2 s transient it is two orders of magnitude below the open loop's.  Over
+    6 s of the config's 10: the errors are periodic, their maxima at 3.0 s (open) and 3.93 s (loop)."""
     import json
 
     text = (ROOT / "configs" / "paper_full.yaml").read_text().replace("../robots/", str(ROOT / "robots") + "/")
@@ -144,7 +146,7 @@ def test_summary_reports_the_force_error_over_the_whole_run_and_after_the_transi
     for name, extra in (("open", ""), ("fb", "force_feedback: {ki: 50}\n")):
         p = tmp_path / f"{name}.yaml"
         p.write_text(text + "plant: {mass_scale: 1.1}\n" + extra)
-        assert main(["run", str(p), "-o", str(tmp_path / name), "-q", "--no-plot"]) == 0
+        assert main(["run", str(p), "-o", str(tmp_path / name), "-q", "--no-plot", "--set", "simulation.duration=6"]) == 0
         summaries[name] = json.loads((tmp_path / name / "paper_full.json").read_text())["summary"]
         res = np.load(tmp_path / name / "paper_full.npz")
         t, err = res["t"], np.abs(res["lambda_hat"] - res["lambda_hat_ref"]).max(axis=1)
