@@ -24,16 +24,33 @@ CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 needs_browser = pytest.mark.skipif(CHROMIUM is None, reason="no chromium on this machine (apt-get install chromium)")
 
 
-def screenshot(html, png, profile, budget_ms):
-    cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-           "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-quic",
-           f"--user-data-dir={profile}", "--window-size=900,700", f"--virtual-time-budget={budget_ms}",
-           f"--screenshot={png}", f"file://{html}"]  # fmt: skip
-    subprocess.run(cmd, capture_output=True, timeout=120, check=False)
-    assert png.exists(), f"chromium wrote no screenshot: {' '.join(cmd)}"
+def screenshots(html, shots):
+    """The page ``html`` at each (png, profile, budget_ms): one headless chromium per shot, all
+    started at once (each mostly waits: its start, the page's virtual time), then the images."""
+    cmds = [[CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+             "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-quic",
+             f"--user-data-dir={profile}", "--window-size=900,700", f"--virtual-time-budget={budget_ms}",
+             f"--screenshot={png}", f"file://{html}"] for png, profile, budget_ms in shots]  # fmt: skip
+    procs = [subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) for cmd in cmds]
+    try:
+        for proc in procs:
+            proc.wait(timeout=120)
+    finally:
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
     from PIL import Image
 
-    return np.asarray(Image.open(png).convert("RGB")).astype(int)
+    images = []
+    for (png, _, _), cmd in zip(shots, cmds):
+        assert png.exists(), f"chromium wrote no screenshot: {' '.join(cmd)}"
+        images.append(np.asarray(Image.open(png).convert("RGB")).astype(int))
+    return images
+
+
+def screenshot(html, png, profile, budget_ms):
+    return screenshots(html, [(png, profile, budget_ms)])[0]
 
 
 def robot_pixels(img):
@@ -52,8 +69,8 @@ def test_html_export_renders_the_arm_and_animates(tmp_path):
     assert code == 0 and html.stat().st_size > 100_000
     text = html.read_text()
     assert "force arrows:" in text and "line (tracked)" in text  # the legend with the scale
-    early = screenshot(html, tmp_path / "t_early.png", tmp_path / "p1", 300)
-    late = screenshot(html, tmp_path / "t_late.png", tmp_path / "p2", 2300)  # x at 0.48 m, then 0.12 m: half a period
+    early, late = screenshots(html, [(tmp_path / "t_early.png", tmp_path / "p1", 300),
+                                     (tmp_path / "t_late.png", tmp_path / "p2", 2300)])  # x at 0.48 m, then 0.12 m: half a period
     h, w, _ = early.shape
     region = (slice(h // 3, h), slice(w // 5, 4 * w // 5))  # below the base, around the arm
     n_early = robot_pixels(early)[region].sum()
