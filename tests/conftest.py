@@ -47,6 +47,20 @@ WARM_KERNELS = ("mujoco.sample_at", "friction.control_split_plant_ext", "frictio
                 "newton.newton_point_basic", "signals.eval_rows", "rk4.block_rate")  # fmt: skip
 
 
+def tagged_processes(tag: str) -> list[int]:
+    """The live processes whose environment carries ``tag`` (inherited from the run that set
+    it: the run's own children and theirs)."""
+    found = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                if tag.encode() in (d / "environ").read_bytes():
+                    found.append(int(d.name))
+            except OSError:  # gone meanwhile, or not ours to read
+                pass
+    return found
+
+
 def warm_up_needed() -> bool:
     """True when a kernel of :data:`WARM_KERNELS` has no cached index."""
     from flatforce.kernels import cache_is_cold

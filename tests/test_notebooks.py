@@ -4,11 +4,13 @@ the kernel's namespace.  Notebooks are kept without outputs."""
 
 import json
 import os
+import time
+import uuid
 from pathlib import Path
 
 import pytest
 
-from conftest import ROOT
+from conftest import ROOT, tagged_processes
 
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
 
@@ -87,8 +89,20 @@ def test_notebook_runs_in_a_fresh_kernel(path):
 
     nb = nbformat.read(path, as_version=4)
     nb.cells.append(nbformat.v4.new_code_cell(CHECKS[path.name]))
-    client = nbclient.NotebookClient(nb, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}})
-    client.execute()  # raises CellExecutionError, naming the cell, on any error or failed check
+    # the kernel is stopped at once when the last cell is done (a graceful shutdown waits about 0.5 s
+    # for it): the kernel and every process it started carry a tag, and none may be left
+    tag = uuid.uuid4().hex
+    client = nbclient.NotebookClient(nb, timeout=300, kernel_name="python3", shutdown_kernel="immediate",
+                                     resources={"metadata": {"path": str(path.parent)}})  # fmt: skip
+    client.execute(env={**os.environ, "FLATFORCE_TEST_RUN": tag})  # raises CellExecutionError, naming the cell, on any error or failed check
+    if Path("/proc/self/environ").exists():
+        left = tagged_processes(f"FLATFORCE_TEST_RUN={tag}")
+        for _ in range(50):  # (a killed kernel is reaped at once; give a stopping server a moment)
+            if not left:
+                break
+            time.sleep(0.1)
+            left = tagged_processes(f"FLATFORCE_TEST_RUN={tag}")
+        assert left == [], f"{path.name} left processes behind: {left}"
 
 
 def test_there_are_notebooks():

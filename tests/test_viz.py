@@ -18,7 +18,7 @@ import pytest
 
 import flatforce as ff
 from flatforce.app.cli import main
-from conftest import ROOT
+from conftest import ROOT, tagged_processes
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 needs_browser = pytest.mark.skipif(CHROMIUM is None, reason="no chromium on this machine (apt-get install chromium)")
@@ -107,20 +107,6 @@ def test_two_configurations_give_different_scenes(arm_full_system):
     assert a != b
 
 
-def _tagged_processes(tag: str) -> list[int]:
-    """The live processes whose environment carries ``tag`` (inherited from the run that set
-    it: the run's own children and theirs)."""
-    found = []
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                if tag.encode() in (d / "environ").read_bytes():
-                    found.append(int(d.name))
-            except OSError:  # gone meanwhile, or not ours to read
-                pass
-    return found
-
-
 @pytest.mark.slow
 def test_live_viewer_on_loopback_and_clean_shutdown(tmp_path):
     """The run starts a meshcat server on 127.0.0.1, plays the result and stops the server:
@@ -145,14 +131,14 @@ def test_live_viewer_on_loopback_and_clean_shutdown(tmp_path):
     assert "meshcat server stopped" in r.stdout
     with pytest.raises(ProcessLookupError):
         os.kill(pid, 0)  # no stray server process
-    assert 7000 <= port < 8000 and _tagged_processes(tag) == []  # nor any other process of the run
+    assert 7000 <= port < 8000 and tagged_processes(tag) == []  # nor any other process of the run
     probe = subprocess.Popen(["sleep", "30"], env=env)  # the scan sees a tagged process while it lives
     try:
         for _ in range(100):  # (once it has exec'd: before, its environ is still the parent's)
-            if probe.pid in _tagged_processes(tag):
+            if probe.pid in tagged_processes(tag):
                 break
             time.sleep(0.02)
-        assert probe.pid in _tagged_processes(tag)
+        assert probe.pid in tagged_processes(tag)
     finally:
         probe.kill()
         probe.wait()
