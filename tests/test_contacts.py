@@ -242,7 +242,7 @@ def test_viewer_draws_cones_and_turns_infeasible_arrows_red(tmp_path):
     good_job = Job.from_file(CONFIGS / "solo12_stand.yaml")
     good_job.config.spec.simulation.duration = 0.3
     good = good_job.simulate()
-    with viz.Server() as server:
+    with viz.InProcessServer() as server:
         s_bad = viz.build_scene(server.viewer, pulling.system, bad)
         s_good = viz.build_scene(server.viewer, good_job.system, good)
     assert s_bad.cones == s_good.cones == 4

@@ -93,18 +93,66 @@ def test_view_command_exports_a_saved_result(tmp_path):
     assert "line (follows)" in html.read_text()  # under-actuated: the force row is not tracked
 
 
+_DATA = re.compile(r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)")
+_UUID = re.compile(r"[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}")
+
+
+def scene_commands(html: str) -> tuple[str, list]:
+    """A standalone meshcat page as (its HTML with each command's data cut out, the commands
+    decoded from their msgpack), each uuid meshcat draws for an object renamed by its first
+    appearance (uuid0, uuid1, …): two builds of one scene then compare equal."""
+    import base64
+
+    import umsgpack
+
+    ids: dict = {}
+
+    def plain(x):
+        if isinstance(x, dict):
+            return {k: plain(v) for k, v in sorted(x.items())}
+        if isinstance(x, (list, tuple)):
+            return [plain(v) for v in x]
+        if isinstance(x, str) and _UUID.fullmatch(x):
+            return ids.setdefault(x, f"uuid{len(ids)}")
+        return x
+
+    commands = [plain(umsgpack.unpackb(base64.b64decode(b))) for b in _DATA.findall(html)]
+    return _DATA.sub("DATA", html), commands
+
+
 def test_two_configurations_give_different_scenes(arm_full_system):
-    """Without a browser: the exported scene encodes the pose (different q, different HTML)."""
+    """Without a browser: the exported scene encodes the pose (different q, different commands;
+    the same q, the same commands)."""
     from flatforce.view import viz
 
-    with viz.Server() as s1:
-        viz.build_scene(s1.viewer, arm_full_system, q=np.array([-0.66, 1.81]))
-        a = s1.scene_html()
-    with viz.Server() as s2:
-        viz.build_scene(s2.viewer, arm_full_system, q=np.array([0.3, 1.2]))
-        b = s2.scene_html()
-    assert a.count("handle_command_bytearray") == b.count("handle_command_bytearray") > 8
-    assert a != b
+    pages = []
+    for q in ([-0.66, 1.81], [0.3, 1.2], [-0.66, 1.81]):
+        with viz.InProcessServer() as s:
+            viz.build_scene(s.viewer, arm_full_system, q=np.array(q))
+            pages.append(s.scene_html())
+    a, b, again = (scene_commands(p) for p in pages)
+    assert len(a[1]) == len(b[1]) > 8 and a[0] == b[0]
+    assert a != b and a == again
+
+
+@pytest.mark.parametrize("config, duration", [("paper_full", 1.0), ("solo12_stand", 0.1)])
+def test_an_exported_page_is_the_meshcat_servers_own(config, duration):
+    """The page built in this process (``InProcessServer``: meshcat's own request handler called
+    here, no server process) is the page a meshcat server returns for the same scene: the same
+    HTML around the commands and the same commands (meshes, arrows, the animation), up to the
+    uuids meshcat draws for each object."""
+    from flatforce.app.job import Job
+    from flatforce.view import viz
+
+    job = Job.from_file(ROOT / "configs" / f"{config}.yaml", [f"simulation.duration={duration}"])
+    res = job.simulate()
+    pages = []
+    for kind in (viz.Server, viz.InProcessServer):
+        with kind() as s:
+            viz.build_scene(s.viewer, job.system, res)
+            pages.append(s.scene_html())
+    served, here = (scene_commands(p) for p in pages)
+    assert len(here[1]) > 8 and here == served
 
 
 @pytest.mark.slow
@@ -167,7 +215,7 @@ def test_example_robot_data_meshes_are_exported(tmp_path):
         ur5, [ff.FramePosition("tool0", axes=[[0, 0, 1]], target=0.1, name="table")],
         [ff.FramePosition("tool0", axes=[[1, 0, 0], [0, 1, 0]], name="tool"), ff.FrameOrientation("tool0", name="R")],
     )  # fmt: skip
-    with viz.Server() as s:
+    with viz.InProcessServer() as s:
         scene = viz.build_scene(s.viewer, sysm, q=q)
         html = s.scene_html()
     assert scene.objects >= visual.ngeoms + 2  # meshes, the table plane, the force arrow
@@ -181,7 +229,7 @@ def test_force_arrow_ends_at_contact_plus_scaled_force(arm_full_system, lam):
     from flatforce.view import viz
 
     q = np.array([-0.66, 1.81])
-    with viz.Server() as s:
+    with viz.InProcessServer() as s:
         scene = viz.Scene(arm_full_system, s.viewer, force_scale=0.04)
         scene.draw_constraints(q, ["line"])
         import pinocchio as pin
@@ -210,7 +258,7 @@ def test_an_impact_spike_does_not_shrink_every_arrow(arm_full_system):
     ramp = np.linspace(0.0, 10.0, 1000)[:, None]  # no spike: the largest force sets the scale
     assert viz._auto_force_scale(ramp) == pytest.approx(0.25 / 10.0)
     q = np.array([-0.66, 1.81])
-    with viz.Server() as s:
+    with viz.InProcessServer() as s:
         scene = viz.Scene(arm_full_system, s.viewer, force_scale=0.05)
         scene.draw_constraints(q, ["line"])
         (arrow,) = scene.arrows
@@ -227,7 +275,7 @@ def test_a_task_shows_a_constraint_only_while_it_is_active():
 
     job = Job.from_file(ROOT / "configs" / "arm_touch_press_lift.yaml", ["simulation.duration=3"])
     res = job.simulate()
-    with viz.Server() as server:
+    with viz.InProcessServer() as server:
         scene = viz.build_scene(server.viewer, job.task, res)
         anim, n = scene.animation(res.t, res.q, res.lam, fps=10)
     assert scene.surfaces == [("constraints/line", [0])] and [a.path for a in scene.arrows] == ["forces/line"]

@@ -7,8 +7,10 @@ reference, and each constraint force as an arrow from the contact point, of leng
 λ · ``force_scale`` [m/N] along the row's direction.  Tracked force rows (λ̂) are
 orange, rows that follow the motion (λ̄) blue; a legend in the HTML gives the scale.
 
-meshcat is imported lazily: the core library does not need it.  Every meshcat server
-this module starts binds to 127.0.0.1 and is stopped when the call ends.
+meshcat is imported lazily: the core library does not need it.  A standalone page
+(:func:`export_html`, :func:`animate`) is built in this process (:class:`InProcessServer`:
+meshcat's own server logic, no process, socket or port); every meshcat server this module starts
+for a live viewer binds to 127.0.0.1 and is stopped when the call ends.
 """
 
 from __future__ import annotations
@@ -78,6 +80,77 @@ class Server:
                 self.proc.wait(timeout=5)
         with contextlib.suppress(Exception):
             self.viewer.window.zmq_socket.close(linger=0)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+class _Replies:
+    """The reply end of meshcat's ZMQ server, in this process: keeps the last reply."""
+
+    last = b""
+
+    def send(self, data: bytes) -> None:
+        self.last = data
+
+
+class _InProcessWindow:
+    """A meshcat viewer window whose server is meshcat's own ``ZMQWebSocketBridge`` request
+    handler called in this process: the same scene tree and the same standalone page as the
+    server's, without its process, sockets, tornado application or port (its ``__init__``, which
+    makes them, is not run; only ``handle_zmq``, which reads ``tree``, ``websocket_pool`` and
+    ``zmq_socket``, is)."""
+
+    web_url = None
+    server_proc = None
+
+    def __init__(self):
+        from meshcat.servers.tree import SceneTree
+        from meshcat.servers.zmqserver import ZMQWebSocketBridge
+
+        bridge = object.__new__(ZMQWebSocketBridge)
+        bridge.tree, bridge.websocket_pool, bridge.zmq_socket = SceneTree(), set(), _Replies()
+        self._bridge = bridge
+
+    def _request(self, frames: list[bytes]) -> bytes:
+        self._bridge.handle_zmq(frames)
+        return self._bridge.zmq_socket.last
+
+    def send(self, command) -> None:
+        """As meshcat's ``ViewerWindow.send``: the command's three frames, answered "ok"."""
+        import umsgpack
+
+        data = command.lower()
+        reply = self._request([data["type"].encode("utf-8"), data["path"].encode("utf-8"), umsgpack.packb(data)])
+        if reply != b"ok":
+            raise FlatforceError(f"meshcat refused a {data['type']} command at {data['path']}: {reply[:200]!r}")
+
+    def get_scene(self) -> str:
+        """The standalone page of the scene so far (meshcat's ``get_scene``)."""
+        return self._request([b"get_scene"]).decode("utf-8")
+
+
+class InProcessServer:
+    """:class:`Server`'s interface (``viewer``, :meth:`scene_html`, :meth:`close`, a context
+    manager) for a scene that is only exported: kept in this process (:class:`_InProcessWindow`),
+    no server process to start or stop."""
+
+    url = None
+    pid = None
+
+    def __init__(self):
+        mc = _meshcat()
+        self.viewer = mc.Visualizer(window=_InProcessWindow())
+
+    def scene_html(self) -> str:
+        """meshcat's static export: the whole scene and animation in one HTML page."""
+        return self.viewer.static_html()
+
+    def close(self) -> None:
+        pass
 
     def __enter__(self):
         return self
@@ -487,7 +560,7 @@ def export_html(result, system, path, title=None, force_scale=None, speed=1.0, f
     export), openable offline in any browser; returns the path.  ``title`` names it in the
     legend (default: the robot's name)."""
     name = title or system.robot.name
-    with Server() as server:
+    with InProcessServer() as server:
         scene = build_scene(server.viewer, system, result, force_scale=force_scale, speed=speed, fps=fps)
         html = server.scene_html()
     legend = _legend_html(scene, result.names.get("tracked", []), scene.force_scale, name, result.adaptations)
@@ -499,7 +572,7 @@ def animate(result, system, force_scale=None, speed=1.0, height=500):
     """The animation as an HTML object for a Jupyter cell (standalone: works offline)."""
     from IPython.display import HTML
 
-    with Server() as server:
+    with InProcessServer() as server:
         scene = build_scene(server.viewer, system, result, force_scale=force_scale, speed=speed)
         html = server.scene_html()
     del scene
