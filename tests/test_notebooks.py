@@ -97,7 +97,8 @@ def test_notebook_runs_in_a_fresh_kernel(path):
     client.execute(env={**os.environ, "FLATFORCE_TEST_RUN": tag})  # raises CellExecutionError, naming the cell, on any error or failed check
     if Path("/proc/self/environ").exists():
         left = tagged_processes(f"FLATFORCE_TEST_RUN={tag}")
-        for _ in range(50):  # (a killed kernel is reaped at once; give a stopping server a moment)
+        for _ in range(50):  # (a killed kernel is reaped at once; a child that saw it go, e.g. multiprocessing's
+            # resource tracker, exits on its own: a moment)
             if not left:
                 break
             time.sleep(0.1)
