@@ -606,6 +606,50 @@ def test_the_compiled_slipping_solve_is_the_numpy_one(name):
     assert calls == 36 and sum(ps is not None for ps in compiled) >= 24, [ps is not None for ps in compiled]  # (the kernel solved them)
 
 
+@pytest.mark.parametrize("name", ["ur5_wipe", "sled"])
+def test_the_compiled_event_checks_are_the_numpy_ones(name):
+    """The checks a Coulomb-event step makes twice (``Plant.freeze``: a slipping contact's direction
+    set to its velocity's; ``Plant.friction_event``: a slipping, held contact whose v_t turned
+    against its piece's direction) are compiled; against v_t = (I − nnᵀ) J_p q̇ in NumPy
+    (``tangential_velocity``) at random states, random modes (slipping or stuck, released or held,
+    directions along, against or across v_t) and at rest (a resting contact keeps its direction)."""
+    from conftest import ROOT
+    from flatforce.app.job import Job
+    from flatforce.model.dynamics import REST_SPEED, FrictionModes, Plant
+
+    if name == "sled":
+        ends = [ff.FramePosition(e, axes=[[0, 0, 1]], target=0.0, name=e, contact=ff.Contact(normal=(0, 0, 1), friction=mu))
+                for e, mu in (("left", 0.3), ("right", 0.2))]  # fmt: skip
+        system = ff.ConstrainedSystem(sled(), ends, [ff.JointCoordinate("x", name="x")])
+    else:
+        system = Job.from_file(ROOT / "configs" / f"{name}.yaml", ["simulation.duration=0.1"]).system
+    plant = Plant(system)
+    K, rng = len(plant.sliding), np.random.default_rng(7)
+    events = {False: 0, True: 0}
+    for trial in range(80):
+        q = rng.uniform(-1.0, 1.0, plant.model.nq)  # (revolute and prismatic joints: any q)
+        v = np.zeros(plant.n) if trial % 10 == 0 else rng.normal(size=plant.n)
+        vt = plant.tangential_velocity(q, v)  # the NumPy reference
+        speed = np.linalg.norm(vt, axis=1)
+        dirs = rng.normal(size=(K, 3))
+        dirs -= np.einsum("kd,kd->k", dirs, plant._slip_normals)[:, None] * plant._slip_normals
+        contacts = rng.integers(0, 2, K).astype(float)
+        plant.last_modes = FrictionModes(np.sign(v[plant.coulomb]), contacts, dirs)
+        plant.released_sliding[:] = rng.integers(0, 2, K).astype(bool)
+        plant.stick_ratio = 0.0
+        got = plant.freeze(q, v)
+        moving = (contacts != 0) & (speed > REST_SPEED)
+        want = np.where(moving[:, None], vt / np.maximum(speed, 1e-300)[:, None], dirs)
+        assert np.abs(got.dirs - want).max() < 1e-14, (trial, got.dirs, want)
+        np.testing.assert_array_equal(got.contacts, contacts)
+        assert np.abs(plant.last_modes.dirs - dirs).max() == 0.0  # (freeze works on a copy)
+        turned = (contacts != 0) & ~plant.released_sliding & (np.einsum("kd,kd->k", vt, dirs) <= 0.0)
+        modes = FrictionModes(np.sign(v[plant.coulomb]), contacts, dirs)
+        assert plant.friction_event(modes, q, v) == bool(turned.any()), (trial, turned)
+        events[bool(turned.any())] += 1
+    assert events[False] >= 10 and events[True] >= 10, events  # (both answers were checked)
+
+
 def _mh(plant, q, v):
     """(M, H) of ``plant`` at (q, v), its rows evaluated there (as its accel leaves them)."""
     M = pin.crba(plant.model, plant.data, q).copy()

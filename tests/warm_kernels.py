@@ -2,7 +2,7 @@
 on a cold cache): ``python tests/warm_kernels.py A`` and ``... B`` run short jobs whose kernels
 barely overlap: A MuJoCo's compiled sample (compiled for its signature, first, so that B's MuJoCo
 runs load it), the configs without orientation rows (the ``*_basic`` kernels, friction, a
-perturbed plant) and last the plant's own solves: its KKT solve on rows that need the full kernels
+perturbed plant, a law that leaves the plant its Coulomb events) and last the plant's own solves: its KKT solve on rows that need the full kernels
 (a sphere: B has compiled their rows by then) and its compiled friction cases (a sliding table,
 Talos' stuck joints, ``plant_slipping`` and ``plant_stuck_joints``, 2.2 s each), B legs (a run and a plan), soles, a sliding tool in MuJoCo and
 the paper's plan.  Each kernel is compiled once and cached; the tests then load it instead of both
@@ -21,6 +21,7 @@ from pathlib import Path
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 PARTS = {
     "A": [("mujoco", [], "compile"), ("paper_full_friction", [], "simulate"), ("paper_full", ["plant.mass_scale=1.1"], "simulate"),
+          ("paper_full_friction", ["compensation.sliding_friction=false"], "simulate"),
           ("ur5_sphere", [], "plant"), ("ur5_table", [], "plant"), ("talos_stand", [], "plant")],
     "B": [("solo12_stand", [], "simulate"), ("solo12_stand", [], "plan"), ("ur5_table", ["simulation.engine=mujoco"], "simulate"),
           ("talos_stand", ["simulation.engine=mujoco"], "simulate"), ("paper_full", [], "plan")],

@@ -231,6 +231,44 @@ PC_FLT = 11
 PC_INT = 5
 
 
+@njit(cache=True, inline="always")
+def _tangential(v, JL, slot, n0, n1, n2):
+    """v_t = (I − nnᵀ) J_p q̇ [m/s] of the contact frame in ``slot`` of the packed J_L, n = (n0, n1, n2)."""
+    x0 = x1 = x2 = 0.0
+    for c in range(v.shape[0]):
+        vc = v[c]
+        x0 += JL[slot, 0, c] * vc
+        x1 += JL[slot, 1, c] * vc
+        x2 += JL[slot, 2, c] * vc
+    xn = x0 * n0 + x1 * n1 + x2 * n2
+    return x0 - xn * n0, x1 - xn * n1, x2 - xn * n2
+
+
+@njit(cache=True, error_model="numpy")
+def slip_turned(v, JL, slots, normals, contacts, released, dirs):
+    """True when a slipping contact k (``contacts[k]`` ≠ 0, not ``released``) has v_t·ŝ_k ≤ 0: its
+    tangential velocity (:func:`_tangential`, at the rows last evaluated) turned against, or
+    stopped on, the direction ``dirs[k]`` its piece was integrated with (a friction event)."""
+    for k in range(slots.shape[0]):
+        if contacts[k] != 0.0 and not released[k]:
+            x0, x1, x2 = _tangential(v, JL, slots[k], normals[k, 0], normals[k, 1], normals[k, 2])
+            if x0 * dirs[k, 0] + x1 * dirs[k, 1] + x2 * dirs[k, 2] <= 0.0:
+                return True
+    return False
+
+
+@njit(cache=True, error_model="numpy")
+def slip_directions(v, JL, slots, normals, contacts, rest_speed, dirs):
+    """dirs[k] = v_t/|v_t| (in place) for each slipping contact (``contacts[k]`` ≠ 0) that moves
+    faster than ``rest_speed`` [m/s]; the others' directions are left as they are."""
+    for k in range(slots.shape[0]):
+        if contacts[k] != 0.0:
+            x0, x1, x2 = _tangential(v, JL, slots[k], normals[k, 0], normals[k, 1], normals[k, 2])
+            speed = np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+            if speed > rest_speed:
+                dirs[k, 0], dirs[k, 1], dirs[k, 2] = x0 / speed, x1 / speed, x2 / speed
+
+
 @njit(cache=True, error_model="numpy")
 def plant_slipping(v, base, M, h, wb, cd, Fc, JL, J, drift, phi, cint, cflt, rest_speed, released, frozen,
                    mjoints, mcontacts, mdirs, Jf, Kt, iw, fw, sj, moving, vdir, out):  # fmt: skip
@@ -248,16 +286,7 @@ def plant_slipping(v, base, M, h, wb, cd, Fc, JL, J, drift, phi, cint, cflt, res
     r = J.shape[0]
     K = cint.shape[0]
     for k in range(K):
-        slot = cint[k, 1]
-        n0, n1, n2 = cflt[k, 2], cflt[k, 3], cflt[k, 4]
-        x0 = x1 = x2 = 0.0
-        for c in range(n):
-            vc = v[c]
-            x0 += JL[slot, 0, c] * vc
-            x1 += JL[slot, 1, c] * vc
-            x2 += JL[slot, 2, c] * vc
-        xn = x0 * n0 + x1 * n1 + x2 * n2
-        x0, x1, x2 = x0 - xn * n0, x1 - xn * n1, x2 - xn * n2
+        x0, x1, x2 = _tangential(v, JL, cint[k, 1], cflt[k, 2], cflt[k, 3], cflt[k, 4])
         speed = np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
         if speed > rest_speed:
             moving[k] = True

@@ -37,7 +37,7 @@ import pinocchio as pin
 
 from ..errors import DimensionError
 from .evaluator import Evaluator
-from ..kernels.friction import PC_FLT, PC_INT, kkt_general, plant_slipping, plant_stuck_joints
+from ..kernels.friction import PC_FLT, PC_INT, kkt_general, plant_slipping, plant_stuck_joints, slip_directions, slip_turned
 from .joint_dynamics import JointDynamics
 from .sliding import REST_ACCEL, slide_rows, sliding_contacts
 from ..kernels import layout as L
@@ -60,6 +60,10 @@ class FrictionModes:
 
     def copy(self) -> FrictionModes:
         return FrictionModes(self.joints.copy(), self.contacts.copy(), self.dirs.copy())
+
+    def sticks(self) -> bool:
+        """True when some joint or contact is stuck (its mode 0)."""
+        return not (self.joints.all() and self.contacts.all())
 
 
 class PlantState:
@@ -126,6 +130,9 @@ class Plant:
         self.sliding = sliding_contacts(system.constraints)
         self._slots = [self.evaluator.frame_table.slot(c.frame_id) for c in self.sliding]
         self._tangent = [np.eye(3) - np.outer(c.normal, c.normal) for c in self.sliding]
+        #: the same as arrays, for the compiled event checks (:meth:`friction_event`, :meth:`freeze`)
+        self._slip_slots = np.asarray(self._slots, dtype=np.int64)
+        self._slip_normals = np.asarray([c.normal for c in self.sliding], dtype=float).reshape(-1, 3)
         self._J_force = np.zeros((r, n))  # J_eff's buffer (:meth:`_slipping`)
         self._motion: tuple | None = None  # (the packed buffer, contact_motion's views into it)
         self.friction = self._D is not None or bool(self.sliding)
@@ -342,11 +349,17 @@ class Plant:
         self._motion = (ev.F, motion)
         return motion
 
-    def tangential_velocity(self, q, v) -> np.ndarray:
-        """v_t (k × 3) [m/s] of the sliding contacts at (q, q̇) (one rows evaluation)."""
+    def evaluate_rows(self, q, v):
+        """The compiled rows (and the contact frames' Jacobians) evaluated at (q, q̇): one
+        kinematics pass; returns the packed J_L the contacts' J_p are read from."""
         ev = self.evaluator
         ev.pinocchio_pass(q, v)
         ev.kernels.eval_packed(q, v, ev.Jw, ev.X, ev.I, ev.F)
+        return ev.views[("f", L.F_JL)]
+
+    def tangential_velocity(self, q, v) -> np.ndarray:
+        """v_t (k × 3) [m/s] of the sliding contacts at (q, q̇) (one rows evaluation)."""
+        self.evaluate_rows(q, v)
         return np.array([P @ (m[0] @ v) for P, m in zip(self._tangent, self.contact_motion())]).reshape(-1, 3)
 
     def _accel_friction(self, q, v, tau, M, h) -> PlantState:
@@ -637,24 +650,23 @@ class Plant:
         joint whose q̇_j reached 0, a slipping contact whose v_t turned against the direction it
         started the piece with, or a stuck one whose stick force passed its bound (at the
         piece's last stage)."""
-        cd = self.coulomb
-        if np.any((modes.joints != 0) & (modes.joints * v1[cd] <= 0.0)) or self.stick_ratio > 1.0 + 1e-12:
+        if self.stick_ratio > 1.0 + 1e-12:
             return True
-        if self.sliding and modes.contacts.any():
-            vt = self.tangential_velocity(q1, v1)
-            return bool(np.any((modes.contacts != 0) & ~self.released_sliding & (np.einsum("kd,kd->k", vt, modes.dirs) <= 0.0)))
+        cd = self.coulomb
+        if cd.size and np.any((modes.joints != 0) & (modes.joints * v1[cd] <= 0.0)):
+            return True
+        if self.sliding and modes.contacts.any():  # (compiled: v_t·ŝ ≤ 0 on a slipping contact)
+            JL = self.evaluate_rows(q1, v1)
+            return slip_turned(v1, JL, self._slip_slots, self._slip_normals, modes.contacts, self.released_sliding, modes.dirs)
         return False
 
     def freeze(self, q, v) -> FrictionModes:
         """The last evaluation's modes, with a moving contact's direction set to its velocity's
         at (q, q̇): what a piece starting there is integrated with."""
         modes = self.last_modes.copy()
-        if self.sliding:
-            vt = self.tangential_velocity(q, v)
-            for k in range(len(self.sliding)):
-                nv = np.linalg.norm(vt[k])
-                if modes.contacts[k] and nv > REST_SPEED:
-                    modes.dirs[k] = vt[k] / nv
+        if self.sliding:  # (compiled: ŝ = v_t/|v_t| where slipping and |v_t| > REST_SPEED)
+            JL = self.evaluate_rows(q, v)
+            slip_directions(v, JL, self._slip_slots, self._slip_normals, modes.contacts, REST_SPEED, modes.dirs)
         return modes
 
     def come_to_rest(self, q, v, modes):

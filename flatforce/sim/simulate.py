@@ -637,10 +637,11 @@ class Run:
             prev.joints[v[plant.coulomb] == 0.0] = 0.0
             prev.contacts[:] = [float(np.linalg.norm(x) > REST_SPEED) for x in plant.tangential_velocity(q, v)]
         now = plant.last_modes
-        for i in np.flatnonzero((prev.joints == 0) & (now.joints != 0)):  # slipping from rest at a sample:
-            self._event(t, "joint", i, "breakaway")                         # a hold's new effort, or the start
-        for k in np.flatnonzero((prev.contacts == 0) & (now.contacts != 0)):
-            self._event(t, "contact", k, "breakaway")
+        if prev.sticks():  # slipping from rest at a sample: a hold's new effort, or the start
+            for i in np.flatnonzero((prev.joints == 0) & (now.joints != 0)):
+                self._event(t, "joint", i, "breakaway")
+            for k in np.flatnonzero((prev.contacts == 0) & (now.contacts != 0)):
+                self._event(t, "contact", k, "breakaway")
         q1, v1, finite = self._integrate_pieces(t, q, v, qdd, dt)
         self._modes_prev = plant.last_modes.copy()
         return q1, v1, finite
@@ -658,7 +659,7 @@ class Run:
             j_rest = v[plant.coulomb] == 0.0  # starting the piece from rest: its start is already an event
             c_rest = modes.contacts == 0
             plant.modes = modes
-            stuck = bool((modes.joints == 0).any() or (modes.contacts == 0).any())
+            stuck = modes.sticks()
 
             def piece(h):
                 """The piece of length h and whether it holds an event; a stuck one's force is
@@ -709,9 +710,10 @@ class Run:
         """(q, v) with the joints and contacts that were stuck over the piece exactly at rest
         (not the 1e-17 rounding leaves)."""
         plant = self.plant
-        v1[plant.coulomb[modes.joints == 0]] = 0.0
-        if plant.sliding and (modes.contacts == 0).any():
-            plant.tangential_velocity(q1, v1)
+        if not modes.joints.all():
+            v1[plant.coulomb[modes.joints == 0]] = 0.0
+        if plant.sliding and not modes.contacts.all():
+            plant.evaluate_rows(q1, v1)  # (the stuck contacts' J_p at the piece's end)
             for k in np.flatnonzero(modes.contacts == 0):
                 v1 = plant.stop_contact(k, v1)
         return q1, v1
