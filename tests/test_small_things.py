@@ -78,6 +78,27 @@ def test_set_reaches_keys_with_dots(capsys):
     assert "HR_FOOT: normal force -3 N < 0 from t = 0 s (unilateral)" in capsys.readouterr().out
 
 
+def test_set_reaches_a_row_name_as_written(capsys):
+    """--set reference.forces.HR_FOOT.z=-3, as a user types it: the row HR_FOOT.z (the mapping has
+    that key), a new row beside rows with dots (HR_FOOT.x), a key inside a row (its sine's
+    amplitude); names without dots nest as before, and the bracket form still works."""
+    from flatforce.app.config import load_config, set_path
+
+    data = {"reference": {"forces": {"HR_FOOT.z": 6.13, "HR_FOOT.y": {"type": "sine", "amplitude": 0.5}}},
+            "robot": {"joint_dynamics": {"joint1": {"damping": 1.0}}}}  # fmt: skip
+    set_path(data, "reference.forces.HR_FOOT.z", "-3")
+    set_path(data, "reference.forces.HR_FOOT.x", "1")
+    set_path(data, "reference.forces.HR_FOOT.y.amplitude", "0.7")
+    set_path(data, "robot.joint_dynamics.joint1.damping", "2.0")
+    set_path(data, "robot.joint_dynamics.joint2.friction", "0.5")
+    assert data["reference"]["forces"] == {"HR_FOOT.z": -3, "HR_FOOT.y": {"type": "sine", "amplitude": 0.7}, "HR_FOOT.x": 1}
+    assert data["robot"] == {"joint_dynamics": {"joint1": {"damping": 2.0}, "joint2": {"friction": 0.5}}}
+    cfg = load_config(CONFIGS / "solo12_stand.yaml", overrides=["reference.forces.HR_FOOT.z=-3"])
+    assert cfg.raw["reference"]["forces"]["HR_FOOT.z"] == -3 and "HR_FOOT" not in cfg.raw["reference"]["forces"]
+    assert main(["check", str(CONFIGS / "solo12_stand.yaml"), "--set", "reference.forces.HR_FOOT.z=-3"]) == 1
+    assert "HR_FOOT: normal force -3 N < 0 from t = 0 s (unilateral)" in capsys.readouterr().out
+
+
 def test_a_frame_name_a_link_and_a_joint_share_means_the_link():
     """Unitree's Z1 names a link and its joint gripperStator: the name means the link's body frame
     (it ended in Pinocchio's 'Several frames match the filter'); two frames of one name, neither a

@@ -673,7 +673,7 @@ def build_parser() -> argparse.ArgumentParser:
     def config_cmd(name, help_):
         p = sub.add_parser(name, help=help_)
         p.add_argument("config", help="YAML config file")
-        p.add_argument("--set", action="append", metavar="KEY.PATH=VALUE", help="override a config value (repeatable)")
+        p.add_argument("--set", action="append", metavar="KEY.PATH=VALUE", help="override a config value (repeatable; a row name as written: reference.forces.HR_FOOT.z=-3)")
         return p
 
     p = config_cmd("run", "simulate a config and write CSV, NPZ, PNG and JSON results")

@@ -776,20 +776,27 @@ def _values_of(reference):
 
 
 def set_path(data: dict, dotted: str, value_text: str) -> None:
-    """Apply one ``--set key.path=value`` (value parsed as YAML, so 2, [1, 2] and names work)."""
+    """Apply one ``--set key.path=value`` (value parsed as YAML, so 2, [1, 2] and names work).
+
+    A key with dots (a force row such as ``HR_FOOT.z``) is reached as written,
+    ``reference.forces.HR_FOOT.z``, where the mapping has that key, or has keys with dots beside
+    it (a new row of ``reference.forces``); else quoted in brackets, ``reference.forces["a.b"]``."""
     try:
         value = safe_load(value_text)
     except yaml.YAMLError as exc:
         raise ConfigError(f"--set {dotted}: value {value_text!r} is not valid YAML: {exc}") from None
     parts: list = []
+    plain: list[bool] = []  # (a bare name between dots, which may join its neighbours into one key)
     # key.path, [index], or ["a key with dots"] / ['...'] (force rows such as HR_FOOT.z)
     for token in re.findall(r"\[\"[^\"]*\"\]|\['[^']*'\]|\[\d+\]|[^.\[\]]+", dotted):
         if token.startswith("[\"") or token.startswith("['"):
             parts.append(token[2:-2])
         else:
             parts.append(int(token[1:-1]) if token.startswith("[") else token)
+        plain.append(not token.startswith("["))
     if not parts:
         raise ConfigError(f"--set: empty key path in {dotted!r}")
+    parts = _dotted_keys(data, parts, plain)
     node = data
     for i, key in enumerate(parts[:-1]):
         nxt = parts[i + 1]
@@ -810,6 +817,30 @@ def set_path(data: dict, dotted: str, value_text: str) -> None:
         node[last] = value
     else:
         raise ConfigError(f"--set {dotted}: {format_path(parts[:-1])} is not a mapping")
+
+
+def _dotted_keys(data, parts: list, plain: list[bool]) -> list:
+    """``parts`` with runs of bare names joined by dots where the config means one key (see
+    :func:`set_path`): at each mapping on the way, the longest run that is a key of it; else, the
+    whole run when that mapping's keys have dots (row names: ``reference.forces``)."""
+    out, node, i = [], data, 0
+    while i < len(parts):
+        j = i + 1
+        while j < len(parts) and plain[j] and plain[j - 1] and isinstance(parts[j], str):
+            j += 1  # parts[i:j]: the run of bare names from i
+        key = parts[i]
+        if isinstance(node, dict) and plain[i] and isinstance(key, str) and j > i + 1:
+            runs = [".".join(parts[i:k]) for k in range(j, i + 1, -1)]
+            hit = next((r for r in runs if r in node), None)
+            if hit is None and key not in node and any(isinstance(k, str) and "." in k for k in node):
+                hit = runs[0] if j == len(parts) else None  # (a new row name: the run to the end)
+            if hit is not None:
+                key, i = hit, i + hit.count(".")
+        out.append(key)
+        node = node.get(key) if isinstance(node, dict) else (node[key] if isinstance(node, list) and isinstance(key, int)
+                                                             and key < len(node) else None)  # fmt: skip
+        i += 1
+    return out
 
 
 def load_config(path: str | Path | None = None, text: str | None = None, overrides: Sequence[str] = ()) -> Config:
