@@ -626,8 +626,9 @@ class Run:
         dynamics are smooth there; a piece ends where a slipping joint's q̇_j or a slipping
         contact's v_t reaches 0 (then set to 0 exactly), or a stuck one's force reaches its
         Coulomb bound (breakaway), isolated by bisection on the piece re-integrated from its
-        start (to :attr:`EVENT_TOL`); the modes are then decided anew at rest (stick, or slip
-        either way: Coulomb consistency)."""
+        start (to :attr:`EVENT_TOL`; one at the piece's very start, a stuck one at its bound, is
+        found in one try); the modes are then decided anew at rest (stick, or slip either way:
+        Coulomb consistency)."""
         if not self.coulomb_events:
             return self.rk4.step(self.accel, t, q, v, qdd, dt)
         plant = self.plant
@@ -674,13 +675,18 @@ class Run:
                 if not event:
                     return (*self._keep_stuck(q1, v1, modes), finite)
                 lo, hi = 0.0, remaining
+                if remaining > self.EVENT_TOL:  # an event at the piece's start (a stuck one at its bound, a mode
+                    qm, vm, _, event = piece(self.EVENT_TOL)  # decided at rest that does not hold): isolated at once
+                    if event:
+                        hi, q1, v1 = self.EVENT_TOL, qm, vm
                 while hi - lo > self.EVENT_TOL:
                     mid = 0.5 * (lo + hi)
-                    if piece(mid)[3]:
-                        hi = mid
+                    qm, vm, _, event = piece(mid)
+                    if event:
+                        hi, q1, v1 = mid, qm, vm
                     else:
                         lo = mid
-                q, v, _, _ = piece(hi)
+                q, v = q1, v1  # (the piece that ends at hi)
             finally:
                 plant.modes = None
             v, jstop, cstop = plant.come_to_rest(q, v, modes)
