@@ -264,6 +264,52 @@ def test_many_joints_at_rest_take_their_consistent_coulomb_modes():
     assert res.completed and len(res.friction_events) <= 5, res.friction_events
 
 
+def test_the_compiled_solve_with_stuck_joints_and_a_slipping_contact_is_the_numpy_one():
+    """xarm7_table: Coulomb joints from its URDF and a tool sliding on its table (μ = 0.3).  With
+    joints stuck and the contact slipping (its friction −μ f_n ŝ through J_eff in the force
+    columns only) the compiled solve on the free coordinates is the NumPy KKT solve with the stuck
+    joints' rows: q̈, λ, the stick forces (f_j = (M q̈ − J_effᵀλ − τ + H + F ŝ)_j) and their ratio to
+    1e-12 relative, at random states, stuck sets and sliding directions; a stuck contact leaves it
+    to the NumPy solve (its rows and the split LP)."""
+    from flatforce.model.dynamics import FrictionModes
+
+    job = Job.from_file(CONFIGS / "xarm7_table.yaml", ["simulation.duration=0.1"])
+    fast, slow = ff.Plant(job.system), ff.Plant(job.system)
+    slow._compiled_stuck = None
+    assert fast._compiled_stuck is not None and fast.sliding and fast.coulomb.size
+    rng = np.random.default_rng(11)
+    nc, K = fast.coulomb.size, len(fast.sliding)
+    solved, solve = [], fast._stuck_compiled
+    fast._stuck_compiled = lambda *a: solved.append(solve(*a)) or solved[-1]
+    tau0 = job.controller(0.0, job.q0, job.v0).tau
+    for trial in range(10):
+        q = job.q0 + rng.normal(scale=0.05, size=fast.n)
+        v, tau = rng.normal(scale=0.1, size=fast.n), tau0 + rng.normal(scale=2.0, size=fast.n)
+        joints = rng.choice([-1.0, 0.0, 1.0], size=nc)
+        joints[trial % nc] = 0.0  # (one stuck at least)
+        stuck_contact = trial >= 8
+        dirs = rng.normal(size=(K, 3))
+        dirs[:, 2] = 0.0  # (in the table's plane)
+        dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+        modes = FrictionModes(joints, np.zeros(K) if stuck_contact else np.ones(K), dirs)
+        out = []
+        for p in (fast, slow):
+            M = pin.crba(p.model, p.data, q).copy()
+            h = pin.nonLinearEffects(p.model, p.data, q, v).copy()
+            p.evaluator.evaluate(q, v)
+            motion = p.contact_motion()
+            vdir = np.array([p._tangent[k] @ (motion[k][0] @ v) for k in range(K)])
+            vdir /= np.linalg.norm(vdir, axis=1, keepdims=True)
+            base = tau - (p._D * v if p._D is not None else 0.0)
+            ps = p._with_modes(q, v, base, M, h, modes, motion, vdir, np.ones(K, bool))
+            out.append((ps.buf.copy(), p.stick_force.copy(), p.stick_ratio, p.contact_stick.copy()))
+        (a, fa, ra, ca), (b, fb, rb, cb) = out
+        assert np.abs(a - b).max() < 1e-12 * max(1.0, np.abs(b).max()), trial
+        assert np.abs(fa - fb).max() < 1e-12 * max(1.0, np.abs(fb).max()) and ra == pytest.approx(rb, rel=1e-10), trial
+        np.testing.assert_array_equal(ca, cb)
+    assert len(solved) == 8 and all(ps is not None for ps in solved)  # (the kernel solved the slipping ones, not the stuck)
+
+
 def test_the_compiled_solve_with_stuck_joints_is_the_numpy_one():
     """With joints alone, a stuck joint's row q̈_j = 0 removes its coordinate: the compiled solve
     (``plant_stuck_joints``) on the free coordinates gives the full NumPy KKT solve's q̈, λ and
@@ -309,6 +355,6 @@ def test_the_compiled_solve_with_stuck_joints_is_the_numpy_one():
     p.evaluator.evaluate(q, v)
     both = FrictionModes(np.zeros(2), np.zeros(0), np.zeros((0, 3)))
     assert p._compiled_stuck is not None
-    assert p._stuck_compiled(v, np.zeros(2), M, h, both, np.zeros(2, bool), np.ones(2, bool)) is None
+    assert p._stuck_compiled(v, np.zeros(2), M, h, both, np.zeros(2, bool), np.ones(2, bool), p.evaluator.J) is None
     ps = p._with_modes(q, v, np.zeros(2), M, h, both, [], np.zeros((0, 3)), np.zeros(0, bool))
     assert np.abs(ps.qdd).max() < 1e-12 and p._kkt_null is not None

@@ -331,16 +331,18 @@ def plant_slipping(v, base, M, h, wb, cd, Fc, JL, J, drift, phi, cint, cflt, res
 
 
 @njit(cache=True, error_model="numpy")
-def plant_stuck_joints(M, h, base, cd, Fc, sgn, stuck, J, drift, phi, v, wb, W, iw, fw, out, f):
-    r"""The own plant's KKT solve with stuck Coulomb joints and no sliding contact
+def plant_stuck_joints(M, h, base, cd, Fc, sgn, stuck, J, Jf, drift, phi, v, wb, W, iw, fw, out, f):
+    r"""The own plant's KKT solve with stuck Coulomb joints and no stuck sliding contact
     (:meth:`~flatforce.model.dynamics.Plant._with_modes`), compiled: a stuck joint's row
     q̈_j = 0 removes its coordinate, so on the free coordinates F
 
-        [M_FF  −J_Fᵀ] [q̈_F]   [τ − H − F ŝ]_F
-        [J_F     0  ] [λ  ] = [γ          ],   γ = −J̇q̇ − 2ω_b J q̇ − ω_b² φ,
+        [M_FF  −J_f,Fᵀ] [q̈_F]   [τ − H − F ŝ]_F
+        [J_F      0   ] [λ  ] = [γ          ],   γ = −J̇q̇ − 2ω_b J q̇ − ω_b² φ,
 
-    and a stuck joint's force f_j = (M q̈ − Jᵀλ − (τ − H − F ŝ))_j (M q̈ − Jᵀλ − Gᵀf = τ − H − F ŝ
-    with G the stuck joints' unit rows).  ``sgn``: each Coulomb joint's ŝ (0 stuck or released),
+    and a stuck joint's force f_j = (M q̈ − J_fᵀλ − (τ − H − F ŝ))_j (M q̈ − J_fᵀλ − Gᵀf = τ − H − F ŝ
+    with G the stuck joints' unit rows).  J_f (``Jf``) carries the constraint forces: J where no
+    contact slips, else J with each slipping contact's rows made J_eff (its Coulomb force −μ f_n ŝ
+    through J_p: :func:`~flatforce.model.sliding.slide_rows`).  ``sgn``: each Coulomb joint's ŝ (0 stuck or released),
     ``stuck``: which are; ``W`` a flat work buffer of at least (n + r)² numbers.  out = (q̈, λ, φ,
     max |φ|), f the stick forces (0 for the others).  Returns rcond₁ of the reduced matrix: at
     most 1e-13 where the stuck rows and the constraints are dependent (then nothing is written
@@ -371,8 +373,8 @@ def plant_stuck_joints(M, h, base, cd, Fc, sgn, stuck, J, drift, phi, v, wb, W, 
         for b in range(m):
             Kt[b, a] = M[ia, idx[b]]
         for k in range(r):
-            Kt[m + k, a] = -J[k, ia]  # K[a, m + k] = −J_F[k, a]
-            Kt[a, m + k] = J[k, ia]   # K[m + k, a] = J_F[k, a]
+            Kt[m + k, a] = -Jf[k, ia]  # K[a, m + k] = −J_f,F[k, a] (the force columns)
+            Kt[a, m + k] = J[k, ia]    # K[m + k, a] = J_F[k, a]
     for k in range(r):
         jv = 0.0
         for c in range(n):
@@ -401,6 +403,6 @@ def plant_stuck_joints(M, h, base, cd, Fc, sgn, stuck, J, drift, phi, v, wb, W, 
             for c in range(n):
                 s += M[j, c] * out[c]
             for k in range(r):
-                s -= J[k, j] * x[m + k]
+                s -= Jf[k, j] * x[m + k]
             f[i] = s
     return rc

@@ -153,9 +153,9 @@ class Plant:
         self.active: np.ndarray | None = None
         self.released_sliding = np.zeros(len(self.sliding), bool)  # a released sliding contact: no friction
         self._compiled_slip = self._slip_buffers() if self.sliding and not self.evaluator.python else None
-        #: the compiled solve with stuck joints (joints alone, compiled rows: :meth:`_stuck_compiled`)
+        #: the compiled solve with stuck joints (no stuck contact, compiled rows: :meth:`_stuck_compiled`)
         self._compiled_stuck = None
-        if self.coulomb.size and not self.sliding and not self.evaluator.python:
+        if self.coulomb.size and not self.evaluator.python:
             ev = self.evaluator
             self._compiled_stuck = {"cd": np.ascontiguousarray(self.coulomb, np.int64), "W": ev.views[("f", L.F_W1)].reshape(-1),
                                     "FW": ev.views[("f", L.F_FW)]}  # fmt: skip
@@ -208,20 +208,22 @@ class Plant:
         self.last_modes = m if frozen else FrictionModes(b["sj"].copy(), b["moving"].astype(float), b["vdir"].copy())
         return PlantState(out, self._n, self._r, rc)
 
-    def _stuck_compiled(self, v, base, M, h, modes, jr, stuck_j) -> PlantState | None:
-        """:meth:`_with_modes` for joints alone with some stuck, in one kernel
-        (:func:`~flatforce.kernels.friction.plant_stuck_joints`: the stuck coordinates removed);
-        None where the stuck rows and the constraints are dependent (the NumPy solve then picks
-        the forces' split)."""
+    def _stuck_compiled(self, v, base, M, h, modes, jr, stuck_j, J_force) -> PlantState | None:
+        """:meth:`_with_modes` with some joints stuck and no contact stuck, in one kernel
+        (:func:`~flatforce.kernels.friction.plant_stuck_joints`: the stuck coordinates removed;
+        ``J_force`` the constraint forces' rows, J_eff on the slipping contacts); None where the
+        stuck rows and the constraints are dependent (the NumPy solve then picks the forces'
+        split)."""
         b, ev, n, r = self._compiled_stuck, self.evaluator, self._n, self._r
         sgn = np.where(jr | stuck_j, 0.0, modes.joints)
         out, f = np.empty(self.size), np.zeros(self.coulomb.size)
-        rc = plant_stuck_joints(M, h, base, b["cd"], self._Fc, sgn, stuck_j, ev.J, ev.drift, ev.value, v, self.baumgarte,
-                                b["W"], ev.iw, b["FW"], out, f)  # fmt: skip
+        rc = plant_stuck_joints(M, h, base, b["cd"], self._Fc, sgn, stuck_j, ev.J, J_force, ev.drift, ev.value, v,
+                                self.baumgarte, b["W"], ev.iw, b["FW"], out, f)  # fmt: skip
         if not rc > 1e-13:
             return None
+        K = len(self.sliding)
         self.stick_force, self.stick_force_rows = f, f[stuck_j]
-        self.contact_stick, self.contact_stick_force = np.zeros(0), np.zeros((0, 3))
+        self.contact_stick, self.contact_stick_force = np.zeros(K), np.zeros((K, 3))
         self.stick_ratio = float((np.abs(f) / self._Fc).max())  # (Coulomb joints exist here: no empty max)
         self.last_modes = modes
         return PlantState(out, n, r, rc)
@@ -526,41 +528,42 @@ class Plant:
         cd, Fc = self.coulomb, self._Fc
         jr = np.zeros(cd.size, bool) if released is None else released[0]
         cr = np.zeros(len(self.sliding), bool) if released is None else released[1]
-        if self._compiled_stuck is not None and self.active is None:  # joints alone: the compiled solve
-            stuck_j = (modes.joints == 0) & ~jr
-            if stuck_j.any():
-                ps = self._stuck_compiled(v, base, M, h, modes, jr, stuck_j)
-                if ps is not None:
-                    return ps
+        stuck_j = (modes.joints == 0) & ~jr
+        ev = self.evaluator
+        J_force, stuck_c = ev.J, []
+        if self.sliding:  # J_eff on the slipping contacts; the stuck ones
+            J_force = ev.J.copy()
+            for k, c in enumerate(self.sliding):
+                if cr[k] or self.released_sliding[k]:
+                    continue
+                if modes.contacts[k]:  # frozen, it keeps to its half-plane: past v_t = 0 it still opposes dirs
+                    Jp, _, Jw = motion[k]
+                    frozen = self.modes is not None
+                    s = vdir[k] if moving[k] and (not frozen or vdir[k] @ modes.dirs[k] > 0.0) else modes.dirs[k]
+                    slide_rows(J_force, c, Jp, Jw, s)
+                else:
+                    stuck_c.append(k)
+        if self._compiled_stuck is not None and self.active is None and not stuck_c and stuck_j.any():
+            ps = self._stuck_compiled(v, base, M, h, modes, jr, stuck_j, J_force)  # (no contact stuck: compiled)
+            if ps is not None:
+                return ps
         tau_eff = base.copy()
         tau_eff[cd] -= Fc * np.where(jr, 0.0, modes.joints)
-        stuck_j = (modes.joints == 0) & ~jr
         rows, rhs, blocks = [], [], []
         for i in np.flatnonzero(stuck_j):
             e = np.zeros(self._n)
             e[cd[i]] = 1.0
             rows.append(e)
             rhs.append(0.0)
-        ev = self.evaluator
-        J_force = ev.J
-        if self.sliding:
-            J_force = ev.J.copy()
-            for k, c in enumerate(self.sliding):
-                Jp, acc, Jw = motion[k]
-                if cr[k] or self.released_sliding[k]:
-                    continue
-                if modes.contacts[k]:  # frozen, it keeps to its half-plane: past v_t = 0 it still opposes dirs
-                    frozen = self.modes is not None
-                    s = vdir[k] if moving[k] and (not frozen or vdir[k] @ modes.dirs[k] > 0.0) else modes.dirs[k]
-                    slide_rows(J_force, c, Jp, Jw, s)
-                else:  # stuck: the tangential acceleration's independent rows
-                    U, sv, Vt = np.linalg.svd(self._tangent[k] @ Jp, full_matrices=False)
-                    keep = sv > 1e-9 * max(1.0, sv.max(initial=0.0))
-                    B = U[:, keep]  # world tangent directions it can move in
-                    blocks.append((k, B, len(rows)))
-                    for d in range(B.shape[1]):
-                        rows.append(B[:, d] @ Jp)
-                        rhs.append(-float(B[:, d] @ acc))
+        for k in stuck_c:  # a stuck contact: the tangential acceleration's independent rows
+            Jp, acc, _ = motion[k]
+            U, sv, Vt = np.linalg.svd(self._tangent[k] @ Jp, full_matrices=False)
+            keep = sv > 1e-9 * max(1.0, sv.max(initial=0.0))
+            B = U[:, keep]  # world tangent directions it can move in
+            blocks.append((k, B, len(rows)))
+            for d in range(B.shape[1]):
+                rows.append(B[:, d] @ Jp)
+                rhs.append(-float(B[:, d] @ acc))
         G = np.array(rows).reshape(-1, self._n) if rows else None
         if G is None and not self.sliding and not ev.python:
             ps = self._solve(q, v, tau_eff, M, h)
