@@ -29,7 +29,7 @@ from bench_step import floor_fn, machine, run_suite  # noqa: E402
 
 from flatforce.app.job import Job  # noqa: E402
 
-CONFIGS = ["paper_full_friction", "paper_under_friction", "ur5_table", "ur5_wipe"]
+CONFIGS = ["paper_full_friction", "paper_under_friction", "ur5_table", "ur5_wipe", "xarm7_table", "talos_stand"]
 VARIANTS = [("fused", []), ("law ignores friction", ["compensation.joint_dynamics=false", "compensation.sliding_friction=false"]),
             ("10 % heavier plant", ["plant.mass_scale=1.1"])]  # fmt: skip
 
